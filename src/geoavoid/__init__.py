@@ -1,0 +1,46 @@
+"""geoavoid: velocity-level obstacle avoidance for redundant robot arms.
+
+Exact geometric distances between capsule links and spherical or cylindrical
+obstacles, the quadratic potential of Liu et al. (eq. 16), gradient projection
+in the null space of the end-effector Jacobian, and the same step as a QP.
+"""
+
+from .controllers.base import ControlContext, Controller, StepResult
+from .controllers.gradient_projection import GradientProjection
+from .controllers.linalg import Damping
+from .controllers.minimum_norm import MinimumNorm
+from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
+from .geometry import Capsule, Cylinder, Proximity, Sphere
+from .potential import QuadraticPotential
+from .robot import DHRow, KinematicState, LinkSpec, Robot
+from .scenario import Scenario
+from .simulation import simulate
+from .task import EndEffectorVelocityTask
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Capsule",
+    "ConfigError",
+    "ControlContext",
+    "Controller",
+    "Cylinder",
+    "DHRow",
+    "Damping",
+    "EndEffectorVelocityTask",
+    "GeoavoidError",
+    "GradientProjection",
+    "KinematicState",
+    "LinkSpec",
+    "MinimumNorm",
+    "ModelError",
+    "NoSolutionFound",
+    "Proximity",
+    "QuadraticPotential",
+    "Robot",
+    "Scenario",
+    "SolverError",
+    "StepResult",
+    "__version__",
+    "simulate",
+]

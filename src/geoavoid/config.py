@@ -1,0 +1,503 @@
+r"""YAML configuration: schema, validation with one-line errors, and unit conversion.
+
+A config file is validated by the pydantic models below (strict types, no
+unknown keys, finite numbers), then turned into SI objects by
+:func:`build_scenario` and :func:`build_controllers`. Every error is a
+:class:`~geoavoid.exceptions.ConfigError` naming the file, the key path and
+what was expected.
+
+Units: ``units: mm`` (or ``m``) applies to every length (D-H d and a, link
+and obstacle radii, points, thresholds), to the linear part of the task
+velocity, and to :math:`k_p` [length^-2]. Angles of the D-H table are in
+``angle_unit`` (``deg`` or ``rad``); joint vectors are in [rad] and may be
+written as expressions of ``pi`` (``"9*pi/10"``). The gain :math:`k` is in
+[rad^2/s], the feedback gain in [1/s], damping in the units of J's singular
+values (SI), whatever ``units`` says.
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import math
+import operator
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+
+from .controllers.base import Controller
+from .controllers.gradient_projection import GradientProjection
+from .controllers.linalg import Damping
+from .controllers.minimum_norm import MinimumNorm
+from .exceptions import ConfigError, GeoavoidError
+from .geometry.shapes import Cylinder, Obstacle, Sphere
+from .potential import QuadraticPotential
+from .robot import DHRow, LinkSpec, Robot
+from .scenario import Scenario
+from .task import EndEffectorVelocityTask
+
+LENGTH_SCALE = {"m": 1.0, "mm": 1e-3}
+
+# ---------------------------------------------------------------- value types
+
+_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
+
+
+def _eval_angle(node: ast.AST) -> float:
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+        return float(node.value)
+    if isinstance(node, ast.Name) and node.id == "pi":
+        return math.pi
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+        value = _eval_angle(node.operand)
+        return -value if isinstance(node.op, ast.USub) else value
+    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+        return _OPS[type(node.op)](_eval_angle(node.left), _eval_angle(node.right))
+    raise ValueError("not an arithmetic expression of numbers and pi")
+
+
+def parse_angle(value: Any) -> Any:
+    """A number, or a string such as ``"9*pi/10"`` evaluated to a float [rad]."""
+    if isinstance(value, str):
+        try:
+            result = _eval_angle(ast.parse(value.strip(), mode="eval").body)
+        except (SyntaxError, ValueError, ZeroDivisionError) as err:
+            raise ValueError(f"expected a number or an expression of pi such as '9*pi/10'; got {value!r}") from err
+        return result
+    return value
+
+
+Angle = Annotated[float, BeforeValidator(parse_angle)]
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
+Name = Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.]+$")]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
+
+
+# ---------------------------------------------------------------- robot
+
+
+class DHConfig(_Model):
+    """A D-H table; each row is ``[theta, alpha, d, a]``."""
+
+    convention: Literal["standard", "modified"] = "standard"
+    theta: Literal["home", "offset"] = "home"
+    angle_unit: Literal["deg", "rad"] = "deg"
+    rows: Annotated[list[Annotated[list[float], Field(min_length=4, max_length=4)]], Field(min_length=1)]
+
+
+class URDFConfig(_Model):
+    """A URDF file; ``example-robot-data:<path>`` resolves inside that package."""
+
+    path: Annotated[str, Field(min_length=1)]
+    locked_joints: list[str] = []
+
+
+class LinkConfig(_Model):
+    """A capsule link between two frame origins."""
+
+    name: Name
+    start: Name
+    end: Name
+    radius: Positive
+    weight: NonNegative = 1.0
+
+
+class JointLimits(_Model):
+    """Joint limits [rad], [rad/s]; each list has one entry per joint."""
+
+    lower: list[Angle] | None = None
+    upper: list[Angle] | None = None
+    velocity: list[Positive] | None = None
+
+
+class RobotConfig(_Model):
+    """Exactly one of ``dh`` and ``urdf``, the capsule links and the end effector."""
+
+    dh: DHConfig | None = None
+    urdf: URDFConfig | None = None
+    end_effector: Name | None = None
+    links: Annotated[list[LinkConfig], Field(min_length=1)]
+    joint_limits: JointLimits | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotConfig:
+        if (self.dh is None) == (self.urdf is None):
+            raise ValueError("expected exactly one of 'dh' and 'urdf'")
+        if self.urdf is not None and self.end_effector is None:
+            raise ValueError("a URDF robot needs 'end_effector' (a frame name)")
+        return self
+
+
+# ---------------------------------------------------------------- obstacles
+
+
+class SphereConfig(_Model):
+    """A solid sphere."""
+
+    type: Literal["sphere"]
+    name: Name
+    center: Vec3
+    radius: Positive
+
+
+class CylinderConfig(_Model):
+    """A finite solid cylinder with axis from ``base`` to ``top``."""
+
+    type: Literal["cylinder"]
+    name: Name
+    base: Vec3
+    top: Vec3
+    radius: Positive
+
+
+ObstacleConfig = Annotated[Union[SphereConfig, CylinderConfig], Field(discriminator="type")]
+
+
+# ---------------------------------------------------------------- task, potential
+
+
+class TaskConfig(_Model):
+    """The end-effector motion and the timing of the run."""
+
+    initial_joints: list[Angle] | None = None
+    velocity: Vec6
+    feedback_gain: NonNegative = 0.0
+    dt: Positive
+    duration: Positive
+
+
+class PotentialConfig(_Model):
+    """Eq. 16: ``kp`` [length^-2], ``threshold`` lambda [length]."""
+
+    kp: Positive
+    threshold: Positive
+    threshold_on: Literal["gap", "centre"] = "gap"
+
+
+# ---------------------------------------------------------------- controllers
+
+
+class DampingConfig(_Model):
+    """Damped least squares: ``none``, ``constant`` (mu) or ``adaptive`` (mu, epsilon)."""
+
+    method: Literal["none", "constant", "adaptive"] = "none"
+    mu: NonNegative = 0.0
+    epsilon: NonNegative = 0.0
+
+    @model_validator(mode="after")
+    def _complete(self) -> DampingConfig:
+        if self.method == "constant" and self.mu <= 0:
+            raise ValueError("method 'constant' needs mu > 0")
+        if self.method == "adaptive" and (self.mu <= 0 or self.epsilon <= 0):
+            raise ValueError("method 'adaptive' needs mu > 0 and epsilon > 0")
+        return self
+
+
+class MinimumNormConfig(_Model):
+    """:math:`\\dot q = J^\\# \\dot x`."""
+
+    mode: Literal["minimum_norm"]
+    name: Name
+    damping: DampingConfig = DampingConfig()
+
+
+class GradientProjectionConfig(_Model):
+    """Eq. 17 with ``k`` > 0 [rad^2/s]."""
+
+    mode: Literal["gradient_projection"]
+    name: Name
+    k: Positive
+    damping: DampingConfig = DampingConfig()
+
+
+ControllerConfig = Annotated[
+    Union[MinimumNormConfig, GradientProjectionConfig], Field(discriminator="mode")
+]
+
+
+class ExperimentConfig(_Model):
+    """A whole ``geoavoid run`` config."""
+
+    name: Name | None = None
+    description: str = ""
+    units: Literal["m", "mm"] = "m"
+    robot: RobotConfig
+    obstacles: list[ObstacleConfig] = []
+    task: TaskConfig
+    potential: PotentialConfig
+    controllers: Annotated[list[ControllerConfig], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> ExperimentConfig:
+        for what, items in (
+            ("obstacles", self.obstacles),
+            ("controllers", self.controllers),
+            ("robot.links", self.robot.links),
+        ):
+            names = [item.name for item in items]
+            dupes = sorted({n for n in names if names.count(n) > 1})
+            if dupes:
+                raise ValueError(f"{what}: names must be unique; repeated: {dupes}")
+        return self
+
+
+# ---------------------------------------------------------------- error messages
+
+
+def _unwrap(annotation: Any) -> Any:
+    """Strip Annotated and Optional from a type."""
+    while True:
+        origin = typing.get_origin(annotation)
+        if origin is Annotated:
+            annotation = typing.get_args(annotation)[0]
+        elif origin is Union or str(origin) == "types.UnionType":
+            args = [a for a in typing.get_args(annotation) if a is not type(None)]
+            if len(args) == 1:
+                annotation = args[0]
+            else:
+                return annotation
+        else:
+            return annotation
+
+
+def _walk(model: Any, loc: tuple[Any, ...]) -> tuple[Any, list[str]]:
+    """Follow ``loc`` through the schema; return the model reached and the path shown.
+
+    Tags of discriminated unions (which pydantic puts in ``loc``) are dropped
+    from the path shown.
+    """
+    shown: list[str] = []
+    current: Any = model
+    for part in loc:
+        current = _unwrap(current)
+        if isinstance(part, int):
+            shown.append(f"[{part}]")
+            if typing.get_origin(current) is list:
+                current = typing.get_args(current)[0]
+            continue
+        if typing.get_origin(current) is Union:
+            members = [m for m in typing.get_args(current) if isinstance(m, type) and issubclass(m, BaseModel)]
+            tagged = [m for m in members if part in _tags(m)]
+            if tagged:
+                current = tagged[0]
+                continue
+        shown.append(f".{part}" if shown else str(part))
+        if isinstance(current, type) and issubclass(current, BaseModel) and part in current.model_fields:
+            current = current.model_fields[part].annotation
+        else:
+            current = None
+    return _unwrap(current), shown
+
+
+def _tags(model: type[BaseModel]) -> tuple[str, ...]:
+    for field_name in ("type", "mode"):
+        field = model.model_fields.get(field_name)
+        if field is not None and typing.get_origin(field.annotation) is Literal:
+            return typing.get_args(field.annotation)
+    return ()
+
+
+def _format_error(error: dict[str, Any]) -> tuple[str, str]:
+    """(key path, what was expected) for one pydantic error."""
+    loc = tuple(error["loc"])
+    kind = error["type"]
+    received = error.get("input")
+    if kind == "extra_forbidden":
+        parent, shown = _walk(ExperimentConfig, loc[:-1])
+        key = str(loc[-1])
+        path = "".join(shown + [f".{key}" if shown else key])
+        valid = sorted(parent.model_fields) if isinstance(parent, type) and issubclass(parent, BaseModel) else []
+        close = difflib.get_close_matches(key, valid, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        return path, f"unknown key {key!r}{hint}; expected one of {valid}"
+    _, shown = _walk(ExperimentConfig, loc)
+    path = "".join(shown)
+    if kind == "missing":
+        return path, "required key is missing"
+    if kind in ("union_tag_invalid", "union_tag_not_found"):
+        ctx = error.get("ctx", {})
+        tag = str(ctx.get("discriminator", "")).strip("'")
+        expected = ctx.get("expected_tags") or "a known kind"
+        if kind == "union_tag_not_found":
+            return f"{path}.{tag}", f"required key is missing; expected one of {expected}"
+        return f"{path}.{tag}", f"unknown {tag} {ctx.get('tag')!r}; expected one of {expected}"
+    message = error["msg"]
+    if message.startswith("Value error, "):
+        message = message[len("Value error, ") :]
+    return path, f"{message[0].lower()}{message[1:]}; got {_short(received)}"
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+# ---------------------------------------------------------------- loading
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read a YAML file; raise :class:`ConfigError` if missing, unreadable or invalid."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise ConfigError(str(path), "", "file not found") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(str(path), "", f"cannot read the file ({err.__class__.__name__}: {err})") from err
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ConfigError(str(path), "", f"invalid YAML at {where}: {problem}") from err
+    if data is None:
+        raise ConfigError(str(path), "", "the file is empty; expected a mapping of config keys")
+    if not isinstance(data, dict):
+        raise ConfigError(str(path), "", f"expected a mapping of config keys; got {type(data).__name__}")
+    return data
+
+
+def validate(model: type[BaseModel], data: Any, path: str | Path) -> Any:
+    """Validate ``data`` against ``model``; the first error becomes a :class:`ConfigError`."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        key, expected = _format_error(err.errors()[0])
+        raise ConfigError(str(path), key, expected) from None
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a ``geoavoid run`` config."""
+    return validate(ExperimentConfig, read_yaml(path), path)
+
+
+# ---------------------------------------------------------------- building objects
+
+
+def resolve_urdf(path: str, config_path: str | Path) -> Path:
+    """Find a URDF: ``example-robot-data:<relative path>`` or a path relative to the config."""
+    prefix = "example-robot-data:"
+    if path.startswith(prefix):
+        from .robots import example_robot_data_dir
+
+        return example_robot_data_dir() / path[len(prefix) :]
+    p = Path(path)
+    return p if p.is_absolute() else Path(config_path).parent / p
+
+
+def _check_length(file: str | Path, key: str, values: list[float] | None, n: int) -> None:
+    if values is not None and len(values) != n:
+        raise ConfigError(str(file), key, f"expected {n} values (one per joint); got {len(values)}")
+
+
+def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
+    """The :class:`Robot` of a config, in SI units."""
+    scale = LENGTH_SCALE[cfg.units]
+    rc = cfg.robot
+    links = [LinkSpec(lk.name, lk.start, lk.end, lk.radius * scale) for lk in rc.links]
+    try:
+        if rc.dh is not None:
+            dh = rc.dh
+            n = len(dh.rows)
+            limits = rc.joint_limits or JointLimits()
+            _check_length(path, "robot.joint_limits.lower", limits.lower, n)
+            _check_length(path, "robot.joint_limits.upper", limits.upper, n)
+            _check_length(path, "robot.joint_limits.velocity", limits.velocity, n)
+            to_rad = math.pi / 180.0 if dh.angle_unit == "deg" else 1.0
+            rows = [DHRow(th * to_rad, al * to_rad, d * scale, a * scale) for th, al, d, a in dh.rows]
+            return Robot.from_dh(
+                rows, links, rc.end_effector, dh.convention, dh.theta,
+                limits.lower, limits.upper, limits.velocity,
+            )
+        assert rc.urdf is not None
+        urdf = resolve_urdf(rc.urdf.path, path)
+        if not urdf.is_file():
+            raise ConfigError(str(path), "robot.urdf.path", f"file {str(urdf)!r} not found")
+        assert rc.end_effector is not None
+        return Robot.from_urdf(urdf, links, rc.end_effector, rc.urdf.locked_joints)
+    except GeoavoidError as err:
+        if isinstance(err, ConfigError):
+            raise
+        raise ConfigError(str(path), "robot", str(err)) from err
+
+
+def build_obstacles(cfg: ExperimentConfig, path: str | Path) -> tuple[Obstacle, ...]:
+    """The obstacles of a config, in SI units."""
+    scale = LENGTH_SCALE[cfg.units]
+    obstacles: list[Obstacle] = []
+    for i, oc in enumerate(cfg.obstacles):
+        try:
+            if isinstance(oc, SphereConfig):
+                obstacles.append(Sphere(oc.name, np.array(oc.center) * scale, oc.radius * scale))
+            else:
+                obstacles.append(
+                    Cylinder(oc.name, np.array(oc.base) * scale, np.array(oc.top) * scale, oc.radius * scale)
+                )
+        except GeoavoidError as err:
+            raise ConfigError(str(path), f"obstacles[{i}]", str(err)) from err
+    return tuple(obstacles)
+
+
+def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
+    """The SI :class:`Scenario` of a validated config."""
+    scale = LENGTH_SCALE[cfg.units]
+    robot = build_robot(cfg, path)
+    obstacles = build_obstacles(cfg, path)
+    tc = cfg.task
+    if tc.initial_joints is None:
+        q0 = robot.home.copy()
+    else:
+        _check_length(path, "task.initial_joints", tc.initial_joints, robot.nq)
+        q0 = np.array(tc.initial_joints, dtype=float)
+    if tc.duration < tc.dt:
+        raise ConfigError(str(path), "task.duration", f"expected duration >= dt = {tc.dt}; got {tc.duration}")
+    velocity = np.array(tc.velocity, dtype=float)
+    velocity[:3] *= scale  # [length/s] -> [m/s]
+    pc = cfg.potential
+    link_weight = {lk.name: lk.weight for lk in cfg.robot.links}
+    weights = np.array([link_weight[lk.name] for lk in robot.links for _ in obstacles], dtype=float)
+    potential = QuadraticPotential(
+        kp=pc.kp / scale**2,  # [length^-2] -> [m^-2]
+        threshold=pc.threshold * scale,
+        threshold_on=pc.threshold_on,
+        weights=weights,
+    )
+    return Scenario(
+        name=cfg.name or Path(path).stem,
+        robot=robot,
+        obstacles=obstacles,
+        q0=q0,
+        task=EndEffectorVelocityTask(velocity, tc.feedback_gain),
+        potential=potential,
+        dt=tc.dt,
+        duration=tc.duration,
+    )
+
+
+def _damping(dc: DampingConfig) -> Damping:
+    return Damping(dc.method, dc.mu, dc.epsilon)
+
+
+def build_controller(cc: Any) -> Controller:
+    """A controller from its validated config block."""
+    if isinstance(cc, MinimumNormConfig):
+        return MinimumNorm(cc.name, _damping(cc.damping))
+    if isinstance(cc, GradientProjectionConfig):
+        return GradientProjection(cc.name, cc.k, _damping(cc.damping))
+    raise TypeError(f"no controller for {type(cc).__name__}")
+
+
+def build_controllers(cfg: ExperimentConfig) -> list[Controller]:
+    """The controllers of a config, in order."""
+    return [build_controller(cc) for cc in cfg.controllers]

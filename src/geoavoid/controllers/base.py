@@ -1,0 +1,92 @@
+"""The controller interface: every mode turns the same :class:`ControlContext` into a
+:class:`StepResult`."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from ..potential import PotentialValue
+from ..proximity import PairDistances
+from ..robot import KinematicState
+
+
+@dataclass(frozen=True)
+class ControlContext:
+    """What every controller reads at one step.
+
+    Attributes:
+        step: Step index.
+        t: Time [s].
+        dt: Integration period [s].
+        q: Configuration, shape (nq,) [rad].
+        kin: Kinematics at q.
+        pairs: Distances of every (link, obstacle) pair.
+        potential: Value and gradient of the criterion H.
+        xdot: Commanded end-effector twist, shape (6,) [m/s, rad/s].
+        q_min: Lower joint limits, shape (nq,) [rad].
+        q_max: Upper joint limits, shape (nq,) [rad].
+        qdot_max: Joint speed limits, shape (nv,) [rad/s].
+    """
+
+    step: int
+    t: float
+    dt: float
+    q: np.ndarray
+    kin: KinematicState
+    pairs: PairDistances
+    potential: PotentialValue
+    xdot: np.ndarray
+    q_min: np.ndarray
+    q_max: np.ndarray
+    qdot_max: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outcome of one controller step.
+
+    Attributes:
+        qdot: Joint velocity, shape (nv,) [rad/s]; always finite.
+        status: ``"ok"``, or what happened (``"relaxed"``, ``"fallback"``, ...).
+        sigma_min: Smallest singular value of J [m/rad or 1/1].
+        build_time: Time spent assembling the problem [s].
+        solve_time: Time spent in the solver or the linear algebra [s].
+        iterations: Solver iterations, -1 when not reported.
+        active_rows: Names of the distance rows sent to the solver.
+        slack_norm: Norm of the task slack [m/s], 0 when unused.
+        fallback: Name of the fallback that fired, "" when none.
+    """
+
+    qdot: np.ndarray
+    status: str = "ok"
+    sigma_min: float = float("nan")
+    build_time: float = 0.0
+    solve_time: float = 0.0
+    iterations: int = -1
+    active_rows: tuple[str, ...] = field(default_factory=tuple)
+    slack_norm: float = 0.0
+    fallback: str = ""
+
+
+class Controller(ABC):
+    """A velocity-level controller; subclasses set ``mode`` and implement :meth:`step`.
+
+    Args:
+        name: Name of this controller in a config and in the results.
+    """
+
+    mode: ClassVar[str]
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def reset(self) -> None:  # noqa: B027 - optional hook
+        """Forget any state kept between steps (warm starts); called before a run."""
+
+    @abstractmethod
+    def step(self, ctx: ControlContext) -> StepResult:
+        """Joint velocity for the step described by ``ctx``."""

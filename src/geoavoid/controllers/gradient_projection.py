@@ -1,0 +1,41 @@
+r"""Gradient projection in the null space of the task (paper eq. 17, sign per DESIGN.md).
+
+.. math:: \dot q = J^\# \dot x - k\,(I - J^\# J)\,\nabla_q H
+
+with :math:`k > 0` [rad^2/s] so that the self-motion descends the potential
+H. (The paper writes :math:`+k` with :math:`v = \nabla H`, which needs
+:math:`k < 0`.)
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..exceptions import ModelError
+from .base import ControlContext, Controller, StepResult
+from .linalg import Damping, damped_pseudoinverse
+
+
+class GradientProjection(Controller):
+    """Null-space descent of H; ``k`` [rad^2/s] must be > 0."""
+
+    mode = "gradient_projection"
+
+    def __init__(self, name: str, k: float, damping: Damping | None = None) -> None:
+        super().__init__(name)
+        if not (np.isfinite(k) and k > 0):
+            raise ModelError(f"gradient projection gain k must be > 0; got {k}")
+        self.k = float(k)
+        self.damping = damping or Damping()
+
+    def step(self, ctx: ControlContext) -> StepResult:
+        """Joint velocity [rad/s] following the task and descending H."""
+        start = time.perf_counter()
+        J = ctx.kin.J
+        pinv = damped_pseudoinverse(J, self.damping)
+        grad = ctx.potential.gradient  # [1/rad]
+        null_step = grad - pinv.J_pinv @ (J @ grad)  # (I - J# J) grad H
+        qdot = pinv.J_pinv @ ctx.xdot - self.k * null_step  # [rad/s]
+        return StepResult(qdot, sigma_min=pinv.sigma_min, solve_time=time.perf_counter() - start)

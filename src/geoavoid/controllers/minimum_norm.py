@@ -1,0 +1,28 @@
+r"""Minimum-norm resolved-rate control, the paper's run without avoidance (u1, f1).
+
+.. math:: \dot q = J^\# \dot x
+"""
+
+from __future__ import annotations
+
+import time
+
+from .base import ControlContext, Controller, StepResult
+from .linalg import Damping, damped_pseudoinverse
+
+
+class MinimumNorm(Controller):
+    """:math:`\\dot q = J^\\# \\dot x`, with optional damped least squares."""
+
+    mode = "minimum_norm"
+
+    def __init__(self, name: str, damping: Damping | None = None) -> None:
+        super().__init__(name)
+        self.damping = damping or Damping()
+
+    def step(self, ctx: ControlContext) -> StepResult:
+        """Minimum-norm joint velocity [rad/s]."""
+        start = time.perf_counter()
+        pinv = damped_pseudoinverse(ctx.kin.J, self.damping)
+        qdot = pinv.J_pinv @ ctx.xdot  # [rad/s]
+        return StepResult(qdot, sigma_min=pinv.sigma_min, solve_time=time.perf_counter() - start)

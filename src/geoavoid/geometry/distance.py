@@ -1,0 +1,244 @@
+r"""Exact distances between link capsules and obstacles, batched over pairs.
+
+Every kernel takes arrays with a leading batch dimension N and returns a
+:class:`Proximity` of arrays. Signs and names follow one rule: ``normal`` is the
+unit vector from the link towards the obstacle, so that the gradient of the
+surface gap with respect to the joints is
+
+.. math:: \nabla_q d = -n^T J_p(p(t^*)),\qquad p(t) = a + t (b - a),
+
+with :math:`t^*` held fixed (Danskin's theorem), :math:`J_p` the translational
+Jacobian of the segment point.
+
+* Sphere: closed form, clamped projection of the centre on the segment.
+* Cylinder: the signed distance function of a solid finite cylinder is convex,
+  so is its restriction to the segment; the minimiser :math:`t^*` is found by
+  golden-section search to :math:`10^{-13}`. Where separated this is the exact
+  distance; where the capsule penetrates, the gap is
+  :math:`\min_t \mathrm{sdf}(p(t)) - r_0`, the depth of the deepest point of the
+  segment (exact for spheres, a consistent signed measure for cylinders).
+
+All lengths are in [m].
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+_GOLDEN_ITERATIONS = 64  # 0.618**64 < 1e-13 of the segment length
+
+
+class Proximity(NamedTuple):
+    """Distance between a link capsule and an obstacle (arrays over a batch).
+
+    Attributes:
+        distance: Signed surface gap [m]; negative when penetrating, shape (N,).
+        point_link: Witness point on the link surface [m], shape (N, 3).
+        point_obstacle: Witness point on the obstacle surface [m], shape (N, 3).
+        normal: Unit vector from the link towards the obstacle, shape (N, 3).
+        t: Segment parameter of the closest axis point, in [0, 1], shape (N,).
+    """
+
+    distance: np.ndarray
+    point_link: np.ndarray
+    point_obstacle: np.ndarray
+    normal: np.ndarray
+    t: np.ndarray
+
+
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", u, v)
+
+
+def _any_perpendicular(u: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to each row of ``u`` (any one if u = 0)."""
+    u = np.atleast_2d(u)
+    trial = np.where(np.abs(u[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    p = np.cross(u, trial)
+    norm = np.linalg.norm(p, axis=1, keepdims=True)
+    p = np.where(norm > 1e-12, p / np.where(norm > 0, norm, 1.0), np.array([[0, 0, 1.0]]))
+    return p
+
+
+def _unit(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    norm = np.linalg.norm(v, axis=-1)
+    safe = norm > 1e-15
+    out = np.where(safe[:, None], v / np.where(safe, norm, 1.0)[:, None], fallback)
+    return out, norm
+
+
+def closest_segment_parameter(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    r"""Parameter of the point of segment a-b closest to p.
+
+    .. math:: t^* = \mathrm{clip}\left(\frac{(p-a)\cdot(b-a)}{|b-a|^2}, 0, 1\right)
+
+    A zero-length segment gives t = 0. Shapes (N, 3) -> (N,).
+    """
+    u = b - a
+    uu = _dot(u, u)
+    t = _dot(p - a, u) / np.where(uu > 0, uu, 1.0)
+    return np.where(uu > 0, np.clip(t, 0.0, 1.0), 0.0)
+
+
+def segment_segment_parameters(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, e: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Parameters (s, t) of the closest points of segments a-b and c-e.
+
+    Ericson, *Real-Time Collision Detection*, 5.1.9, with the parallel and the
+    zero-length cases handled. Shapes (N, 3) -> (N,), (N,).
+    """
+    d1 = b - a
+    d2 = e - c
+    r = a - c
+    aa = _dot(d1, d1)
+    ee = _dot(d2, d2)
+    f = _dot(d2, r)
+    cc = _dot(d1, r)
+    bb = _dot(d1, d2)
+    denom = aa * ee - bb * bb
+    tiny = 1e-300
+    # General case: s from the infinite-line solution, clamped.
+    s = np.where(denom > 1e-14 * np.maximum(aa * ee, tiny), (bb * f - cc * ee) / np.where(denom > 0, denom, 1.0), 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    t = (bb * s + f) / np.where(ee > 0, ee, 1.0)
+    # Re-clamp t and recompute s.
+    t_low = t < 0
+    t_high = t > 1
+    s = np.where(t_low, np.clip(-cc / np.where(aa > 0, aa, 1.0), 0, 1), s)
+    s = np.where(t_high, np.clip((bb - cc) / np.where(aa > 0, aa, 1.0), 0, 1), s)
+    t = np.clip(t, 0.0, 1.0)
+    # Degenerate segments.
+    only_second = (aa <= 0) & (ee > 0)
+    t = np.where(only_second, np.clip(f / np.where(ee > 0, ee, 1.0), 0, 1), t)
+    s = np.where(aa <= 0, 0.0, s)
+    only_first = (ee <= 0) & (aa > 0)
+    s = np.where(only_first, np.clip(-cc / np.where(aa > 0, aa, 1.0), 0, 1), s)
+    t = np.where(ee <= 0, 0.0, t)
+    return s, t
+
+
+def segment_segment_distance(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, e: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance [m] between segments a-b and c-e, with the parameters (s, t)."""
+    s, t = segment_segment_parameters(a, b, c, e)
+    p = a + s[:, None] * (b - a)
+    q = c + t[:, None] * (e - c)
+    return np.linalg.norm(q - p, axis=1), s, t
+
+
+def capsule_sphere(
+    a: np.ndarray, b: np.ndarray, r0: np.ndarray, center: np.ndarray, radius: np.ndarray
+) -> Proximity:
+    r"""Signed gap between capsules (a, b, r0) and spheres (center, radius).
+
+    .. math:: d = |c - p(t^*)| - r - r_0  \quad\text{(paper eq. 1)}
+
+    When the centre lies on the segment axis the normal is any unit vector
+    perpendicular to the segment (the gap is then exactly :math:`-r-r_0`).
+    Shapes: points (N, 3), radii (N,).
+    """
+    t = closest_segment_parameter(a, b, center)
+    p = a + t[:, None] * (b - a)
+    n, centre_distance = _unit(center - p, _any_perpendicular(b - a))
+    gap = centre_distance - radius - r0
+    return Proximity(gap, p + r0[:, None] * n, center - radius[:, None] * n, n, t)
+
+
+def _cylinder_sdf(
+    p: np.ndarray, center: np.ndarray, axis: np.ndarray, half: np.ndarray, radius: np.ndarray
+) -> np.ndarray:
+    """Signed distance from points p to solid cylinders, shapes (..., 3) -> (...)."""
+    v = p - center
+    z = _dot(v, axis)
+    rho = np.linalg.norm(v - z[..., None] * axis, axis=-1)
+    dr = rho - radius
+    dz = np.abs(z) - half
+    outside = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
+    inside = np.minimum(np.maximum(dr, dz), 0.0)
+    return outside + inside
+
+
+def point_cylinder(
+    p: np.ndarray, center: np.ndarray, axis: np.ndarray, half: np.ndarray, radius: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Signed distance, closest surface point and outward normal of points to cylinders.
+
+    Returns:
+        (sdf (N,), surface point (N, 3), outward unit normal -grad sdf... i.e. the
+        gradient of sdf at p, (N, 3)).
+    """
+    v = p - center
+    z = _dot(v, axis)
+    radial = v - z[:, None] * axis
+    e_r, rho = _unit(radial, _any_perpendicular(axis))
+    dr = rho - radius
+    dz = np.abs(z) - half
+    sign_z = np.where(z >= 0, 1.0, -1.0)
+    is_outside = (dr > 0) | (dz > 0)
+    # Outside: clamp to the solid; inside: push to the nearest face.
+    rho_c = np.where(is_outside, np.minimum(rho, radius), np.where(dr > dz, radius, rho))
+    z_c = np.where(is_outside, np.clip(z, -half, half), np.where(dr > dz, z, sign_z * half))
+    q = center + z_c[:, None] * axis + rho_c[:, None] * e_r
+    sdf = np.where(
+        is_outside,
+        np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0)),
+        np.maximum(dr, dz),
+    )
+    inside_normal = np.where((dr > dz)[:, None], e_r, sign_z[:, None] * axis)
+    outward, _ = _unit(p - q, inside_normal)
+    gradient = np.where(is_outside[:, None], outward, inside_normal)
+    return sdf, q, gradient
+
+
+def capsule_cylinder(
+    a: np.ndarray,
+    b: np.ndarray,
+    r0: np.ndarray,
+    base: np.ndarray,
+    top: np.ndarray,
+    radius: np.ndarray,
+) -> Proximity:
+    r"""Signed gap between capsules (a, b, r0) and finite solid cylinders (base, top, radius).
+
+    .. math:: d = \min_{t\in[0,1]} \mathrm{sdf}_{cyl}(a + t(b-a)) - r_0
+
+    The sdf of a convex set is convex, so golden-section search finds
+    :math:`t^*`. Shapes: points (N, 3), radii (N,).
+    """
+    length = np.linalg.norm(top - base, axis=1)
+    axis = (top - base) / length[:, None]
+    center = 0.5 * (base + top)
+    half = 0.5 * length
+    u = b - a
+    lo = np.zeros(len(a))
+    hi = np.ones(len(a))
+    x1 = hi - _GOLDEN * (hi - lo)
+    x2 = lo + _GOLDEN * (hi - lo)
+    f1 = _cylinder_sdf(a + x1[:, None] * u, center, axis, half, radius)
+    f2 = _cylinder_sdf(a + x2[:, None] * u, center, axis, half, radius)
+    for _ in range(_GOLDEN_ITERATIONS):
+        left = f1 <= f2  # minimiser in [lo, x2]
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x2_new = np.where(left, x1, lo + _GOLDEN * (hi - lo))
+        x1_new = np.where(left, hi - _GOLDEN * (hi - lo), x2)
+        f_new = _cylinder_sdf(
+            a + np.where(left, x1_new, x2_new)[:, None] * u, center, axis, half, radius
+        )
+        f1, f2 = np.where(left, f_new, f2), np.where(left, f1, f_new)
+        x1, x2 = x1_new, x2_new
+    t = 0.5 * (lo + hi)
+    # The minimum of a convex function on [0, 1] may sit at an end point.
+    candidates = np.stack([np.zeros_like(t), t, np.ones_like(t)], axis=1)
+    values = _cylinder_sdf(a[:, None] + candidates[..., None] * u[:, None], center[:, None], axis[:, None], half[:, None], radius[:, None])
+    best = np.argmin(values, axis=1)
+    t = candidates[np.arange(len(t)), best]
+    p = a + t[:, None] * u
+    sdf, q, gradient = point_cylinder(p, center, axis, half, radius)
+    n = -gradient
+    return Proximity(sdf - r0, p + r0[:, None] * n, q, n, t)

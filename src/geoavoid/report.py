@@ -1,0 +1,131 @@
+"""Figures and tables from results: Fig. 5 of the paper, the scene, the summary table."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .geometry.shapes import Cylinder, Sphere  # noqa: E402
+from .files import atomic_write  # noqa: E402
+from .results import SimulationResult  # noqa: E402
+from .scenario import Scenario  # noqa: E402
+
+_LINESTYLES = ["-", "--", "-.", ":"]
+
+
+def _save(fig: plt.Figure, path: str | Path) -> Path:
+    out = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    return out
+
+
+def plot_distances(
+    scenario: Scenario, results: Sequence[SimulationResult], path: str | Path, title: str = ""
+) -> Path:
+    """Fig. 5: centre distance [mm] of each (link, obstacle) pair against time, per controller.
+
+    The dotted lines are the contact distances :math:`r + r_0` of each pair.
+    """
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    pairs = scenario.pairs
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, res in enumerate(results):
+        for j, name in enumerate(res.pair_names):
+            ax.plot(
+                res.t, res.centre[:, j] * 1e3,
+                _LINESTYLES[j % len(_LINESTYLES)], color=colors[i % len(colors)],
+                label=f"{name} ({res.controller})",
+            )
+    contact = sorted(set(np.round((pairs.obstacle_radius + pairs.r0) * 1e3, 9)))
+    for value in contact:
+        ax.axhline(value, color="k", linestyle=":", linewidth=1)
+        ax.annotate(f"r + r0 = {value:g} mm", (0, value), textcoords="offset points", xytext=(4, 3), fontsize=8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance from obstacle core to link [mm]")
+    ax.set_title(title or f"{scenario.name}: link-obstacle distances (Fig. 5)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _draw_obstacle(ax, obstacle) -> None:
+    u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
+    if isinstance(obstacle, Sphere):
+        c, r = obstacle.center * 1e3, obstacle.radius * 1e3
+        ax.plot_surface(
+            c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v), c[2] + r * np.cos(v),
+            color="tab:red", alpha=0.25, linewidth=0,
+        )
+    elif isinstance(obstacle, Cylinder):
+        axis = obstacle.axis
+        e1 = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        theta, s = np.mgrid[0 : 2 * np.pi : 24j, 0:1:2j]
+        pts = (
+            obstacle.base[:, None, None]
+            + s[None] * (obstacle.top - obstacle.base)[:, None, None]
+            + obstacle.radius * (np.cos(theta)[None] * e1[:, None, None] + np.sin(theta)[None] * e2[:, None, None])
+        ) * 1e3
+        ax.plot_surface(pts[0], pts[1], pts[2], color="tab:red", alpha=0.25, linewidth=0)
+
+
+def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
+    """3-D view [mm] of the links at t = 0 and at the end, one panel per controller."""
+    n = max(len(results), 1)
+    fig = plt.figure(figsize=(5 * n, 5))
+    robot = scenario.robot
+    for i, res in enumerate(results):
+        ax = fig.add_subplot(1, n, i + 1, projection="3d")
+        for obstacle in scenario.obstacles:
+            _draw_obstacle(ax, obstacle)
+        for q, style, label in ((res.q[0], "o-", "t = 0"), (res.q[-1], "s-", f"t = {res.t[-1]:g} s")):
+            kin = robot.kinematics(q)
+            for j, (a, b) in enumerate(zip(kin.segment_start, kin.segment_end)):
+                seg = np.array([a, b]) * 1e3
+                ax.plot(
+                    seg[:, 0], seg[:, 1], seg[:, 2], style,
+                    color="tab:blue" if label == "t = 0" else "tab:green",
+                    linewidth=3, label=label if j == 0 else None,
+                )
+        ax.set_title(res.controller)
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_zlabel("z [mm]")
+        ax.legend(fontsize=8)
+        try:
+            ax.set_box_aspect((1, 1, 1))
+            limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+            centre, half = limits.mean(axis=1), (limits[:, 1] - limits[:, 0]).max() / 2
+            ax.set_xlim3d(centre[0] - half, centre[0] + half)
+            ax.set_ylim3d(centre[1] - half, centre[1] + half)
+            ax.set_zlim3d(centre[2] - half, centre[2] + half)
+        except AttributeError:  # pragma: no cover - old matplotlib
+            pass
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def summary_table(results: Sequence[SimulationResult]) -> str:
+    """A plain-text table: per controller and pair, min gap, final centre distance, penetration."""
+    header = f"{'controller':<22} {'pair':<24} {'centre t=0':>11} {'centre end':>11} {'min gap':>9} {'penetrates':>12} {'max|qdot|':>10}"
+    lines = [header, "-" * len(header)]
+    for res in results:
+        for j, name in enumerate(res.pair_names):
+            s = res.pair_summary(j)
+            first = s["first_penetration_t"]
+            pen = f"from {first:.3f} s" if first is not None else "no"
+            lines.append(
+                f"{res.controller:<22} {name:<24} {s['centre_distance_m']['initial'] * 1e3:>8.2f} mm"
+                f" {s['centre_distance_m']['final'] * 1e3:>8.2f} mm {s['gap_m']['min'] * 1e3:>6.1f} mm"
+                f" {pen:>12} {res.qdot_norm.max():>10.3f}"
+            )
+    lines.append("(lengths in mm, |qdot| in rad/s)")
+    return "\n".join(lines)

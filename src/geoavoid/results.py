@@ -1,0 +1,212 @@
+"""Results of one simulation: the per-step time series and its summary.
+
+Lengths in [m], angles in [rad], times in [s].
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .controllers.base import ControlContext, StepResult
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """The time series of one run, one row per sample ``t_k = k dt``.
+
+    Attributes:
+        scenario: Scenario name.
+        controller: Controller name.
+        mode: Controller mode.
+        pair_names: ``"<link>-<obstacle>"`` for each pair.
+        t: Time, shape (N,).
+        q: Configuration, shape (N, nq).
+        qdot: Commanded joint velocity, shape (N, nv).
+        gap: Surface gap per pair, shape (N, P).
+        centre: Centre distance per pair, shape (N, P).
+        H: Criterion value, shape (N,).
+        ee_position_error: :math:`|p_d - p|`, shape (N,).
+        ee_orientation_error: :math:`|\\log(R_d R^T)|`, shape (N,).
+        sigma_min: Smallest singular value of J, shape (N,).
+        status: Step status, shape (N,).
+        fallback: Fallback that fired ("" for none), shape (N,).
+        build_time: Problem assembly time, shape (N,).
+        solve_time: Solve time, shape (N,).
+        iterations: Solver iterations (-1 unknown), shape (N,).
+        active_rows: Number of distance rows sent to the solver, shape (N,).
+        slack_norm: Norm of the task slack, shape (N,).
+        wall_time: Wall time of the whole loop [s].
+    """
+
+    scenario: str
+    controller: str
+    mode: str
+    pair_names: tuple[str, ...]
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    gap: np.ndarray
+    centre: np.ndarray
+    H: np.ndarray
+    ee_position_error: np.ndarray
+    ee_orientation_error: np.ndarray
+    sigma_min: np.ndarray
+    status: np.ndarray
+    fallback: np.ndarray
+    build_time: np.ndarray
+    solve_time: np.ndarray
+    iterations: np.ndarray
+    active_rows: np.ndarray
+    slack_norm: np.ndarray
+    wall_time: float
+
+    @property
+    def steps(self) -> int:
+        """Number of integration steps (samples minus one)."""
+        return len(self.t) - 1
+
+    @property
+    def qdot_norm(self) -> np.ndarray:
+        """:math:`|\\dot q|` per sample [rad/s]."""
+        return np.linalg.norm(self.qdot, axis=1)
+
+    def pair_summary(self, j: int) -> dict[str, Any]:
+        """Initial, final and minimal distances of pair ``j``, and penetration."""
+
+        def stats(x: np.ndarray) -> dict[str, float]:
+            i = int(np.argmin(x))
+            return {
+                "initial": float(x[0]),
+                "final": float(x[-1]),
+                "min": float(x[i]),
+                "t_min": float(self.t[i]),
+            }
+
+        inside = np.flatnonzero(self.gap[:, j] < 0.0)
+        return {
+            "centre_distance_m": stats(self.centre[:, j]),
+            "gap_m": stats(self.gap[:, j]),
+            "penetrates": bool(len(inside)),
+            "first_penetration_t": float(self.t[inside[0]]) if len(inside) else None,
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """The per-controller block of ``summary.json``."""
+        steps = max(self.steps, 1)
+        counts = Counter(str(s) for s in self.status)
+        fallbacks = Counter(str(f) for f in self.fallback if f)
+        return {
+            "mode": self.mode,
+            "steps": self.steps,
+            "wall_time_s": self.wall_time,
+            "wall_time_per_step_s": self.wall_time / steps,
+            "max_ee_position_error_m": float(self.ee_position_error.max()),
+            "max_ee_orientation_error_rad": float(self.ee_orientation_error.max()),
+            "max_qdot_rad_s": float(self.qdot_norm.max()),
+            "min_sigma": float(np.min(self.sigma_min)),
+            "status_counts": dict(counts),
+            "fallback_counts": dict(fallbacks),
+            "pairs": {name: self.pair_summary(j) for j, name in enumerate(self.pair_names)},
+        }
+
+    def timeseries_csv(self) -> str:
+        """The time series as CSV text, one row per sample."""
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        header = ["t"] + [f"q{i + 1}" for i in range(self.q.shape[1])]
+        for name in self.pair_names:
+            header += [f"centre_{name}", f"gap_{name}"]
+        header += ["H", "ee_position_error", "ee_orientation_error", "qdot_norm", "sigma_min", "status"]
+        writer.writerow(header)
+        qdot_norm = self.qdot_norm
+        for k in range(len(self.t)):
+            row: list[Any] = [f"{self.t[k]:.6f}"] + [f"{v:.12g}" for v in self.q[k]]
+            for j in range(len(self.pair_names)):
+                row += [f"{self.centre[k, j]:.12g}", f"{self.gap[k, j]:.12g}"]
+            row += [
+                f"{self.H[k]:.12g}",
+                f"{self.ee_position_error[k]:.12g}",
+                f"{self.ee_orientation_error[k]:.12g}",
+                f"{qdot_norm[k]:.12g}",
+                f"{self.sigma_min[k]:.12g}",
+                str(self.status[k]),
+            ]
+            writer.writerow(row)
+        return buffer.getvalue()
+
+
+class StepLog:
+    """Preallocated arrays filled one sample at a time by the simulation loop."""
+
+    def __init__(self, n: int, nq: int, nv: int, pair_names: tuple[str, ...]) -> None:
+        P = len(pair_names)
+        self.pair_names = pair_names
+        self.t = np.zeros(n)
+        self.q = np.zeros((n, nq))
+        self.qdot = np.zeros((n, nv))
+        self.gap = np.zeros((n, P))
+        self.centre = np.zeros((n, P))
+        self.H = np.zeros(n)
+        self.ee_position_error = np.zeros(n)
+        self.ee_orientation_error = np.zeros(n)
+        self.sigma_min = np.zeros(n)
+        self.status = np.empty(n, dtype=object)
+        self.fallback = np.empty(n, dtype=object)
+        self.build_time = np.zeros(n)
+        self.solve_time = np.zeros(n)
+        self.iterations = np.zeros(n, dtype=int)
+        self.active_rows = np.zeros(n, dtype=int)
+        self.slack_norm = np.zeros(n)
+
+    def record(
+        self, k: int, t: float, ctx: ControlContext, error: np.ndarray, result: StepResult
+    ) -> None:
+        """Store sample ``k``."""
+        self.t[k] = t
+        self.q[k] = ctx.q
+        self.qdot[k] = result.qdot
+        self.gap[k] = ctx.pairs.gap
+        self.centre[k] = ctx.pairs.centre
+        self.H[k] = ctx.potential.H
+        self.ee_position_error[k] = np.linalg.norm(error[:3])
+        self.ee_orientation_error[k] = np.linalg.norm(error[3:])
+        self.sigma_min[k] = result.sigma_min
+        self.status[k] = result.status
+        self.fallback[k] = result.fallback
+        self.build_time[k] = result.build_time
+        self.solve_time[k] = result.solve_time
+        self.iterations[k] = result.iterations
+        self.active_rows[k] = len(result.active_rows)
+        self.slack_norm[k] = result.slack_norm
+
+    def finish(self, scenario: str, controller: str, mode: str, wall_time: float) -> SimulationResult:
+        """Freeze the arrays into a :class:`SimulationResult`."""
+        return SimulationResult(
+            scenario=scenario,
+            controller=controller,
+            mode=mode,
+            pair_names=self.pair_names,
+            t=self.t,
+            q=self.q,
+            qdot=self.qdot,
+            gap=self.gap,
+            centre=self.centre,
+            H=self.H,
+            ee_position_error=self.ee_position_error,
+            ee_orientation_error=self.ee_orientation_error,
+            sigma_min=self.sigma_min,
+            status=self.status,
+            fallback=self.fallback,
+            build_time=self.build_time,
+            solve_time=self.solve_time,
+            iterations=self.iterations,
+            active_rows=self.active_rows,
+            slack_norm=self.slack_norm,
+            wall_time=wall_time,
+        )

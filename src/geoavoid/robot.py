@@ -1,0 +1,335 @@
+r"""Robot models: a Pinocchio model plus the link segments that carry the capsules.
+
+A robot is built either from a Denavit-Hartenberg table (:func:`dh_model`) or from
+a URDF file (:meth:`Robot.from_urdf`). Pinocchio does all kinematics; this module
+only names the points the link capsules run between and collects, at one
+configuration, everything the distance models and the controllers need
+(:class:`KinematicState`).
+
+All lengths are in [m], angles in [rad].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from .exceptions import ModelError
+
+Convention = Literal["standard", "modified"]
+ThetaReading = Literal["home", "offset"]
+
+
+@dataclass(frozen=True)
+class DHRow:
+    """One row of a D-H table: ``theta`` [rad], ``alpha`` [rad], ``d`` [m], ``a`` [m]."""
+
+    theta: float
+    alpha: float
+    d: float
+    a: float
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """A link modelled as a capsule of ``radius`` [m] around the segment between
+    the origins of the frames ``frame_start`` and ``frame_end``."""
+
+    name: str
+    frame_start: str
+    frame_end: str
+    radius: float
+
+
+def _rz(angle: float) -> pin.SE3:
+    return pin.SE3(pin.utils.rotate("z", angle), np.zeros(3))
+
+
+def _rx(angle: float) -> pin.SE3:
+    return pin.SE3(pin.utils.rotate("x", angle), np.zeros(3))
+
+
+def _translation(x: float, y: float, z: float) -> pin.SE3:
+    return pin.SE3(np.eye(3), np.array([x, y, z], dtype=float))
+
+
+def dh_model(
+    rows: Sequence[DHRow],
+    convention: Convention = "standard",
+    theta: ThetaReading = "home",
+    q_min: Sequence[float] | None = None,
+    q_max: Sequence[float] | None = None,
+    qdot_max: Sequence[float] | None = None,
+) -> pin.Model:
+    r"""Build a serial chain of revolute joints from a D-H table.
+
+    Standard (distal) convention, joint i turning about :math:`z_{i-1}`:
+
+    .. math:: A_i = R_z(\theta_i)\, T_z(d_i)\, T_x(a_i)\, R_x(\alpha_i)
+
+    Modified (Craig) convention, row i holding :math:`\alpha_{i-1}, a_{i-1}`:
+
+    .. math:: A_i = R_x(\alpha_{i-1})\, T_x(a_{i-1})\, R_z(\theta_i)\, T_z(d_i)
+
+    With ``theta="home"`` the joint value is the D-H angle, :math:`\theta_i = q_i`,
+    and the theta column is only the home posture; with ``theta="offset"``,
+    :math:`\theta_i = q_i + \theta^{table}_i`.
+
+    The model gets one operational frame per D-H frame, ``frame_0`` (the base)
+    to ``frame_n``, so links and the end effector can be named by frame.
+
+    Args:
+        rows: The table, one :class:`DHRow` per joint.
+        convention: ``"standard"`` or ``"modified"``.
+        theta: ``"home"`` or ``"offset"``.
+        q_min: Lower joint limits [rad], default unlimited.
+        q_max: Upper joint limits [rad], default unlimited.
+        qdot_max: Joint speed limits [rad/s], default unlimited.
+
+    Returns:
+        A Pinocchio model with ``len(rows)`` revolute joints named ``joint_1`` ...
+
+    Raises:
+        ModelError: On an empty table or an unknown convention.
+    """
+    if len(rows) == 0:
+        raise ModelError("the D-H table has no rows")
+    if convention not in ("standard", "modified"):
+        raise ModelError(f"unknown D-H convention {convention!r}; expected 'standard' or 'modified'")
+    if theta not in ("home", "offset"):
+        raise ModelError(f"unknown theta reading {theta!r}; expected 'home' or 'offset'")
+    n = len(rows)
+    big = 1e10
+    lo = np.full(n, -big) if q_min is None else np.asarray(q_min, dtype=float)
+    hi = np.full(n, big) if q_max is None else np.asarray(q_max, dtype=float)
+    vmax = np.full(n, big) if qdot_max is None else np.asarray(qdot_max, dtype=float)
+
+    model = pin.Model()
+    model.name = "dh_robot"
+    model.addFrame(pin.Frame("frame_0", 0, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    parent = 0
+    placement = pin.SE3.Identity()  # of joint i in the frame of joint i-1
+    for i, row in enumerate(rows, start=1):
+        offset = _rz(row.theta) if theta == "offset" else pin.SE3.Identity()
+        if convention == "standard":
+            joint_placement = placement
+            # D-H frame i seen from joint i (whose z is z_{i-1}).
+            frame_in_joint = offset * _translation(0, 0, row.d) * _translation(row.a, 0, 0) * _rx(
+                row.alpha
+            )
+            placement = frame_in_joint
+        else:
+            joint_placement = _rx(row.alpha) * _translation(row.a, 0, 0) * _translation(0, 0, row.d)
+            joint_placement = joint_placement * offset
+            frame_in_joint = pin.SE3.Identity()
+        joint_id = model.addJoint(
+            parent,
+            pin.JointModelRZ(),
+            joint_placement,
+            f"joint_{i}",
+            np.array([1e10]),
+            vmax[i - 1 : i],
+            lo[i - 1 : i],
+            hi[i - 1 : i],
+        )
+        model.appendBodyToJoint(joint_id, pin.Inertia.Identity(), pin.SE3.Identity())
+        model.addFrame(
+            pin.Frame(f"frame_{i}", joint_id, 0, frame_in_joint, pin.FrameType.OP_FRAME)
+        )
+        parent = joint_id
+    return model
+
+
+@dataclass(frozen=True)
+class KinematicState:
+    r"""Everything the distance models and the controllers read at one configuration.
+
+    Attributes:
+        q: Configuration, shape (nq,) [rad].
+        ee_position: End-effector position in the base frame, shape (3,) [m].
+        ee_rotation: End-effector orientation in the base frame, shape (3, 3).
+        J: Geometric end-effector Jacobian in the base frame, linear rows first,
+            shape (6, nv): :math:`[v; \omega] = J \dot q`.
+        segment_start: Start point of each link segment, shape (L, 3) [m].
+        segment_end: End point of each link segment, shape (L, 3) [m].
+        J_start: Translational Jacobian of each start point, shape (L, 3, nv) [m/rad].
+        J_end: Translational Jacobian of each end point, shape (L, 3, nv) [m/rad].
+    """
+
+    q: np.ndarray
+    ee_position: np.ndarray
+    ee_rotation: np.ndarray
+    J: np.ndarray
+    segment_start: np.ndarray
+    segment_end: np.ndarray
+    J_start: np.ndarray
+    J_end: np.ndarray
+
+
+class Robot:
+    """A Pinocchio model, its end-effector frame and its capsule links.
+
+    Args:
+        model: The Pinocchio model.
+        links: The capsule links, each between two frame origins.
+        end_effector: Name of the end-effector frame.
+        home: Home configuration, shape (nq,), default ``pin.neutral``.
+
+    Raises:
+        ModelError: When a frame does not exist, a radius is not positive or
+            two links share a name.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        links: Sequence[LinkSpec],
+        end_effector: str,
+        home: np.ndarray | None = None,
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.links = tuple(links)
+        names = [link.name for link in self.links]
+        if len(set(names)) != len(names):
+            raise ModelError(f"link names must be unique; got {names}")
+        self.ee_frame_id = self._frame_id(end_effector)
+        self.end_effector = end_effector
+        point_names: list[str] = []
+        for link in self.links:
+            if not (np.isfinite(link.radius) and link.radius > 0):
+                raise ModelError(f"link {link.name!r}: radius must be > 0; got {link.radius}")
+            for frame in (link.frame_start, link.frame_end):
+                self._frame_id(frame)
+                if frame not in point_names:
+                    point_names.append(frame)
+        self.point_names = tuple(point_names)
+        self._point_ids = [self._frame_id(name) for name in point_names]
+        self._start_index = np.array([point_names.index(lk.frame_start) for lk in self.links], int)
+        self._end_index = np.array([point_names.index(lk.frame_end) for lk in self.links], int)
+        self.link_radii = np.array([link.radius for link in self.links], dtype=float)
+        self.home = pin.neutral(model) if home is None else np.asarray(home, dtype=float)
+        self.q_min = np.asarray(model.lowerPositionLimit, dtype=float).copy()
+        self.q_max = np.asarray(model.upperPositionLimit, dtype=float).copy()
+        self.qdot_max = np.asarray(model.velocityLimit, dtype=float).copy()
+
+    @property
+    def nq(self) -> int:
+        """Dimension of the configuration vector."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Dimension of the velocity vector."""
+        return int(self.model.nv)
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Names of the capsule links, in order."""
+        return tuple(link.name for link in self.links)
+
+    def _frame_id(self, name: str) -> int:
+        if not self.model.existFrame(name):
+            known = [f.name for f in self.model.frames]
+            raise ModelError(f"frame {name!r} is not in the model; known frames: {known}")
+        return int(self.model.getFrameId(name))
+
+    def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """Position [m] of the origin of ``frame`` in the base frame at ``q``."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self._frame_id(frame)].translation.copy()
+
+    def kinematics(self, q: np.ndarray) -> KinematicState:
+        """Forward kinematics and Jacobians at ``q``.
+
+        Args:
+            q: Configuration, shape (nq,) [rad].
+
+        Returns:
+            The :class:`KinematicState` at ``q``.
+        """
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        J = pin.getFrameJacobian(model, data, self.ee_frame_id, world)
+        points = np.empty((len(self._point_ids), 3))
+        J_points = np.empty((len(self._point_ids), 3, model.nv))
+        for k, frame_id in enumerate(self._point_ids):
+            points[k] = data.oMf[frame_id].translation
+            J_points[k] = pin.getFrameJacobian(model, data, frame_id, world)[:3]
+        ee = data.oMf[self.ee_frame_id]
+        return KinematicState(
+            q=np.array(q, dtype=float),
+            ee_position=ee.translation.copy(),
+            ee_rotation=ee.rotation.copy(),
+            J=np.array(J),
+            segment_start=points[self._start_index],
+            segment_end=points[self._end_index],
+            J_start=J_points[self._start_index],
+            J_end=J_points[self._end_index],
+        )
+
+    @classmethod
+    def from_dh(
+        cls,
+        rows: Sequence[DHRow],
+        links: Sequence[LinkSpec],
+        end_effector: str | None = None,
+        convention: Convention = "standard",
+        theta: ThetaReading = "home",
+        q_min: Sequence[float] | None = None,
+        q_max: Sequence[float] | None = None,
+        qdot_max: Sequence[float] | None = None,
+    ) -> Robot:
+        """Robot from a D-H table (see :func:`dh_model`); end effector default ``frame_n``."""
+        model = dh_model(rows, convention, theta, q_min, q_max, qdot_max)
+        home = np.array([r.theta for r in rows]) if theta == "home" else np.zeros(len(rows))
+        ee = end_effector if end_effector is not None else f"frame_{len(rows)}"
+        return cls(model, links, ee, home=home)
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        links: Sequence[LinkSpec],
+        end_effector: str,
+        locked_joints: Sequence[str] = (),
+        locked_values: Sequence[float] | None = None,
+    ) -> Robot:
+        """Robot from a URDF file; meshes are not needed.
+
+        Args:
+            path: URDF file.
+            links: Capsule links between frames of the URDF model.
+            end_effector: Frame of the end effector.
+            locked_joints: Joints removed from the model (e.g. gripper fingers),
+                held at ``locked_values`` (default: their neutral value).
+            locked_values: Values [rad or m] of the locked joints.
+
+        Raises:
+            ModelError: If the file cannot be parsed or a joint is unknown.
+        """
+        try:
+            full = pin.buildModelFromUrdf(str(path))
+        except (ValueError, RuntimeError) as err:
+            raise ModelError(f"cannot read URDF {str(path)!r}: {err}") from err
+        if locked_joints:
+            ids = []
+            for name in locked_joints:
+                if not full.existJointName(name):
+                    raise ModelError(f"joint {name!r} is not in {str(path)!r}")
+                ids.append(full.getJointId(name))
+            q_ref = pin.neutral(full)
+            if locked_values is not None:
+                for name, value in zip(locked_joints, locked_values, strict=True):
+                    q_ref[full.joints[full.getJointId(name)].idx_q] = value
+            model = pin.buildReducedModel(full, ids, q_ref)
+        else:
+            model = full
+        return cls(model, links, end_effector)

@@ -1,0 +1,79 @@
+r"""The kinematic loop: explicit Euler through ``pinocchio.integrate``.
+
+.. math:: q_{k+1} = q_k \oplus \dot q_k\, \Delta t
+
+Samples are taken at :math:`t_k = k \Delta t`, k = 0..N, with N = duration/dt:
+each row holds the state at :math:`t_k` and the joint velocity commanded
+there (the last row's velocity is computed but not integrated).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .controllers.base import ControlContext, Controller, StepResult
+from .results import SimulationResult, StepLog
+from .scenario import Scenario
+
+
+def evaluate(scenario: Scenario, q: np.ndarray, t: float, step: int, p0, R0) -> tuple[ControlContext, np.ndarray]:
+    """Build the :class:`ControlContext` at ``q`` and return it with the pose error."""
+    robot = scenario.robot
+    kin = robot.kinematics(q)
+    pairs = scenario.pairs.evaluate(kin)
+    potential = scenario.potential.evaluate(pairs)
+    error = scenario.task.error(t, kin, p0, R0)
+    ctx = ControlContext(
+        step=step,
+        t=t,
+        dt=scenario.dt,
+        q=q,
+        kin=kin,
+        pairs=pairs,
+        potential=potential,
+        xdot=scenario.task.command(error),
+        q_min=robot.q_min,
+        q_max=robot.q_max,
+        qdot_max=robot.qdot_max,
+    )
+    return ctx, error
+
+
+def simulate(
+    scenario: Scenario,
+    controller: Controller,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
+    """Run ``controller`` on ``scenario`` and record every sample.
+
+    Args:
+        scenario: The scenario.
+        controller: Any :class:`~geoavoid.controllers.base.Controller`.
+        progress: Called as ``progress(step, n_steps)`` after each step.
+
+    Returns:
+        The :class:`~geoavoid.results.SimulationResult` of the run.
+    """
+    robot = scenario.robot
+    n = scenario.n_steps
+    log = StepLog(n + 1, robot.nq, robot.nv, scenario.pairs.names)
+    controller.reset()
+    q = np.array(scenario.q0, dtype=float)
+    kin0 = robot.kinematics(q)
+    p0, R0 = kin0.ee_position.copy(), kin0.ee_rotation.copy()
+    start = time.perf_counter()
+    for k in range(n + 1):
+        t = k * scenario.dt
+        ctx, error = evaluate(scenario, q, t, k, p0, R0)
+        result: StepResult = controller.step(ctx)
+        log.record(k, t, ctx, error, result)
+        if k < n:
+            q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
+        if progress is not None:
+            progress(k, n)
+    wall = time.perf_counter() - start
+    return log.finish(scenario.name, controller.name, controller.mode, wall)
