@@ -373,7 +373,10 @@ def validate(model: type[BaseModel], data: Any, path: str | Path) -> Any:
     try:
         return model.model_validate(data)
     except ValidationError as err:
-        key, expected = _format_error(err.errors()[0])
+        errors = err.errors()
+        # An unknown key usually explains a missing one (a typo): report it first.
+        errors.sort(key=lambda e: e["type"] != "extra_forbidden")
+        key, expected = _format_error(errors[0])
         raise ConfigError(str(path), key, expected) from None
 
 

@@ -1,0 +1,180 @@
+"""The command line: outputs of ``geoavoid run`` and one-line errors on bad input."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from geoavoid.cli import main
+from geoavoid.config import load_config
+from geoavoid.exceptions import ConfigError
+
+from conftest import CONFIGS
+
+PAPER = CONFIGS / "paper_simulation.yaml"
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    assert main(["run", str(PAPER), "--out", str(out)]) == 0
+    return out
+
+
+def test_run_writes_every_output(paper_run):
+    names = {p.name for p in paper_run.iterdir()}
+    assert names == {
+        "summary.json", "distances.png", "scene.png",
+        "timeseries_minimum_norm.csv", "timeseries_gradient_projection.csv",
+    }
+    for png in ("distances.png", "scene.png"):
+        assert (paper_run / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_summary_json_structure(paper_run):
+    summary = json.loads((paper_run / "summary.json").read_text())
+    assert summary["config"] == str(PAPER)
+    assert len(summary["config_sha256"]) == 64
+    assert {"python", "pin", "numpy", "geoavoid"} <= set(summary["versions"])
+    mn = summary["controllers"]["minimum_norm"]
+    gp = summary["controllers"]["gradient_projection"]
+    assert mn["mode"] == "minimum_norm" and gp["mode"] == "gradient_projection"
+    assert mn["steps"] == 400 and mn["wall_time_per_step_s"] > 0
+    for key in ("max_ee_position_error_m", "max_ee_orientation_error_rad", "max_qdot_rad_s"):
+        assert isinstance(mn[key], float)
+    pair = mn["pairs"]["upper_arm-sphere"]
+    assert pair["centre_distance_m"]["initial"] == pytest.approx(0.16803, abs=5e-6)
+    assert pair["centre_distance_m"]["final"] == pytest.approx(0.10068, abs=5e-5)
+    assert pair["gap_m"]["min"] == pytest.approx(pair["centre_distance_m"]["min"] - 0.14, abs=1e-12)
+    assert pair["penetrates"] is True and pair["first_penetration_t"] == pytest.approx(0.995)
+    assert set(pair["gap_m"]) == {"initial", "final", "min", "t_min"}
+    assert gp["pairs"]["forearm-sphere"]["penetrates"] is False
+    assert gp["pairs"]["forearm-sphere"]["first_penetration_t"] is None
+
+
+def test_timeseries_csv_columns(paper_run):
+    lines = (paper_run / "timeseries_minimum_norm.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    for column in ("t", "q1", "q7", "centre_upper_arm-sphere", "gap_upper_arm-sphere",
+                   "centre_forearm-sphere", "gap_forearm-sphere", "H", "ee_position_error", "qdot_norm"):
+        assert column in header
+    assert len(lines) == 402  # header + samples at t = 0, 5 ms, ..., 2 s
+    last = dict(zip(header, lines[-1].split(",")))
+    assert float(last["t"]) == pytest.approx(2.0)
+    assert float(last["centre_upper_arm-sphere"]) == pytest.approx(0.10068, abs=5e-5)
+
+
+def test_default_output_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = yaml.safe_load(PAPER.read_text())
+    config["task"]["duration"] = 0.05
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(config))
+    assert main(["run", str(path)]) == 0
+    assert (tmp_path / "results" / "short" / "summary.json").is_file()
+
+
+def _paper_dict():
+    return yaml.safe_load(PAPER.read_text())
+
+
+def _set(data, path, value):
+    node = data
+    for key in path[:-1]:
+        node = node[key]
+    if value is _DELETE:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+
+
+_DELETE = object()
+
+BAD = [
+    # (mutation path, value, key path in the message, words of the expectation)
+    (("robot", "links", 0, "radios"), 40, "robot.links[0].radios", "unknown key 'radios' (did you mean 'radius'?)"),
+    (("task", "dt"), _DELETE, "task.dt", "required key is missing"),
+    (("task", "dt"), "fast", "task.dt", "valid number"),
+    (("task", "duration"), float("nan"), "task.duration", "finite number"),
+    (("potential", "threshold"), float("inf"), "potential.threshold", "finite number"),
+    (("obstacles", 0, "radius"), -100, "obstacles[0].radius", "greater than 0"),
+    (("robot", "links", 1, "radius"), 0, "robot.links[1].radius", "greater than 0"),
+    (("task", "dt"), 0, "task.dt", "greater than 0"),
+    (("task", "duration"), -2.0, "task.duration", "greater than 0"),
+    (("controllers", 1, "mode"), "magic", "controllers[1].mode", "unknown mode 'magic'"),
+    (("obstacles", 0), {"type": "cylinder", "name": "c", "base": [0, 0, 0], "top": [0, 0, 0], "radius": 10},
+     "obstacles[0]", "zero axis"),
+    (("task", "initial_joints"), [0, 1, 2], "task.initial_joints", "expected 7 values"),
+    (("task", "initial_joints", 1), "pi/ten", "task.initial_joints[1]", "expression of pi"),
+    (("robot", "dh", "rows", 2), [90, 0, 0], "robot.dh.rows[2]", "at least 4 items"),
+    (("robot", "dh", "convention"), "craig", "robot.dh.convention", "'standard' or 'modified'"),
+    (("units",), "inch", "units", "'m' or 'mm'"),
+    (("controllers",), [], "controllers", "at least 1 item"),
+    (("robot", "links", 0, "end"), "frame_9", "robot", "frame 'frame_9' is not in the model"),
+    (("task", "velocity"), [1, 2, 3], "task.velocity", "at least 6 items"),
+    (("controllers", 1, "k"), True, "controllers[1].k", "valid number"),
+]
+
+
+@pytest.mark.parametrize(("path", "value", "key", "expected"), BAD, ids=[b[2] + ":" + b[3][:20] for b in BAD])
+def test_bad_config_is_one_line_with_file_key_and_expectation(tmp_path, capsys, path, value, key, expected):
+    data = _paper_dict()
+    _set(data, path, value)
+    config = tmp_path / "bad.yaml"
+    config.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    assert main(["run", str(config), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"error: {config}: {key}: ")
+    assert expected in err
+    assert not out.exists()  # nothing written
+
+
+def test_config_error_api(tmp_path):
+    config = tmp_path / "bad.yaml"
+    data = _paper_dict()
+    data["obstacles"][0]["centre"] = data["obstacles"][0].pop("center")
+    config.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"obstacles\[0\]\.centre: unknown key 'centre' \(did you mean 'center'\?\)") as info:
+        load_config(config)
+    assert info.value.key == "obstacles[0].centre" and info.value.file == str(config)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("", "the file is empty"),
+        ("robot: [1, 2\n", "invalid YAML at line"),
+        ("- 1\n- 2\n", "expected a mapping of config keys; got list"),
+    ],
+)
+def test_unreadable_files(tmp_path, capsys, text, expected):
+    config = tmp_path / "bad.yaml"
+    config.write_text(text)
+    assert main(["run", str(config)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {config}: {expected}" + err.split(expected, 1)[1] and err.count("\n") == 1
+
+
+def test_missing_file(capsys, tmp_path):
+    assert main(["run", str(tmp_path / "nope.yaml")]) == 2
+    assert capsys.readouterr().err == f"error: {tmp_path / 'nope.yaml'}: file not found\n"
+
+
+def test_console_script_exit_status_and_no_traceback(tmp_path):
+    config = tmp_path / "bad.yaml"
+    data = _paper_dict()
+    data["task"]["dt"] = -1
+    config.write_text(yaml.safe_dump(data))
+    proc = subprocess.run(
+        [sys.executable, "-m", "geoavoid", "run", str(config)], capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 2
+    assert proc.stderr == f"error: {config}: task.dt: input should be greater than 0; got -1\n"
