@@ -1,4 +1,4 @@
-"""Command line: ``geoavoid run CONFIG [--out DIR]``.
+"""Command line: ``geoavoid run CONFIG [--out DIR]``, ``geoavoid compare CONFIG [--out DIR]``.
 
 Exit status: 0 on success, 2 on invalid input (one line on stderr naming the
 file, the key and what was expected), 1 on any other failure.
@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import logging
 import platform
 import sys
@@ -16,10 +17,12 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import __version__
 from .config import build_controllers, build_scenario, load_config
 from .exceptions import ConfigError, GeoavoidError
-from .files import write_json, write_text
+from .files import atomic_write, write_json, write_text
 from .report import plot_distances, plot_scene, summary_table
 from .simulation import simulate
 
@@ -42,8 +45,9 @@ def versions() -> dict[str, str]:
 class Progress:
     """A one-line progress bar on stderr (a final line only when not a terminal)."""
 
-    def __init__(self, label: str, stream: Any = None) -> None:
+    def __init__(self, label: str, stream: Any = None, unit: str = "steps") -> None:
         self.label = label
+        self.unit = unit
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self._last = -1
@@ -57,7 +61,7 @@ class Progress:
         self._last = percent
         if step == total:
             end = "\n" if self.tty else ""
-            self.stream.write(f"{end}" if self.tty else f"{self.label:<28} done ({total} steps)\n")
+            self.stream.write(f"{end}" if self.tty else f"{self.label:<28} done ({total} {self.unit})\n")
             self.stream.flush()
 
 
@@ -65,7 +69,7 @@ def run(config: str, out: str | None) -> int:
     """``geoavoid run``: every controller of the config on its scenario."""
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
-    controllers = build_controllers(cfg)
+    controllers = build_controllers(cfg, config, scenario.robot.nv)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
     results = []
     for controller in controllers:
@@ -89,6 +93,100 @@ def run(config: str, out: str | None) -> int:
     plot_scene(scenario, results, out_dir / "scene.png")
     print(summary_table(results))
     print(f"results written to {out_dir}/")
+    stopped = [res for res in results if res.stopped]
+    for res in stopped:
+        print(f"error: {res.controller}: {res.stopped}", file=sys.stderr)
+    return 1 if stopped else 0
+
+
+def _series_path(out_dir: Path, key: tuple[str, ...]) -> Path:
+    return out_dir / "runs" / ("__".join(key) + ".npz")
+
+
+def _save_series(path: Path, result: Any) -> None:
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(
+                f, t=result.t, centre=result.centre, gap=result.gap, solve_time=result.solve_time,
+                pair_names=np.array(result.pair_names),
+            )
+
+    atomic_write(path, write)
+
+
+def _load_series(path: Path) -> dict[str, Any] | None:
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def compare(config: str, out: str | None) -> int:
+    """``geoavoid compare``: the matrix of a comparison config, resumable."""
+    from .comparison import prepare, run_matrix
+    from .comparison_report import (
+        plot_overlay,
+        plot_solve_times,
+        read_results_csv,
+        report_markdown,
+        results_csv,
+    )
+
+    comparison = prepare(config)
+    out_dir = Path(out) if out else Path("results") / Path(config).stem
+    sha = hashlib.sha256(Path(config).read_bytes()).hexdigest()
+    state_path = out_dir / "state.json"
+    done: dict[tuple[str, str, str, str], dict[str, Any]] = {}
+    if state_path.is_file() and (out_dir / "results.csv").is_file():
+        try:
+            state = json.loads(state_path.read_text())
+            previous = read_results_csv(out_dir / "results.csv") if state.get("config_sha256") == sha else []
+        except (OSError, ValueError):
+            previous = []
+        keys = {run.key for run in comparison.runs}
+        for row in previous:
+            key = (row["scenario"], row["controller"], row["solver"], row["settings"])
+            if key in keys and row["status"] in ("ok", "stopped", "error") and _series_path(out_dir, key).is_file() | (row["status"] == "error"):
+                done[key] = row
+        if done:
+            print(f"resuming: {len(done)} of {len(comparison.runs)} rows already in {out_dir / 'results.csv'}", file=sys.stderr)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(state_path, {"config": str(config), "config_sha256": sha})
+    rows: dict[tuple[str, str, str, str], dict[str, Any]] = dict(done)
+    progress = Progress("compare", unit="runs")
+    total = len(comparison.runs)
+    for i, (run, row, result) in enumerate(run_matrix(comparison, done)):
+        if result is not None:
+            _save_series(_series_path(out_dir, run.key), result)
+        rows[run.key] = row
+        ordered = [rows[r.key] for r in comparison.runs if r.key in rows]
+        write_text(out_dir / "results.csv", results_csv(ordered))
+        progress(i + 1, total)
+    ordered = read_results_csv(out_dir / "results.csv")
+    # Figures: Fig. 5 of every controller per scenario (QP from the first solver that finished).
+    solve_times: dict[str, list[np.ndarray]] = {}
+    for scenario_name, scenario in comparison.scenarios.items():
+        series: dict[str, dict[str, Any]] = {}
+        for run in comparison.runs:
+            if run.scenario != scenario_name:
+                continue
+            data = _load_series(_series_path(out_dir, run.key))
+            if data is None:
+                continue
+            if run.mode == "qp":
+                label = run.solver if run.settings == "default" else f"{run.solver}/{run.settings}"
+                solve_times.setdefault(label, []).append(data["solve_time"])
+            if run.controller not in series:
+                series[run.controller] = data
+        contact = sorted(set(np.round((scenario.pairs.obstacle_radius + scenario.pairs.r0) * 1e3, 9)))
+        if series:
+            plot_overlay(scenario_name, series, contact, out_dir / f"distances_{scenario_name}.png")
+    if solve_times:
+        plot_solve_times({k: np.concatenate(v) for k, v in solve_times.items()}, out_dir / "solve_times.png")
+    write_text(out_dir / "report.md", report_markdown(comparison, ordered, versions()))
+    failed = [r for r in ordered if r["status"] != "ok"]
+    print(f"{len(ordered)} runs, {len(failed)} not ok; results written to {out_dir}/")
     return 0
 
 
@@ -102,6 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_run = sub.add_parser("run", help="run every controller of a config on its scenario")
     p_run.add_argument("config", help="YAML config file")
     p_run.add_argument("--out", help="output folder (default results/<config stem>/)")
+    p_cmp = sub.add_parser("compare", help="run a matrix of scenarios x controllers x solvers and report")
+    p_cmp.add_argument("config", help="YAML comparison config")
+    p_cmp.add_argument("--out", help="output folder (default results/<config stem>/)")
     return parser
 
 
@@ -112,6 +213,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return run(args.config, args.out)
+        if args.command == "compare":
+            return compare(args.config, args.out)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

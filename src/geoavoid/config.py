@@ -33,11 +33,13 @@ from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
-from .exceptions import ConfigError, GeoavoidError
+from .controllers.qp import DistanceRows, QPController, QPSettings
+from .exceptions import ConfigError, GeoavoidError, SolverError
 from .geometry.shapes import Cylinder, Obstacle, Sphere
 from .potential import QuadraticPotential
 from .robot import DHRow, LinkSpec, Robot
 from .scenario import Scenario
+from .solvers import check_solver
 from .task import EndEffectorVelocityTask
 
 LENGTH_SCALE = {"m": 1.0, "mm": 1e-3}
@@ -220,8 +222,46 @@ class GradientProjectionConfig(_Model):
     damping: DampingConfig = DampingConfig()
 
 
+class DistanceRowsConfig(_Model):
+    """Distance inequalities of the QP; lengths in the config's units, ``xi`` in [length/s]."""
+
+    form: Literal["none", "linearized", "damper"] = "none"
+    safe_distance: NonNegative = 0.0
+    influence_distance: Positive = 100.0
+    xi: Positive = 50.0
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DistanceRowsConfig:
+        if self.form != "none" and self.influence_distance <= self.safe_distance:
+            raise ValueError("expected influence_distance > safe_distance")
+        return self
+
+
+SettingValue = Union[bool, int, float, str]
+
+
+class QPConfig(_Model):
+    """The QP step (DESIGN.md section 2)."""
+
+    mode: Literal["qp"]
+    name: Name
+    solver: Annotated[str, Field(min_length=1)] = "daqp"
+    solver_settings: dict[str, SettingValue] = {}
+    k: Positive
+    weight: Union[Positive, list[Positive]] = 1.0
+    task: Literal["hard", "relaxed"] = "hard"
+    slack_weight: Positive = 1e6
+    distance_rows: DistanceRowsConfig = DistanceRowsConfig()
+    joint_limits: bool = True
+    on_failure: Annotated[list[Literal["relax", "gradient_projection", "stop"]], Field(min_length=1)] = [
+        "relax",
+        "gradient_projection",
+    ]
+    warm_start: bool = True
+
+
 ControllerConfig = Annotated[
-    Union[MinimumNormConfig, GradientProjectionConfig], Field(discriminator="mode")
+    Union[MinimumNormConfig, GradientProjectionConfig, QPConfig], Field(discriminator="mode")
 ]
 
 
@@ -492,15 +532,49 @@ def _damping(dc: DampingConfig) -> Damping:
     return Damping(dc.method, dc.mu, dc.epsilon)
 
 
-def build_controller(cc: Any) -> Controller:
-    """A controller from its validated config block."""
+def qp_settings(cc: QPConfig, units: str, solver: str | None = None) -> QPSettings:
+    """SI :class:`QPSettings` of a validated QP block (``solver`` overrides its solver)."""
+    scale = LENGTH_SCALE[units]
+    rows = cc.distance_rows
+    return QPSettings(
+        solver=solver or cc.solver,
+        solver_settings=dict(cc.solver_settings),
+        k=cc.k,
+        weight=tuple(cc.weight) if isinstance(cc.weight, list) else cc.weight,
+        task=cc.task,
+        rho=cc.slack_weight,
+        rows=DistanceRows(rows.form, rows.safe_distance * scale, rows.influence_distance * scale, rows.xi * scale),
+        joint_limits=cc.joint_limits,
+        on_failure=tuple(cc.on_failure),
+        warm_start=cc.warm_start,
+    )
+
+
+def build_controller(cc: Any, units: str = "m", solver: str | None = None) -> Controller:
+    """A controller from its validated config block (``solver`` overrides a QP's solver)."""
     if isinstance(cc, MinimumNormConfig):
         return MinimumNorm(cc.name, _damping(cc.damping))
     if isinstance(cc, GradientProjectionConfig):
         return GradientProjection(cc.name, cc.k, _damping(cc.damping))
+    if isinstance(cc, QPConfig):
+        return QPController(cc.name, qp_settings(cc, units, solver))
     raise TypeError(f"no controller for {type(cc).__name__}")
 
 
-def build_controllers(cfg: ExperimentConfig) -> list[Controller]:
-    """The controllers of a config, in order."""
-    return [build_controller(cc) for cc in cfg.controllers]
+def build_controllers(cfg: ExperimentConfig, path: str | Path = "<config>", nv: int | None = None) -> list[Controller]:
+    """The controllers of a config, in order.
+
+    Raises:
+        ConfigError: For an uninstalled solver or a weight vector of the wrong size.
+    """
+    controllers = []
+    for i, cc in enumerate(cfg.controllers):
+        if isinstance(cc, QPConfig):
+            if isinstance(cc.weight, list) and nv is not None and len(cc.weight) != nv:
+                raise ConfigError(str(path), f"controllers[{i}].weight", f"expected {nv} values (one per joint); got {len(cc.weight)}")
+            try:
+                check_solver(cc.solver)
+            except SolverError as err:
+                raise ConfigError(str(path), f"controllers[{i}].solver", str(err)) from None
+        controllers.append(build_controller(cc, cfg.units))
+    return controllers

@@ -86,6 +86,9 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
         ax = fig.add_subplot(1, n, i + 1, projection="3d")
         for obstacle in scenario.obstacles:
             _draw_obstacle(ax, obstacle)
+        if len(res.t) == 0:
+            ax.set_title(f"{res.controller}: stopped before the first step")
+            continue
         for q, style, label in ((res.q[0], "o-", "t = 0"), (res.q[-1], "s-", f"t = {res.t[-1]:g} s")):
             kin = robot.kinematics(q)
             for j, (a, b) in enumerate(zip(kin.segment_start, kin.segment_end)):
@@ -118,6 +121,9 @@ def summary_table(results: Sequence[SimulationResult]) -> str:
     header = f"{'controller':<22} {'pair':<24} {'centre t=0':>11} {'centre end':>11} {'min gap':>9} {'penetrates':>12} {'max|qdot|':>10}"
     lines = [header, "-" * len(header)]
     for res in results:
+        if len(res.t) == 0:
+            lines.append(f"{res.controller:<22} stopped before the first step: {res.stopped}")
+            continue
         for j, name in enumerate(res.pair_names):
             s = res.pair_summary(j)
             first = s["first_penetration_t"]

@@ -42,6 +42,7 @@ class SimulationResult:
         active_rows: Number of distance rows sent to the solver, shape (N,).
         slack_norm: Norm of the task slack, shape (N,).
         wall_time: Wall time of the whole loop [s].
+        stopped: Why the run stopped early ("" when it ran to the end).
     """
 
     scenario: str
@@ -65,6 +66,7 @@ class SimulationResult:
     active_rows: np.ndarray
     slack_norm: np.ndarray
     wall_time: float
+    stopped: str = ""
 
     @property
     def steps(self) -> int:
@@ -79,7 +81,9 @@ class SimulationResult:
     def pair_summary(self, j: int) -> dict[str, Any]:
         """Initial, final and minimal distances of pair ``j``, and penetration."""
 
-        def stats(x: np.ndarray) -> dict[str, float]:
+        def stats(x: np.ndarray) -> dict[str, float | None]:
+            if len(x) == 0:
+                return {"initial": None, "final": None, "min": None, "t_min": None}
             i = int(np.argmin(x))
             return {
                 "initial": float(x[0]),
@@ -99,17 +103,23 @@ class SimulationResult:
     def summary(self) -> dict[str, Any]:
         """The per-controller block of ``summary.json``."""
         steps = max(self.steps, 1)
+
+        def peak(x: np.ndarray) -> float | None:
+            return float(x.max()) if len(x) else None
+
         counts = Counter(str(s) for s in self.status)
         fallbacks = Counter(str(f) for f in self.fallback if f)
         return {
             "mode": self.mode,
-            "steps": self.steps,
+            "steps": max(self.steps, 0),
             "wall_time_s": self.wall_time,
             "wall_time_per_step_s": self.wall_time / steps,
-            "max_ee_position_error_m": float(self.ee_position_error.max()),
-            "max_ee_orientation_error_rad": float(self.ee_orientation_error.max()),
-            "max_qdot_rad_s": float(self.qdot_norm.max()),
-            "min_sigma": float(np.min(self.sigma_min)),
+            "max_ee_position_error_m": peak(self.ee_position_error),
+            "max_ee_orientation_error_rad": peak(self.ee_orientation_error),
+            "max_qdot_rad_s": peak(self.qdot_norm),
+            "min_sigma": None if len(self.sigma_min) == 0 else float(np.min(self.sigma_min)),
+            "completed": not self.stopped,
+            "stopped": self.stopped or None,
             "status_counts": dict(counts),
             "fallback_counts": dict(fallbacks),
             "pairs": {name: self.pair_summary(j) for j, name in enumerate(self.pair_names)},
@@ -185,7 +195,15 @@ class StepLog:
         self.active_rows[k] = len(result.active_rows)
         self.slack_norm[k] = result.slack_norm
 
-    def finish(self, scenario: str, controller: str, mode: str, wall_time: float) -> SimulationResult:
+    def truncate(self, n: int) -> None:
+        """Keep only the first ``n`` samples (a run that stopped early)."""
+        for name, value in list(vars(self).items()):
+            if isinstance(value, np.ndarray):
+                setattr(self, name, value[:n])
+
+    def finish(
+        self, scenario: str, controller: str, mode: str, wall_time: float, stopped: str = ""
+    ) -> SimulationResult:
         """Freeze the arrays into a :class:`SimulationResult`."""
         return SimulationResult(
             scenario=scenario,
@@ -209,4 +227,5 @@ class StepLog:
             active_rows=self.active_rows,
             slack_norm=self.slack_norm,
             wall_time=wall_time,
+            stopped=stopped,
         )

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controllers.base import ControlContext, Controller, StepResult
+from .exceptions import NoSolutionFound
 from .results import SimulationResult, StepLog
 from .scenario import Scenario
 
@@ -39,6 +40,7 @@ def evaluate(scenario: Scenario, q: np.ndarray, t: float, step: int, p0, R0) -> 
         q_min=robot.q_min,
         q_max=robot.q_max,
         qdot_max=robot.qdot_max,
+        pair_names=scenario.pairs.names,
     )
     return ctx, error
 
@@ -56,7 +58,10 @@ def simulate(
         progress: Called as ``progress(step, n_steps)`` after each step.
 
     Returns:
-        The :class:`~geoavoid.results.SimulationResult` of the run.
+        The :class:`~geoavoid.results.SimulationResult` of the run. When the
+        controller raises :class:`~geoavoid.exceptions.NoSolutionFound` (a QP
+        whose policy is ``stop``) the run ends there: the result holds the
+        samples before that step and ``stopped`` says why.
     """
     robot = scenario.robot
     n = scenario.n_steps
@@ -66,14 +71,20 @@ def simulate(
     kin0 = robot.kinematics(q)
     p0, R0 = kin0.ee_position.copy(), kin0.ee_rotation.copy()
     start = time.perf_counter()
+    stopped = ""
     for k in range(n + 1):
         t = k * scenario.dt
         ctx, error = evaluate(scenario, q, t, k, p0, R0)
-        result: StepResult = controller.step(ctx)
+        try:
+            result: StepResult = controller.step(ctx)
+        except NoSolutionFound as err:
+            stopped = str(err)
+            log.truncate(k)
+            break
         log.record(k, t, ctx, error, result)
         if k < n:
             q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
         if progress is not None:
             progress(k, n)
     wall = time.perf_counter() - start
-    return log.finish(scenario.name, controller.name, controller.mode, wall)
+    return log.finish(scenario.name, controller.name, controller.mode, wall, stopped)

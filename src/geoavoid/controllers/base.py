@@ -30,6 +30,7 @@ class ControlContext:
         q_min: Lower joint limits, shape (nq,) [rad].
         q_max: Upper joint limits, shape (nq,) [rad].
         qdot_max: Joint speed limits, shape (nv,) [rad/s].
+        pair_names: ``"<link>-<obstacle>"`` of each pair, in the order of ``pairs``.
     """
 
     step: int
@@ -43,6 +44,7 @@ class ControlContext:
     q_min: np.ndarray
     q_max: np.ndarray
     qdot_max: np.ndarray
+    pair_names: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,222 @@
+"""The comparison report: ``results.csv``, ``report.md`` and figures.
+
+Solve times are summarised per (solver, settings) by the shifted geometric
+mean of the per-run median solve time, in microseconds with a shift of
+10 us, normalised to the best solver (qpbenchmark's measure):
+
+.. math:: \\mathrm{sgm}(t) = \\exp\\Big(\\frac1N \\sum_i \\log(t_i + 10)\\Big) - 10
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import os
+import platform
+from collections import defaultdict
+from collections.abc import Sequence
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .comparison import COLUMNS, Comparison  # noqa: E402
+from .files import atomic_write, write_text  # noqa: E402
+
+SHIFT_US = 10.0
+
+
+def cpu_name() -> str:
+    """The CPU model, from /proc/cpuinfo where there is one."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> str:
+    """One line naming the CPU, its cores and the OS."""
+    return f"{cpu_name()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def results_csv(rows: Sequence[dict[str, Any]]) -> str:
+    """Rows as CSV text with the columns of :data:`~geoavoid.comparison.COLUMNS`."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(COLUMNS), lineterminator="\n", extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _cell(row.get(k, "")) for k in COLUMNS})
+    return buffer.getvalue()
+
+
+def _cell(value: Any) -> Any:
+    if isinstance(value, float):
+        return "" if not np.isfinite(value) else f"{value:.9g}"
+    return value
+
+
+def read_results_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Rows of a ``results.csv`` (as strings)."""
+    with open(path, encoding="utf-8", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def shifted_geometric_mean(values_us: Sequence[float], shift: float = SHIFT_US) -> float:
+    """Shifted geometric mean of times in [us]."""
+    x = np.asarray(values_us, dtype=float)
+    return float(np.exp(np.mean(np.log(x + shift))) - shift)
+
+
+def _f(row: dict[str, Any], key: str) -> float:
+    try:
+        return float(row[key])
+    except (KeyError, TypeError, ValueError):
+        return float("nan")
+
+
+def solver_ranking(rows: Sequence[dict[str, Any]]) -> list[tuple[str, float, float, int, int]]:
+    """(solver/settings, sgm [us], ratio to best, runs, failed runs) of QP rows, best first.
+
+    Only scenarios x controllers that every solver finished are compared, so
+    each solver is measured on the same problems.
+    """
+    qp = [r for r in rows if r.get("mode") == "qp"]
+    by_solver: dict[str, dict[tuple[str, str], float]] = defaultdict(dict)
+    failed: dict[str, int] = defaultdict(int)
+    for r in qp:
+        key = f"{r['solver']}/{r['settings']}" if r["settings"] != "default" else r["solver"]
+        if r["status"] == "ok":
+            by_solver[key][(r["scenario"], r["controller"])] = _f(r, "solve_time_median_s") * 1e6
+        else:
+            failed[key] += 1
+            by_solver.setdefault(key, {})
+    if not by_solver:
+        return []
+    common = set.intersection(*(set(v) for v in by_solver.values())) if by_solver else set()
+    table = []
+    for key, times in by_solver.items():
+        values = [times[c] for c in sorted(common)]
+        table.append((key, shifted_geometric_mean(values) if values else float("nan"), len(values), failed[key]))
+    finite = [t[1] for t in table if np.isfinite(t[1])]
+    best = min(finite) if finite else float("nan")
+    ranked = [(k, g, g / best if best > 0 else float("nan"), n, fl) for k, g, n, fl in table]
+    return sorted(ranked, key=lambda t: (not np.isfinite(t[1]), t[1]))
+
+
+def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], versions: dict[str, str]) -> str:
+    """The Markdown report."""
+    cfg = comparison.config
+    sha = hashlib.sha256(Path(comparison.path).read_bytes()).hexdigest()
+    lines = [
+        f"# Solver comparison: {cfg.name or Path(comparison.path).stem}",
+        "",
+        f"- config: `{comparison.path}` (sha256 `{sha[:16]}...`)",
+        f"- date: {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
+        f"- machine: {machine()}",
+        "- versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
+        f"- scenarios: {', '.join(comparison.scenarios)}; solvers: {', '.join(comparison.solvers)}",
+        "- solver settings: "
+        + (
+            "; ".join(f"{s}/{p}: {d or 'defaults'}" for s, profiles in cfg.solver_settings.items() for p, d in profiles.items())
+            or "solver defaults"
+        ),
+        "",
+        "Lengths in mm, times in microseconds (per step, median / p95 / p99); "
+        "`fail` counts steps whose first QP solve failed, `fb` those that fell back to gradient projection.",
+        "",
+    ]
+    by_scenario: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        by_scenario[r["scenario"]].append(r)
+    for scenario, srows in by_scenario.items():
+        lines += [
+            f"## {scenario}",
+            "",
+            "| controller | solver | status | min gap | penetrates | max ee err | rms ee err | max qdot [rad/s] | chattering | solve median / p95 / p99 | fail | fb |",
+            "|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        for r in srows:
+            solver = r["solver"] if r["settings"] in ("-", "default") else f"{r['solver']}/{r['settings']}"
+            lines.append(
+                f"| {r['controller']} | {solver} | {r['status']} | {_f(r, 'min_gap_m') * 1e3:.2f} | {r['penetrates']} "
+                f"| {_f(r, 'max_ee_error_m') * 1e3:.3f} | {_f(r, 'rms_ee_error_m') * 1e3:.3f} | {_f(r, 'max_qdot_rad_s'):.3f} "
+                f"| {_f(r, 'chattering'):.3f} | {_f(r, 'solve_time_median_s') * 1e6:.0f} / {_f(r, 'solve_time_p95_s') * 1e6:.0f} "
+                f"/ {_f(r, 'solve_time_p99_s') * 1e6:.0f} | {r['failed_steps']} | {r['fallback_steps']} |"
+            )
+        lines.append("")
+    ranking = solver_ranking(rows)
+    if ranking:
+        lines += [
+            "## Solve time by solver",
+            "",
+            f"Shifted geometric mean (shift {SHIFT_US:g} us) of the per-run median solve time over the "
+            "QP runs every solver finished, normalised to the best.",
+            "",
+            "| solver | shifted geometric mean [us] | ratio to best | runs | failed runs |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for key, sgm, ratio, n, failed in ranking:
+            lines.append(f"| {key} | {sgm:.1f} | {ratio:.2f} | {n} | {failed} |")
+        lines.append("")
+    failures = [r for r in rows if r["status"] != "ok" or str(r.get("failed_steps", "0")) not in ("0", "")]
+    lines += ["## What failed and why", ""]
+    if not failures:
+        lines.append("Nothing: every run finished and every QP step was solved at the first attempt.")
+    for r in failures:
+        what = r["error"] or f"{r['failed_steps']} steps failed at the first solve ({r['relaxed_steps']} relaxed, {r['fallback_steps']} fell back to gradient projection)"
+        lines.append(f"- {r['scenario']} / {r['controller']} / {r['solver']}: {r['status']}: {what}")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    out = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+    return out
+
+
+def plot_overlay(scenario: str, series: dict[str, dict[str, np.ndarray]], contact_mm: Sequence[float], path: Path) -> Path:
+    """Fig. 5 of every controller on one scenario: centre distance [mm] of each pair."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    styles = ["-", "--", "-.", ":"]
+    for i, (label, data) in enumerate(series.items()):
+        for j, name in enumerate(data["pair_names"]):
+            ax.plot(data["t"], data["centre"][:, j] * 1e3, styles[j % 4], color=colors[i % len(colors)], label=f"{name} ({label})")
+    for value in contact_mm:
+        ax.axhline(value, color="k", linestyle=":", linewidth=1)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance from obstacle core to link [mm]")
+    ax.set_title(f"{scenario}: every controller")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_solve_times(times: dict[str, np.ndarray], path: Path) -> Path:
+    """Distribution of the per-step solve time [us] of each solver (QP runs pooled)."""
+    fig, ax = plt.subplots(figsize=(max(5, 1.1 * len(times) + 2), 4.5))
+    labels = list(times)
+    ax.boxplot([np.maximum(times[k] * 1e6, 1e-3) for k in labels], whis=(1, 99), showfliers=False)
+    ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right")
+    ax.set_yscale("log")
+    ax.set_ylabel("solve time per step [us] (whiskers p1-p99)")
+    ax.set_title("QP solve time by solver")
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write a report file atomically."""
+    return write_text(path, text)

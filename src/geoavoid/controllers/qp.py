@@ -1,0 +1,245 @@
+r"""The step as a quadratic program (DESIGN.md section 2).
+
+Decision variable :math:`x = \dot q` (n) [rad/s], or :math:`x = (\dot q, s)`
+with a task slack :math:`s` (6) [m/s, rad/s] when the task is relaxed:
+
+.. math::
+
+    \min_x\ \tfrac12 \dot q^T W \dot q + k \nabla H(q)^T \dot q\ (+ \tfrac12 \rho |s|^2)
+
+    \text{s.t.}\ J \dot q = \dot x \quad (\text{or } J \dot q + s = \dot x)
+
+    \max(-\dot q_{max}, (q_{min} - q)/\Delta t) \le \dot q \le \min(\dot q_{max}, (q_{max} - q)/\Delta t)
+
+    \text{linearised: } d_i + \Delta t\, \nabla d_i \cdot \dot q \ge d_s
+    \quad\text{or damper: } \nabla d_i \cdot \dot q \ge -\xi \frac{d_i - d_s}{d_{in} - d_s}
+
+one distance row per (link, obstacle) pair whose surface gap is below the
+influence distance :math:`d_{in}`, written in [m/s]. With :math:`W = I` and no
+active inequality the KKT conditions give
+:math:`\dot q = J^+ \dot x - k (I - J^+ J) \nabla H`: gradient projection.
+
+On a failed step the ``on_failure`` policy applies in order: ``relax``
+(solve again with the slack), ``gradient_projection`` (the closed form), or
+``stop`` (raise :class:`~geoavoid.exceptions.NoSolutionFound` naming the step
+and the rows).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import qpsolvers
+
+from ..exceptions import ModelError, NoSolutionFound
+from ..solvers import check_solver, solve
+from .base import ControlContext, Controller, StepResult
+from .gradient_projection import GradientProjection
+from .linalg import Damping
+
+RowForm = Literal["none", "linearized", "damper"]
+FailureAction = Literal["relax", "gradient_projection", "stop"]
+
+#: Joint bounds at or beyond this are "unlimited" [rad, rad/s]; sent as this value.
+UNBOUNDED = 1e6
+
+
+@dataclass(frozen=True)
+class DistanceRows:
+    """Distance inequalities.
+
+    Attributes:
+        form: ``"none"``, ``"linearized"`` or ``"damper"``.
+        safe_distance: :math:`d_s` [m].
+        influence_distance: :math:`d_{in}` [m]; pairs with a larger gap send no row.
+        xi: Damper gain :math:`\\xi` [m/s].
+    """
+
+    form: RowForm = "none"
+    safe_distance: float = 0.0
+    influence_distance: float = 0.1
+    xi: float = 0.05
+
+
+@dataclass(frozen=True)
+class QPSettings:
+    """Settings of the QP controller.
+
+    Attributes:
+        solver: qpsolvers name of the solver.
+        solver_settings: Keyword settings of that solver.
+        k: Gain on :math:`\\nabla H` in the cost [rad^2/s], > 0.
+        weight: Diagonal of W, shape (nv,) or scalar.
+        task: ``"hard"`` or ``"relaxed"`` (slack with weight ``rho``).
+        rho: Slack weight :math:`\\rho`.
+        rows: The distance inequalities.
+        joint_limits: Send the joint position and velocity limits as box bounds.
+        on_failure: Fallback actions, in order.
+        warm_start: Pass the previous step's solution as the initial guess.
+    """
+
+    solver: str = "daqp"
+    solver_settings: dict[str, Any] = field(default_factory=dict)
+    k: float = 1.0
+    weight: float | tuple[float, ...] = 1.0
+    task: Literal["hard", "relaxed"] = "hard"
+    rho: float = 1e6
+    rows: DistanceRows = DistanceRows()
+    joint_limits: bool = True
+    on_failure: tuple[FailureAction, ...] = ("relax", "gradient_projection")
+    warm_start: bool = True
+
+
+class QPProblem(NamedTuple):
+    """A step's QP and what its rows mean.
+
+    Attributes:
+        problem: The ``qpsolvers.Problem``.
+        row_names: Pair name of each inequality row.
+        nv: Number of joint velocities; ``x[:nv]`` is :math:`\\dot q`.
+        relaxed: Whether ``x[nv:]`` is the task slack.
+    """
+
+    problem: qpsolvers.Problem
+    row_names: tuple[str, ...]
+    nv: int
+    relaxed: bool
+
+
+def joint_velocity_bounds(ctx: ControlContext) -> tuple[np.ndarray, np.ndarray]:
+    r"""Box bounds on :math:`\dot q` [rad/s] from the speed and position limits.
+
+    .. math:: \max(-\dot q_{max}, (q_{min} - q)/\Delta t) \le \dot q \le \min(\dot q_{max}, (q_{max} - q)/\Delta t)
+
+    Outside the position limits the bound that would exclude the way back is
+    relaxed (``lb <= ub`` always holds). Unlimited entries become ``UNBOUNDED``.
+    """
+    vmax = np.minimum(ctx.qdot_max, UNBOUNDED)
+    lb = np.maximum(-vmax, (ctx.q_min - ctx.q) / ctx.dt)
+    ub = np.minimum(vmax, (ctx.q_max - ctx.q) / ctx.dt)
+    lb = np.clip(lb, -UNBOUNDED, UNBOUNDED)
+    ub = np.clip(ub, -UNBOUNDED, UNBOUNDED)
+    lb = np.minimum(lb, ub)
+    return lb, ub
+
+
+def distance_rows(ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    r"""Inequalities :math:`G \dot q \le h` [m/s] of the pairs inside the influence distance."""
+    nv = ctx.kin.J.shape[1]
+    if rows.form == "none":
+        return np.zeros((0, nv)), np.zeros(0), ()
+    d = ctx.pairs.gap
+    active = np.flatnonzero(d < rows.influence_distance)
+    grad = ctx.pairs.gap_gradient[active]  # [m/rad]
+    G = -grad
+    if rows.form == "linearized":
+        h = (d[active] - rows.safe_distance) / ctx.dt  # [m/s]
+    else:
+        span = rows.influence_distance - rows.safe_distance
+        h = rows.xi * (d[active] - rows.safe_distance) / span  # [m/s]
+    return G, h, tuple(names[i] for i in active)
+
+
+def build_qp(ctx: ControlContext, settings: QPSettings, pair_names: tuple[str, ...], relaxed: bool | None = None) -> QPProblem:
+    """Assemble the QP of one step (see the module docstring)."""
+    J = ctx.kin.J
+    nv = J.shape[1]
+    relaxed = settings.task == "relaxed" if relaxed is None else relaxed
+    n = nv + 6 if relaxed else nv
+    W = np.broadcast_to(np.asarray(settings.weight, dtype=float), (nv,))
+    P = np.zeros((n, n))
+    P[np.arange(nv), np.arange(nv)] = W
+    q = np.zeros(n)
+    q[:nv] = settings.k * ctx.potential.gradient
+    A = np.zeros((6, n))
+    A[:, :nv] = J
+    if relaxed:
+        P[nv:, nv:] = settings.rho * np.eye(6)
+        A[:, nv:] = np.eye(6)
+    G_q, h, names = distance_rows(ctx, settings.rows, pair_names)
+    G = None
+    if len(h):
+        G = np.zeros((len(h), n))
+        G[:, :nv] = G_q
+    lb = ub = None
+    if settings.joint_limits:
+        lb_q, ub_q = joint_velocity_bounds(ctx)
+        if np.any(lb_q > -UNBOUNDED) or np.any(ub_q < UNBOUNDED):
+            lb = np.full(n, -UNBOUNDED)
+            ub = np.full(n, UNBOUNDED)
+            lb[:nv], ub[:nv] = lb_q, ub_q
+    problem = qpsolvers.Problem(P, q, G, None if G is None else h, A, ctx.xdot.copy(), lb, ub)
+    return QPProblem(problem, names, nv, relaxed)
+
+
+class QPController(Controller):
+    """The QP step with the solver and the policies of :class:`QPSettings`."""
+
+    mode = "qp"
+
+    def __init__(self, name: str, settings: QPSettings) -> None:
+        super().__init__(name)
+        if not (np.isfinite(settings.k) and settings.k > 0):
+            raise ModelError(f"QP gain k must be > 0; got {settings.k}")
+        self.settings = settings
+        check_solver(settings.solver)
+        self._fallback = GradientProjection(f"{name}/fallback", settings.k, Damping())
+        self._previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._previous = None
+
+    def _solve(self, qp: QPProblem):
+        initvals = None
+        if self.settings.warm_start and self._previous is not None and len(self._previous) == qp.problem.P.shape[0]:
+            initvals = self._previous
+        return solve(qp.problem, self.settings.solver, self.settings.solver_settings, initvals)
+
+    def step(self, ctx: ControlContext) -> StepResult:
+        """Joint velocity [rad/s] of the QP, or of the fallback the policy picks."""
+        names = ctx.pair_names or tuple(f"pair{i}" for i in range(len(ctx.pairs.gap)))
+        start = time.perf_counter()
+        qp = build_qp(ctx, self.settings, names)
+        build_time = time.perf_counter() - start
+        outcome = self._solve(qp)
+        solve_time, iterations = outcome.solve_time, outcome.iterations
+        status, fallback = "ok", ""
+        if not outcome.found:
+            reason = outcome.message
+            for action in self.settings.on_failure:
+                if action == "relax" and not qp.relaxed:
+                    start = time.perf_counter()
+                    qp = build_qp(ctx, self.settings, names, relaxed=True)
+                    build_time += time.perf_counter() - start
+                    outcome = self._solve(qp)
+                    solve_time += outcome.solve_time
+                    if outcome.found:
+                        status, fallback = "relaxed", "relax"
+                        break
+                    reason = outcome.message
+                elif action == "gradient_projection":
+                    result = self._fallback.step(ctx)
+                    self._previous = None
+                    return StepResult(
+                        result.qdot, status="fallback", sigma_min=result.sigma_min,
+                        build_time=build_time, solve_time=solve_time + result.solve_time,
+                        iterations=iterations, active_rows=qp.row_names, fallback="gradient_projection",
+                    )
+                elif action == "stop":
+                    raise NoSolutionFound(ctx.step, reason, qp.row_names)
+            else:
+                raise NoSolutionFound(ctx.step, reason, qp.row_names)
+        assert outcome.x is not None
+        x = outcome.x
+        self._previous = x
+        qdot = x[: qp.nv]
+        slack = float(np.linalg.norm(x[qp.nv :])) if qp.relaxed else 0.0
+        return StepResult(
+            qdot, status=status, sigma_min=float(np.linalg.svd(ctx.kin.J, compute_uv=False)[-1]),
+            build_time=build_time, solve_time=solve_time, iterations=iterations if status == "ok" else outcome.iterations,
+            active_rows=qp.row_names, slack_norm=slack, fallback=fallback,
+        )

@@ -1,0 +1,116 @@
+"""QP solvers by name through qpsolvers, with their settings, timings and iterations.
+
+Every solver qpsolvers wraps is reachable by its qpsolvers name (``osqp``,
+``proxqp`` for proxsuite, ``quadprog``, ``daqp``, ``clarabel``, ``piqp``, ...).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+
+from .exceptions import SolverError
+
+#: Solvers that only take sparse matrices (given dense ones, qpsolvers converts and warns).
+_SPARSE_ONLY = tuple(s for s in qpsolvers.sparse_solvers if s not in qpsolvers.dense_solvers)
+
+
+def installed_solvers() -> list[str]:
+    """Names of the QP solvers qpsolvers finds installed, sorted."""
+    return sorted(qpsolvers.available_solvers)
+
+
+def check_solver(name: str) -> str:
+    """Return ``name`` if installed, else raise a :class:`SolverError` listing the installed ones."""
+    if name not in qpsolvers.available_solvers:
+        raise SolverError(
+            f"QP solver {name!r} is not installed; installed: {installed_solvers()} "
+            f"(install more with pip install 'qpsolvers[open_source_solvers]')"
+        )
+    return name
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    """Result of one solver call.
+
+    Attributes:
+        found: Whether the solver reports a solution and it is finite.
+        x: Primal solution (None when not found).
+        solve_time: Wall time of the call [s].
+        iterations: Iterations the solver reports, -1 when it reports none.
+        message: Solver status, or the error it raised.
+    """
+
+    found: bool
+    x: np.ndarray | None
+    solve_time: float
+    iterations: int
+    message: str
+
+
+def _iterations(solver: str, extras: dict[str, Any]) -> int:
+    info = extras.get("info")
+    for attr in ("iter", "iter_ext", "iterations"):
+        if info is not None and hasattr(info, attr):
+            return int(getattr(info, attr))
+    if "iterations" in extras:
+        return int(np.asarray(extras["iterations"]).ravel()[0])
+    if "iter" in extras:
+        return int(extras["iter"])
+    return -1
+
+
+def _status(extras: dict[str, Any]) -> str:
+    for source in (extras.get("info"), extras):
+        if source is None:
+            continue
+        status = getattr(source, "status", None) if not isinstance(source, dict) else source.get("status")
+        if status is not None:
+            return str(status)
+    return ""
+
+
+def solve(
+    problem: qpsolvers.Problem,
+    solver: str,
+    settings: dict[str, Any] | None = None,
+    initvals: np.ndarray | None = None,
+) -> SolveOutcome:
+    """Solve ``problem`` with ``solver``; never raises for a failed solve.
+
+    Args:
+        problem: The QP.
+        solver: qpsolvers name of the solver (checked by :func:`check_solver`).
+        settings: Keyword settings passed to the solver.
+        initvals: Warm-start guess of the primal solution.
+
+    Returns:
+        A :class:`SolveOutcome`; ``found`` is False on failure, with the reason.
+    """
+    if solver in _SPARSE_ONLY:
+        problem = qpsolvers.Problem(
+            sp.csc_matrix(problem.P), problem.q,
+            None if problem.G is None else sp.csc_matrix(problem.G), problem.h,
+            None if problem.A is None else sp.csc_matrix(problem.A), problem.b,
+            problem.lb, problem.ub,
+        )
+    start = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            solution = qpsolvers.solve_problem(problem, solver=solver, initvals=initvals, **(settings or {}))
+    except Exception as err:  # noqa: BLE001 - a solver may raise anything; the policy decides
+        return SolveOutcome(False, None, time.perf_counter() - start, -1, f"{type(err).__name__}: {err}")
+    elapsed = time.perf_counter() - start
+    extras = solution.extras if isinstance(solution.extras, dict) else {}
+    x = solution.x
+    found = bool(solution.found) and x is not None and bool(np.all(np.isfinite(x)))
+    message = _status(extras) or ("solved" if found else "no solution")
+    return SolveOutcome(found, x if found else None, elapsed, _iterations(solver, extras), message)

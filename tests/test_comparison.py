@@ -1,0 +1,152 @@
+"""``geoavoid compare``: every solver on every scenario, the report, resuming, crashes."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+import yaml
+
+import geoavoid.comparison as comparison_module
+from geoavoid.cli import main
+from geoavoid.comparison import COLUMNS, execute, prepare
+from geoavoid.comparison_report import shifted_geometric_mean, solver_ranking
+from geoavoid.config import build_controller
+from geoavoid.simulation import simulate
+
+from conftest import CONFIGS
+
+
+@pytest.fixture(scope="module")
+def comparison():
+    return prepare(CONFIGS / "solver_comparison.yaml")
+
+
+def test_matrix_covers_every_scenario_controller_and_solver(comparison):
+    assert set(comparison.scenarios) == {"paper_simulation", "paper_experiment", "cylinder_vertical"}
+    assert {"osqp", "proxqp", "quadprog", "daqp", "clarabel", "piqp"} <= set(comparison.solvers)
+    qp_controllers = {"qp", "qp_linearized", "qp_damper"}
+    n_qp = sum(r.mode == "qp" for r in comparison.runs)
+    assert n_qp == 3 * len(qp_controllers) * len(comparison.solvers)
+    assert len(comparison.runs) == n_qp + 3 * 2
+
+
+TRAJECTORY_TOL = 1e-5  # [rad]: solvers at their stated tolerances over 400-800 steps
+
+
+def test_every_solver_solves_every_scenario_and_trajectories_agree(comparison):
+    reference = {}
+    checked = 0
+    for run in comparison.runs:
+        if run.mode != "qp":
+            continue
+        cc = run.controller_config.model_copy(update={"solver_settings": run.solver_settings})
+        result = simulate(comparison.scenarios[run.scenario], build_controller(cc, comparison.config.units, run.solver))
+        assert not result.stopped and set(result.status) == {"ok"}, run.key
+        key = (run.scenario, run.controller)
+        if key not in reference:
+            reference[key] = result
+            continue
+        assert np.abs(result.q - reference[key].q).max() < TRAJECTORY_TOL, run.key
+        checked += 1
+    assert checked >= 3 * 3 * (len(comparison.solvers) - 1)
+
+
+def test_rows_keep_safe_distance_in_the_comparison(comparison):
+    run = next(r for r in comparison.runs if r.controller == "qp_linearized" and r.solver == "daqp" and r.scenario == "cylinder_vertical")
+    row, result = execute(comparison, run)
+    assert row["status"] == "ok" and row["min_gap_m"] > 0.010 - 0.2e-3
+    weak = next(r for r in comparison.runs if r.controller == "minimum_norm" and r.scenario == "cylinder_vertical")
+    assert execute(comparison, weak)[0]["penetrates"] is True
+
+
+@pytest.fixture()
+def small_config(tmp_path):
+    """A comparison of one short scenario, two controllers and two solvers."""
+    scenario = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    scenario["task"]["duration"] = 0.1
+    scenario["name"] = "short"
+    (tmp_path / "short.yaml").write_text(yaml.safe_dump(scenario))
+    config = {
+        "name": "small",
+        "units": "mm",
+        "scenarios": ["short.yaml"],
+        "solvers": ["daqp", "osqp"],
+        "solver_settings": {"osqp": {"tight": {"eps_abs": 1e-9, "eps_rel": 1e-9}, "loose": {"eps_abs": 1e-4, "eps_rel": 1e-4}}},
+        "controllers": [
+            {"name": "gp", "mode": "gradient_projection", "k": 1.0},
+            {"name": "qp", "mode": "qp", "k": 1.0, "distance_rows": {"form": "damper", "safe_distance": 10, "influence_distance": 100, "xi": 50}},
+        ],
+    }
+    path = tmp_path / "small.yaml"
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+    return path
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_compare_writes_csv_report_and_figures(small_config, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    rows = _rows(out / "results.csv")
+    assert list(rows[0]) == list(COLUMNS)
+    assert [(r["controller"], r["solver"], r["settings"]) for r in rows] == [
+        ("gp", "-", "-"), ("qp", "daqp", "default"), ("qp", "osqp", "tight"), ("qp", "osqp", "loose"),
+    ]
+    assert all(r["status"] == "ok" for r in rows)
+    assert float(rows[1]["solve_time_p99_s"]) >= float(rows[1]["solve_time_median_s"]) > 0
+    report = (out / "report.md").read_text()
+    for words in ("machine:", "versions:", "sha256", "osqp/tight", "## short", "Shifted geometric mean", "## What failed and why"):
+        assert words in report
+    assert (out / "distances_short.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "solve_times.png").read_bytes()[:4] == b"\x89PNG"
+    # Run again: every row is already there.
+    capsys.readouterr()
+    assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    assert f"resuming: 4 of 4 rows already in {out / 'results.csv'}" in capsys.readouterr().err
+    assert _rows(out / "results.csv") == rows
+
+
+def test_compare_crash_becomes_a_failed_row(small_config, tmp_path, monkeypatch):
+    real = comparison_module.simulate
+
+    def flaky(scenario, controller, progress=None):
+        if getattr(controller, "settings", None) is not None and controller.settings.solver == "osqp":
+            raise RuntimeError("solver exploded")
+        return real(scenario, controller, progress)
+
+    monkeypatch.setattr(comparison_module, "simulate", flaky)
+    out = tmp_path / "out"
+    assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    rows = _rows(out / "results.csv")
+    failed = [r for r in rows if r["status"] == "error"]
+    assert [(r["solver"], r["error"]) for r in failed] == [("osqp", "RuntimeError: solver exploded")] * 2
+    assert "qp / osqp: error: RuntimeError: solver exploded" in (out / "report.md").read_text()
+
+
+def test_shifted_geometric_mean_and_ranking():
+    assert shifted_geometric_mean([10.0, 10.0]) == pytest.approx(10.0)
+    assert shifted_geometric_mean([0.0, 30.0]) == pytest.approx(np.sqrt(10 * 40) - 10)
+    rows = [
+        {"mode": "qp", "solver": s, "settings": "default", "status": "ok", "scenario": "a", "controller": "c", "solve_time_median_s": t}
+        for s, t in (("fast", 1e-5), ("slow", 3e-5))
+    ]
+    ranking = solver_ranking(rows)
+    assert [r[0] for r in ranking] == ["fast", "slow"]
+    assert ranking[1][2] == pytest.approx((30 + 10 - 10) / (10 + 10 - 10))
+
+
+def test_bad_comparison_config(tmp_path, capsys):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({"scenarios": ["missing.yaml"], "controllers": [{"name": "gp", "mode": "gradient_projection", "k": 1.0}]}))
+    assert main(["compare", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == f"error: {path}: scenarios[0]: scenario config 'missing.yaml' not found\n"
+    path.write_text(yaml.safe_dump({"scenarios": [str(CONFIGS / "paper_simulation.yaml")], "solvers": ["cplex"],
+                                    "controllers": [{"name": "gp", "mode": "gradient_projection", "k": 1.0}]}))
+    assert main(["compare", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {path}: solvers[0]: QP solver 'cplex' is not installed; installed: [")
+    assert not (tmp_path / "out").exists()
