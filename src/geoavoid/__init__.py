@@ -9,12 +9,14 @@ from .controllers.base import ControlContext, Controller, StepResult
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
+from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
+from .config import load_scenario
 from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
 from .geometry import Capsule, Cylinder, Proximity, Sphere
 from .potential import QuadraticPotential
 from .robot import DHRow, KinematicState, LinkSpec, Robot
 from .scenario import Scenario
-from .simulation import simulate
+from .simulation import evaluate, simulate
 from .task import EndEffectorVelocityTask
 
 __version__ = "0.1.0"
@@ -27,6 +29,7 @@ __all__ = [
     "Cylinder",
     "DHRow",
     "Damping",
+    "DistanceRows",
     "EndEffectorVelocityTask",
     "GeoavoidError",
     "GradientProjection",
@@ -36,11 +39,16 @@ __all__ = [
     "ModelError",
     "NoSolutionFound",
     "Proximity",
+    "QPController",
+    "QPSettings",
     "QuadraticPotential",
     "Robot",
     "Scenario",
     "SolverError",
     "StepResult",
     "__version__",
+    "build_qp",
+    "evaluate",
+    "load_scenario",
     "simulate",
 ]

@@ -528,6 +528,11 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
     )
 
 
+def load_scenario(path: str | Path) -> Scenario:
+    """The SI :class:`Scenario` of a config file (its controllers are not built)."""
+    return build_scenario(load_config(path), path)
+
+
 def _damping(dc: DampingConfig) -> Damping:
     return Damping(dc.method, dc.mu, dc.epsilon)
 

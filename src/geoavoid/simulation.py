@@ -21,12 +21,35 @@ from .results import SimulationResult, StepLog
 from .scenario import Scenario
 
 
-def evaluate(scenario: Scenario, q: np.ndarray, t: float, step: int, p0, R0) -> tuple[ControlContext, np.ndarray]:
-    """Build the :class:`ControlContext` at ``q`` and return it with the pose error."""
+def evaluate(
+    scenario: Scenario,
+    q: np.ndarray,
+    t: float = 0.0,
+    step: int = 0,
+    p0: np.ndarray | None = None,
+    R0: np.ndarray | None = None,
+    xdot: np.ndarray | None = None,
+) -> tuple[ControlContext, np.ndarray]:
+    """The :class:`ControlContext` of one step at ``q``, and the task pose error.
+
+    Args:
+        scenario: The scenario (robot, obstacles, task, potential, dt).
+        q: Configuration, shape (nq,) [rad].
+        t: Time [s] of the step (for the desired pose).
+        step: Index of the step.
+        p0: Initial end-effector position [m]; default the current one (zero error).
+        R0: Initial end-effector rotation; default the current one.
+        xdot: Task twist to command [m/s, rad/s]; default the scenario task's command.
+
+    Returns:
+        ``(ctx, error)`` with ``error`` the pose error (6,) [m, rad].
+    """
     robot = scenario.robot
     kin = robot.kinematics(q)
     pairs = scenario.pairs.evaluate(kin)
     potential = scenario.potential.evaluate(pairs)
+    if p0 is None or R0 is None:
+        p0, R0 = kin.ee_position - scenario.task.velocity[:3] * t, kin.ee_rotation
     error = scenario.task.error(t, kin, p0, R0)
     ctx = ControlContext(
         step=step,
@@ -36,7 +59,7 @@ def evaluate(scenario: Scenario, q: np.ndarray, t: float, step: int, p0, R0) -> 
         kin=kin,
         pairs=pairs,
         potential=potential,
-        xdot=scenario.task.command(error),
+        xdot=scenario.task.command(error) if xdot is None else np.asarray(xdot, dtype=float),
         q_min=robot.q_min,
         q_max=robot.q_max,
         qdot_max=robot.qdot_max,
