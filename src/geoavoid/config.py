@@ -168,11 +168,19 @@ ObstacleConfig = Annotated[Union[SphereConfig, CylinderConfig], Field(discrimina
 # ---------------------------------------------------------------- task, potential
 
 
+class OscillationConfig(_Model):
+    """A moving target: ``amplitude`` [length] of a sinusoid of ``frequency`` [Hz] on the position."""
+
+    amplitude: Vec3
+    frequency: Positive
+
+
 class TaskConfig(_Model):
     """The end-effector motion and the timing of the run."""
 
     initial_joints: list[Angle] | None = None
     velocity: Vec6
+    oscillation: OscillationConfig | None = None
     feedback_gain: NonNegative = 0.0
     dt: Positive
     duration: Positive
@@ -385,6 +393,21 @@ def _short(value: Any) -> str:
 # ---------------------------------------------------------------- loading
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A safe YAML loader that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def read_yaml(path: str | Path) -> Any:
     """Read a YAML file; raise :class:`ConfigError` if missing, unreadable or invalid."""
     p = Path(path)
@@ -395,14 +418,14 @@ def read_yaml(path: str | Path) -> Any:
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(str(path), "", f"cannot read the file ({err.__class__.__name__}: {err})") from err
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
         raise ConfigError(str(path), "", f"invalid YAML at {where}: {problem}") from err
     if data is None:
-        raise ConfigError(str(path), "", "the file is empty; expected a mapping of config keys")
+        raise ConfigError(str(path), "", "the file is empty (or only comments); expected a mapping of config keys")
     if not isinstance(data, dict):
         raise ConfigError(str(path), "", f"expected a mapping of config keys; got {type(data).__name__}")
     return data
@@ -521,7 +544,12 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
         robot=robot,
         obstacles=obstacles,
         q0=q0,
-        task=EndEffectorVelocityTask(velocity, tc.feedback_gain),
+        task=EndEffectorVelocityTask(
+            velocity,
+            tc.feedback_gain,
+            None if tc.oscillation is None else np.array(tc.oscillation.amplitude) * scale,
+            0.0 if tc.oscillation is None else tc.oscillation.frequency,
+        ),
         potential=potential,
         dt=tc.dt,
         duration=tc.duration,

@@ -9,8 +9,10 @@ there (the last row's velocity is computed but not integrated).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -19,6 +21,8 @@ from .controllers.base import ControlContext, Controller, StepResult
 from .exceptions import NoSolutionFound
 from .results import SimulationResult, StepLog
 from .scenario import Scenario
+
+logger = logging.getLogger(__name__)
 
 
 def evaluate(
@@ -49,7 +53,9 @@ def evaluate(
     pairs = scenario.pairs.evaluate(kin)
     potential = scenario.potential.evaluate(pairs)
     if p0 is None or R0 is None:
-        p0, R0 = kin.ee_position - scenario.task.velocity[:3] * t, kin.ee_rotation
+        p_now, _ = scenario.task.desired_pose(t, np.zeros(3), np.eye(3))
+        p0 = kin.ee_position - p_now
+        R0 = pin.exp3(-scenario.task.velocity[3:] * t) @ kin.ee_rotation
     error = scenario.task.error(t, kin, p0, R0)
     ctx = ControlContext(
         step=step,
@@ -59,7 +65,7 @@ def evaluate(
         kin=kin,
         pairs=pairs,
         potential=potential,
-        xdot=scenario.task.command(error) if xdot is None else np.asarray(xdot, dtype=float),
+        xdot=scenario.task.command(t, error) if xdot is None else np.asarray(xdot, dtype=float),
         q_min=robot.q_min,
         q_max=robot.q_max,
         qdot_max=robot.qdot_max,
@@ -104,6 +110,10 @@ def simulate(
             stopped = str(err)
             log.truncate(k)
             break
+        if not np.all(np.isfinite(result.qdot)):
+            # Never integrate or record a non-finite velocity: hold still and say so.
+            logger.warning("%s: step %d: non-finite joint velocity; holding still", controller.name, k)
+            result = replace(result, qdot=np.zeros(robot.nv), status="nonfinite", fallback="hold")
         log.record(k, t, ctx, error, result)
         if k < n:
             q = pin.integrate(robot.model, q, result.qdot * scenario.dt)

@@ -1,9 +1,15 @@
 r"""The end-effector task: a constant twist in the base frame, with optional feedback.
 
 The desired pose starts at the initial end-effector pose :math:`(p_0, R_0)` and
-moves with the constant twist :math:`\dot x_d = [v; \omega]` [m/s, rad/s]:
+moves with the twist :math:`[v; \omega]` [m/s, rad/s], plus an optional
+oscillation of the position with amplitude :math:`a` [m] and frequency
+:math:`f` [Hz] (a moving target):
 
-.. math:: p_d(t) = p_0 + v t, \qquad R_d(t) = \exp(\hat\omega t) R_0
+.. math::
+
+    p_d(t) = p_0 + v t + a \sin(2\pi f t), \qquad R_d(t) = \exp(\hat\omega t) R_0
+
+    \dot x_d(t) = [v + 2\pi f a \cos(2\pi f t);\ \omega]
 
 The commanded task velocity is :math:`\dot x = \dot x_d + K e` with the pose
 error :math:`e = [p_d - p;\ \log(R_d R^T)]` [m, rad] and gain :math:`K` [1/s];
@@ -31,12 +37,26 @@ class EndEffectorVelocityTask:
 
     velocity: np.ndarray
     feedback_gain: float = 0.0
+    amplitude: np.ndarray | None = None
+    frequency: float = 0.0
 
     def desired_pose(
         self, t: float, p0: np.ndarray, R0: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Desired position [m] and rotation at time ``t`` [s]."""
-        return p0 + self.velocity[:3] * t, pin.exp3(self.velocity[3:] * t) @ R0
+        p = p0 + self.velocity[:3] * t
+        if self.amplitude is not None:
+            p = p + self.amplitude * np.sin(2.0 * np.pi * self.frequency * t)
+        return p, pin.exp3(self.velocity[3:] * t) @ R0
+
+    def desired_twist(self, t: float) -> np.ndarray:
+        """Feed-forward twist :math:`\\dot x_d(t)`, shape (6,) [m/s, rad/s]."""
+        if self.amplitude is None:
+            return self.velocity
+        omega = 2.0 * np.pi * self.frequency
+        twist = self.velocity.copy()
+        twist[:3] += self.amplitude * omega * np.cos(omega * t)
+        return twist
 
     def error(
         self, t: float, kin: KinematicState, p0: np.ndarray, R0: np.ndarray
@@ -45,8 +65,9 @@ class EndEffectorVelocityTask:
         p_d, R_d = self.desired_pose(t, p0, R0)
         return np.concatenate([p_d - kin.ee_position, pin.log3(R_d @ kin.ee_rotation.T)])
 
-    def command(self, error: np.ndarray) -> np.ndarray:
-        """Commanded task velocity :math:`\\dot x_d + K e`, shape (6,)."""
+    def command(self, t: float, error: np.ndarray) -> np.ndarray:
+        """Commanded task velocity :math:`\\dot x_d(t) + K e`, shape (6,)."""
+        twist = self.desired_twist(t)
         if self.feedback_gain == 0.0:
-            return self.velocity
-        return self.velocity + self.feedback_gain * error
+            return twist
+        return twist + self.feedback_gain * error
