@@ -92,6 +92,10 @@ def run(config: str, out: str | None) -> int:
     plot_distances(scenario, results, out_dir / "distances.png")
     plot_scene(scenario, results, out_dir / "scene.png")
     print(summary_table(results))
+    for res in results:
+        note = res.notes()
+        if note and not res.stopped:
+            print(f"note: {res.controller}: {note}")
     print(f"results written to {out_dir}/")
     stopped = [res for res in results if res.stopped]
     for res in stopped:

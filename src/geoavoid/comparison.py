@@ -40,6 +40,7 @@ from .config import (
     SettingValue,
     _Model,
     build_controller,
+    build_controllers,
     build_scenario,
     read_yaml,
     validate,
@@ -128,6 +129,7 @@ def prepare(path: str | Path) -> Comparison:
             raise ConfigError(str(path), f"scenarios[{i}]", f"scenario config {entry!r} not found")
         experiment: ExperimentConfig = validate(ExperimentConfig, read_yaml(scenario_path), scenario_path)
         scenario = build_scenario(experiment, scenario_path)
+        build_controllers(experiment, scenario_path, scenario.robot.nv)  # validated, then ignored
         if scenario.name in scenarios:
             raise ConfigError(str(path), f"scenarios[{i}]", f"scenario name {scenario.name!r} appears twice")
         scenarios[scenario.name] = scenario

@@ -21,6 +21,7 @@ import ast
 import difflib
 import math
 import operator
+import types
 import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
@@ -308,7 +309,7 @@ def _unwrap(annotation: Any) -> Any:
         origin = typing.get_origin(annotation)
         if origin is Annotated:
             annotation = typing.get_args(annotation)[0]
-        elif origin is Union or str(origin) == "types.UnionType":
+        elif origin is Union or origin is types.UnionType:
             args = [a for a in typing.get_args(annotation) if a is not type(None)]
             if len(args) == 1:
                 annotation = args[0]

@@ -125,6 +125,24 @@ class SimulationResult:
             "pairs": {name: self.pair_summary(j) for j, name in enumerate(self.pair_names)},
         }
 
+    def notes(self) -> str:
+        """One line saying what happened beyond plain success ("" when nothing did)."""
+        parts = []
+        if self.stopped:
+            parts.append(f"stopped: {self.stopped}")
+        counts = Counter(str(s) for s in self.status)
+        for status in sorted(counts):
+            if status != "ok":
+                parts.append(f"{counts[status]} steps {status}")
+        fallbacks = Counter(str(f) for f in self.fallback if f)
+        for name in sorted(fallbacks):
+            parts.append(f"{fallbacks[name]} x fallback {name}")
+        for j, name in enumerate(self.pair_names):
+            inside = np.flatnonzero(self.gap[:, j] < 0.0)
+            if len(inside):
+                parts.append(f"{name} penetrates from t = {self.t[inside[0]]:.3f} s")
+        return "; ".join(parts)
+
     def timeseries_csv(self) -> str:
         """The time series as CSV text, one row per sample."""
         buffer = io.StringIO()

@@ -1,0 +1,2 @@
+# expect key: 
+# expect message: the file is empty

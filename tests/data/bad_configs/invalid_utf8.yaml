@@ -1,0 +1,3 @@
+# expect key: 
+# expect message: cannot read the file
+name: ÿþ

@@ -1,0 +1,3 @@
+# expect key: 
+# expect message: the file is empty
+# nothing here

@@ -1,0 +1,3 @@
+# expect key: 
+# expect message: expected a mapping of config keys; got str
+just a string

@@ -1,0 +1,7 @@
+# expect key: 
+# expect message: invalid YAML at line
+name: x
+robot:
+  dh:
+    rows: []
+   links: []

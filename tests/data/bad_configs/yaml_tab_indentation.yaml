@@ -1,0 +1,5 @@
+# expect key: 
+# expect message: invalid YAML at line
+name: x
+robot:
+	dh: 1

@@ -1,0 +1,71 @@
+"""The corpus of malformed configs: one line naming the file, the key and what was expected.
+
+Each file of ``tests/data/bad_configs/`` starts with two comment lines:
+``# expect key: <key path>`` and ``# expect message: <words of the message>``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from geoavoid.cli import main
+
+CORPUS = Path(__file__).parent / "data" / "bad_configs"
+FILES = sorted(CORPUS.glob("*.yaml"))
+
+
+def _expectation(path: Path) -> tuple[str, str]:
+    lines = path.read_bytes().decode("utf-8", errors="replace").splitlines()
+    key = lines[0].removeprefix("# expect key:").strip()
+    message = lines[1].removeprefix("# expect message:").strip()
+    return key, message
+
+
+def test_corpus_is_large_enough():
+    assert len(FILES) >= 40
+
+
+def _check(err: str, path: Path) -> None:
+    key, message = _expectation(path)
+    assert err.count("\n") == 1 and err.endswith("\n"), err
+    assert "Traceback" not in err
+    prefix = f"error: {path}: {key}: " if key else f"error: {path}: "
+    assert err.startswith(prefix), err
+    assert message in err, err
+
+
+@pytest.mark.parametrize("path", FILES, ids=[f.stem for f in FILES])
+def test_run_rejects_bad_config(path, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    _check(capsys.readouterr().err, path)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("path", FILES, ids=[f.stem for f in FILES])
+def test_compare_rejects_bad_scenario_config(path, tmp_path, capsys):
+    comparison = tmp_path / "comparison.yaml"
+    comparison.write_text(yaml.safe_dump({
+        "scenarios": [str(path)],
+        "solvers": ["daqp"],
+        "controllers": [{"name": "gp", "mode": "gradient_projection", "k": 1.0}],
+    }))
+    out = tmp_path / "out"
+    assert main(["compare", str(comparison), "--out", str(out)]) == 2
+    # A scenario's own controllers are ignored by compare, but still validated.
+    _check(capsys.readouterr().err, path)
+    assert not out.exists()
+
+
+def test_missing_and_unreadable_files(tmp_path, capsys):
+    for command in ("run", "compare"):
+        missing = tmp_path / "nope.yaml"
+        assert main([command, str(missing)]) == 2
+        assert capsys.readouterr().err == f"error: {missing}: file not found\n"
+        folder = tmp_path / "folder.yaml"
+        folder.mkdir(exist_ok=True)
+        assert main([command, str(folder)]) == 2
+        assert capsys.readouterr().err.startswith(f"error: {folder}: cannot read the file (IsADirectoryError")
