@@ -9,7 +9,8 @@ with a task slack :math:`s` (6) [m/s, rad/s] when the task is relaxed:
 
     \text{s.t.}\ J \dot q = \dot x \quad (\text{or } J \dot q + s = \dot x)
 
-    \max(-\dot q_{max}, (q_{min} - q)/\Delta t) \le \dot q \le \min(\dot q_{max}, (q_{max} - q)/\Delta t)
+    \mathrm{clip}\big(\tfrac{q_{min} - q}{\Delta t}\big) \le \dot q \le \mathrm{clip}\big(\tfrac{q_{max} - q}{\Delta t}\big),
+    \quad \mathrm{clip} \text{ to } [-\dot q_{max}, \dot q_{max}]
 
     \text{linearised: } d_i + \Delta t\, \nabla d_i \cdot \dot q \ge d_s
     \quad\text{or damper: } \nabla d_i \cdot \dot q \ge -\xi \frac{d_i - d_s}{d_{in} - d_s}
@@ -112,18 +113,16 @@ class QPProblem(NamedTuple):
 def joint_velocity_bounds(ctx: ControlContext) -> tuple[np.ndarray, np.ndarray]:
     r"""Box bounds on :math:`\dot q` [rad/s] from the speed and position limits.
 
-    .. math:: \max(-\dot q_{max}, (q_{min} - q)/\Delta t) \le \dot q \le \min(\dot q_{max}, (q_{max} - q)/\Delta t)
+    .. math:: \mathrm{clip}\Big(\frac{q_{min} - q}{\Delta t}, \pm\dot q_{max}\Big) \le \dot q \le \mathrm{clip}\Big(\frac{q_{max} - q}{\Delta t}, \pm\dot q_{max}\Big)
 
-    Outside the position limits the bound that would exclude the way back is
-    relaxed (``lb <= ub`` always holds). Unlimited entries become ``UNBOUNDED``.
+    The position bounds are clamped into the speed limits, so that outside the
+    position limits the joint heads back at (at most) its top speed;
+    ``lb <= ub`` always holds. Unlimited entries become ``UNBOUNDED``.
     """
     vmax = np.minimum(ctx.qdot_max, UNBOUNDED)
-    lb = np.maximum(-vmax, (ctx.q_min - ctx.q) / ctx.dt)
-    ub = np.minimum(vmax, (ctx.q_max - ctx.q) / ctx.dt)
-    lb = np.clip(lb, -UNBOUNDED, UNBOUNDED)
-    ub = np.clip(ub, -UNBOUNDED, UNBOUNDED)
-    lb = np.minimum(lb, ub)
-    return lb, ub
+    lb = np.clip((ctx.q_min - ctx.q) / ctx.dt, -vmax, vmax)
+    ub = np.clip((ctx.q_max - ctx.q) / ctx.dt, -vmax, vmax)
+    return np.minimum(lb, ub), ub
 
 
 def distance_rows(ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
