@@ -1,0 +1,150 @@
+"""Randomised soak: many seeded scenarios, every mode; counts collisions, fallbacks, NaN, crashes.
+
+Each scenario draws a random posture of the Table 1 robot (avoiding the
+stretched singularity), 1-3 random spheres and cylinders placed near the
+links (clear of them at the start), and a random end-effector velocity, then
+runs every mode for ``duration`` seconds.
+
+    python experiments/soak.py [--scenarios 1000] [--seed 0] [--duration 0.5] [--out DIR]
+
+writes ``DIR/soak.json`` and prints a table per mode: runs, collision-free
+runs, runs that hit each fallback, NaN runs, crashed runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from geoavoid import (
+    Damping,
+    DistanceRows,
+    GradientProjection,
+    MinimumNorm,
+    QPController,
+    QPSettings,
+    load_scenario,
+    simulate,
+)
+from geoavoid.geometry import Cylinder, Sphere
+from geoavoid.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+DAMPING = Damping("adaptive", 0.05, 0.05)
+
+
+def controllers():
+    """Every mode, as the soak runs them."""
+    return [
+        MinimumNorm("minimum_norm", DAMPING),
+        GradientProjection("gradient_projection", 1.0, DAMPING),
+        QPController("qp", QPSettings(solver="daqp", k=1.0)),
+        QPController("qp_linearized", QPSettings(solver="daqp", k=0.01, rows=DistanceRows("linearized", 0.005, 0.1))),
+        QPController("qp_damper", QPSettings(solver="daqp", k=0.01, rows=DistanceRows("damper", 0.005, 0.1, 0.05))),
+    ]
+
+
+def random_scenario(base: Scenario, rng: np.random.Generator, duration: float, index: int) -> Scenario:
+    """A random posture, obstacles near the links (clear at the start) and a random task."""
+    robot = base.robot
+    while True:
+        q0 = rng.uniform(-np.pi, np.pi, robot.nq)
+        kin = robot.kinematics(q0)
+        if np.linalg.svd(kin.J, compute_uv=False)[-1] > 0.05:
+            break
+    obstacles = []
+    for k in range(rng.integers(1, 4)):
+        link = rng.integers(len(robot.links))
+        a, b = kin.segment_start[link], kin.segment_end[link]
+        point = a + rng.uniform(0, 1) * (b - a)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        radius = rng.uniform(0.03, 0.1)
+        for _ in range(50):
+            clearance = rng.uniform(0.01, 0.08)
+            centre = point + direction * (radius + robot.links[link].radius + clearance)
+            if rng.uniform() < 0.5:
+                obstacle = Sphere(f"sphere{k}", centre, radius)
+            else:
+                axis = rng.normal(size=3)
+                axis *= rng.uniform(0.05, 0.2) / np.linalg.norm(axis)
+                obstacle = Cylinder(f"cylinder{k}", centre - axis, centre + axis, radius)
+            trial = Scenario("trial", robot, (*obstacles, obstacle), q0, base.task, base.potential, base.dt, duration)
+            if trial.pairs.evaluate(kin).gap.min() > 0.01:
+                obstacles.append(obstacle)
+                break
+    velocity = np.concatenate([rng.normal(size=3) * 0.03, np.zeros(3)])
+    weights = np.ones(len(robot.links) * len(obstacles))
+    return Scenario(
+        f"soak{index}", robot, tuple(obstacles), q0, replace(base.task, velocity=velocity),
+        replace(base.potential, weights=weights), base.dt, duration,
+    )
+
+
+def soak(n_scenarios: int = 1000, seed: int = 0, duration: float = 0.5) -> dict:
+    """Run the soak; return per-mode counts."""
+    base = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
+    rng = np.random.default_rng(seed)
+    modes: dict[str, dict] = {}
+    start = time.perf_counter()
+    for i in range(n_scenarios):
+        scenario = random_scenario(base, rng, duration, i)
+        for controller in controllers():
+            stats = modes.setdefault(controller.name, {
+                "runs": 0, "collision_free": 0, "nan_runs": 0, "crashed_runs": 0,
+                "runs_with_fallback": Counter(), "steps_with_fallback": Counter(), "crashes": [],
+            })
+            stats["runs"] += 1
+            try:
+                result = simulate(scenario, controller)
+            except Exception as err:  # noqa: BLE001 - counting crashes is the point
+                stats["crashed_runs"] += 1
+                stats["crashes"].append(f"{scenario.name}: {type(err).__name__}: {err}")
+                continue
+            arrays = (result.q, result.qdot, result.gap, result.H)
+            if not all(np.all(np.isfinite(a)) for a in arrays):
+                stats["nan_runs"] += 1
+            if result.gap.size == 0 or result.gap.min() >= 0:
+                stats["collision_free"] += 1
+            fired = Counter(str(f) for f in result.fallback if f)
+            for name, count in fired.items():
+                stats["runs_with_fallback"][name] += 1
+                stats["steps_with_fallback"][name] += count
+    for stats in modes.values():
+        stats["runs_with_fallback"] = dict(stats["runs_with_fallback"])
+        stats["steps_with_fallback"] = dict(stats["steps_with_fallback"])
+    return {
+        "scenarios": n_scenarios, "seed": seed, "duration_s": duration,
+        "wall_time_s": time.perf_counter() - start, "modes": modes,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line of the soak."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--duration", type=float, default=0.5)
+    parser.add_argument("--out", default="results/soak")
+    args = parser.parse_args(argv)
+    report = soak(args.scenarios, args.seed, args.duration)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "soak.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(f"{report['scenarios']} scenarios x {len(report['modes'])} modes, {report['duration_s']} s each, "
+          f"seed {report['seed']}, {report['wall_time_s']:.0f} s wall")
+    print(f"{'mode':<22} {'runs':>6} {'collision-free':>15} {'NaN':>5} {'crashed':>8}  fallbacks (runs)")
+    for mode, s in report["modes"].items():
+        print(f"{mode:<22} {s['runs']:>6} {s['collision_free']:>15} {s['nan_runs']:>5} {s['crashed_runs']:>8}  {s['runs_with_fallback'] or '-'}")
+    return 1 if any(s["nan_runs"] or s["crashed_runs"] for s in report["modes"].values()) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
