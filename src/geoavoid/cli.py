@@ -222,6 +222,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("interrupted: files already written are complete; run the same command again to resume", file=sys.stderr)
+        return 130
     except GeoavoidError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
