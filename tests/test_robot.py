@@ -194,3 +194,26 @@ def test_dh_errors():
         dh_model(_rows(), convention="craig")  # type: ignore[arg-type]
     with pytest.raises(ModelError, match="link names must be unique"):
         Robot.from_dh(_rows(), [LinkSpec("a", "frame_0", "frame_3", 0.04)] * 2)
+
+
+def test_panda_config_runs_every_controller(tmp_path):
+    """configs/panda_obstacles.yaml: min-norm hits the ball, gradient projection and the
+    QP with the damper do not (needs the robots extra)."""
+    from conftest import CONFIGS
+
+    from geoavoid.config import build_controllers, build_scenario, load_config
+    from geoavoid.robots import example_robot_data_dir
+    from geoavoid.simulation import simulate
+
+    try:
+        example_robot_data_dir()
+    except ModelError:
+        pytest.skip("example-robot-data not installed (pip install 'geoavoid[robots]')")
+    path = CONFIGS / "panda_obstacles.yaml"
+    cfg = load_config(path)
+    scenario = build_scenario(cfg, path)
+    assert scenario.robot.nq == 7 and len(scenario.pairs.names) == 9
+    runs = {c.name: simulate(scenario, c) for c in build_controllers(cfg, path, scenario.robot.nv)}
+    assert runs["minimum_norm"].gap.min() < 0
+    assert runs["gradient_projection"].gap.min() > 0
+    assert runs["qp_damper"].gap.min() > 0.01 - 2e-4 and set(runs["qp_damper"].status) == {"ok"}

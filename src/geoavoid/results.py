@@ -150,7 +150,10 @@ class SimulationResult:
         header = ["t"] + [f"q{i + 1}" for i in range(self.q.shape[1])]
         for name in self.pair_names:
             header += [f"centre_{name}", f"gap_{name}"]
-        header += ["H", "ee_position_error", "ee_orientation_error", "qdot_norm", "sigma_min", "status"]
+        header += [
+            "H", "ee_position_error", "ee_orientation_error", "qdot_norm", "sigma_min", "status",
+            "fallback", "build_time", "solve_time", "iterations", "active_rows", "slack_norm",
+        ]
         writer.writerow(header)
         qdot_norm = self.qdot_norm
         for k in range(len(self.t)):
@@ -164,6 +167,12 @@ class SimulationResult:
                 f"{qdot_norm[k]:.12g}",
                 f"{self.sigma_min[k]:.12g}",
                 str(self.status[k]),
+                str(self.fallback[k]),
+                f"{self.build_time[k]:.3g}",
+                f"{self.solve_time[k]:.3g}",
+                int(self.iterations[k]),
+                int(self.active_rows[k]),
+                f"{self.slack_norm[k]:.12g}",
             ]
             writer.writerow(row)
         return buffer.getvalue()
