@@ -254,9 +254,14 @@ def test_solver_that_raises(base, monkeypatch):
 
     monkeypatch.setattr(solvers_module.qpsolvers, "solve_problem", boom)
     scenario = replace(base, duration=0.05)
-    result = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
+    result = simulate(scenario, QPController("qp", QPSettings(solver="quadprog", k=1.0)))
     summary = _finite(result)
     assert summary["status_counts"] == {"fallback": 11}
     np.testing.assert_allclose(result.qdot, simulate(scenario, GradientProjection("gp", 1.0)).qdot, atol=1e-12)
+    stopped = simulate(scenario, QPController("qp", QPSettings(solver="quadprog", k=1.0, on_failure=("stop",))))
+    assert stopped.stopped == "step 0: QP has no solution (RuntimeError: boom); active distance rows: none"
+    import daqp
+
+    monkeypatch.setattr(daqp, "solve", boom)  # the native daqp path too
     stopped = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))))
     assert stopped.stopped == "step 0: QP has no solution (RuntimeError: boom); active distance rows: none"

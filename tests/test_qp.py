@@ -148,7 +148,7 @@ def test_stop_policy_from_the_cli(tmp_path, capsys):
     config.write_text(yaml.safe_dump(data))
     assert main(["run", str(config), "--out", str(tmp_path / "out")]) == 1
     err = capsys.readouterr().err
-    assert err.endswith("error: qp: step 0: QP has no solution (no solution); active distance rows: none\n")
+    assert err.endswith("error: qp: step 0: QP has no solution (infeasible (daqp exit flag -1)); active distance rows: none\n")
     assert (tmp_path / "out" / "summary.json").is_file()  # what was computed is kept
 
 

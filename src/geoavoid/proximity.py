@@ -87,8 +87,48 @@ class PairModel:
         self.obstacle_radius[self.sphere_pairs] = self._sphere_radius
         self.obstacle_radius[self.cylinder_pairs] = self._cyl_radius
 
-    def evaluate(self, kin: KinematicState) -> PairDistances:
-        """Gaps and centre distances of every pair at the state ``kin``."""
+    def _spheres_fast(self, a, b, J_a, J_b) -> PairDistances | None:
+        """All-sphere scenes: the clamped projection and its gradient in a few array calls.
+
+        Same formulas as :func:`~geoavoid.geometry.distance.capsule_sphere`; returns
+        None when a sphere centre lies on a link axis (the plain path then picks
+        the normal).
+        """
+        c = self._sphere_center
+        u = b - a
+        uu = np.einsum("ij,ij->i", u, u)
+        t = np.einsum("ij,ij->i", c - a, u) / np.where(uu > 0.0, uu, 1.0)
+        np.clip(t, 0.0, 1.0, out=t)
+        p = a + t[:, None] * u
+        diff = c - p
+        centre = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        if centre.min(initial=np.inf) < 1e-15:
+            return None
+        n = diff / centre[:, None]
+        J_point = J_a + t[:, None, None] * (J_b - J_a)  # [m/rad]
+        gradient = -np.matmul(n[:, None, :], J_point)[:, 0, :]
+        gap = centre - self._sphere_radius - self.r0
+        r0 = self.r0[:, None]
+        proximity = Proximity(gap, p + r0 * n, c - self._sphere_radius[:, None] * n, n, t)
+        return PairDistances(gap, gradient, centre, gradient, proximity)
+
+    def evaluate(self, kin: KinematicState, fast: bool = True) -> PairDistances:
+        """Gaps and centre distances of every pair at the state ``kin``.
+
+        Args:
+            kin: Kinematics of the robot.
+            fast: Take the lean path for all-sphere scenes (same numbers to
+                rounding); False always runs the general kernels.
+        """
+        if fast and len(self.cylinder_pairs) == 0 and self.n_pairs:
+            li = self.link_index
+            result = self._spheres_fast(kin.segment_start[li], kin.segment_end[li], kin.J_start[li], kin.J_end[li])
+            if result is not None:
+                return result
+        return self._evaluate_plain(kin)
+
+    def _evaluate_plain(self, kin: KinematicState) -> PairDistances:
+        """The general path: batched kernels per obstacle kind."""
         P = self.n_pairs
         nv = kin.J.shape[1]
         a = kin.segment_start[self.link_index]

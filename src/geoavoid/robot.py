@@ -247,6 +247,9 @@ class Robot:
     def kinematics(self, q: np.ndarray) -> KinematicState:
         """Forward kinematics and Jacobians at ``q``.
 
+        One ``computeJointJacobians`` (which runs the forward kinematics), one
+        ``updateFramePlacements``, then one ``getFrameJacobian`` per frame used.
+
         Args:
             q: Configuration, shape (nq,) [rad].
 
@@ -257,22 +260,20 @@ class Robot:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        J = pin.getFrameJacobian(model, data, self.ee_frame_id, world)
-        points = np.empty((len(self._point_ids), 3))
-        J_points = np.empty((len(self._point_ids), 3, model.nv))
-        for k, frame_id in enumerate(self._point_ids):
-            points[k] = data.oMf[frame_id].translation
-            J_points[k] = pin.getFrameJacobian(model, data, frame_id, world)[:3]
-        ee = data.oMf[self.ee_frame_id]
+        oMf = data.oMf
+        points = np.array([oMf[i].translation for i in self._point_ids])
+        J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
+        ee = oMf[self.ee_frame_id]
+        start, end = self._start_index, self._end_index
         return KinematicState(
             q=np.array(q, dtype=float),
             ee_position=ee.translation.copy(),
             ee_rotation=ee.rotation.copy(),
-            J=np.array(J),
-            segment_start=points[self._start_index],
-            segment_end=points[self._end_index],
-            J_start=J_points[self._start_index],
-            J_end=J_points[self._end_index],
+            J=pin.getFrameJacobian(model, data, self.ee_frame_id, world),
+            segment_start=points[start],
+            segment_end=points[end],
+            J_start=J_points[start],
+            J_end=J_points[end],
         )
 
     @classmethod

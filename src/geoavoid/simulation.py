@@ -33,6 +33,7 @@ def evaluate(
     p0: np.ndarray | None = None,
     R0: np.ndarray | None = None,
     xdot: np.ndarray | None = None,
+    fast: bool = True,
 ) -> tuple[ControlContext, np.ndarray]:
     """The :class:`ControlContext` of one step at ``q``, and the task pose error.
 
@@ -44,13 +45,14 @@ def evaluate(
         p0: Initial end-effector position [m]; default the current one (zero error).
         R0: Initial end-effector rotation; default the current one.
         xdot: Task twist to command [m/s, rad/s]; default the scenario task's command.
+        fast: Lean distance path for all-sphere scenes (False: the general kernels).
 
     Returns:
         ``(ctx, error)`` with ``error`` the pose error (6,) [m, rad].
     """
     robot = scenario.robot
     kin = robot.kinematics(q)
-    pairs = scenario.pairs.evaluate(kin)
+    pairs = scenario.pairs.evaluate(kin, fast)
     potential = scenario.potential.evaluate(pairs)
     if p0 is None or R0 is None:
         p_now, _ = scenario.task.desired_pose(t, np.zeros(3), np.eye(3))
@@ -78,6 +80,7 @@ def simulate(
     scenario: Scenario,
     controller: Controller,
     progress: Callable[[int, int], None] | None = None,
+    fast: bool = True,
 ) -> SimulationResult:
     """Run ``controller`` on ``scenario`` and record every sample.
 
@@ -85,6 +88,7 @@ def simulate(
         scenario: The scenario.
         controller: Any :class:`~geoavoid.controllers.base.Controller`.
         progress: Called as ``progress(step, n_steps)`` after each step.
+        fast: Lean distance path (see :func:`evaluate`); controllers have their own.
 
     Returns:
         The :class:`~geoavoid.results.SimulationResult` of the run. When the
@@ -103,7 +107,7 @@ def simulate(
     stopped = ""
     for k in range(n + 1):
         t = k * scenario.dt
-        ctx, error = evaluate(scenario, q, t, k, p0, R0)
+        ctx, error = evaluate(scenario, q, t, k, p0, R0, fast=fast)
         try:
             result: StepResult = controller.step(ctx)
         except NoSolutionFound as err:

@@ -77,11 +77,52 @@ def _status(extras: dict[str, Any]) -> str:
     return ""
 
 
+_DAQP_EXIT = {
+    1: "solved", 2: "solved (soft)", -1: "infeasible", -2: "cycling", -3: "unbounded",
+    -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set",
+}
+
+
+def _solve_daqp_native(problem: qpsolvers.Problem, settings: dict[str, Any], initvals: np.ndarray | None) -> SolveOutcome:
+    """daqp.solve called directly, with qpsolvers' layout: box, then inequalities, then equalities."""
+    import daqp
+
+    P, f, G, h, A, b, lb, ub = problem.unpack()
+    n = f.size
+    ms = 0 if lb is None and ub is None else n
+    mineq = 0 if G is None else G.shape[0]
+    meq = 0 if A is None else A.shape[0]
+    bupper = np.empty(ms + mineq + meq)
+    blower = np.full(ms + mineq + meq, -1e30)
+    if ms:
+        bupper[:ms] = ub if ub is not None else 1e30
+        if lb is not None:
+            blower[:ms] = lb
+    if mineq:
+        bupper[ms : ms + mineq] = h
+    if meq:
+        bupper[ms + mineq :] = b
+    rows = [M for M in (G, A) if M is not None]
+    A_total = np.vstack(rows) if len(rows) > 1 else (rows[0] if rows else np.zeros((0, n)))
+    sense = np.zeros(ms + mineq + meq, dtype=np.int32)
+    sense[ms + mineq :] = 5  # equality
+    start = time.perf_counter()
+    try:
+        x, _, exitflag, info = daqp.solve(P, f, A_total, bupper, blower, sense, primal_start=initvals, **settings)
+    except Exception as err:  # noqa: BLE001 - the policy decides
+        return SolveOutcome(False, None, time.perf_counter() - start, -1, f"{type(err).__name__}: {err}")
+    elapsed = time.perf_counter() - start
+    found = exitflag > 0 and bool(np.all(np.isfinite(x)))
+    iterations = int(info.get("iterations", -1)) if isinstance(info, dict) else -1
+    return SolveOutcome(found, x if found else None, elapsed, iterations, "solved" if found else f"{_DAQP_EXIT.get(exitflag, 'failed')} (daqp exit flag {exitflag})")
+
+
 def solve(
     problem: qpsolvers.Problem,
     solver: str,
     settings: dict[str, Any] | None = None,
     initvals: np.ndarray | None = None,
+    native: bool = True,
 ) -> SolveOutcome:
     """Solve ``problem`` with ``solver``; never raises for a failed solve.
 
@@ -91,9 +132,15 @@ def solve(
         settings: Keyword settings passed to the solver.
         initvals: Warm-start guess of the primal solution.
 
+        native: Call the solver's own API where geoavoid has a binding (daqp),
+            skipping qpsolvers' per-call checks; False always goes through
+            ``qpsolvers.solve_problem`` (the plain path).
+
     Returns:
         A :class:`SolveOutcome`; ``found`` is False on failure, with the reason.
     """
+    if native and solver == "daqp":
+        return _solve_daqp_native(problem, settings or {}, initvals)
     if solver in _SPARSE_ONLY:
         problem = qpsolvers.Problem(
             sp.csc_matrix(problem.P), problem.q,

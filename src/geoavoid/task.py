@@ -47,7 +47,10 @@ class EndEffectorVelocityTask:
         p = p0 + self.velocity[:3] * t
         if self.amplitude is not None:
             p = p + self.amplitude * np.sin(2.0 * np.pi * self.frequency * t)
-        return p, pin.exp3(self.velocity[3:] * t) @ R0
+        omega = self.velocity[3:]
+        if not omega.any():
+            return p, R0
+        return p, pin.exp3(omega * t) @ R0
 
     def desired_twist(self, t: float) -> np.ndarray:
         """Feed-forward twist :math:`\\dot x_d(t)`, shape (6,) [m/s, rad/s]."""

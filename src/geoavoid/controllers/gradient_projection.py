@@ -15,27 +15,37 @@ import numpy as np
 
 from ..exceptions import ModelError
 from .base import ControlContext, Controller, StepResult
-from .linalg import Damping, damped_pseudoinverse
+from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
 
 
 class GradientProjection(Controller):
-    """Null-space descent of H; ``k`` [rad^2/s] must be > 0."""
+    """Null-space descent of H; ``k`` [rad^2/s] must be > 0.
+
+    ``fast`` (default) computes :math:`J^\\#(\\dot x + k J \\nabla H) - k \\nabla H` with one
+    solve; ``fast=False`` forms the pseudo-inverse by SVD (the plain path).
+    """
 
     mode = "gradient_projection"
 
-    def __init__(self, name: str, k: float, damping: Damping | None = None) -> None:
+    def __init__(self, name: str, k: float, damping: Damping | None = None, fast: bool = True) -> None:
         super().__init__(name)
         if not (np.isfinite(k) and k > 0):
             raise ModelError(f"gradient projection gain k must be > 0; got {k}")
         self.k = float(k)
         self.damping = damping or Damping()
+        self.fast = fast
 
     def step(self, ctx: ControlContext) -> StepResult:
         """Joint velocity [rad/s] following the task and descending H."""
         start = time.perf_counter()
         J = ctx.kin.J
-        pinv = damped_pseudoinverse(J, self.damping)
         grad = ctx.potential.gradient  # [1/rad]
+        if self.fast:
+            # J# xdot - k (I - J# J) g = J# (xdot + k J g) - k g
+            solved = apply_damped_pseudoinverse(J, ctx.xdot + self.k * (J @ grad), self.damping)
+            qdot = solved.x - self.k * grad  # [rad/s]
+            return StepResult(qdot, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)
+        pinv = damped_pseudoinverse(J, self.damping)
         null_step = grad - pinv.J_pinv @ (J @ grad)  # (I - J# J) grad H
         qdot = pinv.J_pinv @ ctx.xdot - self.k * null_step  # [rad/s]
         return StepResult(qdot, sigma_min=pinv.sigma_min, solve_time=time.perf_counter() - start)

@@ -48,16 +48,47 @@ class PseudoInverse(NamedTuple):
     mu: float
 
 
+def _mu2(sigma_min: float, damping: Damping) -> float:
+    if damping.method == "constant":
+        return damping.mu**2
+    if damping.method == "adaptive" and sigma_min < damping.epsilon:
+        return (1.0 - (sigma_min / damping.epsilon) ** 2) * damping.mu**2
+    return 0.0
+
+
+class DampedSolve(NamedTuple):
+    """:math:`J^\\# v` for a wide J, and the smallest singular value of J."""
+
+    x: np.ndarray
+    sigma_min: float
+    mu: float
+
+
+def apply_damped_pseudoinverse(J: np.ndarray, v: np.ndarray, damping: Damping) -> DampedSolve:
+    r""":math:`J^\# v = J^T (J J^T + \mu^2 I)^{-1} v` for an m x n J with m <= n.
+
+    The fast path of :func:`damped_pseudoinverse` (one m x m eigen-decomposition
+    and one solve instead of an SVD); equal to it whenever
+    :math:`J J^T + \mu^2 I` is well conditioned. Near a singularity without
+    damping it falls back to the SVD, which drops the singular directions.
+    """
+    JJt = J @ J.T
+    eig = np.linalg.eigvalsh(JJt)
+    sigma_min = float(np.sqrt(max(eig[0], 0.0)))
+    mu2 = _mu2(sigma_min, damping)
+    if J.shape[0] > J.shape[1] or (mu2 == 0.0 and eig[0] <= 1e-12 * max(eig[-1], 1.0)):
+        pinv = damped_pseudoinverse(J, damping)
+        return DampedSolve(pinv.J_pinv @ v, pinv.sigma_min, pinv.mu)
+    if mu2 > 0.0:
+        JJt[np.diag_indices_from(JJt)] += mu2
+    return DampedSolve(J.T @ np.linalg.solve(JJt, v), sigma_min, float(np.sqrt(mu2)))
+
+
 def damped_pseudoinverse(J: np.ndarray, damping: Damping) -> PseudoInverse:
     """Pseudo-inverse of ``J`` (m x n) with the given damping; returns n x m."""
     U, sigma, Vt = np.linalg.svd(J, full_matrices=False)
     sigma_min = float(sigma[-1]) if len(sigma) else 0.0
-    if damping.method == "constant":
-        mu2 = damping.mu**2
-    elif damping.method == "adaptive" and sigma_min < damping.epsilon:
-        mu2 = (1.0 - (sigma_min / damping.epsilon) ** 2) * damping.mu**2
-    else:
-        mu2 = 0.0
+    mu2 = _mu2(sigma_min, damping)
     if mu2 > 0.0:
         inv = sigma / (sigma**2 + mu2)
     else:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 
 from .base import ControlContext, Controller, StepResult
-from .linalg import Damping, damped_pseudoinverse
+from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
 
 
 class MinimumNorm(Controller):
@@ -16,13 +16,17 @@ class MinimumNorm(Controller):
 
     mode = "minimum_norm"
 
-    def __init__(self, name: str, damping: Damping | None = None) -> None:
+    def __init__(self, name: str, damping: Damping | None = None, fast: bool = True) -> None:
         super().__init__(name)
         self.damping = damping or Damping()
+        self.fast = fast
 
     def step(self, ctx: ControlContext) -> StepResult:
         """Minimum-norm joint velocity [rad/s]."""
         start = time.perf_counter()
+        if self.fast:
+            solved = apply_damped_pseudoinverse(ctx.kin.J, ctx.xdot, self.damping)
+            return StepResult(solved.x, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)
         pinv = damped_pseudoinverse(ctx.kin.J, self.damping)
         qdot = pinv.J_pinv @ ctx.xdot  # [rad/s]
         return StepResult(qdot, sigma_min=pinv.sigma_min, solve_time=time.perf_counter() - start)

@@ -80,6 +80,8 @@ class QPSettings:
         joint_limits: Send the joint position and velocity limits as box bounds.
         on_failure: Fallback actions, in order.
         warm_start: Pass the previous step's solution as the initial guess.
+        fast: Native solver call where available (daqp) and no SVD for the
+            recorded singular value; False is the plain path through qpsolvers.
     """
 
     solver: str = "daqp"
@@ -92,6 +94,7 @@ class QPSettings:
     joint_limits: bool = True
     on_failure: tuple[FailureAction, ...] = ("relax", "gradient_projection")
     warm_start: bool = True
+    fast: bool = True
 
 
 class QPProblem(NamedTuple):
@@ -196,7 +199,7 @@ class QPController(Controller):
         initvals = None
         if self.settings.warm_start and self._previous is not None and len(self._previous) == qp.problem.P.shape[0]:
             initvals = self._previous
-        return solve(qp.problem, self.settings.solver, self.settings.solver_settings, initvals)
+        return solve(qp.problem, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast)
 
     def step(self, ctx: ControlContext) -> StepResult:
         """Joint velocity [rad/s] of the QP, or of the fallback the policy picks."""
@@ -237,8 +240,13 @@ class QPController(Controller):
         self._previous = x
         qdot = x[: qp.nv]
         slack = float(np.linalg.norm(x[qp.nv :])) if qp.relaxed else 0.0
+        J = ctx.kin.J
+        if self.settings.fast:
+            sigma_min = float(np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0)))
+        else:
+            sigma_min = float(np.linalg.svd(J, compute_uv=False)[-1])
         return StepResult(
-            qdot, status=status, sigma_min=float(np.linalg.svd(ctx.kin.J, compute_uv=False)[-1]),
+            qdot, status=status, sigma_min=sigma_min,
             build_time=build_time, solve_time=solve_time, iterations=iterations if status == "ok" else outcome.iterations,
             active_rows=qp.row_names, slack_norm=slack, fallback=fallback,
         )

@@ -1,0 +1,412 @@
+"""Per-step cost of every controller, side by side with its floor and a peer, in one run.
+
+    python experiments/benchmark.py [--quick] [--out DIR]
+
+writes ``DIR/benchmark.json`` (every figure, and a ``ratios`` object) and
+``DIR/benchmark.md``. Times are per step, in microseconds: median, p95 and p99
+over ``--steps`` closed-loop steps after a warm-up (2,000; 1,000 with
+``--quick``). The machine is shared and noisy: compare ratios within one run,
+not absolute times across runs.
+
+Measured:
+
+* every mode (min-norm, gradient projection, QP without rows, QP with damper
+  rows for each installed solver) on the paper robot and sphere, and on the
+  Franka Panda with capsule links and several obstacles (``robots`` extra);
+* a breakdown of one step: kinematics, distances, potential and gradient, QP
+  assembly, solve;
+* the floor: the Pinocchio calls one step needs (joint Jacobians, frame
+  placements, the Jacobians of the end effector and of the link end points),
+  plus one 6 x 6 linear solve (gradient projection) or the native daqp call on
+  the same QP (the QP mode);
+* the peer: Pink (``bench`` extra) on the same robot with an end-effector
+  frame task and the same sphere as a ``BodySphericalBarrier``, solver daqp;
+* the overhead of the generic path: ``geoavoid.solvers.solve`` against
+  ``qpsolvers.solve_problem`` alone, per solver, on the same QP;
+* scaling with the number of sphere obstacles (1, 10, 100, 1000) and with DOF
+  (the 7-DOF Panda and the 32-DOF Talos);
+* the wall time of the paper's Section III run in each mode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from dataclasses import replace
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import qpsolvers
+
+from geoavoid import (
+    DistanceRows,
+    GradientProjection,
+    MinimumNorm,
+    QPController,
+    QPSettings,
+    build_qp,
+    evaluate,
+    load_scenario,
+    simulate,
+)
+from geoavoid.comparison_report import machine
+from geoavoid.exceptions import ModelError
+from geoavoid.geometry import Sphere
+from geoavoid.robot import LinkSpec, Robot
+from geoavoid.scenario import Scenario
+from geoavoid.solvers import installed_solvers, solve
+
+ROOT = Path(__file__).resolve().parents[1]
+ROWS = DistanceRows("damper", safe_distance=0.01, influence_distance=0.1, xi=0.05)
+
+
+def stats(samples: list[float] | np.ndarray) -> dict[str, float]:
+    """Median, p95, p99 [us] of per-call times in [s]."""
+    x = np.asarray(samples) * 1e6
+    return {"median_us": float(np.median(x)), "p95_us": float(np.percentile(x, 95)),
+            "p99_us": float(np.percentile(x, 99)), "n": int(len(x))}
+
+
+def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdown: bool = False):
+    """Time ``steps`` closed-loop steps (evaluate + controller + integrate) after ``warmup``."""
+    robot = scenario.robot
+    q = scenario.q0.copy()
+    kin0 = robot.kinematics(q)
+    p0, R0 = kin0.ee_position, kin0.ee_rotation
+    n_scenario = scenario.n_steps
+    times = []
+    parts: dict[str, list[float]] = {k: [] for k in ("kinematics", "distances", "potential", "assembly", "solve")}
+    controller.reset()
+    k = 0
+    for i in range(warmup + steps):
+        if k == n_scenario:  # start the scenario again
+            q, k = scenario.q0.copy(), 0
+            controller.reset()
+        t0 = time.perf_counter()
+        ctx, _ = evaluate(scenario, q, k * scenario.dt, k, p0, R0)
+        result = controller.step(ctx)
+        q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
+        elapsed = time.perf_counter() - t0
+        if i >= warmup:
+            times.append(elapsed)
+            if breakdown:
+                a = time.perf_counter()
+                kin = robot.kinematics(ctx.q)
+                b = time.perf_counter()
+                pairs = scenario.pairs.evaluate(kin)
+                c = time.perf_counter()
+                scenario.potential.evaluate(pairs)
+                d = time.perf_counter()
+                parts["kinematics"].append(b - a)
+                parts["distances"].append(c - b)
+                parts["potential"].append(d - c)
+                parts["assembly"].append(result.build_time)
+                parts["solve"].append(result.solve_time)
+        k += 1
+    out = {"step": stats(times)}
+    if breakdown:
+        out["breakdown"] = {name: stats(v) for name, v in parts.items()}
+    return out
+
+
+def pinocchio_floor(scenario: Scenario, steps: int) -> list[float]:
+    """The Pinocchio calls one step needs, alone, at the states of a min-norm run."""
+    robot = scenario.robot
+    model, data = robot.model, robot.data
+    frames = list(robot._point_ids) + [robot.ee_frame_id]
+    world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    qs = simulate(replace(scenario, duration=scenario.dt * 200), MinimumNorm("mn")).q
+    times = []
+    for i in range(steps):
+        q = qs[i % len(qs)]
+        t0 = time.perf_counter()
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for f in frames:
+            pin.getFrameJacobian(model, data, f, world)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def linear_solve_floor(steps: int) -> list[float]:
+    """One 6 x 6 linear solve (the core of J+ x for a full-rank J)."""
+    rng = np.random.default_rng(0)
+    J = rng.normal(size=(6, 7))
+    JJt, x = J @ J.T, rng.normal(size=6)
+    times = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        np.linalg.solve(JJt, x)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def captured_problems(scenario: Scenario, settings: QPSettings, n: int):
+    """The QPs of ``n`` states of a QP run, as qpsolvers problems."""
+    result = simulate(replace(scenario, duration=scenario.dt * n), QPController("qp", settings))
+    problems = []
+    kin0 = scenario.robot.kinematics(scenario.q0)
+    for k, q in enumerate(result.q):
+        ctx, _ = evaluate(scenario, q, k * scenario.dt, k, kin0.ee_position, kin0.ee_rotation)
+        problems.append(build_qp(ctx, settings, scenario.pairs.names).problem)
+    return problems
+
+
+def native_daqp(problems, steps: int) -> list[float]:
+    """daqp.solve alone on the same QPs: equality rows as sense 5, inequalities one-sided."""
+    import daqp
+
+    prepared = []
+    for pr in problems:
+        A = pr.A if pr.G is None else np.vstack([pr.A, pr.G])
+        bupper = pr.b if pr.G is None else np.concatenate([pr.b, pr.h])
+        blower = pr.b if pr.G is None else np.concatenate([pr.b, np.full(len(pr.h), -1e30)])
+        sense = np.zeros(len(bupper), dtype=np.int32)
+        sense[: len(pr.b)] = 5  # equality
+        prepared.append((np.ascontiguousarray(pr.P), np.ascontiguousarray(pr.q), np.ascontiguousarray(A),
+                         np.ascontiguousarray(bupper), np.ascontiguousarray(blower), sense))
+    times = []
+    for i in range(steps):
+        H, f, A, bu, bl, sense = prepared[i % len(prepared)]
+        t0 = time.perf_counter()
+        x, _, flag, _ = daqp.solve(H, f, A, bu, bl, sense)
+        times.append(time.perf_counter() - t0)
+        if flag < 1:
+            raise RuntimeError(f"native daqp failed with exit flag {flag}")
+    return times
+
+
+def generic_overhead(problems, solver: str, steps: int) -> dict:
+    """geoavoid.solvers.solve against qpsolvers.solve_problem alone on the same QPs."""
+    ours, theirs = [], []
+    import warnings
+
+    for i in range(steps):
+        pr = problems[i % len(problems)]
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            qpsolvers.solve_problem(pr, solver=solver)
+        theirs.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        solve(pr, solver)
+        ours.append(time.perf_counter() - t0)
+    a, b = stats(ours), stats(theirs)
+    return {"geoavoid_solve": a, "qpsolvers_solve_problem": b, "ratio_median": a["median_us"] / b["median_us"]}
+
+
+def pink_step(scenario: Scenario, steps: int, warmup: int) -> dict:
+    """Pink on the same step: frame task on the end effector, the sphere as a barrier, daqp."""
+    import pink
+    from pink.barriers import BodySphericalBarrier
+    from pink.tasks import FrameTask
+
+    robot = scenario.robot
+    model = pin.Model(robot.model)
+    sphere = scenario.obstacles[0]
+    model.addFrame(pin.Frame("obstacle", 0, 0, pin.SE3(np.eye(3), sphere.center), pin.FrameType.OP_FRAME))
+    data = model.createData()
+    elbow = robot.links[0].frame_end
+    barrier = BodySphericalBarrier((elbow, "obstacle"), d_min=sphere.radius + robot.links[0].radius, gain=1.0)
+    task = FrameTask(robot.end_effector, position_cost=1.0, orientation_cost=1.0)
+    q = scenario.q0.copy()
+    configuration = pink.Configuration(model, data, q)
+    target = configuration.get_transform_frame_to_world(robot.end_effector).copy()
+    v = scenario.task.velocity
+    times = []
+    for i in range(warmup + steps):
+        t0 = time.perf_counter()
+        configuration = pink.Configuration(model, data, q)
+        target.translation = target.translation + v[:3] * scenario.dt
+        task.set_target(target)
+        velocity = pink.solve_ik(configuration, [task], scenario.dt, solver="daqp", barriers=[barrier], safety_break=False)
+        q = pin.integrate(model, q, velocity * scenario.dt)
+        if i >= warmup:
+            times.append(time.perf_counter() - t0)
+        if (i + 1) % scenario.n_steps == 0:
+            q = scenario.q0.copy()
+            target = pink.Configuration(model, data, q).get_transform_frame_to_world(robot.end_effector).copy()
+    return stats(times)
+
+
+def with_spheres(scenario: Scenario, n: int, rng: np.random.Generator) -> Scenario:
+    """The scenario with ``n`` spheres: the paper's, plus n - 1 spread 0.3-1.5 m around."""
+    spheres = [scenario.obstacles[0]]
+    for i in range(n - 1):
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        spheres.append(Sphere(f"s{i}", direction * rng.uniform(0.3, 1.5), rng.uniform(0.02, 0.1)))
+    weights = np.ones(len(scenario.robot.links) * n)
+    return Scenario(f"{n}_spheres", scenario.robot, tuple(spheres), scenario.q0, scenario.task,
+                    replace(scenario.potential, weights=weights), scenario.dt, scenario.duration)
+
+
+def talos_scenario(base: Scenario) -> Scenario | None:
+    """The 32-DOF Talos (fixed base), capsules on the left arm, one sphere near it."""
+    from geoavoid.robots import example_robot_data_dir
+
+    try:
+        path = example_robot_data_dir() / "talos_data" / "robots" / "talos_reduced.urdf"
+    except ModelError:
+        return None
+    links = [LinkSpec("upper_arm", "arm_left_2_link", "arm_left_4_link", 0.06),
+             LinkSpec("forearm", "arm_left_4_link", "arm_left_7_link", 0.05)]
+    robot = Robot.from_urdf(path, links, "gripper_left_base_link")
+    q0 = pin.neutral(robot.model)
+    kin = robot.kinematics(q0)
+    centre = 0.5 * (kin.segment_start[1] + kin.segment_end[1]) + np.array([0.0, 0.25, 0.0])
+    return Scenario("talos", robot, (Sphere("sphere", centre, 0.08),), q0,
+                    replace(base.task, velocity=np.array([0.02, 0.0, -0.02, 0, 0, 0])),
+                    replace(base.potential, weights=np.ones(2)), base.dt, base.duration)
+
+
+def modes(solvers: list[str]) -> list:
+    """Every controller the benchmark times."""
+    out = [MinimumNorm("minimum_norm"), GradientProjection("gradient_projection", 1.0),
+           QPController("qp_daqp", QPSettings(solver="daqp", k=1.0))]
+    out += [QPController(f"qp_rows_{s}", QPSettings(solver=s, k=1.0, rows=ROWS)) for s in solvers]
+    return out
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages measured."""
+    out = {"python": platform.python_version()}
+    for name in ("geoavoid", "pin", "numpy", "qpsolvers", "daqp", "osqp", "proxsuite", "quadprog", "clarabel", "piqp", "pin-pink"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def run(quick: bool) -> dict:
+    """Every measurement of the benchmark."""
+    steps = 1000 if quick else 2000
+    warmup = 200
+    solvers = [s for s in ("daqp", "quadprog", "proxqp", "piqp", "osqp", "clarabel") if s in installed_solvers()]
+    paper = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
+    out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": warmup, "quick": quick}
+
+    out["paper"] = {c.name: closed_loop(paper, c, steps, warmup, breakdown=c.name in ("gradient_projection", "qp_rows_daqp"))
+                    for c in modes(solvers)}
+    try:
+        panda = load_scenario(ROOT / "configs" / "panda_obstacles.yaml")
+    except Exception:  # noqa: BLE001 - the robots extra is optional
+        panda = None
+    if panda is not None:
+        out["panda"] = {c.name: closed_loop(panda, c, steps, warmup) for c in modes(["daqp"] if quick else solvers)}
+
+    out["floor"] = {"pinocchio": stats(pinocchio_floor(paper, steps)), "linear_solve_6x6": stats(linear_solve_floor(steps))}
+    problems = captured_problems(paper, QPSettings(solver="daqp", k=1.0, rows=ROWS), 200)
+    out["floor"]["native_daqp"] = stats(native_daqp(problems, steps))
+    out["generic_overhead"] = {s: generic_overhead(problems, s, steps // 2) for s in solvers}
+    try:
+        out["pink"] = pink_step(paper, steps, warmup)
+    except ImportError:
+        out["pink"] = None
+
+    rng = np.random.default_rng(1)
+    out["scaling_obstacles"] = {}
+    for n in (1, 10, 100, 1000):
+        scenario = with_spheres(paper, n, rng)
+        n_steps = steps if n < 1000 else max(steps // 4, 200)
+        out["scaling_obstacles"][str(n)] = {
+            "gradient_projection": closed_loop(scenario, GradientProjection("gp", 1.0), n_steps, warmup)["step"],
+            "qp_rows_daqp": closed_loop(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)), n_steps, warmup)["step"],
+        }
+    out["scaling_dof"] = {}
+    talos = talos_scenario(paper)
+    for name, scenario in (("panda_7", panda), ("talos_32", talos)):
+        if scenario is None:
+            continue
+        one = Scenario(name, scenario.robot, scenario.obstacles[:1], scenario.q0, scenario.task,
+                       replace(scenario.potential, weights=np.ones(len(scenario.robot.links))), scenario.dt, scenario.duration)
+        out["scaling_dof"][name] = {
+            "nv": scenario.robot.nv,
+            "gradient_projection": closed_loop(one, GradientProjection("gp", 1.0), steps // 2, warmup)["step"],
+            "qp_rows_daqp": closed_loop(one, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)), steps // 2, warmup)["step"],
+        }
+    out["paper_run_wall_ms"] = {}
+    for c in modes(["daqp"]):
+        walls = [simulate(paper, c).wall_time for _ in range(3 if quick else 5)]
+        out["paper_run_wall_ms"][c.name] = 1e3 * float(np.median(walls))
+
+    floor_gp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]
+    floor_qp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["native_daqp"]["median_us"]
+    gp = out["paper"]["gradient_projection"]["step"]["median_us"]
+    qp = out["paper"]["qp_rows_daqp"]["step"]["median_us"]
+    scaling = out["scaling_obstacles"]
+    out["ratios"] = {
+        "gradient_projection_over_floor": gp / floor_gp,
+        "qp_over_floor": qp / floor_qp,
+        "pink_over_qp": (out["pink"]["median_us"] / qp) if out["pink"] else None,
+        "obstacles_100_over_1_gp": scaling["100"]["gradient_projection"]["median_us"] / scaling["1"]["gradient_projection"]["median_us"],
+        "obstacles_100_over_1_qp": scaling["100"]["qp_rows_daqp"]["median_us"] / scaling["1"]["qp_rows_daqp"]["median_us"],
+        "generic_over_qpsolvers_daqp": out["generic_overhead"]["daqp"]["ratio_median"] if "daqp" in out["generic_overhead"] else None,
+    }
+    return out
+
+
+def markdown(r: dict) -> str:
+    """The benchmark as Markdown tables."""
+    def row(name, s):
+        return f"| {name} | {s['median_us']:.1f} | {s['p95_us']:.1f} | {s['p99_us']:.1f} |"
+
+    lines = [f"# geoavoid benchmark", "", f"- machine: {r['machine']}",
+             "- versions: " + ", ".join(f"{k} {v}" for k, v in r["versions"].items()),
+             f"- {r['steps']} steps per figure after {r['warmup']} warm-up steps{' (--quick)' if r['quick'] else ''}; times per step in us", ""]
+    for robot in ("paper", "panda"):
+        if robot not in r:
+            continue
+        lines += [f"## Per step, {robot} scenario (evaluate + controller + integrate)", "",
+                  "| controller | median | p95 | p99 |", "|---|---:|---:|---:|"]
+        lines += [row(name, v["step"]) for name, v in r[robot].items()]
+        lines.append("")
+    lines += ["## Breakdown of one step (paper scenario)", "", "| controller / part | median | p95 | p99 |", "|---|---:|---:|---:|"]
+    for name in ("gradient_projection", "qp_rows_daqp"):
+        for part, s in r["paper"][name].get("breakdown", {}).items():
+            lines.append(row(f"{name} / {part}", s))
+    lines += ["", "## Floor and peer", "", "| what | median | p95 | p99 |", "|---|---:|---:|---:|"]
+    lines += [row(f"floor: {k}", v) for k, v in r["floor"].items()]
+    if r["pink"]:
+        lines.append(row("Pink: frame task + barrier, daqp", r["pink"]))
+    lines += ["", "## Generic path (geoavoid.solvers.solve) against qpsolvers.solve_problem alone", "",
+              "| solver | geoavoid median | qpsolvers median | ratio |", "|---|---:|---:|---:|"]
+    for s, v in r["generic_overhead"].items():
+        lines.append(f"| {s} | {v['geoavoid_solve']['median_us']:.1f} | {v['qpsolvers_solve_problem']['median_us']:.1f} | {v['ratio_median']:.2f} |")
+    lines += ["", "## Scaling with sphere obstacles (paper robot)", "", "| spheres | gradient projection median | QP rows daqp median |", "|---:|---:|---:|"]
+    for n, v in r["scaling_obstacles"].items():
+        lines.append(f"| {n} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |")
+    if r["scaling_dof"]:
+        lines += ["", "## Scaling with DOF (one sphere)", "", "| robot | nv | gradient projection median | QP rows daqp median |", "|---|---:|---:|---:|"]
+        for name, v in r["scaling_dof"].items():
+            lines.append(f"| {name} | {v['nv']} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |")
+    lines += ["", "## Paper Section III run (401 steps), wall time", "", "| controller | ms |", "|---|---:|"]
+    lines += [f"| {k} | {v:.1f} |" for k, v in r["paper_run_wall_ms"].items()]
+    lines += ["", "## Ratios", "", "| ratio | value |", "|---|---:|"]
+    lines += [f"| {k} | {'n/a' if v is None else f'{v:.2f}'} |" for k, v in r["ratios"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line of the benchmark."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="1,000 steps per figure (under a minute)")
+    parser.add_argument("--out", default="results/benchmark")
+    args = parser.parse_args(argv)
+    result = run(args.quick)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "benchmark.json").write_text(json.dumps(result, indent=2) + "\n")
+    (out / "benchmark.md").write_text(markdown(result))
+    print(markdown(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

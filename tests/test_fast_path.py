@@ -1,0 +1,54 @@
+"""The fast path (lean sphere distances, one-solve pseudo-inverse, native daqp) and the
+plain path (general kernels, SVD, qpsolvers) give the same trajectories to 1e-10."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from geoavoid import DistanceRows, GradientProjection, MinimumNorm, QPController, QPSettings, simulate
+from geoavoid.controllers.linalg import Damping
+
+ROWS = DistanceRows("damper", 0.01, 0.1, 0.05)
+
+
+def _pairs():
+    return [
+        (MinimumNorm("mn", fast=True), MinimumNorm("mn", fast=False)),
+        (GradientProjection("gp", 1.0, fast=True), GradientProjection("gp", 1.0, fast=False)),
+        (GradientProjection("gp", 1.0, Damping("adaptive", 0.05, 0.2), fast=True),
+         GradientProjection("gp", 1.0, Damping("adaptive", 0.05, 0.2), fast=False)),
+        (QPController("qp", QPSettings(solver="daqp", k=1.0, fast=True)),
+         QPController("qp", QPSettings(solver="daqp", k=1.0, fast=False))),
+        (QPController("qp", QPSettings(solver="daqp", k=0.001, rows=ROWS, fast=True)),
+         QPController("qp", QPSettings(solver="daqp", k=0.001, rows=ROWS, fast=False))),
+    ]
+
+
+@pytest.mark.parametrize("fixture", ["paper_scenario", "paper_experiment_scenario"])
+@pytest.mark.parametrize("index", range(5), ids=["minimum_norm", "gradient_projection", "gp_adaptive", "qp", "qp_rows"])
+def test_fast_and_plain_paths_agree(request, fixture, index):
+    scenario = request.getfixturevalue(fixture)
+    fast, plain = _pairs()[index]
+    a = simulate(scenario, fast, fast=True)
+    b = simulate(scenario, plain, fast=False)
+    assert np.abs(a.q - b.q).max() < 1e-10
+    assert np.abs(a.gap - b.gap).max() < 1e-10
+    np.testing.assert_allclose(a.sigma_min, b.sigma_min, rtol=1e-8, atol=1e-12)
+    assert list(a.status) == list(b.status)
+
+
+def test_fast_path_falls_back_on_a_centre_on_the_axis(paper_scenario):
+    from geoavoid.geometry import Sphere
+    from geoavoid.scenario import Scenario
+
+    kin = paper_scenario.robot.kinematics(paper_scenario.q0)
+    centre = 0.5 * (kin.segment_start[1] + kin.segment_end[1])
+    scenario = Scenario("axis", paper_scenario.robot, (Sphere("s", centre, 0.05),), paper_scenario.q0,
+                        paper_scenario.task, replace(paper_scenario.potential, weights=np.ones(2)), 0.005, 0.05)
+    fast = scenario.pairs.evaluate(kin, fast=True)
+    plain = scenario.pairs.evaluate(kin, fast=False)
+    np.testing.assert_array_equal(fast.gap, plain.gap)
+    np.testing.assert_array_equal(fast.gap_gradient, plain.gap_gradient)
