@@ -276,3 +276,25 @@ def test_invalid_shapes():
         Sphere("s", [0, 0, 0], -1.0)
     with pytest.raises(ModelError, match="center must be 3 finite numbers"):
         Sphere("s", [0, 0, np.nan], 1.0)
+
+
+def test_small_and_large_batches_agree():
+    """Below SCALAR_BATCH pairs the search runs in plain floats; it must match the arrays."""
+    from geoavoid.geometry.distance import SCALAR_BATCH
+
+    rng = np.random.default_rng(21)
+    n = 3000
+    a, b, r0 = _random_segments(rng, n)
+    base = rng.uniform(-1, 1, (n, 3))
+    top = base + rng.uniform(-1, 1, (n, 3))
+    R = rng.uniform(0.05, 0.5, n)
+    batch = capsule_cylinder(a, b, r0, base, top, R)
+    assert n > SCALAR_BATCH
+    for i in range(0, n, 7):
+        one = capsule_cylinder(a[i : i + 1], b[i : i + 1], r0[i : i + 1], base[i : i + 1], top[i : i + 1], R[i : i + 1])
+        assert abs(one.distance[0] - batch.distance[i]) < 1e-12
+        # the minimiser may not be unique (flat regions); its gap must be the same
+        p = a[i] + one.t[0] * (b[i] - a[i])
+        length = np.linalg.norm(top[i] - base[i])
+        sdf = _cylinder_sdf(p, 0.5 * (base[i] + top[i]), (top[i] - base[i]) / length, 0.5 * length, R[i])
+        assert abs(sdf - r0[i] - batch.distance[i]) < 1e-12

@@ -155,7 +155,7 @@ class PairModel:
             s, u = segment_segment_parameters(a[c_idx], b[c_idx], self._cyl_base, self._cyl_top)
             p = a[c_idx] + s[:, None] * (b[c_idx] - a[c_idx])
             core = self._cyl_base + u[:, None] * (self._cyl_top - self._cyl_base)
-            n_c, centre[c_idx] = _unit(core - p, _any_perpendicular(b[c_idx] - a[c_idx]))
+            n_c, centre[c_idx] = _unit(core - p, lambda: _any_perpendicular(b[c_idx] - a[c_idx]))
             centre_gradient[c_idx] = _gradient(n_c, s, J_a[c_idx], J_b[c_idx])
         gap_gradient = _gradient(normal, t, J_a, J_b)
         if len(s_idx):

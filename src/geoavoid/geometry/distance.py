@@ -23,6 +23,7 @@ All lengths are in [m].
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -63,9 +64,14 @@ def _any_perpendicular(u: np.ndarray) -> np.ndarray:
     return p
 
 
-def _unit(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    norm = np.linalg.norm(v, axis=-1)
+def _unit(v: np.ndarray, fallback) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``v`` normalised, and their norms; rows of (near) zero norm take the
+    rows of ``fallback``, an array or a callable returning one (called only then)."""
+    norm = np.sqrt(_dot(v, v))
     safe = norm > 1e-15
+    if safe.all():
+        return v / norm[:, None], norm
+    fallback = fallback() if callable(fallback) else fallback
     out = np.where(safe[:, None], v / np.where(safe, norm, 1.0)[:, None], fallback)
     return out, norm
 
@@ -144,7 +150,7 @@ def capsule_sphere(
     """
     t = closest_segment_parameter(a, b, center)
     p = a + t[:, None] * (b - a)
-    n, centre_distance = _unit(center - p, _any_perpendicular(b - a))
+    n, centre_distance = _unit(center - p, lambda: _any_perpendicular(b - a))
     gap = centre_distance - radius - r0
     return Proximity(gap, p + r0[:, None] * n, center - radius[:, None] * n, n, t)
 
@@ -175,7 +181,7 @@ def point_cylinder(
     v = p - center
     z = _dot(v, axis)
     radial = v - z[:, None] * axis
-    e_r, rho = _unit(radial, _any_perpendicular(axis))
+    e_r, rho = _unit(radial, lambda: _any_perpendicular(axis))
     dr = rho - radius
     dz = np.abs(z) - half
     sign_z = np.where(z >= 0, 1.0, -1.0)
@@ -195,6 +201,93 @@ def point_cylinder(
     return sdf, q, gradient
 
 
+def _line_sdf(t, za, zu, A, B, C, half, radius):
+    """sdf of the cylinder along the line p(t), from z(t) = za + t zu and
+    rho(t)^2 = A + 2 B t + C t^2 (works on floats and on arrays)."""
+    rho2 = A + (2.0 * B + C * t) * t
+    dr = np.sqrt(np.maximum(rho2, 0.0)) - radius
+    dz = np.abs(za + zu * t) - half
+    return np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0)) + np.minimum(np.maximum(dr, dz), 0.0)
+
+
+def _brent_scalar(za, zu, A, B, C, half, radius) -> float:
+    """Minimiser of the line sdf on [0, 1] by Brent's method, in plain floats (small batches).
+
+    Parabolic steps where the function is smooth, golden-section steps
+    otherwise (Brent 1973, as in Numerical Recipes ``brent``); stops when the
+    bracket is below ``1e-13``. The end points are checked last, since the
+    minimum of a convex function may sit there.
+    """
+    sqrt = math.sqrt
+
+    def f(t):
+        rho2 = A + (2.0 * B + C * t) * t
+        dr = (sqrt(rho2) if rho2 > 0.0 else 0.0) - radius
+        dz = abs(za + zu * t) - half
+        if dr > 0.0 or dz > 0.0:
+            return math.hypot(dr if dr > 0.0 else 0.0, dz if dz > 0.0 else 0.0)
+        return dr if dr > dz else dz
+
+    cgold = 1.0 - _GOLDEN  # 0.381966...
+    lo, hi = 0.0, 1.0
+    x = w = v = lo + cgold * (hi - lo)
+    fx = fw = fv = f(x)
+    d = e = 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        tol1 = 1e-14 + 1e-12 * abs(x)
+        tol2 = 2.0 * tol1
+        if abs(x - mid) <= tol2 - 0.5 * (hi - lo) or hi - lo < 1e-13:
+            break
+        parabolic = False
+        if abs(e) > tol1:
+            r = (x - w) * (fx - fv)
+            q = (x - v) * (fx - fw)
+            p = (x - v) * q - (x - w) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            if abs(p) < abs(0.5 * q * e) and q * (lo - x) < p < q * (hi - x):
+                e, d = d, p / q
+                u = x + d
+                if u - lo < tol2 or hi - u < tol2:
+                    d = tol1 if mid >= x else -tol1
+                parabolic = True
+        if not parabolic:
+            e = (hi - x) if x < mid else (lo - x)
+            d = cgold * e
+        u = x + (d if abs(d) >= tol1 else (tol1 if d > 0 else -tol1))
+        fu = f(u)
+        if fu <= fx:
+            if u >= x:
+                lo = x
+            else:
+                hi = x
+            v, w, x = w, x, u
+            fv, fw, fx = fw, fx, fu
+        else:
+            if u < x:
+                lo = u
+            else:
+                hi = u
+            if fu <= fw or w == x:
+                v, w = w, u
+                fv, fw = fw, fu
+            elif fu <= fv or v == x or v == w:
+                v, fv = u, fu
+    best, f_best = x, fx
+    for end in (0.0, 1.0):
+        f_end = f(end)
+        if f_end < f_best:
+            best, f_best = end, f_end
+    return best
+
+
+#: Below this many pairs the golden-section search runs in plain floats (less overhead).
+SCALAR_BATCH = 16
+
+
 def capsule_cylinder(
     a: np.ndarray,
     b: np.ndarray,
@@ -207,37 +300,49 @@ def capsule_cylinder(
 
     .. math:: d = \min_{t\in[0,1]} \mathrm{sdf}_{cyl}(a + t(b-a)) - r_0
 
-    The sdf of a convex set is convex, so golden-section search finds
-    :math:`t^*`. Shapes: points (N, 3), radii (N,).
+    The sdf of a convex set is convex, so is its restriction to the segment;
+    golden-section search (batches) or Brent's method (small batches) finds
+    :math:`t^*` to :math:`10^{-13}`. Along the line,
+    :math:`z(t)` is affine and :math:`\rho(t)^2` quadratic, so each evaluation
+    is a handful of operations. Shapes: points (N, 3), radii (N,).
     """
     length = np.linalg.norm(top - base, axis=1)
     axis = (top - base) / length[:, None]
     center = 0.5 * (base + top)
     half = 0.5 * length
     u = b - a
-    lo = np.zeros(len(a))
-    hi = np.ones(len(a))
-    x1 = hi - _GOLDEN * (hi - lo)
-    x2 = lo + _GOLDEN * (hi - lo)
-    f1 = _cylinder_sdf(a + x1[:, None] * u, center, axis, half, radius)
-    f2 = _cylinder_sdf(a + x2[:, None] * u, center, axis, half, radius)
-    for _ in range(_GOLDEN_ITERATIONS):
-        left = f1 <= f2  # minimiser in [lo, x2]
-        hi = np.where(left, x2, hi)
-        lo = np.where(left, lo, x1)
-        x2_new = np.where(left, x1, lo + _GOLDEN * (hi - lo))
-        x1_new = np.where(left, hi - _GOLDEN * (hi - lo), x2)
-        f_new = _cylinder_sdf(
-            a + np.where(left, x1_new, x2_new)[:, None] * u, center, axis, half, radius
-        )
-        f1, f2 = np.where(left, f_new, f2), np.where(left, f1, f_new)
-        x1, x2 = x1_new, x2_new
-    t = 0.5 * (lo + hi)
-    # The minimum of a convex function on [0, 1] may sit at an end point.
-    candidates = np.stack([np.zeros_like(t), t, np.ones_like(t)], axis=1)
-    values = _cylinder_sdf(a[:, None] + candidates[..., None] * u[:, None], center[:, None], axis[:, None], half[:, None], radius[:, None])
-    best = np.argmin(values, axis=1)
-    t = candidates[np.arange(len(t)), best]
+    w = a - center
+    za = _dot(w, axis)
+    zu = _dot(u, axis)
+    ra = w - za[:, None] * axis  # radial parts, perpendicular to the axis
+    ru = u - zu[:, None] * axis
+    A, B, C = _dot(ra, ra), _dot(ra, ru), _dot(ru, ru)
+    if len(a) <= SCALAR_BATCH:
+        t = np.array([
+            _brent_scalar(*args)
+            for args in zip(za.tolist(), zu.tolist(), A.tolist(), B.tolist(), C.tolist(), half.tolist(), radius.tolist())
+        ])
+    else:
+        lo = np.zeros(len(a))
+        hi = np.ones(len(a))
+        x1 = hi - _GOLDEN * (hi - lo)
+        x2 = lo + _GOLDEN * (hi - lo)
+        f1 = _line_sdf(x1, za, zu, A, B, C, half, radius)
+        f2 = _line_sdf(x2, za, zu, A, B, C, half, radius)
+        for _ in range(_GOLDEN_ITERATIONS):
+            left = f1 <= f2  # minimiser in [lo, x2]
+            hi = np.where(left, x2, hi)
+            lo = np.where(left, lo, x1)
+            x2_new = np.where(left, x1, lo + _GOLDEN * (hi - lo))
+            x1_new = np.where(left, hi - _GOLDEN * (hi - lo), x2)
+            f_new = _line_sdf(np.where(left, x1_new, x2_new), za, zu, A, B, C, half, radius)
+            f1, f2 = np.where(left, f_new, f2), np.where(left, f1, f_new)
+            x1, x2 = x1_new, x2_new
+        t = 0.5 * (lo + hi)
+        # The minimum of a convex function on [0, 1] may sit at an end point.
+        candidates = np.stack([t, np.zeros_like(t), np.ones_like(t)], axis=1)
+        values = _line_sdf(candidates, za[:, None], zu[:, None], A[:, None], B[:, None], C[:, None], half[:, None], radius[:, None])
+        t = candidates[np.arange(len(t)), np.argmin(values, axis=1)]
     p = a + t[:, None] * u
     sdf, q, gradient = point_cylinder(p, center, axis, half, radius)
     n = -gradient
