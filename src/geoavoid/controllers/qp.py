@@ -28,6 +28,7 @@ and the rows).
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple
@@ -145,34 +146,49 @@ def distance_rows(ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...
     return G, h, tuple(names[i] for i in active)
 
 
+@functools.lru_cache(maxsize=64)
+def _cost_matrix(nv: int, relaxed: bool, weight: float | tuple[float, ...], rho: float) -> np.ndarray:
+    """:math:`\\mathrm{diag}(W, \\rho I)`, built once per settings (read-only)."""
+    n = nv + 6 if relaxed else nv
+    P = np.zeros((n, n))
+    P[np.arange(nv), np.arange(nv)] = np.broadcast_to(np.asarray(weight, dtype=float), (nv,))
+    if relaxed:
+        P[nv:, nv:] = rho * np.eye(6)
+    P.setflags(write=False)
+    return P
+
+
+def _unlimited(ctx: ControlContext) -> bool:
+    return bool(ctx.qdot_max.min() >= UNBOUNDED and ctx.q_max.min() >= UNBOUNDED and ctx.q_min.max() <= -UNBOUNDED)
+
+
 def build_qp(ctx: ControlContext, settings: QPSettings, pair_names: tuple[str, ...], relaxed: bool | None = None) -> QPProblem:
     """Assemble the QP of one step (see the module docstring)."""
     J = ctx.kin.J
     nv = J.shape[1]
     relaxed = settings.task == "relaxed" if relaxed is None else relaxed
     n = nv + 6 if relaxed else nv
-    W = np.broadcast_to(np.asarray(settings.weight, dtype=float), (nv,))
-    P = np.zeros((n, n))
-    P[np.arange(nv), np.arange(nv)] = W
-    q = np.zeros(n)
-    q[:nv] = settings.k * ctx.potential.gradient
-    A = np.zeros((6, n))
-    A[:, :nv] = J
+    P = _cost_matrix(nv, relaxed, settings.weight, settings.rho).copy()  # solvers may write to it
     if relaxed:
-        P[nv:, nv:] = settings.rho * np.eye(6)
-        A[:, nv:] = np.eye(6)
+        q = np.zeros(n)
+        q[:nv] = settings.k * ctx.potential.gradient
+        A = np.hstack([J, np.eye(6)])
+    else:
+        q = settings.k * ctx.potential.gradient
+        A = J
     G_q, h, names = distance_rows(ctx, settings.rows, pair_names)
     G = None
     if len(h):
         G = np.zeros((len(h), n))
         G[:, :nv] = G_q
     lb = ub = None
-    if settings.joint_limits:
+    if settings.joint_limits and not _unlimited(ctx):
         lb_q, ub_q = joint_velocity_bounds(ctx)
-        if np.any(lb_q > -UNBOUNDED) or np.any(ub_q < UNBOUNDED):
-            lb = np.full(n, -UNBOUNDED)
-            ub = np.full(n, UNBOUNDED)
+        if relaxed:
+            lb, ub = np.full(n, -UNBOUNDED), np.full(n, UNBOUNDED)
             lb[:nv], ub[:nv] = lb_q, ub_q
+        else:
+            lb, ub = lb_q, ub_q
     problem = qpsolvers.Problem(P, q, G, None if G is None else h, A, ctx.xdot.copy(), lb, ub)
     return QPProblem(problem, names, nv, relaxed)
 
