@@ -121,8 +121,8 @@ class PairModel:
                 rounding); False always runs the general kernels.
         """
         if fast and len(self.cylinder_pairs) == 0 and self.n_pairs:
-            li = self.link_index
-            result = self._spheres_fast(kin.segment_start[li], kin.segment_end[li], kin.J_start[li], kin.J_end[li])
+            i, j = kin.start_index[self.link_index], kin.end_index[self.link_index]
+            result = self._spheres_fast(kin.points[i], kin.points[j], kin.J_points[i], kin.J_points[j])
             if result is not None:
                 return result
         return self._evaluate_plain(kin)

@@ -155,20 +155,43 @@ class KinematicState:
         ee_rotation: End-effector orientation in the base frame, shape (3, 3).
         J: Geometric end-effector Jacobian in the base frame, linear rows first,
             shape (6, nv): :math:`[v; \omega] = J \dot q`.
-        segment_start: Start point of each link segment, shape (L, 3) [m].
-        segment_end: End point of each link segment, shape (L, 3) [m].
-        J_start: Translational Jacobian of each start point, shape (L, 3, nv) [m/rad].
-        J_end: Translational Jacobian of each end point, shape (L, 3, nv) [m/rad].
+        points: Origins of the frames the links run between, shape (K, 3) [m].
+        J_points: Their translational Jacobians, shape (K, 3, nv) [m/rad].
+        start_index: Index in ``points`` of each link's start, shape (L,).
+        end_index: Index in ``points`` of each link's end, shape (L,).
+
+    ``segment_start``, ``segment_end`` (L, 3) and ``J_start``, ``J_end``
+    (L, 3, nv) are the same points and Jacobians per link.
     """
 
     q: np.ndarray
     ee_position: np.ndarray
     ee_rotation: np.ndarray
     J: np.ndarray
-    segment_start: np.ndarray
-    segment_end: np.ndarray
-    J_start: np.ndarray
-    J_end: np.ndarray
+    points: np.ndarray
+    J_points: np.ndarray
+    start_index: np.ndarray
+    end_index: np.ndarray
+
+    @property
+    def segment_start(self) -> np.ndarray:
+        """Start point of each link segment, shape (L, 3) [m]."""
+        return self.points[self.start_index]
+
+    @property
+    def segment_end(self) -> np.ndarray:
+        """End point of each link segment, shape (L, 3) [m]."""
+        return self.points[self.end_index]
+
+    @property
+    def J_start(self) -> np.ndarray:
+        """Translational Jacobian of each start point, shape (L, 3, nv) [m/rad]."""
+        return self.J_points[self.start_index]
+
+    @property
+    def J_end(self) -> np.ndarray:
+        """Translational Jacobian of each end point, shape (L, 3, nv) [m/rad]."""
+        return self.J_points[self.end_index]
 
 
 class Robot:
@@ -264,16 +287,15 @@ class Robot:
         points = np.array([oMf[i].translation for i in self._point_ids])
         J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
         ee = oMf[self.ee_frame_id]
-        start, end = self._start_index, self._end_index
         return KinematicState(
             q=np.array(q, dtype=float),
             ee_position=ee.translation.copy(),
             ee_rotation=ee.rotation.copy(),
             J=pin.getFrameJacobian(model, data, self.ee_frame_id, world),
-            segment_start=points[start],
-            segment_end=points[end],
-            J_start=J_points[start],
-            J_end=J_points[end],
+            points=points,
+            J_points=J_points,
+            start_index=self._start_index,
+            end_index=self._end_index,
         )
 
     @classmethod
