@@ -12,7 +12,8 @@ Measured:
 
 * every mode (min-norm, gradient projection, QP without rows, QP with damper
   rows for each installed solver) on the paper robot and sphere, and on the
-  Franka Panda with capsule links and several obstacles (``robots`` extra);
+  Franka Panda with capsule links and several obstacles (``robots`` extra),
+  in interleaved rounds so that load bursts hit every mode alike;
 * a breakdown of one step: kinematics, distances, potential and gradient, QP
   assembly, solve;
 * the floor: the Pinocchio calls one step needs (joint Jacobians, frame
@@ -72,7 +73,7 @@ def stats(samples: list[float] | np.ndarray) -> dict[str, float]:
             "p99_us": float(np.percentile(x, 99)), "n": int(len(x))}
 
 
-def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdown: bool = False):
+def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdown: bool = False, raw: bool = False):
     """Time ``steps`` closed-loop steps (evaluate + controller + integrate) after ``warmup``."""
     robot = scenario.robot
     q = scenario.q0.copy()
@@ -108,10 +109,35 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
                 parts["assembly"].append(result.build_time)
                 parts["solve"].append(result.solve_time)
         k += 1
+    if raw:
+        return {"times": times, "parts": parts if breakdown else {}}
     out = {"step": stats(times)}
     if breakdown:
         out["breakdown"] = {name: stats(v) for name, v in parts.items()}
     return out
+
+
+def interleaved(scenario: Scenario, controllers: list, steps: int, warmup: int, rounds: int = 8, breakdown=()) -> dict:
+    """:func:`closed_loop` for every controller, in ``rounds`` interleaved rounds.
+
+    Each round gives every controller ``steps / rounds`` timed steps in turn, so
+    that a burst of load on the shared machine falls on all of them alike; the
+    figures pool the rounds.
+    """
+    per_round = max(steps // rounds, 1)
+    pooled: dict[str, dict] = {c.name: {"times": [], "parts": {}} for c in controllers}
+    for _ in range(rounds):
+        for c in controllers:
+            out = closed_loop(scenario, c, per_round, warmup, breakdown=c.name in breakdown, raw=True)
+            pooled[c.name]["times"] += out["times"]
+            for part, values in out.get("parts", {}).items():
+                pooled[c.name]["parts"].setdefault(part, []).extend(values)
+    result = {}
+    for name, data in pooled.items():
+        result[name] = {"step": stats(data["times"])}
+        if data["parts"]:
+            result[name]["breakdown"] = {part: stats(v) for part, v in data["parts"].items()}
+    return result
 
 
 def pinocchio_floor(scenario: Scenario, steps: int) -> list[float]:
@@ -292,14 +318,13 @@ def run(quick: bool) -> dict:
     paper = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
     out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": warmup, "quick": quick}
 
-    out["paper"] = {c.name: closed_loop(paper, c, steps, warmup, breakdown=c.name in ("gradient_projection", "qp_rows_daqp"))
-                    for c in modes(solvers)}
+    out["paper"] = interleaved(paper, modes(solvers), steps, warmup, breakdown=("gradient_projection", "qp_rows_daqp"))
     try:
         panda = load_scenario(ROOT / "configs" / "panda_obstacles.yaml")
     except Exception:  # noqa: BLE001 - the robots extra is optional
         panda = None
     if panda is not None:
-        out["panda"] = {c.name: closed_loop(panda, c, steps, warmup) for c in modes(["daqp"] if quick else solvers)}
+        out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers), steps, warmup)
 
     out["floor"] = {"pinocchio": stats(pinocchio_floor(paper, steps)), "linear_solve_6x6": stats(linear_solve_floor(steps))}
     problems = captured_problems(paper, QPSettings(solver="daqp", k=1.0, rows=ROWS), 200)
