@@ -52,3 +52,19 @@ def test_fast_path_falls_back_on_a_centre_on_the_axis(paper_scenario):
     plain = scenario.pairs.evaluate(kin, fast=False)
     np.testing.assert_array_equal(fast.gap, plain.gap)
     np.testing.assert_array_equal(fast.gap_gradient, plain.gap_gradient)
+
+
+@pytest.mark.parametrize("fixture", ["paper_scenario", "paper_experiment_scenario"])
+def test_persistent_osqp_agrees_with_osqp_through_qpsolvers(request, fixture):
+    """The persistent OSQP (setup once per shape, update after) solves the same QPs."""
+    scenario = request.getfixturevalue(fixture)
+    settings = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 100000}
+    # influence 30 mm: rows come and go, so the solver is set up again on each change
+    rows = DistanceRows("damper", 0.01, 0.03, 0.05)
+    fast = QPController("qp", QPSettings(solver="osqp", solver_settings=settings, k=0.001, rows=rows, fast=True))
+    plain = QPController("qp", QPSettings(solver="osqp", solver_settings=settings, k=0.001, rows=rows, fast=False))
+    a = simulate(scenario, fast)
+    b = simulate(scenario, plain)
+    assert set(a.status) == {"ok"} and list(a.status) == list(b.status)
+    assert fast._osqp.setups >= 2 and fast._osqp.setups < a.steps // 10  # mostly update()
+    assert np.abs(a.q - b.q).max() < 1e-8

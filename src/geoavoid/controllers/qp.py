@@ -37,7 +37,7 @@ import numpy as np
 import qpsolvers
 
 from ..exceptions import ModelError, NoSolutionFound
-from ..solvers import check_solver, solve
+from ..solvers import PersistentOSQP, check_solver, solve
 from .base import ControlContext, Controller, StepResult
 from .gradient_projection import GradientProjection
 from .linalg import Damping
@@ -81,8 +81,9 @@ class QPSettings:
         joint_limits: Send the joint position and velocity limits as box bounds.
         on_failure: Fallback actions, in order.
         warm_start: Pass the previous step's solution as the initial guess.
-        fast: Native solver call where available (daqp) and no SVD for the
-            recorded singular value; False is the plain path through qpsolvers.
+        fast: Native solver call where available (daqp), a persistent OSQP
+            (setup once, ``update`` after), and no SVD for the recorded singular
+            value; False is the plain path through ``qpsolvers.solve_problem``.
     """
 
     solver: str = "daqp"
@@ -206,15 +207,20 @@ class QPController(Controller):
         check_solver(settings.solver)
         self._fallback = GradientProjection(f"{name}/fallback", settings.k, Damping())
         self._previous: np.ndarray | None = None
+        self._osqp = PersistentOSQP(settings.solver_settings) if settings.fast and settings.solver == "osqp" else None
 
     def reset(self) -> None:
-        """Forget the warm start."""
+        """Forget the warm start and any persistent solver."""
         self._previous = None
+        if self._osqp is not None:
+            self._osqp = PersistentOSQP(self.settings.solver_settings)
 
     def _solve(self, qp: QPProblem):
         initvals = None
         if self.settings.warm_start and self._previous is not None and len(self._previous) == qp.problem.P.shape[0]:
             initvals = self._previous
+        if self._osqp is not None:
+            return self._osqp.solve(qp.problem, initvals)
         return solve(qp.problem, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast)
 
     def step(self, ctx: ControlContext) -> StepResult:
