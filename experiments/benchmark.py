@@ -64,6 +64,8 @@ from geoavoid.solvers import installed_solvers, solve
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = DistanceRows("damper", safe_distance=0.01, influence_distance=0.1, xi=0.05)
+# The Panda scene is tighter: the rows of configs/panda_obstacles.yaml keep its QPs feasible.
+PANDA_ROWS = DistanceRows("damper", safe_distance=0.01, influence_distance=0.06, xi=0.1)
 
 
 def stats(samples: list[float] | np.ndarray) -> dict[str, float]:
@@ -81,6 +83,7 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
     p0, R0 = kin0.ee_position, kin0.ee_rotation
     n_scenario = scenario.n_steps
     times = []
+    statuses: dict[str, int] = {}
     parts: dict[str, list[float]] = {k: [] for k in ("kinematics", "distances", "potential", "assembly", "solve")}
     controller.reset()
     k = 0
@@ -95,6 +98,7 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
         elapsed = time.perf_counter() - t0
         if i >= warmup:
             times.append(elapsed)
+            statuses[result.status] = statuses.get(result.status, 0) + 1
             if breakdown:
                 a = time.perf_counter()
                 kin = robot.kinematics(ctx.q)
@@ -110,8 +114,8 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
                 parts["solve"].append(result.solve_time)
         k += 1
     if raw:
-        return {"times": times, "parts": parts if breakdown else {}}
-    out = {"step": stats(times)}
+        return {"times": times, "parts": parts if breakdown else {}, "status": statuses}
+    out = {"step": stats(times), "status": statuses}
     if breakdown:
         out["breakdown"] = {name: stats(v) for name, v in parts.items()}
     return out
@@ -125,16 +129,18 @@ def interleaved(scenario: Scenario, controllers: list, steps: int, warmup: int, 
     figures pool the rounds.
     """
     per_round = max(steps // rounds, 1)
-    pooled: dict[str, dict] = {c.name: {"times": [], "parts": {}} for c in controllers}
+    pooled: dict[str, dict] = {c.name: {"times": [], "parts": {}, "status": {}} for c in controllers}
     for _ in range(rounds):
         for c in controllers:
             out = closed_loop(scenario, c, per_round, warmup, breakdown=c.name in breakdown, raw=True)
             pooled[c.name]["times"] += out["times"]
+            for status, count in out["status"].items():
+                pooled[c.name]["status"][status] = pooled[c.name]["status"].get(status, 0) + count
             for part, values in out.get("parts", {}).items():
                 pooled[c.name]["parts"].setdefault(part, []).extend(values)
     result = {}
     for name, data in pooled.items():
-        result[name] = {"step": stats(data["times"])}
+        result[name] = {"step": stats(data["times"]), "status": data["status"]}
         if data["parts"]:
             result[name]["breakdown"] = {part: stats(v) for part, v in data["parts"].items()}
     return result
@@ -291,11 +297,11 @@ def talos_scenario(base: Scenario) -> Scenario | None:
                     replace(base.potential, weights=np.ones(2)), base.dt, base.duration)
 
 
-def modes(solvers: list[str]) -> list:
+def modes(solvers: list[str], rows: DistanceRows = ROWS) -> list:
     """Every controller the benchmark times."""
     out = [MinimumNorm("minimum_norm"), GradientProjection("gradient_projection", 1.0),
            QPController("qp_daqp", QPSettings(solver="daqp", k=1.0))]
-    out += [QPController(f"qp_rows_{s}", QPSettings(solver=s, k=1.0, rows=ROWS)) for s in solvers]
+    out += [QPController(f"qp_rows_{s}", QPSettings(solver=s, k=1.0, rows=rows)) for s in solvers]
     return out
 
 
@@ -324,7 +330,7 @@ def run(quick: bool) -> dict:
     except Exception:  # noqa: BLE001 - the robots extra is optional
         panda = None
     if panda is not None:
-        out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers), steps, warmup)
+        out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers, PANDA_ROWS), steps, warmup)
 
     out["floor"] = {"pinocchio": stats(pinocchio_floor(paper, steps)), "linear_solve_6x6": stats(linear_solve_floor(steps))}
     problems = captured_problems(paper, QPSettings(solver="daqp", k=1.0, rows=ROWS), 200)
@@ -389,8 +395,9 @@ def markdown(r: dict) -> str:
         if robot not in r:
             continue
         lines += [f"## Per step, {robot} scenario (evaluate + controller + integrate)", "",
-                  "| controller | median | p95 | p99 |", "|---|---:|---:|---:|"]
-        lines += [row(name, v["step"]) for name, v in r[robot].items()]
+                  "| controller | median | p95 | p99 | step status |", "|---|---:|---:|---:|---|"]
+        lines += [row(name, v["step"]) + f" {', '.join(f'{k} {n}' for k, n in sorted(v['status'].items()))} |"
+                  for name, v in r[robot].items()]
         lines.append("")
     lines += ["## Breakdown of one step (paper scenario)", "", "| controller / part | median | p95 | p99 |", "|---|---:|---:|---:|"]
     for name in ("gradient_projection", "qp_rows_daqp"):
