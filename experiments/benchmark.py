@@ -388,7 +388,7 @@ def markdown(r: dict) -> str:
     def row(name, s):
         return f"| {name} | {s['median_us']:.1f} | {s['p95_us']:.1f} | {s['p99_us']:.1f} |"
 
-    lines = [f"# geoavoid benchmark", "", f"- machine: {r['machine']}",
+    lines = ["# geoavoid benchmark", "", f"- machine: {r['machine']}",
              "- versions: " + ", ".join(f"{k} {v}" for k, v in r["versions"].items()),
              f"- {r['steps']} steps per figure after {r['warmup']} warm-up steps{' (--quick)' if r['quick'] else ''}; times per step in us", ""]
     for robot in ("paper", "panda"):

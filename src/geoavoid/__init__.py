@@ -45,6 +45,7 @@ __all__ = [
     "Robot",
     "Scenario",
     "SolverError",
+    "Sphere",
     "StepResult",
     "__version__",
     "build_qp",

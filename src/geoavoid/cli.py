@@ -151,7 +151,8 @@ def compare(config: str, out: str | None) -> int:
         keys = {run.key for run in comparison.runs}
         for row in previous:
             key = (row["scenario"], row["controller"], row["solver"], row["settings"])
-            if key in keys and row["status"] in ("ok", "stopped", "error") and _series_path(out_dir, key).is_file() | (row["status"] == "error"):
+            has_series = _series_path(out_dir, key).is_file()
+            if key in keys and (row["status"] == "error" or (row["status"] in ("ok", "stopped") and has_series)):
                 done[key] = row
         if done:
             print(f"resuming: {len(done)} of {len(comparison.runs)} rows already in {out_dir / 'results.csv'}", file=sys.stderr)

@@ -27,7 +27,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .comparison import COLUMNS, Comparison  # noqa: E402
-from .files import atomic_write, write_text  # noqa: E402
+from .files import atomic_write  # noqa: E402
 
 SHIFT_US = 10.0
 
@@ -216,7 +216,3 @@ def plot_solve_times(times: dict[str, np.ndarray], path: Path) -> Path:
     fig.tight_layout()
     return _save(fig, path)
 
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write a report file atomically."""
-    return write_text(path, text)

@@ -91,7 +91,7 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
             continue
         for q, style, label in ((res.q[0], "o-", "t = 0"), (res.q[-1], "s-", f"t = {res.t[-1]:g} s")):
             kin = robot.kinematics(q)
-            for j, (a, b) in enumerate(zip(kin.segment_start, kin.segment_end)):
+            for j, (a, b) in enumerate(zip(kin.segment_start, kin.segment_end, strict=True)):
                 seg = np.array([a, b]) * 1e3
                 ax.plot(
                     seg[:, 0], seg[:, 1], seg[:, 2], style,

@@ -172,11 +172,12 @@ def _cylinder_sdf(
 def point_cylinder(
     p: np.ndarray, center: np.ndarray, axis: np.ndarray, half: np.ndarray, radius: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Signed distance, closest surface point and outward normal of points to cylinders.
+    """Signed distance, nearest surface point and sdf gradient of points p to cylinders.
 
     Returns:
-        (sdf (N,), surface point (N, 3), outward unit normal -grad sdf... i.e. the
-        gradient of sdf at p, (N, 3)).
+        ``(sdf, q, grad)``: the signed distance (N,) [m], the nearest point of
+        the cylinder's surface (N, 3) [m], and the gradient of the sdf at p
+        (N, 3), the outward unit normal of the nearest face.
     """
     v = p - center
     z = _dot(v, axis)
@@ -320,7 +321,7 @@ def capsule_cylinder(
     if len(a) <= SCALAR_BATCH:
         t = np.array([
             _brent_scalar(*args)
-            for args in zip(za.tolist(), zu.tolist(), A.tolist(), B.tolist(), C.tolist(), half.tolist(), radius.tolist())
+            for args in zip(za.tolist(), zu.tolist(), A.tolist(), B.tolist(), C.tolist(), half.tolist(), radius.tolist(), strict=True)
         ])
     else:
         lo = np.zeros(len(a))
