@@ -40,6 +40,7 @@ class SimulationResult:
         solve_time: Solve time, shape (N,).
         iterations: Solver iterations (-1 unknown), shape (N,).
         active_rows: Number of distance rows sent to the solver, shape (N,).
+        active_pairs: The pairs of those rows, ``";"``-joined, shape (N,).
         slack_norm: Norm of the task slack, shape (N,).
         wall_time: Wall time of the whole loop [s].
         stopped: Why the run stopped early ("" when it ran to the end).
@@ -64,6 +65,7 @@ class SimulationResult:
     solve_time: np.ndarray
     iterations: np.ndarray
     active_rows: np.ndarray
+    active_pairs: np.ndarray
     slack_norm: np.ndarray
     wall_time: float
     stopped: str = ""
@@ -152,7 +154,7 @@ class SimulationResult:
             header += [f"centre_{name}", f"gap_{name}"]
         header += [
             "H", "ee_position_error", "ee_orientation_error", "qdot_norm", "sigma_min", "status",
-            "fallback", "build_time", "solve_time", "iterations", "active_rows", "slack_norm",
+            "fallback", "build_time", "solve_time", "iterations", "active_rows", "active_pairs", "slack_norm",
         ]
         writer.writerow(header)
         qdot_norm = self.qdot_norm
@@ -172,6 +174,7 @@ class SimulationResult:
                 f"{self.solve_time[k]:.3g}",
                 int(self.iterations[k]),
                 int(self.active_rows[k]),
+                str(self.active_pairs[k]),
                 f"{self.slack_norm[k]:.12g}",
             ]
             writer.writerow(row)
@@ -199,6 +202,7 @@ class StepLog:
         self.solve_time = np.zeros(n)
         self.iterations = np.zeros(n, dtype=int)
         self.active_rows = np.zeros(n, dtype=int)
+        self.active_pairs = np.full(n, "", dtype=object)
         self.slack_norm = np.zeros(n)
 
     def record(
@@ -220,6 +224,7 @@ class StepLog:
         self.solve_time[k] = result.solve_time
         self.iterations[k] = result.iterations
         self.active_rows[k] = len(result.active_rows)
+        self.active_pairs[k] = ";".join(result.active_rows)
         self.slack_norm[k] = result.slack_norm
 
     def truncate(self, n: int) -> None:
@@ -252,6 +257,7 @@ class StepLog:
             solve_time=self.solve_time,
             iterations=self.iterations,
             active_rows=self.active_rows,
+            active_pairs=self.active_pairs,
             slack_norm=self.slack_norm,
             wall_time=wall_time,
             stopped=stopped,
