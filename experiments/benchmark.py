@@ -71,8 +71,12 @@ PANDA_ROWS = DistanceRows("damper", safe_distance=0.01, influence_distance=0.06,
 def stats(samples: list[float] | np.ndarray) -> dict[str, float]:
     """Median, p95, p99 [us] of per-call times in [s]."""
     x = np.asarray(samples) * 1e6
-    return {"median_us": float(np.median(x)), "p95_us": float(np.percentile(x, 95)),
-            "p99_us": float(np.percentile(x, 99)), "n": int(len(x))}
+    return {
+        "median_us": float(np.median(x)),
+        "p95_us": float(np.percentile(x, 95)),
+        "p99_us": float(np.percentile(x, 99)),
+        "n": int(len(x)),
+    }
 
 
 def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdown: bool = False, raw: bool = False):
@@ -200,8 +204,16 @@ def native_daqp(problems, steps: int) -> list[float]:
         blower = pr.b if pr.G is None else np.concatenate([pr.b, np.full(len(pr.h), -1e30)])
         sense = np.zeros(len(bupper), dtype=np.int32)
         sense[: len(pr.b)] = 5  # equality
-        prepared.append((np.ascontiguousarray(pr.P), np.ascontiguousarray(pr.q), np.ascontiguousarray(A),
-                         np.ascontiguousarray(bupper), np.ascontiguousarray(blower), sense))
+        prepared.append(
+            (
+                np.ascontiguousarray(pr.P),
+                np.ascontiguousarray(pr.q),
+                np.ascontiguousarray(A),
+                np.ascontiguousarray(bupper),
+                np.ascontiguousarray(blower),
+                sense,
+            )
+        )
     times = []
     for i in range(steps):
         H, f, A, bu, bl, sense = prepared[i % len(prepared)]
@@ -256,7 +268,9 @@ def pink_step(scenario: Scenario, steps: int, warmup: int) -> dict:
         configuration = pink.Configuration(model, data, q)
         target.translation = target.translation + v[:3] * scenario.dt
         task.set_target(target)
-        velocity = pink.solve_ik(configuration, [task], scenario.dt, solver="daqp", barriers=[barrier], safety_break=False)
+        velocity = pink.solve_ik(
+            configuration, [task], scenario.dt, solver="daqp", barriers=[barrier], safety_break=False
+        )
         q = pin.integrate(model, q, velocity * scenario.dt)
         if i >= warmup:
             times.append(time.perf_counter() - t0)
@@ -274,8 +288,16 @@ def with_spheres(scenario: Scenario, n: int, rng: np.random.Generator) -> Scenar
         direction /= np.linalg.norm(direction)
         spheres.append(Sphere(f"s{i}", direction * rng.uniform(0.3, 1.5), rng.uniform(0.02, 0.1)))
     weights = np.ones(len(scenario.robot.links) * n)
-    return Scenario(f"{n}_spheres", scenario.robot, tuple(spheres), scenario.q0, scenario.task,
-                    replace(scenario.potential, weights=weights), scenario.dt, scenario.duration)
+    return Scenario(
+        f"{n}_spheres",
+        scenario.robot,
+        tuple(spheres),
+        scenario.q0,
+        scenario.task,
+        replace(scenario.potential, weights=weights),
+        scenario.dt,
+        scenario.duration,
+    )
 
 
 def talos_scenario(base: Scenario) -> Scenario | None:
@@ -286,21 +308,33 @@ def talos_scenario(base: Scenario) -> Scenario | None:
         path = example_robot_data_dir() / "talos_data" / "robots" / "talos_reduced.urdf"
     except ModelError:
         return None
-    links = [LinkSpec("upper_arm", "arm_left_2_link", "arm_left_4_link", 0.06),
-             LinkSpec("forearm", "arm_left_4_link", "arm_left_7_link", 0.05)]
+    links = [
+        LinkSpec("upper_arm", "arm_left_2_link", "arm_left_4_link", 0.06),
+        LinkSpec("forearm", "arm_left_4_link", "arm_left_7_link", 0.05),
+    ]
     robot = Robot.from_urdf(path, links, "gripper_left_base_link")
     q0 = pin.neutral(robot.model)
     kin = robot.kinematics(q0)
     centre = 0.5 * (kin.segment_start[1] + kin.segment_end[1]) + np.array([0.0, 0.25, 0.0])
-    return Scenario("talos", robot, (Sphere("sphere", centre, 0.08),), q0,
-                    replace(base.task, velocity=np.array([0.02, 0.0, -0.02, 0, 0, 0])),
-                    replace(base.potential, weights=np.ones(2)), base.dt, base.duration)
+    return Scenario(
+        "talos",
+        robot,
+        (Sphere("sphere", centre, 0.08),),
+        q0,
+        replace(base.task, velocity=np.array([0.02, 0.0, -0.02, 0, 0, 0])),
+        replace(base.potential, weights=np.ones(2)),
+        base.dt,
+        base.duration,
+    )
 
 
 def modes(solvers: list[str], rows: DistanceRows = ROWS) -> list:
     """Every controller the benchmark times."""
-    out = [MinimumNorm("minimum_norm"), GradientProjection("gradient_projection", 1.0),
-           QPController("qp_daqp", QPSettings(solver="daqp", k=1.0))]
+    out = [
+        MinimumNorm("minimum_norm"),
+        GradientProjection("gradient_projection", 1.0),
+        QPController("qp_daqp", QPSettings(solver="daqp", k=1.0)),
+    ]
     out += [QPController(f"qp_rows_{s}", QPSettings(solver=s, k=1.0, rows=rows)) for s in solvers]
     return out
 
@@ -308,7 +342,19 @@ def modes(solvers: list[str], rows: DistanceRows = ROWS) -> list:
 def versions() -> dict[str, str]:
     """Versions of the packages measured."""
     out = {"python": platform.python_version()}
-    for name in ("geoavoid", "pin", "numpy", "qpsolvers", "daqp", "osqp", "proxsuite", "quadprog", "clarabel", "piqp", "pin-pink"):
+    for name in (
+        "geoavoid",
+        "pin",
+        "numpy",
+        "qpsolvers",
+        "daqp",
+        "osqp",
+        "proxsuite",
+        "quadprog",
+        "clarabel",
+        "piqp",
+        "pin-pink",
+    ):
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
@@ -332,7 +378,10 @@ def run(quick: bool) -> dict:
     if panda is not None:
         out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers, PANDA_ROWS), steps, warmup)
 
-    out["floor"] = {"pinocchio": stats(pinocchio_floor(paper, steps)), "linear_solve_6x6": stats(linear_solve_floor(steps))}
+    out["floor"] = {
+        "pinocchio": stats(pinocchio_floor(paper, steps)),
+        "linear_solve_6x6": stats(linear_solve_floor(steps)),
+    }
     problems = captured_problems(paper, QPSettings(solver="daqp", k=1.0, rows=ROWS), 200)
     out["floor"]["native_daqp"] = stats(native_daqp(problems, steps))
     out["generic_overhead"] = {s: generic_overhead(problems, s, steps // 2) for s in solvers}
@@ -348,19 +397,31 @@ def run(quick: bool) -> dict:
         n_steps = steps if n < 1000 else max(steps // 4, 200)
         out["scaling_obstacles"][str(n)] = {
             "gradient_projection": closed_loop(scenario, GradientProjection("gp", 1.0), n_steps, warmup)["step"],
-            "qp_rows_daqp": closed_loop(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)), n_steps, warmup)["step"],
+            "qp_rows_daqp": closed_loop(
+                scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)), n_steps, warmup
+            )["step"],
         }
     out["scaling_dof"] = {}
     talos = talos_scenario(paper)
     for name, scenario in (("panda_7", panda), ("talos_32", talos)):
         if scenario is None:
             continue
-        one = Scenario(name, scenario.robot, scenario.obstacles[:1], scenario.q0, scenario.task,
-                       replace(scenario.potential, weights=np.ones(len(scenario.robot.links))), scenario.dt, scenario.duration)
+        one = Scenario(
+            name,
+            scenario.robot,
+            scenario.obstacles[:1],
+            scenario.q0,
+            scenario.task,
+            replace(scenario.potential, weights=np.ones(len(scenario.robot.links))),
+            scenario.dt,
+            scenario.duration,
+        )
         out["scaling_dof"][name] = {
             "nv": scenario.robot.nv,
             "gradient_projection": closed_loop(one, GradientProjection("gp", 1.0), steps // 2, warmup)["step"],
-            "qp_rows_daqp": closed_loop(one, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)), steps // 2, warmup)["step"],
+            "qp_rows_daqp": closed_loop(
+                one, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)), steps // 2, warmup
+            )["step"],
         }
     out["paper_run_wall_ms"] = {}
     for c in modes(["daqp"]):
@@ -376,30 +437,51 @@ def run(quick: bool) -> dict:
         "gradient_projection_over_floor": gp / floor_gp,
         "qp_over_floor": qp / floor_qp,
         "pink_over_qp": (out["pink"]["median_us"] / qp) if out["pink"] else None,
-        "obstacles_100_over_1_gp": scaling["100"]["gradient_projection"]["median_us"] / scaling["1"]["gradient_projection"]["median_us"],
-        "obstacles_100_over_1_qp": scaling["100"]["qp_rows_daqp"]["median_us"] / scaling["1"]["qp_rows_daqp"]["median_us"],
-        "generic_over_qpsolvers_daqp": out["generic_overhead"]["daqp"]["ratio_median"] if "daqp" in out["generic_overhead"] else None,
+        "obstacles_100_over_1_gp": scaling["100"]["gradient_projection"]["median_us"]
+        / scaling["1"]["gradient_projection"]["median_us"],
+        "obstacles_100_over_1_qp": scaling["100"]["qp_rows_daqp"]["median_us"]
+        / scaling["1"]["qp_rows_daqp"]["median_us"],
+        "generic_over_qpsolvers_daqp": out["generic_overhead"]["daqp"]["ratio_median"]
+        if "daqp" in out["generic_overhead"]
+        else None,
     }
     return out
 
 
 def markdown(r: dict) -> str:
     """The benchmark as Markdown tables."""
+
     def row(name, s):
         return f"| {name} | {s['median_us']:.1f} | {s['p95_us']:.1f} | {s['p99_us']:.1f} |"
 
-    lines = ["# geoavoid benchmark", "", f"- machine: {r['machine']}",
-             "- versions: " + ", ".join(f"{k} {v}" for k, v in r["versions"].items()),
-             f"- {r['steps']} steps per figure after {r['warmup']} warm-up steps{' (--quick)' if r['quick'] else ''}; times per step in us", ""]
+    lines = [
+        "# geoavoid benchmark",
+        "",
+        f"- machine: {r['machine']}",
+        "- versions: " + ", ".join(f"{k} {v}" for k, v in r["versions"].items()),
+        f"- {r['steps']} steps per figure after {r['warmup']} warm-up steps{' (--quick)' if r['quick'] else ''}; times per step in us",
+        "",
+    ]
     for robot in ("paper", "panda"):
         if robot not in r:
             continue
-        lines += [f"## Per step, {robot} scenario (evaluate + controller + integrate)", "",
-                  "| controller | median | p95 | p99 | step status |", "|---|---:|---:|---:|---|"]
-        lines += [row(name, v["step"]) + f" {', '.join(f'{k} {n}' for k, n in sorted(v['status'].items()))} |"
-                  for name, v in r[robot].items()]
+        lines += [
+            f"## Per step, {robot} scenario (evaluate + controller + integrate)",
+            "",
+            "| controller | median | p95 | p99 | step status |",
+            "|---|---:|---:|---:|---|",
+        ]
+        lines += [
+            row(name, v["step"]) + f" {', '.join(f'{k} {n}' for k, n in sorted(v['status'].items()))} |"
+            for name, v in r[robot].items()
+        ]
         lines.append("")
-    lines += ["## Breakdown of one step (paper scenario)", "", "| controller / part | median | p95 | p99 |", "|---|---:|---:|---:|"]
+    lines += [
+        "## Breakdown of one step (paper scenario)",
+        "",
+        "| controller / part | median | p95 | p99 |",
+        "|---|---:|---:|---:|",
+    ]
     for name in ("gradient_projection", "qp_rows_daqp"):
         for part, s in r["paper"][name].get("breakdown", {}).items():
             lines.append(row(f"{name} / {part}", s))
@@ -407,17 +489,38 @@ def markdown(r: dict) -> str:
     lines += [row(f"floor: {k}", v) for k, v in r["floor"].items()]
     if r["pink"]:
         lines.append(row("Pink: frame task + barrier, daqp", r["pink"]))
-    lines += ["", "## Generic path (geoavoid.solvers.solve) against qpsolvers.solve_problem alone", "",
-              "| solver | geoavoid median | qpsolvers median | ratio |", "|---|---:|---:|---:|"]
+    lines += [
+        "",
+        "## Generic path (geoavoid.solvers.solve) against qpsolvers.solve_problem alone",
+        "",
+        "| solver | geoavoid median | qpsolvers median | ratio |",
+        "|---|---:|---:|---:|",
+    ]
     for s, v in r["generic_overhead"].items():
-        lines.append(f"| {s} | {v['geoavoid_solve']['median_us']:.1f} | {v['qpsolvers_solve_problem']['median_us']:.1f} | {v['ratio_median']:.2f} |")
-    lines += ["", "## Scaling with sphere obstacles (paper robot)", "", "| spheres | gradient projection median | QP rows daqp median |", "|---:|---:|---:|"]
+        lines.append(
+            f"| {s} | {v['geoavoid_solve']['median_us']:.1f} | {v['qpsolvers_solve_problem']['median_us']:.1f} | {v['ratio_median']:.2f} |"
+        )
+    lines += [
+        "",
+        "## Scaling with sphere obstacles (paper robot)",
+        "",
+        "| spheres | gradient projection median | QP rows daqp median |",
+        "|---:|---:|---:|",
+    ]
     for n, v in r["scaling_obstacles"].items():
         lines.append(f"| {n} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |")
     if r["scaling_dof"]:
-        lines += ["", "## Scaling with DOF (one sphere)", "", "| robot | nv | gradient projection median | QP rows daqp median |", "|---|---:|---:|---:|"]
+        lines += [
+            "",
+            "## Scaling with DOF (one sphere)",
+            "",
+            "| robot | nv | gradient projection median | QP rows daqp median |",
+            "|---|---:|---:|---:|",
+        ]
         for name, v in r["scaling_dof"].items():
-            lines.append(f"| {name} | {v['nv']} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |")
+            lines.append(
+                f"| {name} | {v['nv']} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |"
+            )
     lines += ["", "## Paper Section III run (401 steps), wall time", "", "| controller | ms |", "|---|---:|"]
     lines += [f"| {k} | {v:.1f} |" for k, v in r["paper_run_wall_ms"].items()]
     lines += ["", "## Ratios", "", "| ratio | value |", "|---|---:|"]

@@ -1,9 +1,10 @@
 """Randomised soak: many seeded scenarios, every mode; counts collisions, fallbacks, NaN, crashes.
 
 Each scenario draws a random posture of the Table 1 robot (avoiding the
-stretched singularity), 1-3 random spheres and cylinders placed near the
-links (clear of them at the start), and a random end-effector velocity, then
-runs every mode for ``duration`` seconds.
+stretched singularity; joint speeds limited to 3 rad/s, which the QP modes
+respect), 1-3 random spheres and cylinders placed near the links (clear of
+them at the start), and a random end-effector velocity, then runs every mode
+for ``duration`` seconds.
 
     python experiments/soak.py [--scenarios 1000] [--seed 0] [--duration 0.5] [--out DIR]
 
@@ -38,6 +39,10 @@ from geoavoid.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 DAMPING = Damping("adaptive", 0.05, 0.05)
+#: Joint speed limit [rad/s] given to the Table 1 robot, which has none: without
+#: it the QP meets hard rows with joint speeds of 1,000 rad/s and more, where a
+#: first-order row no longer predicts the next gap.
+SPEED_LIMIT = 3.0
 
 
 def controllers():
@@ -83,24 +88,39 @@ def random_scenario(base: Scenario, rng: np.random.Generator, duration: float, i
     velocity = np.concatenate([rng.normal(size=3) * 0.03, np.zeros(3)])
     weights = np.ones(len(robot.links) * len(obstacles))
     return Scenario(
-        f"soak{index}", robot, tuple(obstacles), q0, replace(base.task, velocity=velocity),
-        replace(base.potential, weights=weights), base.dt, duration,
+        f"soak{index}",
+        robot,
+        tuple(obstacles),
+        q0,
+        replace(base.task, velocity=velocity),
+        replace(base.potential, weights=weights),
+        base.dt,
+        duration,
     )
 
 
 def soak(n_scenarios: int = 1000, seed: int = 0, duration: float = 0.5) -> dict:
     """Run the soak; return per-mode counts."""
     base = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
+    base.robot.qdot_max[:] = SPEED_LIMIT
     rng = np.random.default_rng(seed)
     modes: dict[str, dict] = {}
     start = time.perf_counter()
     for i in range(n_scenarios):
         scenario = random_scenario(base, rng, duration, i)
         for controller in controllers():
-            stats = modes.setdefault(controller.name, {
-                "runs": 0, "collision_free": 0, "nan_runs": 0, "crashed_runs": 0,
-                "runs_with_fallback": Counter(), "steps_with_fallback": Counter(), "crashes": [],
-            })
+            stats = modes.setdefault(
+                controller.name,
+                {
+                    "runs": 0,
+                    "collision_free": 0,
+                    "nan_runs": 0,
+                    "crashed_runs": 0,
+                    "runs_with_fallback": Counter(),
+                    "steps_with_fallback": Counter(),
+                    "crashes": [],
+                },
+            )
             stats["runs"] += 1
             try:
                 result = simulate(scenario, controller)
@@ -121,8 +141,11 @@ def soak(n_scenarios: int = 1000, seed: int = 0, duration: float = 0.5) -> dict:
         stats["runs_with_fallback"] = dict(stats["runs_with_fallback"])
         stats["steps_with_fallback"] = dict(stats["steps_with_fallback"])
     return {
-        "scenarios": n_scenarios, "seed": seed, "duration_s": duration,
-        "wall_time_s": time.perf_counter() - start, "modes": modes,
+        "scenarios": n_scenarios,
+        "seed": seed,
+        "duration_s": duration,
+        "wall_time_s": time.perf_counter() - start,
+        "modes": modes,
     }
 
 
@@ -138,11 +161,15 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "soak.json").write_text(json.dumps(report, indent=2) + "\n")
-    print(f"{report['scenarios']} scenarios x {len(report['modes'])} modes, {report['duration_s']} s each, "
-          f"seed {report['seed']}, {report['wall_time_s']:.0f} s wall")
+    print(
+        f"{report['scenarios']} scenarios x {len(report['modes'])} modes, {report['duration_s']} s each, "
+        f"seed {report['seed']}, {report['wall_time_s']:.0f} s wall"
+    )
     print(f"{'mode':<22} {'runs':>6} {'collision-free':>15} {'NaN':>5} {'crashed':>8}  fallbacks (runs)")
     for mode, s in report["modes"].items():
-        print(f"{mode:<22} {s['runs']:>6} {s['collision_free']:>15} {s['nan_runs']:>5} {s['crashed_runs']:>8}  {s['runs_with_fallback'] or '-'}")
+        print(
+            f"{mode:<22} {s['runs']:>6} {s['collision_free']:>15} {s['nan_runs']:>5} {s['crashed_runs']:>8}  {s['runs_with_fallback'] or '-'}"
+        )
     return 1 if any(s["nan_runs"] or s["crashed_runs"] for s in report["modes"].values()) else 0
 
 

@@ -5,12 +5,12 @@ obstacles, the quadratic potential of Liu et al. (eq. 16), gradient projection
 in the null space of the end-effector Jacobian, and the same step as a QP.
 """
 
+from .config import load_scenario
 from .controllers.base import ControlContext, Controller, StepResult
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
-from .config import load_scenario
 from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
 from .geometry import Capsule, Cylinder, Proximity, Sphere
 from .potential import QuadraticPotential

@@ -28,7 +28,19 @@ from .simulation import simulate
 
 logger = logging.getLogger(__name__)
 
-_PACKAGES = ("pin", "numpy", "qpsolvers", "osqp", "proxsuite", "quadprog", "daqp", "clarabel", "piqp", "pydantic", "coal")
+_PACKAGES = (
+    "pin",
+    "numpy",
+    "qpsolvers",
+    "osqp",
+    "proxsuite",
+    "quadprog",
+    "daqp",
+    "clarabel",
+    "piqp",
+    "pydantic",
+    "coal",
+)
 
 
 def versions() -> dict[str, str]:
@@ -53,6 +65,7 @@ class Progress:
         self._last = -1
 
     def __call__(self, step: int, total: int) -> None:
+        """Report that ``step`` of ``total`` is done."""
         percent = 100 * step // max(total, 1)
         if self.tty and percent != self._last:
             bar = "#" * (percent // 5)
@@ -111,7 +124,11 @@ def _save_series(path: Path, result: Any) -> None:
     def write(tmp: str) -> None:
         with open(tmp, "wb") as f:
             np.savez(
-                f, t=result.t, centre=result.centre, gap=result.gap, solve_time=result.solve_time,
+                f,
+                t=result.t,
+                centre=result.centre,
+                gap=result.gap,
+                solve_time=result.solve_time,
                 pair_names=np.array(result.pair_names),
             )
 
@@ -155,7 +172,10 @@ def compare(config: str, out: str | None) -> int:
             if key in keys and (row["status"] == "error" or (row["status"] in ("ok", "stopped") and has_series)):
                 done[key] = row
         if done:
-            print(f"resuming: {len(done)} of {len(comparison.runs)} rows already in {out_dir / 'results.csv'}", file=sys.stderr)
+            print(
+                f"resuming: {len(done)} of {len(comparison.runs)} rows already in {out_dir / 'results.csv'}",
+                file=sys.stderr,
+            )
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(state_path, {"config": str(config), "config_sha256": sha})
     rows: dict[tuple[str, str, str, str], dict[str, Any]] = dict(done)

@@ -31,9 +31,9 @@ import numpy as np
 from pydantic import Field
 
 from .config import (
+    LENGTH_SCALE,
     ControllerConfig,
     ExperimentConfig,
-    LENGTH_SCALE,
     Name,
     Positive,
     QPConfig,
@@ -54,10 +54,28 @@ from .solvers import check_solver, installed_solvers
 logger = logging.getLogger(__name__)
 
 COLUMNS = (
-    "scenario", "controller", "mode", "solver", "settings", "status",
-    "min_gap_m", "penetrates", "steps_inside_influence", "max_ee_error_m", "rms_ee_error_m",
-    "max_qdot_rad_s", "chattering", "solve_time_median_s", "solve_time_p95_s", "solve_time_p99_s",
-    "failed_steps", "relaxed_steps", "fallback_steps", "steps", "wall_time_s", "error",
+    "scenario",
+    "controller",
+    "mode",
+    "solver",
+    "settings",
+    "status",
+    "min_gap_m",
+    "penetrates",
+    "steps_inside_influence",
+    "max_ee_error_m",
+    "rms_ee_error_m",
+    "max_qdot_rad_s",
+    "chattering",
+    "solve_time_median_s",
+    "solve_time_p95_s",
+    "solve_time_p99_s",
+    "failed_steps",
+    "relaxed_steps",
+    "fallback_steps",
+    "steps",
+    "wall_time_s",
+    "error",
 )
 
 
@@ -69,7 +87,9 @@ class ComparisonConfig(_Model):
     units: Literal["m", "mm"] = "m"
     scenarios: Annotated[list[Annotated[str, Field(min_length=1)]], Field(min_length=1)]
     controllers: Annotated[list[ControllerConfig], Field(min_length=1)]
-    solvers: Union[Literal["installed"], Annotated[list[Annotated[str, Field(min_length=1)]], Field(min_length=1)]] = "installed"
+    solvers: Union[Literal["installed"], Annotated[list[Annotated[str, Field(min_length=1)]], Field(min_length=1)]] = (
+        "installed"
+    )
     solver_settings: dict[str, dict[Name, dict[str, SettingValue]]] = {}
     influence_distance: Positive = 100.0
 
@@ -145,7 +165,11 @@ def prepare(path: str | Path) -> Comparison:
             raise ConfigError(str(path), f"solvers[{i}]", str(err)) from None
     for solver in cfg.solver_settings:
         if solver not in solvers:
-            raise ConfigError(str(path), f"solver_settings.{solver}", f"solver {solver!r} is not in the comparison; solvers: {solvers}")
+            raise ConfigError(
+                str(path),
+                f"solver_settings.{solver}",
+                f"solver {solver!r} is not in the comparison; solvers: {solvers}",
+            )
     runs: list[Run] = []
     for scenario_name in scenarios:
         for cc in cfg.controllers:
@@ -194,8 +218,11 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
 def execute(comparison: Comparison, run: Run) -> tuple[dict[str, Any], SimulationResult | None]:
     """Run one cell; a crash becomes a row with ``status = error`` and the reason."""
     row: dict[str, Any] = {
-        "scenario": run.scenario, "controller": run.controller, "mode": run.mode,
-        "solver": run.solver, "settings": run.settings,
+        "scenario": run.scenario,
+        "controller": run.controller,
+        "mode": run.mode,
+        "solver": run.solver,
+        "settings": run.settings,
     }
     cfg = comparison.config
     try:

@@ -126,7 +126,11 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
         f"- scenarios: {', '.join(comparison.scenarios)}; solvers: {', '.join(comparison.solvers)}",
         "- solver settings: "
         + (
-            "; ".join(f"{s}/{p}: {d or 'defaults'}" for s, profiles in cfg.solver_settings.items() for p, d in profiles.items())
+            "; ".join(
+                f"{s}/{p}: {d or 'defaults'}"
+                for s, profiles in cfg.solver_settings.items()
+                for p, d in profiles.items()
+            )
             or "solver defaults"
         ),
         "",
@@ -172,7 +176,10 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
     if not failures:
         lines.append("Nothing: every run finished and every QP step was solved at the first attempt.")
     for r in failures:
-        what = r["error"] or f"{r['failed_steps']} steps failed at the first solve ({r['relaxed_steps']} relaxed, {r['fallback_steps']} fell back to gradient projection)"
+        what = (
+            r["error"]
+            or f"{r['failed_steps']} steps failed at the first solve ({r['relaxed_steps']} relaxed, {r['fallback_steps']} fell back to gradient projection)"
+        )
         lines.append(f"- {r['scenario']} / {r['controller']} / {r['solver']}: {r['status']}: {what}")
     lines.append("")
     return "\n".join(lines)
@@ -184,14 +191,22 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return out
 
 
-def plot_overlay(scenario: str, series: dict[str, dict[str, np.ndarray]], contact_mm: Sequence[float], path: Path) -> Path:
+def plot_overlay(
+    scenario: str, series: dict[str, dict[str, np.ndarray]], contact_mm: Sequence[float], path: Path
+) -> Path:
     """Fig. 5 of every controller on one scenario: centre distance [mm] of each pair."""
     fig, ax = plt.subplots(figsize=(8, 5))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     styles = ["-", "--", "-.", ":"]
     for i, (label, data) in enumerate(series.items()):
         for j, name in enumerate(data["pair_names"]):
-            ax.plot(data["t"], data["centre"][:, j] * 1e3, styles[j % 4], color=colors[i % len(colors)], label=f"{name} ({label})")
+            ax.plot(
+                data["t"],
+                data["centre"][:, j] * 1e3,
+                styles[j % 4],
+                color=colors[i % len(colors)],
+                label=f"{name} ({label})",
+            )
     for value in contact_mm:
         ax.axhline(value, color="k", linestyle=":", linewidth=1)
     ax.set_xlabel("t [s]")
@@ -215,4 +230,3 @@ def plot_solve_times(times: dict[str, np.ndarray], path: Path) -> Path:
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)
-

@@ -269,9 +269,7 @@ class QPConfig(_Model):
     warm_start: bool = True
 
 
-ControllerConfig = Annotated[
-    Union[MinimumNormConfig, GradientProjectionConfig, QPConfig], Field(discriminator="mode")
-]
+ControllerConfig = Annotated[Union[MinimumNormConfig, GradientProjectionConfig, QPConfig], Field(discriminator="mode")]
 
 
 class ExperimentConfig(_Model):
@@ -356,7 +354,7 @@ def _tags(model: type[BaseModel]) -> tuple[str, ...]:
     return ()
 
 
-def _format_error(error: dict[str, Any]) -> tuple[str, str]:
+def _format_error(error: Any) -> tuple[str, str]:
     """(key path, what was expected) for one pydantic error."""
     loc = tuple(error["loc"])
     kind = error["type"]
@@ -402,9 +400,7 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r}", key_node.start_mark
-                )
+                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
 
@@ -484,8 +480,14 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
             to_rad = math.pi / 180.0 if dh.angle_unit == "deg" else 1.0
             rows = [DHRow(th * to_rad, al * to_rad, d * scale, a * scale) for th, al, d, a in dh.rows]
             return Robot.from_dh(
-                rows, links, rc.end_effector, dh.convention, dh.theta,
-                limits.lower, limits.upper, limits.velocity,
+                rows,
+                links,
+                rc.end_effector,
+                dh.convention,
+                dh.theta,
+                limits.lower,
+                limits.upper,
+                limits.velocity,
             )
         assert rc.urdf is not None
         urdf = resolve_urdf(rc.urdf.path, path)
@@ -605,7 +607,9 @@ def build_controllers(cfg: ExperimentConfig, path: str | Path = "<config>", nv: 
     for i, cc in enumerate(cfg.controllers):
         if isinstance(cc, QPConfig):
             if isinstance(cc.weight, list) and nv is not None and len(cc.weight) != nv:
-                raise ConfigError(str(path), f"controllers[{i}].weight", f"expected {nv} values (one per joint); got {len(cc.weight)}")
+                raise ConfigError(
+                    str(path), f"controllers[{i}].weight", f"expected {nv} values (one per joint); got {len(cc.weight)}"
+                )
             try:
                 check_solver(cc.solver)
             except SolverError as err:

@@ -11,8 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .geometry.shapes import Cylinder, Sphere  # noqa: E402
 from .files import atomic_write  # noqa: E402
+from .geometry.shapes import Cylinder, Sphere  # noqa: E402
 from .results import SimulationResult  # noqa: E402
 from .scenario import Scenario  # noqa: E402
 
@@ -25,9 +25,7 @@ def _save(fig: plt.Figure, path: str | Path) -> Path:
     return out
 
 
-def plot_distances(
-    scenario: Scenario, results: Sequence[SimulationResult], path: str | Path, title: str = ""
-) -> Path:
+def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path, title: str = "") -> Path:
     """Fig. 5: centre distance [mm] of each (link, obstacle) pair against time, per controller.
 
     The dotted lines are the contact distances :math:`r + r_0` of each pair.
@@ -38,8 +36,10 @@ def plot_distances(
     for i, res in enumerate(results):
         for j, name in enumerate(res.pair_names):
             ax.plot(
-                res.t, res.centre[:, j] * 1e3,
-                _LINESTYLES[j % len(_LINESTYLES)], color=colors[i % len(colors)],
+                res.t,
+                res.centre[:, j] * 1e3,
+                _LINESTYLES[j % len(_LINESTYLES)],
+                color=colors[i % len(colors)],
                 label=f"{name} ({res.controller})",
             )
     contact = sorted(set(np.round((pairs.obstacle_radius + pairs.r0) * 1e3, 9)))
@@ -60,8 +60,12 @@ def _draw_obstacle(ax, obstacle) -> None:
     if isinstance(obstacle, Sphere):
         c, r = obstacle.center * 1e3, obstacle.radius * 1e3
         ax.plot_surface(
-            c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v), c[2] + r * np.cos(v),
-            color="tab:red", alpha=0.25, linewidth=0,
+            c[0] + r * np.cos(u) * np.sin(v),
+            c[1] + r * np.sin(u) * np.sin(v),
+            c[2] + r * np.cos(v),
+            color="tab:red",
+            alpha=0.25,
+            linewidth=0,
         )
     elif isinstance(obstacle, Cylinder):
         axis = obstacle.axis
@@ -94,9 +98,13 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
             for j, (a, b) in enumerate(zip(kin.segment_start, kin.segment_end, strict=True)):
                 seg = np.array([a, b]) * 1e3
                 ax.plot(
-                    seg[:, 0], seg[:, 1], seg[:, 2], style,
+                    seg[:, 0],
+                    seg[:, 1],
+                    seg[:, 2],
+                    style,
                     color="tab:blue" if label == "t = 0" else "tab:green",
-                    linewidth=3, label=label if j == 0 else None,
+                    linewidth=3,
+                    label=label if j == 0 else None,
                 )
         ax.set_title(res.controller)
         ax.set_xlabel("x [mm]")

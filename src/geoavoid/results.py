@@ -153,8 +153,19 @@ class SimulationResult:
         for name in self.pair_names:
             header += [f"centre_{name}", f"gap_{name}"]
         header += [
-            "H", "ee_position_error", "ee_orientation_error", "qdot_norm", "sigma_min", "status",
-            "fallback", "build_time", "solve_time", "iterations", "active_rows", "active_pairs", "slack_norm",
+            "H",
+            "ee_position_error",
+            "ee_orientation_error",
+            "qdot_norm",
+            "sigma_min",
+            "status",
+            "fallback",
+            "build_time",
+            "solve_time",
+            "iterations",
+            "active_rows",
+            "active_pairs",
+            "slack_norm",
         ]
         writer.writerow(header)
         qdot_norm = self.qdot_norm
@@ -205,9 +216,7 @@ class StepLog:
         self.active_pairs = np.full(n, "", dtype=object)
         self.slack_norm = np.zeros(n)
 
-    def record(
-        self, k: int, t: float, ctx: ControlContext, error: np.ndarray, result: StepResult
-    ) -> None:
+    def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray, result: StepResult) -> None:
         """Store sample ``k``."""
         self.t[k] = t
         self.q[k] = ctx.q

@@ -37,8 +37,10 @@ class DHRow:
 
 @dataclass(frozen=True)
 class LinkSpec:
-    """A link modelled as a capsule of ``radius`` [m] around the segment between
-    the origins of the frames ``frame_start`` and ``frame_end``."""
+    """A link: a capsule of ``radius`` [m] around a segment between two frame origins.
+
+    The segment runs from the origin of ``frame_start`` to that of ``frame_end``.
+    """
 
     name: str
     frame_start: str
@@ -119,9 +121,7 @@ def dh_model(
         if convention == "standard":
             joint_placement = placement
             # D-H frame i seen from joint i (whose z is z_{i-1}).
-            frame_in_joint = offset * _translation(0, 0, row.d) * _translation(row.a, 0, 0) * _rx(
-                row.alpha
-            )
+            frame_in_joint = offset * _translation(0, 0, row.d) * _translation(row.a, 0, 0) * _rx(row.alpha)
             placement = frame_in_joint
         else:
             joint_placement = _rx(row.alpha) * _translation(row.a, 0, 0) * _translation(0, 0, row.d)
@@ -138,9 +138,7 @@ def dh_model(
             hi[i - 1 : i],
         )
         model.appendBodyToJoint(joint_id, pin.Inertia.Identity(), pin.SE3.Identity())
-        model.addFrame(
-            pin.Frame(f"frame_{i}", joint_id, 0, frame_in_joint, pin.FrameType.OP_FRAME)
-        )
+        model.addFrame(pin.Frame(f"frame_{i}", joint_id, 0, frame_in_joint, pin.FrameType.OP_FRAME))
         parent = joint_id
     return model
 

@@ -27,7 +27,4 @@ def example_robot_data_dir() -> Path:
         candidate = Path(root) / _SUBDIR
         if candidate.is_dir():
             return candidate
-    raise ModelError(
-        "the example-robot-data package is not installed; install it with "
-        "pip install 'geoavoid[robots]'"
-    )
+    raise ModelError("the example-robot-data package is not installed; install it with pip install 'geoavoid[robots]'")

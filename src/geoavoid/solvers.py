@@ -78,12 +78,20 @@ def _status(extras: dict[str, Any]) -> str:
 
 
 _DAQP_EXIT = {
-    1: "solved", 2: "solved (soft)", -1: "infeasible", -2: "cycling", -3: "unbounded",
-    -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set",
+    1: "solved",
+    2: "solved (soft)",
+    -1: "infeasible",
+    -2: "cycling",
+    -3: "unbounded",
+    -4: "iteration limit",
+    -5: "nonconvex",
+    -6: "overdetermined initial active set",
 }
 
 
-def _solve_daqp_native(problem: qpsolvers.Problem, settings: dict[str, Any], initvals: np.ndarray | None) -> SolveOutcome:
+def _solve_daqp_native(
+    problem: qpsolvers.Problem, settings: dict[str, Any], initvals: np.ndarray | None
+) -> SolveOutcome:
     """daqp.solve called directly, with qpsolvers' layout: box, then inequalities, then equalities."""
     import daqp
 
@@ -114,7 +122,13 @@ def _solve_daqp_native(problem: qpsolvers.Problem, settings: dict[str, Any], ini
     elapsed = time.perf_counter() - start
     found = exitflag > 0 and bool(np.all(np.isfinite(x)))
     iterations = int(info.get("iterations", -1)) if isinstance(info, dict) else -1
-    return SolveOutcome(found, x if found else None, elapsed, iterations, "solved" if found else f"{_DAQP_EXIT.get(exitflag, 'failed')} (daqp exit flag {exitflag})")
+    return SolveOutcome(
+        found,
+        x if found else None,
+        elapsed,
+        iterations,
+        "solved" if found else f"{_DAQP_EXIT.get(exitflag, 'failed')} (daqp exit flag {exitflag})",
+    )
 
 
 def solve(
@@ -143,10 +157,14 @@ def solve(
         return _solve_daqp_native(problem, settings or {}, initvals)
     if solver in _SPARSE_ONLY:
         problem = qpsolvers.Problem(
-            sp.csc_matrix(problem.P), problem.q,
-            None if problem.G is None else sp.csc_matrix(problem.G), problem.h,
-            None if problem.A is None else sp.csc_matrix(problem.A), problem.b,
-            problem.lb, problem.ub,
+            sp.csc_matrix(problem.P),
+            problem.q,
+            None if problem.G is None else sp.csc_matrix(problem.G),
+            problem.h,
+            None if problem.A is None else sp.csc_matrix(problem.A),
+            problem.b,
+            problem.lb,
+            problem.ub,
         )
     start = time.perf_counter()
     try:
@@ -180,8 +198,10 @@ def _upper_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 class PersistentOSQP:
-    """An OSQP solver kept across steps: ``setup`` when the problem's shape
-    changes (variables, rows), ``update`` of the numbers otherwise.
+    """An OSQP solver kept across steps.
+
+    ``setup`` when the problem's shape changes (variables, rows), ``update`` of
+    the numbers otherwise.
 
     Same stacking and status test as qpsolvers' OSQP wrapper (inequalities,
     then equalities, then the box as identity rows; solved when the status is

@@ -40,9 +40,7 @@ class EndEffectorVelocityTask:
     amplitude: np.ndarray | None = None
     frequency: float = 0.0
 
-    def desired_pose(
-        self, t: float, p0: np.ndarray, R0: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def desired_pose(self, t: float, p0: np.ndarray, R0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Desired position [m] and rotation at time ``t`` [s]."""
         p = p0 + self.velocity[:3] * t
         if self.amplitude is not None:
@@ -61,9 +59,7 @@ class EndEffectorVelocityTask:
         twist[:3] += self.amplitude * omega * np.cos(omega * t)
         return twist
 
-    def error(
-        self, t: float, kin: KinematicState, p0: np.ndarray, R0: np.ndarray
-    ) -> np.ndarray:
+    def error(self, t: float, kin: KinematicState, p0: np.ndarray, R0: np.ndarray) -> np.ndarray:
         """Pose error :math:`e = [p_d - p; \\log(R_d R^T)]`, shape (6,) [m, rad]."""
         p_d, R_d = self.desired_pose(t, p0, R0)
         return np.concatenate([p_d - kin.ee_position, pin.log3(R_d @ kin.ee_rotation.T)])

@@ -1,5 +1,7 @@
-"""The controller interface: every mode turns the same :class:`ControlContext` into a
-:class:`StepResult`."""
+"""The controller interface.
+
+Every mode turns the same :class:`ControlContext` into a :class:`StepResult`.
+"""
 
 from __future__ import annotations
 

@@ -130,7 +130,9 @@ def joint_velocity_bounds(ctx: ControlContext) -> tuple[np.ndarray, np.ndarray]:
     return np.minimum(lb, ub), ub
 
 
-def distance_rows(ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+def distance_rows(
+    ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     r"""Inequalities :math:`G \dot q \le h` [m/s] of the pairs inside the influence distance."""
     nv = ctx.kin.J.shape[1]
     if rows.form == "none":
@@ -163,7 +165,9 @@ def _unlimited(ctx: ControlContext) -> bool:
     return bool(ctx.qdot_max.min() >= UNBOUNDED and ctx.q_max.min() >= UNBOUNDED and ctx.q_min.max() <= -UNBOUNDED)
 
 
-def build_qp(ctx: ControlContext, settings: QPSettings, pair_names: tuple[str, ...], relaxed: bool | None = None) -> QPProblem:
+def build_qp(
+    ctx: ControlContext, settings: QPSettings, pair_names: tuple[str, ...], relaxed: bool | None = None
+) -> QPProblem:
     """Assemble the QP of one step (see the module docstring)."""
     J = ctx.kin.J
     nv = J.shape[1]
@@ -221,7 +225,9 @@ class QPController(Controller):
             initvals = self._previous
         if self._osqp is not None:
             return self._osqp.solve(qp.problem, initvals)
-        return solve(qp.problem, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast)
+        return solve(
+            qp.problem, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast
+        )
 
     def step(self, ctx: ControlContext) -> StepResult:
         """Joint velocity [rad/s] of the QP, or of the fallback the policy picks."""
@@ -249,9 +255,14 @@ class QPController(Controller):
                     result = self._fallback.step(ctx)
                     self._previous = None
                     return StepResult(
-                        result.qdot, status="fallback", sigma_min=result.sigma_min,
-                        build_time=build_time, solve_time=solve_time + result.solve_time,
-                        iterations=iterations, active_rows=qp.row_names, fallback="gradient_projection",
+                        result.qdot,
+                        status="fallback",
+                        sigma_min=result.sigma_min,
+                        build_time=build_time,
+                        solve_time=solve_time + result.solve_time,
+                        iterations=iterations,
+                        active_rows=qp.row_names,
+                        fallback="gradient_projection",
                     )
                 elif action == "stop":
                     raise NoSolutionFound(ctx.step, reason, qp.row_names)
@@ -268,7 +279,13 @@ class QPController(Controller):
         else:
             sigma_min = float(np.linalg.svd(J, compute_uv=False)[-1])
         return StepResult(
-            qdot, status=status, sigma_min=sigma_min,
-            build_time=build_time, solve_time=solve_time, iterations=iterations if status == "ok" else outcome.iterations,
-            active_rows=qp.row_names, slack_norm=slack, fallback=fallback,
+            qdot,
+            status=status,
+            sigma_min=sigma_min,
+            build_time=build_time,
+            solve_time=solve_time,
+            iterations=iterations if status == "ok" else outcome.iterations,
+            active_rows=qp.row_names,
+            slack_norm=slack,
+            fallback=fallback,
         )

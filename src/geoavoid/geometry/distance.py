@@ -65,8 +65,11 @@ def _any_perpendicular(u: np.ndarray) -> np.ndarray:
 
 
 def _unit(v: np.ndarray, fallback) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of ``v`` normalised, and their norms; rows of (near) zero norm take the
-    rows of ``fallback``, an array or a callable returning one (called only then)."""
+    """Rows of ``v`` normalised, and their norms.
+
+    Rows of (near) zero norm take the rows of ``fallback``, an array or a
+    callable returning one (called only then).
+    """
     norm = np.sqrt(_dot(v, v))
     safe = norm > 1e-15
     if safe.all():
@@ -137,9 +140,7 @@ def segment_segment_distance(
     return np.linalg.norm(q - p, axis=1), s, t
 
 
-def capsule_sphere(
-    a: np.ndarray, b: np.ndarray, r0: np.ndarray, center: np.ndarray, radius: np.ndarray
-) -> Proximity:
+def capsule_sphere(a: np.ndarray, b: np.ndarray, r0: np.ndarray, center: np.ndarray, radius: np.ndarray) -> Proximity:
     r"""Signed gap between capsules (a, b, r0) and spheres (center, radius).
 
     .. math:: d = |c - p(t^*)| - r - r_0  \quad\text{(paper eq. 1)}
@@ -203,8 +204,11 @@ def point_cylinder(
 
 
 def _line_sdf(t, za, zu, A, B, C, half, radius):
-    """sdf of the cylinder along the line p(t), from z(t) = za + t zu and
-    rho(t)^2 = A + 2 B t + C t^2 (works on floats and on arrays)."""
+    """Signed distance to the cylinder along the line p(t).
+
+    From z(t) = za + t zu and rho(t)^2 = A + 2 B t + C t^2; works on floats and
+    on arrays.
+    """
     rho2 = A + (2.0 * B + C * t) * t
     dr = np.sqrt(np.maximum(rho2, 0.0)) - radius
     dz = np.abs(za + zu * t) - half
@@ -319,10 +323,21 @@ def capsule_cylinder(
     ru = u - zu[:, None] * axis
     A, B, C = _dot(ra, ra), _dot(ra, ru), _dot(ru, ru)
     if len(a) <= SCALAR_BATCH:
-        t = np.array([
-            _brent_scalar(*args)
-            for args in zip(za.tolist(), zu.tolist(), A.tolist(), B.tolist(), C.tolist(), half.tolist(), radius.tolist(), strict=True)
-        ])
+        t = np.array(
+            [
+                _brent_scalar(*args)
+                for args in zip(
+                    za.tolist(),
+                    zu.tolist(),
+                    A.tolist(),
+                    B.tolist(),
+                    C.tolist(),
+                    half.tolist(),
+                    radius.tolist(),
+                    strict=True,
+                )
+            ]
+        )
     else:
         lo = np.zeros(len(a))
         hi = np.ones(len(a))
@@ -342,7 +357,9 @@ def capsule_cylinder(
         t = 0.5 * (lo + hi)
         # The minimum of a convex function on [0, 1] may sit at an end point.
         candidates = np.stack([t, np.zeros_like(t), np.ones_like(t)], axis=1)
-        values = _line_sdf(candidates, za[:, None], zu[:, None], A[:, None], B[:, None], C[:, None], half[:, None], radius[:, None])
+        values = _line_sdf(
+            candidates, za[:, None], zu[:, None], A[:, None], B[:, None], C[:, None], half[:, None], radius[:, None]
+        )
         t = candidates[np.arange(len(t)), np.argmin(values, axis=1)]
     p = a + t[:, None] * u
     sdf, q, gradient = point_cylinder(p, center, axis, half, radius)

@@ -96,9 +96,7 @@ def paper_vertical_cylinder_gap(
     return float(np.hypot(D[0] - O1[0], D[1] - O1[1])) - r - r0
 
 
-def paper_elbow_cylinder_gap(
-    E: np.ndarray, O1: np.ndarray, O2: np.ndarray, r: float, r0: float
-) -> float | None:
+def paper_elbow_cylinder_gap(E: np.ndarray, O1: np.ndarray, O2: np.ndarray, r: float, r0: float) -> float | None:
     r"""Gap of the elbow point E to a column whose axis O1-O2 it faces (Fig. 4, eq. 15).
 
     :math:`d_u = d_f = |ED| - r - r_0` with D the foot of E on the axis; valid

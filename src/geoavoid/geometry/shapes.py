@@ -1,5 +1,8 @@
-"""Geometric primitives: the link :class:`Capsule` and the obstacles :class:`Sphere`
-and :class:`Cylinder` (finite, solid, arbitrary axis). Lengths in [m]."""
+"""Geometric primitives.
+
+The link :class:`Capsule` and the obstacles :class:`Sphere` and :class:`Cylinder`
+(finite, solid, arbitrary axis). Lengths in [m].
+"""
 
 from __future__ import annotations
 
