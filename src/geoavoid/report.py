@@ -29,18 +29,26 @@ def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path
     """Fig. 5: centre distance [mm] of each (link, obstacle) pair against time, per controller.
 
     The dotted lines are the contact distances :math:`r + r_0` of each pair.
+    Curves of the paper's links and modes carry its labels: u1, f1 (upper arm,
+    forearm, minimum norm) and u2, f2 (gradient projection).
     """
     fig, ax = plt.subplots(figsize=(7, 4.5))
     pairs = scenario.pairs
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    paper_index = {"minimum_norm": 1, "gradient_projection": 2}
+    paper_link = {"upper_arm": "u", "forearm": "f"}
     for i, res in enumerate(results):
         for j, name in enumerate(res.pair_names):
+            link = scenario.robot.links[int(pairs.link_index[j])].name
+            label = f"{name} ({res.controller})"
+            if res.mode in paper_index and link in paper_link:
+                label = f"{paper_link[link]}{paper_index[res.mode]}: {label}"
             ax.plot(
                 res.t,
                 res.centre[:, j] * 1e3,
                 _LINESTYLES[j % len(_LINESTYLES)],
                 color=colors[i % len(colors)],
-                label=f"{name} ({res.controller})",
+                label=label,
             )
     contact = sorted(set(np.round((pairs.obstacle_radius + pairs.r0) * 1e3, 9)))
     for value in contact:
@@ -95,6 +103,10 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
             continue
         for q, style, label in ((res.q[0], "o-", "t = 0"), (res.q[-1], "s-", f"t = {res.t[-1]:g} s")):
             kin = robot.kinematics(q)
+            if label == "t = 0":
+                for k, name in enumerate(robot.point_names):
+                    x, y, z = kin.points[k] * 1e3
+                    ax.text(x, y, z, f" {name}", fontsize=7, color="tab:blue")
             for j, (a, b) in enumerate(zip(kin.segment_start, kin.segment_end, strict=True)):
                 seg = np.array([a, b]) * 1e3
                 ax.plot(
