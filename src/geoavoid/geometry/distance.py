@@ -233,6 +233,16 @@ def _brent_scalar(za, zu, A, B, C, half, radius) -> float:
             return math.hypot(dr if dr > 0.0 else 0.0, dz if dz > 0.0 else 0.0)
         return dr if dr > dz else dz
 
+    # Convexity: if f clearly rises from an end point, the minimiser lies within
+    # eps of it (its value within eps |f'| < 1e-10 of the end's), and Brent's
+    # method, only linear at an end point, is not needed. "Clearly": by more
+    # than the rounding of f, so a nearly flat start still gets the full search.
+    eps, margin = 1e-10, 1e-14
+    f0, f1 = f(0.0), f(1.0)
+    if f(eps) > f0 + margin:
+        return 0.0
+    if f(1.0 - eps) > f1 + margin:
+        return 1.0
     cgold = 1.0 - _GOLDEN  # 0.381966...
     lo, hi = 0.0, 1.0
     x = w = v = lo + cgold * (hi - lo)
@@ -282,8 +292,7 @@ def _brent_scalar(za, zu, A, B, C, half, radius) -> float:
             elif fu <= fv or v == x or v == w:
                 v, fv = u, fu
     best, f_best = x, fx
-    for end in (0.0, 1.0):
-        f_end = f(end)
+    for end, f_end in ((0.0, f0), (1.0, f1)):
         if f_end < f_best:
             best, f_best = end, f_end
     return best
