@@ -56,7 +56,9 @@ from geoavoid import (
     simulate,
 )
 from geoavoid.comparison_report import machine
+from geoavoid.controllers.base import StepResult
 from geoavoid.exceptions import ModelError
+from geoavoid.fused import FusedStep, eligible
 from geoavoid.geometry import Sphere
 from geoavoid.robot import LinkSpec, Robot
 from geoavoid.scenario import Scenario
@@ -80,7 +82,12 @@ def stats(samples: list[float] | np.ndarray) -> dict[str, float]:
 
 
 def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdown: bool = False, raw: bool = False):
-    """Time ``steps`` closed-loop steps (evaluate + controller + integrate) after ``warmup``."""
+    """Time ``steps`` closed-loop steps after ``warmup``.
+
+    A step is what :func:`geoavoid.simulate` does per step: the fused kernel
+    where it applies (a controller whose name ends in ``/fused``), else
+    evaluate + controller + integrate.
+    """
     robot = scenario.robot
     q = scenario.q0.copy()
     kin0 = robot.kinematics(q)
@@ -90,20 +97,29 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
     statuses: dict[str, int] = {}
     parts: dict[str, list[float]] = {k: [] for k in ("kinematics", "distances", "potential", "assembly", "solve")}
     controller.reset()
+    fused = FusedStep(scenario, controller, p0, R0) if controller.name.endswith("/fused") else None
+    if fused is not None and not eligible(scenario, controller):
+        raise ValueError(f"{controller.name}: the fused kernel does not apply")
     k = 0
     for i in range(warmup + steps):
         if k == n_scenario:  # start the scenario again
             q, k = scenario.q0.copy(), 0
             controller.reset()
         t0 = time.perf_counter()
-        ctx, _ = evaluate(scenario, q, k * scenario.dt, k, p0, R0)
-        result = controller.step(ctx)
-        q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
+        step = fused.step(q, k * scenario.dt) if fused is not None else None
+        if step is not None:
+            q = pin.integrate(robot.model, q, step.qdot * scenario.dt)
+            result = StepResult(step.qdot, build_time=step.build_time, solve_time=step.solve_time)
+            ctx = None
+        else:
+            ctx, _ = evaluate(scenario, q, k * scenario.dt, k, p0, R0)
+            result = controller.step(ctx)
+            q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
         elapsed = time.perf_counter() - t0
         if i >= warmup:
             times.append(elapsed)
             statuses[result.status] = statuses.get(result.status, 0) + 1
-            if breakdown:
+            if breakdown and ctx is not None:
                 a = time.perf_counter()
                 kin = robot.kinematics(ctx.q)
                 b = time.perf_counter()
@@ -281,12 +297,28 @@ def pink_step(scenario: Scenario, steps: int, warmup: int) -> dict:
 
 
 def with_spheres(scenario: Scenario, n: int, rng: np.random.Generator) -> Scenario:
-    """The scenario with ``n`` spheres: the paper's, plus n - 1 spread 0.3-1.5 m around."""
+    """The scenario with ``n`` spheres: the paper's, plus n - 1 spread 0.3-1.5 m around.
+
+    Each is more than the rows' influence distance away from the links at the start.
+    """
     spheres = [scenario.obstacles[0]]
-    for i in range(n - 1):
+    kin = scenario.robot.kinematics(scenario.q0)
+    while len(spheres) < n:
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)
-        spheres.append(Sphere(f"s{i}", direction * rng.uniform(0.3, 1.5), rng.uniform(0.02, 0.1)))
+        sphere = Sphere(f"s{len(spheres)}", direction * rng.uniform(0.3, 1.5), rng.uniform(0.02, 0.1))
+        trial = Scenario(
+            "trial",
+            scenario.robot,
+            (sphere,),
+            scenario.q0,
+            scenario.task,
+            replace(scenario.potential, weights=np.ones(len(scenario.robot.links))),
+            scenario.dt,
+            1.0,
+        )
+        if trial.pairs.evaluate(kin).gap.min() > ROWS.influence_distance:
+            spheres.append(sphere)
     weights = np.ones(len(scenario.robot.links) * n)
     return Scenario(
         f"{n}_spheres",
@@ -328,14 +360,21 @@ def talos_scenario(base: Scenario) -> Scenario | None:
     )
 
 
-def modes(solvers: list[str], rows: DistanceRows = ROWS) -> list:
-    """Every controller the benchmark times."""
+def modes(solvers: list[str], rows: DistanceRows = ROWS, fused: bool = True) -> list:
+    """Every controller the benchmark times; those named ``.../fused`` through the fused kernel."""
     out = [
         MinimumNorm("minimum_norm"),
         GradientProjection("gradient_projection", 1.0),
         QPController("qp_daqp", QPSettings(solver="daqp", k=1.0)),
     ]
     out += [QPController(f"qp_rows_{s}", QPSettings(solver=s, k=1.0, rows=rows)) for s in solvers]
+    if fused:
+        out += [
+            MinimumNorm("minimum_norm/fused"),
+            GradientProjection("gradient_projection/fused", 1.0),
+            QPController("qp_daqp/fused", QPSettings(solver="daqp", k=1.0)),
+            QPController("qp_rows_daqp/fused", QPSettings(solver="daqp", k=1.0, rows=rows)),
+        ]
     return out
 
 
@@ -376,7 +415,7 @@ def run(quick: bool) -> dict:
     except Exception:  # noqa: BLE001 - the robots extra is optional
         panda = None
     if panda is not None:
-        out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers, PANDA_ROWS), steps, warmup)
+        out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers, PANDA_ROWS, fused=False), steps, warmup)
 
     out["floor"] = {
         "pinocchio": stats(pinocchio_floor(paper, steps)),
@@ -396,9 +435,9 @@ def run(quick: bool) -> dict:
         scenario = with_spheres(paper, n, rng)
         n_steps = steps if n < 1000 else max(steps // 4, 200)
         out["scaling_obstacles"][str(n)] = {
-            "gradient_projection": closed_loop(scenario, GradientProjection("gp", 1.0), n_steps, warmup)["step"],
+            "gradient_projection": closed_loop(scenario, GradientProjection("gp/fused", 1.0), n_steps, warmup)["step"],
             "qp_rows_daqp": closed_loop(
-                scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)), n_steps, warmup
+                scenario, QPController("qp/fused", QPSettings(solver="daqp", k=1.0, rows=ROWS)), n_steps, warmup
             )["step"],
         }
     out["scaling_dof"] = {}
@@ -418,20 +457,20 @@ def run(quick: bool) -> dict:
         )
         out["scaling_dof"][name] = {
             "nv": scenario.robot.nv,
-            "gradient_projection": closed_loop(one, GradientProjection("gp", 1.0), steps // 2, warmup)["step"],
+            "gradient_projection": closed_loop(one, GradientProjection("gp/fused", 1.0), steps // 2, warmup)["step"],
             "qp_rows_daqp": closed_loop(
-                one, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)), steps // 2, warmup
+                one, QPController("qp/fused", QPSettings(solver="daqp", k=1.0, rows=ROWS)), steps // 2, warmup
             )["step"],
         }
     out["paper_run_wall_ms"] = {}
-    for c in modes(["daqp"]):
+    for c in modes(["daqp"], fused=False):  # simulate() takes the fused kernel by itself
         walls = [simulate(paper, c).wall_time for _ in range(3 if quick else 5)]
         out["paper_run_wall_ms"][c.name] = 1e3 * float(np.median(walls))
 
     floor_gp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]
     floor_qp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["native_daqp"]["median_us"]
-    gp = out["paper"]["gradient_projection"]["step"]["median_us"]
-    qp = out["paper"]["qp_rows_daqp"]["step"]["median_us"]
+    gp = out["paper"]["gradient_projection/fused"]["step"]["median_us"]
+    qp = out["paper"]["qp_rows_daqp/fused"]["step"]["median_us"]
     scaling = out["scaling_obstacles"]
     out["ratios"] = {
         "gradient_projection_over_floor": gp / floor_gp,
@@ -466,7 +505,7 @@ def markdown(r: dict) -> str:
         if robot not in r:
             continue
         lines += [
-            f"## Per step, {robot} scenario (evaluate + controller + integrate)",
+            f"## Per step, {robot} scenario (evaluate + controller + integrate; /fused: the fused kernel)",
             "",
             "| controller | median | p95 | p99 | step status |",
             "|---|---:|---:|---:|---|",

@@ -68,3 +68,45 @@ def test_persistent_osqp_agrees_with_osqp_through_qpsolvers(request, fixture):
     assert set(a.status) == {"ok"} and list(a.status) == list(b.status)
     assert fast._osqp.setups >= 2 and fast._osqp.setups < a.steps // 10  # mostly update()
     assert np.abs(a.q - b.q).max() < 1e-8
+
+
+def test_fused_kernel_is_used_where_it_applies(paper_scenario):
+    from geoavoid.fused import eligible
+    from geoavoid.geometry import Cylinder
+    from geoavoid.scenario import Scenario
+
+    assert eligible(paper_scenario, GradientProjection("gp", 1.0))
+    assert eligible(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)))
+    assert not eligible(paper_scenario, GradientProjection("gp", 1.0, fast=False))
+    assert not eligible(paper_scenario, QPController("qp", QPSettings(solver="osqp", k=1.0)))
+    assert not eligible(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, task="relaxed")))
+    cylinder = Scenario("c", paper_scenario.robot, (Cylinder("c", [0, 0, 0], [0, 0, 1], 0.1),), paper_scenario.q0,
+                        paper_scenario.task, replace(paper_scenario.potential, weights=np.ones(2)), 0.005, 0.1)
+    assert not eligible(cylinder, GradientProjection("gp", 1.0))
+
+
+@pytest.mark.parametrize("variant", ["centre_threshold", "feedback_and_moving_target", "speed_limits"])
+def test_fused_and_plain_agree_on_variants(paper_scenario, variant):
+    scenario = paper_scenario
+    robot = scenario.robot
+    saved = robot.qdot_max.copy()
+    if variant == "centre_threshold":
+        scenario = replace(scenario, potential=replace(scenario.potential, threshold_on="centre", threshold=0.4))
+    elif variant == "feedback_and_moving_target":
+        task = replace(scenario.task, feedback_gain=10.0, amplitude=np.array([0.03, 0.0, 0.02]), frequency=0.5)
+        scenario = replace(scenario, task=task)
+    else:
+        robot.qdot_max[:] = 0.3  # the QP's box binds
+    try:
+        for make in (
+            lambda fast: GradientProjection("gp", 1.0, Damping("adaptive", 0.05, 0.2), fast=fast),
+            lambda fast: QPController("qp", QPSettings(solver="daqp", k=0.01, rows=ROWS, fast=fast)),
+        ):
+            a = simulate(scenario, make(True), fast=True)
+            b = simulate(scenario, make(False), fast=False)
+            assert np.abs(a.q - b.q).max() < 1e-10
+            assert np.abs(a.H - b.H).max() < 1e-10
+            assert np.abs(a.ee_position_error - b.ee_position_error).max() < 1e-10
+            assert list(a.status) == list(b.status) and list(a.active_pairs) == list(b.active_pairs)
+    finally:
+        robot.qdot_max[:] = saved

@@ -217,13 +217,27 @@ class StepLog:
         self.slack_norm = np.zeros(n)
 
     def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray, result: StepResult) -> None:
-        """Store sample ``k``."""
+        """Store sample ``k`` from the context of the step."""
+        self.record_values(k, t, ctx.q, ctx.pairs.gap, ctx.pairs.centre, ctx.potential.H, error, result)
+
+    def record_values(
+        self,
+        k: int,
+        t: float,
+        q: np.ndarray,
+        gap: np.ndarray,
+        centre: np.ndarray,
+        H: float,
+        error: np.ndarray,
+        result: StepResult,
+    ) -> None:
+        """Store sample ``k`` from its values."""
         self.t[k] = t
-        self.q[k] = ctx.q
+        self.q[k] = q
         self.qdot[k] = result.qdot
-        self.gap[k] = ctx.pairs.gap
-        self.centre[k] = ctx.pairs.centre
-        self.H[k] = ctx.potential.H
+        self.gap[k] = gap
+        self.centre[k] = centre
+        self.H[k] = H
         self.ee_position_error[k] = np.linalg.norm(error[:3])
         self.ee_orientation_error[k] = np.linalg.norm(error[3:])
         self.sigma_min[k] = result.sigma_min

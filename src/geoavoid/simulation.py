@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from .controllers.base import ControlContext, Controller, StepResult
 from .exceptions import NoSolutionFound
+from .fused import FusedStep, eligible
 from .results import SimulationResult, StepLog
 from .scenario import Scenario
 
@@ -88,7 +89,10 @@ def simulate(
         scenario: The scenario.
         controller: Any :class:`~geoavoid.controllers.base.Controller`.
         progress: Called as ``progress(step, n_steps)`` after each step.
-        fast: Lean distance path (see :func:`evaluate`); controllers have their own.
+        fast: The fast path: the fused kernel of :mod:`geoavoid.fused` where the
+            scene and the controller allow it, else the lean distance path of
+            :func:`evaluate` (controllers have their own flag); False runs the
+            plain path throughout.
 
     Returns:
         The :class:`~geoavoid.results.SimulationResult` of the run. When the
@@ -103,13 +107,31 @@ def simulate(
     q = np.array(scenario.q0, dtype=float)
     kin0 = robot.kinematics(q)
     p0, R0 = kin0.ee_position.copy(), kin0.ee_rotation.copy()
+    fused = FusedStep(scenario, controller, p0, R0) if fast and eligible(scenario, controller) else None
     start = time.perf_counter()
     stopped = ""
     for k in range(n + 1):
         t = k * scenario.dt
+        if fused is not None:
+            step = fused.step(q, t)
+            if step is not None and np.all(np.isfinite(step.qdot)):
+                result = StepResult(
+                    step.qdot,
+                    sigma_min=step.sigma_min,
+                    build_time=step.build_time,
+                    solve_time=step.solve_time,
+                    iterations=step.iterations,
+                    active_rows=step.active_rows,
+                )
+                log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, result)
+                if k < n:
+                    q = pin.integrate(robot.model, q, step.qdot * scenario.dt)
+                if progress is not None:
+                    progress(k, n)
+                continue
         ctx, error = evaluate(scenario, q, t, k, p0, R0, fast=fast)
         try:
-            result: StepResult = controller.step(ctx)
+            result = controller.step(ctx)
         except NoSolutionFound as err:
             stopped = str(err)
             log.truncate(k)
