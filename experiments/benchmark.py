@@ -167,7 +167,11 @@ def interleaved(scenario: Scenario, controllers: list, steps: int, warmup: int, 
 
 
 def pinocchio_floor(scenario: Scenario, steps: int) -> list[float]:
-    """The Pinocchio calls one step needs, alone, at the states of a min-norm run."""
+    """The Pinocchio calls one step needs, alone, at the states of a min-norm run.
+
+    Joint Jacobians (with the forward kinematics), frame placements, the
+    Jacobian and the position of each frame used, the end-effector rotation.
+    """
     robot = scenario.robot
     model, data = robot.model, robot.data
     frames = list(robot._point_ids) + [robot.ee_frame_id]
@@ -181,6 +185,8 @@ def pinocchio_floor(scenario: Scenario, steps: int) -> list[float]:
         pin.updateFramePlacements(model, data)
         for f in frames:
             pin.getFrameJacobian(model, data, f, world)
+            data.oMf[f].translation  # noqa: B018 - the positions are read too
+        data.oMf[frames[-1]].rotation  # noqa: B018
         times.append(time.perf_counter() - t0)
     return times
 

@@ -16,6 +16,7 @@ controller, so failure policies behave exactly as documented there.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from typing import NamedTuple
 
@@ -298,7 +299,9 @@ class FusedStep:
         ee = oMf[self.ee]
         task = self.scenario.task
         p_d, R_d = task.desired_pose(t, self.p0, self.R0)
-        error = np.concatenate([p_d - ee.translation, pin.log3(R_d @ ee.rotation.T)])
+        error = np.empty(6)
+        error[:3] = p_d - ee.translation
+        error[3:] = pin.log3(R_d @ ee.rotation.T)
         xdot = task.command(t, error)
         if isinstance(self.controller, QPController):
             return self._qp(q, P, JP, J, xdot, error)
@@ -396,10 +399,10 @@ class FusedStep:
         except Exception:  # noqa: BLE001 - the plain path applies the policy
             return None
         solve_time = time.perf_counter() - start
-        if exitflag <= 0 or not np.all(np.isfinite(x)):
+        if exitflag <= 0 or not math.isfinite(float(x.sum())):  # a sum is finite iff its terms are (or it overflows)
             return None
         controller._previous = x
-        names = tuple(self.names[i] for i in np.flatnonzero(active))
+        names = tuple(map(self.names.__getitem__, np.flatnonzero(active).tolist()))
         iterations = int(info.get("iterations", -1)) if isinstance(info, dict) else -1
         return FusedResult(
             x, self.gap.copy(), self.centre.copy(), H, error, sigma_min, "ok", build, solve_time, iterations, names
