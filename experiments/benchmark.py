@@ -166,11 +166,13 @@ def interleaved(scenario: Scenario, controllers: list, steps: int, warmup: int, 
     return result
 
 
-def pinocchio_floor(scenario: Scenario, steps: int) -> list[float]:
+def pinocchio_floor(scenario: Scenario, steps: int, read_outputs: bool = True) -> list[float]:
     """The Pinocchio calls one step needs, alone, at the states of a min-norm run.
 
-    Joint Jacobians (with the forward kinematics), frame placements, the
-    Jacobian and the position of each frame used, the end-effector rotation.
+    Joint Jacobians (with the forward kinematics), frame placements and the
+    Jacobian of each frame used; with ``read_outputs`` also the position of
+    each frame and the end-effector rotation (the step needs them, and reading
+    them out of Pinocchio costs about as much as the calls).
     """
     robot = scenario.robot
     model, data = robot.model, robot.data
@@ -185,8 +187,10 @@ def pinocchio_floor(scenario: Scenario, steps: int) -> list[float]:
         pin.updateFramePlacements(model, data)
         for f in frames:
             pin.getFrameJacobian(model, data, f, world)
-            data.oMf[f].translation  # noqa: B018 - the positions are read too
-        data.oMf[frames[-1]].rotation  # noqa: B018
+            if read_outputs:
+                data.oMf[f].translation  # noqa: B018
+        if read_outputs:
+            data.oMf[frames[-1]].rotation  # noqa: B018
         times.append(time.perf_counter() - t0)
     return times
 
@@ -425,6 +429,7 @@ def run(quick: bool) -> dict:
 
     out["floor"] = {
         "pinocchio": stats(pinocchio_floor(paper, steps)),
+        "pinocchio_calls_only": stats(pinocchio_floor(paper, steps, read_outputs=False)),
         "linear_solve_6x6": stats(linear_solve_floor(steps)),
     }
     problems = captured_problems(paper, QPSettings(solver="daqp", k=1.0, rows=ROWS), 200)
@@ -486,6 +491,10 @@ def run(quick: bool) -> dict:
         / scaling["1"]["gradient_projection"]["median_us"],
         "obstacles_100_over_1_qp": scaling["100"]["qp_rows_daqp"]["median_us"]
         / scaling["1"]["qp_rows_daqp"]["median_us"],
+        "gradient_projection_over_calls_only_floor": gp
+        / (out["floor"]["pinocchio_calls_only"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]),
+        "qp_over_calls_only_floor": qp
+        / (out["floor"]["pinocchio_calls_only"]["median_us"] + out["floor"]["native_daqp"]["median_us"]),
         "generic_over_qpsolvers_daqp": out["generic_overhead"]["daqp"]["ratio_median"]
         if "daqp" in out["generic_overhead"]
         else None,
