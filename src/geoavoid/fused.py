@@ -27,7 +27,7 @@ from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
-from .controllers.qp import UNBOUNDED, QPController
+from .controllers.qp import UNBOUNDED, QPController, velocity_bounds
 from .scenario import Scenario
 
 logger = logging.getLogger(__name__)
@@ -132,7 +132,7 @@ def _qp_arrays(W, k, g, J, xdot, gap, grad, form, d_safe, d_in, xi, dt, box, lb,
     if box:
         for i in range(nv):
             bupper[i] = ub[i]
-            blower[i] = min(lb[i], ub[i])
+            blower[i] = lb[i]  # velocity_bounds keeps lb <= ub
     r = 0
     for p in range(gap.shape[0]):
         if active[p]:
@@ -270,6 +270,8 @@ class FusedStep:
         self.shift = 0.0 if potential.threshold_on == "gap" else 1.0
         self.p0, self.R0 = p0, R0
         self.names = pairs.names
+        # The scene arguments every kernel call takes, in order.
+        self._scene = (self.si, self.ei, self.c, self.R, self.r0, self.wk, self.lam, self.shift > 0.0)
         P = len(self.si)
         self.gap, self.centre, self.grad = np.empty(P), np.empty(P), np.empty((P, robot.nv))
         self.unlimited = bool(
@@ -307,26 +309,8 @@ class FusedStep:
             return self._qp(q, P, JP, J, xdot, error)
         start = time.perf_counter()
         qdot, H, sigma_min, code = _gp_kernel(
-            P,
-            JP,
-            J,
-            self.si,
-            self.ei,
-            self.c,
-            self.R,
-            self.r0,
-            self.wk,
-            self.lam,
-            self.shift > 0.0,
-            xdot,
-            self.k,
-            self.method,
-            self.mu,
-            self.epsilon,
-            self.gap,
-            self.centre,
-            self.grad,
-        )
+            P, JP, J, *self._scene, xdot, self.k, self.method, self.mu, self.epsilon, self.gap, self.centre, self.grad
+        )  # fmt: skip
         if code:
             return None
         return FusedResult(
@@ -356,38 +340,13 @@ class FusedStep:
         box = bool(s.joint_limits and not self.unlimited)
         if box:
             robot = self.scenario.robot
-            vmax = np.minimum(robot.qdot_max, UNBOUNDED)
-            lb = np.clip((robot.q_min - q) / self.scenario.dt, -vmax, vmax)
-            ub = np.clip((robot.q_max - q) / self.scenario.dt, -vmax, vmax)
+            lb, ub = velocity_bounds(q, robot.q_min, robot.q_max, robot.qdot_max, self.scenario.dt)
         else:
             lb = ub = self._no_bounds
         ok, H, Hq, f, A, bupper, blower, sense, active, sigma_min = _qp_kernel(
-            P,
-            JP,
-            J,
-            self.si,
-            self.ei,
-            self.c,
-            self.R,
-            self.r0,
-            self.wk,
-            self.lam,
-            self.shift > 0.0,
-            xdot,
-            s.k,
-            self.W,
-            self._form,
-            rows.safe_distance,
-            rows.influence_distance,
-            rows.xi,
-            self.scenario.dt,
-            box,
-            lb,
-            ub,
-            self.gap,
-            self.centre,
-            self.grad,
-        )
+            P, JP, J, *self._scene, xdot, s.k, self.W, self._form, rows.safe_distance, rows.influence_distance,
+            rows.xi, self.scenario.dt, box, lb, ub, self.gap, self.centre, self.grad,
+        )  # fmt: skip
         if not ok:
             return None
         previous = controller._previous

@@ -116,6 +116,13 @@ class QPProblem(NamedTuple):
 
 
 def joint_velocity_bounds(ctx: ControlContext) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds on the joint velocity [rad/s] at the step ``ctx`` (see :func:`velocity_bounds`)."""
+    return velocity_bounds(ctx.q, ctx.q_min, ctx.q_max, ctx.qdot_max, ctx.dt)
+
+
+def velocity_bounds(
+    q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
     r"""Box bounds on :math:`\dot q` [rad/s] from the speed and position limits.
 
     .. math:: \mathrm{clip}\Big(\frac{q_{min} - q}{\Delta t}, \pm\dot q_{max}\Big) \le \dot q \le \mathrm{clip}\Big(\frac{q_{max} - q}{\Delta t}, \pm\dot q_{max}\Big)
@@ -124,9 +131,9 @@ def joint_velocity_bounds(ctx: ControlContext) -> tuple[np.ndarray, np.ndarray]:
     position limits the joint heads back at (at most) its top speed;
     ``lb <= ub`` always holds. Unlimited entries become ``UNBOUNDED``.
     """
-    vmax = np.minimum(ctx.qdot_max, UNBOUNDED)
-    lb = np.clip((ctx.q_min - ctx.q) / ctx.dt, -vmax, vmax)
-    ub = np.clip((ctx.q_max - ctx.q) / ctx.dt, -vmax, vmax)
+    vmax = np.minimum(qdot_max, UNBOUNDED)
+    lb = np.clip((q_min - q) / dt, -vmax, vmax)
+    ub = np.clip((q_max - q) / dt, -vmax, vmax)
     return np.minimum(lb, ub), ub
 
 
