@@ -112,35 +112,30 @@ def simulate(
     stopped = ""
     for k in range(n + 1):
         t = k * scenario.dt
-        if fused is not None:
-            step = fused.step(q, t)
-            if step is not None and np.all(np.isfinite(step.qdot)):
-                result = StepResult(
-                    step.qdot,
-                    sigma_min=step.sigma_min,
-                    build_time=step.build_time,
-                    solve_time=step.solve_time,
-                    iterations=step.iterations,
-                    active_rows=step.active_rows,
-                )
-                log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, result)
-                if k < n:
-                    q = pin.integrate(robot.model, q, step.qdot * scenario.dt)
-                if progress is not None:
-                    progress(k, n)
-                continue
-        ctx, error = evaluate(scenario, q, t, k, p0, R0, fast=fast)
-        try:
-            result = controller.step(ctx)
-        except NoSolutionFound as err:
-            stopped = str(err)
-            log.truncate(k)
-            break
-        if not np.all(np.isfinite(result.qdot)):
-            # Never integrate or record a non-finite velocity: hold still and say so.
-            logger.warning("%s: step %d: non-finite joint velocity; holding still", controller.name, k)
-            result = replace(result, qdot=np.zeros(robot.nv), status="nonfinite", fallback="hold")
-        log.record(k, t, ctx, error, result)
+        step = fused.step(q, t) if fused is not None else None
+        if step is not None and np.all(np.isfinite(step.qdot)):
+            result = StepResult(
+                step.qdot,
+                sigma_min=step.sigma_min,
+                build_time=step.build_time,
+                solve_time=step.solve_time,
+                iterations=step.iterations,
+                active_rows=step.active_rows,
+            )
+            log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, result)
+        else:  # the plain path, also for any step the fused kernel hands back
+            ctx, error = evaluate(scenario, q, t, k, p0, R0, fast=fast)
+            try:
+                result = controller.step(ctx)
+            except NoSolutionFound as err:
+                stopped = str(err)
+                log.truncate(k)
+                break
+            if not np.all(np.isfinite(result.qdot)):
+                # Never integrate or record a non-finite velocity: hold still and say so.
+                logger.warning("%s: step %d: non-finite joint velocity; holding still", controller.name, k)
+                result = replace(result, qdot=np.zeros(robot.nv), status="nonfinite", fallback="hold")
+            log.record(k, t, ctx, error, result)
         if k < n:
             q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
         if progress is not None:
