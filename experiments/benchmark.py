@@ -166,6 +166,20 @@ def interleaved(scenario: Scenario, controllers: list, steps: int, warmup: int, 
     return result
 
 
+def scaling_rounds(cases: dict[str, Scenario], steps: int, warmup: int, rounds: int = 8) -> dict:
+    """Fused gradient projection and QP with rows on each scenario, in interleaved rounds."""
+    per_round = max(steps // rounds, 1)
+    pooled: dict[str, dict[str, list[float]]] = {name: {"gradient_projection": [], "qp_rows_daqp": []} for name in cases}
+    for _ in range(rounds):
+        for name, scenario in cases.items():
+            for label, controller in (
+                ("gradient_projection", GradientProjection("gp/fused", 1.0)),
+                ("qp_rows_daqp", QPController("qp/fused", QPSettings(solver="daqp", k=1.0, rows=ROWS))),
+            ):
+                pooled[name][label] += closed_loop(scenario, controller, per_round, warmup // 4, raw=True)["times"]
+    return {name: {label: stats(times) for label, times in by.items()} for name, by in pooled.items()}
+
+
 def pinocchio_floor(scenario: Scenario, steps: int, read_outputs: bool = True) -> list[float]:
     """The Pinocchio calls one step needs, alone, at the states of a min-norm run.
 
@@ -270,12 +284,19 @@ def generic_overhead(problems, solver: str, steps: int) -> dict:
     return {"geoavoid_solve": a, "qpsolvers_solve_problem": b, "ratio_median": a["median_us"] / b["median_us"]}
 
 
-def pink_step(scenario: Scenario, steps: int, warmup: int) -> dict:
-    """Pink on the same step: frame task on the end effector, the sphere as a barrier, daqp."""
-    import pink
-    from pink.barriers import BodySphericalBarrier
-    from pink.tasks import FrameTask
+def peer_rounds(scenario: Scenario, steps: int, warmup: int, rounds: int = 8) -> dict | None:
+    """Pink and geoavoid's fused QP with rows on the same step, in interleaved rounds.
 
+    Pink: a frame task on the end effector following the same twist, the sphere
+    as a ``BodySphericalBarrier`` between the elbow and the sphere centre
+    (d_min = r + r0), solver daqp. None without Pink (``bench`` extra).
+    """
+    try:
+        import pink
+        from pink.barriers import BodySphericalBarrier
+        from pink.tasks import FrameTask
+    except ImportError:
+        return None
     robot = scenario.robot
     model = pin.Model(robot.model)
     sphere = scenario.obstacles[0]
@@ -284,26 +305,38 @@ def pink_step(scenario: Scenario, steps: int, warmup: int) -> dict:
     elbow = robot.links[0].frame_end
     barrier = BodySphericalBarrier((elbow, "obstacle"), d_min=sphere.radius + robot.links[0].radius, gain=1.0)
     task = FrameTask(robot.end_effector, position_cost=1.0, orientation_cost=1.0)
-    q = scenario.q0.copy()
-    configuration = pink.Configuration(model, data, q)
-    target = configuration.get_transform_frame_to_world(robot.end_effector).copy()
     v = scenario.task.velocity
-    times = []
-    for i in range(warmup + steps):
-        t0 = time.perf_counter()
-        configuration = pink.Configuration(model, data, q)
-        target.translation = target.translation + v[:3] * scenario.dt
-        task.set_target(target)
-        velocity = pink.solve_ik(
-            configuration, [task], scenario.dt, solver="daqp", barriers=[barrier], safety_break=False
-        )
-        q = pin.integrate(model, q, velocity * scenario.dt)
-        if i >= warmup:
+    state = {"q": scenario.q0.copy(), "k": 0}
+    state["target"] = pink.Configuration(model, data, state["q"]).get_transform_frame_to_world(robot.end_effector).copy()
+
+    def pink_steps(n: int) -> list[float]:
+        times = []
+        for _ in range(n):
+            if state["k"] == scenario.n_steps:  # start the scenario again
+                state["q"], state["k"] = scenario.q0.copy(), 0
+                configuration = pink.Configuration(model, data, state["q"])
+                state["target"] = configuration.get_transform_frame_to_world(robot.end_effector).copy()
+            t0 = time.perf_counter()
+            configuration = pink.Configuration(model, data, state["q"])
+            state["target"].translation = state["target"].translation + v[:3] * scenario.dt
+            task.set_target(state["target"])
+            velocity = pink.solve_ik(
+                configuration, [task], scenario.dt, solver="daqp", barriers=[barrier], safety_break=False
+            )
+            state["q"] = pin.integrate(model, state["q"], velocity * scenario.dt)
             times.append(time.perf_counter() - t0)
-        if (i + 1) % scenario.n_steps == 0:
-            q = scenario.q0.copy()
-            target = pink.Configuration(model, data, q).get_transform_frame_to_world(robot.end_effector).copy()
-    return stats(times)
+            state["k"] += 1
+        return times
+
+    pink_steps(warmup)
+    per_round = max(steps // rounds, 1)
+    pink_times: list[float] = []
+    qp_times: list[float] = []
+    for _ in range(rounds):
+        pink_times += pink_steps(per_round)
+        qp = QPController("qp_rows_daqp/fused", QPSettings(solver="daqp", k=1.0, rows=ROWS))
+        qp_times += closed_loop(scenario, qp, per_round, warmup // 4, raw=True)["times"]
+    return {"pink": stats(pink_times), "qp_rows_daqp/fused": stats(qp_times)}
 
 
 def with_spheres(scenario: Scenario, n: int, rng: np.random.Generator) -> Scenario:
@@ -435,44 +468,24 @@ def run(quick: bool) -> dict:
     problems = captured_problems(paper, QPSettings(solver="daqp", k=1.0, rows=ROWS), 200)
     out["floor"]["native_daqp"] = stats(native_daqp(problems, steps))
     out["generic_overhead"] = {s: generic_overhead(problems, s, steps // 2) for s in solvers}
-    try:
-        out["pink"] = pink_step(paper, steps, warmup)
-    except ImportError:
-        out["pink"] = None
+    peers = peer_rounds(paper, steps, warmup)
+    out["pink"] = peers["pink"] if peers else None
+    out["pink_side_by_side_qp"] = peers["qp_rows_daqp/fused"] if peers else None
 
     rng = np.random.default_rng(1)
-    out["scaling_obstacles"] = {}
-    for n in (1, 10, 100, 1000):
-        scenario = with_spheres(paper, n, rng)
-        n_steps = steps if n < 1000 else max(steps // 4, 200)
-        out["scaling_obstacles"][str(n)] = {
-            "gradient_projection": closed_loop(scenario, GradientProjection("gp/fused", 1.0), n_steps, warmup)["step"],
-            "qp_rows_daqp": closed_loop(
-                scenario, QPController("qp/fused", QPSettings(solver="daqp", k=1.0, rows=ROWS)), n_steps, warmup
-            )["step"],
-        }
-    out["scaling_dof"] = {}
+    cases = {f"spheres_{n}": with_spheres(paper, n, rng) for n in (1, 10, 100, 1000)}
     talos = talos_scenario(paper)
     for name, scenario in (("panda_7", panda), ("talos_32", talos)):
-        if scenario is None:
-            continue
-        one = Scenario(
-            name,
-            scenario.robot,
-            scenario.obstacles[:1],
-            scenario.q0,
-            scenario.task,
-            replace(scenario.potential, weights=np.ones(len(scenario.robot.links))),
-            scenario.dt,
-            scenario.duration,
-        )
-        out["scaling_dof"][name] = {
-            "nv": scenario.robot.nv,
-            "gradient_projection": closed_loop(one, GradientProjection("gp/fused", 1.0), steps // 2, warmup)["step"],
-            "qp_rows_daqp": closed_loop(
-                one, QPController("qp/fused", QPSettings(solver="daqp", k=1.0, rows=ROWS)), steps // 2, warmup
-            )["step"],
-        }
+        if scenario is not None:
+            cases[name] = Scenario(
+                name, scenario.robot, scenario.obstacles[:1], scenario.q0, scenario.task,
+                replace(scenario.potential, weights=np.ones(len(scenario.robot.links))), scenario.dt, scenario.duration,
+            )  # fmt: skip
+    scaled = scaling_rounds(cases, steps // 2, warmup)
+    out["scaling_obstacles"] = {str(n): scaled[f"spheres_{n}"] for n in (1, 10, 100, 1000)}
+    out["scaling_dof"] = {
+        name: {"nv": cases[name].robot.nv, **scaled[name]} for name in ("panda_7", "talos_32") if name in cases
+    }
     out["paper_run_wall_ms"] = {}
     for c in modes(["daqp"], fused=False):  # simulate() takes the fused kernel by itself
         walls = [simulate(paper, c).wall_time for _ in range(3 if quick else 5)]
@@ -486,7 +499,7 @@ def run(quick: bool) -> dict:
     out["ratios"] = {
         "gradient_projection_over_floor": gp / floor_gp,
         "qp_over_floor": qp / floor_qp,
-        "pink_over_qp": (out["pink"]["median_us"] / qp) if out["pink"] else None,
+        "pink_over_qp": (out["pink"]["median_us"] / out["pink_side_by_side_qp"]["median_us"]) if peers else None,
         "obstacles_100_over_1_gp": scaling["100"]["gradient_projection"]["median_us"]
         / scaling["1"]["gradient_projection"]["median_us"],
         "obstacles_100_over_1_qp": scaling["100"]["qp_rows_daqp"]["median_us"]
@@ -543,6 +556,7 @@ def markdown(r: dict) -> str:
     lines += [row(f"floor: {k}", v) for k, v in r["floor"].items()]
     if r["pink"]:
         lines.append(row("Pink: frame task + barrier, daqp", r["pink"]))
+        lines.append(row("geoavoid QP with rows, daqp, fused (rounds interleaved with Pink's)", r["pink_side_by_side_qp"]))
     lines += [
         "",
         "## Generic path (geoavoid.solvers.solve) against qpsolvers.solve_problem alone",
