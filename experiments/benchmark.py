@@ -169,7 +169,9 @@ def interleaved(scenario: Scenario, controllers: list, steps: int, warmup: int, 
 def scaling_rounds(cases: dict[str, Scenario], steps: int, warmup: int, rounds: int = 8) -> dict:
     """Fused gradient projection and QP with rows on each scenario, in interleaved rounds."""
     per_round = max(steps // rounds, 1)
-    pooled: dict[str, dict[str, list[float]]] = {name: {"gradient_projection": [], "qp_rows_daqp": []} for name in cases}
+    pooled: dict[str, dict[str, list[float]]] = {
+        name: {"gradient_projection": [], "qp_rows_daqp": []} for name in cases
+    }
     for _ in range(rounds):
         for name, scenario in cases.items():
             for label, controller in (
@@ -307,7 +309,9 @@ def peer_rounds(scenario: Scenario, steps: int, warmup: int, rounds: int = 8) ->
     task = FrameTask(robot.end_effector, position_cost=1.0, orientation_cost=1.0)
     v = scenario.task.velocity
     state = {"q": scenario.q0.copy(), "k": 0}
-    state["target"] = pink.Configuration(model, data, state["q"]).get_transform_frame_to_world(robot.end_effector).copy()
+    state["target"] = (
+        pink.Configuration(model, data, state["q"]).get_transform_frame_to_world(robot.end_effector).copy()
+    )
 
     def pink_steps(n: int) -> list[float]:
         times = []
@@ -556,7 +560,9 @@ def markdown(r: dict) -> str:
     lines += [row(f"floor: {k}", v) for k, v in r["floor"].items()]
     if r["pink"]:
         lines.append(row("Pink: frame task + barrier, daqp", r["pink"]))
-        lines.append(row("geoavoid QP with rows, daqp, fused (rounds interleaved with Pink's)", r["pink_side_by_side_qp"]))
+        lines.append(
+            row("geoavoid QP with rows, daqp, fused (rounds interleaved with Pink's)", r["pink_side_by_side_qp"])
+        )
     lines += [
         "",
         "## Generic path (geoavoid.solvers.solve) against qpsolvers.solve_problem alone",

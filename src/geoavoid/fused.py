@@ -216,13 +216,19 @@ def _qp_kernel(
 
 
 class FusedResult(NamedTuple):
-    """What one fused step measured and commanded (as the plain path records it)."""
+    """What one fused step measured and commanded (as the plain path records it).
+
+    ``error`` is None in open loop (no feedback): the command does not need it,
+    so the record computes it afterwards from ``ee_position`` and ``ee_rotation``.
+    """
 
     qdot: np.ndarray
     gap: np.ndarray
     centre: np.ndarray
     H: float
-    error: np.ndarray
+    error: np.ndarray | None
+    ee_position: np.ndarray
+    ee_rotation: np.ndarray
     sigma_min: float
     status: str
     build_time: float
@@ -299,14 +305,16 @@ class FusedStep:
         JP = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self.ids])
         J = pin.getFrameJacobian(model, data, self.ee, world)
         ee = oMf[self.ee]
+        p_ee, R_ee = ee.translation.copy(), ee.rotation.copy()
         task = self.scenario.task
-        p_d, R_d = task.desired_pose(t, self.p0, self.R0)
-        error = np.empty(6)
-        error[:3] = p_d - ee.translation
-        error[3:] = pin.log3(R_d @ ee.rotation.T)
-        xdot = task.command(t, error)
+        if task.feedback_gain == 0.0:
+            error = None  # open loop: computed afterwards, for the record only
+            xdot = task.desired_twist(t)
+        else:
+            error = task.pose_error(t, p_ee, R_ee, self.p0, self.R0)
+            xdot = task.command(t, error)
         if isinstance(self.controller, QPController):
-            return self._qp(q, P, JP, J, xdot, error)
+            return self._qp(q, P, JP, J, xdot, error, p_ee, R_ee)
         start = time.perf_counter()
         qdot, H, sigma_min, code = _gp_kernel(
             P, JP, J, *self._scene, xdot, self.k, self.method, self.mu, self.epsilon, self.gap, self.centre, self.grad
@@ -319,6 +327,8 @@ class FusedStep:
             self.centre.copy(),
             H,
             error,
+            p_ee,
+            R_ee,
             sigma_min,
             "ok",
             0.0,
@@ -327,7 +337,7 @@ class FusedStep:
             (),
         )
 
-    def _qp(self, q, P, JP, J, xdot, error) -> FusedResult | None:
+    def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee) -> FusedResult | None:
         """The daqp QP of :func:`~geoavoid.controllers.qp.build_qp`, hard task, straight to daqp."""
         import daqp
 
@@ -364,5 +374,6 @@ class FusedStep:
         names = tuple(map(self.names.__getitem__, np.flatnonzero(active).tolist()))
         iterations = int(info.get("iterations", -1)) if isinstance(info, dict) else -1
         return FusedResult(
-            x, self.gap.copy(), self.centre.copy(), H, error, sigma_min, "ok", build, solve_time, iterations, names
-        )
+            x, self.gap.copy(), self.centre.copy(), H, error, p_ee, R_ee, sigma_min, "ok", build, solve_time,
+            iterations, names,
+        )  # fmt: skip

@@ -215,6 +215,7 @@ class StepLog:
         self.active_rows = np.zeros(n, dtype=int)
         self.active_pairs = np.full(n, "", dtype=object)
         self.slack_norm = np.zeros(n)
+        self._deferred: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
     def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray, result: StepResult) -> None:
         """Store sample ``k`` from the context of the step."""
@@ -228,18 +229,27 @@ class StepLog:
         gap: np.ndarray,
         centre: np.ndarray,
         H: float,
-        error: np.ndarray,
+        error: np.ndarray | None,
         result: StepResult,
+        ee_pose: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
-        """Store sample ``k`` from its values."""
+        """Store sample ``k`` from its values.
+
+        With ``error`` None, ``ee_pose`` (position [m], rotation) is kept and the
+        pose error is computed by :meth:`fill_errors` after the run.
+        """
         self.t[k] = t
         self.q[k] = q
         self.qdot[k] = result.qdot
         self.gap[k] = gap
         self.centre[k] = centre
         self.H[k] = H
-        self.ee_position_error[k] = np.linalg.norm(error[:3])
-        self.ee_orientation_error[k] = np.linalg.norm(error[3:])
+        if error is None:
+            assert ee_pose is not None
+            self._deferred.append((k, t, ee_pose[0], ee_pose[1]))
+        else:
+            self.ee_position_error[k] = np.linalg.norm(error[:3])
+            self.ee_orientation_error[k] = np.linalg.norm(error[3:])
         self.sigma_min[k] = result.sigma_min
         self.status[k] = result.status
         self.fallback[k] = result.fallback
@@ -249,6 +259,15 @@ class StepLog:
         self.active_rows[k] = len(result.active_rows)
         self.active_pairs[k] = ";".join(result.active_rows)
         self.slack_norm[k] = result.slack_norm
+
+    def fill_errors(self, pose_error) -> None:
+        """Compute the deferred pose errors with ``pose_error(t, p, R) -> (6,)``."""
+        for k, t, p, R in self._deferred:
+            if k < len(self.t):
+                error = pose_error(t, p, R)
+                self.ee_position_error[k] = np.linalg.norm(error[:3])
+                self.ee_orientation_error[k] = np.linalg.norm(error[3:])
+        self._deferred.clear()
 
     def truncate(self, n: int) -> None:
         """Keep only the first ``n`` samples (a run that stopped early)."""

@@ -122,7 +122,8 @@ def simulate(
                 iterations=step.iterations,
                 active_rows=step.active_rows,
             )
-            log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, result)
+            ee_pose = (step.ee_position, step.ee_rotation)
+            log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, result, ee_pose)
         else:  # the plain path, also for any step the fused kernel hands back
             ctx, error = evaluate(scenario, q, t, k, p0, R0, fast=fast)
             try:
@@ -140,5 +141,6 @@ def simulate(
             q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
         if progress is not None:
             progress(k, n)
+    log.fill_errors(lambda t, p, R: scenario.task.pose_error(t, p, R, p0, R0))  # deferred ones, in the wall time
     wall = time.perf_counter() - start
     return log.finish(scenario.name, controller.name, controller.mode, wall, stopped)

@@ -61,8 +61,15 @@ class EndEffectorVelocityTask:
 
     def error(self, t: float, kin: KinematicState, p0: np.ndarray, R0: np.ndarray) -> np.ndarray:
         """Pose error :math:`e = [p_d - p; \\log(R_d R^T)]`, shape (6,) [m, rad]."""
+        return self.pose_error(t, kin.ee_position, kin.ee_rotation, p0, R0)
+
+    def pose_error(self, t: float, p: np.ndarray, R: np.ndarray, p0: np.ndarray, R0: np.ndarray) -> np.ndarray:
+        """Pose error of the end-effector pose (p [m], R) at time ``t`` [s], shape (6,) [m, rad]."""
         p_d, R_d = self.desired_pose(t, p0, R0)
-        return np.concatenate([p_d - kin.ee_position, pin.log3(R_d @ kin.ee_rotation.T)])
+        error = np.empty(6)
+        error[:3] = p_d - p
+        error[3:] = pin.log3(R_d @ R.T)
+        return error
 
     def command(self, t: float, error: np.ndarray) -> np.ndarray:
         """Commanded task velocity :math:`\\dot x_d(t) + K e`, shape (6,)."""
