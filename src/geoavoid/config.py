@@ -266,7 +266,7 @@ class QPConfig(_Model):
         "relax",
         "gradient_projection",
     ]
-    warm_start: bool = True
+    warm_start: bool | None = None  # None: on, except for the active-set solvers daqp and quadprog
 
 
 ControllerConfig = Annotated[Union[MinimumNormConfig, GradientProjectionConfig, QPConfig], Field(discriminator="mode")]

@@ -360,7 +360,7 @@ class FusedStep:
         if not ok:
             return None
         previous = controller._previous
-        initvals = previous if s.warm_start and previous is not None and len(previous) == nv else None
+        initvals = previous if s.use_warm_start and previous is not None and len(previous) == nv else None
         build = time.perf_counter() - start
         start = time.perf_counter()
         try:

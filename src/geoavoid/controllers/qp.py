@@ -80,7 +80,10 @@ class QPSettings:
         rows: The distance inequalities.
         joint_limits: Send the joint position and velocity limits as box bounds.
         on_failure: Fallback actions, in order.
-        warm_start: Pass the previous step's solution as the initial guess.
+        warm_start: Pass the previous step's solution as the initial guess;
+            None (default) means on for every solver but the active-set ones
+            (daqp, quadprog), which these small QPs only slow down (daqp: 5.2
+            against 3.8 us per call, measured).
         fast: Native solver call where available (daqp), a persistent OSQP
             (setup once, ``update`` after), and no SVD for the recorded singular
             value; False is the plain path through ``qpsolvers.solve_problem``.
@@ -95,8 +98,15 @@ class QPSettings:
     rows: DistanceRows = DistanceRows()
     joint_limits: bool = True
     on_failure: tuple[FailureAction, ...] = ("relax", "gradient_projection")
-    warm_start: bool = True
+    warm_start: bool | None = None
     fast: bool = True
+
+    @property
+    def use_warm_start(self) -> bool:
+        """Whether the previous solution is passed to the solver."""
+        if self.warm_start is None:
+            return self.solver not in ("daqp", "quadprog")
+        return self.warm_start
 
 
 class QPProblem(NamedTuple):
@@ -228,7 +238,7 @@ class QPController(Controller):
 
     def _solve(self, qp: QPProblem):
         initvals = None
-        if self.settings.warm_start and self._previous is not None and len(self._previous) == qp.problem.P.shape[0]:
+        if self.settings.use_warm_start and self._previous is not None and len(self._previous) == qp.problem.P.shape[0]:
             initvals = self._previous
         if self._osqp is not None:
             return self._osqp.solve(qp.problem, initvals)
