@@ -21,7 +21,6 @@ import time
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 
 from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
@@ -263,9 +262,6 @@ class FusedStep:
     def __init__(self, scenario: Scenario, controller: Controller, p0: np.ndarray, R0: np.ndarray) -> None:
         robot, pairs = scenario.robot, scenario.pairs
         self.scenario, self.controller = scenario, controller
-        self.model, self.data = robot.model, robot.data
-        self.ids = list(robot._point_ids)
-        self.ee = robot.ee_frame_id
         self.si = robot._start_index[pairs.link_index].astype(np.int64)
         self.ei = robot._end_index[pairs.link_index].astype(np.int64)
         self.c, self.R, self.r0 = pairs._sphere_center, pairs._sphere_radius, pairs.r0
@@ -296,16 +292,7 @@ class FusedStep:
 
     def step(self, q: np.ndarray, t: float) -> FusedResult | None:
         """The step at ``q``, time ``t`` [s]; None when the plain path must take it."""
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        oMf = data.oMf
-        P = np.array([oMf[i].translation for i in self.ids])
-        JP = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self.ids])
-        J = pin.getFrameJacobian(model, data, self.ee, world)
-        ee = oMf[self.ee]
-        p_ee, R_ee = ee.translation.copy(), ee.rotation.copy()
+        P, JP, J, p_ee, R_ee = self.scenario.robot.kinematic_arrays(q)
         task = self.scenario.task
         if task.feedback_gain == 0.0:
             error = None  # open loop: computed afterwards, for the record only

@@ -265,17 +265,15 @@ class Robot:
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[self._frame_id(frame)].translation.copy()
 
-    def kinematics(self, q: np.ndarray) -> KinematicState:
-        """Forward kinematics and Jacobians at ``q``.
+    def kinematic_arrays(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The raw outputs of the Pinocchio calls at ``q``, without the :class:`KinematicState`.
 
         One ``computeJointJacobians`` (which runs the forward kinematics), one
         ``updateFramePlacements``, then one ``getFrameJacobian`` per frame used.
 
-        Args:
-            q: Configuration, shape (nq,) [rad].
-
         Returns:
-            The :class:`KinematicState` at ``q``.
+            ``(points (K, 3), J_points (K, 3, nv), J (6, nv), ee_position (3,), ee_rotation (3, 3))``,
+            as in :class:`KinematicState`; every array is fresh.
         """
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
@@ -284,12 +282,25 @@ class Robot:
         oMf = data.oMf
         points = np.array([oMf[i].translation for i in self._point_ids])
         J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
+        J = pin.getFrameJacobian(model, data, self.ee_frame_id, world)
         ee = oMf[self.ee_frame_id]
+        return points, J_points, J, ee.translation.copy(), ee.rotation.copy()
+
+    def kinematics(self, q: np.ndarray) -> KinematicState:
+        """Forward kinematics and Jacobians at ``q`` (see :meth:`kinematic_arrays`).
+
+        Args:
+            q: Configuration, shape (nq,) [rad].
+
+        Returns:
+            The :class:`KinematicState` at ``q``.
+        """
+        points, J_points, J, ee_position, ee_rotation = self.kinematic_arrays(q)
         return KinematicState(
             q=np.array(q, dtype=float),
-            ee_position=ee.translation.copy(),
-            ee_rotation=ee.rotation.copy(),
-            J=pin.getFrameJacobian(model, data, self.ee_frame_id, world),
+            ee_position=ee_position,
+            ee_rotation=ee_rotation,
+            J=J,
             points=points,
             J_points=J_points,
             start_index=self._start_index,
