@@ -269,11 +269,11 @@ class FusedStep:
         self.wk = potential.weights * potential.kp
         self.lam = potential.threshold
         # For spheres the centre distance is gap + r + r0: same gradient, shifted threshold.
-        self.shift = 0.0 if potential.threshold_on == "gap" else 1.0
+        use_centre = potential.threshold_on == "centre"
         self.p0, self.R0 = p0, R0
         self.names = pairs.names
         # The scene arguments every kernel call takes, in order.
-        self._scene = (self.si, self.ei, self.c, self.R, self.r0, self.wk, self.lam, self.shift > 0.0)
+        self._scene = (self.si, self.ei, self.c, self.R, self.r0, self.wk, self.lam, use_centre)
         P = len(self.si)
         self.gap, self.centre, self.grad = np.empty(P), np.empty(P), np.empty((P, robot.nv))
         self.unlimited = bool(

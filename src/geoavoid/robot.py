@@ -260,11 +260,6 @@ class Robot:
             raise ModelError(f"frame {name!r} is not in the model; known frames: {known}")
         return int(self.model.getFrameId(name))
 
-    def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
-        """Position [m] of the origin of ``frame`` in the base frame at ``q``."""
-        pin.framesForwardKinematics(self.model, self.data, q)
-        return self.data.oMf[self._frame_id(frame)].translation.copy()
-
     def kinematic_arrays(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The raw outputs of the Pinocchio calls at ``q``, without the :class:`KinematicState`.
 
