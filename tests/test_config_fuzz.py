@@ -75,7 +75,12 @@ def mutated(draw):
     return data
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# Derandomized and without an example database: the same 150 mutations on every
+# machine, so that CI is reproducible (a stale local database once tripped an
+# internal assertion of hypothesis on replay).
+@settings(
+    max_examples=150, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(mutated())
 def test_mutated_config_is_accepted_and_runs_or_rejected_in_one_line(data):
     with tempfile.TemporaryDirectory() as tmp:
