@@ -77,6 +77,13 @@ def _random_segments(rng, n, zero_length=False):
     return a, b.copy(), rng.uniform(0.01, 0.2, n)
 
 
+def _random_cylinders(rng, n):
+    """n cylinders: base in [-1, 1]^3, axis up to 1.7 m, radius 0.05-0.5 m."""
+    base = rng.uniform(-1, 1, (n, 3))
+    top = base + rng.uniform(-1, 1, (n, 3))
+    return base, top, rng.uniform(0.05, 0.5, n)
+
+
 def test_capsule_sphere_against_coal():
     rng = np.random.default_rng(10)
     n = 10_000
@@ -101,9 +108,7 @@ def test_capsule_cylinder_arbitrary_axis_against_coal():
     rng = np.random.default_rng(11)
     n = 10_000
     a, b, r0 = _random_segments(rng, n)
-    base = rng.uniform(-1, 1, (n, 3))
-    top = base + rng.uniform(-1, 1, (n, 3))
-    R = rng.uniform(0.05, 0.5, n)
+    base, top, R = _random_cylinders(rng, n)
     ours = capsule_cylinder(a, b, r0, base, top, R).distance
     theirs = [_coal_cylinder_case(a[i], b[i], r0[i], base[i], top[i], R[i]) for i in range(n)]
     assert 0.1 < np.mean(np.array(theirs) > 0) < 0.95
@@ -156,9 +161,7 @@ def test_cylinder_against_brute_force_sampling():
     rng = np.random.default_rng(16)
     n = 300
     a, b, r0 = _random_segments(rng, n)
-    base = rng.uniform(-1, 1, (n, 3))
-    top = base + rng.uniform(-1, 1, (n, 3))
-    R = rng.uniform(0.05, 0.5, n)
+    base, top, R = _random_cylinders(rng, n)
     prox = capsule_cylinder(a, b, r0, base, top, R)
     t = np.linspace(0, 1, 20001)
     length = np.linalg.norm(top - base, axis=1)
@@ -175,9 +178,7 @@ def test_witness_points_and_normals_are_consistent():
     rng = np.random.default_rng(17)
     n = 2000
     a, b, r0 = _random_segments(rng, n)
-    base = rng.uniform(-1, 1, (n, 3))
-    top = base + rng.uniform(-1, 1, (n, 3))
-    R = rng.uniform(0.05, 0.5, n)
+    base, top, R = _random_cylinders(rng, n)
     c = rng.uniform(-1, 1, (n, 3))
     for prox in (capsule_cylinder(a, b, r0, base, top, R), capsule_sphere(a, b, r0, c, R)):
         np.testing.assert_allclose(np.linalg.norm(prox.normal, axis=1), 1.0, atol=1e-12)
@@ -285,9 +286,7 @@ def test_small_and_large_batches_agree():
     rng = np.random.default_rng(21)
     n = 3000
     a, b, r0 = _random_segments(rng, n)
-    base = rng.uniform(-1, 1, (n, 3))
-    top = base + rng.uniform(-1, 1, (n, 3))
-    R = rng.uniform(0.05, 0.5, n)
+    base, top, R = _random_cylinders(rng, n)
     batch = capsule_cylinder(a, b, r0, base, top, R)
     assert n > SCALAR_BATCH
     for i in range(0, n, 7):
