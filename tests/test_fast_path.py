@@ -14,6 +14,25 @@ from geoavoid.controllers.linalg import Damping
 ROWS = DistanceRows("damper", 0.01, 0.1, 0.05)
 
 
+@pytest.fixture
+def handed_back(monkeypatch):
+    """The times of the steps the fused kernel hands back to the plain path (a silent fallback
+    would otherwise let these tests compare the plain path with itself)."""
+    from geoavoid.fused import FusedStep
+
+    times: list[float] = []
+    original = FusedStep.step
+
+    def counting(self, q, t):
+        out = original(self, q, t)
+        if out is None:
+            times.append(t)
+        return out
+
+    monkeypatch.setattr(FusedStep, "step", counting)
+    return times
+
+
 def _pairs():
     return [
         (MinimumNorm("mn", fast=True), MinimumNorm("mn", fast=False)),
@@ -29,11 +48,12 @@ def _pairs():
 
 @pytest.mark.parametrize("fixture", ["paper_scenario", "paper_experiment_scenario"])
 @pytest.mark.parametrize("index", range(5), ids=["minimum_norm", "gradient_projection", "gp_adaptive", "qp", "qp_rows"])
-def test_fast_and_plain_paths_agree(request, fixture, index):
+def test_fast_and_plain_paths_agree(request, fixture, index, handed_back):
     scenario = request.getfixturevalue(fixture)
     fast, plain = _pairs()[index]
     a = simulate(scenario, fast, fast=True)
     b = simulate(scenario, plain, fast=False)
+    assert handed_back == []
     assert np.abs(a.q - b.q).max() < 1e-10
     assert np.abs(a.gap - b.gap).max() < 1e-10
     np.testing.assert_allclose(a.sigma_min, b.sigma_min, rtol=1e-8, atol=1e-12)
@@ -86,7 +106,7 @@ def test_fused_kernel_is_used_where_it_applies(paper_scenario):
 
 
 @pytest.mark.parametrize("variant", ["centre_threshold", "feedback_and_moving_target", "speed_limits"])
-def test_fused_and_plain_agree_on_variants(paper_scenario, variant):
+def test_fused_and_plain_agree_on_variants(paper_scenario, variant, handed_back):
     scenario = paper_scenario
     robot = scenario.robot
     saved = robot.qdot_max.copy()
@@ -104,6 +124,7 @@ def test_fused_and_plain_agree_on_variants(paper_scenario, variant):
         ):
             a = simulate(scenario, make(True), fast=True)
             b = simulate(scenario, make(False), fast=False)
+            assert handed_back == []
             assert np.abs(a.q - b.q).max() < 1e-10
             assert np.abs(a.H - b.H).max() < 1e-10
             assert np.abs(a.ee_position_error - b.ee_position_error).max() < 1e-10

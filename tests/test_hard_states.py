@@ -262,6 +262,7 @@ def test_solver_that_raises(base, monkeypatch):
     assert stopped.stopped == "step 0: QP has no solution (RuntimeError: boom); active distance rows: none"
     import daqp
 
-    monkeypatch.setattr(daqp, "solve", boom)  # the native daqp path too
-    stopped = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))))
+    monkeypatch.setattr(daqp, "solve", boom)  # the native daqp path too (the fused kernel calls daqp's C code)
+    qp = QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",)))
+    stopped = simulate(scenario, qp, fast=False)
     assert stopped.stopped == "step 0: QP has no solution (RuntimeError: boom); active distance rows: none"

@@ -4,8 +4,10 @@ For scenes whose obstacles are all spheres, with a minimum-norm, gradient
 projection or daqp QP controller, :class:`FusedStep` does what
 :func:`~geoavoid.simulation.evaluate` and the controller's ``step`` do, with
 the same formulas, but the distances, the potential (eq. 16) and the damped
-pseudo-inverse run in one numba-compiled function, and the QP goes straight
-to daqp. Only the Pinocchio calls and the daqp call stay in Python.
+pseudo-inverse, or the QP's arrays, run in one numba-compiled function, which
+writes the QP straight into daqp's own buffers (:class:`~geoavoid.daqp_c.DenseQP`);
+the C solver is then called through ctypes. Only the Pinocchio calls, the task
+twist and that call stay in Python.
 
 The plain path stays the reference: ``tests/test_fast_path.py`` checks that
 both give the same trajectories to 1e-10 on the paper scenarios. A QP step
@@ -22,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import daqp_c
 from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
@@ -48,16 +51,18 @@ _FORM = {"none": 0, "linearized": 1, "damper": 2}
 
 
 @_njit
-def _sphere_pairs(P, JP, si, ei, c, R, r0, gap, centre, grad):  # pragma: no cover - compiled
+def _sphere_pairs(P, JP, pair_points, spheres, gap, centre, grad):  # pragma: no cover - compiled
     """Clamped projection of each sphere centre on its link segment (paper eq. 1).
 
+    ``pair_points[p]`` are the indices of the link's end points in ``P``;
+    ``spheres[p]`` is (centre x, y, z [m], sphere radius [m], link radius r0 [m], kp weight).
     Written with scalar loops: no temporary arrays per pair.
     """
     nv = JP.shape[2]
-    for p in range(si.shape[0]):
-        i, j = si[p], ei[p]
+    for p in range(pair_points.shape[0]):
+        i, j = pair_points[p, 0], pair_points[p, 1]
         ux, uy, uz = P[j, 0] - P[i, 0], P[j, 1] - P[i, 1], P[j, 2] - P[i, 2]
-        wx, wy, wz = c[p, 0] - P[i, 0], c[p, 1] - P[i, 1], c[p, 2] - P[i, 2]
+        wx, wy, wz = spheres[p, 0] - P[i, 0], spheres[p, 1] - P[i, 1], spheres[p, 2] - P[i, 2]
         uu = ux * ux + uy * uy + uz * uz
         t = (wx * ux + wy * uy + wz * uz) / uu if uu > 0.0 else 0.0
         t = min(max(t, 0.0), 1.0)
@@ -71,7 +76,7 @@ def _sphere_pairs(P, JP, si, ei, c, R, r0, gap, centre, grad):  # pragma: no cov
             jb = nx * JP[j, 0, v] + ny * JP[j, 1, v] + nz * JP[j, 2, v]
             grad[p, v] = -(ja + t * (jb - ja))  # -n^T ((1-t) J_a + t J_b) [m/rad]
         centre[p] = dist
-        gap[p] = dist - R[p] - r0[p]
+        gap[p] = dist - spheres[p, 3] - spheres[p, 4]
     return True
 
 
@@ -84,7 +89,8 @@ def _potential(d, grad_d, wk, lam):  # pragma: no cover - compiled
         ex = d[p] - lam
         if ex <= 0.0:
             H += wk[p] * ex * ex
-            g += (2.0 * wk[p] * ex) * grad_d[p]
+            for v in range(g.shape[0]):
+                g[v] += 2.0 * wk[p] * ex * grad_d[p, v]
     return H, g
 
 
@@ -107,59 +113,60 @@ def _damped_solve(J, v, method, mu, epsilon):  # pragma: no cover - compiled
 
 
 @_njit
-def _qp_arrays(W, k, g, J, xdot, gap, grad, form, d_safe, d_in, xi, dt, box, lb, ub):  # pragma: no cover
-    """The daqp arrays of the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task).
+def _qp_fill(W, k, g, J, xdot, gap, grad, rows, box, bounds, active, Hq, f, A, bupper, blower, sense):  # noqa: D417
+    """Write the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task) into daqp's buffers.
 
-    Simple bounds first, then the distance rows of the pairs inside ``d_in``,
-    then the task equality (sense 5).
+    Simple bounds first (when ``box``; ``bounds`` is (lb, ub) [rad/s]), then the
+    distance rows of the pairs inside the influence distance, then the task
+    equality (sense 5). ``rows`` is (form 0 none / 1 linearised / 2 damper,
+    d_safe [m], d_in [m], xi [m/s], dt [s]). Returns (number of constraints m,
+    number of simple bounds ms, number of distance rows).
     """
     nv = J.shape[1]
-    active = np.zeros(gap.shape[0], dtype=np.bool_)
-    if form != 0:
-        active = gap < d_in
-    m_ineq = int(active.sum())
+    form, d_safe, d_in, xi, dt = rows[0], rows[1], rows[2], rows[3], rows[4]
     ms = nv if box else 0
-    m = ms + m_ineq + J.shape[0]
-    H = np.zeros((nv, nv))
     for i in range(nv):
-        H[i, i] = W[i]
-    f = k * g
-    A = np.empty((m_ineq + J.shape[0], nv))
-    bupper = np.empty(m)
-    blower = np.full(m, -1e30)
-    sense = np.zeros(m, dtype=np.int32)
-    if box:
-        for i in range(nv):
-            bupper[i] = ub[i]
-            blower[i] = lb[i]  # velocity_bounds keeps lb <= ub
+        for j in range(nv):
+            Hq[i, j] = 0.0
+        Hq[i, i] = W[i]
+        f[i] = k * g[i]
+        if box:
+            blower[i] = bounds[0, i]  # velocity_bounds keeps lb <= ub
+            bupper[i] = bounds[1, i]
+            sense[i] = 0
     r = 0
     for p in range(gap.shape[0]):
+        active[p] = form != 0.0 and gap[p] < d_in
         if active[p]:
-            A[r] = -grad[p]
-            if form == 1:
+            for v in range(nv):
+                A[r, v] = -grad[p, v]
+            if form == 1.0:
                 bupper[ms + r] = (gap[p] - d_safe) / dt  # [m/s]
             else:
                 bupper[ms + r] = xi * (gap[p] - d_safe) / (d_in - d_safe)  # [m/s]
+            blower[ms + r] = -1e30
+            sense[ms + r] = 0
             r += 1
     for i in range(J.shape[0]):
-        A[m_ineq + i] = J[i]
-        bupper[ms + m_ineq + i] = xdot[i]
-        blower[ms + m_ineq + i] = xdot[i]
-        sense[ms + m_ineq + i] = 5
-    sigma_min = np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0))
-    return H, f, A, bupper, blower, sense, active, sigma_min
+        for v in range(nv):
+            A[r + i, v] = J[i, v]
+        bupper[ms + r + i] = xdot[i]
+        blower[ms + r + i] = xdot[i]
+        sense[ms + r + i] = 5
+    return ms + r + J.shape[0], ms, r
 
 
 @_njit
-def _gp_kernel(P, JP, J, si, ei, c, R, r0, wk, lam, use_centre, xdot, k, method, mu, epsilon, gap, centre, grad):
+def _gp_kernel(P, JP, J, pair_points, spheres, lam, use_centre, xdot, k, damping, gap, centre, grad):
     """Distances, eq. 16 and :math:`J^\\#(\\dot x + k J g) - k g` in one call (k = 0: min-norm).
 
+    ``damping`` is (method 0 none / 1 constant / 2 adaptive, mu, epsilon).
     Returns (qdot, H, sigma_min, code): code 0 ok, 1 centre on an axis, 2 rank deficient.
     """  # pragma: no cover - compiled
-    if not _sphere_pairs(P, JP, si, ei, c, R, r0, gap, centre, grad):
+    if not _sphere_pairs(P, JP, pair_points, spheres, gap, centre, grad):
         return np.empty(0), 0.0, 0.0, 1
-    H, g = _potential(centre if use_centre else gap, grad, wk, lam)
-    x, sigma_min, ok = _damped_solve(J, xdot + k * (J @ g), method, mu, epsilon)
+    H, g = _potential(centre if use_centre else gap, grad, spheres[:, 5], lam)
+    x, sigma_min, ok = _damped_solve(J, xdot + k * (J @ g), int(damping[0]), damping[1], damping[2])
     if not ok:
         return np.empty(0), H, sigma_min, 2
     return x - k * g, H, sigma_min, 0
@@ -170,48 +177,37 @@ def _qp_kernel(
     P,
     JP,
     J,
-    si,
-    ei,
-    c,
-    R,
-    r0,
-    wk,
+    pair_points,
+    spheres,
     lam,
     use_centre,
     xdot,
     k,
     W,
-    form,
-    d_safe,
-    d_in,
-    xi,
-    dt,
+    rows,
     box,
-    lb,
-    ub,
+    bounds,
     gap,
     centre,
     grad,
+    active,
+    Hq,
+    f,
+    A,
+    bupper,
+    blower,
+    sense,
 ):  # pragma: no cover - compiled
-    """Distances, eq. 16 and daqp's arrays (:func:`_qp_arrays`) in one call."""
-    if not _sphere_pairs(P, JP, si, ei, c, R, r0, gap, centre, grad):
-        return (
-            False,
-            0.0,
-            np.empty((0, 0)),
-            np.empty(0),
-            np.empty((0, 0)),
-            np.empty(0),
-            np.empty(0),
-            np.empty(0, dtype=np.int32),
-            np.empty(0, dtype=np.bool_),
-            0.0,
-        )
-    H, g = _potential(centre if use_centre else gap, grad, wk, lam)
-    Hq, f, A, bupper, blower, sense, active, sigma_min = _qp_arrays(
-        W, k, g, J, xdot, gap, grad, form, d_safe, d_in, xi, dt, box, lb, ub
-    )
-    return True, H, Hq, f, A, bupper, blower, sense, active, sigma_min
+    """Distances, eq. 16 and the QP in daqp's buffers (:func:`_qp_fill`) in one call.
+
+    Returns (ok, H, sigma_min, m, ms, n_rows); ok False: a centre on an axis.
+    """
+    if not _sphere_pairs(P, JP, pair_points, spheres, gap, centre, grad):
+        return False, 0.0, 0.0, 0, 0, 0
+    H, g = _potential(centre if use_centre else gap, grad, spheres[:, 5], lam)
+    m, ms, n_rows = _qp_fill(W, k, g, J, xdot, gap, grad, rows, box, bounds, active, Hq, f, A, bupper, blower, sense)
+    sigma_min = np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0))
+    return True, H, sigma_min, m, ms, n_rows
 
 
 class FusedResult(NamedTuple):
@@ -237,14 +233,25 @@ class FusedResult(NamedTuple):
 
 
 def eligible(scenario: Scenario, controller: Controller) -> bool:
-    """Whether :class:`FusedStep` can run ``controller`` on ``scenario``."""
+    """Whether :class:`FusedStep` can run ``controller`` on ``scenario``.
+
+    The QP needs daqp's C entry point (:func:`geoavoid.daqp_c.library`), cold
+    started and with its default settings.
+    """
     if not HAVE_NUMBA or len(scenario.pairs.cylinder_pairs) or scenario.pairs.n_pairs == 0:
         return False
     if isinstance(controller, (MinimumNorm, GradientProjection)):
         return controller.fast
     if isinstance(controller, QPController):
         s = controller.settings
-        return s.fast and s.solver == "daqp" and s.task == "hard" and not s.solver_settings
+        return (
+            s.fast
+            and s.solver == "daqp"
+            and s.task == "hard"
+            and not s.solver_settings
+            and not s.use_warm_start
+            and daqp_c.library() is not None
+        )
     return False
 
 
@@ -254,7 +261,7 @@ class FusedStep:
     Args:
         scenario: An all-sphere scenario.
         controller: A fast :class:`MinimumNorm`, :class:`GradientProjection`, or
-            :class:`QPController` on daqp with a hard task.
+            :class:`QPController` on daqp with a hard task (see :func:`eligible`).
         p0: Initial end-effector position [m] (the task's desired pose starts there).
         R0: Initial end-effector rotation.
     """
@@ -262,33 +269,41 @@ class FusedStep:
     def __init__(self, scenario: Scenario, controller: Controller, p0: np.ndarray, R0: np.ndarray) -> None:
         robot, pairs = scenario.robot, scenario.pairs
         self.scenario, self.controller = scenario, controller
-        self.si = robot._start_index[pairs.link_index].astype(np.int64)
-        self.ei = robot._end_index[pairs.link_index].astype(np.int64)
-        self.c, self.R, self.r0 = pairs._sphere_center, pairs._sphere_radius, pairs.r0
         potential = scenario.potential
-        self.wk = potential.weights * potential.kp
-        self.lam = potential.threshold
-        # For spheres the centre distance is gap + r + r0: same gradient, shifted threshold.
-        use_centre = potential.threshold_on == "centre"
+        self.pair_points = np.column_stack(
+            [robot._start_index[pairs.link_index], robot._end_index[pairs.link_index]]
+        ).astype(np.int64)
+        self.spheres = np.column_stack(
+            [pairs._sphere_center, pairs._sphere_radius, pairs.r0, potential.weights * potential.kp]
+        ).astype(float)
         self.p0, self.R0 = p0, R0
         self.names = pairs.names
+        # For spheres the centre distance is gap + r + r0: same gradient, shifted threshold.
         # The scene arguments every kernel call takes, in order.
-        self._scene = (self.si, self.ei, self.c, self.R, self.r0, self.wk, self.lam, use_centre)
-        P = len(self.si)
-        self.gap, self.centre, self.grad = np.empty(P), np.empty(P), np.empty((P, robot.nv))
+        self._scene = (self.pair_points, self.spheres, potential.threshold, potential.threshold_on == "centre")
+        n_pairs = len(self.pair_points)
+        self.gap, self.centre, self.grad = np.empty(n_pairs), np.empty(n_pairs), np.empty((n_pairs, robot.nv))
         self.unlimited = bool(
             robot.qdot_max.min() >= UNBOUNDED and robot.q_max.min() >= UNBOUNDED and robot.q_min.max() <= -UNBOUNDED
         )
         if isinstance(controller, QPController):
-            self.k = controller.settings.k
-            self.W = np.broadcast_to(np.asarray(controller.settings.weight, dtype=float), (robot.nv,)).copy()
-            self._no_bounds = np.zeros(robot.nv)
-            self._form = _FORM[controller.settings.rows.form]
+            s = controller.settings
+            self.k = s.k
+            self.W = np.broadcast_to(np.asarray(s.weight, dtype=float), (robot.nv,)).copy()
+            self.rows = np.array(
+                [_FORM[s.rows.form], s.rows.safe_distance, s.rows.influence_distance, s.rows.xi, scenario.dt]
+            )
+            self.box = bool(s.joint_limits and not self.unlimited)
+            self.bounds = np.zeros((2, robot.nv))
+            self.active = np.zeros(n_pairs, dtype=np.bool_)
+            # Constraints: box, one row per pair at most, the task equality.
+            self.qp = daqp_c.DenseQP(robot.nv, robot.nv + n_pairs + 6)
+            self._row_names: dict[bytes, tuple[str, ...]] = {}
             damping = Damping()
         else:
             self.k = controller.k if isinstance(controller, GradientProjection) else 0.0
             damping = controller.damping  # type: ignore[attr-defined]
-        self.method, self.mu, self.epsilon = _METHOD[damping.method], damping.mu, damping.epsilon
+        self.damping = np.array([_METHOD[damping.method], damping.mu, damping.epsilon], dtype=float)
 
     def step(self, q: np.ndarray, t: float) -> FusedResult | None:
         """The step at ``q``, time ``t`` [s]; None when the plain path must take it."""
@@ -304,7 +319,7 @@ class FusedStep:
             return self._qp(q, P, JP, J, xdot, error, p_ee, R_ee)
         start = time.perf_counter()
         qdot, H, sigma_min, code = _gp_kernel(
-            P, JP, J, *self._scene, xdot, self.k, self.method, self.mu, self.epsilon, self.gap, self.centre, self.grad
+            P, JP, J, *self._scene, xdot, self.k, self.damping, self.gap, self.centre, self.grad
         )  # fmt: skip
         if code:
             return None
@@ -325,42 +340,40 @@ class FusedStep:
         )
 
     def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee) -> FusedResult | None:
-        """The daqp QP of :func:`~geoavoid.controllers.qp.build_qp`, hard task, straight to daqp."""
-        import daqp
-
+        """The QP of :func:`~geoavoid.controllers.qp.build_qp`, hard task, solved by daqp's C entry point."""
         controller = self.controller
         assert isinstance(controller, QPController)
-        s = controller.settings
         start = time.perf_counter()
-        nv = J.shape[1]
-        rows = s.rows
-        box = bool(s.joint_limits and not self.unlimited)
-        if box:
+        if self.box:
             robot = self.scenario.robot
             lb, ub = velocity_bounds(q, robot.q_min, robot.q_max, robot.qdot_max, self.scenario.dt)
-        else:
-            lb = ub = self._no_bounds
-        ok, H, Hq, f, A, bupper, blower, sense, active, sigma_min = _qp_kernel(
-            P, JP, J, *self._scene, xdot, s.k, self.W, self._form, rows.safe_distance, rows.influence_distance,
-            rows.xi, self.scenario.dt, box, lb, ub, self.gap, self.centre, self.grad,
+            self.bounds[0], self.bounds[1] = lb, ub
+        qp = self.qp
+        ok, H, sigma_min, m, ms, n_rows = _qp_kernel(
+            P, JP, J, *self._scene, xdot, self.k, self.W, self.rows, self.box, self.bounds, self.gap, self.centre,
+            self.grad, self.active, qp.H, qp.f, qp.A, qp.bupper, qp.blower, qp.sense,
         )  # fmt: skip
         if not ok:
             return None
-        previous = controller._previous
-        initvals = previous if s.use_warm_start and previous is not None and len(previous) == nv else None
         build = time.perf_counter() - start
         start = time.perf_counter()
-        try:
-            x, _, exitflag, info = daqp.solve(Hq, f, A, bupper, blower, sense, primal_start=initvals)
-        except Exception:  # noqa: BLE001 - the plain path applies the policy
-            return None
+        exitflag, iterations = qp.solve(m, ms)
         solve_time = time.perf_counter() - start
+        x = qp.x.copy()
         if exitflag <= 0 or not math.isfinite(float(x.sum())):  # a sum is finite iff its terms are (or it overflows)
-            return None
+            return None  # the plain controller takes the step and applies its failure policy
         controller._previous = x
-        names = tuple(map(self.names.__getitem__, np.flatnonzero(active).tolist()))
-        iterations = int(info.get("iterations", -1)) if isinstance(info, dict) else -1
         return FusedResult(
             x, self.gap.copy(), self.centre.copy(), H, error, p_ee, R_ee, sigma_min, "ok", build, solve_time,
-            iterations, names,
+            iterations, self._active_names(n_rows),
         )  # fmt: skip
+
+    def _active_names(self, n_rows: int) -> tuple[str, ...]:
+        """Names of the pairs with a distance row this step (the same few sets recur: cached)."""
+        if n_rows == 0:
+            return ()
+        key = self.active.tobytes()
+        names = self._row_names.get(key)
+        if names is None:
+            names = self._row_names[key] = tuple(self.names[i] for i in np.flatnonzero(self.active))
+        return names

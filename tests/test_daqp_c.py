@@ -1,0 +1,112 @@
+"""daqp's C entry point on fixed buffers (geoavoid.daqp_c) against daqp.solve, its Python wrapper."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from geoavoid import DistanceRows, QPController, QPSettings, daqp_c, simulate
+from geoavoid.fused import FusedStep, eligible
+
+daqp = pytest.importorskip("daqp")
+needs_c = pytest.mark.skipif(daqp_c.library() is None, reason="installed daqp is not in geoavoid.daqp_c.VERIFIED")
+
+
+def _random_problem(rng, n, ms, n_ineq, n_eq):
+    """A strictly convex QP in daqp's layout: ms simple bounds, then inequalities, then equalities."""
+    L = rng.normal(size=(n, n))
+    H = L @ L.T + n * np.eye(n)
+    f = rng.normal(size=n)
+    A = rng.normal(size=(n_ineq + n_eq, n))
+    m = ms + n_ineq + n_eq
+    bupper = np.concatenate([rng.uniform(0.1, 1.0, ms), rng.uniform(-0.5, 1.0, n_ineq), rng.normal(size=n_eq)])
+    blower = np.concatenate([-rng.uniform(0.1, 1.0, ms), np.full(n_ineq, -1e30), bupper[ms + n_ineq :]])
+    sense = np.zeros(m, dtype=np.int32)
+    sense[ms + n_ineq :] = 5
+    return H, f, A, bupper, blower, sense
+
+
+def _load(qp, H, f, A, bupper, blower, sense):
+    m = len(bupper)
+    qp.H[:] = H
+    qp.f[:] = f
+    qp.A[: len(A)] = A
+    qp.bupper[:m], qp.blower[:m], qp.sense[:m] = bupper, blower, sense
+
+
+@needs_c
+def test_dense_qp_solves_what_daqp_solve_solves():
+    """Same x (to rounding), exit flag and iterations over 300 problems of varying size in one DenseQP."""
+    rng = np.random.default_rng(7)
+    n = 7
+    qp = daqp_c.DenseQP(n, n + 12 + 6)
+    flags = set()
+    for _ in range(300):
+        ms = int(rng.integers(0, 2)) * n
+        n_ineq, n_eq = int(rng.integers(0, 13)), int(rng.integers(0, 7))
+        problem = _random_problem(rng, n, ms, n_ineq, n_eq)
+        x_ref, _, flag_ref, info = daqp.solve(*(a.copy() for a in problem))
+        _load(qp, *problem)
+        flag, iterations = qp.solve(len(problem[3]), ms)
+        flags.add(flag_ref)
+        assert flag == flag_ref and iterations == info["iterations"]
+        if flag_ref > 0:
+            np.testing.assert_allclose(qp.x, x_ref, rtol=0, atol=1e-12)
+    assert 1 in flags and any(f < 0 for f in flags)  # both solved and infeasible problems were met
+
+
+@needs_c
+def test_dense_qp_reports_an_infeasible_problem():
+    qp = daqp_c.DenseQP(2, 3)
+    # x0 = 1 (equality) and x0 <= 0 (inequality): infeasible
+    _load(qp, np.eye(2), np.zeros(2), np.array([[1.0, 0.0], [1.0, 0.0]]), np.array([0.0, 1.0]),
+          np.array([-1e30, 1.0]), np.array([0, 5], dtype=np.int32))  # fmt: skip
+    flag, _ = qp.solve(2, 0)
+    assert flag == daqp.solve(np.eye(2), np.zeros(2), qp.A[:2], qp.bupper[:2], qp.blower[:2], qp.sense[:2])[2]
+    assert flag < 0
+
+
+@needs_c
+def test_dense_qp_refuses_sizes_outside_its_buffers():
+    qp = daqp_c.DenseQP(3, 5)
+    for m, ms in ((6, 0), (2, 3), (4, 4), (-1, 0)):
+        with pytest.raises(ValueError, match="DenseQP.solve"):
+            qp.solve(m, ms)
+
+
+@needs_c
+def test_fused_qp_takes_every_step_of_the_paper_run(paper_scenario):
+    """No step of the paper run is handed back to the plain path (so the 1e-10 tests test the C call)."""
+    controller = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=DistanceRows("damper", 0.01, 0.1, 0.05)))
+    robot = paper_scenario.robot
+    kin = robot.kinematics(paper_scenario.q0)
+    fused = FusedStep(paper_scenario, controller, kin.ee_position, kin.ee_rotation)
+    q, rows = paper_scenario.q0.copy(), 0
+    for k in range(paper_scenario.n_steps + 1):
+        step = fused.step(q, k * paper_scenario.dt)
+        assert step is not None, f"step {k} handed back"
+        rows += len(step.active_rows)
+        q = pin.integrate(robot.model, q, step.qdot * paper_scenario.dt)
+    assert rows > 0  # distance rows were in the QP
+
+
+def test_an_unverified_daqp_keeps_the_qp_on_the_plain_path(paper_scenario, monkeypatch):
+    rows = DistanceRows("damper", 0.01, 0.1, 0.05)
+    reference = simulate(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=rows, fast=False)))
+    monkeypatch.setattr(daqp_c.metadata, "version", lambda name: "99.0")
+    daqp_c.library.cache_clear()
+    try:
+        assert daqp_c.library() is None
+        controller = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=rows))
+        assert not eligible(paper_scenario, controller)
+        with pytest.raises(RuntimeError, match="VERIFIED"):
+            daqp_c.DenseQP(7, 10)
+        result = simulate(paper_scenario, controller)
+        assert np.abs(result.q - reference.q).max() < 1e-10
+    finally:
+        daqp_c.library.cache_clear()
+
+
+def test_warm_started_daqp_is_not_fused(paper_scenario):
+    assert not eligible(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, warm_start=True)))
