@@ -29,7 +29,7 @@ from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
-from .controllers.qp import UNBOUNDED, QPController, velocity_bounds
+from .controllers.qp import UNBOUNDED, QPController
 from .scenario import Scenario
 
 logger = logging.getLogger(__name__)
@@ -113,27 +113,32 @@ def _damped_solve(J, v, method, mu, epsilon):  # pragma: no cover - compiled
 
 
 @_njit
-def _qp_fill(W, k, g, J, xdot, gap, grad, rows, box, bounds, active, Hq, f, A, bupper, blower, sense):  # noqa: D417
+def _qp_fill(W, k, g, J, xdot, gap, grad, rows, q, limits, active, Hq, f, A, bupper, blower, sense):  # noqa: D417
     """Write the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task) into daqp's buffers.
 
-    Simple bounds first (when ``box``; ``bounds`` is (lb, ub) [rad/s]), then the
-    distance rows of the pairs inside the influence distance, then the task
-    equality (sense 5). ``rows`` is (form 0 none / 1 linearised / 2 damper,
-    d_safe [m], d_in [m], xi [m/s], dt [s]). Returns (number of constraints m,
-    number of simple bounds ms, number of distance rows).
+    Simple bounds first when ``limits`` is (q_min [rad], q_max [rad], speed
+    limit [rad/s]) per joint (no rows: no box), as in
+    :func:`~geoavoid.controllers.qp.velocity_bounds`; then the distance rows
+    of the pairs inside the influence distance; then the task equality (sense
+    5). ``rows`` is (form 0 none / 1 linearised / 2 damper, d_safe [m],
+    d_in [m], xi [m/s], dt [s]). Returns (number of constraints m, number of
+    simple bounds ms, number of distance rows).
     """
     nv = J.shape[1]
     form, d_safe, d_in, xi, dt = rows[0], rows[1], rows[2], rows[3], rows[4]
-    ms = nv if box else 0
+    ms = nv if limits.shape[0] else 0
     for i in range(nv):
         for j in range(nv):
             Hq[i, j] = 0.0
         Hq[i, i] = W[i]
         f[i] = k * g[i]
-        if box:
-            blower[i] = bounds[0, i]  # velocity_bounds keeps lb <= ub
-            bupper[i] = bounds[1, i]
-            sense[i] = 0
+    for i in range(ms):  # clip((q_lim - q) / dt, -v, v), and lb <= ub
+        v = limits[2, i]
+        lower = min(max((limits[0, i] - q[i]) / dt, -v), v)
+        upper = min(max((limits[1, i] - q[i]) / dt, -v), v)
+        blower[i] = min(lower, upper)
+        bupper[i] = upper
+        sense[i] = 0
     r = 0
     for p in range(gap.shape[0]):
         active[p] = form != 0.0 and gap[p] < d_in
@@ -185,8 +190,8 @@ def _qp_kernel(
     k,
     W,
     rows,
-    box,
-    bounds,
+    q,
+    limits,
     gap,
     centre,
     grad,
@@ -205,7 +210,7 @@ def _qp_kernel(
     if not _sphere_pairs(P, JP, pair_points, spheres, gap, centre, grad):
         return False, 0.0, 0.0, 0, 0, 0
     H, g = _potential(centre if use_centre else gap, grad, spheres[:, 5], lam)
-    m, ms, n_rows = _qp_fill(W, k, g, J, xdot, gap, grad, rows, box, bounds, active, Hq, f, A, bupper, blower, sense)
+    m, ms, n_rows = _qp_fill(W, k, g, J, xdot, gap, grad, rows, q, limits, active, Hq, f, A, bupper, blower, sense)
     sigma_min = np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0))
     return True, H, sigma_min, m, ms, n_rows
 
@@ -293,8 +298,13 @@ class FusedStep:
             self.rows = np.array(
                 [_FORM[s.rows.form], s.rows.safe_distance, s.rows.influence_distance, s.rows.xi, scenario.dt]
             )
-            self.box = bool(s.joint_limits and not self.unlimited)
-            self.bounds = np.zeros((2, robot.nv))
+            # The box of velocity_bounds: (q_min, q_max, speed limit), or no rows for no box.
+            box = s.joint_limits and not self.unlimited
+            self.limits = (
+                np.vstack([robot.q_min, robot.q_max, np.minimum(robot.qdot_max, UNBOUNDED)])
+                if box
+                else np.zeros((0, robot.nv))
+            )
             self.active = np.zeros(n_pairs, dtype=np.bool_)
             # Constraints: box, one row per pair at most, the task equality.
             self.qp = daqp_c.DenseQP(robot.nv, robot.nv + n_pairs + 6)
@@ -344,13 +354,9 @@ class FusedStep:
         controller = self.controller
         assert isinstance(controller, QPController)
         start = time.perf_counter()
-        if self.box:
-            robot = self.scenario.robot
-            lb, ub = velocity_bounds(q, robot.q_min, robot.q_max, robot.qdot_max, self.scenario.dt)
-            self.bounds[0], self.bounds[1] = lb, ub
         qp = self.qp
         ok, H, sigma_min, m, ms, n_rows = _qp_kernel(
-            P, JP, J, *self._scene, xdot, self.k, self.W, self.rows, self.box, self.bounds, self.gap, self.centre,
+            P, JP, J, *self._scene, xdot, self.k, self.W, self.rows, q, self.limits, self.gap, self.centre,
             self.grad, self.active, qp.H, qp.f, qp.A, qp.bupper, qp.blower, qp.sense,
         )  # fmt: skip
         if not ok:
