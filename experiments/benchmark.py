@@ -51,6 +51,7 @@ from geoavoid import (
     QPController,
     QPSettings,
     build_qp,
+    daqp_c,
     evaluate,
     load_scenario,
     simulate,
@@ -267,6 +268,35 @@ def native_daqp(problems, steps: int) -> list[float]:
     return times
 
 
+def daqp_c_call(problems, steps: int) -> list[float] | None:
+    """The C solver of daqp alone (``daqp_quadprog`` through ctypes, as the fused step calls it), same QPs.
+
+    The problem is written into the buffers before the clock starts. None when
+    the installed daqp is not one whose struct layout geoavoid verified.
+    """
+    if daqp_c.library() is None:
+        return None
+    if any(pr.lb is not None or pr.ub is not None for pr in problems):
+        raise ValueError("daqp_c_call: the paper robot's QPs have no box")
+    n = problems[0].P.shape[0]
+    qp = daqp_c.DenseQP(n, max(len(pr.b) + (0 if pr.G is None else len(pr.h)) for pr in problems))
+    times = []
+    for i in range(steps):
+        pr = problems[i % len(problems)]
+        A = pr.A if pr.G is None else np.vstack([pr.G, pr.A])  # inequalities, then equalities
+        m_ineq = 0 if pr.G is None else len(pr.h)
+        m = m_ineq + len(pr.b)
+        qp.H[:], qp.f[:], qp.A[:m] = pr.P, pr.q, A
+        qp.bupper[:m_ineq], qp.blower[:m_ineq], qp.sense[:m_ineq] = pr.h if m_ineq else [], -1e30, 0
+        qp.bupper[m_ineq:m], qp.blower[m_ineq:m], qp.sense[m_ineq:m] = pr.b, pr.b, 5
+        t0 = time.perf_counter()
+        flag, _ = qp.solve(m, 0)
+        times.append(time.perf_counter() - t0)
+        if flag < 1:
+            raise RuntimeError(f"daqp's C solver failed with exit flag {flag}")
+    return times
+
+
 def generic_overhead(problems, solver: str, steps: int) -> dict:
     """geoavoid.solvers.solve against qpsolvers.solve_problem alone on the same QPs."""
     ours, theirs = [], []
@@ -471,6 +501,9 @@ def run(quick: bool) -> dict:
     }
     problems = captured_problems(paper, QPSettings(solver="daqp", k=1.0, rows=ROWS), 200)
     out["floor"]["native_daqp"] = stats(native_daqp(problems, steps))
+    c_times = daqp_c_call(problems, steps)
+    if c_times is not None:
+        out["floor"]["daqp_c_call"] = stats(c_times)
     out["generic_overhead"] = {s: generic_overhead(problems, s, steps // 2) for s in solvers}
     peers = peer_rounds(paper, steps, warmup)
     out["pink"] = peers["pink"] if peers else None
@@ -512,6 +545,10 @@ def run(quick: bool) -> dict:
         / (out["floor"]["pinocchio_calls_only"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]),
         "qp_over_calls_only_floor": qp
         / (out["floor"]["pinocchio_calls_only"]["median_us"] + out["floor"]["native_daqp"]["median_us"]),
+        # The stricter floor: daqp's C solver without its Python wrapper, as the fused step calls it.
+        "qp_over_c_call_floor": qp / (out["floor"]["pinocchio"]["median_us"] + out["floor"]["daqp_c_call"]["median_us"])
+        if "daqp_c_call" in out["floor"]
+        else None,
         "generic_over_qpsolvers_daqp": out["generic_overhead"]["daqp"]["ratio_median"]
         if "daqp" in out["generic_overhead"]
         else None,
