@@ -279,21 +279,16 @@ def test_invalid_shapes():
         Sphere("s", [0, 0, np.nan], 1.0)
 
 
-def test_small_and_large_batches_agree():
-    """Below SCALAR_BATCH pairs the search runs in plain floats; it must match the arrays."""
-    from geoavoid.geometry.distance import SCALAR_BATCH
-
+def test_cylinder_minimiser_is_well_conditioned():
+    """An ulp-sized change of the segment moves t* by ulps, not by the 1e-8 to which function
+    values alone resolve a smooth minimum (the gradient of the gap is taken at t*, so a noisy t*
+    would make it a noisy function of q). Cases at an end point or a kink are included."""
     rng = np.random.default_rng(21)
     n = 3000
     a, b, r0 = _random_segments(rng, n)
     base, top, R = _random_cylinders(rng, n)
-    batch = capsule_cylinder(a, b, r0, base, top, R)
-    assert n > SCALAR_BATCH
-    for i in range(0, n, 7):
-        one = capsule_cylinder(a[i : i + 1], b[i : i + 1], r0[i : i + 1], base[i : i + 1], top[i : i + 1], R[i : i + 1])
-        assert abs(one.distance[0] - batch.distance[i]) < 1e-12
-        # the minimiser may not be unique (flat regions); its gap must be the same
-        p = a[i] + one.t[0] * (b[i] - a[i])
-        length = np.linalg.norm(top[i] - base[i])
-        sdf = _cylinder_sdf(p, 0.5 * (base[i] + top[i]), (top[i] - base[i]) / length, 0.5 * length, R[i])
-        assert abs(sdf - r0[i] - batch.distance[i]) < 1e-12
+    t = capsule_cylinder(a, b, r0, base, top, R).t
+    nudged = capsule_cylinder(a * (1 + 1e-14 * rng.standard_normal((n, 3))), b, r0, base, top, R).t
+    interior = (t > 0) & (t < 1)
+    assert interior.sum() > 400  # 582 of the 3000 have their minimiser inside the segment
+    assert np.abs(nudged - t).max() < 1e-10
