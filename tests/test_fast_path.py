@@ -11,6 +11,8 @@ import pytest
 from geoavoid import DistanceRows, GradientProjection, MinimumNorm, QPController, QPSettings, simulate
 from geoavoid.controllers.linalg import Damping
 
+from conftest import CONFIGS
+
 ROWS = DistanceRows("damper", 0.01, 0.1, 0.05)
 
 
@@ -102,7 +104,10 @@ def test_fused_kernel_is_used_where_it_applies(paper_scenario):
     assert not eligible(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, task="relaxed")))
     cylinder = Scenario("c", paper_scenario.robot, (Cylinder("c", [0, 0, 0], [0, 0, 1], 0.1),), paper_scenario.q0,
                         paper_scenario.task, replace(paper_scenario.potential, weights=np.ones(2)), 0.005, 0.1)
-    assert not eligible(cylinder, GradientProjection("gp", 1.0))
+    assert eligible(cylinder, GradientProjection("gp", 1.0))  # cylinders too
+    no_pairs = Scenario("none", paper_scenario.robot, (), paper_scenario.q0, paper_scenario.task,
+                        replace(paper_scenario.potential, weights=np.ones(0)), 0.005, 0.1)
+    assert not eligible(no_pairs, GradientProjection("gp", 1.0))
 
 
 @pytest.mark.parametrize(
@@ -138,3 +143,38 @@ def test_fused_and_plain_agree_on_variants(paper_scenario, variant, handed_back)
             assert list(a.status) == list(b.status) and list(a.active_pairs) == list(b.active_pairs)
     finally:
         robot.qdot_max[:], robot.q_min[:], robot.q_max[:] = saved
+
+
+@pytest.mark.parametrize("name", ["cylinder_vertical", "cylinder_tilted", "panda_obstacles"])
+def test_fused_and_plain_agree_with_cylinders(name, handed_back):
+    """Capsule-cylinder pairs in the kernel (Brent's method compiled from the plain path's source), every
+    controller of the config, on the gap and on the centre threshold; the Panda mixes spheres and a column
+    and has joint limits (needs the robots extra)."""
+    from geoavoid.config import build_controllers, build_scenario, load_config
+    from geoavoid.exceptions import ModelError
+    from geoavoid.robots import example_robot_data_dir
+
+    if name == "panda_obstacles":
+        try:
+            example_robot_data_dir()
+        except ModelError:
+            pytest.skip("example-robot-data not installed (pip install 'geoavoid[robots]')")
+    path = CONFIGS / f"{name}.yaml"
+    config = load_config(path)
+    base = build_scenario(config, path)
+    scenarios = [base, replace(base, potential=replace(base.potential, threshold_on="centre",
+                                                       threshold=base.potential.threshold + 0.05))]
+    compared = 0
+    for scenario in scenarios:
+        for fast, plain in zip(build_controllers(config), build_controllers(config), strict=True):
+            plain.fast = False
+            if isinstance(plain, QPController):
+                plain.settings = replace(plain.settings, fast=False)
+            a = simulate(scenario, fast, fast=True)
+            b = simulate(scenario, plain, fast=False)
+            assert handed_back == [], (fast.name, handed_back[:3])
+            assert np.abs(a.q - b.q).max() < 1e-10, fast.name
+            assert np.abs(a.gap - b.gap).max() < 1e-10 and np.abs(a.centre - b.centre).max() < 1e-10
+            assert list(a.status) == list(b.status) and list(a.active_pairs) == list(b.active_pairs)
+            compared += 1
+    assert compared == 2 * len(build_controllers(config)) >= 4

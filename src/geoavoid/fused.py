@@ -1,18 +1,21 @@
-r"""The fused fast path: one closed-loop step of an all-sphere scene in one compiled kernel.
+r"""The fused fast path: one closed-loop step in one compiled kernel.
 
-For scenes whose obstacles are all spheres, with a minimum-norm, gradient
-projection or daqp QP controller, :class:`FusedStep` does what
+For any scene with at least one (link, obstacle) pair and a minimum-norm,
+gradient projection or daqp QP controller, :class:`FusedStep` does what
 :func:`~geoavoid.simulation.evaluate` and the controller's ``step`` do, with
-the same formulas, but the distances, the potential (eq. 16) and the damped
+the same formulas: the distances (spheres in closed form, cylinders with the
+plain path's own compiled routine), the potential (eq. 16) and the damped
 pseudo-inverse, or the QP's arrays, run in one numba-compiled function, which
 writes the QP straight into daqp's own buffers (:class:`~geoavoid.daqp_c.DenseQP`);
 the C solver is then called through ctypes. Only the Pinocchio calls, the task
 twist and that call stay in Python.
 
 The plain path stays the reference: ``tests/test_fast_path.py`` checks that
-both give the same trajectories to 1e-10 on the paper scenarios. A QP step
-that daqp does not solve at the first attempt is handed back to the plain
-controller, so failure policies behave exactly as documented there.
+both give the same trajectories to 1e-10 on the paper scenarios, the cylinder
+scenes and the Panda. A step the kernel cannot take as the plain path would (a
+sphere centre on a link axis, a QP that daqp does not solve at the first
+attempt) is handed back to the plain path, so failure policies behave exactly
+as documented there.
 """
 
 from __future__ import annotations
@@ -25,25 +28,19 @@ from typing import NamedTuple
 import numpy as np
 
 from . import daqp_c
+from ._compiled import HAVE_NUMBA, njit
 from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import UNBOUNDED, QPController
+from .geometry.distance import _any_perpendicular_scalar, capsule_cylinder_pair, segment_segment_pair
 from .scenario import Scenario
 
 logger = logging.getLogger(__name__)
 
-try:  # numba is a dependency; without it the plain path runs.
-    import numba
-
-    _njit = numba.njit(cache=True)
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only without numba
-    HAVE_NUMBA = False
-
-    def _njit(f):  # type: ignore[no-untyped-def]
-        return f
+# numba is a dependency; without it eligible() is False and the plain path runs.
+_njit = njit
 
 
 _METHOD = {"none": 0, "constant": 1, "adaptive": 2}
@@ -51,18 +48,20 @@ _FORM = {"none": 0, "linearized": 1, "damper": 2}
 
 
 @_njit
-def _sphere_pairs(P, JP, pair_points, spheres, gap, centre, grad):  # pragma: no cover - compiled
+def _sphere_pairs(P, JP, pair_points, sphere_index, spheres, gap, centre, grad):  # pragma: no cover - compiled
     """Clamped projection of each sphere centre on its link segment (paper eq. 1).
 
-    ``pair_points[p]`` are the indices of the link's end points in ``P``;
-    ``spheres[p]`` is (centre x, y, z [m], sphere radius [m], link radius r0 [m], kp weight).
-    Written with scalar loops: no temporary arrays per pair.
+    ``pair_points[p]`` are the indices of pair p's link end points in ``P``;
+    ``sphere_index[s]`` is the pair of sphere row s, ``spheres[s]`` = (centre
+    x, y, z [m], sphere radius [m], link radius r0 [m]). Written with scalar
+    loops: no temporary arrays per pair. False: a centre on an axis.
     """
     nv = JP.shape[2]
-    for p in range(pair_points.shape[0]):
+    for s in range(sphere_index.shape[0]):
+        p = sphere_index[s]
         i, j = pair_points[p, 0], pair_points[p, 1]
         ux, uy, uz = P[j, 0] - P[i, 0], P[j, 1] - P[i, 1], P[j, 2] - P[i, 2]
-        wx, wy, wz = spheres[p, 0] - P[i, 0], spheres[p, 1] - P[i, 1], spheres[p, 2] - P[i, 2]
+        wx, wy, wz = spheres[s, 0] - P[i, 0], spheres[s, 1] - P[i, 1], spheres[s, 2] - P[i, 2]
         uu = ux * ux + uy * uy + uz * uz
         t = (wx * ux + wy * uy + wz * uz) / uu if uu > 0.0 else 0.0
         t = min(max(t, 0.0), 1.0)
@@ -76,7 +75,60 @@ def _sphere_pairs(P, JP, pair_points, spheres, gap, centre, grad):  # pragma: no
             jb = nx * JP[j, 0, v] + ny * JP[j, 1, v] + nz * JP[j, 2, v]
             grad[p, v] = -(ja + t * (jb - ja))  # -n^T ((1-t) J_a + t J_b) [m/rad]
         centre[p] = dist
-        gap[p] = dist - spheres[p, 3] - spheres[p, 4]
+        gap[p] = dist - spheres[s, 3] - spheres[s, 4]
+    return True
+
+
+@_njit
+def _cylinder_pairs(P, JP, pair_points, cylinder_index, cylinders, gap, centre, grad, centre_grad):  # noqa: D417
+    """Capsule - finite solid cylinder pairs with the plain path's routines.
+
+    The gap from :func:`~geoavoid.geometry.distance.capsule_cylinder_pair`
+    (the routine of :func:`~geoavoid.geometry.distance.capsule_cylinder`),
+    the centre distance from the link segment to the axis segment
+    (:func:`~geoavoid.geometry.distance.segment_segment_pair`).
+    ``cylinders[c]`` = (base x, y, z [m], top x, y, z [m], radius [m], link
+    radius r0 [m]) of pair ``cylinder_index[c]``.
+    """
+    nv = JP.shape[2]
+    for c in range(cylinder_index.shape[0]):
+        p = cylinder_index[c]
+        i, j = pair_points[p, 0], pair_points[p, 1]
+        a, b, base, top = P[i], P[j], cylinders[c, 0:3], cylinders[c, 3:6]
+        t, sdf, _, _, _, gx, gy, gz = capsule_cylinder_pair(a, b, base, top, cylinders[c, 6])
+        gap[p] = sdf - cylinders[c, 7]
+        for k in range(nv):  # normal n = -sdf gradient: -n^T ((1-t) J_a + t J_b) [m/rad]
+            ja, jb = (
+                gx * JP[i, 0, k] + gy * JP[i, 1, k] + gz * JP[i, 2, k],
+                gx * JP[j, 0, k] + gy * JP[j, 1, k] + gz * JP[j, 2, k],
+            )
+            grad[p, k] = (1.0 - t) * ja + t * jb
+        s, r = segment_segment_pair(a, b, base, top)
+        dx = base[0] + r * (top[0] - base[0]) - (a[0] + s * (b[0] - a[0]))
+        dy = base[1] + r * (top[1] - base[1]) - (a[1] + s * (b[1] - a[1]))
+        dz = base[2] + r * (top[2] - base[2]) - (a[2] + s * (b[2] - a[2]))
+        dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if dist > 1e-15:
+            nx, ny, nz = dx / dist, dy / dist, dz / dist
+        else:  # the link crosses the axis: any normal of the link
+            nx, ny, nz = _any_perpendicular_scalar(b[0] - a[0], b[1] - a[1], b[2] - a[2])
+        centre[p] = dist
+        for k in range(nv):
+            ja, jb = (
+                nx * JP[i, 0, k] + ny * JP[i, 1, k] + nz * JP[i, 2, k],
+                nx * JP[j, 0, k] + ny * JP[j, 1, k] + nz * JP[j, 2, k],
+            )
+            centre_grad[p, k] = -((1.0 - s) * ja + s * jb)
+
+
+@_njit
+def _pairs(P, JP, pair_points, sphere_index, spheres, cylinder_index, cylinders, gap, centre, grad, centre_grad):
+    """Every pair: gaps, centre distances and both gradients [m/rad]; False to hand the step back."""  # noqa: D417
+    if not _sphere_pairs(P, JP, pair_points, sphere_index, spheres, gap, centre, grad):
+        return False
+    for s in range(sphere_index.shape[0]):  # for spheres both gradients are one
+        centre_grad[sphere_index[s]] = grad[sphere_index[s]]
+    _cylinder_pairs(P, JP, pair_points, cylinder_index, cylinders, gap, centre, grad, centre_grad)
     return True
 
 
@@ -162,15 +214,18 @@ def _qp_fill(W, k, g, J, xdot, gap, grad, rows, q, limits, active, Hq, f, A, bup
 
 
 @_njit
-def _gp_kernel(P, JP, J, pair_points, spheres, lam, use_centre, xdot, k, damping, gap, centre, grad):
+def _gp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centre, grad, centre_grad):
     """Distances, eq. 16 and :math:`J^\\#(\\dot x + k J g) - k g` in one call (k = 0: min-norm).
 
-    ``damping`` is (method 0 none / 1 constant / 2 adaptive, mu, epsilon).
-    Returns (qdot, H, sigma_min, code): code 0 ok, 1 centre on an axis, 2 rank deficient.
+    ``scene`` is (pair_points, sphere_index, spheres, cylinder_index,
+    cylinders, weights) as :class:`FusedStep` builds it; ``damping`` is
+    (method 0 none / 1 constant / 2 adaptive, mu, epsilon). Returns (qdot, H,
+    sigma_min, code): code 0 ok, 1 a degenerate pair, 2 rank deficient.
     """  # pragma: no cover - compiled
-    if not _sphere_pairs(P, JP, pair_points, spheres, gap, centre, grad):
+    pair_points, sphere_index, spheres, cylinder_index, cylinders, weights = scene
+    if not _pairs(P, JP, pair_points, sphere_index, spheres, cylinder_index, cylinders, gap, centre, grad, centre_grad):
         return np.empty(0), 0.0, 0.0, 1
-    H, g = _potential(centre if use_centre else gap, grad, spheres[:, 5], lam)
+    H, g = _potential(centre, centre_grad, weights, lam) if use_centre else _potential(gap, grad, weights, lam)
     x, sigma_min, ok = _damped_solve(J, xdot + k * (J @ g), int(damping[0]), damping[1], damping[2])
     if not ok:
         return np.empty(0), H, sigma_min, 2
@@ -182,8 +237,7 @@ def _qp_kernel(
     P,
     JP,
     J,
-    pair_points,
-    spheres,
+    scene,
     lam,
     use_centre,
     xdot,
@@ -195,6 +249,7 @@ def _qp_kernel(
     gap,
     centre,
     grad,
+    centre_grad,
     active,
     Hq,
     f,
@@ -205,11 +260,12 @@ def _qp_kernel(
 ):  # pragma: no cover - compiled
     """Distances, eq. 16 and the QP in daqp's buffers (:func:`_qp_fill`) in one call.
 
-    Returns (ok, H, sigma_min, m, ms, n_rows); ok False: a centre on an axis.
+    Returns (ok, H, sigma_min, m, ms, n_rows); ok False: a degenerate pair.
     """
-    if not _sphere_pairs(P, JP, pair_points, spheres, gap, centre, grad):
+    pair_points, sphere_index, spheres, cylinder_index, cylinders, weights = scene
+    if not _pairs(P, JP, pair_points, sphere_index, spheres, cylinder_index, cylinders, gap, centre, grad, centre_grad):
         return False, 0.0, 0.0, 0, 0, 0
-    H, g = _potential(centre if use_centre else gap, grad, spheres[:, 5], lam)
+    H, g = _potential(centre, centre_grad, weights, lam) if use_centre else _potential(gap, grad, weights, lam)
     m, ms, n_rows = _qp_fill(W, k, g, J, xdot, gap, grad, rows, q, limits, active, Hq, f, A, bupper, blower, sense)
     sigma_min = np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0))
     return True, H, sigma_min, m, ms, n_rows
@@ -243,7 +299,7 @@ def eligible(scenario: Scenario, controller: Controller) -> bool:
     The QP needs daqp's C entry point (:func:`geoavoid.daqp_c.library`), cold
     started and with its default settings.
     """
-    if not HAVE_NUMBA or len(scenario.pairs.cylinder_pairs) or scenario.pairs.n_pairs == 0:
+    if not HAVE_NUMBA or scenario.pairs.n_pairs == 0:
         return False
     if isinstance(controller, (MinimumNorm, GradientProjection)):
         return controller.fast
@@ -264,7 +320,7 @@ class FusedStep:
     """One closed-loop step of an eligible (scenario, controller), fused.
 
     Args:
-        scenario: An all-sphere scenario.
+        scenario: A scenario with at least one (link, obstacle) pair.
         controller: A fast :class:`MinimumNorm`, :class:`GradientProjection`, or
             :class:`QPController` on daqp with a hard task (see :func:`eligible`).
         p0: Initial end-effector position [m] (the task's desired pose starts there).
@@ -275,19 +331,24 @@ class FusedStep:
         robot, pairs = scenario.robot, scenario.pairs
         self.scenario, self.controller = scenario, controller
         potential = scenario.potential
-        self.pair_points = np.column_stack(
-            [robot._start_index[pairs.link_index], robot._end_index[pairs.link_index]]
-        ).astype(np.int64)
-        self.spheres = np.column_stack(
-            [pairs._sphere_center, pairs._sphere_radius, pairs.r0, potential.weights * potential.kp]
-        ).astype(float)
+        s_idx, c_idx = pairs.sphere_pairs, pairs.cylinder_pairs
+        # The scene as the kernels take it: (pair_points, sphere_index, spheres, cylinder_index, cylinders, weights).
+        self.scene = (
+            np.column_stack([robot._start_index[pairs.link_index], robot._end_index[pairs.link_index]]).astype(
+                np.int64
+            ),
+            s_idx.astype(np.int64),
+            np.column_stack([pairs._sphere_center, pairs._sphere_radius, pairs.r0[s_idx]]).astype(float),
+            c_idx.astype(np.int64),
+            np.column_stack([pairs._cyl_base, pairs._cyl_top, pairs._cyl_radius, pairs.r0[c_idx]]).astype(float),
+            np.ascontiguousarray(potential.weights * potential.kp, dtype=float),
+        )
+        self._potential = (potential.threshold, potential.threshold_on == "centre")
         self.p0, self.R0 = p0, R0
         self.names = pairs.names
-        # For spheres the centre distance is gap + r + r0: same gradient, shifted threshold.
-        # The scene arguments every kernel call takes, in order.
-        self._scene = (self.pair_points, self.spheres, potential.threshold, potential.threshold_on == "centre")
-        n_pairs = len(self.pair_points)
-        self.gap, self.centre, self.grad = np.empty(n_pairs), np.empty(n_pairs), np.empty((n_pairs, robot.nv))
+        n_pairs = pairs.n_pairs
+        self.gap, self.centre = np.empty(n_pairs), np.empty(n_pairs)
+        self.grad, self.centre_grad = np.empty((n_pairs, robot.nv)), np.empty((n_pairs, robot.nv))
         self.unlimited = bool(
             robot.qdot_max.min() >= UNBOUNDED and robot.q_max.min() >= UNBOUNDED and robot.q_min.max() <= -UNBOUNDED
         )
@@ -329,7 +390,8 @@ class FusedStep:
             return self._qp(q, P, JP, J, xdot, error, p_ee, R_ee)
         start = time.perf_counter()
         qdot, H, sigma_min, code = _gp_kernel(
-            P, JP, J, *self._scene, xdot, self.k, self.damping, self.gap, self.centre, self.grad
+            P, JP, J, self.scene, *self._potential, xdot, self.k, self.damping, self.gap, self.centre, self.grad,
+            self.centre_grad,
         )  # fmt: skip
         if code:
             return None
@@ -356,8 +418,8 @@ class FusedStep:
         start = time.perf_counter()
         qp = self.qp
         ok, H, sigma_min, m, ms, n_rows = _qp_kernel(
-            P, JP, J, *self._scene, xdot, self.k, self.W, self.rows, q, self.limits, self.gap, self.centre,
-            self.grad, self.active, qp.H, qp.f, qp.A, qp.bupper, qp.blower, qp.sense,
+            P, JP, J, self.scene, *self._potential, xdot, self.k, self.W, self.rows, q, self.limits, self.gap,
+            self.centre, self.grad, self.centre_grad, self.active, qp.H, qp.f, qp.A, qp.bupper, qp.blower, qp.sense,
         )  # fmt: skip
         if not ok:
             return None
