@@ -11,9 +11,10 @@ not absolute times across runs.
 Measured:
 
 * every mode (min-norm, gradient projection, QP without rows, QP with damper
-  rows for each installed solver) on the paper robot and sphere, and on the
-  Franka Panda with capsule links and several obstacles (``robots`` extra),
-  in interleaved rounds so that load bursts hit every mode alike;
+  rows for each installed solver), through the architecture path and through
+  the fused kernel, on the paper robot and sphere, and on the Franka Panda
+  with capsule links, two spheres and a column (``robots`` extra), in
+  interleaved rounds so that load bursts hit every mode alike;
 * a breakdown of one step: kinematics, distances, potential and gradient, QP
   assembly, solve;
 * the floor: the Pinocchio calls one step needs (joint Jacobians, frame
@@ -492,7 +493,7 @@ def run(quick: bool) -> dict:
     except Exception:  # noqa: BLE001 - the robots extra is optional
         panda = None
     if panda is not None:
-        out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers, PANDA_ROWS, fused=False), steps, warmup)
+        out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers, PANDA_ROWS), steps, warmup)
 
     out["floor"] = {
         "pinocchio": stats(pinocchio_floor(paper, steps)),
