@@ -346,6 +346,8 @@ class FusedStep:
         self._potential = (potential.threshold, potential.threshold_on == "centre")
         self.p0, self.R0 = p0, R0
         self.names = pairs.names
+        n_points = len(robot._point_ids)
+        self._kinematics = (np.empty((n_points, 3)), np.empty((n_points, 3, robot.nv)))  # filled every step
         n_pairs = pairs.n_pairs
         self.gap, self.centre = np.empty(n_pairs), np.empty(n_pairs)
         self.grad, self.centre_grad = np.empty((n_pairs, robot.nv)), np.empty((n_pairs, robot.nv))
@@ -378,7 +380,7 @@ class FusedStep:
 
     def step(self, q: np.ndarray, t: float) -> FusedResult | None:
         """The step at ``q``, time ``t`` [s]; None when the plain path must take it."""
-        P, JP, J, p_ee, R_ee = self.scenario.robot.kinematic_arrays(q)
+        P, JP, J, p_ee, R_ee = self.scenario.robot.kinematic_arrays(q, self._kinematics)
         task = self.scenario.task
         if task.feedback_gain == 0.0:
             error = None  # open loop: computed afterwards, for the record only

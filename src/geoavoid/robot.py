@@ -260,23 +260,37 @@ class Robot:
             raise ModelError(f"frame {name!r} is not in the model; known frames: {known}")
         return int(self.model.getFrameId(name))
 
-    def kinematic_arrays(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def kinematic_arrays(
+        self, q: np.ndarray, out: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The raw outputs of the Pinocchio calls at ``q``, without the :class:`KinematicState`.
 
         One ``computeJointJacobians`` (which runs the forward kinematics), one
         ``updateFramePlacements``, then one ``getFrameJacobian`` per frame used.
 
+        Args:
+            q: Configuration, shape (nq,) [rad].
+            out: Buffers ``(points (K, 3), J_points (K, 3, nv))`` to fill and
+                return instead of fresh arrays (a caller that uses them before
+                the next call saves about a microsecond).
+
         Returns:
             ``(points (K, 3), J_points (K, 3, nv), J (6, nv), ee_position (3,), ee_rotation (3, 3))``,
-            as in :class:`KinematicState`; every array is fresh.
+            as in :class:`KinematicState`; all fresh but the ``out`` buffers.
         """
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         oMf = data.oMf
-        points = np.array([oMf[i].translation for i in self._point_ids])
-        J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
+        if out is None:
+            points = np.array([oMf[i].translation for i in self._point_ids])
+            J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
+        else:
+            points, J_points = out
+            for k, i in enumerate(self._point_ids):
+                points[k] = oMf[i].translation
+                J_points[k] = pin.getFrameJacobian(model, data, i, world)[:3]
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, world)
         ee = oMf[self.ee_frame_id]
         return points, J_points, J, ee.translation.copy(), ee.rotation.copy()
