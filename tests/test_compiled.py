@@ -1,0 +1,34 @@
+"""The numba cache is dropped when a compiled source changes (numba alone would keep fused.py's stale kernels)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import geoavoid
+from geoavoid._compiled import COMPILED_SOURCES, drop_stale_caches
+
+
+def test_caches_are_dropped_when_a_compiled_source_changes(tmp_path):
+    root = tmp_path / "geoavoid"
+    for name in COMPILED_SOURCES:
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(Path(geoavoid.__file__).parent / name, root / name)
+    kernel = root / "__pycache__" / "fused._qp_kernel-1.py311.nbi"
+    routine = root / "geometry" / "__pycache__" / "distance._brent_scalar-1.py311.1.nbc"
+    other = root / "__pycache__" / "fused.cpython-311.pyc"
+
+    def write_caches():
+        for path in (kernel, routine, other):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(b"cache")
+
+    write_caches()
+    assert drop_stale_caches(root)  # no stamp yet: dropped
+    assert not kernel.exists() and not routine.exists() and other.exists()
+    write_caches()
+    assert not drop_stale_caches(root) and kernel.exists()  # nothing changed: kept
+    distance = root / "geometry" / "distance.py"
+    distance.write_text(distance.read_text() + "\n# edited\n")
+    assert drop_stale_caches(root)  # distance.py alone changed: fused.py's kernels go too
+    assert not kernel.exists() and not routine.exists() and other.exists()
