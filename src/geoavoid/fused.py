@@ -147,9 +147,59 @@ def _potential(d, grad_d, wk, lam):  # pragma: no cover - compiled
 
 
 @_njit
+def _gram(J):  # pragma: no cover - compiled
+    """:math:`J J^T` by loops (no BLAS call for a 6 x n product)."""
+    m, n = J.shape
+    G = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(n):
+                acc += J[i, k] * J[j, k]
+            G[i, j] = acc
+            G[j, i] = acc
+    return G
+
+
+@_njit
+def _cholesky_solve(M, v):  # pragma: no cover - compiled
+    """:math:`M^{-1} v` for a symmetric positive definite M, by Cholesky; None if a pivot is not > 0."""
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        acc = M[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if not acc > 0.0:
+            return None
+        L[j, j] = np.sqrt(acc)
+        for i in range(j + 1, n):
+            acc = M[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    y = np.empty(n)
+    for i in range(n):  # L y = v
+        acc = v[i]
+        for k in range(i):
+            acc -= L[i, k] * y[k]
+        y[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * y[k]
+        y[i] = acc / L[i, i]
+    return y
+
+
+@_njit
 def _damped_solve(J, v, method, mu, epsilon):  # pragma: no cover - compiled
-    """:math:`J^\\# v` as in :func:`~geoavoid.controllers.linalg.apply_damped_pseudoinverse`."""
-    JJt = J @ J.T
+    """:math:`J^\\# v` as in :func:`~geoavoid.controllers.linalg.apply_damped_pseudoinverse`.
+
+    :math:`J^T (J J^T + \\mu^2 I)^{-1} v`, the solve by Cholesky; rank
+    deficiency (or a failed pivot) hands the step to the plain path's SVD.
+    """
+    JJt = _gram(J)
     eig = np.linalg.eigvalsh(JJt)
     sigma_min = np.sqrt(max(eig[0], 0.0))
     mu2 = 0.0
@@ -161,7 +211,10 @@ def _damped_solve(J, v, method, mu, epsilon):  # pragma: no cover - compiled
         return np.empty(0), sigma_min, False  # rank deficient: the plain path's SVD
     for i in range(JJt.shape[0]):
         JJt[i, i] += mu2
-    return J.T @ np.linalg.solve(JJt, v), sigma_min, True
+    y = _cholesky_solve(JJt, v)
+    if y is None:
+        return np.empty(0), sigma_min, False
+    return J.T @ y, sigma_min, True
 
 
 @_njit
@@ -267,7 +320,7 @@ def _qp_kernel(
         return False, 0.0, 0.0, 0, 0, 0
     H, g = _potential(centre, centre_grad, weights, lam) if use_centre else _potential(gap, grad, weights, lam)
     m, ms, n_rows = _qp_fill(W, k, g, J, xdot, gap, grad, rows, q, limits, active, Hq, f, A, bupper, blower, sense)
-    sigma_min = np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0))
+    sigma_min = np.sqrt(max(np.linalg.eigvalsh(_gram(J))[0], 0.0))
     return True, H, sigma_min, m, ms, n_rows
 
 
