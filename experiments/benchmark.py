@@ -16,7 +16,8 @@ Measured:
   with capsule links, two spheres and a column (``robots`` extra), in
   interleaved rounds so that load bursts hit every mode alike;
 * a breakdown of one step: kinematics, distances, potential and gradient, QP
-  assembly, solve;
+  assembly, solve (architecture path); the kernel, daqp's C call and the rest
+  (Pinocchio calls, task, integration) of the fused step;
 * the floor: the Pinocchio calls one step needs (joint Jacobians, frame
   placements, the Jacobians of the end effector and of the link end points),
   plus one 6 x 6 linear solve (gradient projection) or the native daqp call on
@@ -97,7 +98,7 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
     n_scenario = scenario.n_steps
     times = []
     statuses: dict[str, int] = {}
-    parts: dict[str, list[float]] = {k: [] for k in ("kinematics", "distances", "potential", "assembly", "solve")}
+    parts: dict[str, list[float]] = {}
     controller.reset()
     fused = FusedStep(scenario, controller, p0, R0) if controller.name.endswith("/fused") else None
     if fused is not None and not eligible(scenario, controller):
@@ -121,7 +122,13 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
         if i >= warmup:
             times.append(elapsed)
             statuses[result.status] = statuses.get(result.status, 0) + 1
-            if breakdown and ctx is not None:
+            if breakdown and ctx is None:  # the fused step: its kernel, daqp's C call (QP), the rest
+                qp = isinstance(controller, QPController)
+                parts.setdefault("kernel", []).append(result.build_time if qp else result.solve_time)
+                if qp:
+                    parts.setdefault("daqp C call", []).append(result.solve_time)
+                parts.setdefault("rest", []).append(elapsed - result.build_time - result.solve_time)
+            elif breakdown:
                 a = time.perf_counter()
                 kin = robot.kinematics(ctx.q)
                 b = time.perf_counter()
@@ -129,11 +136,10 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
                 c = time.perf_counter()
                 scenario.potential.evaluate(pairs)
                 d = time.perf_counter()
-                parts["kinematics"].append(b - a)
-                parts["distances"].append(c - b)
-                parts["potential"].append(d - c)
-                parts["assembly"].append(result.build_time)
-                parts["solve"].append(result.solve_time)
+                for part, value in (("kinematics", b - a), ("distances", c - b), ("potential", d - c)):
+                    parts.setdefault(part, []).append(value)
+                parts.setdefault("assembly", []).append(result.build_time)
+                parts.setdefault("solve", []).append(result.solve_time)
         k += 1
     if raw:
         return {"times": times, "parts": parts if breakdown else {}, "status": statuses}
@@ -487,7 +493,13 @@ def run(quick: bool) -> dict:
     paper = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
     out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": warmup, "quick": quick}
 
-    out["paper"] = interleaved(paper, modes(solvers), steps, warmup, breakdown=("gradient_projection", "qp_rows_daqp"))
+    out["paper"] = interleaved(
+        paper,
+        modes(solvers),
+        steps,
+        warmup,
+        breakdown=("gradient_projection", "qp_rows_daqp", "gradient_projection/fused", "qp_rows_daqp/fused"),
+    )
     try:
         panda = load_scenario(ROOT / "configs" / "panda_obstacles.yaml")
     except Exception:  # noqa: BLE001 - the robots extra is optional
@@ -591,7 +603,7 @@ def markdown(r: dict) -> str:
         "| controller / part | median | p95 | p99 |",
         "|---|---:|---:|---:|",
     ]
-    for name in ("gradient_projection", "qp_rows_daqp"):
+    for name in ("gradient_projection", "qp_rows_daqp", "gradient_projection/fused", "qp_rows_daqp/fused"):
         for part, s in r["paper"][name].get("breakdown", {}).items():
             lines.append(row(f"{name} / {part}", s))
     lines += ["", "## Floor and peer", "", "| what | median | p95 | p99 |", "|---|---:|---:|---:|"]
