@@ -266,3 +266,21 @@ def test_solver_that_raises(base, monkeypatch):
     qp = QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",)))
     stopped = simulate(scenario, qp, fast=False)
     assert stopped.stopped == "step 0: QP has no solution (RuntimeError: boom); active distance rows: none"
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["fused", "plain"])
+@pytest.mark.filterwarnings("ignore:overflow encountered", "ignore:invalid value encountered")
+def test_overflowing_gain_holds_still_and_says_so(base, fast, caplog):
+    """A potential gain so large that the command overflows: never integrated, recorded as 'nonfinite'."""
+    scenario = replace(base, duration=0.02, potential=replace(base.potential, kp=1e308))
+    result = simulate(scenario, GradientProjection("gp", 1.0), fast=fast)
+    summary = _finite(result)
+    assert summary["status_counts"] == {"nonfinite": 5}
+    assert np.all(result.q == scenario.q0) and np.all(result.qdot == 0.0)
+    assert "non-finite joint velocity; holding still" in caplog.text
+    if fast:  # the fused step hands such a step back rather than return it
+        from geoavoid.fused import FusedStep
+
+        kin = scenario.robot.kinematics(scenario.q0)
+        fused = FusedStep(scenario, GradientProjection("gp", 1.0), kin.ee_position, kin.ee_rotation)
+        assert fused.step(scenario.q0, 0.0) is None

@@ -21,7 +21,6 @@ as documented there.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from typing import NamedTuple
 
@@ -144,6 +143,15 @@ def _potential(d, grad_d, wk, lam):  # pragma: no cover - compiled
             for v in range(g.shape[0]):
                 g[v] += 2.0 * wk[p] * ex * grad_d[p, v]
     return H, g
+
+
+@_njit
+def _all_finite(x):  # pragma: no cover - compiled
+    """Whether every entry of x is finite."""
+    for v in x.flat:
+        if not np.isfinite(v):
+            return False
+    return True
 
 
 @_njit
@@ -273,7 +281,8 @@ def _gp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centre, 
     ``scene`` is (pair_points, sphere_index, spheres, cylinder_index,
     cylinders, weights) as :class:`FusedStep` builds it; ``damping`` is
     (method 0 none / 1 constant / 2 adaptive, mu, epsilon). Returns (qdot, H,
-    sigma_min, code): code 0 ok, 1 a degenerate pair, 2 rank deficient.
+    sigma_min, code): code 0 ok, 1 a degenerate pair, 2 rank deficient, 3 a
+    non-finite velocity.
     """  # pragma: no cover - compiled
     pair_points, sphere_index, spheres, cylinder_index, cylinders, weights = scene
     if not _pairs(P, JP, pair_points, sphere_index, spheres, cylinder_index, cylinders, gap, centre, grad, centre_grad):
@@ -282,7 +291,10 @@ def _gp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centre, 
     x, sigma_min, ok = _damped_solve(J, xdot + k * (J @ g), int(damping[0]), damping[1], damping[2])
     if not ok:
         return np.empty(0), H, sigma_min, 2
-    return x - k * g, H, sigma_min, 0
+    qdot = x - k * g
+    if not _all_finite(qdot):
+        return np.empty(0), H, sigma_min, 3
+    return qdot, H, sigma_min, 0
 
 
 @_njit
@@ -327,6 +339,7 @@ def _qp_kernel(
 class FusedResult(NamedTuple):
     """What one fused step measured and commanded (as the plain path records it).
 
+    ``qdot`` is always finite (a step that would not be is handed back).
     ``error`` is None in open loop (no feedback): the command does not need it,
     so the record computes it afterwards from ``ee_position`` and ``ee_rotation``.
     """
@@ -432,7 +445,11 @@ class FusedStep:
         self.damping = np.array([_METHOD[damping.method], damping.mu, damping.epsilon], dtype=float)
 
     def step(self, q: np.ndarray, t: float) -> FusedResult | None:
-        """The step at ``q``, time ``t`` [s]; None when the plain path must take it."""
+        """The step at ``q``, time ``t`` [s]; None when the plain path must take it.
+
+        A velocity that would not be finite is handed back too: the plain path
+        records it as ``nonfinite`` and holds still.
+        """
         P, JP, J, p_ee, R_ee = self.scenario.robot.kinematic_arrays(q, self._kinematics)
         task = self.scenario.task
         if task.feedback_gain == 0.0:
@@ -483,7 +500,7 @@ class FusedStep:
         exitflag, iterations = qp.solve(m, ms)
         solve_time = time.perf_counter() - start
         x = qp.x.copy()
-        if exitflag <= 0 or not math.isfinite(float(x.sum())):  # a sum is finite iff its terms are (or it overflows)
+        if exitflag <= 0 or not _all_finite(x):
             return None  # the plain controller takes the step and applies its failure policy
         controller._previous = x
         return FusedResult(

@@ -113,7 +113,7 @@ def simulate(
     for k in range(n + 1):
         t = k * scenario.dt
         step = fused.step(q, t) if fused is not None else None
-        if step is not None and np.all(np.isfinite(step.qdot)):
+        if step is not None:  # its qdot is finite
             result = StepResult(
                 step.qdot,
                 sigma_min=step.sigma_min,
