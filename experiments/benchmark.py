@@ -59,7 +59,6 @@ from geoavoid import (
     simulate,
 )
 from geoavoid.comparison_report import machine
-from geoavoid.controllers.base import StepResult
 from geoavoid.exceptions import ModelError
 from geoavoid.fused import FusedStep, eligible
 from geoavoid.geometry import Sphere
@@ -112,7 +111,7 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
         step = fused.step(q, k * scenario.dt) if fused is not None else None
         if step is not None:
             q = pin.integrate(robot.model, q, step.qdot * scenario.dt)
-            result = StepResult(step.qdot, build_time=step.build_time, solve_time=step.solve_time)
+            result = step  # as in simulate: the fused result is recorded as it is
             ctx = None
         else:
             ctx, _ = evaluate(scenario, q, k * scenario.dt, k, p0, R0)

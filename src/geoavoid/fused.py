@@ -357,6 +357,8 @@ class FusedResult(NamedTuple):
     solve_time: float
     iterations: int
     active_rows: tuple[str, ...]
+    slack_norm: float = 0.0  # the fused QP has a hard task
+    fallback: str = ""  # a step that needs a fallback is handed back
 
 
 def eligible(scenario: Scenario, controller: Controller) -> bool:

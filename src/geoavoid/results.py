@@ -9,11 +9,14 @@ import csv
 import io
 from collections import Counter
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .controllers.base import ControlContext, StepResult
+
+if TYPE_CHECKING:
+    from .fused import FusedResult
 
 
 @dataclass(frozen=True)
@@ -230,7 +233,7 @@ class StepLog:
         centre: np.ndarray,
         H: float,
         error: np.ndarray | None,
-        result: StepResult,
+        result: StepResult | FusedResult,
         ee_pose: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """Store sample ``k`` from its values.

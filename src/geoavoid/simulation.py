@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from .controllers.base import ControlContext, Controller, StepResult
 from .exceptions import NoSolutionFound
-from .fused import FusedStep, eligible
+from .fused import FusedResult, FusedStep, eligible
 from .results import SimulationResult, StepLog
 from .scenario import Scenario
 
@@ -113,17 +113,11 @@ def simulate(
     for k in range(n + 1):
         t = k * scenario.dt
         step = fused.step(q, t) if fused is not None else None
-        if step is not None:  # its qdot is finite
-            result = StepResult(
-                step.qdot,
-                sigma_min=step.sigma_min,
-                build_time=step.build_time,
-                solve_time=step.solve_time,
-                iterations=step.iterations,
-                active_rows=step.active_rows,
-            )
+        result: StepResult | FusedResult
+        if step is not None:  # its qdot is finite; it has the fields of a StepResult
+            result = step
             ee_pose = (step.ee_position, step.ee_rotation)
-            log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, result, ee_pose)
+            log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, step, ee_pose)
         else:  # the plain path, also for any step the fused kernel hands back
             ctx, error = evaluate(scenario, q, t, k, p0, R0, fast=fast)
             try:
