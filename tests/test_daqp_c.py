@@ -110,3 +110,13 @@ def test_an_unverified_daqp_keeps_the_qp_on_the_plain_path(paper_scenario, monke
 
 def test_warm_started_daqp_is_not_fused(paper_scenario):
     assert not eligible(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, warm_start=True)))
+
+
+@needs_c
+def test_dense_qp_buffers_cannot_be_rebound():
+    """daqp holds their addresses: rebinding one would leave it reading freed memory."""
+    qp = daqp_c.DenseQP(3, 5)
+    with pytest.raises(AttributeError):
+        qp.f = np.ones(3)
+    with pytest.raises(AttributeError):
+        qp.extra = 1  # no new attributes either (slots)

@@ -95,6 +95,9 @@ def library() -> ctypes.CDLL | None:
 class DenseQP:
     """daqp's problem of ``n`` variables and up to ``max_constraints`` constraints, in fixed buffers.
 
+    daqp's problem struct holds the addresses of the buffers, so they are
+    read-only attributes: write into them (``qp.f[:] = ...``), never rebind them.
+
     Args:
         n: Number of variables.
         max_constraints: Largest ``m`` (simple bounds plus rows of ``A``) to be solved.
@@ -108,27 +111,38 @@ class DenseQP:
         x: The solution (n,), written by :meth:`solve`.
     """
 
+    __slots__ = ("_lib", "_buffers", "_problem", "_result", "_settings", "_args", "n", "max_constraints")
+
     def __init__(self, n: int, max_constraints: int) -> None:
         lib = library()
         if lib is None:
             raise RuntimeError("daqp's C entry point is not available (see geoavoid.daqp_c.VERIFIED)")
         self._lib = lib
-        self.n = n
-        self.H = np.zeros((n, n))
-        self.f = np.zeros(n)
-        self.A = np.zeros((max_constraints, n))
-        self.bupper = np.zeros(max_constraints)
-        self.blower = np.zeros(max_constraints)
-        self.sense = np.zeros(max_constraints, dtype=np.int32)
-        self.x = np.zeros(n)
-        self.lam = np.zeros(max_constraints)
-        self.max_constraints = max_constraints
-        data = (a.ctypes.data for a in (self.H, self.f, self.A, self.bupper, self.blower, self.sense))
-        self._problem = _Problem(n, 0, 0, *data, None, 0, 0)
-        self._result = _Result(self.x.ctypes.data, self.lam.ctypes.data)
+        self.n, self.max_constraints = n, max_constraints
+        m = max_constraints
+        self._buffers = (
+            np.zeros((n, n)),  # H
+            np.zeros(n),  # f
+            np.zeros((m, n)),  # A
+            np.zeros(m),  # bupper
+            np.zeros(m),  # blower
+            np.zeros(m, dtype=np.int32),  # sense
+            np.zeros(n),  # x
+            np.zeros(m),  # lam
+        )
+        self._problem = _Problem(n, 0, 0, *(a.ctypes.data for a in self._buffers[:6]), None, 0, 0)
+        self._result = _Result(self._buffers[6].ctypes.data, self._buffers[7].ctypes.data)
         self._settings = ctypes.create_string_buffer(_SETTINGS_BYTES)
         lib.daqp_default_settings(self._settings)
         self._args = (ctypes.addressof(self._result), ctypes.addressof(self._problem), ctypes.addressof(self._settings))
+
+    H = property(lambda self: self._buffers[0], doc="Cost matrix (n, n).")
+    f = property(lambda self: self._buffers[1], doc="Cost vector (n,).")
+    A = property(lambda self: self._buffers[2], doc="Constraint rows (max_constraints, n).")
+    bupper = property(lambda self: self._buffers[3], doc="Upper bounds (max_constraints,).")
+    blower = property(lambda self: self._buffers[4], doc="Lower bounds (max_constraints,).")
+    sense = property(lambda self: self._buffers[5], doc="Constraint types (max_constraints,) int32.")
+    x = property(lambda self: self._buffers[6], doc="The solution (n,).")
 
     def solve(self, m: int, ms: int) -> tuple[int, int]:
         """Solve with the first ``m`` constraints, of which the first ``ms`` are simple bounds.

@@ -439,6 +439,7 @@ class FusedStep:
             self.active = np.zeros(n_pairs, dtype=np.bool_)
             # Constraints: box, one row per pair at most, the task equality.
             self.qp = daqp_c.DenseQP(robot.nv, robot.nv + n_pairs + 6)
+            self._qp_arrays = (self.qp.H, self.qp.f, self.qp.A, self.qp.bupper, self.qp.blower, self.qp.sense)
             self._row_names: dict[bytes, tuple[str, ...]] = {}
             damping = Damping()
         else:
@@ -493,7 +494,7 @@ class FusedStep:
         qp = self.qp
         ok, H, sigma_min, m, ms, n_rows = _qp_kernel(
             P, JP, J, self.scene, *self._potential, xdot, self.k, self.W, self.rows, q, self.limits, self.gap,
-            self.centre, self.grad, self.centre_grad, self.active, qp.H, qp.f, qp.A, qp.bupper, qp.blower, qp.sense,
+            self.centre, self.grad, self.centre_grad, self.active, *self._qp_arrays,
         )  # fmt: skip
         if not ok:
             return None
