@@ -114,10 +114,10 @@ def test_compare_writes_csv_report_and_figures(small_config, tmp_path, capsys):
 def test_compare_crash_becomes_a_failed_row(small_config, tmp_path, monkeypatch):
     real = comparison_module.simulate
 
-    def flaky(scenario, controller, progress=None):
+    def flaky(scenario, controller, progress=None, fast=True):
         if getattr(controller, "settings", None) is not None and controller.settings.solver == "osqp":
             raise RuntimeError("solver exploded")
-        return real(scenario, controller, progress)
+        return real(scenario, controller, progress, fast)
 
     monkeypatch.setattr(comparison_module, "simulate", flaky)
     out = tmp_path / "out"
@@ -150,3 +150,20 @@ def test_bad_comparison_config(tmp_path, capsys):
     assert main(["compare", str(path), "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err.startswith(f"error: {path}: solvers[0]: QP solver 'cplex' is not installed; installed: [")
     assert not (tmp_path / "out").exists()
+
+
+def test_compare_times_every_solver_on_the_same_path(small_config, tmp_path, monkeypatch):
+    """The comparison never takes the fused path (its direct C call would favour daqp by its binding)."""
+    import geoavoid.simulation as simulation_module
+
+    fused = []
+    real = simulation_module.FusedStep
+
+    class Spy(real):  # type: ignore[misc, valid-type]
+        def __init__(self, *args, **kwargs):
+            fused.append(args[1].name)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(simulation_module, "FusedStep", Spy)
+    assert main(["compare", str(small_config), "--out", str(tmp_path / "out")]) == 0
+    assert fused == []

@@ -15,6 +15,10 @@ Metrics of a row (lengths in [m], times in [s]):
 * ``chattering``: :math:`\sum_k |\dot q_{k+1} - \dot q_k|` [rad/s];
 * ``solve_time_median_s``, ``_p95_s``, ``_p99_s``: per-step solve time (for
   min-norm and gradient projection, the linear algebra of the step);
+  every run takes the architecture path (``simulate(..., fast=False)``), so
+  that each solver is timed through the same interface: ``daqp.solve``, a
+  persistent OSQP, ``qpsolvers.solve_problem`` for the others (the fused
+  path's direct C call to daqp would rank daqp by its binding, not its speed);
 * ``failed_steps`` (first solve failed), ``relaxed_steps``, ``fallback_steps``.
 """
 
@@ -230,7 +234,7 @@ def execute(comparison: Comparison, run: Run) -> tuple[dict[str, Any], Simulatio
         if isinstance(cc, QPConfig):
             cc = cc.model_copy(update={"solver_settings": run.solver_settings})
         controller = build_controller(cc, cfg.units, None if run.solver == "-" else run.solver)
-        result = simulate(comparison.scenarios[run.scenario], controller)
+        result = simulate(comparison.scenarios[run.scenario], controller, fast=False)  # same path for every solver
     except (GeoavoidError, ArithmeticError, ValueError, RuntimeError, TypeError) as err:
         logger.debug("run %s failed:\n%s", run.key, traceback.format_exc())
         row.update({c: "" for c in COLUMNS if c not in row})

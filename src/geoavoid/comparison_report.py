@@ -165,6 +165,11 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
             f"Shifted geometric mean (shift {SHIFT_US:g} us) of the per-run median solve time over the "
             "QP runs every solver finished, normalised to the best.",
             "",
+            "A solve time is the solver call on geoavoid's architecture path, the same for every run: "
+            "`daqp.solve` (daqp's own Python API), OSQP set up once per problem shape and updated after, "
+            "`qpsolvers.solve_problem` for the others. `geoavoid run` calls daqp's C function directly "
+            "(the fused path), about 2 us faster per step; see the benchmark.",
+            "",
             "| solver | shifted geometric mean [us] | ratio to best | runs | failed runs |",
             "|---|---:|---:|---:|---:|",
         ]
