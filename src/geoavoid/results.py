@@ -39,8 +39,10 @@ class SimulationResult:
         sigma_min: Smallest singular value of J, shape (N,).
         status: Step status, shape (N,).
         fallback: Fallback that fired ("" for none), shape (N,).
-        build_time: Problem assembly time, shape (N,).
-        solve_time: Solve time, shape (N,).
+        build_time: Problem assembly time, shape (N,); on the fused path, the QP's
+            kernel (distances, potential and the QP's arrays).
+        solve_time: Solve time, shape (N,); on the fused path, daqp's C call for the
+            QP and the whole kernel for min-norm and gradient projection.
         iterations: Solver iterations (-1 unknown), shape (N,).
         active_rows: Number of distance rows sent to the solver, shape (N,).
         active_pairs: The pairs of those rows, ``";"``-joined, shape (N,).
