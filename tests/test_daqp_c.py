@@ -13,6 +13,18 @@ daqp = pytest.importorskip("daqp")
 needs_c = pytest.mark.skipif(daqp_c.library() is None, reason="installed daqp is not in geoavoid.daqp_c.VERIFIED")
 
 
+def test_installed_daqp_is_one_whose_layout_was_verified():
+    """Fails, rather than skips, on a daqp release nobody checked: otherwise the fused QP would
+    silently fall back to the plain path and the fast == plain tests would compare it with itself."""
+    from importlib import metadata
+
+    version = metadata.version("daqp")
+    assert daqp_c.library() is not None, (
+        f"daqp {version} is not in geoavoid.daqp_c.VERIFIED {daqp_c.VERIFIED}: compare DAQPProblem (types.h) "
+        "and DAQPResult (api.h) of its sources with geoavoid.daqp_c, then add the version"
+    )
+
+
 def _random_problem(rng, n, ms, n_ineq, n_eq):
     """A strictly convex QP in daqp's layout: ms simple bounds, then inequalities, then equalities."""
     L = rng.normal(size=(n, n))
