@@ -20,7 +20,6 @@ as documented there.
 
 from __future__ import annotations
 
-import logging
 import time
 from typing import NamedTuple
 
@@ -36,17 +35,11 @@ from .controllers.qp import UNBOUNDED, QPController
 from .geometry.distance import _any_perpendicular_scalar, capsule_cylinder_pair, segment_segment_pair
 from .scenario import Scenario
 
-logger = logging.getLogger(__name__)
-
-# numba is a dependency; without it eligible() is False and the plain path runs.
-_njit = njit
-
-
 _METHOD = {"none": 0, "constant": 1, "adaptive": 2}
 _FORM = {"none": 0, "linearized": 1, "damper": 2}
 
 
-@_njit
+@njit
 def _sphere_pairs(P, JP, pair_points, sphere_index, spheres, gap, centre, grad):  # pragma: no cover - compiled
     """Clamped projection of each sphere centre on its link segment (paper eq. 1).
 
@@ -78,7 +71,7 @@ def _sphere_pairs(P, JP, pair_points, sphere_index, spheres, gap, centre, grad):
     return True
 
 
-@_njit
+@njit
 def _cylinder_pairs(P, JP, pair_points, cylinder_index, cylinders, gap, centre, grad, centre_grad):  # noqa: D417
     """Capsule - finite solid cylinder pairs with the plain path's routines.
 
@@ -120,7 +113,7 @@ def _cylinder_pairs(P, JP, pair_points, cylinder_index, cylinders, gap, centre, 
             centre_grad[p, k] = -((1.0 - s) * ja + s * jb)
 
 
-@_njit
+@njit
 def _pairs(P, JP, pair_points, sphere_index, spheres, cylinder_index, cylinders, gap, centre, grad, centre_grad):
     """Every pair: gaps, centre distances and both gradients [m/rad]; False to hand the step back."""  # noqa: D417
     if not _sphere_pairs(P, JP, pair_points, sphere_index, spheres, gap, centre, grad):
@@ -131,7 +124,7 @@ def _pairs(P, JP, pair_points, sphere_index, spheres, cylinder_index, cylinders,
     return True
 
 
-@_njit
+@njit
 def _potential(d, grad_d, wk, lam):  # pragma: no cover - compiled
     """Eq. 16 summed over pairs: H and its gradient [1/rad]."""
     H = 0.0
@@ -145,7 +138,7 @@ def _potential(d, grad_d, wk, lam):  # pragma: no cover - compiled
     return H, g
 
 
-@_njit
+@njit
 def _all_finite(x):  # pragma: no cover - compiled
     """Whether every entry of x is finite."""
     for v in x.flat:
@@ -154,7 +147,7 @@ def _all_finite(x):  # pragma: no cover - compiled
     return True
 
 
-@_njit
+@njit
 def _gram(J):  # pragma: no cover - compiled
     """:math:`J J^T` by loops (no BLAS call for a 6 x n product)."""
     m, n = J.shape
@@ -169,7 +162,7 @@ def _gram(J):  # pragma: no cover - compiled
     return G
 
 
-@_njit
+@njit
 def _cholesky_solve(M, v):  # pragma: no cover - compiled
     """:math:`M^{-1} v` for a symmetric positive definite M, by Cholesky; None if a pivot is not > 0."""
     n = M.shape[0]
@@ -200,7 +193,7 @@ def _cholesky_solve(M, v):  # pragma: no cover - compiled
     return y
 
 
-@_njit
+@njit
 def _damped_solve(J, v, method, mu, epsilon):  # pragma: no cover - compiled
     """:math:`J^\\# v` as in :func:`~geoavoid.controllers.linalg.apply_damped_pseudoinverse`.
 
@@ -225,7 +218,7 @@ def _damped_solve(J, v, method, mu, epsilon):  # pragma: no cover - compiled
     return J.T @ y, sigma_min, True
 
 
-@_njit
+@njit
 def _qp_fill(W, k, g, J, xdot, gap, grad, rows, q, limits, active, Hq, f, A, bupper, blower, sense):  # noqa: D417
     """Write the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task) into daqp's buffers.
 
@@ -274,7 +267,7 @@ def _qp_fill(W, k, g, J, xdot, gap, grad, rows, q, limits, active, Hq, f, A, bup
     return ms + r + J.shape[0], ms, r
 
 
-@_njit
+@njit
 def _gp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centre, grad, centre_grad):
     """Distances, eq. 16 and :math:`J^\\#(\\dot x + k J g) - k g` in one call (k = 0: min-norm).
 
@@ -297,7 +290,7 @@ def _gp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centre, 
     return qdot, H, sigma_min, 0
 
 
-@_njit
+@njit
 def _qp_kernel(
     P,
     JP,
@@ -401,10 +394,9 @@ class FusedStep:
         potential = scenario.potential
         s_idx, c_idx = pairs.sphere_pairs, pairs.cylinder_pairs
         # The scene as the kernels take it: (pair_points, sphere_index, spheres, cylinder_index, cylinders, weights).
+        link_ends = [robot._start_index[pairs.link_index], robot._end_index[pairs.link_index]]
         self.scene = (
-            np.column_stack([robot._start_index[pairs.link_index], robot._end_index[pairs.link_index]]).astype(
-                np.int64
-            ),
+            np.column_stack(link_ends).astype(np.int64),
             s_idx.astype(np.int64),
             np.column_stack([pairs._sphere_center, pairs._sphere_radius, pairs.r0[s_idx]]).astype(float),
             c_idx.astype(np.int64),
