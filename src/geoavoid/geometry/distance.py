@@ -203,39 +203,6 @@ def _cylinder_sdf(
     return outside + inside
 
 
-def point_cylinder(
-    p: np.ndarray, center: np.ndarray, axis: np.ndarray, half: np.ndarray, radius: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Signed distance, nearest surface point and sdf gradient of points p to cylinders.
-
-    Returns:
-        ``(sdf, q, grad)``: the signed distance (N,) [m], the nearest point of
-        the cylinder's surface (N, 3) [m], and the gradient of the sdf at p
-        (N, 3), the outward unit normal of the nearest face.
-    """
-    v = p - center
-    z = _dot(v, axis)
-    radial = v - z[:, None] * axis
-    e_r, rho = _unit(radial, lambda: _any_perpendicular(axis))
-    dr = rho - radius
-    dz = np.abs(z) - half
-    sign_z = np.where(z >= 0, 1.0, -1.0)
-    is_outside = (dr > 0) | (dz > 0)
-    # Outside: clamp to the solid; inside: push to the nearest face.
-    rho_c = np.where(is_outside, np.minimum(rho, radius), np.where(dr > dz, radius, rho))
-    z_c = np.where(is_outside, np.clip(z, -half, half), np.where(dr > dz, z, sign_z * half))
-    q = center + z_c[:, None] * axis + rho_c[:, None] * e_r
-    sdf = np.where(
-        is_outside,
-        np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0)),
-        np.maximum(dr, dz),
-    )
-    inside_normal = np.where((dr > dz)[:, None], e_r, sign_z[:, None] * axis)
-    outward, _ = _unit(p - q, inside_normal)
-    gradient = np.where(is_outside[:, None], outward, inside_normal)
-    return sdf, q, gradient
-
-
 @njit
 def _line_sdf(t, za, zu, A, B, C, half, radius):  # noqa: ANN001, ANN202 - compiled
     """Signed distance to the cylinder at p(t), from z(t) = za + t zu and rho(t)^2 = A + 2 B t + C t^2."""
@@ -417,7 +384,7 @@ def capsule_cylinder_pair(a, b, base, top, radius):  # noqa: ANN001, ANN201 - co
     B = rax * rux + ray * ruy + raz * ruz
     C = rux * rux + ruy * ruy + ruz * ruz
     t = _brent_scalar(za, zu, A, B, C, half, radius)
-    # point_cylinder at p(t*)
+    # The nearest point of the surface and the sdf gradient at p(t*)
     px, py, pz = a[0] + t * ux, a[1] + t * uy, a[2] + t * uz
     vx, vy, vz = px - mx, py - my, pz - mz
     z = vx * kx + vy * ky + vz * kz
