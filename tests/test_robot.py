@@ -217,3 +217,26 @@ def test_panda_config_runs_every_controller(tmp_path):
     assert runs["minimum_norm"].gap.min() < 0
     assert runs["gradient_projection"].gap.min() > 0
     assert runs["qp_damper"].gap.min() > 0.01 - 2e-4 and set(runs["qp_damper"].status) == {"ok"}
+
+
+def test_kinematic_arrays_follow_a_replaced_data(paper_robot):
+    """The cached references into data.oMf are taken again when data is replaced (or the robot copied)."""
+    import copy
+
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-1, 1, paper_robot.nq)
+    reference = paper_robot.kinematic_arrays(q)
+    copied = copy.deepcopy(paper_robot)  # after a first call, so that the references exist
+    for got, expected in zip(copied.kinematic_arrays(q), reference, strict=True):
+        np.testing.assert_array_equal(got, expected)
+    for robot in (copied, paper_robot):
+        saved = robot.data
+        robot.data = robot.model.createData()
+        try:
+            for got, expected in zip(robot.kinematic_arrays(q), reference, strict=True):
+                np.testing.assert_array_equal(got, expected)
+        finally:
+            robot.data = saved
+    out = (np.empty_like(reference[0]), np.empty_like(reference[1]))
+    for got, expected in zip(paper_robot.kinematic_arrays(q, out), reference, strict=True):
+        np.testing.assert_array_equal(got, expected)

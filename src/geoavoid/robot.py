@@ -231,6 +231,7 @@ class Robot:
                     point_names.append(frame)
         self.point_names = tuple(point_names)
         self._point_ids = [self._frame_id(name) for name in point_names]
+        self._placements_of: object = None  # the data whose oMf _placements refers to (see _placements)
         self._start_index = np.array([point_names.index(lk.frame_start) for lk in self.links], int)
         self._end_index = np.array([point_names.index(lk.frame_end) for lk in self.links], int)
         self.link_radii = np.array([link.radius for link in self.links], dtype=float)
@@ -282,18 +283,36 @@ class Robot:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        oMf = data.oMf
+        placements, ee = self._placements()
         if out is None:
-            points = np.array([oMf[i].translation for i in self._point_ids])
+            points = np.array([placement.translation for placement in placements])
             J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
         else:
             points, J_points = out
             for k, i in enumerate(self._point_ids):
-                points[k] = oMf[i].translation
+                points[k] = placements[k].translation
                 J_points[k] = pin.getFrameJacobian(model, data, i, world)[:3]
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, world)
-        ee = oMf[self.ee_frame_id]
         return points, J_points, J, ee.translation.copy(), ee.rotation.copy()
+
+    def __getstate__(self) -> dict:
+        """Copies and pickles leave out the references into ``data.oMf`` (a copy takes its own)."""
+        state = self.__dict__.copy()
+        state["_placements_of"] = None
+        state.pop("_placement_refs", None)
+        return state
+
+    def _placements(self) -> tuple[list[pin.SE3], pin.SE3]:
+        """References into ``data.oMf`` for the link points and the end effector.
+
+        They stay valid as long as ``data`` (its frame vector never grows) and
+        skip a lookup per frame and step; they are taken again if ``data`` is replaced.
+        """
+        if self._placements_of is not self.data:
+            oMf = self.data.oMf
+            self._placement_refs = ([oMf[i] for i in self._point_ids], oMf[self.ee_frame_id])
+            self._placements_of = self.data
+        return self._placement_refs
 
     def kinematics(self, q: np.ndarray) -> KinematicState:
         """Forward kinematics and Jacobians at ``q`` (see :meth:`kinematic_arrays`).
