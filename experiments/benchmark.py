@@ -200,6 +200,7 @@ def pinocchio_floor(scenario: Scenario, steps: int, read_outputs: bool = True) -
     robot = scenario.robot
     model, data = robot.model, robot.data
     frames = list(robot._point_ids) + [robot.ee_frame_id]
+    placements = [data.oMf[f] for f in frames]  # references, as Robot keeps them: no lookup per step
     world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     qs = simulate(replace(scenario, duration=scenario.dt * 200), MinimumNorm("mn")).q
     times = []
@@ -208,12 +209,12 @@ def pinocchio_floor(scenario: Scenario, steps: int, read_outputs: bool = True) -
         t0 = time.perf_counter()
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        for f in frames:
+        for f, placement in zip(frames, placements, strict=True):
             pin.getFrameJacobian(model, data, f, world)
             if read_outputs:
-                data.oMf[f].translation  # noqa: B018
+                placement.translation  # noqa: B018
         if read_outputs:
-            data.oMf[frames[-1]].rotation  # noqa: B018
+            placements[-1].rotation  # noqa: B018
         times.append(time.perf_counter() - t0)
     return times
 
