@@ -60,7 +60,7 @@ from geoavoid import (
 )
 from geoavoid.comparison_report import machine
 from geoavoid.exceptions import ModelError
-from geoavoid.fused import FusedStep, eligible
+from geoavoid.fused import FusedStep
 from geoavoid.geometry import Sphere
 from geoavoid.robot import LinkSpec, Robot
 from geoavoid.scenario import Scenario
@@ -100,8 +100,6 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
     parts: dict[str, list[float]] = {}
     controller.reset()
     fused = FusedStep(scenario, controller, p0, R0) if controller.name.endswith("/fused") else None
-    if fused is not None and not eligible(scenario, controller):
-        raise ValueError(f"{controller.name}: the fused kernel does not apply")
     k = 0
     for i in range(warmup + steps):
         if k == n_scenario:  # start the scenario again

@@ -178,3 +178,32 @@ def test_fused_and_plain_agree_with_cylinders(name, handed_back):
             assert list(a.status) == list(b.status) and list(a.active_pairs) == list(b.active_pairs)
             compared += 1
     assert compared == 2 * len(build_controllers(config)) >= 4
+
+
+def test_fused_step_in_your_own_loop(paper_scenario):
+    """FusedStep(scenario, controller).step(q, t, xdot): the controller's step at your q and twist, fused."""
+    from geoavoid import FusedStep, evaluate
+
+    rng = np.random.default_rng(3)
+    for controller in (
+        GradientProjection("gp", 1.0),
+        QPController("qp", QPSettings(solver="daqp", k=0.01, rows=ROWS)),
+    ):
+        fused = FusedStep(paper_scenario, controller)
+        for _ in range(20):
+            q = paper_scenario.q0 + rng.uniform(-0.2, 0.2, paper_scenario.robot.nq)
+            xdot = rng.uniform(-0.05, 0.05, 6)
+            got = fused.step(q, 0.0, xdot)
+            ctx, _ = evaluate(paper_scenario, q, xdot=xdot, fast=False)
+            expected = controller.step(ctx)
+            assert got is not None and got.error is None
+            np.testing.assert_allclose(got.qdot, expected.qdot, rtol=0, atol=1e-10)
+            np.testing.assert_allclose(got.gap, ctx.pairs.gap, rtol=0, atol=1e-14)
+            assert got.active_rows == expected.active_rows
+
+
+def test_fused_step_refuses_what_it_cannot_run(paper_scenario):
+    from geoavoid import FusedStep
+
+    with pytest.raises(ValueError, match="the fused step does not apply"):
+        FusedStep(paper_scenario, QPController("qp", QPSettings(solver="osqp", k=1.0)))

@@ -12,6 +12,7 @@ from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
 from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
+from .fused import FusedResult, FusedStep
 from .geometry import Capsule, Cylinder, Proximity, Sphere
 from .potential import QuadraticPotential
 from .robot import DHRow, KinematicState, LinkSpec, Robot
@@ -31,6 +32,8 @@ __all__ = [
     "Damping",
     "DistanceRows",
     "EndEffectorVelocityTask",
+    "FusedResult",
+    "FusedStep",
     "GeoavoidError",
     "GradientProjection",
     "KinematicState",

@@ -384,12 +384,23 @@ class FusedStep:
         scenario: A scenario with at least one (link, obstacle) pair.
         controller: A fast :class:`MinimumNorm`, :class:`GradientProjection`, or
             :class:`QPController` on daqp with a hard task (see :func:`eligible`).
-        p0: Initial end-effector position [m] (the task's desired pose starts there).
-        R0: Initial end-effector rotation.
+        p0: Initial end-effector position [m] (the task's desired pose starts
+            there); default the pose at ``scenario.q0``.
+        R0: Initial end-effector rotation; default the one at ``scenario.q0``.
+
+    Raises:
+        ValueError: If :func:`eligible` says no.
     """
 
-    def __init__(self, scenario: Scenario, controller: Controller, p0: np.ndarray, R0: np.ndarray) -> None:
+    def __init__(
+        self, scenario: Scenario, controller: Controller, p0: np.ndarray | None = None, R0: np.ndarray | None = None
+    ) -> None:
+        if not eligible(scenario, controller):
+            raise ValueError(f"{controller.name}: the fused step does not apply on {scenario.name} (see eligible)")
         robot, pairs = scenario.robot, scenario.pairs
+        if p0 is None or R0 is None:
+            kin0 = robot.kinematics(scenario.q0)
+            p0, R0 = kin0.ee_position, kin0.ee_rotation
         self.scenario, self.controller = scenario, controller
         potential = scenario.potential
         s_idx, c_idx = pairs.sphere_pairs, pairs.cylinder_pairs
@@ -439,15 +450,24 @@ class FusedStep:
             damping = controller.damping  # type: ignore[attr-defined]
         self.damping = np.array([_METHOD[damping.method], damping.mu, damping.epsilon], dtype=float)
 
-    def step(self, q: np.ndarray, t: float) -> FusedResult | None:
+    def step(self, q: np.ndarray, t: float, xdot: np.ndarray | None = None) -> FusedResult | None:
         """The step at ``q``, time ``t`` [s]; None when the plain path must take it.
+
+        Args:
+            q: Configuration [rad].
+            t: Time [s], for the scenario task's twist and pose.
+            xdot: The task twist to command [m/s, rad/s] instead of the
+                scenario task's; the result's ``error`` is then None.
 
         A velocity that would not be finite is handed back too: the plain path
         records it as ``nonfinite`` and holds still.
         """
         P, JP, J, p_ee, R_ee = self.scenario.robot.kinematic_arrays(q, self._kinematics)
         task = self.scenario.task
-        if task.feedback_gain == 0.0:
+        if xdot is not None:
+            error = None
+            xdot = np.asarray(xdot, dtype=float)
+        elif task.feedback_gain == 0.0:
             error = None  # open loop: computed afterwards, for the record only
             xdot = task.desired_twist(t)
         else:
