@@ -40,6 +40,15 @@ _FORM = {"none": 0, "linearized": 1, "damper": 2}
 
 
 @njit
+def _normal_gradient(out, nx, ny, nz, t, JP, i, j):  # pragma: no cover - compiled
+    """``out[:] = -n^T ((1-t) J_i + t J_j)`` [m/rad]: the gradient of a distance along n at p(t)."""
+    for v in range(JP.shape[2]):
+        ja = nx * JP[i, 0, v] + ny * JP[i, 1, v] + nz * JP[i, 2, v]
+        jb = nx * JP[j, 0, v] + ny * JP[j, 1, v] + nz * JP[j, 2, v]
+        out[v] = -((1.0 - t) * ja + t * jb)
+
+
+@njit
 def _sphere_pairs(P, JP, pair_points, sphere_index, spheres, gap, centre, grad):  # pragma: no cover - compiled
     """Clamped projection of each sphere centre on its link segment (paper eq. 1).
 
@@ -48,7 +57,6 @@ def _sphere_pairs(P, JP, pair_points, sphere_index, spheres, gap, centre, grad):
     x, y, z [m], sphere radius [m], link radius r0 [m]). Written with scalar
     loops: no temporary arrays per pair. False: a centre on an axis.
     """
-    nv = JP.shape[2]
     for s in range(sphere_index.shape[0]):
         p = sphere_index[s]
         i, j = pair_points[p, 0], pair_points[p, 1]
@@ -61,11 +69,7 @@ def _sphere_pairs(P, JP, pair_points, sphere_index, spheres, gap, centre, grad):
         dist = np.sqrt(dx * dx + dy * dy + dz * dz)
         if dist < 1e-15:
             return False  # centre on the axis: the plain path picks the normal
-        nx, ny, nz = dx / dist, dy / dist, dz / dist
-        for v in range(nv):
-            ja = nx * JP[i, 0, v] + ny * JP[i, 1, v] + nz * JP[i, 2, v]
-            jb = nx * JP[j, 0, v] + ny * JP[j, 1, v] + nz * JP[j, 2, v]
-            grad[p, v] = -(ja + t * (jb - ja))  # -n^T ((1-t) J_a + t J_b) [m/rad]
+        _normal_gradient(grad[p], dx / dist, dy / dist, dz / dist, t, JP, i, j)
         centre[p] = dist
         gap[p] = dist - spheres[s, 3] - spheres[s, 4]
     return True
@@ -82,19 +86,13 @@ def _cylinder_pairs(P, JP, pair_points, cylinder_index, cylinders, gap, centre, 
     ``cylinders[c]`` = (base x, y, z [m], top x, y, z [m], radius [m], link
     radius r0 [m]) of pair ``cylinder_index[c]``.
     """
-    nv = JP.shape[2]
     for c in range(cylinder_index.shape[0]):
         p = cylinder_index[c]
         i, j = pair_points[p, 0], pair_points[p, 1]
         a, b, base, top = P[i], P[j], cylinders[c, 0:3], cylinders[c, 3:6]
         t, sdf, _, _, _, gx, gy, gz = capsule_cylinder_pair(a, b, base, top, cylinders[c, 6])
         gap[p] = sdf - cylinders[c, 7]
-        for k in range(nv):  # normal n = -sdf gradient: -n^T ((1-t) J_a + t J_b) [m/rad]
-            ja, jb = (
-                gx * JP[i, 0, k] + gy * JP[i, 1, k] + gz * JP[i, 2, k],
-                gx * JP[j, 0, k] + gy * JP[j, 1, k] + gz * JP[j, 2, k],
-            )
-            grad[p, k] = (1.0 - t) * ja + t * jb
+        _normal_gradient(grad[p], -gx, -gy, -gz, t, JP, i, j)  # the normal is minus the sdf gradient
         s, r = segment_segment_pair(a, b, base, top)
         dx = base[0] + r * (top[0] - base[0]) - (a[0] + s * (b[0] - a[0]))
         dy = base[1] + r * (top[1] - base[1]) - (a[1] + s * (b[1] - a[1]))
@@ -105,12 +103,7 @@ def _cylinder_pairs(P, JP, pair_points, cylinder_index, cylinders, gap, centre, 
         else:  # the link crosses the axis: any normal of the link
             nx, ny, nz = _any_perpendicular_scalar(b[0] - a[0], b[1] - a[1], b[2] - a[2])
         centre[p] = dist
-        for k in range(nv):
-            ja, jb = (
-                nx * JP[i, 0, k] + ny * JP[i, 1, k] + nz * JP[i, 2, k],
-                nx * JP[j, 0, k] + ny * JP[j, 1, k] + nz * JP[j, 2, k],
-            )
-            centre_grad[p, k] = -((1.0 - s) * ja + s * jb)
+        _normal_gradient(centre_grad[p], nx, ny, nz, s, JP, i, j)
 
 
 @njit
@@ -414,7 +407,7 @@ class FusedStep:
             np.column_stack([pairs._cyl_base, pairs._cyl_top, pairs._cyl_radius, pairs.r0[c_idx]]).astype(float),
             np.ascontiguousarray(potential.weights * potential.kp, dtype=float),
         )
-        self._potential = (potential.threshold, potential.threshold_on == "centre")
+        self._threshold = (potential.threshold, potential.threshold_on == "centre")  # lam, on the centre
         self.p0, self.R0 = p0, R0
         self.names = pairs.names
         n_points = len(robot._point_ids)
@@ -477,7 +470,7 @@ class FusedStep:
             return self._qp(q, P, JP, J, xdot, error, p_ee, R_ee)
         start = time.perf_counter()
         qdot, H, sigma_min, code = _gp_kernel(
-            P, JP, J, self.scene, *self._potential, xdot, self.k, self.damping, self.gap, self.centre, self.grad,
+            P, JP, J, self.scene, *self._threshold, xdot, self.k, self.damping, self.gap, self.centre, self.grad,
             self.centre_grad,
         )  # fmt: skip
         if code:
@@ -505,7 +498,7 @@ class FusedStep:
         start = time.perf_counter()
         qp = self.qp
         ok, H, sigma_min, m, ms, n_rows = _qp_kernel(
-            P, JP, J, self.scene, *self._potential, xdot, self.k, self.W, self.rows, q, self.limits, self.gap,
+            P, JP, J, self.scene, *self._threshold, xdot, self.k, self.W, self.rows, q, self.limits, self.gap,
             self.centre, self.grad, self.centre_grad, self.active, *self._qp_arrays,
         )  # fmt: skip
         if not ok:
@@ -517,7 +510,6 @@ class FusedStep:
         x = qp.x.copy()
         if exitflag <= 0 or not _all_finite(x):
             return None  # the plain controller takes the step and applies its failure policy
-        controller._previous = x
         return FusedResult(
             x, self.gap.copy(), self.centre.copy(), H, error, p_ee, R_ee, sigma_min, "ok", build, solve_time,
             iterations, self._active_names(n_rows),
