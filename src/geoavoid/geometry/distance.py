@@ -100,41 +100,18 @@ def segment_segment_parameters(
     """Parameters (s, t) of the closest points of segments a-b and c-e.
 
     Ericson, *Real-Time Collision Detection*, 5.1.9, with the parallel and the
-    zero-length cases handled. Shapes (N, 3) -> (N,), (N,).
+    zero-length cases handled (:func:`segment_segment_pair`, compiled, row by
+    row). Shapes (N, 3) -> (N,), (N,).
     """
-    d1 = b - a
-    d2 = e - c
-    r = a - c
-    aa = _dot(d1, d1)
-    ee = _dot(d2, d2)
-    f = _dot(d2, r)
-    cc = _dot(d1, r)
-    bb = _dot(d1, d2)
-    denom = aa * ee - bb * bb
-    tiny = 1e-300
-    # General case: s from the infinite-line solution, clamped.
-    s = np.where(denom > 1e-14 * np.maximum(aa * ee, tiny), (bb * f - cc * ee) / np.where(denom > 0, denom, 1.0), 0.0)
-    s = np.clip(s, 0.0, 1.0)
-    t = (bb * s + f) / np.where(ee > 0, ee, 1.0)
-    # Re-clamp t and recompute s.
-    t_low = t < 0
-    t_high = t > 1
-    s = np.where(t_low, np.clip(-cc / np.where(aa > 0, aa, 1.0), 0, 1), s)
-    s = np.where(t_high, np.clip((bb - cc) / np.where(aa > 0, aa, 1.0), 0, 1), s)
-    t = np.clip(t, 0.0, 1.0)
-    # Degenerate segments.
-    only_second = (aa <= 0) & (ee > 0)
-    t = np.where(only_second, np.clip(f / np.where(ee > 0, ee, 1.0), 0, 1), t)
-    s = np.where(aa <= 0, 0.0, s)
-    only_first = (ee <= 0) & (aa > 0)
-    s = np.where(only_first, np.clip(-cc / np.where(aa > 0, aa, 1.0), 0, 1), s)
-    t = np.where(ee <= 0, 0.0, t)
-    return s, t
+    a, b, c, e = np.broadcast_arrays(*(np.atleast_2d(np.asarray(x, dtype=float)) for x in (a, b, c, e)))
+    out = np.empty((a.shape[0], 2))
+    _segment_segment_batch(*(np.ascontiguousarray(x) for x in (a, b, c, e)), out)
+    return out[:, 0], out[:, 1]
 
 
 @njit
 def segment_segment_pair(a, b, c, e):  # noqa: ANN001, ANN201 - compiled
-    """:func:`segment_segment_parameters` for one pair of segments (points (3,)), same branches."""
+    """Closest-point parameters (s, t) of one pair of segments a-b, c-e (points (3,))."""
     d1x, d1y, d1z = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     d2x, d2y, d2z = e[0] - c[0], e[1] - c[1], e[2] - c[2]
     rx, ry, rz = a[0] - c[0], a[1] - c[1], a[2] - c[2]
@@ -161,6 +138,13 @@ def segment_segment_pair(a, b, c, e):  # noqa: ANN001, ANN201 - compiled
     if ee <= 0:
         t = 0.0
     return s, t
+
+
+@njit
+def _segment_segment_batch(a, b, c, e, out):  # noqa: ANN001, ANN202 - compiled
+    """:func:`segment_segment_pair` for every row, into ``out`` (N, 2)."""
+    for k in range(a.shape[0]):
+        out[k, 0], out[k, 1] = segment_segment_pair(a[k], b[k], c[k], e[k])
 
 
 def segment_segment_distance(
