@@ -81,7 +81,9 @@ def random_scenario(base: Scenario, rng: np.random.Generator, duration: float, i
                 axis = rng.normal(size=3)
                 axis *= rng.uniform(0.05, 0.2) / np.linalg.norm(axis)
                 obstacle = Cylinder(f"cylinder{k}", centre - axis, centre + axis, radius)
-            trial = Scenario("trial", robot, (*obstacles, obstacle), q0, base.task, base.potential, base.dt, duration)
+            trial_weights = np.ones(len(robot.links) * (len(obstacles) + 1))
+            trial_potential = replace(base.potential, weights=trial_weights)
+            trial = Scenario("trial", robot, (*obstacles, obstacle), q0, base.task, trial_potential, base.dt, duration)
             if trial.pairs.evaluate(kin).gap.min() > 0.01:
                 obstacles.append(obstacle)
                 break

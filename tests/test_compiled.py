@@ -1,4 +1,4 @@
-"""The numba cache is dropped when a compiled source changes (numba alone would keep fused.py's stale kernels)."""
+"""The numba cache is dropped when a module changes (numba alone would keep fused.py's stale kernels)."""
 
 from __future__ import annotations
 
@@ -6,16 +6,16 @@ import shutil
 from pathlib import Path
 
 import geoavoid
-from geoavoid._compiled import COMPILED_SOURCES, drop_stale_caches
+from geoavoid._compiled import compiled_sources, drop_stale_caches
 
 
 def test_caches_are_dropped_when_a_compiled_source_changes(tmp_path):
     root = tmp_path / "geoavoid"
-    for name in COMPILED_SOURCES:
+    for name in compiled_sources():
         (root / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(Path(geoavoid.__file__).parent / name, root / name)
     kernel = root / "__pycache__" / "fused._qp_kernel-1.py311.nbi"
-    routine = root / "geometry" / "__pycache__" / "distance._brent_scalar-1.py311.1.nbc"
+    routine = root / "geometry" / "__pycache__" / "cylinder._brent_scalar-1.py311.1.nbc"
     other = root / "__pycache__" / "fused.cpython-311.pyc"
 
     def write_caches():
@@ -28,7 +28,7 @@ def test_caches_are_dropped_when_a_compiled_source_changes(tmp_path):
     assert not kernel.exists() and not routine.exists() and other.exists()
     write_caches()
     assert not drop_stale_caches(root) and kernel.exists()  # nothing changed: kept
-    distance = root / "geometry" / "distance.py"
-    distance.write_text(distance.read_text() + "\n# edited\n")
-    assert drop_stale_caches(root)  # distance.py alone changed: fused.py's kernels go too
+    shape = root / "geometry" / "box.py"
+    shape.write_text(shape.read_text() + "\n# edited\n")
+    assert drop_stale_caches(root)  # one shape module alone changed: fused.py's kernels go too
     assert not kernel.exists() and not routine.exists() and other.exists()

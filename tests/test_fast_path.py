@@ -62,7 +62,9 @@ def test_fast_and_plain_paths_agree(request, fixture, index, handed_back):
     assert list(a.status) == list(b.status)
 
 
-def test_fast_path_falls_back_on_a_centre_on_the_axis(paper_scenario):
+def test_fused_step_takes_a_centre_on_the_axis(paper_scenario):
+    """A sphere centre on a link axis: one compiled routine picks the normal, so the fused step takes the step."""
+    from geoavoid import FusedStep, evaluate
     from geoavoid.geometry import Sphere
     from geoavoid.scenario import Scenario
 
@@ -70,10 +72,15 @@ def test_fast_path_falls_back_on_a_centre_on_the_axis(paper_scenario):
     centre = 0.5 * (kin.segment_start[1] + kin.segment_end[1])
     scenario = Scenario("axis", paper_scenario.robot, (Sphere("s", centre, 0.05),), paper_scenario.q0,
                         paper_scenario.task, replace(paper_scenario.potential, weights=np.ones(2)), 0.005, 0.05)
-    fast = scenario.pairs.evaluate(kin, fast=True)
-    plain = scenario.pairs.evaluate(kin, fast=False)
-    np.testing.assert_array_equal(fast.gap, plain.gap)
-    np.testing.assert_array_equal(fast.gap_gradient, plain.gap_gradient)
+    ctx, _ = evaluate(scenario, scenario.q0)
+    n = ctx.pairs.gap_proximity.normal[1]
+    u = kin.segment_end[1] - kin.segment_start[1]
+    assert np.linalg.norm(n) == pytest.approx(1.0) and abs(n @ u) < 1e-12 * np.linalg.norm(u)
+    assert ctx.pairs.gap[1] == pytest.approx(-0.05 - scenario.robot.links[1].radius, abs=1e-15)
+    gp = GradientProjection("gp", 1.0)
+    fused = FusedStep(scenario, gp).step(scenario.q0, 0.0, xdot=ctx.xdot)
+    assert fused is not None
+    np.testing.assert_allclose(fused.qdot, gp.step(ctx).qdot, atol=1e-12)
 
 
 @pytest.mark.parametrize("fixture", ["paper_scenario", "paper_experiment_scenario"])
@@ -107,7 +114,7 @@ def test_fused_kernel_is_used_where_it_applies(paper_scenario):
     assert eligible(cylinder, GradientProjection("gp", 1.0))  # cylinders too
     no_pairs = Scenario("none", paper_scenario.robot, (), paper_scenario.q0, paper_scenario.task,
                         replace(paper_scenario.potential, weights=np.ones(0)), 0.005, 0.1)
-    assert not eligible(no_pairs, GradientProjection("gp", 1.0))
+    assert eligible(no_pairs, GradientProjection("gp", 1.0))  # no pair: the kernel loops over none
 
 
 @pytest.mark.parametrize(
@@ -194,7 +201,7 @@ def test_fused_step_in_your_own_loop(paper_scenario):
             q = paper_scenario.q0 + rng.uniform(-0.2, 0.2, paper_scenario.robot.nq)
             xdot = rng.uniform(-0.05, 0.05, 6)
             got = fused.step(q, 0.0, xdot)
-            ctx, _ = evaluate(paper_scenario, q, xdot=xdot, fast=False)
+            ctx, _ = evaluate(paper_scenario, q, xdot=xdot)
             expected = controller.step(ctx)
             assert got is not None and got.error is None
             np.testing.assert_allclose(got.qdot, expected.qdot, rtol=0, atol=1e-10)

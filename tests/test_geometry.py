@@ -8,7 +8,6 @@ import pytest
 
 from geoavoid.exceptions import ModelError
 from geoavoid.geometry import Cylinder, Sphere, capsule_cylinder, capsule_sphere, segment_segment_distance
-from geoavoid.geometry.distance import _cylinder_sdf
 from geoavoid.geometry.paper import (
     paper_elbow_cylinder_gap,
     paper_sphere_gaps,
@@ -16,6 +15,18 @@ from geoavoid.geometry.paper import (
 )
 
 TOL = 1e-9  # [m] = 1e-6 mm
+
+
+def _cylinder_sdf(p, center, axis, half, radius):
+    """Signed distance from points p to solid cylinders, in numpy: the brute-force reference."""
+    v = p - center
+    z = np.einsum("...i,...i->...", v, axis)
+    rho = np.linalg.norm(v - z[..., None] * axis, axis=-1)
+    dr = rho - radius
+    dz = np.abs(z) - half
+    outside = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
+    inside = np.minimum(np.maximum(dr, dz), 0.0)
+    return outside + inside
 
 
 def _frame_along(p0, p1):

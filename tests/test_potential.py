@@ -9,7 +9,7 @@ import pytest
 from geoavoid.controllers.linalg import Damping, damped_pseudoinverse
 from geoavoid.geometry import Cylinder, Sphere
 from geoavoid.potential import QuadraticPotential
-from geoavoid.proximity import PairModel
+from geoavoid.collision import PairModel
 
 
 def _scene(robot):
@@ -18,7 +18,7 @@ def _scene(robot):
         Cylinder("post", [-0.3, 0.3, -0.4], [-0.3, 0.3, 0.2], 0.05),
         Cylinder("bar", [0.1, -0.2, 0.1], [-0.4, 0.4, 0.3], 0.04),
     )
-    return PairModel(robot.links, obstacles)
+    return PairModel(robot, obstacles)
 
 
 def _central_difference(f, robot, q, eps=1e-6):
@@ -84,11 +84,11 @@ def test_potential_gradient_matches_finite_differences(paper_robot, threshold_on
 
 
 def test_potential_matches_eq16_by_hand():
-    from geoavoid.proximity import PairDistances
+    from geoavoid.collision import PairDistances
 
     d = np.array([0.1, 0.3, 0.25])
     grad = np.eye(3)
-    pairs = PairDistances(d, grad, d, grad, None)  # type: ignore[arg-type]
+    pairs = PairDistances(d, grad, d, grad, None, np.zeros(3))  # type: ignore[arg-type]
     value = QuadraticPotential(2.0, 0.25, "gap", np.array([1.0, 0.8, 0.5])).evaluate(pairs)
     assert value.H == pytest.approx(2.0 * (0.1 - 0.25) ** 2)
     np.testing.assert_allclose(value.gradient, [2 * 2.0 * (0.1 - 0.25), 0.0, 0.0])

@@ -3,10 +3,11 @@
 Code under :func:`njit` is plain Python on floats and arrays, so without numba
 it runs as written, only slower.
 
-numba keys each cached function on its own source file only, and the kernels
-of ``fused.py`` inline the routines of ``geometry/distance.py``: an edit of
-``distance.py`` alone would leave them with the old code. So the cache files
-of the package are dropped whenever the content of either file changes
+numba keys each cached function on its own source file only, and compiled
+functions call one another across files (the fused kernels inline the shape
+routines of ``geometry/``): an edit of one shape module alone would leave the
+kernels of another file with the old code. So the cache files of the package
+are dropped whenever the content of any of its modules changes
 (:func:`drop_stale_caches`, run once at import).
 """
 
@@ -17,20 +18,26 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-#: The package's files with compiled functions that call one another.
-COMPILED_SOURCES = ("geometry/distance.py", "fused.py")
+
+def compiled_sources(root: Path = Path(__file__).parent) -> tuple[str, ...]:
+    """Every module of the package (relative paths, sorted): any of them may hold compiled code."""
+    return tuple(sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")))
+
 _STAMP = "geoavoid-numba-sources.sha256"
 
 
 def drop_stale_caches(root: Path = Path(__file__).parent) -> bool:
-    """Delete numba's cache files under ``root`` if :data:`COMPILED_SOURCES` changed since the last call.
+    """Delete numba's cache files under ``root`` if any of :func:`compiled_sources` changed since the last call.
 
     The SHA-256 of the sources is kept in ``root/__pycache__``. A read-only
     install keeps its caches (numba then caches elsewhere, and an install
     rewrites every file). Returns whether caches were dropped.
     """
     try:
-        digest = hashlib.sha256(b"".join((root / name).read_bytes() for name in COMPILED_SOURCES)).hexdigest()
+        sha = hashlib.sha256()
+        for name in compiled_sources(root):
+            sha.update(name.encode() + b"\0" + (root / name).read_bytes())
+        digest = sha.hexdigest()
         stamp = root / "__pycache__" / _STAMP
         if stamp.is_file() and stamp.read_text() == digest:
             return False

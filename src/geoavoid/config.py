@@ -17,10 +17,8 @@ values (SI), whatever ``units`` says.
 
 from __future__ import annotations
 
-import ast
 import difflib
 import math
-import operator
 import types
 import typing
 from pathlib import Path
@@ -28,62 +26,43 @@ from typing import Annotated, Any, Literal, Union
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
+from .collision import self_collision_pairs
 from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import DistanceRows, QPController, QPSettings
 from .exceptions import ConfigError, GeoavoidError, SolverError
-from .geometry.shapes import Cylinder, Obstacle, Sphere
+from .geometry.box import BoxConfig
+from .geometry.capsule import CapsuleConfig
+from .geometry.cylinder import CylinderConfig
+from .geometry.motion import Static
+from .geometry.plane import PlaneConfig
+from .geometry.shapes import Obstacle
+from .geometry.sphere import SphereConfig
 from .potential import QuadraticPotential
 from .robot import DHRow, LinkSpec, Robot
 from .scenario import Scenario
+from .schema import Angle, Name, NonNegative, Positive, StrictModel, Vec3, Vec6, parse_angle
 from .solvers import check_solver
 from .task import EndEffectorVelocityTask
 
+__all__ = [
+    "ExperimentConfig",
+    "build_controllers",
+    "build_scenario",
+    "load_config",
+    "load_scenario",
+    "parse_angle",
+    "read_yaml",
+    "validate",
+]
+
 LENGTH_SCALE = {"m": 1.0, "mm": 1e-3}
 
-# ---------------------------------------------------------------- value types
-
-_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
-
-
-def _eval_angle(node: ast.AST) -> float:
-    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
-        return float(node.value)
-    if isinstance(node, ast.Name) and node.id == "pi":
-        return math.pi
-    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-        value = _eval_angle(node.operand)
-        return -value if isinstance(node.op, ast.USub) else value
-    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
-        return _OPS[type(node.op)](_eval_angle(node.left), _eval_angle(node.right))
-    raise ValueError("not an arithmetic expression of numbers and pi")
-
-
-def parse_angle(value: Any) -> Any:
-    """A number, or a string such as ``"9*pi/10"`` evaluated to a float [rad]."""
-    if isinstance(value, str):
-        try:
-            result = _eval_angle(ast.parse(value.strip(), mode="eval").body)
-        except (SyntaxError, ValueError, ZeroDivisionError) as err:
-            raise ValueError(f"expected a number or an expression of pi such as '9*pi/10'; got {value!r}") from err
-        return result
-    return value
-
-
-Angle = Annotated[float, BeforeValidator(parse_angle)]
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
-Name = Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.]+$")]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
+_Model = StrictModel
 
 
 # ---------------------------------------------------------------- robot
@@ -123,6 +102,25 @@ class JointLimits(_Model):
     velocity: list[Positive] | None = None
 
 
+LinkPair = Annotated[list[Name], Field(min_length=2, max_length=2)]
+
+
+class SelfPairConfig(_Model):
+    """One self pair with its own weight: ``{links: [a, b], weight: w}``."""
+
+    links: LinkPair
+    weight: NonNegative
+
+
+class SelfCollisionConfig(_Model):
+    """Link-link pairs: ``auto`` (every pair of links, minus adjacent ones and ``exclude``) or a list."""
+
+    pairs: Union[Literal["auto"], Annotated[list[LinkPair], Field(min_length=1)]] = "auto"
+    exclude_adjacent: bool = True
+    exclude: list[LinkPair] = []
+    weights: list[SelfPairConfig] = []  # a pair's own weight instead of the product of its links' weights
+
+
 class RobotConfig(_Model):
     """Exactly one of ``dh`` and ``urdf``, the capsule links and the end effector."""
 
@@ -131,6 +129,7 @@ class RobotConfig(_Model):
     end_effector: Name | None = None
     links: Annotated[list[LinkConfig], Field(min_length=1)]
     joint_limits: JointLimits | None = None
+    self_collision: SelfCollisionConfig | None = None
 
     @model_validator(mode="after")
     def _one_source(self) -> RobotConfig:
@@ -144,26 +143,10 @@ class RobotConfig(_Model):
 # ---------------------------------------------------------------- obstacles
 
 
-class SphereConfig(_Model):
-    """A solid sphere."""
-
-    type: Literal["sphere"]
-    name: Name
-    center: Vec3
-    radius: Positive
-
-
-class CylinderConfig(_Model):
-    """A finite solid cylinder with axis from ``base`` to ``top``."""
-
-    type: Literal["cylinder"]
-    name: Name
-    base: Vec3
-    top: Vec3
-    radius: Positive
-
-
-ObstacleConfig = Annotated[Union[SphereConfig, CylinderConfig], Field(discriminator="type")]
+# Each kind's config model lives in its shape module (geoavoid.geometry.<kind>).
+ObstacleConfig = Annotated[
+    Union[SphereConfig, CylinderConfig, CapsuleConfig, BoxConfig, PlaneConfig], Field(discriminator="type")
+]
 
 
 # ---------------------------------------------------------------- task, potential
@@ -232,12 +215,13 @@ class GradientProjectionConfig(_Model):
 
 
 class DistanceRowsConfig(_Model):
-    """Distance inequalities of the QP; lengths in the config's units, ``xi`` in [length/s]."""
+    """Distance inequalities of the QP; lengths in the config's units, ``xi`` in [length/s], ``gamma`` in [1/s]."""
 
-    form: Literal["none", "linearized", "damper"] = "none"
+    form: Literal["none", "linearized", "damper", "cbf"] = "none"
     safe_distance: NonNegative = 0.0
     influence_distance: Positive = 100.0
     xi: Positive = 50.0
+    gamma: Positive = 1.0
 
     @model_validator(mode="after")
     def _ordered(self) -> DistanceRowsConfig:
@@ -295,6 +279,9 @@ class ExperimentConfig(_Model):
             dupes = sorted({n for n in names if names.count(n) > 1})
             if dupes:
                 raise ValueError(f"{what}: names must be unique; repeated: {dupes}")
+        clash = sorted({ob.name for ob in self.obstacles} & {lk.name for lk in self.robot.links})
+        if clash:
+            raise ValueError(f"obstacles: names must differ from link names (pairs are named <a>-<b>); both: {clash}")
         return self
 
 
@@ -502,20 +489,48 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
 
 
 def build_obstacles(cfg: ExperimentConfig, path: str | Path) -> tuple[Obstacle, ...]:
-    """The obstacles of a config, in SI units."""
+    """The obstacles of a config, in SI units, each with its motion."""
     scale = LENGTH_SCALE[cfg.units]
     obstacles: list[Obstacle] = []
     for i, oc in enumerate(cfg.obstacles):
         try:
-            if isinstance(oc, SphereConfig):
-                obstacles.append(Sphere(oc.name, np.array(oc.center) * scale, oc.radius * scale))
-            else:
-                obstacles.append(
-                    Cylinder(oc.name, np.array(oc.base) * scale, np.array(oc.top) * scale, oc.radius * scale)
-                )
+            motion = Static() if oc.motion is None else oc.motion.build(scale)
+            obstacles.append(oc.build(scale, motion))
         except GeoavoidError as err:
             raise ConfigError(str(path), f"obstacles[{i}]", str(err)) from err
     return tuple(obstacles)
+
+
+def build_self_pairs(cfg: ExperimentConfig, robot: Robot, path: str | Path) -> tuple[tuple[str, str], ...]:
+    """The self-collision pairs of ``robot.self_collision`` (none without that block)."""
+    sc = cfg.robot.self_collision
+    if sc is None:
+        return ()
+    try:
+        return self_collision_pairs(robot, sc.pairs, sc.exclude_adjacent, sc.exclude)
+    except GeoavoidError as err:
+        raise ConfigError(str(path), "robot.self_collision", str(err)) from err
+
+
+def pair_weights(cfg: ExperimentConfig, obstacles: int, self_pairs: tuple[tuple[str, str], ...], path: str | Path):
+    """One weight per pair (eq. 17b): the link's for an environment pair, the product of both links' for a self pair.
+
+    ``robot.self_collision.weights`` gives a self pair its own weight instead.
+    """
+    link_weight = {lk.name: lk.weight for lk in cfg.robot.links}
+    weights = [link_weight[lk.name] for lk in cfg.robot.links for _ in range(obstacles)]
+    own: dict[frozenset[str], float] = {}
+    sc = cfg.robot.self_collision
+    for j, pw in enumerate(sc.weights if sc is not None else []):
+        key = frozenset(pw.links)
+        if key not in {frozenset(p) for p in self_pairs}:
+            raise ConfigError(
+                str(path), f"robot.self_collision.weights[{j}].links",
+                f"{pw.links} is not a self pair; self pairs: {[list(p) for p in self_pairs]}",
+            )  # fmt: skip
+        own[key] = pw.weight
+    weights += [own.get(frozenset((a, b)), link_weight[a] * link_weight[b]) for a, b in self_pairs]
+    return np.array(weights, dtype=float)
 
 
 def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
@@ -523,6 +538,7 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
     scale = LENGTH_SCALE[cfg.units]
     robot = build_robot(cfg, path)
     obstacles = build_obstacles(cfg, path)
+    self_pairs = build_self_pairs(cfg, robot, path)
     tc = cfg.task
     if tc.initial_joints is None:
         q0 = robot.home.copy()
@@ -534,8 +550,7 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
     velocity = np.array(tc.velocity, dtype=float)
     velocity[:3] *= scale  # [length/s] -> [m/s]
     pc = cfg.potential
-    link_weight = {lk.name: lk.weight for lk in cfg.robot.links}
-    weights = np.array([link_weight[lk.name] for lk in robot.links for _ in obstacles], dtype=float)
+    weights = pair_weights(cfg, len(obstacles), self_pairs, path)
     potential = QuadraticPotential(
         kp=pc.kp / scale**2,  # [length^-2] -> [m^-2]
         threshold=pc.threshold * scale,
@@ -556,6 +571,7 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
         potential=potential,
         dt=tc.dt,
         duration=tc.duration,
+        self_pairs=self_pairs,
     )
 
 
@@ -579,7 +595,9 @@ def qp_settings(cc: QPConfig, units: str, solver: str | None = None) -> QPSettin
         weight=tuple(cc.weight) if isinstance(cc.weight, list) else cc.weight,
         task=cc.task,
         rho=cc.slack_weight,
-        rows=DistanceRows(rows.form, rows.safe_distance * scale, rows.influence_distance * scale, rows.xi * scale),
+        rows=DistanceRows(
+            rows.form, rows.safe_distance * scale, rows.influence_distance * scale, rows.xi * scale, rows.gamma
+        ),
         joint_limits=cc.joint_limits,
         on_failure=tuple(cc.on_failure),
         warm_start=cc.warm_start,

@@ -251,6 +251,16 @@ class Robot:
         return int(self.model.nv)
 
     @property
+    def point_frame_ids(self) -> tuple[int, ...]:
+        """Pinocchio frame ids of the link points, in the order of ``KinematicState.points``."""
+        return tuple(self._point_ids)
+
+    @property
+    def link_point_index(self) -> np.ndarray:
+        """Indices (L, 2) int64 of each link's start and end in ``KinematicState.points``."""
+        return np.column_stack([self._start_index, self._end_index]).astype(np.int64).reshape(-1, 2)
+
+    @property
     def link_names(self) -> tuple[str, ...]:
         """Names of the capsule links, in order."""
         return tuple(link.name for link in self.links)

@@ -6,9 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .collision import PairModel
+from .exceptions import ModelError
 from .geometry.shapes import Obstacle
 from .potential import QuadraticPotential
-from .proximity import PairModel
 from .robot import Robot
 from .task import EndEffectorVelocityTask
 
@@ -26,7 +27,12 @@ class Scenario:
         potential: The criterion H (eq. 16).
         dt: Integration period [s].
         duration: Simulated time [s].
-        pairs: The (link, obstacle) pairs, derived.
+        self_pairs: Link pairs ``(a, b)`` checked for self-collision.
+        pairs: The collision pairs (links x obstacles, then the self pairs), derived.
+
+    Raises:
+        ModelError: If the potential does not have one weight per pair, dt or
+            the duration is not > 0, or q0 has the wrong size.
     """
 
     name: str
@@ -37,10 +43,26 @@ class Scenario:
     potential: QuadraticPotential
     dt: float
     duration: float
+    self_pairs: tuple[tuple[str, str], ...] = ()
     pairs: PairModel = field(init=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "pairs", PairModel(self.robot.links, self.obstacles))
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        object.__setattr__(self, "self_pairs", tuple(tuple(p) for p in self.self_pairs))
+        pairs = PairModel(self.robot, self.obstacles, self.self_pairs)
+        object.__setattr__(self, "pairs", pairs)
+        if len(self.potential.weights) != pairs.n_pairs:
+            raise ModelError(
+                f"scenario {self.name!r}: the potential has {len(self.potential.weights)} weights for "
+                f"{pairs.n_pairs} pairs; expected one per pair, in the order {list(pairs.names)}"
+            )
+        for what, value in (("dt", self.dt), ("duration", self.duration)):
+            if not (np.isfinite(value) and value > 0):
+                raise ModelError(f"scenario {self.name!r}: {what} must be a finite number > 0 [s]; got {value!r}")
+        if np.shape(self.q0) != (self.robot.nq,):
+            raise ModelError(
+                f"scenario {self.name!r}: q0 must have {self.robot.nq} values; got shape {np.shape(self.q0)}"
+            )
 
     @property
     def n_steps(self) -> int:

@@ -34,7 +34,6 @@ def evaluate(
     p0: np.ndarray | None = None,
     R0: np.ndarray | None = None,
     xdot: np.ndarray | None = None,
-    fast: bool = True,
 ) -> tuple[ControlContext, np.ndarray]:
     """The :class:`ControlContext` of one step at ``q``, and the task pose error.
 
@@ -46,14 +45,13 @@ def evaluate(
         p0: Initial end-effector position [m]; default the current one (zero error).
         R0: Initial end-effector rotation; default the current one.
         xdot: Task twist to command [m/s, rad/s]; default the scenario task's command.
-        fast: Lean distance path for all-sphere scenes (False: the general kernels).
 
     Returns:
         ``(ctx, error)`` with ``error`` the pose error (6,) [m, rad].
     """
     robot = scenario.robot
     kin = robot.kinematics(q)
-    pairs = scenario.pairs.evaluate(kin, fast)
+    pairs = scenario.pairs.evaluate(kin, t)  # the obstacles at time t
     potential = scenario.potential.evaluate(pairs)
     if p0 is None or R0 is None:
         p_now, _ = scenario.task.desired_pose(t, np.zeros(3), np.eye(3))
@@ -89,10 +87,10 @@ def simulate(
         scenario: The scenario.
         controller: Any :class:`~geoavoid.controllers.base.Controller`.
         progress: Called as ``progress(step, n_steps)`` after each step.
-        fast: The fast path: the fused kernel of :mod:`geoavoid.fused` where the
-            scene and the controller allow it, else the lean distance path of
-            :func:`evaluate` (controllers have their own flag); False runs the
-            plain path throughout.
+        fast: The fused kernel of :mod:`geoavoid.fused` where the controller
+            allows it (controllers have their own ``fast`` flag for their
+            linear algebra); False runs the plain path throughout. Both call
+            the same compiled distance, potential and row routines.
 
     Returns:
         The :class:`~geoavoid.results.SimulationResult` of the run. When the
@@ -119,7 +117,7 @@ def simulate(
             ee_pose = (step.ee_position, step.ee_rotation)
             log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, step, ee_pose)
         else:  # the plain path, also for any step the fused kernel hands back
-            ctx, error = evaluate(scenario, q, t, k, p0, R0, fast=fast)
+            ctx, error = evaluate(scenario, q, t, k, p0, R0)
             try:
                 result = controller.step(ctx)
             except NoSolutionFound as err:

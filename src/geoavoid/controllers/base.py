@@ -7,13 +7,14 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 
+from ..collision import PairDistances
 from ..potential import PotentialValue
-from ..proximity import PairDistances
 from ..robot import KinematicState
+from .linalg import Damping
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,23 @@ class StepResult:
     fallback: str = ""
 
 
+class FusedPlan(NamedTuple):
+    """What the fused step (:mod:`geoavoid.fused`) needs to run a controller.
+
+    Attributes:
+        kind: ``"solve"`` (the damped solve of min-norm and gradient projection)
+            or ``"qp"`` (the QP on daqp's C entry point).
+        k: Gain on the potential's gradient [rad^2/s] (0 for min-norm).
+        damping: Damping of the solve (``"solve"``).
+        settings: The QP's settings (``"qp"``).
+    """
+
+    kind: Literal["solve", "qp"]
+    k: float
+    damping: Damping
+    settings: Any = None
+
+
 class Controller(ABC):
     """A velocity-level controller; subclasses set ``mode`` and implement :meth:`step`.
 
@@ -90,6 +108,10 @@ class Controller(ABC):
 
     def reset(self) -> None:  # noqa: B027 - optional hook
         """Forget any state kept between steps (warm starts); called before a run."""
+
+    def fused_plan(self) -> FusedPlan | str:
+        """How the fused step runs this controller, or the reason it cannot (a sentence)."""
+        return f"controller {self.name!r} (mode {self.mode}) has no fused step"
 
     @abstractmethod
     def step(self, ctx: ControlContext) -> StepResult:

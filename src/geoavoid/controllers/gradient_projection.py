@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from ..exceptions import ModelError
-from .base import ControlContext, Controller, StepResult
+from .base import ControlContext, Controller, FusedPlan, StepResult
 from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
 
 
@@ -34,6 +34,12 @@ class GradientProjection(Controller):
         self.k = float(k)
         self.damping = damping or Damping()
         self.fast = fast
+
+    def fused_plan(self) -> FusedPlan | str:
+        """The damped solve of the fused step, unless ``fast`` is off."""
+        if not self.fast:
+            return f"controller {self.name!r} has fast=False (the plain path, by request)"
+        return FusedPlan("solve", self.k, self.damping)
 
     def step(self, ctx: ControlContext) -> StepResult:
         """Joint velocity [rad/s] following the task and descending H."""

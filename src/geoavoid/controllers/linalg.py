@@ -22,7 +22,12 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from .._compiled import njit
+from ..exceptions import ModelError
+
 DampingMethod = Literal["none", "constant", "adaptive"]
+#: Integer codes of the damping methods in compiled code.
+METHOD_CODE = {"none": 0, "constant": 1, "adaptive": 2}
 
 
 @dataclass(frozen=True)
@@ -39,6 +44,21 @@ class Damping:
     mu: float = 0.0
     epsilon: float = 0.0
 
+    def __post_init__(self) -> None:
+        if self.method not in METHOD_CODE:
+            raise ModelError(f"damping method must be one of {list(METHOD_CODE)}; got {self.method!r}")
+        for what, value in (("mu", self.mu), ("epsilon", self.epsilon)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ModelError(f"damping {what} must be a finite number >= 0; got {value!r}")
+        if self.method == "constant" and not self.mu > 0:
+            raise ModelError("damping method 'constant' needs mu > 0")
+        if self.method == "adaptive" and not (self.mu > 0 and self.epsilon > 0):
+            raise ModelError("damping method 'adaptive' needs mu > 0 and epsilon > 0")
+
+    def packed(self) -> np.ndarray:
+        """``[method code, mu, epsilon]`` as :func:`damped_solve` takes it."""
+        return np.array([METHOD_CODE[self.method], self.mu, self.epsilon], dtype=float)
+
 
 class PseudoInverse(NamedTuple):
     """A (damped) pseudo-inverse and the smallest singular value of J."""
@@ -48,12 +68,92 @@ class PseudoInverse(NamedTuple):
     mu: float
 
 
-def _mu2(sigma_min: float, damping: Damping) -> float:
-    if damping.method == "constant":
-        return damping.mu**2
-    if damping.method == "adaptive" and sigma_min < damping.epsilon:
-        return (1.0 - (sigma_min / damping.epsilon) ** 2) * damping.mu**2
+@njit
+def damping_mu2(sigma_min, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
+    r""":math:`\mu^2` of the method code (0 none, 1 constant, 2 adaptive) at the smallest singular value."""
+    if method == 1:
+        return mu * mu
+    if method == 2 and sigma_min < epsilon:
+        return (1.0 - (sigma_min / epsilon) ** 2) * mu * mu
     return 0.0
+
+
+def _mu2(sigma_min: float, damping: Damping) -> float:
+    return float(damping_mu2(sigma_min, METHOD_CODE[damping.method], damping.mu, damping.epsilon))
+
+
+@njit
+def gram(J):  # noqa: ANN001, ANN201 - compiled
+    """:math:`J J^T` by loops (no BLAS call for a 6 x n product)."""
+    m, n = J.shape
+    G = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(n):
+                acc += J[i, k] * J[j, k]
+            G[i, j] = acc
+            G[j, i] = acc
+    return G
+
+
+@njit
+def cholesky_solve(M, v):  # noqa: ANN001, ANN201 - compiled
+    """:math:`M^{-1} v` for a symmetric positive definite M, by Cholesky; None if a pivot is not > 0."""
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        acc = M[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if not acc > 0.0:
+            return None
+        L[j, j] = np.sqrt(acc)
+        for i in range(j + 1, n):
+            acc = M[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    y = np.empty(n)
+    for i in range(n):  # L y = v
+        acc = v[i]
+        for k in range(i):
+            acc -= L[i, k] * y[k]
+        y[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * y[k]
+        y[i] = acc / L[i, i]
+    return y
+
+
+@njit
+def sigma_min_of(J):  # noqa: ANN001, ANN201 - compiled
+    r"""Smallest singular value of a wide J, :math:`\sqrt{\lambda_{min}(J J^T)}`."""
+    return np.sqrt(max(np.linalg.eigvalsh(gram(J))[0], 0.0))
+
+
+@njit
+def damped_solve(J, v, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
+    r""":math:`J^\# v = J^T (J J^T + \mu^2 I)^{-1} v` for a wide J, the solve by Cholesky.
+
+    Returns ``(x, sigma_min, mu^2, ok)``; ok is False when J is rank deficient
+    without damping (or a pivot fails): the caller then takes the SVD of
+    :func:`damped_pseudoinverse`, which drops the singular directions.
+    """
+    JJt = gram(J)
+    eig = np.linalg.eigvalsh(JJt)
+    sigma_min = np.sqrt(max(eig[0], 0.0))
+    mu2 = damping_mu2(sigma_min, method, mu, epsilon)
+    if mu2 == 0.0 and eig[0] <= 1e-12 * max(eig[-1], 1.0):
+        return np.empty(0), sigma_min, mu2, False
+    for i in range(JJt.shape[0]):
+        JJt[i, i] += mu2
+    y = cholesky_solve(JJt, v)
+    if y is None:
+        return np.empty(0), sigma_min, mu2, False
+    return J.T @ y, sigma_min, mu2, True
 
 
 class DampedSolve(NamedTuple):
@@ -67,21 +167,20 @@ class DampedSolve(NamedTuple):
 def apply_damped_pseudoinverse(J: np.ndarray, v: np.ndarray, damping: Damping) -> DampedSolve:
     r""":math:`J^\# v = J^T (J J^T + \mu^2 I)^{-1} v` for an m x n J with m <= n.
 
-    The fast path of :func:`damped_pseudoinverse` (one m x m eigen-decomposition
-    and one solve instead of an SVD); equal to it whenever
+    The fast path of :func:`damped_pseudoinverse` (:func:`damped_solve`: one
+    m x m eigen-decomposition and one Cholesky solve instead of an SVD, the
+    routine the fused step runs); equal to it whenever
     :math:`J J^T + \mu^2 I` is well conditioned. Near a singularity without
     damping it falls back to the SVD, which drops the singular directions.
     """
-    JJt = J @ J.T
-    eig = np.linalg.eigvalsh(JJt)
-    sigma_min = float(np.sqrt(max(eig[0], 0.0)))
-    mu2 = _mu2(sigma_min, damping)
-    if J.shape[0] > J.shape[1] or (mu2 == 0.0 and eig[0] <= 1e-12 * max(eig[-1], 1.0)):
-        pinv = damped_pseudoinverse(J, damping)
-        return DampedSolve(pinv.J_pinv @ v, pinv.sigma_min, pinv.mu)
-    if mu2 > 0.0:
-        JJt[np.diag_indices_from(JJt)] += mu2
-    return DampedSolve(J.T @ np.linalg.solve(JJt, v), sigma_min, float(np.sqrt(mu2)))
+    if J.shape[0] <= J.shape[1]:
+        code = METHOD_CODE[damping.method]
+        x, sigma_min, mu2, ok = damped_solve(np.ascontiguousarray(J), np.ascontiguousarray(v, dtype=float),
+                                             code, damping.mu, damping.epsilon)  # fmt: skip
+        if ok:
+            return DampedSolve(x, float(sigma_min), float(np.sqrt(mu2)))
+    pinv = damped_pseudoinverse(J, damping)
+    return DampedSolve(pinv.J_pinv @ v, pinv.sigma_min, pinv.mu)
 
 
 def damped_pseudoinverse(J: np.ndarray, damping: Damping) -> PseudoInverse:

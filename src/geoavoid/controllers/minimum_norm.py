@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 
-from .base import ControlContext, Controller, StepResult
+from .base import ControlContext, Controller, FusedPlan, StepResult
 from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
 
 
@@ -20,6 +20,12 @@ class MinimumNorm(Controller):
         super().__init__(name)
         self.damping = damping or Damping()
         self.fast = fast
+
+    def fused_plan(self) -> FusedPlan | str:
+        """The damped solve of the fused step, unless ``fast`` is off."""
+        if not self.fast:
+            return f"controller {self.name!r} has fast=False (the plain path, by request)"
+        return FusedPlan("solve", 0.0, self.damping)
 
     def step(self, ctx: ControlContext) -> StepResult:
         """Minimum-norm joint velocity [rad/s]."""

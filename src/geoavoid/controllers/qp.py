@@ -1,4 +1,4 @@
-r"""The step as a quadratic program (DESIGN.md section 2).
+r"""The step as a quadratic program.
 
 Decision variable :math:`x = \dot q` (n) [rad/s], or :math:`x = (\dot q, s)`
 with a task slack :math:`s` (6) [m/s, rad/s] when the task is relaxed:
@@ -12,11 +12,13 @@ with a task slack :math:`s` (6) [m/s, rad/s] when the task is relaxed:
     \mathrm{clip}\big(\tfrac{q_{min} - q}{\Delta t}\big) \le \dot q \le \mathrm{clip}\big(\tfrac{q_{max} - q}{\Delta t}\big),
     \quad \mathrm{clip} \text{ to } [-\dot q_{max}, \dot q_{max}]
 
-    \text{linearised: } d_i + \Delta t\, \nabla d_i \cdot \dot q \ge d_s
-    \quad\text{or damper: } \nabla d_i \cdot \dot q \ge -\xi \frac{d_i - d_s}{d_{in} - d_s}
+    \text{linearised: } d_i + \Delta t\, \dot d_i \ge d_s
+    \quad\text{damper: } \dot d_i \ge -\xi \frac{d_i - d_s}{d_{in} - d_s}
+    \quad\text{cbf: } \dot d_i \ge -\gamma (d_i - d_s)
 
-one distance row per (link, obstacle) pair whose surface gap is below the
-influence distance :math:`d_{in}`, written in [m/s]. With :math:`W = I` and no
+with :math:`\dot d_i = \nabla d_i \cdot \dot q + n_i \cdot v_{B,i}`: one
+distance row per pair whose surface gap is below the influence distance
+:math:`d_{in}`, written in [m/s] (:mod:`.rows` builds them, and the box). With :math:`W = I` and no
 active inequality the KKT conditions give
 :math:`\dot q = J^+ \dot x - k (I - J^+ J) \nabla H`: gradient projection.
 
@@ -38,32 +40,14 @@ import qpsolvers
 
 from ..exceptions import ModelError, NoSolutionFound
 from ..solvers import PersistentOSQP, check_solver, solve
-from .base import ControlContext, Controller, StepResult
+from .base import ControlContext, Controller, FusedPlan, StepResult
 from .gradient_projection import GradientProjection
-from .linalg import Damping
+from .linalg import Damping, sigma_min_of
+from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, velocity_box
 
-RowForm = Literal["none", "linearized", "damper"]
+__all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings", "build_qp", "velocity_bounds"]
+
 FailureAction = Literal["relax", "gradient_projection", "stop"]
-
-#: Joint bounds at or beyond this are "unlimited" [rad, rad/s]; sent as this value.
-UNBOUNDED = 1e6
-
-
-@dataclass(frozen=True)
-class DistanceRows:
-    """Distance inequalities.
-
-    Attributes:
-        form: ``"none"``, ``"linearized"`` or ``"damper"``.
-        safe_distance: :math:`d_s` [m].
-        influence_distance: :math:`d_{in}` [m]; pairs with a larger gap send no row.
-        xi: Damper gain :math:`\\xi` [m/s].
-    """
-
-    form: RowForm = "none"
-    safe_distance: float = 0.0
-    influence_distance: float = 0.1
-    xi: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -141,29 +125,23 @@ def velocity_bounds(
     position limits the joint heads back at (at most) its top speed;
     ``lb <= ub`` always holds. Unlimited entries become ``UNBOUNDED``.
     """
-    vmax = np.minimum(qdot_max, UNBOUNDED)
-    lb = np.clip((q_min - q) / dt, -vmax, vmax)
-    ub = np.clip((q_max - q) / dt, -vmax, vmax)
-    return np.minimum(lb, ub), ub
+    limits = np.vstack([q_min, q_max, qdot_max]).astype(float)
+    lb, ub = np.empty(limits.shape[1]), np.empty(limits.shape[1])
+    velocity_box(np.ascontiguousarray(q, dtype=float), limits, dt, lb, ub)
+    return lb, ub
 
 
 def distance_rows(
     ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...]
 ) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    r"""Inequalities :math:`G \dot q \le h` [m/s] of the pairs inside the influence distance."""
+    r"""Inequalities :math:`G \dot q \le h` [m/s] of the pairs inside the influence distance (see :mod:`.rows`)."""
     nv = ctx.kin.J.shape[1]
-    if rows.form == "none":
-        return np.zeros((0, nv)), np.zeros(0), ()
-    d = ctx.pairs.gap
-    active = np.flatnonzero(d < rows.influence_distance)
-    grad = ctx.pairs.gap_gradient[active]  # [m/rad]
-    G = -grad
-    if rows.form == "linearized":
-        h = (d[active] - rows.safe_distance) / ctx.dt  # [m/s]
-    else:
-        span = rows.influence_distance - rows.safe_distance
-        h = rows.xi * (d[active] - rows.safe_distance) / span  # [m/s]
-    return G, h, tuple(names[i] for i in active)
+    pairs = ctx.pairs
+    P = len(pairs.gap)
+    G, h, active = np.empty((P, nv)), np.empty(P), np.zeros(P, dtype=np.bool_)
+    r = fill_distance_rows(rows.packed(ctx.dt), pairs.gap, np.ascontiguousarray(pairs.gap_gradient),
+                           pairs.feedforward, G, h, active)  # fmt: skip
+    return G[:r], h[:r], tuple(names[i] for i in np.flatnonzero(active))
 
 
 @functools.lru_cache(maxsize=64)
@@ -171,7 +149,10 @@ def _cost_matrix(nv: int, relaxed: bool, weight: float | tuple[float, ...], rho:
     """:math:`\\mathrm{diag}(W, \\rho I)`, built once per settings (read-only)."""
     n = nv + 6 if relaxed else nv
     P = np.zeros((n, n))
-    P[np.arange(nv), np.arange(nv)] = np.broadcast_to(np.asarray(weight, dtype=float), (nv,))
+    w = np.asarray(weight, dtype=float)
+    if w.ndim and w.shape != (nv,):
+        raise ModelError(f"QP weight has {w.size} values for {nv} joints; expected one per joint or a scalar")
+    P[np.arange(nv), np.arange(nv)] = np.broadcast_to(w, (nv,))
     if relaxed:
         P[nv:, nv:] = rho * np.eye(6)
     P.setflags(write=False)
@@ -224,6 +205,11 @@ class QPController(Controller):
         super().__init__(name)
         if not (np.isfinite(settings.k) and settings.k > 0):
             raise ModelError(f"QP gain k must be > 0; got {settings.k}")
+        weights = np.atleast_1d(np.asarray(settings.weight, dtype=float))
+        if not (np.all(np.isfinite(weights)) and np.all(weights > 0)):
+            raise ModelError(f"QP weight must be finite numbers > 0; got {settings.weight!r}")
+        if not (np.isfinite(settings.rho) and settings.rho > 0):
+            raise ModelError(f"QP slack_weight must be a finite number > 0; got {settings.rho!r}")
         self.settings = settings
         check_solver(settings.solver)
         self._fallback = GradientProjection(f"{name}/fallback", settings.k, Damping())
@@ -235,6 +221,26 @@ class QPController(Controller):
         self._previous = None
         if self._osqp is not None:
             self._osqp = PersistentOSQP(self.settings.solver_settings)
+
+    def fused_plan(self) -> FusedPlan | str:
+        """The fused QP needs daqp's C entry point, cold started, default settings and a hard task."""
+        from .. import daqp_c
+
+        s = self.settings
+        name = f"controller {self.name!r}"
+        if not s.fast:
+            return f"{name} has fast=False (the plain path, by request)"
+        if s.solver != "daqp":
+            return f"{name} uses solver {s.solver!r}; the fused QP runs daqp only"
+        if s.task != "hard":
+            return f"{name} has a relaxed task; the fused QP has a hard task only"
+        if s.solver_settings:
+            return f"{name} has solver_settings {sorted(s.solver_settings)}; the fused QP runs daqp's defaults"
+        if s.use_warm_start:
+            return f"{name} warm-starts; the fused QP runs cold"
+        if daqp_c.library() is None:
+            return "daqp's C entry point is not available (a daqp version whose struct layout was not checked)"
+        return FusedPlan("qp", s.k, Damping(), s)
 
     def _solve(self, qp: QPProblem):
         initvals = None
@@ -292,7 +298,7 @@ class QPController(Controller):
         slack = float(np.linalg.norm(x[qp.nv :])) if qp.relaxed else 0.0
         J = ctx.kin.J
         if self.settings.fast:
-            sigma_min = float(np.sqrt(max(np.linalg.eigvalsh(J @ J.T)[0], 0.0)))
+            sigma_min = float(sigma_min_of(np.ascontiguousarray(J)))
         else:
             sigma_min = float(np.linalg.svd(J, compute_uv=False)[-1])
         return StepResult(

@@ -1,21 +1,42 @@
-"""Geometric primitives and exact link-obstacle distances."""
+"""Obstacle shapes, their motion, and exact capsule-shape distances (one compiled routine per shape)."""
 
+from .box import Box
+from .capsule import Capsule
+from .cylinder import Cylinder
 from .distance import (
     Proximity,
+    capsule_box,
+    capsule_capsule,
     capsule_cylinder,
+    capsule_plane,
     capsule_sphere,
     closest_segment_parameter,
     segment_segment_distance,
 )
-from .shapes import Capsule, Cylinder, Obstacle, Sphere
+from .motion import ConstantVelocity, Motion, Oscillation, Static, Waypoints
+from .plane import Plane
+from .registry import KINDS
+from .shapes import Obstacle
+from .sphere import Sphere
 
 __all__ = [
+    "KINDS",
+    "Box",
     "Capsule",
+    "ConstantVelocity",
     "Cylinder",
+    "Motion",
     "Obstacle",
+    "Oscillation",
+    "Plane",
     "Proximity",
     "Sphere",
+    "Static",
+    "Waypoints",
+    "capsule_box",
+    "capsule_capsule",
     "capsule_cylinder",
+    "capsule_plane",
     "capsule_sphere",
     "closest_segment_parameter",
     "segment_segment_distance",

@@ -1,5 +1,5 @@
 # expect key: obstacles[0].type
-# expect message: unknown type 'box'
+# expect message: unknown type 'torus'
 name: paper_simulation
 description: Section III simulation, sphere obstacle, min-norm (u1/f1) vs gradient projection (u2/f2)
 units: mm
@@ -21,7 +21,7 @@ robot:
   - {name: upper_arm, start: frame_0, end: frame_3, radius: 40, weight: 1.0}
   - {name: forearm, start: frame_3, end: frame_5, radius: 40, weight: 0.8}
 obstacles:
-- {type: box, name: b}
+- {type: torus, name: b}
 task:
   initial_joints: [0, pi/10, 9*pi/10, pi/6, 0, pi/2, 0]
   velocity: [20, 0, -50, 0, 0, 0]

@@ -1,0 +1,278 @@
+r"""Collision pairs (A, B) of a scenario and their batched evaluation, with two-sided gradients.
+
+A pair is (A, B): A a capsule link of the robot, B an obstacle of any
+registered kind (an *environment* pair) or another link (a *self* pair). For
+each pair this evaluates, with the compiled routine of B's shape
+(:func:`~geoavoid.geometry.registry.pair_distance`):
+
+* the **surface gap** ``gap`` [m], negative when the bodies penetrate;
+* the **centre distance** ``centre`` [m], from A's axis to B's core (the
+  sphere centre, the cylinder's axis segment, the capsule's axis; the surface
+  of a box or a plane): the paper's :math:`d_1, d_2` for spheres;
+* their gradients in q [m/rad], two-sided,
+
+  .. math:: \nabla_q d = n^T \big(J_B(p_B) - J_A(p_A)\big),\qquad
+            J_A(p_A) = (1 - t^*) J_{a} + t^* J_{b}
+
+  with n the unit normal from A to B, the witness parameters held fixed, and
+  :math:`J_B = 0` for an obstacle (its motion does not depend on q);
+* the **feed-forward** rate :math:`n \cdot v_B` [m/s] that a moving obstacle
+  adds to :math:`\dot d` (zero for fixed obstacles and links).
+
+Moving obstacles are refreshed from one buffer, :attr:`PairModel.obstacle_params`,
+that the plain path and the fused step both read (:meth:`PairModel.obstacle_state`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from ._compiled import njit
+from .exceptions import ModelError
+from .geometry import registry
+from .geometry.base import PARAM_WIDTH
+from .geometry.distance import Proximity
+from .geometry.registry import pair_distance
+from .geometry.shapes import Obstacle
+
+if TYPE_CHECKING:
+    from .robot import KinematicState, Robot
+
+#: Columns of :attr:`PairModel.table`.
+KIND, A_START, A_END, B_START, B_END, OBSTACLE = range(6)
+
+
+class PairDistances(NamedTuple):
+    """Distances of every pair at one configuration (the order of :attr:`PairModel.names`).
+
+    Attributes:
+        gap: Surface gap [m], shape (P,).
+        gap_gradient: :math:`\\nabla_q` gap [m/rad], shape (P, nv).
+        centre: Centre distance [m], shape (P,).
+        centre_gradient: :math:`\\nabla_q` centre [m/rad], shape (P, nv).
+        gap_proximity: Witness points (A's, B's), normals from A to B and parameters of the gaps.
+        feedforward: :math:`n \\cdot v_B` [m/s], the gap's rate from the obstacle's motion, shape (P,).
+    """
+
+    gap: np.ndarray
+    gap_gradient: np.ndarray
+    centre: np.ndarray
+    centre_gradient: np.ndarray
+    gap_proximity: Proximity
+    feedforward: np.ndarray
+
+
+@njit
+def _point_gradient(out, sign, nx, ny, nz, t, JP, i, j):  # noqa: ANN001, ANN202 - compiled
+    """``out[:] += sign n^T ((1-t) J_i + t J_j)`` [m/rad]."""
+    for v in range(JP.shape[2]):
+        ja = nx * JP[i, 0, v] + ny * JP[i, 1, v] + nz * JP[i, 2, v]
+        jb = nx * JP[j, 0, v] + ny * JP[j, 1, v] + nz * JP[j, 2, v]
+        out[v] += sign * ((1.0 - t) * ja + t * jb)
+
+
+@njit
+def evaluate_pairs(P, JP, table, radius, obstacle_params, obstacle_velocity, gap, centre, grad, centre_grad, witness, ff):  # noqa: ANN001, ANN201, E501 - compiled
+    """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
+
+    Writes ``gap``, ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv)
+    [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m], normal) and
+    ``ff`` (P,) [m/s]. ``radius`` (P, 2) holds (r_A, r_B) [m].
+    """
+    prm_link = np.zeros(obstacle_params.shape[1] if obstacle_params.shape[0] else 16)
+    for p in range(table.shape[0]):
+        kind, i, j, k, m, o = table[p, 0], table[p, 1], table[p, 2], table[p, 3], table[p, 4], table[p, 5]
+        if o >= 0:
+            prm = obstacle_params[o]
+        else:  # the other link, as a capsule
+            for x in range(3):
+                prm_link[x] = P[k, x]
+                prm_link[3 + x] = P[m, x]
+            prm_link[6] = radius[p, 1]
+            prm = prm_link
+        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = pair_distance(kind, P[i], P[j], radius[p, 0], prm)
+        gap[p], centre[p] = g, c
+        witness[p, 0], witness[p, 1], witness[p, 2], witness[p, 3], witness[p, 4] = t, u, qx, qy, qz
+        witness[p, 5], witness[p, 6], witness[p, 7] = nx, ny, nz
+        grad[p, :] = 0.0
+        centre_grad[p, :] = 0.0
+        _point_gradient(grad[p], -1.0, nx, ny, nz, t, JP, i, j)
+        _point_gradient(centre_grad[p], -1.0, cx, cy, cz, tc, JP, i, j)
+        if o >= 0:
+            v = obstacle_velocity[o]
+            ff[p] = nx * v[0] + ny * v[1] + nz * v[2]
+        else:
+            _point_gradient(grad[p], 1.0, nx, ny, nz, u, JP, k, m)
+            _point_gradient(centre_grad[p], 1.0, cx, cy, cz, u, JP, k, m)
+            ff[p] = 0.0
+
+
+def self_collision_pairs(
+    robot: Robot,
+    pairs: str | Sequence[Sequence[str]] = "auto",
+    exclude_adjacent: bool = True,
+    exclude: Sequence[Sequence[str]] = (),
+) -> tuple[tuple[str, str], ...]:
+    """The link pairs to check for self-collision.
+
+    Args:
+        robot: The robot and its capsule links.
+        pairs: ``"auto"`` (every pair of distinct links) or a list of ``[link_a, link_b]``.
+        exclude_adjacent: With ``"auto"``, drop the pairs whose links share a
+            frame (their capsules touch by construction).
+        exclude: Pairs to drop, in either order.
+
+    Raises:
+        ModelError: For an unknown link, or a pair naming one link twice.
+    """
+    names = robot.link_names
+    ends = {lk.name: {lk.frame_start, lk.frame_end} for lk in robot.links}
+
+    def checked(pair: Sequence[str], what: str) -> tuple[str, str]:
+        if len(pair) != 2:
+            raise ModelError(f"{what}: a pair is two link names; got {list(pair)}")
+        a, b = pair
+        for name in (a, b):
+            if name not in names:
+                raise ModelError(f"{what}: unknown link {name!r}; links: {list(names)}")
+        if a == b:
+            raise ModelError(f"{what}: a pair names link {a!r} twice")
+        return a, b
+
+    dropped = {frozenset(checked(p, "self_collision.exclude")) for p in exclude}
+    if isinstance(pairs, str):
+        if pairs != "auto":
+            raise ModelError(f"self_collision.pairs: expected 'auto' or a list of [link_a, link_b]; got {pairs!r}")
+        chosen = [
+            (a, b)
+            for n, a in enumerate(names)
+            for b in names[n + 1 :]
+            if not (exclude_adjacent and ends[a] & ends[b])
+        ]
+    else:
+        chosen = [checked(p, "self_collision.pairs") for p in pairs]
+        keys = [frozenset(p) for p in chosen]
+        repeated = sorted({"-".join(p) for p, key in zip(chosen, keys, strict=True) if keys.count(key) > 1})
+        if repeated:
+            raise ModelError(f"self_collision.pairs: repeated pairs {repeated}")
+    return tuple(p for p in chosen if frozenset(p) not in dropped)
+
+
+class PairModel:
+    """The collision pairs of a scenario: links x obstacles (link-major), then the self pairs.
+
+    Public packed arrays, read by :meth:`evaluate` and by the fused step:
+
+    * :attr:`table` (P, 6) int64: B's kind code, A's start and end point
+      (indices into the robot's link points), B's start and end point (-1 for
+      an obstacle), B's obstacle index (-1 for a link);
+    * :attr:`radius` (P, 2) [m]: the capsule radii r_A and r_B (0 for an obstacle);
+    * :attr:`obstacle_params` (O, 16) [m]: each obstacle's packed row (its
+      kind's layout) at the last :meth:`obstacle_state` time, and
+      :attr:`obstacle_velocity` (O, 3) [m/s].
+
+    Args:
+        robot: The robot; its links are the A sides.
+        obstacles: Obstacles of any registered kind.
+        self_pairs: Link pairs ``(a, b)`` for self-collision (see :func:`self_collision_pairs`).
+
+    Raises:
+        ModelError: For an unregistered obstacle kind or an unknown link.
+    """
+
+    def __init__(self, robot: Robot, obstacles: Sequence[Obstacle], self_pairs: Sequence[tuple[str, str]] = ()) -> None:
+        self.links = tuple(robot.links)
+        self.obstacles = tuple(obstacles)
+        self.self_pairs = tuple((str(a), str(b)) for a, b in self_pairs)
+        codes = [registry.code(ob.kind) for ob in self.obstacles]
+        ends = robot.link_point_index
+        index = {name: n for n, name in enumerate(robot.link_names)}
+        rows, radii, names, link_a, link_b, obstacle = [], [], [], [], [], []
+        for n, lk in enumerate(self.links):
+            for o, ob in enumerate(self.obstacles):
+                rows.append([codes[o], ends[n, 0], ends[n, 1], -1, -1, o])
+                radii.append([lk.radius, 0.0])
+                names.append(f"{lk.name}-{ob.name}")
+                link_a.append(n), link_b.append(-1), obstacle.append(o)
+        for a, b in self.self_pairs:
+            if a not in index or b not in index:
+                raise ModelError(f"self pair {a}-{b}: unknown link; links: {list(index)}")
+            na, nb = index[a], index[b]
+            rows.append([registry.CAPSULE, ends[na, 0], ends[na, 1], ends[nb, 0], ends[nb, 1], -1])
+            radii.append([self.links[na].radius, self.links[nb].radius])
+            names.append(f"{a}-{b}")
+            link_a.append(na), link_b.append(nb), obstacle.append(-1)
+        if len(set(names)) != len(names):
+            raise ModelError(f"pair names must be unique; got {names}")
+        self.names = tuple(names)
+        self.n_pairs = len(names)
+        self.table = np.array(rows, dtype=np.int64).reshape(-1, 6)
+        self.radius = np.array(radii, dtype=float).reshape(-1, 2)
+        self.link_index = np.array(link_a, dtype=np.int64)
+        self.other_link = np.array(link_b, dtype=np.int64)
+        self.obstacle_index = np.array(obstacle, dtype=np.int64)
+        self.base_params = np.array([ob.params() for ob in self.obstacles], dtype=float).reshape(-1, PARAM_WIDTH)
+        self.obstacle_params = self.base_params.copy()
+        self.obstacle_velocity = np.zeros((len(self.obstacles), 3))
+        self.moving = tuple(o for o, ob in enumerate(self.obstacles) if ob.motion.moving)
+        self._slots = [registry.shape(ob.kind).POINT_SLOTS for ob in self.obstacles]
+        self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
+
+    @property
+    def r0(self) -> np.ndarray:
+        """The sum of the capsule radii of each pair, r_A (+ r_B for a self pair) [m], shape (P,)."""
+        return self.radius.sum(axis=1)
+
+    @property
+    def obstacle_radius(self) -> np.ndarray:
+        """B's radius where B is a sphere, cylinder or capsule obstacle, else 0 [m], shape (P,).
+
+        ``obstacle_radius + r0`` is the centre distance at contact for spheres
+        and capsules (and for cylinders where the lateral surface is nearest).
+        """
+        out = np.zeros(self.n_pairs)
+        for p, o in enumerate(self.obstacle_index):
+            ob = self.obstacles[o] if o >= 0 else None
+            out[p] = getattr(ob, "radius", 0.0) if ob is not None else 0.0
+        return out
+
+    def params_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Fresh packed rows (O, 16) [m] and velocities (O, 3) [m/s] of the obstacles at time ``t`` [s]."""
+        params, velocity = self.base_params.copy(), np.zeros((len(self.obstacles), 3))
+        for o in self.moving:
+            motion = self.obstacles[o].motion
+            offset = motion.offset(t)
+            for slot in self._slots[o]:
+                params[o, slot : slot + 3] += offset
+            velocity[o] = motion.velocity(t)
+        return params, velocity
+
+    def obstacle_state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Refresh :attr:`obstacle_params` and :attr:`obstacle_velocity` to time ``t`` [s] and return them."""
+        if self.moving:
+            params, velocity = self.params_at(t)
+            self.obstacle_params[:] = params
+            self.obstacle_velocity[:] = velocity
+        return self.obstacle_params, self.obstacle_velocity
+
+    def buffers(self, nv: int) -> tuple[np.ndarray, ...]:
+        """Fresh output arrays of :func:`evaluate_pairs` for nv joints: (gap, centre, grad, centre_grad, witness, ff)."""
+        P = self.n_pairs
+        return np.empty(P), np.empty(P), np.empty((P, nv)), np.empty((P, nv)), np.empty((P, 8)), np.empty(P)
+
+    def evaluate(self, kin: KinematicState, t: float = 0.0) -> PairDistances:
+        """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s]."""
+        params, velocity = self.obstacle_state(t)
+        gap, centre, grad, centre_grad, witness, ff = self.buffers(kin.J.shape[1])
+        if self.n_pairs:
+            evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, params, velocity,
+                           gap, centre, grad, centre_grad, witness, ff)  # fmt: skip
+        t_a, n = witness[:, 0], witness[:, 5:8]
+        a = kin.points[self.table[:, A_START]]
+        b = kin.points[self.table[:, A_END]]
+        point_a = a + t_a[:, None] * (b - a) + self.radius[:, :1] * n
+        proximity = Proximity(gap, point_a, witness[:, 2:5].copy(), n.copy(), t_a.copy(), witness[:, 1].copy())
+        return PairDistances(gap, grad, centre, centre_grad, proximity, ff)

@@ -1,0 +1,122 @@
+r"""The QP's inequalities: the joint box and the distance rows (one implementation each, compiled).
+
+**Joint box** [rad/s], from the speed and position limits:
+
+.. math:: \mathrm{clip}\Big(\frac{q_{min} - q}{\Delta t}, \pm\dot q_{max}\Big) \le \dot q
+          \le \mathrm{clip}\Big(\frac{q_{max} - q}{\Delta t}, \pm\dot q_{max}\Big)
+
+The position bounds are clamped into the speed limits, so that outside the
+position limits a joint heads back at (at most) its top speed; lb <= ub.
+
+**Distance rows**, one per pair whose gap is below the influence distance
+:math:`d_{in}`, written :math:`G \dot q \le h` in [m/s], with
+:math:`\dot d = \nabla d \cdot \dot q + n \cdot v_B` (the last term, the
+feed-forward of a moving obstacle, as in NEO, Haviland and Corke 2021):
+
+* ``linearized``: :math:`d + \Delta t\,\dot d \ge d_s`;
+* ``damper`` (Faverjon and Tournassoud 1987; Kanoun et al. 2011):
+  :math:`\dot d \ge -\xi \frac{d - d_s}{d_{in} - d_s}`, :math:`\xi` [m/s];
+* ``cbf`` (a control barrier function with a linear class-K function, Pink's
+  barriers): :math:`\dot d \ge -\gamma (d - d_s)`, :math:`\gamma` [1/s]. It is
+  the damper with :math:`\gamma = \xi / (d_{in} - d_s)`.
+
+so :math:`G = -\nabla d` and :math:`h = n \cdot v_B + \{(d - d_s)/\Delta t,\
+\xi (d - d_s)/(d_{in} - d_s),\ \gamma (d - d_s)\}`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .._compiled import njit
+from ..exceptions import ModelError
+
+RowForm = Literal["none", "linearized", "damper", "cbf"]
+#: Integer codes of the row forms in compiled code.
+FORM_CODE = {"none": 0, "linearized": 1, "damper": 2, "cbf": 3}
+
+#: Joint bounds at or beyond this are "unlimited" [rad, rad/s]; sent as this value.
+UNBOUNDED = 1e6
+
+
+@dataclass(frozen=True)
+class DistanceRows:
+    """Distance inequalities of the QP.
+
+    Attributes:
+        form: ``"none"``, ``"linearized"``, ``"damper"`` or ``"cbf"``.
+        safe_distance: :math:`d_s` [m], >= 0.
+        influence_distance: :math:`d_{in}` [m], > :math:`d_s`; pairs with a larger gap send no row.
+        xi: Damper gain :math:`\\xi` [m/s], > 0.
+        gamma: Barrier gain :math:`\\gamma` [1/s], > 0 (``cbf``).
+
+    Raises:
+        ModelError: For an unknown form, a negative or non-finite value, or
+            :math:`d_{in} \\le d_s`.
+    """
+
+    form: RowForm = "none"
+    safe_distance: float = 0.0
+    influence_distance: float = 0.1
+    xi: float = 0.05
+    gamma: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.form not in FORM_CODE:
+            raise ModelError(f"distance_rows form must be one of {list(FORM_CODE)}; got {self.form!r}")
+        if not (math.isfinite(self.safe_distance) and self.safe_distance >= 0):
+            raise ModelError(f"distance_rows safe_distance must be a finite number >= 0; got {self.safe_distance!r}")
+        for what in ("influence_distance", "xi", "gamma"):
+            value = getattr(self, what)
+            if not (math.isfinite(value) and value > 0):
+                raise ModelError(f"distance_rows {what} must be a finite number > 0; got {value!r}")
+        if self.form != "none" and not self.influence_distance > self.safe_distance:
+            raise ModelError(
+                f"distance_rows: expected influence_distance > safe_distance; got {self.influence_distance!r} "
+                f"<= {self.safe_distance!r}"
+            )
+
+    def packed(self, dt: float) -> np.ndarray:
+        """``[form code, d_s, d_in, gain, dt]`` as :func:`fill_distance_rows` takes it (gain xi or gamma)."""
+        gain = self.gamma if self.form == "cbf" else self.xi
+        return np.array([FORM_CODE[self.form], self.safe_distance, self.influence_distance, gain, dt], dtype=float)
+
+
+@njit
+def velocity_box(q, limits, dt, lb, ub):  # noqa: ANN001, ANN201 - compiled
+    """Write the joint box into ``lb``, ``ub`` (nv,) [rad/s]; ``limits`` is (q_min, q_max, qdot_max) (3, nv)."""
+    for i in range(limits.shape[1]):
+        v = min(limits[2, i], UNBOUNDED)
+        lower = min(max((limits[0, i] - q[i]) / dt, -v), v)
+        upper = min(max((limits[1, i] - q[i]) / dt, -v), v)
+        lb[i] = min(lower, upper)
+        ub[i] = upper
+
+
+@njit
+def fill_distance_rows(rows, gap, grad, ff, G, h, active):  # noqa: ANN001, ANN201 - compiled
+    """Write the rows :math:`G \\dot q \\le h` of the pairs inside the influence distance; return their number.
+
+    ``rows`` is :meth:`DistanceRows.packed`; ``gap`` (P,) [m], ``grad`` (P, nv)
+    [m/rad], ``ff`` (P,) [m/s]; ``G`` (>= r, nv) and ``h`` (>= r,) receive the
+    rows in pair order, ``active`` (P,) whether each pair has one.
+    """
+    form, d_safe, d_in, gain, dt = rows[0], rows[1], rows[2], rows[3], rows[4]
+    r = 0
+    for p in range(gap.shape[0]):
+        active[p] = form != 0.0 and gap[p] < d_in
+        if active[p]:
+            for v in range(grad.shape[1]):
+                G[r, v] = -grad[p, v]
+            if form == 1.0:
+                h[r] = (gap[p] - d_safe) / dt + ff[p]  # [m/s]
+            elif form == 2.0:
+                h[r] = gain * (gap[p] - d_safe) / (d_in - d_safe) + ff[p]  # [m/s]
+            else:
+                h[r] = gain * (gap[p] - d_safe) + ff[p]  # [m/s]
+            r += 1
+    return r

@@ -1,0 +1,63 @@
+"""What every obstacle shape shares: validation helpers, the packed parameter row, the config base.
+
+An obstacle is packed into one row of :data:`PARAM_WIDTH` floats (its kind's
+layout, lengths in [m]); the compiled pair routines read that row, and moving
+obstacles are refreshed by translating the row's points (``POINT_SLOTS``).
+Lengths in [m].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._compiled import njit
+from ..exceptions import ModelError
+from ..schema import Name, StrictModel
+from .motion import MotionConfig
+
+#: Floats per packed obstacle row.
+PARAM_WIDTH = 16
+
+
+def check_point(value: object, what: str) -> np.ndarray:
+    """``value`` as 3 finite floats, or :class:`ModelError` naming ``what``."""
+    p = np.asarray(value, dtype=float)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ModelError(f"{what} must be 3 finite numbers; got {value!r}")
+    return p
+
+
+def check_positive(value: float, what: str) -> float:
+    """``value`` as a finite float > 0, or :class:`ModelError` naming ``what``."""
+    v = float(value)
+    if not (np.isfinite(v) and v > 0):
+        raise ModelError(f"{what} must be a finite number > 0; got {value!r}")
+    return v
+
+
+def packed(*parts: object) -> np.ndarray:
+    """The parts (floats and arrays) one after the other in a zero row of :data:`PARAM_WIDTH`."""
+    flat = np.concatenate([np.ravel(np.asarray(p, dtype=float)) for p in parts])
+    row = np.zeros(PARAM_WIDTH)
+    row[: len(flat)] = flat
+    return row
+
+
+class ObstacleConfigBase(StrictModel):
+    """Keys every obstacle kind has: ``name`` and an optional ``motion``."""
+
+    name: Name
+    motion: MotionConfig | None = None
+
+
+@njit
+def any_perpendicular(ux: float, uy: float, uz: float) -> tuple[float, float, float]:
+    """A unit vector perpendicular to (ux, uy, uz); (0, 0, 1) for the zero vector."""
+    tx, ty = (1.0, 0.0) if abs(ux) < 0.9 else (0.0, 1.0)
+    px, py, pz = -uz * ty, uz * tx, ux * ty - uy * tx  # u x (tx, ty, 0)
+    norm = math.sqrt(px * px + py * py + pz * pz)
+    if norm > 1e-12:
+        return px / norm, py / norm, pz / norm
+    return 0.0, 0.0, 1.0

@@ -1,0 +1,76 @@
+r"""The shape registry: kind -> (config model, obstacle class, compiled pair routine, drawing).
+
+Every shape module (:mod:`.sphere`, :mod:`.cylinder`, :mod:`.capsule`,
+:mod:`.box`, :mod:`.plane`) has the same parts: an obstacle dataclass with a
+``params()`` packed row, a config model with ``build(scale, motion)``, a
+compiled ``pair(a, b, r0, prm)`` and a ``draw(ax, prm)``. The compiled routine
+is the only implementation of its distance: the numpy API
+(:mod:`.distance`), the pair model (:mod:`geoavoid.collision`) and the fused
+step all call it through :func:`pair_distance`.
+
+Every ``pair`` returns the same 14 floats, the **uniform pair tuple**:
+
+``(t, u, gap, qx, qy, qz, nx, ny, nz, centre, tc, cnx, cny, cnz)``
+
+with t the parameter of the witness point on the capsule axis a-b, u that on
+the second capsule's axis (0 for other shapes), the signed gap [m], q the
+witness point on the obstacle's surface [m], n the unit normal from the
+capsule to the obstacle, and the centre distance [m] with its own parameter
+and normal (for the cylinder, the distance between the axis segments; for
+every other shape the same t and n as the gap).
+
+Adding a shape: one module with those parts, one line in :data:`SHAPES`, and
+one line in :func:`pair_distance` (numba cannot call through a table of
+functions without an experimental feature, so the dispatch is spelled out).
+"""
+
+from __future__ import annotations
+
+import math
+from types import ModuleType
+
+from .._compiled import njit
+from ..exceptions import ModelError
+from . import box, capsule, cylinder, plane, sphere
+
+#: The shape modules; a kind's code is its index here.
+SHAPES: tuple[ModuleType, ...] = (sphere, cylinder, capsule, box, plane)
+KINDS: tuple[str, ...] = tuple(m.__name__.rsplit(".", 1)[-1] for m in SHAPES)
+CONFIG_MODELS = (sphere.SphereConfig, cylinder.CylinderConfig, capsule.CapsuleConfig, box.BoxConfig, plane.PlaneConfig)
+OBSTACLE_TYPES = (sphere.Sphere, cylinder.Cylinder, capsule.Capsule, box.Box, plane.Plane)
+#: The code of the capsule kind, which link-link (self-collision) pairs use too.
+CAPSULE = KINDS.index("capsule")
+
+
+def shape(kind: str) -> ModuleType:
+    """The module of ``kind``.
+
+    Raises:
+        ModelError: For a kind that is not registered.
+    """
+    if kind not in KINDS:
+        raise ModelError(f"unknown obstacle kind {kind!r}; known kinds: {list(KINDS)}")
+    return SHAPES[KINDS.index(kind)]
+
+
+def code(kind: str) -> int:
+    """The integer code of ``kind`` in compiled code (see :func:`shape` for errors)."""
+    shape(kind)
+    return KINDS.index(kind)
+
+
+@njit
+def pair_distance(kind, a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
+    """The uniform pair tuple of capsule (a, b, r0) against the shape ``prm`` of code ``kind``."""
+    if kind == 0:
+        return sphere.pair(a, b, r0, prm)
+    if kind == 1:
+        return cylinder.pair(a, b, r0, prm)
+    if kind == 2:
+        return capsule.pair(a, b, r0, prm)
+    if kind == 3:
+        return box.pair(a, b, r0, prm)
+    if kind == 4:
+        return plane.pair(a, b, r0, prm)
+    nan = math.nan  # not reached: kinds are checked where pairs are built
+    return nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan

@@ -1,0 +1,85 @@
+r"""Sphere obstacles: a solid ball of radius r around a centre c.
+
+Packed row: ``[cx, cy, cz, r]`` [m]. Against a capsule (a, b, r0), the clamped
+projection of the centre on the segment (paper eq. 1):
+
+.. math:: t^* = \mathrm{clip}\Big(\frac{(c-a)\cdot(b-a)}{|b-a|^2}, 0, 1\Big),\qquad
+          d = |c - p(t^*)| - r - r_0
+
+The centre distance is :math:`|c - p(t^*)|` (the paper's :math:`d_1, d_2`).
+When c lies on the axis the normal is any unit vector perpendicular to the
+segment (the gap is then exactly :math:`-r - r_0`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from .._compiled import njit
+from ..schema import Positive, Vec3
+from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
+from .motion import Motion, Static
+
+POINT_SLOTS = (0,)
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """Solid ball of ``radius`` [m] around ``center`` [m], moving with ``motion``."""
+
+    name: str
+    center: np.ndarray
+    radius: float
+    motion: Motion = field(default_factory=Static)
+    kind: str = field(default="sphere", init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", check_point(self.center, f"sphere {self.name!r} center"))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"sphere {self.name!r} radius"))
+
+    def params(self) -> np.ndarray:
+        """The packed row ``[center, radius]``."""
+        return packed(self.center, self.radius)
+
+
+class SphereConfig(ObstacleConfigBase):
+    """``{type: sphere, name, center, radius}``."""
+
+    type: Literal["sphere"]
+    center: Vec3
+    radius: Positive
+
+    def build(self, scale: float, motion: Motion) -> Sphere:
+        """The SI obstacle (``scale`` converts lengths to [m])."""
+        return Sphere(self.name, np.array(self.center) * scale, self.radius * scale, motion)
+
+
+@njit
+def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
+    """Capsule (a, b, r0) against the sphere ``prm``; the uniform pair tuple (see :mod:`.registry`)."""
+    ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    wx, wy, wz = prm[0] - a[0], prm[1] - a[1], prm[2] - a[2]
+    uu = ux * ux + uy * uy + uz * uz
+    t = (wx * ux + wy * uy + wz * uz) / uu if uu > 0.0 else 0.0
+    t = min(max(t, 0.0), 1.0)
+    dx, dy, dz = wx - t * ux, wy - t * uy, wz - t * uz
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dist > 1e-15:
+        nx, ny, nz = dx / dist, dy / dist, dz / dist
+    else:  # the centre on the axis: any normal of the link
+        nx, ny, nz = any_perpendicular(ux, uy, uz)
+    r = prm[3]
+    qx, qy, qz = prm[0] - r * nx, prm[1] - r * ny, prm[2] - r * nz
+    return t, 0.0, dist - r - r0, qx, qy, qz, nx, ny, nz, dist, t, nx, ny, nz
+
+
+def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
+    """The sphere ``prm`` on a 3-D matplotlib axis, in [mm]."""
+    u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
+    c, r = prm[:3] * 1e3, prm[3] * 1e3
+    x, y, z = c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v), c[2] + r * np.cos(v)
+    ax.plot_surface(x, y, z, color=color, alpha=0.25, linewidth=0)
