@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .files import atomic_write  # noqa: E402
-from .geometry.shapes import Cylinder, Sphere  # noqa: E402
+from .geometry import registry  # noqa: E402
 from .results import SimulationResult  # noqa: E402
 from .scenario import Scenario  # noqa: E402
 
@@ -63,30 +63,11 @@ def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path
     return _save(fig, path)
 
 
-def _draw_obstacle(ax, obstacle) -> None:
-    u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
-    if isinstance(obstacle, Sphere):
-        c, r = obstacle.center * 1e3, obstacle.radius * 1e3
-        ax.plot_surface(
-            c[0] + r * np.cos(u) * np.sin(v),
-            c[1] + r * np.sin(u) * np.sin(v),
-            c[2] + r * np.cos(v),
-            color="tab:red",
-            alpha=0.25,
-            linewidth=0,
-        )
-    elif isinstance(obstacle, Cylinder):
-        axis = obstacle.axis
-        e1 = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(axis, e1)
-        theta, s = np.mgrid[0 : 2 * np.pi : 24j, 0:1:2j]
-        pts = (
-            obstacle.base[:, None, None]
-            + s[None] * (obstacle.top - obstacle.base)[:, None, None]
-            + obstacle.radius * (np.cos(theta)[None] * e1[:, None, None] + np.sin(theta)[None] * e2[:, None, None])
-        ) * 1e3
-        ax.plot_surface(pts[0], pts[1], pts[2], color="tab:red", alpha=0.25, linewidth=0)
+def _draw_obstacles(ax, scenario: Scenario, t: float, color: str, only: Sequence[int] | None = None) -> None:
+    """The obstacles (all, or those of ``only``) at time ``t`` [s], each with its kind's drawing (the registry's)."""
+    params, _ = scenario.pairs.params_at(t)
+    for o in range(len(scenario.obstacles)) if only is None else only:
+        registry.shape(scenario.obstacles[o].kind).draw(ax, params[o], color)
 
 
 def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
@@ -96,8 +77,9 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
     robot = scenario.robot
     for i, res in enumerate(results):
         ax = fig.add_subplot(1, n, i + 1, projection="3d")
-        for obstacle in scenario.obstacles:
-            _draw_obstacle(ax, obstacle)
+        _draw_obstacles(ax, scenario, 0.0, "tab:red")
+        if scenario.pairs.moving and len(res.t):  # moving obstacles: also where they are at the end
+            _draw_obstacles(ax, scenario, float(res.t[-1]), "tab:orange", scenario.pairs.moving)
         if len(res.t) == 0:
             ax.set_title(f"{res.controller}: stopped before the first step")
             continue
