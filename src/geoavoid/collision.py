@@ -142,10 +142,10 @@ def self_collision_pairs(
             raise ModelError(f"{what}: a pair names link {a!r} twice")
         return a, b
 
-    dropped = {frozenset(checked(p, "self_collision.exclude")) for p in exclude}
+    dropped = {frozenset(checked(p, "exclude")) for p in exclude}
     if isinstance(pairs, str):
         if pairs != "auto":
-            raise ModelError(f"self_collision.pairs: expected 'auto' or a list of [link_a, link_b]; got {pairs!r}")
+            raise ModelError(f"pairs: expected 'auto' or a list of [link_a, link_b]; got {pairs!r}")
         chosen = [
             (a, b)
             for n, a in enumerate(names)
@@ -153,11 +153,11 @@ def self_collision_pairs(
             if not (exclude_adjacent and ends[a] & ends[b])
         ]
     else:
-        chosen = [checked(p, "self_collision.pairs") for p in pairs]
+        chosen = [checked(p, "pairs") for p in pairs]
         keys = [frozenset(p) for p in chosen]
         repeated = sorted({"-".join(p) for p, key in zip(chosen, keys, strict=True) if keys.count(key) > 1})
         if repeated:
-            raise ModelError(f"self_collision.pairs: repeated pairs {repeated}")
+            raise ModelError(f"pairs: repeated pairs {repeated}")
     return tuple(p for p in chosen if frozenset(p) not in dropped)
 
 

@@ -26,7 +26,7 @@ from typing import Annotated, Any, Literal, Union
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, Field, ValidationError, model_validator
 
 from .collision import self_collision_pairs
 from .controllers.base import Controller
@@ -112,10 +112,23 @@ class SelfPairConfig(_Model):
     weight: NonNegative
 
 
+def _auto_or_pairs(value: Any) -> Any:
+    """``"auto"`` or a non-empty list of two-name lists, with a message that says which was meant."""
+    if isinstance(value, str) and value != "auto":
+        raise ValueError("expected 'auto' or a list of [link_a, link_b]")
+    if isinstance(value, list):
+        for k, pair in enumerate(value):
+            if not (isinstance(pair, list) and len(pair) == 2):
+                raise ValueError(f"pair {k}: expected two link names [link_a, link_b], not {len(pair) if isinstance(pair, list) else pair!r}")
+    return value
+
+
 class SelfCollisionConfig(_Model):
     """Link-link pairs: ``auto`` (every pair of links, minus adjacent ones and ``exclude``) or a list."""
 
-    pairs: Union[Literal["auto"], Annotated[list[LinkPair], Field(min_length=1)]] = "auto"
+    pairs: Annotated[
+        Union[Literal["auto"], Annotated[list[LinkPair], Field(min_length=1)]], BeforeValidator(_auto_or_pairs)
+    ] = "auto"
     exclude_adjacent: bool = True
     exclude: list[LinkPair] = []
     weights: list[SelfPairConfig] = []  # a pair's own weight instead of the product of its links' weights

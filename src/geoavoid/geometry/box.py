@@ -25,14 +25,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import pinocchio as pin
+from pydantic import Field
 
 from .._compiled import njit
 from ..exceptions import ModelError
-from ..schema import AngleVec3, Vec3
+from ..schema import AngleVec3, Positive, Vec3
 from .base import ObstacleConfigBase, check_point, packed
 from .motion import Motion, Static
 
@@ -73,7 +74,7 @@ class BoxConfig(ObstacleConfigBase):
 
     type: Literal["box"]
     center: Vec3
-    half_extents: Vec3
+    half_extents: Annotated[list[Positive], Field(min_length=3, max_length=3)]
     rpy: AngleVec3 = [0.0, 0.0, 0.0]
 
     def build(self, scale: float, motion: Motion) -> Box:

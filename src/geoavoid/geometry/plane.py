@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from pydantic import field_validator
 
 from .._compiled import njit
 from ..exceptions import ModelError
@@ -57,6 +58,13 @@ class PlaneConfig(ObstacleConfigBase):
     type: Literal["plane"]
     point: Vec3
     normal: Vec3
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero(cls, normal: list[float]) -> list[float]:
+        if not float(np.linalg.norm(normal)) > 1e-12:
+            raise ValueError("the normal must not be zero")
+        return normal
 
     def build(self, scale: float, motion: Motion) -> Plane:
         """The SI obstacle (``scale`` converts lengths to [m]; the normal has no unit)."""
