@@ -197,7 +197,7 @@ def pinocchio_floor(scenario: Scenario, steps: int, read_outputs: bool = True) -
     """
     robot = scenario.robot
     model, data = robot.model, robot.data
-    frames = list(robot._point_ids) + [robot.ee_frame_id]
+    frames = list(robot.point_frame_ids) + [robot.ee_frame_id]
     placements = [data.oMf[f] for f in frames]  # references, as Robot keeps them: no lookup per step
     world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     qs = simulate(replace(scenario, duration=scenario.dt * 200), MinimumNorm("mn")).q

@@ -75,12 +75,18 @@ def _point_gradient(out, sign, nx, ny, nz, t, JP, i, j):  # noqa: ANN001, ANN202
 
 
 @njit
-def evaluate_pairs(P, JP, table, radius, obstacle_params, obstacle_velocity, gap, centre, grad, centre_grad, witness, ff):  # noqa: ANN001, ANN201, E501 - compiled
+def evaluate_pairs(P, JP, table, radius, obstacle_params, obstacle_velocity, cutoff,  # noqa: ANN001, ANN201
+                   gap, centre, grad, centre_grad, witness, ff):  # fmt: skip  # compiled
     """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
 
     Writes ``gap``, ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv)
     [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m], normal) and
-    ``ff`` (P,) [m/s]. ``radius`` (P, 2) holds (r_A, r_B) [m].
+    ``ff`` (P,) [m/s]. ``radius`` (P, 2) holds (r_A, r_B) [m]. The gradients
+    are written only for pairs with ``gap <= cutoff`` [m] (left as they were elsewhere):
+    a step that reads them only there (the potential within lambda, rows
+    within the influence distance; gap <= centre always) passes the largest
+    of those and skips the Jacobian products of the far pairs, the bulk of
+    the work with many obstacles. The distances are exact for every pair.
     """
     prm_link = np.zeros(obstacle_params.shape[1] if obstacle_params.shape[0] else 16)
     for p in range(table.shape[0]):
@@ -97,17 +103,24 @@ def evaluate_pairs(P, JP, table, radius, obstacle_params, obstacle_velocity, gap
         gap[p], centre[p] = g, c
         witness[p, 0], witness[p, 1], witness[p, 2], witness[p, 3], witness[p, 4] = t, u, qx, qy, qz
         witness[p, 5], witness[p, 6], witness[p, 7] = nx, ny, nz
-        grad[p, :] = 0.0
-        centre_grad[p, :] = 0.0
-        _point_gradient(grad[p], -1.0, nx, ny, nz, t, JP, i, j)
-        _point_gradient(centre_grad[p], -1.0, cx, cy, cz, tc, JP, i, j)
         if o >= 0:
             v = obstacle_velocity[o]
             ff[p] = nx * v[0] + ny * v[1] + nz * v[2]
         else:
-            _point_gradient(grad[p], 1.0, nx, ny, nz, u, JP, k, m)
-            _point_gradient(centre_grad[p], 1.0, cx, cy, cz, u, JP, k, m)
             ff[p] = 0.0
+        if not g <= cutoff:
+            continue  # a far pair: its gradient rows are not written
+        grad[p, :] = 0.0
+        centre_grad[p, :] = 0.0
+        _point_gradient(grad[p], -1.0, nx, ny, nz, t, JP, i, j)
+        if o < 0:
+            _point_gradient(grad[p], 1.0, nx, ny, nz, u, JP, k, m)
+        if tc == t and cx == nx and cy == ny and cz == nz:  # every kind but the cylinder: the same gradient
+            centre_grad[p, :] = grad[p, :]
+        else:
+            _point_gradient(centre_grad[p], -1.0, cx, cy, cz, tc, JP, i, j)
+            if o < 0:
+                _point_gradient(centre_grad[p], 1.0, cx, cy, cz, u, JP, k, m)
 
 
 def self_collision_pairs(
@@ -259,7 +272,7 @@ class PairModel:
         return self.obstacle_params, self.obstacle_velocity
 
     def buffers(self, nv: int) -> tuple[np.ndarray, ...]:
-        """Fresh output arrays of :func:`evaluate_pairs` for nv joints: (gap, centre, grad, centre_grad, witness, ff)."""
+        """Fresh output arrays of :func:`evaluate_pairs` (gap, centre, grad, centre_grad, witness, ff) for nv joints."""
         P = self.n_pairs
         return np.empty(P), np.empty(P), np.empty((P, nv)), np.empty((P, nv)), np.empty((P, 8)), np.empty(P)
 
@@ -268,7 +281,7 @@ class PairModel:
         params, velocity = self.obstacle_state(t)
         gap, centre, grad, centre_grad, witness, ff = self.buffers(kin.J.shape[1])
         if self.n_pairs:
-            evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, params, velocity,
+            evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, params, velocity, np.inf,
                            gap, centre, grad, centre_grad, witness, ff)  # fmt: skip
         t_a, n = witness[:, 0], witness[:, 5:8]
         a = kin.points[self.table[:, A_START]]

@@ -119,7 +119,8 @@ def _auto_or_pairs(value: Any) -> Any:
     if isinstance(value, list):
         for k, pair in enumerate(value):
             if not (isinstance(pair, list) and len(pair) == 2):
-                raise ValueError(f"pair {k}: expected two link names [link_a, link_b], not {len(pair) if isinstance(pair, list) else pair!r}")
+                got = f"{len(pair)} names" if isinstance(pair, list) else repr(pair)
+                raise ValueError(f"pair {k}: expected two link names [link_a, link_b], not {got}")
     return value
 
 

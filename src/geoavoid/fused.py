@@ -50,8 +50,8 @@ def _all_finite(x):  # pragma: no cover - compiled
 @njit
 def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff):  # noqa: D417
     """Every pair (:func:`~geoavoid.collision.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad])."""
-    table, radius, obstacle_params, obstacle_velocity, wk, per_pair = scene
-    evaluate_pairs(P, JP, table, radius, obstacle_params, obstacle_velocity,
+    table, radius, obstacle_params, obstacle_velocity, wk, per_pair, cutoff = scene
+    evaluate_pairs(P, JP, table, radius, obstacle_params, obstacle_velocity, cutoff,
                    gap, centre, grad, centre_grad, witness, ff)  # fmt: skip
     if use_centre:
         return potential_sum(centre, centre_grad, wk, lam, per_pair)
@@ -180,11 +180,16 @@ class FusedStep:
         self.scenario, self.controller, self.plan = scenario, controller, plan
         potential = scenario.potential
         n_pairs, nv = pairs.n_pairs, robot.nv
+        # The gradients are read only within lambda (the potential) and within the
+        # influence distance (QP rows): far pairs get their distance, not their gradient.
+        cutoff = potential.threshold
+        if plan.kind == "qp" and plan.settings.rows.form != "none":
+            cutoff = max(cutoff, plan.settings.rows.influence_distance)
         #: The scene as the kernels take it: the pair model's packed arrays (its
-        #: obstacle buffers are refreshed in place each step), w_i kp, and H_i.
+        #: obstacle buffers are refreshed in place each step), w_i kp, H_i and the gradient cutoff [m].
         self.scene = (
             pairs.table, pairs.radius, pairs.obstacle_params, pairs.obstacle_velocity, potential.scaled_weights,
-            np.empty(n_pairs),
+            np.empty(n_pairs), float(cutoff),
         )  # fmt: skip
         self._threshold = (potential.threshold, potential.threshold_on == "centre")  # lam, on the centre
         self.p0, self.R0 = p0, R0
