@@ -24,7 +24,6 @@ from typing import Literal
 import numpy as np
 
 from .._compiled import njit
-from ..exceptions import ModelError
 from ..schema import Positive, Vec3
 from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
 from .motion import Motion, Static
@@ -47,8 +46,6 @@ class Capsule:
         object.__setattr__(self, "start", check_point(self.start, f"capsule {self.name!r} start"))
         object.__setattr__(self, "end", check_point(self.end, f"capsule {self.name!r} end"))
         object.__setattr__(self, "radius", check_positive(self.radius, f"capsule {self.name!r} radius"))
-        if not np.all(np.isfinite(self.end - self.start)):
-            raise ModelError(f"capsule {self.name!r}: end points must be finite")
 
     def params(self) -> np.ndarray:
         """The packed row ``[start, end, radius]``."""
