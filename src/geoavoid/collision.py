@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ._compiled import njit
+from ._compiled import njit, njit_inline
 from .exceptions import ModelError
 from .geometry import registry
 from .geometry.base import PARAM_WIDTH
@@ -65,13 +65,19 @@ class PairDistances(NamedTuple):
     feedforward: np.ndarray
 
 
-@njit
-def _point_gradient(out, sign, nx, ny, nz, t, JP, i, j):  # noqa: ANN001, ANN202 - compiled
-    """``out[:] += sign n^T ((1-t) J_i + t J_j)`` [m/rad]."""
+@njit_inline
+def _point_gradient(out, row, sign, nx, ny, nz, t, JP, i, j):  # noqa: ANN001, ANN202 - compiled
+    """``out[row] += sign n^T ((1-t) J_i + t J_j)`` [m/rad]."""
     for v in range(JP.shape[2]):
         ja = nx * JP[i, 0, v] + ny * JP[i, 1, v] + nz * JP[i, 2, v]
         jb = nx * JP[j, 0, v] + ny * JP[j, 1, v] + nz * JP[j, 2, v]
-        out[v] += sign * ((1.0 - t) * ja + t * jb)
+        out[row, v] += sign * ((1.0 - t) * ja + t * jb)
+
+
+@njit_inline
+def _point(P, i):  # noqa: ANN001, ANN202 - compiled
+    """Row i of P as a tuple (no array view: views inside the dispatch cost a reference count each)."""
+    return P[i, 0], P[i, 1], P[i, 2]
 
 
 @njit
@@ -81,46 +87,50 @@ def evaluate_pairs(P, JP, table, radius, obstacle_params, obstacle_velocity, cut
 
     Writes ``gap``, ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv)
     [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m], normal) and
-    ``ff`` (P,) [m/s]. ``radius`` (P, 2) holds (r_A, r_B) [m]. The gradients
-    are written only for pairs with ``gap <= cutoff`` [m] (left as they were elsewhere):
-    a step that reads them only there (the potential within lambda, rows
-    within the influence distance; gap <= centre always) passes the largest
-    of those and skips the Jacobian products of the far pairs, the bulk of
-    the work with many obstacles. The distances are exact for every pair.
+    ``ff`` (P,) [m/s]. ``radius`` (P, 2) holds (r_A, r_B) [m]. Everything
+    but the distances is written only for pairs with ``gap <= cutoff`` [m]
+    (left as it was elsewhere): a step that reads gradients and rates only
+    there (the potential within lambda, rows within the influence distance;
+    gap <= centre always) passes the largest of those and skips the far
+    pairs' Jacobian products. The distances are exact for every pair. Points and packed rows reach the shape routines
+    as tuples: array views there would cost a reference count each (about 40
+    ns per pair, measured).
     """
-    prm_link = np.zeros(obstacle_params.shape[1] if obstacle_params.shape[0] else 16)
+    nv = JP.shape[2]
     for p in range(table.shape[0]):
         kind, i, j, k, m, o = table[p, 0], table[p, 1], table[p, 2], table[p, 3], table[p, 4], table[p, 5]
         if o >= 0:
-            prm = obstacle_params[o]
+            q = obstacle_params
+            prm = (q[o, 0], q[o, 1], q[o, 2], q[o, 3], q[o, 4], q[o, 5], q[o, 6], q[o, 7],
+                   q[o, 8], q[o, 9], q[o, 10], q[o, 11], q[o, 12], q[o, 13], q[o, 14], q[o, 15])  # fmt: skip
         else:  # the other link, as a capsule
-            for x in range(3):
-                prm_link[x] = P[k, x]
-                prm_link[3 + x] = P[m, x]
-            prm_link[6] = radius[p, 1]
-            prm = prm_link
-        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = pair_distance(kind, P[i], P[j], radius[p, 0], prm)
+            prm = (P[k, 0], P[k, 1], P[k, 2], P[m, 0], P[m, 1], P[m, 2], radius[p, 1],
+                   0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # fmt: skip
+        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = pair_distance(
+            kind, _point(P, i), _point(P, j), radius[p, 0], prm
+        )
         gap[p], centre[p] = g, c
+        if not g <= cutoff:
+            continue  # a far pair: its witness, feed-forward and gradient rows are not written
         witness[p, 0], witness[p, 1], witness[p, 2], witness[p, 3], witness[p, 4] = t, u, qx, qy, qz
         witness[p, 5], witness[p, 6], witness[p, 7] = nx, ny, nz
         if o >= 0:
-            v = obstacle_velocity[o]
-            ff[p] = nx * v[0] + ny * v[1] + nz * v[2]
+            ff[p] = nx * obstacle_velocity[o, 0] + ny * obstacle_velocity[o, 1] + nz * obstacle_velocity[o, 2]
         else:
             ff[p] = 0.0
-        if not g <= cutoff:
-            continue  # a far pair: its gradient rows are not written
-        grad[p, :] = 0.0
-        centre_grad[p, :] = 0.0
-        _point_gradient(grad[p], -1.0, nx, ny, nz, t, JP, i, j)
+        for v in range(nv):
+            grad[p, v] = 0.0
+            centre_grad[p, v] = 0.0
+        _point_gradient(grad, p, -1.0, nx, ny, nz, t, JP, i, j)
         if o < 0:
-            _point_gradient(grad[p], 1.0, nx, ny, nz, u, JP, k, m)
+            _point_gradient(grad, p, 1.0, nx, ny, nz, u, JP, k, m)
         if tc == t and cx == nx and cy == ny and cz == nz:  # every kind but the cylinder: the same gradient
-            centre_grad[p, :] = grad[p, :]
+            for v in range(nv):
+                centre_grad[p, v] = grad[p, v]
         else:
-            _point_gradient(centre_grad[p], -1.0, cx, cy, cz, tc, JP, i, j)
+            _point_gradient(centre_grad, p, -1.0, cx, cy, cz, tc, JP, i, j)
             if o < 0:
-                _point_gradient(centre_grad[p], 1.0, cx, cy, cz, u, JP, k, m)
+                _point_gradient(centre_grad, p, 1.0, cx, cy, cz, u, JP, k, m)
 
 
 def self_collision_pairs(

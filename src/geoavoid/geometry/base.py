@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._compiled import njit
+from .._compiled import njit_inline
 from ..exceptions import ModelError
 from ..schema import Name, StrictModel
 from .motion import MotionConfig
@@ -52,7 +52,7 @@ class ObstacleConfigBase(StrictModel):
     motion: MotionConfig | None = None
 
 
-@njit
+@njit_inline
 def any_perpendicular(ux: float, uy: float, uz: float) -> tuple[float, float, float]:
     """A unit vector perpendicular to (ux, uy, uz); (0, 0, 1) for the zero vector."""
     tx, ty = (1.0, 0.0) if abs(ux) < 0.9 else (0.0, 1.0)

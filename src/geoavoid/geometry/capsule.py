@@ -23,7 +23,7 @@ from typing import Literal
 
 import numpy as np
 
-from .._compiled import njit
+from .._compiled import njit_inline
 from ..schema import Positive, Vec3
 from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
 from .motion import Motion, Static
@@ -65,7 +65,7 @@ class CapsuleConfig(ObstacleConfigBase):
         return Capsule(self.name, np.array(self.start) * scale, np.array(self.end) * scale, self.radius * scale, motion)
 
 
-@njit
+@njit_inline
 def segment_segment_pair(a, b, c, e):  # noqa: ANN001, ANN201 - compiled
     """Closest-point parameters (s, u) of one pair of segments a-b, c-e (points (3,))."""
     d1x, d1y, d1z = b[0] - a[0], b[1] - a[1], b[2] - a[2]
@@ -96,7 +96,7 @@ def segment_segment_pair(a, b, c, e):  # noqa: ANN001, ANN201 - compiled
     return s, t
 
 
-@njit
+@njit_inline
 def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     """Capsule (a, b, r0) against the capsule ``prm``; the uniform pair tuple (see :mod:`.registry`)."""
     c, e = prm[0:3], prm[3:6]

@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 from pydantic import field_validator
 
-from .._compiled import njit
+from .._compiled import njit_inline
 from ..exceptions import ModelError
 from ..schema import Vec3
 from .base import ObstacleConfigBase, check_point, packed
@@ -71,7 +71,7 @@ class PlaneConfig(ObstacleConfigBase):
         return Plane(self.name, np.array(self.point) * scale, np.array(self.normal, dtype=float), motion)
 
 
-@njit
+@njit_inline
 def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     """Capsule (a, b, r0) against the half-space ``prm``; the uniform pair tuple (see :mod:`.registry`)."""
     nx, ny, nz = prm[3], prm[4], prm[5]

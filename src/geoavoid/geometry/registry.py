@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from types import ModuleType
 
-from .._compiled import njit
+from .._compiled import njit_inline
 from ..exceptions import ModelError
 from . import box, capsule, cylinder, plane, sphere
 
@@ -59,7 +59,7 @@ def code(kind: str) -> int:
     return KINDS.index(kind)
 
 
-@njit
+@njit_inline
 def pair_distance(kind, a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     """The uniform pair tuple of capsule (a, b, r0) against the shape ``prm`` of code ``kind``."""
     if kind == 0:

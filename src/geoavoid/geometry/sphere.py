@@ -19,7 +19,7 @@ from typing import Literal
 
 import numpy as np
 
-from .._compiled import njit
+from .._compiled import njit_inline
 from ..schema import Positive, Vec3
 from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
 from .motion import Motion, Static
@@ -58,7 +58,7 @@ class SphereConfig(ObstacleConfigBase):
         return Sphere(self.name, np.array(self.center) * scale, self.radius * scale, motion)
 
 
-@njit
+@njit_inline
 def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     """Capsule (a, b, r0) against the sphere ``prm``; the uniform pair tuple (see :mod:`.registry`)."""
     ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
