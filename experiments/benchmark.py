@@ -28,6 +28,10 @@ Measured:
   ``qpsolvers.solve_problem`` alone, per solver, on the same QP;
 * scaling with the number of sphere obstacles (1, 10, 100, 1000) and with DOF
   (the 7-DOF Panda and the 32-DOF Talos);
+* other shapes and self-collision: 10 oriented boxes and a floor plane,
+  ``configs/all_shapes.yaml`` (every kind, a moving ball, a self pair), and the
+  Panda with six capsules and the self pairs that share no frame and are
+  clear at the start;
 * the wall time of the paper's Section III run in each mode.
 """
 
@@ -58,10 +62,11 @@ from geoavoid import (
     load_scenario,
     simulate,
 )
+from geoavoid.collision import self_collision_pairs
 from geoavoid.comparison_report import machine
 from geoavoid.exceptions import ModelError
 from geoavoid.fused import FusedStep
-from geoavoid.geometry import Sphere
+from geoavoid.geometry import Box, Plane, Sphere
 from geoavoid.robot import LinkSpec, Robot
 from geoavoid.scenario import Scenario
 from geoavoid.solvers import installed_solvers, solve
@@ -414,6 +419,51 @@ def with_spheres(scenario: Scenario, n: int, rng: np.random.Generator) -> Scenar
     )
 
 
+def with_boxes_and_floor(scenario: Scenario, n: int, rng: np.random.Generator) -> Scenario:
+    """The paper's sphere, ``n`` random oriented boxes 0.3-1.2 m around and a floor 0.35 m below the base."""
+    obstacles: list = [scenario.obstacles[0], Plane("floor", [0.0, 0.0, -0.35], [0.0, 0.0, 1.0])]
+    kin = scenario.robot.kinematics(scenario.q0)
+    while len(obstacles) < n + 2:
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        R = pin.rpy.rpyToMatrix(*rng.uniform(-np.pi, np.pi, 3))
+        box = Box(f"box{len(obstacles)}", direction * rng.uniform(0.3, 1.2), R, rng.uniform(0.02, 0.1, 3))
+        if Scenario("trial", scenario.robot, (box,), scenario.q0, scenario.task,
+                    replace(scenario.potential, weights=np.ones(len(scenario.robot.links))), scenario.dt,
+                    1.0).pairs.evaluate(kin).gap.min() > ROWS.influence_distance:  # fmt: skip
+            obstacles.append(box)
+    weights = np.ones(len(scenario.robot.links) * len(obstacles))
+    return replace(scenario, name=f"{n}_boxes_floor", obstacles=tuple(obstacles),
+                   potential=replace(scenario.potential, weights=weights))  # fmt: skip
+
+
+def self_collision_scenario(base: Scenario) -> Scenario | None:
+    """The Panda with six capsules, no obstacle, its task, and the self pairs sharing no frame that are clear at q0."""
+    try:
+        panda = load_scenario(ROOT / "configs" / "panda_obstacles.yaml")
+    except Exception:  # noqa: BLE001 - the robots extra is optional
+        return None
+    links = [
+        LinkSpec("shoulder", "panda_link0", "panda_link2", 0.08),
+        LinkSpec("upper_arm", "panda_link2", "panda_link4", 0.07),
+        LinkSpec("elbow", "panda_link4", "panda_link5", 0.06),
+        LinkSpec("forearm", "panda_link5", "panda_link6", 0.06),
+        LinkSpec("wrist", "panda_link6", "panda_link7", 0.05),
+        LinkSpec("hand", "panda_link7", "panda_hand", 0.05),
+    ]
+    robot = Robot(panda.robot.model, links, "panda_hand")
+
+    def scene(pairs):
+        weights = np.ones(len(pairs))
+        return Scenario("panda_self", robot, (), panda.q0, panda.task,
+                        replace(panda.potential, weights=weights), panda.dt, panda.duration, self_pairs=pairs)  # fmt: skip
+
+    # Leave out the pairs whose capsules overlap at the start (what an SRDF's "adjacent" / "never" pairs do).
+    everything = scene(self_collision_pairs(robot, "auto"))
+    gap = everything.pairs.evaluate(robot.kinematics(panda.q0)).gap[-len(everything.self_pairs) :]
+    return scene(tuple(p for p, g in zip(everything.self_pairs, gap, strict=True) if g > 0.01))
+
+
 def talos_scenario(base: Scenario) -> Scenario | None:
     """The 32-DOF Talos (fixed base), capsules on the left arm, one sphere near it."""
     from geoavoid.robots import example_robot_data_dir
@@ -522,6 +572,11 @@ def run(quick: bool) -> dict:
 
     rng = np.random.default_rng(1)
     cases = {f"spheres_{n}": with_spheres(paper, n, rng) for n in (1, 10, 100, 1000)}
+    cases["boxes_10_floor"] = with_boxes_and_floor(paper, 10, rng)
+    cases["all_shapes"] = load_scenario(ROOT / "configs" / "all_shapes.yaml")
+    self_scene = self_collision_scenario(paper)
+    if self_scene is not None:
+        cases["panda_self_collision"] = self_scene
     talos = talos_scenario(paper)
     for name, scenario in (("panda_7", panda), ("talos_32", talos)):
         if scenario is not None:
@@ -531,6 +586,11 @@ def run(quick: bool) -> dict:
             )  # fmt: skip
     scaled = scaling_rounds(cases, steps // 2, warmup)
     out["scaling_obstacles"] = {str(n): scaled[f"spheres_{n}"] for n in (1, 10, 100, 1000)}
+    out["shape_scenes"] = {
+        name: {"pairs": cases[name].pairs.n_pairs, "self_pairs": len(cases[name].self_pairs), **scaled[name]}
+        for name in ("boxes_10_floor", "all_shapes", "panda_self_collision")
+        if name in cases
+    }
     out["scaling_dof"] = {
         name: {"nv": cases[name].robot.nv, **scaled[name]} for name in ("panda_7", "talos_32") if name in cases
     }
@@ -551,6 +611,10 @@ def run(quick: bool) -> dict:
         "obstacles_100_over_1_gp": scaling["100"]["gradient_projection"]["median_us"]
         / scaling["1"]["gradient_projection"]["median_us"],
         "obstacles_100_over_1_qp": scaling["100"]["qp_rows_daqp"]["median_us"]
+        / scaling["1"]["qp_rows_daqp"]["median_us"],
+        "obstacles_1000_over_1_gp": scaling["1000"]["gradient_projection"]["median_us"]
+        / scaling["1"]["gradient_projection"]["median_us"],
+        "obstacles_1000_over_1_qp": scaling["1000"]["qp_rows_daqp"]["median_us"]
         / scaling["1"]["qp_rows_daqp"]["median_us"],
         "gradient_projection_over_calls_only_floor": gp
         / (out["floor"]["pinocchio_calls_only"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]),
@@ -631,6 +695,18 @@ def markdown(r: dict) -> str:
     ]
     for n, v in r["scaling_obstacles"].items():
         lines.append(f"| {n} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |")
+    if r.get("shape_scenes"):
+        lines += [
+            "",
+            "## Other shapes and self-collision (fused)",
+            "",
+            "| scene | pairs | self pairs | gradient projection median | QP rows daqp median |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for name, v in r["shape_scenes"].items():
+            lines.append(
+                f"| {name} | {v['pairs']} | {v['self_pairs']} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |"
+            )
     if r["scaling_dof"]:
         lines += [
             "",

@@ -214,3 +214,40 @@ def test_a_weight_vector_of_the_wrong_length_never_reaches_a_kernel(paper_scenar
     bad = replace(paper_scenario.potential, weights=np.ones(3))
     with pytest.raises(ModelError, match="3 weights for 2 pairs"):
         bad.evaluate(ctx.pairs)
+
+
+def test_the_gradient_cutoff_never_drops_a_pair_inside_it(paper_scenario):
+    """evaluate_pairs with a cutoff (the fused step's) against no cutoff, on 300 spheres and boxes around the arm.
+
+    Every distance is the same; every pair with gap <= cutoff has the same gradients, witness and feed-forward.
+    """
+    from geoavoid.collision import evaluate_pairs
+    from geoavoid.geometry import Box
+
+    rng = np.random.default_rng(51)
+    obstacles = []
+    for k in range(300):
+        c = rng.uniform(-0.8, 0.8, 3)
+        motion = ConstantVelocity(rng.normal(size=3) * 0.1)
+        if k % 2:
+            obstacles.append(Sphere(f"s{k}", c, rng.uniform(0.02, 0.1), motion))
+        else:
+            R = pin.rpy.rpyToMatrix(*rng.uniform(-3, 3, 3))
+            obstacles.append(Box(f"b{k}", c, R, rng.uniform(0.02, 0.1, 3), motion))
+    scenario = replace(paper_scenario, obstacles=tuple(obstacles),
+                       potential=replace(paper_scenario.potential, weights=np.ones(600)))
+    pm = scenario.pairs
+    for trial in range(20):
+        q = scenario.q0 + rng.uniform(-0.5, 0.5, scenario.robot.nq)
+        P, JP, _, _, _ = scenario.robot.kinematic_arrays(q)
+        pm.obstacle_state(0.1 * trial)
+        cutoff = 0.1
+        full, cut = pm.buffers(scenario.robot.nv), pm.buffers(scenario.robot.nv)
+        for out, c in ((full, np.inf), (cut, cutoff)):
+            evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.body_velocity, c, *out)
+        np.testing.assert_array_equal(cut[0], full[0])  # gaps
+        np.testing.assert_array_equal(cut[1], full[1])  # centre distances
+        near = full[0] <= cutoff
+        assert 0 < near.sum() < len(near)
+        for a, b in zip(cut[2:], full[2:], strict=True):  # gradients, witness, feed-forward
+            np.testing.assert_array_equal(a[near], b[near])

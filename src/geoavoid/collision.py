@@ -19,7 +19,7 @@ each pair this evaluates, with the compiled routine of B's shape
 * the **feed-forward** rate :math:`n \cdot v_B` [m/s] that a moving obstacle
   adds to :math:`\dot d` (zero for fixed obstacles and links).
 
-Moving obstacles are refreshed from one buffer, :attr:`PairModel.obstacle_params`,
+Moving obstacles are refreshed in one buffer, :attr:`PairModel.body_params`,
 that the plain path and the fused step both read (:meth:`PairModel.obstacle_state`).
 """
 
@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from .robot import KinematicState, Robot
 
 #: Columns of :attr:`PairModel.table`.
-KIND, A_START, A_END, B_START, B_END, OBSTACLE = range(6)
+KIND, A_START, A_END, B_START, B_END, B_ROW = range(6)
 
 
 class PairDistances(NamedTuple):
@@ -81,56 +81,79 @@ def _point(P, i):  # noqa: ANN001, ANN202 - compiled
 
 
 @njit
-def evaluate_pairs(P, JP, table, radius, obstacle_params, obstacle_velocity, cutoff,  # noqa: ANN001, ANN201
+def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # noqa: ANN001, ANN201
                    gap, centre, grad, centre_grad, witness, ff):  # fmt: skip  # compiled
     """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
 
-    Writes ``gap``, ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv)
-    [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m], normal) and
-    ``ff`` (P,) [m/s]. ``radius`` (P, 2) holds (r_A, r_B) [m]. Everything
-    but the distances is written only for pairs with ``gap <= cutoff`` [m]
-    (left as it was elsewhere): a step that reads gradients and rates only
-    there (the potential within lambda, rows within the influence distance;
-    gap <= centre always) passes the largest of those and skips the far
-    pairs' Jacobian products. The distances are exact for every pair. Points and packed rows reach the shape routines
-    as tuples: array views there would cost a reference count each (about 40
-    ns per pair, measured).
+    ``body_params`` (O + S, 16) holds B's packed row of every pair (the
+    obstacles, then one capsule row per self pair, written here from the link
+    points; the self pairs come last in ``table``) and ``body_velocity`` (O + S, 3) [m/s] their velocities (zero for
+    links). Writes ``gap``, ``centre`` (P,) [m], ``grad``, ``centre_grad``
+    (P, nv) [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m],
+    normal) and ``ff`` (P,) [m/s]; ``radius`` (P, 2) holds (r_A, r_B) [m].
+    Everything but the distances is written only for pairs with
+    ``gap <= cutoff`` [m] (left as it was elsewhere): a step that reads
+    gradients and rates only there (the potential within lambda, rows within
+    the influence distance; gap <= centre always) passes the largest of those
+    and skips the far pairs' Jacobian products. The distances are exact for
+    every pair. Points and packed rows reach the shape routines as tuples:
+    array views there would cost a reference count each (about 40 ns per
+    pair, measured).
     """
-    nv = JP.shape[2]
-    for p in range(table.shape[0]):
-        kind, i, j, k, m, o = table[p, 0], table[p, 1], table[p, 2], table[p, 3], table[p, 4], table[p, 5]
-        if o >= 0:
-            q = obstacle_params
-            prm = (q[o, 0], q[o, 1], q[o, 2], q[o, 3], q[o, 4], q[o, 5], q[o, 6], q[o, 7],
-                   q[o, 8], q[o, 9], q[o, 10], q[o, 11], q[o, 12], q[o, 13], q[o, 14], q[o, 15])  # fmt: skip
-        else:  # the other link, as a capsule
-            prm = (P[k, 0], P[k, 1], P[k, 2], P[m, 0], P[m, 1], P[m, 2], radius[p, 1],
-                   0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # fmt: skip
-        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = pair_distance(
-            kind, _point(P, i), _point(P, j), radius[p, 0], prm
-        )
+    q = body_params
+    p = table.shape[0] - 1
+    while p >= 0 and table[p, 3] >= 0:  # the self pairs, last in the table: the other link's capsule row
+        k, m, o = table[p, 3], table[p, 4], table[p, 5]
+        for x in range(3):
+            q[o, x] = P[k, x]
+            q[o, 3 + x] = P[m, x]
+        q[o, 6] = radius[p, 1]
+        p -= 1
+    near = np.empty(table.shape[0], dtype=np.int64)
+    n_near = 0
+    for p in range(table.shape[0]):  # every distance; the loop stays small
+        g, c = _pair(p, P, table, radius, q)[2:10:7]
         gap[p], centre[p] = g, c
-        if not g <= cutoff:
-            continue  # a far pair: its witness, feed-forward and gradient rows are not written
-        witness[p, 0], witness[p, 1], witness[p, 2], witness[p, 3], witness[p, 4] = t, u, qx, qy, qz
-        witness[p, 5], witness[p, 6], witness[p, 7] = nx, ny, nz
-        if o >= 0:
-            ff[p] = nx * obstacle_velocity[o, 0] + ny * obstacle_velocity[o, 1] + nz * obstacle_velocity[o, 2]
-        else:
-            ff[p] = 0.0
+        if g <= cutoff:
+            near[n_near] = p
+            n_near += 1
+    for n in range(n_near):  # the near pairs again (the same call, the same numbers), with all the rest
+        p = near[n]
+        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q)
+        _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity,
+                   grad, centre_grad, witness, ff)  # fmt: skip
+
+
+@njit_inline
+def _pair(p, P, table, radius, q):  # noqa: ANN001, ANN202 - compiled
+    """The uniform pair tuple of pair p, B's packed row read from ``q`` as a tuple."""
+    kind, i, j, o = table[p, 0], table[p, 1], table[p, 2], table[p, 5]
+    prm = (q[o, 0], q[o, 1], q[o, 2], q[o, 3], q[o, 4], q[o, 5], q[o, 6], q[o, 7],
+           q[o, 8], q[o, 9], q[o, 10], q[o, 11], q[o, 12], q[o, 13], q[o, 14], q[o, 15])  # fmt: skip
+    return pair_distance(kind, _point(P, i), _point(P, j), radius[p, 0], prm)
+
+
+@njit_inline
+def _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity, grad, centre_grad, witness, ff):  # noqa: ANN001, ANN202, E501
+    """Witness, feed-forward and both gradients of pair p [m/rad]."""
+    i, j, k, m, o = table[p, 1], table[p, 2], table[p, 3], table[p, 4], table[p, 5]
+    witness[p, 0], witness[p, 1], witness[p, 2], witness[p, 3], witness[p, 4] = t, u, qx, qy, qz
+    witness[p, 5], witness[p, 6], witness[p, 7] = nx, ny, nz
+    ff[p] = nx * body_velocity[o, 0] + ny * body_velocity[o, 1] + nz * body_velocity[o, 2]
+    nv = JP.shape[2]
+    for v in range(nv):
+        grad[p, v] = 0.0
+        centre_grad[p, v] = 0.0
+    _point_gradient(grad, p, -1.0, nx, ny, nz, t, JP, i, j)
+    if k >= 0:
+        _point_gradient(grad, p, 1.0, nx, ny, nz, u, JP, k, m)
+    if tc == t and cx == nx and cy == ny and cz == nz:  # every kind but the cylinder: the same gradient
         for v in range(nv):
-            grad[p, v] = 0.0
-            centre_grad[p, v] = 0.0
-        _point_gradient(grad, p, -1.0, nx, ny, nz, t, JP, i, j)
-        if o < 0:
-            _point_gradient(grad, p, 1.0, nx, ny, nz, u, JP, k, m)
-        if tc == t and cx == nx and cy == ny and cz == nz:  # every kind but the cylinder: the same gradient
-            for v in range(nv):
-                centre_grad[p, v] = grad[p, v]
-        else:
-            _point_gradient(centre_grad, p, -1.0, cx, cy, cz, tc, JP, i, j)
-            if o < 0:
-                _point_gradient(centre_grad, p, 1.0, cx, cy, cz, u, JP, k, m)
+            centre_grad[p, v] = grad[p, v]
+    else:
+        _point_gradient(centre_grad, p, -1.0, cx, cy, cz, tc, JP, i, j)
+        if k >= 0:
+            _point_gradient(centre_grad, p, 1.0, cx, cy, cz, u, JP, k, m)
 
 
 def self_collision_pairs(
@@ -191,11 +214,13 @@ class PairModel:
 
     * :attr:`table` (P, 6) int64: B's kind code, A's start and end point
       (indices into the robot's link points), B's start and end point (-1 for
-      an obstacle), B's obstacle index (-1 for a link);
+      an obstacle), B's row in :attr:`body_params`;
     * :attr:`radius` (P, 2) [m]: the capsule radii r_A and r_B (0 for an obstacle);
-    * :attr:`obstacle_params` (O, 16) [m]: each obstacle's packed row (its
-      kind's layout) at the last :meth:`obstacle_state` time, and
-      :attr:`obstacle_velocity` (O, 3) [m/s].
+    * :attr:`body_params` (O + S, 16) [m]: each obstacle's packed row (its
+      kind's layout) at the last :meth:`obstacle_state` time, then one capsule
+      row per self pair (written at each evaluation), and
+      :attr:`body_velocity` (O + S, 3) [m/s]; :attr:`obstacle_params` and
+      :attr:`obstacle_velocity` are their first O rows.
 
     Args:
         robot: The robot; its links are the A sides.
@@ -207,6 +232,7 @@ class PairModel:
     """
 
     def __init__(self, robot: Robot, obstacles: Sequence[Obstacle], self_pairs: Sequence[tuple[str, str]] = ()) -> None:
+        # Environment pairs first, then the self pairs: evaluate_pairs finds the self pairs at the end.
         self.links = tuple(robot.links)
         self.obstacles = tuple(obstacles)
         self.self_pairs = tuple((str(a), str(b)) for a, b in self_pairs)
@@ -216,15 +242,16 @@ class PairModel:
         rows, radii, names, link_a, link_b, obstacle = [], [], [], [], [], []
         for n, lk in enumerate(self.links):
             for o, ob in enumerate(self.obstacles):
-                rows.append([codes[o], ends[n, 0], ends[n, 1], -1, -1, o])
+                rows.append([codes[o], ends[n, 0], ends[n, 1], -1, -1, o])  # B's row: the obstacle's
                 radii.append([lk.radius, 0.0])
                 names.append(f"{lk.name}-{ob.name}")
                 link_a.append(n), link_b.append(-1), obstacle.append(o)
-        for a, b in self.self_pairs:
+        for s_index, (a, b) in enumerate(self.self_pairs):
             if a not in index or b not in index:
                 raise ModelError(f"self pair {a}-{b}: unknown link; links: {list(index)}")
             na, nb = index[a], index[b]
-            rows.append([registry.CAPSULE, ends[na, 0], ends[na, 1], ends[nb, 0], ends[nb, 1], -1])
+            row = len(self.obstacles) + s_index  # B's row: after the obstacles
+            rows.append([registry.CAPSULE, ends[na, 0], ends[na, 1], ends[nb, 0], ends[nb, 1], row])
             radii.append([self.links[na].radius, self.links[nb].radius])
             names.append(f"{a}-{b}")
             link_a.append(na), link_b.append(nb), obstacle.append(-1)
@@ -238,8 +265,12 @@ class PairModel:
         self.other_link = np.array(link_b, dtype=np.int64)
         self.obstacle_index = np.array(obstacle, dtype=np.int64)
         self.base_params = np.array([ob.params() for ob in self.obstacles], dtype=float).reshape(-1, PARAM_WIDTH)
-        self.obstacle_params = self.base_params.copy()
-        self.obstacle_velocity = np.zeros((len(self.obstacles), 3))
+        n_obs, n_self = len(self.obstacles), len(self.self_pairs)
+        self.body_params = np.zeros((n_obs + n_self, PARAM_WIDTH))
+        self.body_params[:n_obs] = self.base_params
+        self.body_velocity = np.zeros((n_obs + n_self, 3))
+        self.obstacle_params = self.body_params[:n_obs]  # views: refreshed in place
+        self.obstacle_velocity = self.body_velocity[:n_obs]
         self.moving = tuple(o for o, ob in enumerate(self.obstacles) if ob.motion.moving)
         self._slots = [registry.shape(ob.kind).POINT_SLOTS for ob in self.obstacles]
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
@@ -288,11 +319,11 @@ class PairModel:
 
     def evaluate(self, kin: KinematicState, t: float = 0.0) -> PairDistances:
         """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s]."""
-        params, velocity = self.obstacle_state(t)
+        self.obstacle_state(t)
         gap, centre, grad, centre_grad, witness, ff = self.buffers(kin.J.shape[1])
         if self.n_pairs:
-            evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, params, velocity, np.inf,
-                           gap, centre, grad, centre_grad, witness, ff)  # fmt: skip
+            evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, self.body_params, self.body_velocity,
+                           np.inf, gap, centre, grad, centre_grad, witness, ff)  # fmt: skip
         t_a, n = witness[:, 0], witness[:, 5:8]
         a = kin.points[self.table[:, A_START]]
         b = kin.points[self.table[:, A_END]]
