@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from pydantic import Field
 
-from .._compiled import njit_inline
+from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import AngleVec3, Positive, Vec3
 from .base import ObstacleConfigBase, check_point, packed
@@ -83,7 +83,7 @@ class BoxConfig(ObstacleConfigBase):
         return Box(self.name, np.array(self.center) * scale, R, np.array(self.half_extents) * scale, motion)
 
 
-@njit_inline
+@njit
 def _outside_sq(x0, u, h, t):  # noqa: ANN001, ANN202 - compiled
     """:math:`f(t) = \\sum_j \\max(|x0_j + t u_j| - h_j, 0)^2` [m^2]."""
     f = 0.0
@@ -94,7 +94,7 @@ def _outside_sq(x0, u, h, t):  # noqa: ANN001, ANN202 - compiled
     return f
 
 
-@njit_inline
+@njit
 def _inside(x0, u, h, t):  # noqa: ANN001, ANN202 - compiled
     """:math:`g(t) = \\max_j (|x0_j + t u_j| - h_j)` [m] and its axis j and side (+1 or -1)."""
     best, axis, side = -1e300, 0, 1.0
@@ -106,7 +106,7 @@ def _inside(x0, u, h, t):  # noqa: ANN001, ANN202 - compiled
     return best, axis, side
 
 
-@njit_inline
+@njit
 def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     """Capsule (a, b, r0) against the box ``prm``; the uniform pair tuple (see :mod:`.registry`)."""
     c, R, h = prm[0:3], prm[3:12], prm[12:15]

@@ -24,7 +24,7 @@ from typing import Literal
 
 import numpy as np
 
-from .._compiled import njit, njit_inline
+from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import Positive, Vec3
 from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
@@ -292,7 +292,7 @@ def capsule_cylinder_pair(a, b, base, top, radius):  # noqa: ANN001, ANN201 - co
     return t, sdf, qx, qy, qz, gx, gy, gz
 
 
-@njit_inline
+@njit
 def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     """Capsule (a, b, r0) against the cylinder ``prm``; the uniform pair tuple (see :mod:`.registry`).
 

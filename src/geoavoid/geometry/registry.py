@@ -19,6 +19,10 @@ capsule to the obstacle, and the centre distance [m] with its own parameter
 and normal (for the cylinder, the distance between the axis segments; for
 every other shape the same t and n as the gap).
 
+The small routines (sphere, capsule, plane) are inlined into the callers
+(``njit_inline``); the long ones (box, cylinder) are called, so that each is
+compiled once.
+
 Adding a shape: one module with those parts, one line in :data:`SHAPES`, and
 one line in :func:`pair_distance` (numba cannot call through a table of
 functions without an experimental feature, so the dispatch is spelled out).
