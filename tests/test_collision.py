@@ -251,3 +251,27 @@ def test_the_gradient_cutoff_never_drops_a_pair_inside_it(paper_scenario):
         assert 0 < near.sum() < len(near)
         for a, b in zip(cut[2:], full[2:], strict=True):  # gradients, witness, feed-forward
             np.testing.assert_array_equal(a[near], b[near])
+
+
+@pytest.mark.parametrize("config", ["moving_sphere", "all_shapes"])
+def test_new_configs_run_through_the_cli_with_the_obstacle_motion_in_the_time_series(config, tmp_path, capsys):
+    import csv
+
+    from geoavoid.cli import main
+
+    out = tmp_path / config
+    assert main(["run", str(CONFIGS / f"{config}.yaml"), "--out", str(out)]) == 0
+    assert {"summary.json", "distances.png", "scene.png"} <= {p.name for p in out.iterdir()}
+    path = CONFIGS / f"{config}.yaml"
+    scenario = build_scenario(load_config(path), path)
+    controller = build_controllers(load_config(path), path)[0].name
+    with open(out / f"timeseries_{controller}.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert all(f"gap_{name}" in rows[0] for name in scenario.pairs.names)
+    ball = next(ob for ob in scenario.obstacles if ob.name == "ball")
+    for row in (rows[0], rows[len(rows) // 2], rows[-1]):
+        t = float(row["t"])
+        expected = scenario.pairs.params_at(t)[0][scenario.obstacles.index(ball), :3]
+        got = [float(row[f"ball_{axis}"]) for axis in "xyz"]
+        np.testing.assert_allclose(got, expected, atol=1e-12)
+    assert float(rows[0]["ball_z"]) != float(rows[-1]["ball_z"])  # it moved

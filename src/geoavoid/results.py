@@ -49,6 +49,10 @@ class SimulationResult:
         slack_norm: Norm of the task slack, shape (N,).
         wall_time: Wall time of the whole loop [s].
         stopped: Why the run stopped early ("" when it ran to the end).
+        moving_obstacles: Names of the obstacles that move.
+        obstacle_position: Where each moving obstacle's reference point is (the
+            sphere's or box's centre, the cylinder's base, the capsule's start,
+            the plane's point) at each sample [m], shape (N, len(moving_obstacles), 3).
     """
 
     scenario: str
@@ -74,6 +78,8 @@ class SimulationResult:
     slack_norm: np.ndarray
     wall_time: float
     stopped: str = ""
+    moving_obstacles: tuple[str, ...] = ()
+    obstacle_position: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -172,6 +178,8 @@ class SimulationResult:
             "active_pairs",
             "slack_norm",
         ]
+        for name in self.moving_obstacles:
+            header += [f"{name}_x", f"{name}_y", f"{name}_z"]
         writer.writerow(header)
         qdot_norm = self.qdot_norm
         for k in range(len(self.t)):
@@ -193,6 +201,8 @@ class SimulationResult:
                 str(self.active_pairs[k]),
                 f"{self.slack_norm[k]:.12g}",
             ]
+            if self.obstacle_position is not None:
+                row += [f"{v:.12g}" for v in self.obstacle_position[k].ravel()]
             writer.writerow(row)
         return buffer.getvalue()
 

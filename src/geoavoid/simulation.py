@@ -135,4 +135,13 @@ def simulate(
             progress(k, n)
     log.fill_errors(lambda t, p, R: scenario.task.pose_error(t, p, R, p0, R0))  # deferred ones, in the wall time
     wall = time.perf_counter() - start
-    return log.finish(scenario.name, controller.name, controller.mode, wall, stopped)
+    result = log.finish(scenario.name, controller.name, controller.mode, wall, stopped)
+    moving = scenario.pairs.moving
+    if not moving:
+        return result
+    # Where the moving obstacles were at each sample (for the record; outside the timed loop).
+    position = np.array([scenario.pairs.params_at(float(t))[0][list(moving), :3] for t in result.t]).reshape(
+        len(result.t), len(moving), 3
+    )
+    names = tuple(scenario.obstacles[o].name for o in moving)
+    return replace(result, moving_obstacles=names, obstacle_position=position)
