@@ -178,3 +178,15 @@ def test_console_script_exit_status_and_no_traceback(tmp_path):
     )
     assert proc.returncode == 2
     assert proc.stderr == f"error: {config}: task.dt: input should be greater than 0; got -1\n"
+
+
+def test_numbers_are_read_as_yaml_1_2_reads_them(tmp_path):
+    """``1e-9`` and ``1e-4`` are floats (PyYAML's YAML 1.1 reads them as strings); ``yes`` is a string."""
+    text = PAPER.read_text().replace("kp: 1.0e-4", "kp: 1e-4").replace("name: paper_simulation", "name: yes")
+    text += "  - {name: qp, mode: qp, solver: osqp, k: 1.0, solver_settings: {eps_abs: 1e-9, eps_rel: 1e-9}}\n"
+    path = tmp_path / "numbers.yaml"
+    path.write_text(text)
+    cfg = load_config(path)
+    assert cfg.potential.kp == 1e-4 and cfg.name == "yes"
+    assert cfg.controllers[-1].solver_settings == {"eps_abs": 1e-9, "eps_rel": 1e-9}
+    assert isinstance(cfg.controllers[-1].solver_settings["eps_abs"], float)

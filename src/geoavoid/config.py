@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-import yaml
+from ruamel.yaml import YAML, YAMLError
+from ruamel.yaml.constructor import DuplicateKeyError
 from pydantic import BaseModel, BeforeValidator, Field, ValidationError, model_validator
 
 from .collision import self_collision_pairs
@@ -393,21 +394,20 @@ def _short(value: Any) -> str:
 # ---------------------------------------------------------------- loading
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe YAML loader that refuses a key given twice in one mapping."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
+def _yaml() -> YAML:
+    """A safe YAML 1.2 reader (ruamel.yaml): ``1e-9`` is a float, ``yes`` a string, a repeated key an error."""
+    reader = YAML(typ="safe", pure=True)
+    reader.allow_duplicate_keys = False
+    return reader
 
 
 def read_yaml(path: str | Path) -> Any:
-    """Read a YAML file; raise :class:`ConfigError` if missing, unreadable or invalid."""
+    """Read a YAML 1.2 file; raise :class:`ConfigError` if missing, unreadable or invalid.
+
+    Numbers are read as YAML 1.2 reads them (``1e-9`` and ``1.0e-4`` are
+    floats; PyYAML's YAML 1.1 would make the first a string); a key given twice
+    in one mapping is refused with its line.
+    """
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -416,8 +416,12 @@ def read_yaml(path: str | Path) -> Any:
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(str(path), "", f"cannot read the file ({err.__class__.__name__}: {err})") from err
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader
-    except yaml.YAMLError as err:
+        data = _yaml().load(text)
+    except DuplicateKeyError as err:
+        mark = err.problem_mark
+        key = str(err.problem).split('"')[1] if '"' in str(err.problem) else "?"
+        raise ConfigError(str(path), "", f"duplicate key {key!r} at line {mark.line + 1}") from err
+    except YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
