@@ -62,4 +62,4 @@ controllers:
     mode: qp
     solver: daqp
     k: 0.01
-    distance_rows: {form: cbf, safe_distance: 10, influence_distance: 60, gamma: 2}
+    distance_rows: {form: cbf, safe_distance: 10, influence_distance: 60, gamma: 4}   # gamma = 2 would be the damper above: xi / (d_in - d_s)

@@ -5,6 +5,7 @@
 name: paper_experiment
 description: Section IV experiment, balloon (sphere) obstacle, min-norm vs gradient projection
 units: mm            # lengths, linear velocities and kp below are in mm (kp in mm^-2)
+paper_figure: true   # also write fig5.png: the paper's Fig. 5 (centre distances, u1/f1/u2/f2)
 
 robot:
   dh:

@@ -5,6 +5,7 @@
 name: paper_simulation
 description: Section III simulation, sphere obstacle, min-norm (u1/f1) vs gradient projection (u2/f2)
 units: mm            # lengths, linear velocities and kp below are in mm (kp in mm^-2)
+paper_figure: true   # also write fig5.png: the paper's Fig. 5 (centre distances, u1/f1/u2/f2)
 
 robot:
   dh:

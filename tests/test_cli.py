@@ -30,10 +30,10 @@ def paper_run(tmp_path_factory):
 def test_run_writes_every_output(paper_run):
     names = {p.name for p in paper_run.iterdir()}
     assert names == {
-        "summary.json", "distances.png", "scene.png",
+        "summary.json", "distances.png", "fig5.png", "scene.png",
         "timeseries_minimum_norm.csv", "timeseries_gradient_projection.csv",
     }
-    for png in ("distances.png", "scene.png"):
+    for png in ("distances.png", "fig5.png", "scene.png"):
         assert (paper_run / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -190,3 +190,23 @@ def test_numbers_are_read_as_yaml_1_2_reads_them(tmp_path):
     assert cfg.potential.kp == 1e-4 and cfg.name == "yes"
     assert cfg.controllers[-1].solver_settings == {"eps_abs": 1e-9, "eps_rel": 1e-9}
     assert isinstance(cfg.controllers[-1].solver_settings["eps_abs"], float)
+
+
+def test_figures_group_pairs_by_obstacle_and_need_no_obstacle(tmp_path, recwarn):
+    """Panels per obstacle and one for the self pairs; a scene without obstacles draws without a warning;
+    fig5.png only where the config asks for it."""
+    from geoavoid.report import _panels
+
+    groups = _panels(["a-ball", "b-ball", "a-wall", "a-b"], ["a", "b"])
+    assert groups == {"ball": [0, 1], "wall": [2], "self-collision": [3]}
+    config = _paper_dict()
+    config["obstacles"] = []
+    config.pop("paper_figure")
+    config["task"]["duration"] = 0.05
+    path = tmp_path / "empty.yaml"
+    path.write_text(yaml.safe_dump(config))
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0
+    assert (out / "distances.png").is_file() and (out / "scene.png").is_file()
+    assert not (out / "fig5.png").exists()
+    assert not [w for w in recwarn.list if issubclass(w.category, UserWarning)], [str(w.message) for w in recwarn.list]

@@ -23,7 +23,7 @@ from . import __version__
 from .config import build_controllers, build_scenario, load_config
 from .exceptions import ConfigError, GeoavoidError
 from .files import atomic_write, write_json, write_text
-from .report import plot_distances, plot_scene, summary_table
+from .report import plot_distances, plot_fig5, plot_gaps, plot_scene, summary_table
 from .simulation import simulate
 
 logger = logging.getLogger(__name__)
@@ -103,6 +103,8 @@ def run(config: str, out: str | None) -> int:
     }
     write_json(out_dir / "summary.json", summary)
     plot_distances(scenario, results, out_dir / "distances.png")
+    if cfg.paper_figure:
+        plot_fig5(scenario, results, out_dir / "fig5.png")
     plot_scene(scenario, results, out_dir / "scene.png")
     print(summary_table(results))
     for res in results:
@@ -147,7 +149,6 @@ def compare(config: str, out: str | None) -> int:
     """``geoavoid compare``: the matrix of a comparison config, resumable."""
     from .comparison import prepare, run_matrix
     from .comparison_report import (
-        plot_overlay,
         plot_solve_times,
         read_results_csv,
         report_markdown,
@@ -189,7 +190,7 @@ def compare(config: str, out: str | None) -> int:
         write_text(out_dir / "results.csv", results_csv(ordered))
         progress(i + 1, total)
     ordered = read_results_csv(out_dir / "results.csv")
-    # Figures: Fig. 5 of every controller per scenario (QP from the first solver that finished).
+    # Figures: the gaps of every controller per scenario (QP from the first solver that finished).
     solve_times: dict[str, list[np.ndarray]] = {}
     for scenario_name, scenario in comparison.scenarios.items():
         series: dict[str, dict[str, Any]] = {}
@@ -204,9 +205,13 @@ def compare(config: str, out: str | None) -> int:
                 solve_times.setdefault(label, []).append(data["solve_time"])
             if run.controller not in series:
                 series[run.controller] = data
-        contact = sorted(set(np.round((scenario.pairs.obstacle_radius + scenario.pairs.r0) * 1e3, 9)))
         if series:
-            plot_overlay(scenario_name, series, contact, out_dir / f"distances_{scenario_name}.png")
+            plot_gaps(
+                f"{scenario_name}: surface gap of each pair, every controller (0 = contact)",
+                scenario.pairs.names, scenario.robot.link_names,
+                {name: (data["t"], data["gap"]) for name, data in series.items()},
+                out_dir / f"distances_{scenario_name}.png",
+            )  # fmt: skip
     if solve_times:
         plot_solve_times({k: np.concatenate(v) for k, v in solve_times.items()}, out_dir / "solve_times.png")
     write_text(out_dir / "report.md", report_markdown(comparison, ordered, versions()))

@@ -196,33 +196,6 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return out
 
 
-def plot_overlay(
-    scenario: str, series: dict[str, dict[str, np.ndarray]], contact_mm: Sequence[float], path: Path
-) -> Path:
-    """Fig. 5 of every controller on one scenario: centre distance [mm] of each pair."""
-    fig, ax = plt.subplots(figsize=(8, 5))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    styles = ["-", "--", "-.", ":"]
-    for i, (label, data) in enumerate(series.items()):
-        for j, name in enumerate(data["pair_names"]):
-            ax.plot(
-                data["t"],
-                data["centre"][:, j] * 1e3,
-                styles[j % 4],
-                color=colors[i % len(colors)],
-                label=f"{name} ({label})",
-            )
-    for value in contact_mm:
-        ax.axhline(value, color="k", linestyle=":", linewidth=1)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("distance from obstacle core to link [mm]")
-    ax.set_title(f"{scenario}: every controller")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    return _save(fig, path)
-
-
 def plot_solve_times(times: dict[str, np.ndarray], path: Path) -> Path:
     """Distribution of the per-step solve time [us] of each solver (QP runs pooled)."""
     fig, ax = plt.subplots(figsize=(max(5, 1.1 * len(times) + 2), 4.5))

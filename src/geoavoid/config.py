@@ -25,9 +25,9 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
+from pydantic import BaseModel, BeforeValidator, Field, ValidationError, model_validator
 from ruamel.yaml import YAML, YAMLError
 from ruamel.yaml.constructor import DuplicateKeyError
-from pydantic import BaseModel, BeforeValidator, Field, ValidationError, model_validator
 
 from .collision import self_collision_pairs
 from .controllers.base import Controller
@@ -277,6 +277,7 @@ class ExperimentConfig(_Model):
     name: Name | None = None
     description: str = ""
     units: Literal["m", "mm"] = "m"
+    paper_figure: bool = False  # also write fig5.png, the paper's Fig. 5 (centre distances to spheres)
     robot: RobotConfig
     obstacles: list[ObstacleConfig] = []
     task: TaskConfig

@@ -25,12 +25,81 @@ def _save(fig: plt.Figure, path: str | Path) -> Path:
     return out
 
 
-def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path, title: str = "") -> Path:
-    """Fig. 5: centre distance [mm] of each (link, obstacle) pair against time, per controller.
+def _panels(pair_names: Sequence[str], link_names: Sequence[str]) -> dict[str, list[int]]:
+    """Pairs grouped by their body B: one group per obstacle, one for every self (link-link) pair."""
+    groups: dict[str, list[int]] = {}
+    for j, name in enumerate(pair_names):
+        body = name.split("-", 1)[1]
+        groups.setdefault("self-collision" if body in link_names else body, []).append(j)
+    return groups
 
-    The dotted lines are the contact distances :math:`r + r_0` of each pair.
-    Curves of the paper's links and modes carry its labels: u1, f1 (upper arm,
-    forearm, minimum norm) and u2, f2 (gradient projection).
+
+def plot_gaps(
+    title: str,
+    pair_names: Sequence[str],
+    link_names: Sequence[str],
+    series: dict[str, tuple[np.ndarray, np.ndarray]],
+    path: str | Path,
+) -> Path:
+    """The signed surface gap [mm] of every pair against time: one panel per obstacle (and one for self pairs).
+
+    ``series`` maps a controller's name to ``(t [s], gap (N, P) [m])``. Gap 0 is
+    contact for every shape. Colour: the controller; line style: the pair's
+    first link (or the self pair). Pairs that no controller brings into contact
+    are drawn faded. The legend stands outside the panels.
+    """
+    groups = _panels(pair_names, link_names)
+    n = max(len(groups), 1)
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols + 2.6, 3.2 * rows), squeeze=False, sharex=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    contact = np.zeros(len(pair_names), dtype=bool)
+    for _, gap in series.values():
+        if len(gap):
+            contact |= (gap < 0.0).any(axis=0)
+    styles: dict[str, str] = {}
+    for k, (body, members) in enumerate(groups.items()):
+        ax = axes[k // cols][k % cols]
+        for i, (t, gap) in enumerate(series.values()):
+            for j in members:
+                key = pair_names[j] if body == "self-collision" else pair_names[j].split("-", 1)[0]
+                style = styles.setdefault(key, _LINESTYLES[len(styles) % len(_LINESTYLES)])
+                ax.plot(t, gap[:, j] * 1e3, style, color=colors[i % len(colors)], linewidth=1.4,
+                        alpha=1.0 if contact[j] else 0.35)  # fmt: skip
+        ax.axhline(0.0, color="k", linewidth=0.8)
+        ax.set_title(body, fontsize=10)
+        ax.grid(True, alpha=0.3)
+        if k % cols == 0:
+            ax.set_ylabel("gap [mm]")
+        if k // cols == rows - 1:
+            ax.set_xlabel("t [s]")
+    for k in range(len(groups), rows * cols):
+        axes[k // cols][k % cols].set_visible(False)
+    handles = [plt.Line2D([], [], color=colors[i % len(colors)], linewidth=2, label=c) for i, c in enumerate(series)]
+    handles += [plt.Line2D([], [], color="0.3", linestyle=st, label=key) for key, st in styles.items()]
+    handles.append(plt.Line2D([], [], color="0.3", alpha=0.35, label="faded: never in contact"))
+    fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False)
+    fig.suptitle(title or "surface gap of each pair (0 = contact)", fontsize=11)
+    fig.tight_layout(rect=(0, 0, 1 - 2.4 / (4.2 * cols + 2.6), 0.95))
+    return _save(fig, path)
+
+
+def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path, title: str = "") -> Path:
+    """The signed gap of every pair for every controller (:func:`plot_gaps`): the main figure of a run."""
+    series = {res.controller: (res.t, res.gap) for res in results}
+    names = scenario.pairs.names
+    return plot_gaps(title or f"{scenario.name}: surface gap of each pair (0 = contact)", names,
+                     scenario.robot.link_names, series, path)  # fmt: skip
+
+
+def plot_fig5(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
+    """The paper's Fig. 5: centre distance [mm] of each (link, sphere) pair against time, per controller.
+
+    For the paper configs (``paper_figure: true``), whose obstacles are spheres:
+    the dotted line is the contact distance :math:`r + r_0`, and the curves of
+    the paper's links and modes carry its labels u1, f1 (upper arm, forearm,
+    minimum norm) and u2, f2 (gradient projection).
     """
     fig, ax = plt.subplots(figsize=(7, 4.5))
     pairs = scenario.pairs
@@ -43,20 +112,15 @@ def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path
             label = f"{name} ({res.controller})"
             if res.mode in paper_index and link in paper_link:
                 label = f"{paper_link[link]}{paper_index[res.mode]}: {label}"
-            ax.plot(
-                res.t,
-                res.centre[:, j] * 1e3,
-                _LINESTYLES[j % len(_LINESTYLES)],
-                color=colors[i % len(colors)],
-                label=label,
-            )
+            ax.plot(res.t, res.centre[:, j] * 1e3, _LINESTYLES[j % len(_LINESTYLES)], color=colors[i % len(colors)],
+                    label=label)  # fmt: skip
     contact = sorted(set(np.round((pairs.obstacle_radius + pairs.r0) * 1e3, 9)))
     for value in contact:
         ax.axhline(value, color="k", linestyle=":", linewidth=1)
         ax.annotate(f"r + r0 = {value:g} mm", (0, value), textcoords="offset points", xytext=(4, 3), fontsize=8)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("distance from obstacle core to link [mm]")
-    ax.set_title(title or f"{scenario.name}: link-obstacle distances (Fig. 5)")
+    ax.set_ylabel("distance from sphere centre to link [mm]")
+    ax.set_title(f"{scenario.name}: link-sphere distances (Fig. 5)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
@@ -71,9 +135,15 @@ def _draw_obstacles(ax, scenario: Scenario, t: float, color: str, only: Sequence
 
 
 def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
-    """3-D view [mm] of the links at t = 0 and at the end, one panel per controller."""
+    """3-D view [mm] of the link capsules (with their radii) at t = 0 and at the end, one panel per controller.
+
+    Obstacles are drawn where they are at t = 0 (red); moving ones also where
+    they are at the end (orange).
+    """
+    from .geometry import capsule
+
     n = max(len(results), 1)
-    fig = plt.figure(figsize=(5 * n, 5))
+    fig = plt.figure(figsize=(5 * n, 5.4))
     robot = scenario.robot
     for i, res in enumerate(results):
         ax = fig.add_subplot(1, n, i + 1, projection="3d")
@@ -81,30 +151,24 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
         if scenario.pairs.moving and len(res.t):  # moving obstacles: also where they are at the end
             _draw_obstacles(ax, scenario, float(res.t[-1]), "tab:orange", scenario.pairs.moving)
         if len(res.t) == 0:
-            ax.set_title(f"{res.controller}: stopped before the first step")
+            ax.set_title(f"{res.controller}: stopped before the first step", fontsize=10)
             continue
-        for q, style, label in ((res.q[0], "o-", "t = 0"), (res.q[-1], "s-", f"t = {res.t[-1]:g} s")):
+        for q, color, label in ((res.q[0], "tab:blue", "t = 0"), (res.q[-1], "tab:green", f"t = {res.t[-1]:g} s")):
             kin = robot.kinematics(q)
             if label == "t = 0":
                 for k, name in enumerate(robot.point_names):
                     x, y, z = kin.points[k] * 1e3
                     ax.text(x, y, z, f" {name}", fontsize=7, color="tab:blue")
-            for j, (a, b) in enumerate(zip(kin.segment_start, kin.segment_end, strict=True)):
+            for a, b, link in zip(kin.segment_start, kin.segment_end, robot.links, strict=True):
+                capsule.draw(ax, np.concatenate([a, b, [link.radius]]), color)
                 seg = np.array([a, b]) * 1e3
-                ax.plot(
-                    seg[:, 0],
-                    seg[:, 1],
-                    seg[:, 2],
-                    style,
-                    color="tab:blue" if label == "t = 0" else "tab:green",
-                    linewidth=3,
-                    label=label if j == 0 else None,
-                )
-        ax.set_title(res.controller)
+                ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color=color, linewidth=1)
+            ax.plot([], [], "-", color=color, linewidth=6, alpha=0.4, label=label)
+        ax.set_title(res.controller, fontsize=10)
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.set_zlabel("z [mm]")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left")
         try:
             ax.set_box_aspect((1, 1, 1))
             limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
@@ -114,7 +178,7 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
             ax.set_zlim3d(centre[2] - half, centre[2] + half)
         except AttributeError:  # pragma: no cover - old matplotlib
             pass
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.04, top=0.92, wspace=0.08)  # titles inside the figure
     return _save(fig, path)
 
 
