@@ -37,7 +37,7 @@ def _finite(result):
     for name in ("q", "qdot", "gap", "centre", "H", "ee_position_error", "ee_orientation_error", "sigma_min", "slack_norm"):
         assert np.all(np.isfinite(getattr(result, name))), name
     summary = result.summary()
-    assert summary["steps"] == result.steps
+    assert summary["samples"] == result.steps + 1
     return summary
 
 

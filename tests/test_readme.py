@@ -1,4 +1,4 @@
-"""The README's Python example runs as written."""
+"""The README's examples run as written and print what it says."""
 
 from __future__ import annotations
 
@@ -6,12 +6,44 @@ import re
 
 from conftest import ROOT
 
+from geoavoid.cli import main
+
 
 def test_readme_python_examples_run(monkeypatch, capsys):
+    """Every python block of the README runs, and prints the active rows it says it prints."""
     monkeypatch.chdir(ROOT)
     text = (ROOT / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert blocks
     for block in blocks:
         exec(compile(block, "README.md", "exec"), {})
-    assert "ok" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "ok" in out and "('upper_arm-sphere', 'forearm-sphere')" in out
+
+
+def test_readme_table_is_what_the_paper_run_prints(tmp_path, capsys):
+    """The table under "What the paper run gives" is, line for line, what `geoavoid run` prints."""
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## What the paper run gives") :]
+    block = re.search(r"```\n(controller .*?)```", section, flags=re.S).group(1).strip().splitlines()
+    assert main(["run", str(ROOT / "configs" / "paper_simulation.yaml"), "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[: len(block)] == block
+
+
+def test_readme_yaml_blocks_are_valid_configs(tmp_path):
+    """Every complete config the README shows (a block with robot, task, potential and controllers) loads."""
+    from geoavoid.config import load_config
+
+    text = (ROOT / "README.md").read_text()
+    checked = 0
+    for block in re.findall(r"```yaml\n(.*?)```", text, flags=re.S):
+        if all(f"\n{key}:" in "\n" + block for key in ("robot", "task", "potential", "controllers")):
+            path = tmp_path / f"readme_{checked}.yaml"
+            path.write_text(block.replace("      # ...\n", ""))
+            checked += 1
+            try:
+                load_config(path)
+            except Exception as err:  # noqa: BLE001 - report which block
+                raise AssertionError(f"README yaml block {checked} does not load: {err}") from err
+    assert checked >= 1

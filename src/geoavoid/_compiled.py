@@ -50,6 +50,11 @@ def drop_stale_caches(root: Path = Path(__file__).parent) -> bool:
         return False
 
 
+def cache_is_cold(root: Path = Path(__file__).parent) -> bool:
+    """Whether the pair kernel has no cache file yet: the next run compiles the kernels (tens of seconds)."""
+    return HAVE_NUMBA and not any((root / "__pycache__").glob("collision.evaluate_pairs-*.nbi"))
+
+
 try:
     import numba
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
+from ._compiled import cache_is_cold
 from .config import build_controllers, build_scenario, load_config
 from .exceptions import ConfigError, GeoavoidError
 from .files import atomic_write, write_json, write_text
@@ -57,7 +58,7 @@ def versions() -> dict[str, str]:
 class Progress:
     """A one-line progress bar on stderr (a final line only when not a terminal)."""
 
-    def __init__(self, label: str, stream: Any = None, unit: str = "steps") -> None:
+    def __init__(self, label: str, stream: Any = None, unit: str = "samples") -> None:
         self.label = label
         self.unit = unit
         self.stream = stream or sys.stderr
@@ -84,6 +85,8 @@ def run(config: str, out: str | None) -> int:
     scenario = build_scenario(cfg, config)
     controllers = build_controllers(cfg, config, scenario.robot.nv)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
+    if cache_is_cold():
+        print("compiling kernels (first run, about 20 s; cached for later runs)...", file=sys.stderr, flush=True)
     results = []
     for controller in controllers:
         results.append(simulate(scenario, controller, Progress(controller.name)))

@@ -10,7 +10,7 @@ run and one row of ``results.csv``; a run that raises becomes a row with
 Metrics of a row (lengths in [m], times in [s]):
 
 * ``min_gap_m``, ``penetrates``: smallest surface gap over pairs and samples;
-* ``steps_inside_influence``: samples where some gap is below the influence distance;
+* ``samples_inside_influence``: samples where some gap is below the influence distance;
 * ``max_ee_error_m``, ``rms_ee_error_m``: end-effector position error;
 * ``chattering``: :math:`\sum_k |\dot q_{k+1} - \dot q_k|` [rad/s];
 * ``solve_time_median_s``, ``_p95_s``, ``_p99_s``: per-step solve time (for
@@ -19,7 +19,7 @@ Metrics of a row (lengths in [m], times in [s]):
   that each solver is timed through the same interface: ``daqp.solve``, a
   persistent OSQP, ``qpsolvers.solve_problem`` for the others (the fused
   path's direct C call to daqp would rank daqp by its binding, not its speed);
-* ``failed_steps`` (first solve failed), ``relaxed_steps``, ``fallback_steps``.
+* ``failed_samples`` (first solve failed), ``relaxed_samples``, ``fallback_samples``.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ COLUMNS = (
     "status",
     "min_gap_m",
     "penetrates",
-    "steps_inside_influence",
+    "samples_inside_influence",
     "max_ee_error_m",
     "rms_ee_error_m",
     "max_qdot_rad_s",
@@ -74,10 +74,10 @@ COLUMNS = (
     "solve_time_median_s",
     "solve_time_p95_s",
     "solve_time_p99_s",
-    "failed_steps",
-    "relaxed_steps",
-    "fallback_steps",
-    "steps",
+    "failed_samples",
+    "relaxed_samples",
+    "fallback_samples",
+    "samples",
     "wall_time_s",
     "error",
 )
@@ -202,7 +202,7 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
         "status": "stopped" if result.stopped else "ok",
         "min_gap_m": float(gap.min()) if gap.size else "",
         "penetrates": bool(gap.size and gap.min() < 0),
-        "steps_inside_influence": int(np.sum(gap.min(axis=1) < influence_distance)) if gap.size else 0,
+        "samples_inside_influence": int(np.sum(gap.min(axis=1) < influence_distance)) if gap.size else 0,
         "max_ee_error_m": float(result.ee_position_error.max()) if n else "",
         "rms_ee_error_m": float(np.sqrt(np.mean(result.ee_position_error**2))) if n else "",
         "max_qdot_rad_s": float(result.qdot_norm.max()) if n else "",
@@ -210,10 +210,10 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
         "solve_time_median_s": _percentile(result.solve_time, 50),
         "solve_time_p95_s": _percentile(result.solve_time, 95),
         "solve_time_p99_s": _percentile(result.solve_time, 99),
-        "failed_steps": int(np.sum(relaxed | fallback)),
-        "relaxed_steps": int(relaxed.sum()),
-        "fallback_steps": int(fallback.sum()),
-        "steps": max(result.steps, 0),
+        "failed_samples": int(np.sum(relaxed | fallback)),
+        "relaxed_samples": int(relaxed.sum()),
+        "fallback_samples": int(fallback.sum()),
+        "samples": len(result.t),
         "wall_time_s": result.wall_time,
         "error": result.stopped,
     }

@@ -135,7 +135,7 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
         ),
         "",
         "Lengths in mm, times in microseconds (per step, median / p95 / p99); "
-        "`fail` counts steps whose first QP solve failed, `fb` those that fell back to gradient projection.",
+        "`fail` counts samples whose first QP solve failed, `fb` those that fell back to gradient projection.",
         "",
     ]
     by_scenario: dict[str, list[dict[str, Any]]] = defaultdict(list)
@@ -154,7 +154,7 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
                 f"| {r['controller']} | {solver} | {r['status']} | {_f(r, 'min_gap_m') * 1e3:.2f} | {r['penetrates']} "
                 f"| {_f(r, 'max_ee_error_m') * 1e3:.3f} | {_f(r, 'rms_ee_error_m') * 1e3:.3f} | {_f(r, 'max_qdot_rad_s'):.3f} "
                 f"| {_f(r, 'chattering'):.3f} | {_f(r, 'solve_time_median_s') * 1e6:.0f} / {_f(r, 'solve_time_p95_s') * 1e6:.0f} "
-                f"/ {_f(r, 'solve_time_p99_s') * 1e6:.0f} | {r['failed_steps']} | {r['fallback_steps']} |"
+                f"/ {_f(r, 'solve_time_p99_s') * 1e6:.0f} | {r['failed_samples']} | {r['fallback_samples']} |"
             )
         lines.append("")
     ranking = solver_ranking(rows)
@@ -176,14 +176,14 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
         for key, sgm, ratio, n, failed in ranking:
             lines.append(f"| {key} | {sgm:.1f} | {ratio:.2f} | {n} | {failed} |")
         lines.append("")
-    failures = [r for r in rows if r["status"] != "ok" or str(r.get("failed_steps", "0")) not in ("0", "")]
+    failures = [r for r in rows if r["status"] != "ok" or str(r.get("failed_samples", "0")) not in ("0", "")]
     lines += ["## What failed and why", ""]
     if not failures:
         lines.append("Nothing: every run finished and every QP step was solved at the first attempt.")
     for r in failures:
         what = (
             r["error"]
-            or f"{r['failed_steps']} steps failed at the first solve ({r['relaxed_steps']} relaxed, {r['fallback_steps']} fell back to gradient projection)"
+            or f"{r['failed_samples']} samples failed at the first solve ({r['relaxed_samples']} relaxed, {r['fallback_samples']} fell back to gradient projection)"
         )
         lines.append(f"- {r['scenario']} / {r['controller']} / {r['solver']}: {r['status']}: {what}")
     lines.append("")

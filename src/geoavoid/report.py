@@ -183,13 +183,17 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
 
 
 def summary_table(results: Sequence[SimulationResult]) -> str:
-    """A plain-text table: per controller and pair, min gap, final centre distance, penetration."""
-    header = f"{'controller':<22} {'pair':<24} {'centre t=0':>11} {'centre end':>11} {'min gap':>9} {'penetrates':>12} {'max|qdot|':>10}"
+    """A plain-text table: per controller and pair, centre distances, min gap, penetration, peak speed and task error."""
+    header = (
+        f"{'controller':<22} {'pair':<24} {'centre t=0':>11} {'centre end':>11} {'min gap':>9} {'penetrates':>12}"
+        f" {'max|qdot|':>10} {'max ee err':>11}"
+    )
     lines = [header, "-" * len(header)]
     for res in results:
         if len(res.t) == 0:
             lines.append(f"{res.controller:<22} stopped before the first step: {res.stopped}")
             continue
+        ee = float(res.ee_position_error.max()) * 1e3
         for j, name in enumerate(res.pair_names):
             s = res.pair_summary(j)
             first = s["first_penetration_t"]
@@ -197,7 +201,7 @@ def summary_table(results: Sequence[SimulationResult]) -> str:
             lines.append(
                 f"{res.controller:<22} {name:<24} {s['centre_distance_m']['initial'] * 1e3:>8.2f} mm"
                 f" {s['centre_distance_m']['final'] * 1e3:>8.2f} mm {s['gap_m']['min'] * 1e3:>6.1f} mm"
-                f" {pen:>12} {res.qdot_norm.max():>10.3f}"
+                f" {pen:>12} {res.qdot_norm.max():>10.3f} {ee:>8.2f} mm"
             )
-    lines.append("(lengths in mm, |qdot| in rad/s)")
+    lines.append("(lengths in mm, |qdot| in rad/s; max ee err: the largest end-effector position error of the run)")
     return "\n".join(lines)

@@ -47,7 +47,10 @@ class SimulationResult:
         active_rows: Number of distance rows sent to the solver, shape (N,).
         active_pairs: The pairs of those rows, ``";"``-joined, shape (N,).
         slack_norm: Norm of the task slack, shape (N,).
-        wall_time: Wall time of the whole loop [s].
+        wall_time: Wall time of the loop [s], without the first untimed step
+            (``compile_time``) and without progress reporting.
+        compile_time: Time of that first untimed step [s]: numba compiling or
+            loading its kernels, and one step.
         stopped: Why the run stopped early ("" when it ran to the end).
         moving_obstacles: Names of the obstacles that move.
         obstacle_position: Where each moving obstacle's reference point is (the
@@ -80,6 +83,7 @@ class SimulationResult:
     stopped: str = ""
     moving_obstacles: tuple[str, ...] = ()
     obstacle_position: np.ndarray | None = None
+    compile_time: float = 0.0
 
     @property
     def steps(self) -> int:
@@ -114,8 +118,13 @@ class SimulationResult:
         }
 
     def summary(self) -> dict[str, Any]:
-        """The per-controller block of ``summary.json``."""
-        steps = max(self.steps, 1)
+        """The per-controller block of ``summary.json``.
+
+        Everything is counted in samples: the controller runs once per sample
+        :math:`t_k = k \\Delta t`, k = 0..N, so a run of N integration steps has
+        N + 1 samples (the last velocity is computed and recorded, not integrated).
+        """
+        samples = max(len(self.t), 1)
 
         def peak(x: np.ndarray) -> float | None:
             return float(x.max()) if len(x) else None
@@ -124,9 +133,10 @@ class SimulationResult:
         fallbacks = Counter(str(f) for f in self.fallback if f)
         return {
             "mode": self.mode,
-            "steps": max(self.steps, 0),
+            "samples": len(self.t),
             "wall_time_s": self.wall_time,
-            "wall_time_per_step_s": self.wall_time / steps,
+            "wall_time_per_sample_s": self.wall_time / samples,
+            "compile_time_s": self.compile_time,
             "max_ee_position_error_m": peak(self.ee_position_error),
             "max_ee_orientation_error_rad": peak(self.ee_orientation_error),
             "max_qdot_rad_s": peak(self.qdot_norm),
@@ -146,10 +156,14 @@ class SimulationResult:
         counts = Counter(str(s) for s in self.status)
         for status in sorted(counts):
             if status != "ok":
-                parts.append(f"{counts[status]} steps {status}")
+                parts.append(f"{counts[status]} of {len(self.t)} samples {status}")
         fallbacks = Counter(str(f) for f in self.fallback if f)
         for name in sorted(fallbacks):
-            parts.append(f"{fallbacks[name]} x fallback {name}")
+            parts.append(f"{fallbacks[name]} samples with fallback {name}")
+        if counts.get("relaxed") and len(self.ee_position_error):
+            relaxed = self.status == "relaxed"
+            worst = float(self.ee_position_error[relaxed].max()) * 1e3
+            parts.append(f"the relaxed task gave way by up to {worst:.1f} mm of end-effector error")
         for j, name in enumerate(self.pair_names):
             inside = np.flatnonzero(self.gap[:, j] < 0.0)
             if len(inside):

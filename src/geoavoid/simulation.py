@@ -86,11 +86,15 @@ def simulate(
     Args:
         scenario: The scenario.
         controller: Any :class:`~geoavoid.controllers.base.Controller`.
-        progress: Called as ``progress(step, n_steps)`` after each step.
+        progress: Called as ``progress(samples_done, n_samples)`` after each sample.
         fast: The fused kernel of :mod:`geoavoid.fused` where the controller
             allows it (controllers have their own ``fast`` flag for their
             linear algebra); False runs the plain path throughout. Both call
             the same compiled distance, potential and row routines.
+
+    The wall time covers the loop alone: a first, untimed step compiles or
+    loads the kernels (``compile_time``), and the ``progress`` callbacks are
+    not counted.
 
     Returns:
         The :class:`~geoavoid.results.SimulationResult` of the run. When the
@@ -106,6 +110,18 @@ def simulate(
     kin0 = robot.kinematics(q)
     p0, R0 = kin0.ee_position.copy(), kin0.ee_rotation.copy()
     fused = FusedStep(scenario, controller, p0, R0) if fast and eligible(scenario, controller) else None
+    # One untimed first step: numba compiles (or loads from its cache) the kernels
+    # here, not inside the first controller's timed loop.
+    start = time.perf_counter()
+    if fused is None or fused.step(q, 0.0) is None:
+        ctx, _ = evaluate(scenario, q, 0.0, 0, p0, R0)
+        try:
+            controller.step(ctx)
+        except NoSolutionFound:
+            pass  # the timed loop meets it again and records it
+    controller.reset()
+    compile_time = time.perf_counter() - start
+    progress_time = 0.0
     start = time.perf_counter()
     stopped = ""
     for k in range(n + 1):
@@ -132,10 +148,13 @@ def simulate(
         if k < n:
             q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
         if progress is not None:
-            progress(k, n)
+            tick = time.perf_counter()
+            progress(k + 1, n + 1)  # samples done, of all samples
+            progress_time += time.perf_counter() - tick  # not the controller's time
     log.fill_errors(lambda t, p, R: scenario.task.pose_error(t, p, R, p0, R0))  # deferred ones, in the wall time
-    wall = time.perf_counter() - start
+    wall = time.perf_counter() - start - progress_time
     result = log.finish(scenario.name, controller.name, controller.mode, wall, stopped)
+    result = replace(result, compile_time=compile_time)
     moving = scenario.pairs.moving
     if not moving:
         return result
