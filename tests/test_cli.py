@@ -211,3 +211,47 @@ def test_figures_group_pairs_by_obstacle_and_need_no_obstacle(tmp_path, recwarn)
     assert (out / "distances.png").is_file() and (out / "scene.png").is_file()
     assert not (out / "fig5.png").exists()
     assert not [w for w in recwarn.list if issubclass(w.category, UserWarning)], [str(w.message) for w in recwarn.list]
+
+
+def _warnings_of(tmp_path, capsys, data, name="w.yaml"):
+    from geoavoid.config import build_scenario, load_warnings
+
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    cfg = load_config(path)
+    return [f"warning: {line}" for line in load_warnings(cfg, build_scenario(cfg, path), path)]
+
+
+def test_plausibility_warnings(tmp_path, capsys):
+    """One line each, naming the file and the key; the run continues."""
+    data = _paper_dict()
+    assert _warnings_of(tmp_path, capsys, data) == []  # the paper config is plausible
+    six = _paper_dict()  # a 6-DOF arm for a 6-D task (the UR5 case): no null space
+    six["robot"]["dh"]["rows"] = six["robot"]["dh"]["rows"][:6]
+    six["robot"]["end_effector"] = "frame_6"
+    six["task"]["initial_joints"] = six["task"]["initial_joints"][:6]
+    (line,) = _warnings_of(tmp_path, capsys, six)
+    assert "w.yaml: controllers[1]: gradient projection on a robot with 6 joints" in line
+    assert "moves exactly as min-norm" in line
+    six["task"]["duration"] = 0.01  # geoavoid run prints it on stderr and goes on
+    (tmp_path / "six.yaml").write_text(yaml.safe_dump(six))
+    assert main(["run", str(tmp_path / "six.yaml"), "--out", str(tmp_path / "out")]) == 0
+    assert [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("warning: ")] == [
+        line.replace("w.yaml", "six.yaml")
+    ]
+    rows = _paper_dict()
+    rows["controllers"].append({"name": "qp", "mode": "qp", "k": 1.0, "distance_rows": {"form": "linearized"}})
+    (line,) = _warnings_of(tmp_path, capsys, rows)
+    assert "controllers[2].distance_rows: joints without a speed limit are capped at 10 rad/s" in line
+    metres = _paper_dict()  # lengths in metres in a units: mm file
+    metres["robot"]["dh"]["rows"] = [[r[0], r[1], r[2] / 1000, r[3] / 1000] for r in metres["robot"]["dh"]["rows"]]
+    metres["robot"]["links"] = [dict(lk, radius=0.04) for lk in metres["robot"]["links"]]
+    metres["obstacles"][0].update(center=[-0.23, 0.17, -0.1], radius=0.1)
+    metres["potential"]["threshold"] = 0.25
+    assert any("units: every link is shorter than 1 mm" in w for w in _warnings_of(tmp_path, capsys, metres))
+    degrees = _paper_dict()
+    degrees["task"]["initial_joints"] = [0, 18, 162, 30, 0, 90, 0]
+    assert any("task.initial_joints: values beyond 2 pi" in w for w in _warnings_of(tmp_path, capsys, degrees))
+    far = _paper_dict()
+    far["obstacles"][0]["center"] = [5000, 0, 0]
+    assert any("obstacles[0]: 'sphere' is" in w and "beyond twice" in w for w in _warnings_of(tmp_path, capsys, far))

@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+from conftest import CONFIGS
 
 from geoavoid.cli import main
 from geoavoid.config import build_scenario, load_config
@@ -18,8 +19,6 @@ from geoavoid.geometry import Cylinder, Sphere
 from geoavoid.scenario import Scenario
 from geoavoid.simulation import evaluate, simulate
 from geoavoid.solvers import check_solver, installed_solvers
-
-from conftest import CONFIGS
 
 EXACT = {"quadprog": {}, "daqp": {}}
 # Iterative solvers with tight settings, and the agreement they reach [rad/s].
@@ -161,7 +160,14 @@ def test_rows_in_the_problem(paper_scenario):
     assert qp.row_names == ("upper_arm-sphere",)
     np.testing.assert_allclose(qp.problem.G, -ctx.pairs.gap_gradient[:1])
     np.testing.assert_allclose(qp.problem.h, (ctx.pairs.gap[:1] - 0.01) / ctx.dt)
-    assert qp.problem.lb is None and qp.problem.ub is None  # the D-H robot has no limits: no inf rows
+    # the D-H robot has no limits: with distance rows its joints get the stated default speed limit ...
+    np.testing.assert_array_equal(qp.problem.ub, np.full(7, 10.0))
+    np.testing.assert_array_equal(qp.problem.lb, np.full(7, -10.0))
+    # ... and without it (or without rows) no box at all: no inf rows
+    bare = build_qp(ctx, replace(settings, default_speed_limit=0.0), paper_scenario.pairs.names)
+    assert bare.problem.lb is None and bare.problem.ub is None
+    no_rows = build_qp(ctx, replace(settings, rows=DistanceRows()), paper_scenario.pairs.names)
+    assert no_rows.problem.lb is None
     assert np.all(np.isfinite(qp.problem.P)) and np.all(np.isfinite(qp.problem.h))
 
 

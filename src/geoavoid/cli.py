@@ -21,7 +21,7 @@ import numpy as np
 
 from . import __version__
 from ._compiled import cache_is_cold
-from .config import build_controllers, build_scenario, load_config
+from .config import build_controllers, build_scenario, load_config, load_warnings
 from .exceptions import ConfigError, GeoavoidError
 from .files import atomic_write, write_json, write_text
 from .report import plot_distances, plot_fig5, plot_gaps, plot_scene, summary_table
@@ -84,6 +84,8 @@ def run(config: str, out: str | None) -> int:
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
     controllers = build_controllers(cfg, config, scenario.robot.nv)
+    for line in load_warnings(cfg, scenario, config):
+        print(f"warning: {line}", file=sys.stderr)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
     if cache_is_cold():
         print("compiling kernels (first run, about 20 s; cached for later runs)...", file=sys.stderr, flush=True)

@@ -266,6 +266,7 @@ class QPConfig(_Model):
         "gradient_projection",
     ]
     warm_start: bool | None = None  # None: on, except for the active-set solvers daqp and quadprog
+    default_speed_limit: NonNegative = 10.0  # [rad/s] for joints without a speed limit, when distance rows are on
 
 
 ControllerConfig = Annotated[Union[MinimumNormConfig, GradientProjectionConfig, QPConfig], Field(discriminator="mode")]
@@ -620,6 +621,7 @@ def qp_settings(cc: QPConfig, units: str, solver: str | None = None) -> QPSettin
         joint_limits=cc.joint_limits,
         on_failure=tuple(cc.on_failure),
         warm_start=cc.warm_start,
+        default_speed_limit=cc.default_speed_limit,
     )
 
 
@@ -632,6 +634,49 @@ def build_controller(cc: Any, units: str = "m", solver: str | None = None) -> Co
     if isinstance(cc, QPConfig):
         return QPController(cc.name, qp_settings(cc, units, solver))
     raise TypeError(f"no controller for {type(cc).__name__}")
+
+
+def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = "<config>") -> list[str]:
+    """One line per plausibility warning of a valid config (the run goes on): ``<file>: <key>: <what>``.
+
+    * gradient projection on a robot with no redundancy for its task (nv <= 6):
+      its null space is empty, so it moves exactly as min-norm;
+    * QP distance rows on joints without a speed limit: the box caps them at
+      ``default_speed_limit``;
+    * ``units: mm`` with every link shorter than 1 mm (lengths that look like metres);
+    * initial joint values beyond 2 pi;
+    * an obstacle whose gap to every link exceeds twice the arm's extent at the start.
+    """
+    out = []
+    robot = scenario.robot
+    unlimited_joints = bool(np.any(robot.qdot_max >= 1e6))
+    for i, cc in enumerate(cfg.controllers):
+        if isinstance(cc, GradientProjectionConfig) and robot.nv <= 6:
+            out.append(
+                f"{path}: controllers[{i}]: gradient projection on a robot with {robot.nv} joints for a 6-D task "
+                "has no null space: it moves exactly as min-norm"
+            )
+        if isinstance(cc, QPConfig) and cc.distance_rows.form != "none" and unlimited_joints:
+            limit = cc.default_speed_limit
+            what = f"capped at {limit:g} rad/s (default_speed_limit)" if limit > 0 else "not capped (limit 0)"
+            out.append(f"{path}: controllers[{i}].distance_rows: joints without a speed limit are {what}")
+    kin = robot.kinematics(scenario.q0)
+    lengths = np.linalg.norm(kin.segment_end - kin.segment_start, axis=1)
+    if cfg.units == "mm" and len(lengths) and lengths.max() < 1e-3:
+        out.append(f"{path}: units: every link is shorter than 1 mm; are the lengths in metres?")
+    if cfg.task.initial_joints is not None and np.any(np.abs(scenario.q0) > 2 * math.pi):
+        out.append(f"{path}: task.initial_joints: values beyond 2 pi rad ({np.abs(scenario.q0).max():.3g}); degrees?")
+    if scenario.obstacles:
+        extent = float(np.linalg.norm(kin.points - kin.points[:1], axis=1).max())
+        gaps = scenario.pairs.evaluate(kin).gap
+        for o, ob in enumerate(scenario.obstacles):
+            mine = gaps[scenario.pairs.obstacle_index == o]
+            if len(mine) and extent > 0 and mine.min() > 2 * extent:
+                out.append(
+                    f"{path}: obstacles[{o}]: {ob.name!r} is {mine.min():.3g} m from every link, beyond twice the "
+                    f"arm's extent ({extent:.3g} m); is it where you meant?"
+                )
+    return out
 
 
 def build_controllers(cfg: ExperimentConfig, path: str | Path = "<config>", nv: int | None = None) -> list[Controller]:

@@ -32,7 +32,8 @@ from ._compiled import HAVE_NUMBA, njit
 from .collision import evaluate_pairs
 from .controllers.base import Controller, FusedPlan
 from .controllers.linalg import damped_solve, sigma_min_of
-from .controllers.rows import UNBOUNDED, fill_distance_rows, velocity_box
+from .controllers.qp import unlimited
+from .controllers.rows import fill_distance_rows, velocity_box
 from .exceptions import ModelError
 from .potential import potential_sum
 from .scenario import Scenario
@@ -206,12 +207,9 @@ class FusedStep:
                 raise ModelError(f"{controller.name}: QP weight has {W.size} values for {nv} joints")
             self.W = np.broadcast_to(W, (nv,)).copy()
             self.rows = s.rows.packed(scenario.dt)
-            unlimited = bool(
-                robot.qdot_max.min() >= UNBOUNDED and robot.q_max.min() >= UNBOUNDED
-                and robot.q_min.max() <= -UNBOUNDED
-            )  # fmt: skip
-            box = s.joint_limits and not unlimited
-            self.limits = np.vstack([robot.q_min, robot.q_max, robot.qdot_max]) if box else np.zeros((0, nv))
+            qdot_max = s.speed_limits(robot.qdot_max)  # as build_qp: the default where unlimited, with rows
+            box = s.joint_limits and not unlimited(robot.q_min, robot.q_max, qdot_max)
+            self.limits = np.vstack([robot.q_min, robot.q_max, qdot_max]) if box else np.zeros((0, nv))
             self.active = np.zeros(n_pairs, dtype=np.bool_)
             # Constraints: box, one row per pair at most, the task equality.
             self.qp = daqp_c.DenseQP(nv, nv + n_pairs + 6)

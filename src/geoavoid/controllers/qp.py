@@ -71,6 +71,10 @@ class QPSettings:
         fast: Native solver call where available (daqp), a persistent OSQP
             (setup once, ``update`` after), and no SVD for the recorded singular
             value; False is the plain path through ``qpsolvers.solve_problem``.
+        default_speed_limit: Speed limit [rad/s] of the joints that have none,
+            applied in the box when distance rows are on (0: none). Hard rows
+            on unlimited joints let a step ask for 1,000 rad/s and more, where a
+            first-order row no longer predicts the next gap.
     """
 
     solver: str = "daqp"
@@ -84,6 +88,13 @@ class QPSettings:
     on_failure: tuple[FailureAction, ...] = ("relax", "gradient_projection")
     warm_start: bool | None = None
     fast: bool = True
+    default_speed_limit: float = 10.0
+
+    def speed_limits(self, qdot_max: np.ndarray) -> np.ndarray:
+        """The joint speed limits [rad/s] of the box: ``qdot_max``, with :attr:`default_speed_limit` where unlimited."""
+        if self.rows.form == "none" or not self.default_speed_limit > 0:
+            return qdot_max
+        return np.where(qdot_max >= UNBOUNDED, self.default_speed_limit, qdot_max)
 
     @property
     def use_warm_start(self) -> bool:
@@ -109,9 +120,9 @@ class QPProblem(NamedTuple):
     relaxed: bool
 
 
-def joint_velocity_bounds(ctx: ControlContext) -> tuple[np.ndarray, np.ndarray]:
+def joint_velocity_bounds(ctx: ControlContext, qdot_max: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Box bounds on the joint velocity [rad/s] at the step ``ctx`` (see :func:`velocity_bounds`)."""
-    return velocity_bounds(ctx.q, ctx.q_min, ctx.q_max, ctx.qdot_max, ctx.dt)
+    return velocity_bounds(ctx.q, ctx.q_min, ctx.q_max, ctx.qdot_max if qdot_max is None else qdot_max, ctx.dt)
 
 
 def velocity_bounds(
@@ -159,8 +170,9 @@ def _cost_matrix(nv: int, relaxed: bool, weight: float | tuple[float, ...], rho:
     return P
 
 
-def _unlimited(ctx: ControlContext) -> bool:
-    return bool(ctx.qdot_max.min() >= UNBOUNDED and ctx.q_max.min() >= UNBOUNDED and ctx.q_min.max() <= -UNBOUNDED)
+def unlimited(q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray) -> bool:
+    """Whether no joint has a position or speed limit (then the QP has no box at all)."""
+    return bool(qdot_max.min() >= UNBOUNDED and q_max.min() >= UNBOUNDED and q_min.max() <= -UNBOUNDED)
 
 
 def build_qp(
@@ -185,8 +197,9 @@ def build_qp(
         G = np.zeros((len(h), n))
         G[:, :nv] = G_q
     lb = ub = None
-    if settings.joint_limits and not _unlimited(ctx):
-        lb_q, ub_q = joint_velocity_bounds(ctx)
+    qdot_max = settings.speed_limits(ctx.qdot_max)
+    if settings.joint_limits and not unlimited(ctx.q_min, ctx.q_max, qdot_max):
+        lb_q, ub_q = joint_velocity_bounds(ctx, qdot_max)
         if relaxed:
             lb, ub = np.full(n, -UNBOUNDED), np.full(n, UNBOUNDED)
             lb[:nv], ub[:nv] = lb_q, ub_q
@@ -208,6 +221,8 @@ class QPController(Controller):
         weights = np.atleast_1d(np.asarray(settings.weight, dtype=float))
         if not (np.all(np.isfinite(weights)) and np.all(weights > 0)):
             raise ModelError(f"QP weight must be finite numbers > 0; got {settings.weight!r}")
+        if not (np.isfinite(settings.default_speed_limit) and settings.default_speed_limit >= 0):
+            raise ModelError(f"QP default_speed_limit must be a finite number >= 0 [rad/s]; got {settings.default_speed_limit!r}")
         if not (np.isfinite(settings.rho) and settings.rho > 0):
             raise ModelError(f"QP slack_weight must be a finite number > 0; got {settings.rho!r}")
         self.settings = settings
