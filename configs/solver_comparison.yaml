@@ -17,7 +17,7 @@ solver_settings:                 # per solver, named settings profiles (solver d
     default: {eps_abs: 1.0e-9, eps_rel: 1.0e-9}
   clarabel:
     default: {tol_gap_abs: 1.0e-10, tol_gap_rel: 1.0e-10, tol_feas: 1.0e-10}
-influence_distance: 100          # [mm] for the steps_inside_influence metric
+influence_distance: 100          # [mm] for the samples_inside_influence metric
 controllers:
   - {name: minimum_norm, mode: minimum_norm}
   - {name: gradient_projection, mode: gradient_projection, k: 1.0}

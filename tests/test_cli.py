@@ -117,7 +117,7 @@ BAD = [
     (("robot", "dh", "convention"), "craig", "robot.dh.convention", "'standard' or 'modified'"),
     (("units",), "inch", "units", "'m' or 'mm'"),
     (("controllers",), [], "controllers", "at least 1 item"),
-    (("robot", "links", 0, "end"), "frame_9", "robot", "frame 'frame_9' is not in the model"),
+    (("robot", "links", 0, "end"), "frame_9", "robot.links[0].end", "frame 'frame_9' is not in the model"),
     (("task", "velocity"), [1, 2, 3], "task.velocity", "at least 6 items"),
     (("controllers", 1, "k"), True, "controllers[1].k", "valid number"),
 ]
@@ -255,3 +255,21 @@ def test_plausibility_warnings(tmp_path, capsys):
     far = _paper_dict()
     far["obstacles"][0]["center"] = [5000, 0, 0]
     assert any("obstacles[0]: 'sphere' is" in w and "beyond twice" in w for w in _warnings_of(tmp_path, capsys, far))
+
+
+def test_out_naming_a_file_is_refused_before_anything_runs(tmp_path, capsys):
+    target = tmp_path / "a_file"
+    target.write_text("keep me")
+    for command in ("run", "compare"):
+        config = PAPER if command == "run" else CONFIGS / "solver_comparison.yaml"
+        assert main([command, str(config), "--out", str(target)]) == 2
+        err = capsys.readouterr().err
+        assert err == f"error: --out {target}: is a file; expected a folder (new or existing) for the results\n"
+    assert target.read_text() == "keep me"
+
+
+def test_run_and_compare_say_which_kind_of_config_they_were_given(capsys):
+    assert main(["compare", str(PAPER), "--out", "/nonexistent/never"]) == 2
+    assert "this is a run config (it has 'robot'); run it with geoavoid run" in capsys.readouterr().err
+    assert main(["run", str(CONFIGS / "solver_comparison.yaml"), "--out", "/nonexistent/never"]) == 2
+    assert "this is a comparison config (it has 'scenarios'); run it with geoavoid compare" in capsys.readouterr().err

@@ -246,6 +246,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
+        if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
+            raise ConfigError(f"--out {args.out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
             return run(args.config, args.out)
         if args.command == "compare":

@@ -100,7 +100,13 @@ class ComparisonConfig(_Model):
 
 def load_comparison(path: str | Path) -> ComparisonConfig:
     """Read and validate a comparison config."""
-    return validate(ComparisonConfig, read_yaml(path), path)
+    data = read_yaml(path)
+    if "robot" in data and "scenarios" not in data:
+        raise ConfigError(
+            str(path), "", "this is a run config (it has 'robot'); run it with geoavoid run, or give geoavoid compare "
+            "a comparison config with 'scenarios', 'controllers' and 'solvers' (configs/solver_comparison.yaml)",
+        )  # fmt: skip
+    return validate(ComparisonConfig, data, path)
 
 
 @dataclass(frozen=True)

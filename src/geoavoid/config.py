@@ -35,7 +35,7 @@ from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import DistanceRows, QPController, QPSettings
-from .exceptions import ConfigError, GeoavoidError, SolverError
+from .exceptions import ConfigError, GeoavoidError, SolverError, UnknownFrame
 from .geometry.box import BoxConfig
 from .geometry.capsule import CapsuleConfig
 from .geometry.cylinder import CylinderConfig
@@ -248,13 +248,25 @@ class DistanceRowsConfig(_Model):
 SettingValue = Union[bool, int, float, str]
 
 
+def _flat_settings(value: Any) -> Any:
+    """A controller's ``solver_settings`` are flat: ``{eps_abs: 1e-9, ...}`` for its own solver."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if isinstance(item, (dict, list)):
+                raise ValueError(
+                    f"settings of one controller are flat, {{name: value}} for its solver; {key!r} holds a "
+                    f"{type(item).__name__} (per-solver profiles belong to a comparison config)"
+                )
+    return value
+
+
 class QPConfig(_Model):
     """The QP step (DESIGN.md section 2)."""
 
     mode: Literal["qp"]
     name: Name
     solver: Annotated[str, Field(min_length=1)] = "daqp"
-    solver_settings: dict[str, SettingValue] = {}
+    solver_settings: Annotated[dict[str, SettingValue], BeforeValidator(_flat_settings)] = {}
     k: Positive
     weight: Union[Positive, list[Positive]] = 1.0
     task: Literal["hard", "relaxed"] = "hard"
@@ -448,8 +460,18 @@ def validate(model: type[BaseModel], data: Any, path: str | Path) -> Any:
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
-    """Read and validate a ``geoavoid run`` config."""
-    return validate(ExperimentConfig, read_yaml(path), path)
+    """Read and validate a ``geoavoid run`` config.
+
+    Raises:
+        ConfigError: Also for a comparison config, saying so.
+    """
+    data = read_yaml(path)
+    if "scenarios" in data and "robot" not in data:
+        raise ConfigError(
+            str(path), "", "this is a comparison config (it has 'scenarios'); run it with geoavoid compare, "
+            "or give geoavoid run a config with 'robot', 'task', 'potential' and 'controllers'",
+        )  # fmt: skip
+    return validate(ExperimentConfig, data, path)
 
 
 # ---------------------------------------------------------------- building objects
@@ -502,6 +524,12 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
             raise ConfigError(str(path), "robot.urdf.path", f"file {str(urdf)!r} not found")
         assert rc.end_effector is not None
         return Robot.from_urdf(urdf, links, rc.end_effector, rc.urdf.locked_joints)
+    except UnknownFrame as err:
+        keys = [f"robot.links[{i}].{end}" for i, lk in enumerate(rc.links) for end in ("start", "end")
+                if getattr(lk, end) == err.frame]  # fmt: skip
+        if rc.end_effector == err.frame:
+            keys.append("robot.end_effector")
+        raise ConfigError(str(path), keys[0] if keys else "robot", str(err)) from err
     except GeoavoidError as err:
         if isinstance(err, ConfigError):
             raise

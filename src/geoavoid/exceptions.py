@@ -29,6 +29,18 @@ class ModelError(GeoavoidError):
     """A robot model, link or obstacle description is inconsistent."""
 
 
+class UnknownFrame(ModelError):
+    """A frame name that the robot model does not have.
+
+    Attributes:
+        frame: The name asked for.
+    """
+
+    def __init__(self, frame: str, known: list[str]) -> None:
+        self.frame = frame
+        super().__init__(f"frame {frame!r} is not in the model; known frames: {known}")
+
+
 class SolverError(GeoavoidError):
     """A QP solver is unknown, not installed, or failed."""
 

@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import ModelError
+from .exceptions import ModelError, UnknownFrame
 
 Convention = Literal["standard", "modified"]
 ThetaReading = Literal["home", "offset"]
@@ -268,7 +268,7 @@ class Robot:
     def _frame_id(self, name: str) -> int:
         if not self.model.existFrame(name):
             known = [f.name for f in self.model.frames]
-            raise ModelError(f"frame {name!r} is not in the model; known frames: {known}")
+            raise UnknownFrame(name, known)
         return int(self.model.getFrameId(name))
 
     def kinematic_arrays(

@@ -1,4 +1,4 @@
-# expect key: robot
+# expect key: robot.links[0].end
 # expect message: frame 'frame_9' is not in the model
 name: paper_simulation
 description: Section III simulation, sphere obstacle, min-norm (u1/f1) vs gradient projection (u2/f2)
