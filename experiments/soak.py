@@ -101,15 +101,31 @@ def random_scenario(base: Scenario, rng: np.random.Generator, duration: float, i
     )
 
 
-def soak(n_scenarios: int = 1000, seed: int = 0, duration: float = 0.5) -> dict:
-    """Run the soak; return per-mode counts."""
+def soak(
+    n_scenarios: int = 1000,
+    seed: int = 0,
+    duration: float = 0.5,
+    only: list[int] | None = None,
+    threshold: float | None = None,
+    kp: float | None = None,
+) -> dict:
+    """Run the soak; return per-mode counts and which scenarios collided.
+
+    Scenario i draws from its own generator, ``default_rng([seed, i])``, so
+    that ``only=[i]`` (``--only i``) runs exactly the scenario i of a full soak.
+    ``threshold`` [m] and ``kp`` [m^-2] replace the paper's lambda and kp.
+    """
     base = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
     base.robot.qdot_max[:] = SPEED_LIMIT
-    rng = np.random.default_rng(seed)
+    if threshold is not None or kp is not None:
+        base = replace(base, potential=replace(
+            base.potential, threshold=threshold or base.potential.threshold, kp=kp or base.potential.kp
+        ))  # fmt: skip
     modes: dict[str, dict] = {}
     start = time.perf_counter()
-    for i in range(n_scenarios):
-        scenario = random_scenario(base, rng, duration, i)
+    indices = range(n_scenarios) if only is None else only
+    for i in indices:
+        scenario = random_scenario(base, np.random.default_rng([seed, i]), duration, i)
         for controller in controllers():
             stats = modes.setdefault(
                 controller.name,
@@ -121,6 +137,7 @@ def soak(n_scenarios: int = 1000, seed: int = 0, duration: float = 0.5) -> dict:
                     "runs_with_fallback": Counter(),
                     "steps_with_fallback": Counter(),
                     "crashes": [],
+                    "collisions": [],
                 },
             )
             stats["runs"] += 1
@@ -135,6 +152,13 @@ def soak(n_scenarios: int = 1000, seed: int = 0, duration: float = 0.5) -> dict:
                 stats["nan_runs"] += 1
             if result.gap.size == 0 or result.gap.min() >= 0:
                 stats["collision_free"] += 1
+            else:
+                k, j = np.unravel_index(np.argmin(result.gap), result.gap.shape)
+                first = int(np.flatnonzero(result.gap.min(axis=1) < 0)[0])
+                stats["collisions"].append(
+                    {"scenario": i, "pair": result.pair_names[j], "first_t": float(result.t[first]),
+                     "min_gap_mm": float(result.gap[k, j]) * 1e3}
+                )  # fmt: skip
             fired = Counter(str(f) for f in result.fallback if f)
             for name, count in fired.items():
                 stats["runs_with_fallback"][name] += 1
@@ -143,7 +167,7 @@ def soak(n_scenarios: int = 1000, seed: int = 0, duration: float = 0.5) -> dict:
         stats["runs_with_fallback"] = dict(stats["runs_with_fallback"])
         stats["steps_with_fallback"] = dict(stats["steps_with_fallback"])
     return {
-        "scenarios": n_scenarios,
+        "scenarios": len(indices),
         "seed": seed,
         "duration_s": duration,
         "wall_time_s": time.perf_counter() - start,
@@ -157,9 +181,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--duration", type=float, default=0.5)
+    parser.add_argument("--only", type=int, nargs="+", help="run only these scenario indices (as in a full soak)")
+    parser.add_argument("--threshold", type=float, help="lambda [m] instead of the paper's 0.25")
+    parser.add_argument("--kp", type=float, help="kp [m^-2] instead of the paper's 100")
     parser.add_argument("--out", default="results/soak")
     args = parser.parse_args(argv)
-    report = soak(args.scenarios, args.seed, args.duration)
+    report = soak(args.scenarios, args.seed, args.duration, args.only, args.threshold, args.kp)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "soak.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -172,6 +199,11 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{mode:<22} {s['runs']:>6} {s['collision_free']:>15} {s['nan_runs']:>5} {s['crashed_runs']:>8}  {s['runs_with_fallback'] or '-'}"
         )
+    for mode, s in report["modes"].items():
+        for c in s["collisions"]:
+            print(f"collided: {mode}: scenario {c['scenario']}: {c['pair']} from t = {c['first_t']:.3f} s, "
+                  f"min gap {c['min_gap_mm']:.1f} mm (rerun: python experiments/soak.py --seed {report['seed']} "
+                  f"--duration {report['duration_s']} --only {c['scenario']})")  # fmt: skip
     return 1 if any(s["nan_runs"] or s["crashed_runs"] for s in report["modes"].values()) else 0
 
 

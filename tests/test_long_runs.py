@@ -51,13 +51,23 @@ def _soak_module():
     return module
 
 
-def test_soak_subset_has_no_nan_and_no_crash():
+def test_soak_subset_has_no_nan_and_no_crash_and_the_known_collisions():
+    """Seven scenarios of the seed-0 soak, chosen to show each finding (README, Reliability).
+
+    Min-norm collides in 20, 47 and 121; gradient projection (and the QP without
+    rows, which is the same step) in 0, 11, 20 and 62: with the paper's lambda of
+    250 mm eq. 16 is nearly flat near contact, so descending the sum trades one
+    pair's approach for others' retreat. The hard rows keep every run clear.
+    """
     soak = _soak_module()
-    report = soak.soak(n_scenarios=12, seed=7, duration=0.25)
-    assert report["scenarios"] == 12
+    report = soak.soak(seed=0, duration=0.5, only=[0, 11, 20, 47, 62, 121, 150])
+    assert report["scenarios"] == 7
+    collided = {mode: [c["scenario"] for c in s["collisions"]] for mode, s in report["modes"].items()}
     for mode, stats in report["modes"].items():
-        assert stats["runs"] == 12, mode
+        assert stats["runs"] == 7, mode
         assert stats["nan_runs"] == 0 and stats["crashed_runs"] == 0, (mode, stats)
-        assert 0 <= stats["collision_free"] <= 12
-    # On a feasible start, the hard distance rows are what keeps every run clear.
-    assert report["modes"]["qp_linearized"]["collision_free"] >= report["modes"]["minimum_norm"]["collision_free"]
+        assert stats["collision_free"] == 7 - len(collided[mode])
+    assert collided["minimum_norm"] == [20, 47, 121]
+    assert collided["gradient_projection"] == [0, 11, 20, 62]
+    assert collided["qp"] == collided["gradient_projection"]
+    assert collided["qp_linearized"] == [] and collided["qp_damper"] == []
