@@ -126,6 +126,12 @@ def test_policy_relax_then_fallback(paper_scenario):
         assert np.all(np.abs(relaxed.qdot) <= 0.05 + 1e-9)  # the box holds, the task gives
         summary = relaxed.summary()
         assert summary["status_counts"] == {"relaxed": 401} and summary["fallback_counts"] == {"relax": 401}
+        # why: daqp's own status, per sample, in the summary and the note
+        assert summary["failure_reasons"] == {"infeasible (daqp exit flag -1)": 401}
+        assert set(relaxed.reason) == {"infeasible (daqp exit flag -1)"}
+        assert "most frequent failure of the first solve: infeasible (daqp exit flag -1) (401 samples)" in relaxed.notes()
+        assert "the relaxed task gave way by up to" in relaxed.notes()
+        assert summary["iterations"]["samples_not_reported"] == 0 and summary["iterations"]["max"] >= 1
         fallback = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("gradient_projection",))))
         assert set(fallback.fallback) == {"gradient_projection"} and set(fallback.status) == {"fallback"}
         assert np.all(np.isfinite(fallback.qdot))

@@ -134,6 +134,7 @@ class FusedResult(NamedTuple):
     active_rows: tuple[str, ...]
     slack_norm: float = 0.0  # the fused QP has a hard task
     fallback: str = ""  # a step that needs a fallback is handed back
+    reason: str = ""
 
 
 def why_not(scenario: Scenario, controller: Controller) -> str:

@@ -47,6 +47,7 @@ class SimulationResult:
         active_rows: Number of distance rows sent to the solver, shape (N,).
         active_pairs: The pairs of those rows, ``";"``-joined, shape (N,).
         slack_norm: Norm of the task slack, shape (N,).
+        reason: Why the sample's first QP solve failed ("" when it did not), shape (N,).
         wall_time: Wall time of the loop [s], without the first untimed step
             (``compile_time``) and without progress reporting.
         compile_time: Time of that first untimed step [s]: numba compiling or
@@ -79,6 +80,7 @@ class SimulationResult:
     active_rows: np.ndarray
     active_pairs: np.ndarray
     slack_norm: np.ndarray
+    reason: np.ndarray
     wall_time: float
     stopped: str = ""
     moving_obstacles: tuple[str, ...] = ()
@@ -145,7 +147,18 @@ class SimulationResult:
             "stopped": self.stopped or None,
             "status_counts": dict(counts),
             "fallback_counts": dict(fallbacks),
+            "failure_reasons": dict(Counter(str(r) for r in self.reason if r)),
+            "iterations": self._iterations(),
             "pairs": {name: self.pair_summary(j) for j, name in enumerate(self.pair_names)},
+        }
+
+    def _iterations(self) -> dict[str, Any]:
+        """Solver iterations over the samples that report them: median, max, and how many do not (-1)."""
+        known = self.iterations[self.iterations >= 0]
+        return {
+            "median": float(np.median(known)) if len(known) else None,
+            "max": int(known.max()) if len(known) else None,
+            "samples_not_reported": int(np.sum(self.iterations < 0)),
         }
 
     def notes(self) -> str:
@@ -160,6 +173,10 @@ class SimulationResult:
         fallbacks = Counter(str(f) for f in self.fallback if f)
         for name in sorted(fallbacks):
             parts.append(f"{fallbacks[name]} samples with fallback {name}")
+        reasons = Counter(str(r) for r in self.reason if r)
+        if reasons:
+            reason, count = reasons.most_common(1)[0]
+            parts.append(f"most frequent failure of the first solve: {reason} ({count} samples)")
         if counts.get("relaxed") and len(self.ee_position_error):
             relaxed = self.status == "relaxed"
             worst = float(self.ee_position_error[relaxed].max()) * 1e3
@@ -191,6 +208,7 @@ class SimulationResult:
             "active_rows",
             "active_pairs",
             "slack_norm",
+            "failure_reason",
         ]
         for name in self.moving_obstacles:
             header += [f"{name}_x", f"{name}_y", f"{name}_z"]
@@ -214,6 +232,7 @@ class SimulationResult:
                 int(self.active_rows[k]),
                 str(self.active_pairs[k]),
                 f"{self.slack_norm[k]:.12g}",
+                str(self.reason[k]),
             ]
             if self.obstacle_position is not None:
                 row += [f"{v:.12g}" for v in self.obstacle_position[k].ravel()]
@@ -244,6 +263,7 @@ class StepLog:
         self.active_rows = np.zeros(n, dtype=int)
         self.active_pairs = np.full(n, "", dtype=object)
         self.slack_norm = np.zeros(n)
+        self.reason = np.full(n, "", dtype=object)
         self._deferred: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
     def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray, result: StepResult) -> None:
@@ -288,6 +308,7 @@ class StepLog:
         self.active_rows[k] = len(result.active_rows)
         self.active_pairs[k] = ";".join(result.active_rows)
         self.slack_norm[k] = result.slack_norm
+        self.reason[k] = result.reason
 
     def fill_errors(self, pose_error) -> None:
         """Compute the deferred pose errors with ``pose_error(t, p, R) -> (6,)``."""
@@ -330,6 +351,7 @@ class StepLog:
             active_rows=self.active_rows,
             active_pairs=self.active_pairs,
             slack_norm=self.slack_norm,
+            reason=self.reason,
             wall_time=wall_time,
             stopped=stopped,
         )

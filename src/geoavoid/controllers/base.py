@@ -64,6 +64,8 @@ class StepResult:
         active_rows: Names of the distance rows sent to the solver.
         slack_norm: Norm of the task slack [m/s], 0 when unused.
         fallback: Name of the fallback that fired, "" when none.
+        reason: Why the first solve failed (the solver's status or the error it
+            raised) when a fallback fired, "" otherwise.
     """
 
     qdot: np.ndarray
@@ -75,6 +77,7 @@ class StepResult:
     active_rows: tuple[str, ...] = field(default_factory=tuple)
     slack_norm: float = 0.0
     fallback: str = ""
+    reason: str = ""
 
 
 class FusedPlan(NamedTuple):

@@ -276,8 +276,9 @@ class QPController(Controller):
         outcome = self._solve(qp)
         solve_time, iterations = outcome.solve_time, outcome.iterations
         status, fallback = "ok", ""
+        first_reason = ""
         if not outcome.found:
-            reason = outcome.message
+            reason = first_reason = outcome.message
             for action in self.settings.on_failure:
                 if action == "relax" and not qp.relaxed:
                     start = time.perf_counter()
@@ -301,6 +302,7 @@ class QPController(Controller):
                         iterations=iterations,
                         active_rows=qp.row_names,
                         fallback="gradient_projection",
+                        reason=first_reason,
                     )
                 elif action == "stop":
                     raise NoSolutionFound(ctx.step, reason, qp.row_names)
@@ -326,4 +328,5 @@ class QPController(Controller):
             active_rows=qp.row_names,
             slack_norm=slack,
             fallback=fallback,
+            reason=first_reason,
         )
