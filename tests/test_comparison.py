@@ -111,6 +111,24 @@ def test_compare_writes_csv_report_and_figures(small_config, tmp_path, capsys):
     assert _rows(out / "results.csv") == rows
 
 
+def test_resume_never_serves_rows_whose_scenario_changed(small_config, tmp_path, capsys):
+    """Editing a scenario file discards its rows (and says so); the rerun reflects the edit."""
+    out = tmp_path / "out"
+    assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    before = _rows(out / "results.csv")
+    scenario_file = small_config.parent / "short.yaml"
+    scenario = yaml.safe_load(scenario_file.read_text())
+    scenario["obstacles"][0]["radius"] = 60  # was 100 mm: every gap grows by 40 mm
+    scenario_file.write_text(yaml.safe_dump(scenario))
+    capsys.readouterr()
+    assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "discarding 4 rows of short: their inputs changed" in err and "resuming" not in err
+    after = _rows(out / "results.csv")
+    for a, b in zip(before, after, strict=True):
+        assert float(b["min_gap_m"]) > float(a["min_gap_m"]) + 0.03
+
+
 def test_compare_crash_becomes_a_failed_row(small_config, tmp_path, monkeypatch):
     real = comparison_module.simulate
 

@@ -162,28 +162,39 @@ def compare(config: str, out: str | None) -> int:
 
     comparison = prepare(config)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
-    sha = hashlib.sha256(Path(config).read_bytes()).hexdigest()
+    digests = {name: comparison.inputs_digest(name) for name in comparison.scenarios}
     state_path = out_dir / "state.json"
     done: dict[tuple[str, str, str, str], dict[str, Any]] = {}
+    stale: dict[str, int] = {}
     if state_path.is_file() and (out_dir / "results.csv").is_file():
         try:
             state = json.loads(state_path.read_text())
-            previous = read_results_csv(out_dir / "results.csv") if state.get("config_sha256") == sha else []
+            previous = read_results_csv(out_dir / "results.csv")
         except (OSError, ValueError):
-            previous = []
+            state, previous = {}, []
+        old_digests = state.get("inputs_sha256", {}) if isinstance(state, dict) else {}
         keys = {run.key for run in comparison.runs}
         for row in previous:
             key = (row["scenario"], row["controller"], row["solver"], row["settings"])
+            if old_digests.get(row["scenario"]) != digests.get(row["scenario"]):
+                stale[row["scenario"]] = stale.get(row["scenario"], 0) + 1  # its inputs changed: run it again
+                continue
             has_series = _series_path(out_dir, key).is_file()
             if key in keys and (row["status"] == "error" or (row["status"] in ("ok", "stopped") and has_series)):
                 done[key] = row
+        for name, count in sorted(stale.items()):
+            print(
+                f"discarding {count} rows of {name}: their inputs changed (the comparison config, the scenario "
+                "config, its robot file or the package version)",
+                file=sys.stderr,
+            )
         if done:
             print(
                 f"resuming: {len(done)} of {len(comparison.runs)} rows already in {out_dir / 'results.csv'}",
                 file=sys.stderr,
             )
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(state_path, {"config": str(config), "config_sha256": sha})
+    write_json(state_path, {"config": str(config), "inputs_sha256": digests})
     rows: dict[tuple[str, str, str, str], dict[str, Any]] = dict(done)
     progress = Progress("compare", unit="runs")
     total = len(comparison.runs)

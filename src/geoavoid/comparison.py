@@ -24,10 +24,11 @@ Metrics of a row (lengths in [m], times in [s]):
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import traceback
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -47,6 +48,7 @@ from .config import (
     build_controllers,
     build_scenario,
     read_yaml,
+    resolve_urdf,
     validate,
 )
 from .exceptions import ConfigError, GeoavoidError, SolverError
@@ -136,6 +138,20 @@ class Comparison:
     scenarios: dict[str, Scenario]
     runs: list[Run]
     solvers: list[str]
+    inputs: dict[str, tuple[Path, ...]] = field(default_factory=dict)
+
+    def inputs_digest(self, scenario: str) -> str:
+        """SHA-256 of everything a row of ``scenario`` depends on.
+
+        The comparison config, the scenario's config, the robot file it loads
+        (URDF), and the package version: a row whose digest changed is stale.
+        """
+        from . import __version__
+
+        sha = hashlib.sha256(__version__.encode())
+        for file in (Path(self.path), *self.inputs.get(scenario, ())):
+            sha.update(str(file).encode() + b"\0" + file.read_bytes())
+        return sha.hexdigest()
 
 
 def _scenario_path(entry: str, path: str | Path) -> Path:
@@ -153,6 +169,7 @@ def prepare(path: str | Path) -> Comparison:
     """
     cfg = load_comparison(path)
     scenarios: dict[str, Scenario] = {}
+    inputs: dict[str, tuple[Path, ...]] = {}
     for i, entry in enumerate(cfg.scenarios):
         scenario_path = _scenario_path(entry, path)
         if not scenario_path.is_file():
@@ -163,6 +180,10 @@ def prepare(path: str | Path) -> Comparison:
         if scenario.name in scenarios:
             raise ConfigError(str(path), f"scenarios[{i}]", f"scenario name {scenario.name!r} appears twice")
         scenarios[scenario.name] = scenario
+        files = [scenario_path]
+        if experiment.robot.urdf is not None:
+            files.append(resolve_urdf(experiment.robot.urdf.path, scenario_path))
+        inputs[scenario.name] = tuple(files)
     names = [c.name for c in cfg.controllers]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -190,7 +211,7 @@ def prepare(path: str | Path) -> Comparison:
                         runs.append(Run(scenario_name, cc.name, cc.mode, solver, profile, cc, dict(settings)))
             else:
                 runs.append(Run(scenario_name, cc.name, cc.mode, "-", "-", cc, {}))
-    return Comparison(str(path), cfg, scenarios, runs, solvers)
+    return Comparison(str(path), cfg, scenarios, runs, solvers, inputs)
 
 
 def _percentile(x: np.ndarray, p: float) -> float:
