@@ -185,3 +185,13 @@ def test_compare_times_every_solver_on_the_same_path(small_config, tmp_path, mon
     monkeypatch.setattr(simulation_module, "FusedStep", Spy)
     assert main(["compare", str(small_config), "--out", str(tmp_path / "out")]) == 0
     assert fused == []
+
+
+def test_a_solver_setting_that_the_solver_does_not_take_is_a_config_error(small_config, capsys):
+    config = yaml.safe_load(small_config.read_text())
+    config["solver_settings"]["osqp"]["tight"]["eps_abz"] = 1e-9
+    small_config.write_text(yaml.safe_dump(config))
+    assert main(["compare", str(small_config), "--out", str(small_config.parent / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "solver_settings.osqp.tight.eps_abz: osqp has no setting 'eps_abz' (did you mean 'eps_abs'?)" in err
+    assert not (small_config.parent / "out").exists()  # nothing ran, nothing was written

@@ -55,7 +55,7 @@ from .exceptions import ConfigError, GeoavoidError, SolverError
 from .results import SimulationResult
 from .scenario import Scenario
 from .simulation import simulate
-from .solvers import check_solver, installed_solvers
+from .solvers import check_settings, check_solver, installed_solvers
 
 logger = logging.getLogger(__name__)
 
@@ -201,6 +201,9 @@ def prepare(path: str | Path) -> Comparison:
                 f"solver_settings.{solver}",
                 f"solver {solver!r} is not in the comparison; solvers: {solvers}",
             )
+        for profile, settings in cfg.solver_settings[solver].items():
+            for name, problem in check_settings(solver, dict(settings)):
+                raise ConfigError(str(path), f"solver_settings.{solver}.{profile}.{name}", problem)
     runs: list[Run] = []
     for scenario_name in scenarios:
         for cc in cfg.controllers:

@@ -47,7 +47,7 @@ from .potential import QuadraticPotential
 from .robot import DHRow, LinkSpec, Robot
 from .scenario import Scenario
 from .schema import Angle, Name, NonNegative, Positive, StrictModel, Vec3, Vec6, parse_angle
-from .solvers import check_solver
+from .solvers import check_settings, check_solver
 from .task import EndEffectorVelocityTask
 
 __all__ = [
@@ -724,5 +724,7 @@ def build_controllers(cfg: ExperimentConfig, path: str | Path = "<config>", nv: 
                 check_solver(cc.solver)
             except SolverError as err:
                 raise ConfigError(str(path), f"controllers[{i}].solver", str(err)) from None
+            for name, problem in check_settings(cc.solver, dict(cc.solver_settings)):
+                raise ConfigError(str(path), f"controllers[{i}].solver_settings.{name}", problem)
         controllers.append(build_controller(cc, cfg.units))
     return controllers

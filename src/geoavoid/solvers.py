@@ -6,6 +6,8 @@ Every solver qpsolvers wraps is reachable by its qpsolvers name (``osqp``,
 
 from __future__ import annotations
 
+import difflib
+import functools
 import time
 import warnings
 from dataclasses import dataclass
@@ -34,6 +36,93 @@ def check_solver(name: str) -> str:
             f"(install more with pip install 'qpsolvers[open_source_solvers]')"
         )
     return name
+
+
+#: Settings a solver takes through qpsolvers besides those of its own settings object.
+_EXTRA_SETTINGS: dict[str, dict[str, type]] = {
+    "osqp": {"polish": bool, "warm_start": bool, "verbose": bool},  # OSQP's older names, still accepted
+    "proxqp": {"backend": str, "verbose": bool},
+    "piqp": {"backend": str, "verbose": bool},
+    "clarabel": {},
+    "daqp": {},
+    "quadprog": {"verbose": bool},
+}
+
+
+@functools.cache
+def setting_types(solver: str) -> dict[str, type] | None:
+    """The settings ``solver`` accepts and the type of each (from its defaults); None when not known.
+
+    Read from the installed solver itself: daqp's ``solve`` signature, OSQP's,
+    ProxQP's and PIQP's settings objects, Clarabel's ``DefaultSettings``;
+    quadprog takes none.
+    """
+    names: dict[str, Any] = {}
+    try:
+        if solver == "daqp":
+            import inspect
+
+            import daqp
+
+            skip = {"H", "f", "A", "bupper", "blower", "sense", "break_points", "is_avi", "primal_start", "dual_start"}
+            names = {k: p.default for k, p in inspect.signature(daqp.solve).parameters.items() if k not in skip}
+        elif solver == "osqp":
+            import osqp
+            import scipy.sparse as sparse
+
+            model = osqp.OSQP()
+            eye = sparse.csc_matrix(np.eye(1))
+            model.setup(P=eye, q=np.zeros(1), A=eye, l=-np.ones(1), u=np.ones(1), verbose=False)
+            names = {k: getattr(model.settings, k) for k in dir(model.settings) if not k.startswith("_")}
+        elif solver == "proxqp":
+            import proxsuite
+
+            settings = proxsuite.proxqp.dense.QP(1, 0, 0).settings
+            names = {k: getattr(settings, k) for k in dir(settings) if not k.startswith("_")}
+        elif solver == "piqp":
+            import piqp
+
+            settings = piqp.DenseSolver().settings
+            names = {k: getattr(settings, k) for k in dir(settings) if not k.startswith("_")}
+        elif solver == "clarabel":
+            import clarabel
+
+            settings = clarabel.DefaultSettings()
+            names = {k: getattr(settings, k) for k in dir(settings) if not k.startswith("_") and k != "default"}
+        elif solver != "quadprog":
+            return None
+    except Exception:  # noqa: BLE001 - a solver we cannot read is not checked
+        return None
+    out = {k: type(v) for k, v in names.items() if not callable(v)}
+    out.update(_EXTRA_SETTINGS.get(solver, {}))
+    return out
+
+
+def check_settings(solver: str, settings: dict[str, Any]) -> list[tuple[str, str]]:
+    """Problems of ``settings`` for ``solver``: ``(name, what is wrong)`` for each unknown name or wrong type."""
+    known = setting_types(solver)
+    if known is None:
+        return []
+    problems = []
+    for name, value in settings.items():
+        if name not in known:
+            close = difflib.get_close_matches(name, list(known), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            problems.append((name, f"{solver} has no setting {name!r}{hint}; its settings: {sorted(known)}"))
+            continue
+        kind = known[name]
+        if kind is bool:
+            ok = isinstance(value, bool)
+        elif kind is int:
+            ok = isinstance(value, int)  # C flags are ints: true/false are accepted
+        elif kind is float:
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        else:
+            ok = True  # enums and strings: the solver judges
+        if not ok:
+            article = "an" if kind.__name__[0] in "aeiou" else "a"
+            problems.append((name, f"{solver} setting {name!r} takes {article} {kind.__name__}; got {value!r}"))
+    return problems
 
 
 @dataclass(frozen=True)
