@@ -1,4 +1,4 @@
-"""The paper's Section III and IV runs against the reference numbers of DESIGN.md."""
+"""The paper's Section III and IV runs against the reference numbers of docs/design.md."""
 
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ def test_section4_minimum_norm_hits_the_balloon_and_avoidance_does_not(paper_exp
     assert runs["minimum_norm"].steps == 800
     mn = runs["minimum_norm"].summary()["pairs"]
     assert mn["upper_arm-sphere"]["penetrates"]  # Fig. 7(b): the upper arm collides
-    # with r0 = 40 mm; any r0 > 36.3 mm collides (DESIGN.md)
+    # with r0 = 40 mm; any r0 > 36.3 mm collides (docs/design.md)
     assert mn["upper_arm-sphere"]["gap_m"]["min"] == pytest.approx(-3.7 * MM, abs=0.1 * MM)
     assert runs["gradient_projection"].gap.min() > 0  # Fig. 7(a)
 

@@ -47,3 +47,20 @@ def test_readme_yaml_blocks_are_valid_configs(tmp_path):
             except Exception as err:  # noqa: BLE001 - report which block
                 raise AssertionError(f"README yaml block {checked} does not load: {err}") from err
     assert checked >= 1
+
+
+def test_every_config_key_is_in_the_configuration_reference():
+    """docs/configuration.md names every key of every config model."""
+    from geoavoid import config as c
+    from geoavoid.comparison import ComparisonConfig
+    from geoavoid.geometry import motion, registry
+
+    models = (c.ExperimentConfig, c.RobotConfig, c.DHConfig, c.URDFConfig, c.LinkConfig, c.JointLimits,
+              c.SelfCollisionConfig, c.SelfPairConfig, *registry.CONFIG_MODELS, motion.MotionConfig,
+              motion.OscillationMotionConfig, c.TaskConfig, c.OscillationConfig, c.PotentialConfig,
+              c.MinimumNormConfig, c.GradientProjectionConfig, c.DampingConfig, c.QPConfig, c.DistanceRowsConfig,
+              ComparisonConfig)
+    text = (ROOT / "docs" / "configuration.md").read_text()
+    missing = [f"{m.__name__}.{name}" for m in models for name in m.model_fields
+               if not re.search(rf"[`.{{]{name}[`.:]", text)]
+    assert missing == []

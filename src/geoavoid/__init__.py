@@ -1,11 +1,13 @@
 """geoavoid: velocity-level obstacle avoidance for redundant robot arms.
 
-Exact geometric distances between capsule links and spherical or cylindrical
-obstacles, the quadratic potential of Liu et al. (eq. 16), gradient projection
-in the null space of the end-effector Jacobian, and the same step as a QP.
+Exact geometric distances between capsule links and obstacles of every
+registered shape (and between links), the quadratic potential of Liu et al.
+(eq. 16), gradient projection in the null space of the end-effector Jacobian,
+and the same step as a QP.
 """
 
-from .config import load_scenario
+from ._version import __version__
+from .config import build_controllers, build_scenario, load_config, load_scenario
 from .controllers.base import ControlContext, Controller, StepResult
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
@@ -14,13 +16,12 @@ from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
 from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
 from .fused import FusedResult, FusedStep
 from .geometry import Capsule, Cylinder, Proximity, Sphere
+from .output import write_run
 from .potential import QuadraticPotential
 from .robot import DHRow, KinematicState, LinkSpec, Robot
 from .scenario import Scenario
 from .simulation import evaluate, simulate
 from .task import EndEffectorVelocityTask
-
-__version__ = "0.1.0"
 
 __all__ = [
     "Capsule",
@@ -51,8 +52,12 @@ __all__ = [
     "Sphere",
     "StepResult",
     "__version__",
+    "build_controllers",
     "build_qp",
+    "build_scenario",
     "evaluate",
+    "load_config",
     "load_scenario",
     "simulate",
+    "write_run",
 ]

@@ -7,53 +7,25 @@ file, the key and what was expected), 1 on any other failure.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import logging
-import platform
 import sys
 from collections.abc import Sequence
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import __version__
 from ._compiled import cache_is_cold
+from ._version import __version__
 from .config import build_controllers, build_scenario, load_config, load_warnings
 from .exceptions import ConfigError, GeoavoidError
 from .files import atomic_write, write_json, write_text
-from .report import plot_distances, plot_fig5, plot_gaps, plot_scene, summary_table
+from .output import versions, write_run
+from .report import plot_gaps, summary_table
 from .simulation import simulate
 
 logger = logging.getLogger(__name__)
-
-_PACKAGES = (
-    "pin",
-    "numpy",
-    "qpsolvers",
-    "osqp",
-    "proxsuite",
-    "quadprog",
-    "daqp",
-    "clarabel",
-    "piqp",
-    "pydantic",
-    "coal",
-)
-
-
-def versions() -> dict[str, str]:
-    """Versions of Python, geoavoid and the packages that shape the numbers."""
-    out = {"python": platform.python_version(), "geoavoid": __version__}
-    for name in _PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            continue
-    return out
-
 
 class Progress:
     """A one-line progress bar on stderr (a final line only when not a terminal)."""
@@ -92,25 +64,7 @@ def run(config: str, out: str | None) -> int:
     results = []
     for controller in controllers:
         results.append(simulate(scenario, controller, Progress(controller.name)))
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for res in results:
-        write_text(out_dir / f"timeseries_{res.controller}.csv", res.timeseries_csv())
-    raw = Path(config).read_bytes()
-    summary = {
-        "config": str(config),
-        "config_sha256": hashlib.sha256(raw).hexdigest(),
-        "versions": versions(),
-        "scenario": scenario.name,
-        "units": "SI (m, rad, s)",
-        "dt_s": scenario.dt,
-        "duration_s": scenario.duration,
-        "controllers": {res.controller: res.summary() for res in results},
-    }
-    write_json(out_dir / "summary.json", summary)
-    plot_distances(scenario, results, out_dir / "distances.png")
-    if cfg.paper_figure:
-        plot_fig5(scenario, results, out_dir / "fig5.png")
-    plot_scene(scenario, results, out_dir / "scene.png")
+    write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure)
     print(summary_table(results))
     for res in results:
         note = res.notes()

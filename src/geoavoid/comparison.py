@@ -146,7 +146,7 @@ class Comparison:
         The comparison config, the scenario's config, the robot file it loads
         (URDF), and the package version: a row whose digest changed is stale.
         """
-        from . import __version__
+        from ._version import __version__
 
         sha = hashlib.sha256(__version__.encode())
         for file in (Path(self.path), *self.inputs.get(scenario, ())):

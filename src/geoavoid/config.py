@@ -261,7 +261,7 @@ def _flat_settings(value: Any) -> Any:
 
 
 class QPConfig(_Model):
-    """The QP step (DESIGN.md section 2)."""
+    """The QP step (docs/design.md, section 5)."""
 
     mode: Literal["qp"]
     name: Name

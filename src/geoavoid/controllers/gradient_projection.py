@@ -1,4 +1,4 @@
-r"""Gradient projection in the null space of the task (paper eq. 17, sign per DESIGN.md).
+r"""Gradient projection in the null space of the task (paper eq. 17, sign as in docs/design.md).
 
 .. math:: \dot q = J^\# \dot x - k\,(I - J^\# J)\,\nabla_q H
 

@@ -1,4 +1,4 @@
-r"""The paper's case analysis (Section II), with the errata of DESIGN.md corrected.
+r"""The paper's case analysis (Section II), with the errata of docs/design.md corrected.
 
 These closed forms are kept as documented special cases: tests show that each
 equals the general kernels of :mod:`geoavoid.geometry.distance` wherever it

@@ -11,7 +11,7 @@ units: mm            # lengths, linear velocities and kp below are in mm (kp in 
 robot:
   dh:
     convention: standard   # A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha); joint i turns about z_(i-1)
-    theta: home            # the theta column is the zero posture: theta_i = q_i (DESIGN.md 1)
+    theta: home            # the theta column is the zero posture: theta_i = q_i (README: The method)
     angle_unit: deg
     rows:                  # [theta, alpha, d, a]  (paper, Table 1)
       - [0,  -90, 0,     0]

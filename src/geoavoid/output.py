@@ -1,0 +1,91 @@
+"""Writing the results of a run: time series, ``summary.json`` and figures (what ``geoavoid run`` writes).
+
+Data flows one way: a :class:`~geoavoid.scenario.Scenario` and the
+:class:`~geoavoid.results.SimulationResult` of each controller in, files out.
+Every file is written to a temporary name and renamed into place.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import platform
+from collections.abc import Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from ._version import __version__
+from .files import write_json, write_text
+from .report import plot_distances, plot_fig5, plot_scene
+from .results import SimulationResult
+from .scenario import Scenario
+
+_PACKAGES = (
+    "pin",
+    "numpy",
+    "qpsolvers",
+    "osqp",
+    "proxsuite",
+    "quadprog",
+    "daqp",
+    "clarabel",
+    "piqp",
+    "pydantic",
+    "coal",
+)
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python, geoavoid and the packages that shape the numbers."""
+    out = {"python": platform.python_version(), "geoavoid": __version__}
+    for name in _PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+
+
+def run_summary(
+    scenario: Scenario, results: Sequence[SimulationResult], config: str | Path | None = None
+) -> dict[str, Any]:
+    """The content of ``summary.json``: the config and its SHA-256 (when given), versions, per controller summaries."""
+    summary: dict[str, Any] = {}
+    if config is not None:
+        summary["config"] = str(config)
+        summary["config_sha256"] = hashlib.sha256(Path(config).read_bytes()).hexdigest()
+    summary.update({
+        "versions": versions(),
+        "scenario": scenario.name,
+        "units": "SI (m, rad, s)",
+        "dt_s": scenario.dt,
+        "duration_s": scenario.duration,
+        "controllers": {res.controller: res.summary() for res in results},
+    })  # fmt: skip
+    return summary
+
+
+def write_run(
+    out_dir: str | Path,
+    scenario: Scenario,
+    results: Sequence[SimulationResult],
+    config: str | Path | None = None,
+    paper_figure: bool = False,
+) -> Path:
+    """Write what ``geoavoid run`` writes for ``results`` into ``out_dir`` (created if needed) and return it.
+
+    ``timeseries_<controller>.csv``, ``summary.json``, ``distances.png``,
+    ``scene.png``, and ``fig5.png`` with ``paper_figure``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for res in results:
+        write_text(out / f"timeseries_{res.controller}.csv", res.timeseries_csv())
+    write_json(out / "summary.json", run_summary(scenario, results, config))
+    plot_distances(scenario, results, out / "distances.png")
+    if paper_figure:
+        plot_fig5(scenario, results, out / "fig5.png")
+    plot_scene(scenario, results, out / "scene.png")
+    return out
