@@ -214,3 +214,20 @@ def test_fused_step_refuses_what_it_cannot_run(paper_scenario):
 
     with pytest.raises(ValueError, match="the fused step does not apply"):
         FusedStep(paper_scenario, QPController("qp", QPSettings(solver="osqp", k=1.0)))
+
+
+def test_fused_step_says_why_it_does_not_apply(paper_scenario):
+    from geoavoid import FusedStep
+    from geoavoid.fused import why_not
+
+    cases = {
+        QPController("qp", QPSettings(solver="osqp", k=1.0)): "uses solver 'osqp'; the fused QP runs daqp only",
+        QPController("qp", QPSettings(solver="daqp", k=1.0, task="relaxed")): "has a relaxed task",
+        QPController("qp", QPSettings(solver="daqp", k=1.0, warm_start=True)): "warm-starts",
+        GradientProjection("gp", 1.0, fast=False): "has fast=False",
+    }
+    for controller, reason in cases.items():
+        assert reason in why_not(paper_scenario, controller)
+        with pytest.raises(ValueError, match=f"the fused step does not apply on paper_simulation: .*{reason}"):
+            FusedStep(paper_scenario, controller)
+    assert why_not(paper_scenario, GradientProjection("gp", 1.0)) == ""

@@ -35,9 +35,16 @@ def test_readme_yaml_blocks_are_valid_configs(tmp_path):
     """Every complete config the README shows (a block with robot, task, potential and controllers) loads."""
     from geoavoid.config import load_config
 
+    import yaml
+
     text = (ROOT / "README.md").read_text()
     checked = 0
+    paper = (ROOT / "configs" / "paper_simulation.yaml").read_text()
     for block in re.findall(r"```yaml\n(.*?)```", text, flags=re.S):
+        if block.startswith("controllers:"):  # a controllers block: in the paper config, in place of its own
+            data = yaml.safe_load(paper)
+            data["controllers"] = yaml.safe_load(block)["controllers"]
+            block = yaml.safe_dump(data)
         if all(f"\n{key}:" in "\n" + block for key in ("robot", "task", "potential", "controllers")):
             path = tmp_path / f"readme_{checked}.yaml"
             path.write_text(block.replace("      # ...\n", ""))
@@ -46,7 +53,7 @@ def test_readme_yaml_blocks_are_valid_configs(tmp_path):
                 load_config(path)
             except Exception as err:  # noqa: BLE001 - report which block
                 raise AssertionError(f"README yaml block {checked} does not load: {err}") from err
-    assert checked >= 1
+    assert checked >= 2
 
 
 def test_every_config_key_is_in_the_configuration_reference():
