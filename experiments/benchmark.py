@@ -246,27 +246,25 @@ def captured_problems(scenario: Scenario, settings: QPSettings, n: int):
     return problems
 
 
+def _daqp_layout(pr):
+    """A qpsolvers problem in daqp's layout: simple bounds first (when it has a box), then inequalities, equalities."""
+    n = pr.P.shape[0]
+    ms = 0 if pr.lb is None and pr.ub is None else n
+    rows = [M for M in (pr.G, pr.A) if M is not None]
+    A = np.vstack(rows) if rows else np.zeros((0, n))
+    m_ineq = 0 if pr.G is None else len(pr.h)
+    bupper = np.concatenate([pr.ub if ms else [], pr.h if m_ineq else [], pr.b])
+    blower = np.concatenate([pr.lb if ms else [], np.full(m_ineq, -1e30), pr.b])
+    sense = np.zeros(len(bupper), dtype=np.int32)
+    sense[ms + m_ineq :] = 5  # equality
+    return np.ascontiguousarray(pr.P), np.ascontiguousarray(pr.q), np.ascontiguousarray(A), bupper, blower, sense, ms
+
+
 def native_daqp(problems, steps: int) -> list[float]:
-    """daqp.solve alone on the same QPs: equality rows as sense 5, inequalities one-sided."""
+    """daqp.solve alone on the same QPs (box, inequalities one-sided, equality rows as sense 5)."""
     import daqp
 
-    prepared = []
-    for pr in problems:
-        A = pr.A if pr.G is None else np.vstack([pr.A, pr.G])
-        bupper = pr.b if pr.G is None else np.concatenate([pr.b, pr.h])
-        blower = pr.b if pr.G is None else np.concatenate([pr.b, np.full(len(pr.h), -1e30)])
-        sense = np.zeros(len(bupper), dtype=np.int32)
-        sense[: len(pr.b)] = 5  # equality
-        prepared.append(
-            (
-                np.ascontiguousarray(pr.P),
-                np.ascontiguousarray(pr.q),
-                np.ascontiguousarray(A),
-                np.ascontiguousarray(bupper),
-                np.ascontiguousarray(blower),
-                sense,
-            )
-        )
+    prepared = [_daqp_layout(pr)[:6] for pr in problems]
     times = []
     for i in range(steps):
         H, f, A, bu, bl, sense = prepared[i % len(prepared)]
@@ -286,21 +284,17 @@ def daqp_c_call(problems, steps: int) -> list[float] | None:
     """
     if daqp_c.library() is None:
         return None
-    if any(pr.lb is not None or pr.ub is not None for pr in problems):
-        raise ValueError("daqp_c_call: the paper robot's QPs have no box")
+    layouts = [_daqp_layout(pr) for pr in problems]
     n = problems[0].P.shape[0]
-    qp = daqp_c.DenseQP(n, max(len(pr.b) + (0 if pr.G is None else len(pr.h)) for pr in problems))
+    qp = daqp_c.DenseQP(n, max(len(lay[3]) for lay in layouts))
     times = []
     for i in range(steps):
-        pr = problems[i % len(problems)]
-        A = pr.A if pr.G is None else np.vstack([pr.G, pr.A])  # inequalities, then equalities
-        m_ineq = 0 if pr.G is None else len(pr.h)
-        m = m_ineq + len(pr.b)
-        qp.H[:], qp.f[:], qp.A[:m] = pr.P, pr.q, A
-        qp.bupper[:m_ineq], qp.blower[:m_ineq], qp.sense[:m_ineq] = pr.h if m_ineq else [], -1e30, 0
-        qp.bupper[m_ineq:m], qp.blower[m_ineq:m], qp.sense[m_ineq:m] = pr.b, pr.b, 5
+        H, f, A, bu, bl, sense, ms = layouts[i % len(layouts)]
+        m = len(bu)
+        qp.H[:], qp.f[:], qp.A[: m - ms] = H, f, A
+        qp.bupper[:m], qp.blower[:m], qp.sense[:m] = bu, bl, sense
         t0 = time.perf_counter()
-        flag, _ = qp.solve(m, 0)
+        flag, _ = qp.solve(m, ms)
         times.append(time.perf_counter() - t0)
         if flag < 1:
             raise RuntimeError(f"daqp's C solver failed with exit flag {flag}")
