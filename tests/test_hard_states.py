@@ -284,3 +284,20 @@ def test_overflowing_gain_holds_still_and_says_so(base, fast, caplog):
         kin = scenario.robot.kinematics(scenario.q0)
         fused = FusedStep(scenario, GradientProjection("gp", 1.0), kin.ee_position, kin.ee_rotation)
         assert fused.step(scenario.q0, 0.0) is None
+
+
+def test_wall_time_counts_neither_progress_reporting_nor_the_first_compile(paper_scenario):
+    """A progress callback that sleeps 2 ms per sample (0.8 s in all) does not enter the wall time."""
+    import time as _time
+
+    calls = []
+
+    def slow(done, total):
+        calls.append((done, total))
+        _time.sleep(0.002)
+
+    result = simulate(paper_scenario, GradientProjection("gp", 1.0), progress=slow)
+    assert calls[-1] == (401, 401) and len(calls) == 401  # samples, as summary.json counts them
+    assert result.wall_time < 0.4  # the loop alone (about 0.01 s here), not the 0.8 s of sleeping
+    summary = result.summary()
+    assert summary["samples"] == 401 and summary["compile_time_s"] == result.compile_time >= 0.0
