@@ -36,13 +36,9 @@ from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import DistanceRows, QPController, QPSettings
 from .exceptions import ConfigError, GeoavoidError, SolverError, UnknownFrame
-from .geometry.box import BoxConfig
-from .geometry.capsule import CapsuleConfig
-from .geometry.cylinder import CylinderConfig
+from .geometry import registry
 from .geometry.motion import Static
-from .geometry.plane import PlaneConfig
 from .geometry.shapes import Obstacle
-from .geometry.sphere import SphereConfig
 from .potential import QuadraticPotential
 from .robot import DHRow, LinkSpec, Robot
 from .scenario import Scenario
@@ -158,10 +154,8 @@ class RobotConfig(_Model):
 # ---------------------------------------------------------------- obstacles
 
 
-# Each kind's config model lives in its shape module (geoavoid.geometry.<kind>).
-ObstacleConfig = Annotated[
-    Union[SphereConfig, CylinderConfig, CapsuleConfig, BoxConfig, PlaneConfig], Field(discriminator="type")
-]
+# Each kind's config model lives in its shape module (geoavoid.geometry.<kind>); the registry lists them.
+ObstacleConfig = Annotated[Union[registry.CONFIG_MODELS], Field(discriminator="type")]  # type: ignore[valid-type]
 
 
 # ---------------------------------------------------------------- task, potential

@@ -206,3 +206,8 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
     faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]
     ax.add_collection3d(Poly3DCollection([world[f] for f in faces], facecolor=color, alpha=0.2, edgecolor=color))
     ax.auto_scale_xyz(world[:, 0], world[:, 1], world[:, 2], had_data=True)
+
+
+#: The registry reads these two names of every shape module.
+OBSTACLE = Box
+CONFIG = BoxConfig

@@ -131,3 +131,8 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
         draw_tube(ax, c, e, r, color)
     for end in (c, e):
         draw_ball(ax, np.concatenate([end, [r]]), color)
+
+
+#: The registry reads these two names of every shape module.
+OBSTACLE = Capsule
+CONFIG = CapsuleConfig

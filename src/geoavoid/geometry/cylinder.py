@@ -331,3 +331,8 @@ def draw_tube(ax, base: np.ndarray, top: np.ndarray, radius: float, color: str =
 def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
     """The cylinder ``prm`` on a 3-D matplotlib axis, in [mm]."""
     draw_tube(ax, prm[0:3], prm[3:6], prm[6], color)
+
+
+#: The registry reads these two names of every shape module.
+OBSTACLE = Cylinder
+CONFIG = CylinderConfig

@@ -94,3 +94,8 @@ def draw(ax, prm: np.ndarray, color: str = "tab:brown", half_size: float = 0.4) 
     s, r = np.mgrid[-1:1:2j, -1:1:2j] * half_size
     pts = (p[:, None, None] + s[None] * e1[:, None, None] + r[None] * e2[:, None, None]) * 1e3
     ax.plot_surface(pts[0], pts[1], pts[2], color=color, alpha=0.2, linewidth=0)
+
+
+#: The registry reads these two names of every shape module.
+OBSTACLE = Plane
+CONFIG = PlaneConfig

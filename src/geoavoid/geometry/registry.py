@@ -2,8 +2,10 @@ r"""The shape registry: kind -> (config model, obstacle class, compiled pair rou
 
 Every shape module (:mod:`.sphere`, :mod:`.cylinder`, :mod:`.capsule`,
 :mod:`.box`, :mod:`.plane`) has the same parts: an obstacle dataclass with a
-``params()`` packed row, a config model with ``build(scale, motion)``, a
-compiled ``pair(a, b, r0, prm)`` and a ``draw(ax, prm)``. The compiled routine
+``params()`` packed row (``OBSTACLE``), a config model with
+``build(scale, motion)`` (``CONFIG``), ``POINT_SLOTS``, a compiled
+``pair(a, b, r0, prm)`` and a ``draw(ax, prm)``. The config schema, the
+obstacle union and the figures take every module of :data:`SHAPES`. The compiled routine
 is the only implementation of its distance: the numpy API
 (:mod:`.distance`), the pair model (:mod:`geoavoid.collision`) and the fused
 step all call it through :func:`pair_distance`.
@@ -40,8 +42,8 @@ from . import box, capsule, cylinder, plane, sphere
 #: The shape modules; a kind's code is its index here.
 SHAPES: tuple[ModuleType, ...] = (sphere, cylinder, capsule, box, plane)
 KINDS: tuple[str, ...] = tuple(m.__name__.rsplit(".", 1)[-1] for m in SHAPES)
-CONFIG_MODELS = (sphere.SphereConfig, cylinder.CylinderConfig, capsule.CapsuleConfig, box.BoxConfig, plane.PlaneConfig)
-OBSTACLE_TYPES = (sphere.Sphere, cylinder.Cylinder, capsule.Capsule, box.Box, plane.Plane)
+CONFIG_MODELS = tuple(m.CONFIG for m in SHAPES)
+OBSTACLE_TYPES = tuple(m.OBSTACLE for m in SHAPES)
 #: The code of the capsule kind, which link-link (self-collision) pairs use too.
 CAPSULE = KINDS.index("capsule")
 

@@ -8,8 +8,10 @@ from .box import Box
 from .capsule import Capsule
 from .cylinder import Cylinder
 from .plane import Plane
+from .registry import OBSTACLE_TYPES
 from .sphere import Sphere
 
-Obstacle = Union[Sphere, Cylinder, Capsule, Box, Plane]
+#: Any registered obstacle (the union of the registry's obstacle classes).
+Obstacle = Union[OBSTACLE_TYPES]  # type: ignore[valid-type]
 
 __all__ = ["Box", "Capsule", "Cylinder", "Obstacle", "Plane", "Sphere"]

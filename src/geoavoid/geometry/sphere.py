@@ -83,3 +83,8 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
     c, r = prm[:3] * 1e3, prm[3] * 1e3
     x, y, z = c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v), c[2] + r * np.cos(v)
     ax.plot_surface(x, y, z, color=color, alpha=0.25, linewidth=0)
+
+
+#: The registry reads these two names of every shape module.
+OBSTACLE = Sphere
+CONFIG = SphereConfig
