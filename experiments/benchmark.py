@@ -67,6 +67,7 @@ from geoavoid.comparison_report import machine
 from geoavoid.exceptions import ModelError
 from geoavoid.fused import FusedStep
 from geoavoid.geometry import Box, Plane, Sphere
+from geoavoid.progress import Progress
 from geoavoid.robot import LinkSpec, Robot
 from geoavoid.scenario import Scenario
 from geoavoid.solvers import installed_solvers, solve
@@ -527,13 +528,19 @@ def versions() -> dict[str, str]:
     return out
 
 
-def run(quick: bool) -> dict:
+def run(quick: bool, quiet: bool = False) -> dict:
     """Every measurement of the benchmark."""
     steps = 1000 if quick else 2000
     warmup = 200
     solvers = [s for s in ("daqp", "quadprog", "proxqp", "piqp", "osqp", "clarabel") if s in installed_solvers()]
     paper = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
     out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": warmup, "quick": quick}
+    phases = iter(range(1, 8))
+    progress = Progress("benchmark", unit="phases", quiet=quiet)
+
+    def phase(name: str) -> None:
+        progress.describe(name)
+        progress(next(phases), 7)
 
     out["paper"] = interleaved(
         paper,
@@ -542,6 +549,7 @@ def run(quick: bool) -> dict:
         warmup,
         breakdown=("gradient_projection", "qp_rows_daqp", "gradient_projection/fused", "qp_rows_daqp/fused"),
     )
+    phase("paper scene done; Panda next")
     try:
         panda = load_scenario(ROOT / "configs" / "panda_obstacles.yaml")
     except Exception:  # noqa: BLE001 - the robots extra is optional
@@ -549,6 +557,7 @@ def run(quick: bool) -> dict:
     if panda is not None:
         out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers, PANDA_ROWS), steps, warmup)
 
+    phase("floors next")
     out["floor"] = {
         "pinocchio": stats(pinocchio_floor(paper, steps)),
         "pinocchio_calls_only": stats(pinocchio_floor(paper, steps, read_outputs=False)),
@@ -559,7 +568,9 @@ def run(quick: bool) -> dict:
     c_times = daqp_c_call(problems, steps)
     if c_times is not None:
         out["floor"]["daqp_c_call"] = stats(c_times)
+    phase("generic path next")
     out["generic_overhead"] = {s: generic_overhead(problems, s, steps // 2) for s in solvers}
+    phase("Pink next")
     peers = peer_rounds(paper, steps, warmup)
     out["pink"] = peers["pink"] if peers else None
     out["pink_side_by_side_qp"] = peers["qp_rows_daqp/fused"] if peers else None
@@ -578,6 +589,7 @@ def run(quick: bool) -> dict:
                 name, scenario.robot, scenario.obstacles[:1], scenario.q0, scenario.task,
                 replace(scenario.potential, weights=np.ones(len(scenario.robot.links))), scenario.dt, scenario.duration,
             )  # fmt: skip
+    phase("scaling next")
     scaled = scaling_rounds(cases, steps // 2, warmup)
     out["scaling_obstacles"] = {str(n): scaled[f"spheres_{n}"] for n in (1, 10, 100, 1000)}
     out["shape_scenes"] = {
@@ -588,11 +600,13 @@ def run(quick: bool) -> dict:
     out["scaling_dof"] = {
         name: {"nv": cases[name].robot.nv, **scaled[name]} for name in ("panda_7", "talos_32") if name in cases
     }
+    phase("paper runs next")
     out["paper_run_wall_ms"] = {}
     for c in modes(["daqp"], fused=False):  # simulate() takes the fused kernel by itself
         walls = [simulate(paper, c).wall_time for _ in range(3 if quick else 5)]
         out["paper_run_wall_ms"][c.name] = 1e3 * float(np.median(walls))
 
+    phase("done")
     floor_gp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]
     floor_qp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["native_daqp"]["median_us"]
     gp = out["paper"]["gradient_projection/fused"]["step"]["median_us"]
@@ -725,8 +739,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="1,000 steps per figure (under a minute)")
     parser.add_argument("--out", default="results/benchmark")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    result = run(args.quick)
+    result = run(args.quick, args.quiet)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmark.json").write_text(json.dumps(result, indent=2) + "\n")

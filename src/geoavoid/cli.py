@@ -22,36 +22,13 @@ from .config import build_controllers, build_scenario, load_config, load_warning
 from .exceptions import ConfigError, GeoavoidError
 from .files import atomic_write, write_json, write_text
 from .output import versions, write_run
+from .progress import Progress
 from .report import plot_gaps, summary_table
 from .simulation import simulate
 
 logger = logging.getLogger(__name__)
 
-class Progress:
-    """A one-line progress bar on stderr (a final line only when not a terminal)."""
-
-    def __init__(self, label: str, stream: Any = None, unit: str = "samples") -> None:
-        self.label = label
-        self.unit = unit
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self._last = -1
-
-    def __call__(self, step: int, total: int) -> None:
-        """Report that ``step`` of ``total`` is done."""
-        percent = 100 * step // max(total, 1)
-        if self.tty and percent != self._last:
-            bar = "#" * (percent // 5)
-            self.stream.write(f"\r{self.label:<28} [{bar:<20}] {percent:3d}%")
-            self.stream.flush()
-        self._last = percent
-        if step == total:
-            end = "\n" if self.tty else ""
-            self.stream.write(f"{end}" if self.tty else f"{self.label:<28} done ({total} {self.unit})\n")
-            self.stream.flush()
-
-
-def run(config: str, out: str | None) -> int:
+def run(config: str, out: str | None, quiet: bool = False) -> int:
     """``geoavoid run``: every controller of the config on its scenario."""
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
@@ -63,7 +40,7 @@ def run(config: str, out: str | None) -> int:
         print("compiling kernels (first run, about 20 s; cached for later runs)...", file=sys.stderr, flush=True)
     results = []
     for controller in controllers:
-        results.append(simulate(scenario, controller, Progress(controller.name)))
+        results.append(simulate(scenario, controller, Progress(controller.name, quiet=quiet)))
     write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure)
     print(summary_table(results))
     for res in results:
@@ -104,7 +81,7 @@ def _load_series(path: Path) -> dict[str, Any] | None:
         return None
 
 
-def compare(config: str, out: str | None) -> int:
+def compare(config: str, out: str | None, quiet: bool = False) -> int:
     """``geoavoid compare``: the matrix of a comparison config, resumable."""
     from .comparison import prepare, run_matrix
     from .comparison_report import (
@@ -150,9 +127,14 @@ def compare(config: str, out: str | None) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(state_path, {"config": str(config), "inputs_sha256": digests})
     rows: dict[tuple[str, str, str, str], dict[str, Any]] = dict(done)
-    progress = Progress("compare", unit="runs")
+    progress = Progress("compare", unit="runs", quiet=quiet)
     total = len(comparison.runs)
-    for i, (run, row, result) in enumerate(run_matrix(comparison, done)):
+
+    def starting(run: Any) -> None:
+        progress.describe(f"{run.scenario} / {run.controller} / {run.solver}" + (
+            f" ({run.settings})" if run.settings not in ("-", "default") else ""))  # fmt: skip
+
+    for i, (run, row, result) in enumerate(run_matrix(comparison, done, on_start=starting)):
         if result is not None:
             _save_series(_series_path(out_dir, run.key), result)
         rows[run.key] = row
@@ -200,9 +182,11 @@ def build_parser() -> argparse.ArgumentParser:
     p_run = sub.add_parser("run", help="run every controller of a config on its scenario")
     p_run.add_argument("config", help="YAML config file")
     p_run.add_argument("--out", help="output folder (default results/<config stem>/)")
+    p_run.add_argument("--quiet", action="store_true", help="no progress bars")
     p_cmp = sub.add_parser("compare", help="run a matrix of scenarios x controllers x solvers and report")
     p_cmp.add_argument("config", help="YAML comparison config")
     p_cmp.add_argument("--out", help="output folder (default results/<config stem>/)")
+    p_cmp.add_argument("--quiet", action="store_true", help="no progress bars")
     return parser
 
 
@@ -214,9 +198,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
             raise ConfigError(f"--out {args.out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
-            return run(args.config, args.out)
+            return run(args.config, args.out, args.quiet)
         if args.command == "compare":
-            return compare(args.config, args.out)
+            return compare(args.config, args.out, args.quiet)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

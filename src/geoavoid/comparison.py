@@ -278,14 +278,17 @@ def run_matrix(
     comparison: Comparison,
     done: dict[tuple[str, str, str, str], dict[str, Any]] | None = None,
     on_row: Callable[[dict[str, Any], SimulationResult | None, int, int], None] | None = None,
+    on_start: Callable[[Run], None] | None = None,
 ) -> Iterator[tuple[Run, dict[str, Any], SimulationResult | None]]:
-    """Run every cell not in ``done``; yield (run, row, result) as each finishes."""
+    """Run every cell not in ``done``; yield (run, row, result) as each finishes (``on_start(run)`` before each)."""
     done = done or {}
     total = len(comparison.runs)
     for i, run in enumerate(comparison.runs):
         if run.key in done:
             yield run, done[run.key], None
             continue
+        if on_start is not None:
+            on_start(run)
         row, result = execute(comparison, run)
         if on_row is not None:
             on_row(row, result, i + 1, total)

@@ -1,0 +1,45 @@
+"""Progress on stderr: a tqdm bar on a terminal, one final line elsewhere, nothing with --quiet."""
+
+from __future__ import annotations
+
+import io
+
+from conftest import CONFIGS
+
+from geoavoid.cli import main
+from geoavoid.progress import Progress
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_terminal_gets_a_tqdm_bar_with_what_runs_now():
+    stream = _Terminal()
+    progress = Progress("compare", unit="runs", stream=stream)
+    for done in range(1, 5):
+        progress.describe(f"paper / qp / solver{done}")
+        progress(done, 4)
+    text = stream.getvalue()
+    assert "\r" in text and "4/4" in text and "100%" in text  # tqdm's bar, refreshed in place
+    assert "paper / qp / solver4" in text
+
+
+def test_no_terminal_one_final_line_and_quiet_nothing():
+    stream = io.StringIO()
+    progress = Progress("gradient_projection", stream=stream)
+    for done in range(1, 402):
+        progress(done, 401)
+    assert stream.getvalue() == f"{'gradient_projection':<28} done (401 samples)\n"
+    quiet = io.StringIO()
+    silent = Progress("gp", stream=quiet, quiet=True)
+    for done in range(1, 4):
+        silent(done, 3)
+    assert quiet.getvalue() == ""
+
+
+def test_quiet_run_prints_no_progress(tmp_path, capsys):
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "done (" not in err
