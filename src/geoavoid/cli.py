@@ -25,10 +25,11 @@ from .output import versions, write_run
 from .progress import Progress
 from .report import plot_gaps, summary_table
 from .simulation import simulate
+from .view import load_run, write_scene_html
 
 logger = logging.getLogger(__name__)
 
-def run(config: str, out: str | None, quiet: bool = False) -> int:
+def run(config: str, out: str | None, quiet: bool = False, html: bool = True) -> int:
     """``geoavoid run``: every controller of the config on its scenario."""
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
@@ -42,6 +43,8 @@ def run(config: str, out: str | None, quiet: bool = False) -> int:
     for controller in controllers:
         results.append(simulate(scenario, controller, Progress(controller.name, quiet=quiet)))
     write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure)
+    if html:
+        write_scene_html(out_dir / "scene.html", scenario, results)
     print(summary_table(results))
     for res in results:
         note = res.notes()
@@ -172,6 +175,25 @@ def compare(config: str, out: str | None, quiet: bool = False) -> int:
     return 0
 
 
+def view(out_dir: str, open_browser: bool = True) -> int:
+    """``geoavoid view RESULTS_DIR``: write (or refresh) ``scene.html`` from the saved time series."""
+    scenario, results, warnings = load_run(out_dir)
+    for line in warnings:
+        print(f"warning: {line}", file=sys.stderr)
+    page = write_scene_html(Path(out_dir) / "scene.html", scenario, results)
+    print(f"wrote {page}")
+    if open_browser:
+        import webbrowser
+
+        try:
+            opened = webbrowser.get() is not None and webbrowser.open(page.resolve().as_uri())
+        except webbrowser.Error:
+            opened = False
+        if not opened:
+            print("no browser found here: open the page by hand", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``geoavoid`` command."""
     parser = argparse.ArgumentParser(
@@ -183,10 +205,14 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("config", help="YAML config file")
     p_run.add_argument("--out", help="output folder (default results/<config stem>/)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bars")
+    p_run.add_argument("--no-html", action="store_true", help="do not write scene.html (the 3-D page)")
     p_cmp = sub.add_parser("compare", help="run a matrix of scenarios x controllers x solvers and report")
     p_cmp.add_argument("config", help="YAML comparison config")
     p_cmp.add_argument("--out", help="output folder (default results/<config stem>/)")
     p_cmp.add_argument("--quiet", action="store_true", help="no progress bars")
+    p_view = sub.add_parser("view", help="write (or refresh) scene.html of a run folder, and open it")
+    p_view.add_argument("results", help="the output folder of geoavoid run")
+    p_view.add_argument("--no-open", action="store_true", help="write the page, do not open a browser")
     return parser
 
 
@@ -195,10 +221,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
-        if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
-            raise ConfigError(f"--out {args.out}", "", "is a file; expected a folder (new or existing) for the results")
+        out = getattr(args, "out", None)
+        if out is not None and Path(out).exists() and not Path(out).is_dir():
+            raise ConfigError(f"--out {out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
-            return run(args.config, args.out, args.quiet)
+            return run(args.config, args.out, args.quiet, not args.no_html)
+        if args.command == "view":
+            return view(args.results, not args.no_open)
         if args.command == "compare":
             return compare(args.config, args.out, args.quiet)
     except ConfigError as err:

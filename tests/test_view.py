@@ -1,0 +1,111 @@
+"""scene.html: what the page holds, and what a real browser (headless Chromium) shows of it."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import CONFIGS
+
+from geoavoid import GradientProjection, MinimumNorm, simulate
+from geoavoid.cli import main
+from geoavoid.view import LINK_COLOR, frame_indices, scene_page
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium here (CI installs Debian's chromium)")
+BROWSER_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
+
+
+def _figure(html: str) -> dict:
+    """The figure JSON plotly wrote into the page."""
+    start = html.index("Plotly.newPlot(")
+    text = html[start:]
+    data = json.JSONDecoder().raw_decode(text[text.index("[") :])[0]
+    rest = text[text.index("[") :]
+    _, end = json.JSONDecoder().raw_decode(rest)
+    layout = json.JSONDecoder().raw_decode(rest[end:].lstrip(", "))[0]
+    return {"data": data, "layout": layout, "html": html}
+
+
+def test_frames_are_subsampled_and_the_page_says_so():
+    np.testing.assert_array_equal(frame_indices(7, 10), np.arange(7))
+    idx = frame_indices(10_001, 500)
+    assert len(idx) <= 500 and idx[0] == 0 and idx[-1] == 10_000 and np.all(np.diff(idx) > 0)
+
+
+def test_the_page_has_every_controller_obstacle_and_link(tmp_path):
+    path = CONFIGS / "moving_sphere.yaml"
+    from geoavoid.config import build_scenario, load_config
+
+    scenario = build_scenario(load_config(path), path)
+    from dataclasses import replace
+
+    scenario = replace(scenario, duration=0.5)
+    results = [simulate(scenario, MinimumNorm("mn")), simulate(scenario, GradientProjection("gp", 1.0))]
+    html = scene_page(scenario, results, max_frames=20)
+    assert "<script" in html and "https://cdn" not in html.split("Plotly.newPlot")[0][-2000:]  # plotly.js inside
+    figure = _figure(html)
+    names = [trace.get("name", "") for trace in figure["data"]]
+    assert names.count("upper_arm") == 2 and names.count("forearm") == 2 and names.count("ball") == 2
+    assert all(trace["color"] == LINK_COLOR for trace in figure["data"] if trace.get("name") in ("upper_arm", "forearm"))
+    assert "20 frames of 101 samples (subsampled" in figure["layout"]["title"]["text"]
+    assert re.search(r'"frames":\s*\[', html) or "addFrames" in html
+    # the witness segment of the closest pair: its gap in its name
+    assert any(re.match(r"(upper_arm|forearm)-ball: gap -?\d+\.\d mm", n) for n in names)
+
+
+@pytest.fixture(scope="module")
+def paper_page(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet"]) == 0
+    return out / "scene.html"
+
+
+def test_run_writes_the_page_and_no_html_skips_it(paper_page, tmp_path):
+    assert paper_page.is_file() and paper_page.stat().st_size > 1_000_000  # plotly.js is inside
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path), "--quiet", "--no-html"]) == 0
+    assert not (tmp_path / "scene.html").exists() and (tmp_path / "scene.png").exists()
+
+
+def test_view_refreshes_the_page_from_the_saved_time_series(paper_page, capsys):
+    before = paper_page.read_text()
+    paper_page.unlink()
+    assert main(["view", str(paper_page.parent), "--no-open"]) == 0
+    assert paper_page.read_text() == before  # the same page from the CSVs as from the run
+    assert main(["view", str(paper_page.parent / "nothing_here"), "--no-open"]) == 2
+    assert "no summary.json here" in capsys.readouterr().err
+
+
+@needs_chromium
+def test_headless_chromium_shows_the_robot(paper_page, tmp_path):
+    from matplotlib.image import imread
+
+    shot = tmp_path / "shot.png"
+    subprocess.run([CHROMIUM, *BROWSER_FLAGS, "--window-size=1400,700", "--virtual-time-budget=8000",
+                    f"--screenshot={shot}", paper_page.resolve().as_uri()], check=True, capture_output=True,
+                   timeout=120)  # fmt: skip
+    pixels = (imread(shot)[..., :3] * 255).round().astype(int)
+    assert pixels.std() > 10  # not a blank page
+    robot = np.array([int(LINK_COLOR[i : i + 2], 16) for i in (1, 3, 5)])
+    near = np.abs(pixels - robot).max(axis=-1) <= 40  # the link colour, shaded by the WebGL lighting
+    assert near.sum() > 2000, near.sum()
+
+
+@needs_chromium
+def test_the_page_logs_no_javascript_error(paper_page, tmp_path):
+    def console(page: Path) -> list[str]:
+        done = subprocess.run([CHROMIUM, *BROWSER_FLAGS, "--enable-logging=stderr", "--v=0",
+                               "--virtual-time-budget=8000", "--dump-dom", page.resolve().as_uri()],
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+        return [line for line in done.stderr.splitlines() if "CONSOLE" in line]
+
+    errors = re.compile(r"Uncaught|\bError\b|TypeError|ReferenceError|SyntaxError")
+    broken = tmp_path / "broken.html"
+    broken.write_text("<html><body><script>undefinedFunction();</script></body></html>")
+    assert any(errors.search(line) for line in console(broken))  # the check can fail
+    assert [line for line in console(paper_page) if errors.search(line)] == []
