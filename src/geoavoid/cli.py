@@ -194,6 +194,18 @@ def view(out_dir: str, open_browser: bool = True) -> int:
     return 0
 
 
+def sweep_command(config: str, out: str | None, scheduler: str | None, workers: int | None, quiet: bool) -> int:
+    """``geoavoid sweep``: every variation of a sweep config on Dask; resumable."""
+    from .sweep import sweep
+
+    out_dir = Path(out) if out else Path("results") / Path(config).stem
+    summary = sweep(config, out_dir, scheduler, workers, progress=Progress("sweep", unit="batches", quiet=quiet))
+    resumed = f" ({summary['resumed_batches']} batches were already there)" if summary["resumed_batches"] else ""
+    print(f"{summary['runs']} variations, {summary['rows']} rows in {summary['batches']} batches{resumed}; "
+          f"results written to {out_dir}/")  # fmt: skip
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``geoavoid`` command."""
     parser = argparse.ArgumentParser(
@@ -210,6 +222,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("config", help="YAML comparison config")
     p_cmp.add_argument("--out", help="output folder (default results/<config stem>/)")
     p_cmp.add_argument("--quiet", action="store_true", help="no progress bars")
+    p_sw = sub.add_parser("sweep", help="run every variation of a sweep config on Dask (resumable)")
+    p_sw.add_argument("config", help="YAML sweep config")
+    p_sw.add_argument("--out", help="output folder (default results/<config stem>/)")
+    p_sw.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://host:8786 (default "
+                      "DASK_SCHEDULER_ADDRESS, else a local cluster)")  # fmt: skip
+    p_sw.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
+    p_sw.add_argument("--quiet", action="store_true", help="no progress bar")
     p_view = sub.add_parser("view", help="write (or refresh) scene.html of a run folder, and open it")
     p_view.add_argument("results", help="the output folder of geoavoid run")
     p_view.add_argument("--no-open", action="store_true", help="write the page, do not open a browser")
@@ -226,6 +245,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError(f"--out {out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
             return run(args.config, args.out, args.quiet, not args.no_html)
+        if args.command == "sweep":
+            return sweep_command(args.config, args.out, args.scheduler, args.workers, args.quiet)
         if args.command == "view":
             return view(args.results, not args.no_open)
         if args.command == "compare":

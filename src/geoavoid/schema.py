@@ -54,3 +54,4 @@ class StrictModel(BaseModel):
     """Base of every config model: unknown keys, loose types, NaN and infinities are errors."""
 
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
+PositiveInt = Annotated[int, Field(gt=0)]

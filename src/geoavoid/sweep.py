@@ -1,0 +1,331 @@
+r"""Sweeps: one run config, many variations, every controller, on Dask.
+
+A sweep config names a base run config and the axes to vary, each a key of
+that config (``potential.kp``, ``potential.threshold``, ``robot.links[*].radius``,
+``obstacles[0].center``, ``controllers[1].k``, ``task.initial_joints``, ...),
+as a grid (every combination of the listed values) or seeded random samples
+(uniform, or log-uniform, between ``low`` and ``high``). Every variation runs
+every controller of the base config. Runs are grouped into batches, one Dask
+task each, so that scheduling costs little next to the work; by default an
+in-process ``LocalCluster`` with one worker per core, or the cluster at
+``--scheduler`` (or ``DASK_SCHEDULER_ADDRESS``). numba's kernels are compiled
+once per worker process (and cached on disk).
+
+Nothing is lost: each finished batch is written at once
+(``rows/batch_<k>.parquet``); started again with the same inputs, a sweep
+runs only the batches that are missing; a run that raises is a row with
+``status = error`` and the reason; a batch whose worker dies is rescheduled
+by Dask. At the end ``results.parquet`` and ``results.csv`` hold every run
+exactly once (the varied values, the scenario and controller, and the
+columns of ``geoavoid compare``'s ``results.csv``), and ``report.md`` and
+the figures summarise them.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import logging
+import os
+import re
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from ._version import __version__
+from .comparison import metrics
+from .config import build_controllers, build_scenario, read_yaml, validate
+from .exceptions import ConfigError, GeoavoidError
+from .files import write_json, write_text
+from .schema import Name, PositiveInt, StrictModel
+from .simulation import simulate
+
+logger = logging.getLogger(__name__)
+
+_INDEX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+|\*)\])?$")
+
+
+class RandomRange(StrictModel):
+    """Uniform (or log-uniform) samples between ``low`` and ``high``."""
+
+    low: float
+    high: float
+    log: bool = False
+
+    @model_validator(mode="after")
+    def _ordered(self) -> RandomRange:
+        if not self.high > self.low:
+            raise ValueError("expected high > low")
+        if self.log and not self.low > 0:
+            raise ValueError("a log range needs low > 0")
+        return self
+
+
+class Axis(StrictModel):
+    """One varied key: ``values`` (a grid axis) or ``random`` (a random axis)."""
+
+    key: Annotated[str, Field(min_length=1)]
+    values: Annotated[list[Any], Field(min_length=1)] | None = None
+    random: RandomRange | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> Axis:
+        if (self.values is None) == (self.random is None):
+            raise ValueError("expected exactly one of 'values' and 'random'")
+        return self
+
+
+class SweepConfig(StrictModel):
+    """A ``geoavoid sweep`` config."""
+
+    name: Name | None = None
+    description: str = ""
+    base: Annotated[str, Field(min_length=1)]
+    mode: Literal["grid", "random"] = "grid"
+    samples: PositiveInt = 10  # random mode: how many variations
+    seed: int = 0
+    axes: Annotated[list[Axis], Field(min_length=1)]
+    batch_size: PositiveInt = 10
+    influence_distance: Annotated[float, Field(gt=0)] = 0.1  # [m], for samples_inside_influence
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SweepConfig:
+        for axis in self.axes:
+            if self.mode == "grid" and axis.values is None:
+                raise ValueError(f"axis {axis.key!r}: a grid sweep needs 'values'")
+        return self
+
+
+def set_key(data: dict, key: str, value: Any) -> None:
+    """Set ``key`` (``a.b[2].c``, ``[*]`` for every item) in the nested ``data``.
+
+    Raises:
+        KeyError: With the part of the key that does not exist.
+    """
+    parts = key.split(".")
+    nodes: list[Any] = [data]
+    for n, part in enumerate(parts):
+        m = _INDEX.match(part)
+        if m is None:
+            raise KeyError(f"{part!r} is not a key or key[index]")
+        name, index = m.group(1), m.group(2)
+        last = n == len(parts) - 1
+        nxt: list[Any] = []
+        for node in nodes:
+            if not isinstance(node, dict) or name not in node:
+                raise KeyError(f"{'.'.join(parts[: n + 1])!r} is not in the base config")
+            if index is None:
+                if last:
+                    node[name] = copy.deepcopy(value)
+                else:
+                    nxt.append(node[name])
+                continue
+            items = node[name]
+            if not isinstance(items, list):
+                raise KeyError(f"{'.'.join(parts[: n + 1])!r} is not a list")
+            chosen = range(len(items)) if index == "*" else [int(index)]
+            for i in chosen:
+                if i >= len(items):
+                    raise KeyError(f"{name}[{i}] is not in the base config ({len(items)} items)")
+                if last:
+                    items[i] = copy.deepcopy(value)
+                else:
+                    nxt.append(items[i])
+        nodes = nxt
+
+
+def variations(cfg: SweepConfig) -> list[dict[str, Any]]:
+    """The varied values of every variation, in order (grid: row-major over the axes; random: seeded)."""
+    if cfg.mode == "grid":
+        keys = [a.key for a in cfg.axes]
+        return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(a.values for a in cfg.axes))]
+    rng = np.random.default_rng(cfg.seed)
+    out = []
+    for _ in range(cfg.samples):
+        row = {}
+        for a in cfg.axes:
+            if a.values is not None:
+                row[a.key] = a.values[int(rng.integers(len(a.values)))]
+            else:
+                assert a.random is not None
+                lo, hi = a.random.low, a.random.high
+                row[a.key] = float(np.exp(rng.uniform(np.log(lo), np.log(hi))) if a.random.log else rng.uniform(lo, hi))
+        out.append(row)
+    return out
+
+
+def load_sweep(path: str | Path) -> tuple[SweepConfig, Path, dict, list[dict[str, Any]]]:
+    """Read a sweep config, its base config and every variation; check each variation is a valid config.
+
+    Raises:
+        ConfigError: Naming the sweep file's key (an axis that does not exist
+            in the base, a value the base cannot take) before anything runs.
+    """
+    from .config import ExperimentConfig
+
+    cfg = validate(SweepConfig, read_yaml(path), path)
+    base_path = Path(cfg.base) if Path(cfg.base).is_absolute() else Path(path).parent / cfg.base
+    if not base_path.is_file():
+        raise ConfigError(str(path), "base", f"run config {cfg.base!r} not found")
+    base = read_yaml(base_path)
+    validate(ExperimentConfig, base, base_path)
+    runs = variations(cfg)
+    for i, axis in enumerate(cfg.axes):
+        probe = copy.deepcopy(base)
+        try:
+            set_key(probe, axis.key, runs[0][axis.key])
+        except KeyError as err:
+            raise ConfigError(str(path), f"axes[{i}].key", str(err.args[0])) from None
+    for k, values in enumerate(runs):
+        data = _varied(base, values)
+        try:
+            validate(ExperimentConfig, data, f"{path} (variation {k}: {values})")
+        except ConfigError as err:
+            raise ConfigError(str(path), "axes", f"variation {k} {values} is not a valid config: {err}") from None
+    return cfg, base_path, base, runs
+
+
+def _varied(base: dict, values: dict[str, Any]) -> dict:
+    data = copy.deepcopy(base)
+    for key, value in values.items():
+        set_key(data, key, value)
+    return data
+
+
+def run_batch(base: dict, base_path: str, runs: Sequence[tuple[int, dict[str, Any]]], influence: float) -> list[dict]:
+    """Every controller on every variation of the batch; a run that raises is a row with its error.
+
+    Runs on a Dask worker (or in-process): a pure function of its arguments.
+    """
+    from .config import ExperimentConfig
+
+    rows = []
+    for index, values in runs:
+        data = _varied(base, values)
+        varied = {f"axis:{k}": json.dumps(v) for k, v in values.items()}
+        try:
+            cfg = validate(ExperimentConfig, data, base_path)
+            scenario = build_scenario(cfg, base_path)
+            controllers = build_controllers(cfg, base_path, scenario.robot.nv)
+        except GeoavoidError as err:
+            rows.append({"run": index, **varied, "controller": "", "mode": "", "status": "error", "error": str(err)})
+            continue
+        for controller in controllers:
+            row: dict[str, Any] = {"run": index, **varied, "scenario": scenario.name, "controller": controller.name,
+                                   "mode": controller.mode}  # fmt: skip
+            try:
+                row.update(metrics(simulate(scenario, controller), influence))
+            except Exception as err:  # noqa: BLE001 - a crash is a row, the sweep goes on
+                row.update(status="error", error=f"{type(err).__name__}: {err}")
+            rows.append(row)
+    return rows
+
+
+def _digest(path: str | Path, base_path: Path) -> str:
+    sha = hashlib.sha256(__version__.encode())
+    for file in (Path(path), base_path):
+        sha.update(file.read_bytes())
+    return sha.hexdigest()
+
+
+def _client(scheduler: str | None, workers: int | None, processes: bool):
+    from distributed import Client, LocalCluster
+
+    for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.worker", "distributed.core"):
+        logging.getLogger(name).setLevel(logging.WARNING)  # its INFO lines are not ours to print
+    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+    if address:
+        return Client(address), None
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=processes,
+                           dashboard_address=None)  # fmt: skip
+    return Client(cluster), cluster
+
+
+def sweep(
+    path: str | Path,
+    out: str | Path,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    processes: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+    serial: bool = False,
+) -> dict[str, Any]:
+    """Run (or resume) the sweep of ``path`` into ``out``; return a summary of what ran.
+
+    Args:
+        path: The sweep config.
+        out: Output folder.
+        scheduler: A Dask scheduler address (``tcp://host:8786``); default
+            ``DASK_SCHEDULER_ADDRESS``, else an in-process ``LocalCluster``.
+        workers: Workers of the local cluster (default: one per core).
+        processes: Local workers as processes (False: threads, for tests).
+        progress: Called as ``progress(batches_done, batches)``.
+        serial: Run the batches in this process, without Dask (the reference).
+    """
+    import pandas as pd
+
+    cfg, base_path, base, runs = load_sweep(path)
+    out_dir = Path(out)
+    rows_dir = out_dir / "rows"
+    digest = _digest(path, base_path)
+    state_path = out_dir / "state.json"
+    if state_path.is_file():
+        try:
+            state = json.loads(state_path.read_text())
+        except ValueError:
+            state = {}
+        if state.get("inputs_sha256") != digest and rows_dir.is_dir():
+            stale = sorted(rows_dir.glob("batch_*.parquet"))
+            for f in stale:
+                f.unlink()
+            logger.warning("discarded %d batches: the sweep config, its base config or the version changed", len(stale))
+    rows_dir.mkdir(parents=True, exist_ok=True)
+    write_json(state_path, {"config": str(path), "base": str(base_path), "inputs_sha256": digest})
+    batches = [list(enumerate(runs))[k : k + cfg.batch_size] for k in range(0, len(runs), cfg.batch_size)]
+    todo = [k for k in range(len(batches)) if not (rows_dir / f"batch_{k:05d}.parquet").is_file()]
+    done_before = len(batches) - len(todo)
+
+    def save(k: int, rows: list[dict]) -> None:
+        frame = pd.DataFrame(rows)
+        tmp = rows_dir / f".batch_{k:05d}.parquet.tmp"
+        frame.to_parquet(tmp, index=False)
+        os.replace(tmp, rows_dir / f"batch_{k:05d}.parquet")
+
+    finished = done_before
+    if progress is not None:
+        progress(finished, len(batches))
+    if todo and serial:
+        for k in todo:
+            save(k, run_batch(base, str(base_path), batches[k], cfg.influence_distance))
+            finished += 1
+            if progress is not None:
+                progress(finished, len(batches))
+    elif todo:
+        from distributed import as_completed
+
+        client, cluster = _client(scheduler, workers, processes)
+        try:
+            futures = {client.submit(run_batch, base, str(base_path), batches[k], cfg.influence_distance,
+                                     key=f"geoavoid-batch-{digest[:12]}-{k}", retries=2): k for k in todo}  # fmt: skip
+            for future in as_completed(futures):
+                save(futures[future], future.result())
+                finished += 1
+                if progress is not None:
+                    progress(finished, len(batches))
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    frames = [pd.read_parquet(rows_dir / f"batch_{k:05d}.parquet") for k in range(len(batches))]
+    table = pd.concat(frames, ignore_index=True).sort_values(["run", "controller"], kind="stable")
+    table.to_parquet(out_dir / "results.parquet", index=False)
+    write_text(out_dir / "results.csv", table.to_csv(index=False))
+    from .sweep_report import write_report
+
+    write_report(cfg, table, out_dir)
+    return {"runs": len(runs), "rows": len(table), "batches": len(batches), "resumed_batches": done_before}

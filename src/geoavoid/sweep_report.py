@@ -1,0 +1,127 @@
+"""The report of a sweep: ``report.md`` and its figures, from the table of every run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .files import atomic_write, write_text  # noqa: E402
+
+
+def _save(fig: Any, path: Path) -> Path:
+    out = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    return out
+
+
+def _axis_columns(table: Any) -> list[str]:
+    return [c for c in table.columns if c.startswith("axis:")]
+
+
+def _scalar(value: str) -> float | None:
+    v = json.loads(value)
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
+    """``report.md`` (per controller: runs, collision-free rate, distributions) and the figures."""
+    ok = table[table["status"] != "error"]
+    lines = [f"# Sweep {cfg.name or ''}".rstrip(), "", cfg.description, "",
+             f"- base config: `{cfg.base}`; {cfg.mode} over {', '.join(f'`{a.key}`' for a in cfg.axes)}",
+             f"- {table['run'].nunique()} variations x controllers = {len(table)} rows; "
+             f"{int((table['status'] == 'error').sum())} error rows", "",
+             "| controller | runs | collision-free | rate | min gap p5 / median [mm] | max ee err median [mm] "
+             "| peak joint speed median [rad/s] | solve time median [us] |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for controller, group in ok.groupby("controller", sort=False):
+        gap = group["min_gap_m"].astype(float) * 1e3
+        free = int((~group["penetrates"].astype(bool)).sum())
+        lines.append(
+            f"| {controller} | {len(group)} | {free} | {free / max(len(group), 1):.2f} | "
+            f"{np.percentile(gap, 5):.1f} / {np.median(gap):.1f} | "
+            f"{np.median(group['max_ee_error_m'].astype(float)) * 1e3:.2f} | "
+            f"{np.median(group['max_qdot_rad_s'].astype(float)):.2f} | "
+            f"{np.median(group['solve_time_median_s'].astype(float)) * 1e6:.0f} |"
+        )
+    errors = table[table["status"] == "error"]
+    if len(errors):
+        lines += ["", "## Errors", ""]
+        lines += [f"- run {r['run']} {r['controller']}: {r['error']}" for _, r in errors.iterrows()]
+    figures = _figures(cfg, ok, out_dir)
+    if figures:
+        lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
+    return write_text(out_dir / "report.md", "\n".join(lines) + "\n")
+
+
+def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
+    axes = _axis_columns(ok)
+    numeric = [a for a in axes if all(_scalar(v) is not None for v in ok[a])]
+    out: list[Path] = []
+    if not numeric or ok.empty:
+        return out
+    controllers = list(dict.fromkeys(ok["controller"]))
+    if cfg.mode == "grid" and len(numeric) >= 2:  # heat maps of the first two numeric axes
+        ax_x, ax_y = numeric[:2]
+        xs = sorted({_scalar(v) for v in ok[ax_x]})
+        ys = sorted({_scalar(v) for v in ok[ax_y]})
+        for column, label, name in (("min_gap_m", "min gap [mm]", "heatmap_min_gap"),
+                                    ("max_qdot_rad_s", "peak joint speed [rad/s]", "heatmap_peak_speed")):  # fmt: skip
+            fig, grid = plt.subplots(1, len(controllers), figsize=(4 * len(controllers) + 1, 3.6), squeeze=False)
+            for c, controller in enumerate(controllers):
+                group = ok[ok["controller"] == controller]
+                values = np.full((len(ys), len(xs)), np.nan)
+                for _, row in group.iterrows():
+                    v = float(row[column]) * (1e3 if column == "min_gap_m" else 1.0)
+                    i, j = ys.index(_scalar(row[ax_y])), xs.index(_scalar(row[ax_x]))
+                    worst = min if column == "min_gap_m" else max  # over the other axes: the worst case
+                    values[i, j] = v if np.isnan(values[i, j]) else worst(values[i, j], v)
+                ax = grid[0][c]
+                cmap = "RdYlGn" if column == "min_gap_m" else "viridis"
+                span = max(abs(np.nanmin(values)), abs(np.nanmax(values)), 1e-9)
+                kw = {"vmin": -span, "vmax": span} if column == "min_gap_m" else {}  # gap 0 in the middle
+                im = ax.imshow(values, origin="lower", aspect="auto", cmap=cmap, **kw)
+                ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], rotation=45, fontsize=7)
+                ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
+                ax.set_xlabel(ax_x[5:], fontsize=8)
+                ax.set_ylabel(ax_y[5:], fontsize=8)
+                ax.set_title(controller, fontsize=9)
+                for i in range(len(ys)):
+                    for j in range(len(xs)):
+                        if not np.isnan(values[i, j]):
+                            ax.text(j, i, f"{values[i, j]:.0f}" if column == "min_gap_m" else f"{values[i, j]:.1f}",
+                                    ha="center", va="center", fontsize=6)  # fmt: skip
+                fig.colorbar(im, ax=ax, label=label)
+            others = f" (worst over {', '.join(a[5:] for a in numeric[2:])})" if len(numeric) > 2 else ""
+            fig.suptitle(f"{label} per controller{others}", fontsize=10)
+            fig.tight_layout()
+            out.append(_save(fig, out_dir / f"{name}.png"))
+    axis = numeric[0]  # the collision-free rate against the first numeric axis
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for controller in controllers:
+        group = ok[ok["controller"] == controller]
+        x = np.array([_scalar(v) for v in group[axis]])
+        free = ~group["penetrates"].astype(bool).to_numpy()
+        values = sorted(set(x))
+        if len(values) > 12:  # random axes: bins
+            edges = np.linspace(min(values), max(values), 9)
+            centre = 0.5 * (edges[1:] + edges[:-1])
+            rate = [free[(x >= lo) & (x <= hi)].mean() if np.any((x >= lo) & (x <= hi)) else np.nan
+                    for lo, hi in zip(edges[:-1], edges[1:], strict=True)]  # fmt: skip
+            ax.plot(centre, rate, "o-", label=controller)
+        else:
+            ax.plot(values, [free[x == v].mean() for v in values], "o-", label=controller)
+    ax.set_xlabel(axis[5:])
+    ax.set_ylabel("collision-free rate")
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out.append(_save(fig, out_dir / "collision_free_rate.png"))
+    return out

@@ -1,0 +1,100 @@
+"""geoavoid sweep: Dask equals serial row for row, resuming after a kill, a run that raises is a row."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+import yaml
+from conftest import CONFIGS
+
+from geoavoid.cli import main
+from geoavoid.exceptions import ConfigError
+from geoavoid.sweep import load_sweep, set_key, sweep, variations
+
+
+@pytest.fixture()
+def small_sweep(tmp_path):
+    """50 variations (10 kp x 5 lambda) of a 50 ms paper run, two controllers each: 100 rows."""
+    base = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    base["task"]["duration"] = 0.05
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(base))
+    config = {
+        "name": "small", "base": "base.yaml", "mode": "grid", "batch_size": 7,
+        "axes": [{"key": "potential.kp", "values": [1e-5 * (k + 1) for k in range(10)]},
+                 {"key": "potential.threshold", "values": [50, 100, 150, 250, 350]}],
+    }  # fmt: skip
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+def _table(out):
+    return pd.read_parquet(out / "results.parquet").drop(columns=["wall_time_s", "solve_time_median_s",
+                                                                   "solve_time_p95_s", "solve_time_p99_s"])  # fmt: skip
+
+
+def test_dask_equals_serial_row_for_row(small_sweep, tmp_path):
+    serial = sweep(small_sweep, tmp_path / "serial", serial=True)
+    assert serial == {"runs": 50, "rows": 100, "batches": 8, "resumed_batches": 0}
+    dask = sweep(small_sweep, tmp_path / "dask", workers=2, processes=False)
+    assert dask["rows"] == 100
+    a, b = _table(tmp_path / "serial"), _table(tmp_path / "dask")
+    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
+    assert sorted(a["run"].unique()) == list(range(50))  # every run exactly once
+    csv = pd.read_csv(tmp_path / "dask" / "results.csv")
+    assert len(csv) == 100 and "axis:potential.kp" in csv.columns
+    assert "collision-free" in (tmp_path / "dask" / "report.md").read_text()
+
+
+def test_a_sweep_killed_half_way_resumes_to_the_same_table(small_sweep, tmp_path):
+    full = sweep(small_sweep, tmp_path / "full", serial=True)
+
+    def kill(done, total):
+        if done == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep(small_sweep, tmp_path / "killed", serial=True, progress=kill)
+    assert len(list((tmp_path / "killed" / "rows").glob("batch_*.parquet"))) == 4
+    resumed = sweep(small_sweep, tmp_path / "killed", serial=True)
+    assert resumed["resumed_batches"] == 4 and resumed["rows"] == full["rows"]
+    pd.testing.assert_frame_equal(_table(tmp_path / "full"), _table(tmp_path / "killed"))
+
+
+def test_a_run_that_raises_is_an_error_row(tmp_path):
+    base = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    base["task"]["duration"] = 0.02
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(base))
+    config = {"base": "base.yaml", "axes": [{"key": "task.initial_joints", "values": [[0, 0.3, 2.8, 0.5, 0, 1.5, 0],
+                                                                                      [0, 0.3]]}]}  # fmt: skip
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(config))
+    out = tmp_path / "out"
+    assert sweep(path, out, serial=True)["rows"] == 3
+    table = pd.read_parquet(out / "results.parquet")
+    errors = table[table["status"] == "error"]
+    assert len(errors) == 1 and "task.initial_joints: expected 7 values" in errors.iloc[0]["error"]
+    assert (table["status"] == "ok").sum() == 2
+
+
+def test_axes_and_their_errors(tmp_path, small_sweep):
+    data = {"a": [{"b": 1}, {"b": 2}], "c": {"d": 3}}
+    set_key(data, "a[*].b", 9)
+    set_key(data, "c.d", 4)
+    assert data == {"a": [{"b": 9}, {"b": 9}], "c": {"d": 4}}
+    with pytest.raises(KeyError, match="'c.e' is not in the base config"):
+        set_key(data, "c.e.f", 1)
+    cfg, _, _, runs = load_sweep(small_sweep)
+    assert len(runs) == 50 and runs[0] == {"potential.kp": 1e-5, "potential.threshold": 50}
+    random = cfg.model_copy(update={"mode": "random", "samples": 4})
+    assert variations(random) == variations(random) and len(variations(random)) == 4  # seeded
+    config = yaml.safe_load(small_sweep.read_text())
+    config["axes"][0]["key"] = "potential.kq"
+    small_sweep.write_text(yaml.safe_dump(config))
+    with pytest.raises(ConfigError, match=r"axes\[0\]\.key: 'potential.kq' is not in the base config"):
+        load_sweep(small_sweep)
+
+
+def test_sweep_command(small_sweep, tmp_path, capsys):
+    assert main(["sweep", str(small_sweep), "--out", str(tmp_path / "cli"), "--workers", "1", "--quiet"]) == 0
+    assert "50 variations, 100 rows in 8 batches; results written to" in capsys.readouterr().out
