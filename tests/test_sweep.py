@@ -35,7 +35,8 @@ def _table(out):
 
 def test_dask_equals_serial_row_for_row(small_sweep, tmp_path):
     serial = sweep(small_sweep, tmp_path / "serial", serial=True)
-    assert serial == {"runs": 50, "rows": 100, "batches": 8, "resumed_batches": 0}
+    assert {k: serial[k] for k in ("runs", "rows", "batches", "resumed_batches")} == {
+        "runs": 50, "rows": 100, "batches": 8, "resumed_batches": 0}
     dask = sweep(small_sweep, tmp_path / "dask", workers=2, processes=False)
     assert dask["rows"] == 100
     a, b = _table(tmp_path / "serial"), _table(tmp_path / "dask")

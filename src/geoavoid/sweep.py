@@ -297,6 +297,9 @@ def sweep(
         os.replace(tmp, rows_dir / f"batch_{k:05d}.parquet")
 
     finished = done_before
+    import time
+
+    tasks_start = time.perf_counter()
     if progress is not None:
         progress(finished, len(batches))
     if todo and serial:
@@ -321,6 +324,7 @@ def sweep(
             client.close()
             if cluster is not None:
                 cluster.close()
+    tasks_wall = time.perf_counter() - tasks_start
     frames = [pd.read_parquet(rows_dir / f"batch_{k:05d}.parquet") for k in range(len(batches))]
     table = pd.concat(frames, ignore_index=True).sort_values(["run", "controller"], kind="stable")
     table.to_parquet(out_dir / "results.parquet", index=False)
@@ -328,4 +332,5 @@ def sweep(
     from .sweep_report import write_report
 
     write_report(cfg, table, out_dir)
-    return {"runs": len(runs), "rows": len(table), "batches": len(batches), "resumed_batches": done_before}
+    return {"runs": len(runs), "rows": len(table), "batches": len(batches), "resumed_batches": done_before,
+            "tasks_wall_s": tasks_wall}  # fmt: skip
