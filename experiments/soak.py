@@ -1,6 +1,7 @@
 """Randomised soak: many seeded scenarios, every mode; counts collisions, fallbacks, NaN, crashes.
 
-Each scenario draws a random posture of the Table 1 robot (avoiding the
+The scenarios are those of ``geoavoid.scenarios`` (``geoavoid sweep
+configs/sweeps/soak.yaml`` runs the same ones on Dask): each draws a random posture of the Table 1 robot (avoiding the
 stretched singularity; joint speeds limited to 3 rad/s, which the QP modes
 respect), 1-3 random spheres and cylinders placed near the links (clear of
 them at the start), and a random end-effector velocity, then runs every mode
@@ -19,88 +20,14 @@ import json
 import sys
 import time
 from collections import Counter
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from geoavoid import (
-    Damping,
-    DistanceRows,
-    GradientProjection,
-    MinimumNorm,
-    QPController,
-    QPSettings,
-    load_scenario,
-    simulate,
-)
-from geoavoid.geometry import Cylinder, Sphere
-from geoavoid.scenario import Scenario
+from geoavoid import simulate
+from geoavoid.scenarios import SPEED_LIMIT, controllers, random_scenario, soak_base, soak_scenario  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
-DAMPING = Damping("adaptive", 0.05, 0.05)
-#: Joint speed limit [rad/s] given to the Table 1 robot, which has none: without
-#: it the QP meets hard rows with joint speeds of 1,000 rad/s and more, where a
-#: first-order row no longer predicts the next gap.
-SPEED_LIMIT = 3.0
-
-
-def controllers():
-    """Every mode, as the soak runs them."""
-    return [
-        MinimumNorm("minimum_norm", DAMPING),
-        GradientProjection("gradient_projection", 1.0, DAMPING),
-        QPController("qp", QPSettings(solver="daqp", k=1.0)),
-        QPController("qp_linearized", QPSettings(solver="daqp", k=0.01, rows=DistanceRows("linearized", 0.005, 0.1))),
-        QPController("qp_damper", QPSettings(solver="daqp", k=0.01, rows=DistanceRows("damper", 0.005, 0.1, 0.05))),
-    ]
-
-
-def random_scenario(base: Scenario, rng: np.random.Generator, duration: float, index: int) -> Scenario:
-    """A random posture, obstacles near the links (clear at the start) and a random task."""
-    robot = base.robot
-    while True:
-        q0 = rng.uniform(-np.pi, np.pi, robot.nq)
-        kin = robot.kinematics(q0)
-        if np.linalg.svd(kin.J, compute_uv=False)[-1] > 0.05:
-            break
-    obstacles = []
-    for k in range(rng.integers(1, 4)):
-        link = rng.integers(len(robot.links))
-        a, b = kin.segment_start[link], kin.segment_end[link]
-        point = a + rng.uniform(0, 1) * (b - a)
-        direction = rng.normal(size=3)
-        direction /= np.linalg.norm(direction)
-        radius = rng.uniform(0.03, 0.1)
-        for _ in range(50):
-            clearance = rng.uniform(0.01, 0.08)
-            centre = point + direction * (radius + robot.links[link].radius + clearance)
-            if rng.uniform() < 0.5:
-                obstacle = Sphere(f"sphere{k}", centre, radius)
-            else:
-                axis = rng.normal(size=3)
-                axis *= rng.uniform(0.05, 0.2) / np.linalg.norm(axis)
-                obstacle = Cylinder(f"cylinder{k}", centre - axis, centre + axis, radius)
-            trial_weights = np.ones(len(robot.links) * (len(obstacles) + 1))
-            trial_potential = replace(base.potential, weights=trial_weights)
-            trial = Scenario("trial", robot, (*obstacles, obstacle), q0, base.task, trial_potential, base.dt, duration)
-            if trial.pairs.evaluate(kin).gap.min() > 0.01:
-                obstacles.append(obstacle)
-                break
-    velocity = np.concatenate([rng.normal(size=3) * 0.03, np.zeros(3)])
-    weights = np.ones(len(robot.links) * len(obstacles))
-    return Scenario(
-        f"soak{index}",
-        robot,
-        tuple(obstacles),
-        q0,
-        replace(base.task, velocity=velocity),
-        replace(base.potential, weights=weights),
-        base.dt,
-        duration,
-    )
-
-
 def soak(
     n_scenarios: int = 1000,
     seed: int = 0,
@@ -115,17 +42,12 @@ def soak(
     that ``only=[i]`` (``--only i``) runs exactly the scenario i of a full soak.
     ``threshold`` [m] and ``kp`` [m^-2] replace the paper's lambda and kp.
     """
-    base = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
-    base.robot.qdot_max[:] = SPEED_LIMIT
-    if threshold is not None or kp is not None:
-        base = replace(base, potential=replace(
-            base.potential, threshold=threshold or base.potential.threshold, kp=kp or base.potential.kp
-        ))  # fmt: skip
+    base = soak_base(threshold, kp)
     modes: dict[str, dict] = {}
     start = time.perf_counter()
     indices = range(n_scenarios) if only is None else only
     for i in indices:
-        scenario = random_scenario(base, np.random.default_rng([seed, i]), duration, i)
+        scenario = soak_scenario(base, seed, i, duration)
         for controller in controllers():
             stats = modes.setdefault(
                 controller.name,

@@ -61,13 +61,13 @@ def test_every_config_key_is_in_the_configuration_reference():
     from geoavoid import config as c
     from geoavoid.comparison import ComparisonConfig
     from geoavoid.geometry import motion, registry
-    from geoavoid.sweep import Axis, RandomRange, SweepConfig
+    from geoavoid.sweep import Axis, GeneratorConfig, RandomRange, SweepConfig
 
     models = (c.ExperimentConfig, c.RobotConfig, c.DHConfig, c.URDFConfig, c.LinkConfig, c.JointLimits,
               c.SelfCollisionConfig, c.SelfPairConfig, *registry.CONFIG_MODELS, motion.MotionConfig,
               motion.OscillationMotionConfig, c.TaskConfig, c.OscillationConfig, c.PotentialConfig,
               c.MinimumNormConfig, c.GradientProjectionConfig, c.DampingConfig, c.QPConfig, c.DistanceRowsConfig,
-              ComparisonConfig, SweepConfig, Axis, RandomRange)
+              ComparisonConfig, SweepConfig, Axis, RandomRange, GeneratorConfig)
     text = (ROOT / "docs" / "configuration.md").read_text()
     missing = [f"{m.__name__}.{name}" for m in models for name in m.model_fields
                if not re.search(rf"[`.{{]{name}[`.:]", text)]

@@ -99,3 +99,32 @@ def test_axes_and_their_errors(tmp_path, small_sweep):
 def test_sweep_command(small_sweep, tmp_path, capsys):
     assert main(["sweep", str(small_sweep), "--out", str(tmp_path / "cli"), "--workers", "1", "--quiet"]) == 0
     assert "50 variations, 100 rows in 8 batches; results written to" in capsys.readouterr().out
+
+
+def test_the_soak_as_a_sweep_gives_the_soaks_counts(tmp_path):
+    """configs/sweeps/soak.yaml's generator draws the soak's scenarios: same collision-free counts per mode."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("soak", CONFIGS.parent / "experiments" / "soak.py")
+    soak = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(soak)
+    expected = soak.soak(seed=0, duration=0.5, only=list(range(12)))
+    path = tmp_path / "soak.yaml"
+    path.write_text(yaml.safe_dump({"generator": {"kind": "soak", "scenarios": 12, "seed": 0, "duration": 0.5},
+                                    "batch_size": 5}))  # fmt: skip
+    sweep(path, tmp_path / "out", serial=True)
+    table = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    for mode, stats in expected["modes"].items():
+        rows = table[table["controller"] == mode]
+        assert len(rows) == 12 and int((~rows["penetrates"].astype(bool)).sum()) == stats["collision_free"], mode
+    assert not table["nan"].any()
+    assert "generator: soak, 12 scenarios" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_the_packaged_base_scenario_is_the_paper_config():
+    from pathlib import Path
+
+    import geoavoid
+
+    packaged = Path(geoavoid.__file__).parent / "data" / "paper_simulation.yaml"
+    assert packaged.read_text() == (CONFIGS / "paper_simulation.yaml").read_text()

@@ -80,21 +80,39 @@ class Axis(StrictModel):
         return self
 
 
+class GeneratorConfig(StrictModel):
+    """The soak's random scenarios (:mod:`geoavoid.scenarios`): scenario i of ``seed``, every soak mode."""
+
+    kind: Literal["soak"]
+    scenarios: PositiveInt
+    seed: int = 0
+    duration: Annotated[float, Field(gt=0)] = 0.5  # [s]
+    threshold: Annotated[float, Field(gt=0)] | None = None  # lambda [m] instead of the paper's
+    kp: Annotated[float, Field(gt=0)] | None = None  # [m^-2] instead of the paper's
+
+
 class SweepConfig(StrictModel):
-    """A ``geoavoid sweep`` config."""
+    """A ``geoavoid sweep`` config: a ``base`` run config and ``axes``, or a scenario ``generator``."""
 
     name: Name | None = None
     description: str = ""
-    base: Annotated[str, Field(min_length=1)]
+    base: Annotated[str, Field(min_length=1)] | None = None
+    generator: GeneratorConfig | None = None
     mode: Literal["grid", "random"] = "grid"
     samples: PositiveInt = 10  # random mode: how many variations
     seed: int = 0
-    axes: Annotated[list[Axis], Field(min_length=1)]
+    axes: list[Axis] = []
     batch_size: PositiveInt = 10
     influence_distance: Annotated[float, Field(gt=0)] = 0.1  # [m], for samples_inside_influence
 
     @model_validator(mode="after")
     def _consistent(self) -> SweepConfig:
+        if (self.base is None) == (self.generator is None):
+            raise ValueError("expected exactly one of 'base' (a run config) and 'generator'")
+        if self.base is not None and not self.axes:
+            raise ValueError("a sweep of a base config needs 'axes'")
+        if self.generator is not None and self.axes:
+            raise ValueError("a generator sweep varies the scenario; it takes no 'axes'")
         for axis in self.axes:
             if self.mode == "grid" and axis.values is None:
                 raise ValueError(f"axis {axis.key!r}: a grid sweep needs 'values'")
@@ -159,7 +177,7 @@ def variations(cfg: SweepConfig) -> list[dict[str, Any]]:
     return out
 
 
-def load_sweep(path: str | Path) -> tuple[SweepConfig, Path, dict, list[dict[str, Any]]]:
+def load_sweep(path: str | Path) -> tuple[SweepConfig, Path | None, dict, list[dict[str, Any]]]:
     """Read a sweep config, its base config and every variation; check each variation is a valid config.
 
     Raises:
@@ -169,6 +187,9 @@ def load_sweep(path: str | Path) -> tuple[SweepConfig, Path, dict, list[dict[str
     from .config import ExperimentConfig
 
     cfg = validate(SweepConfig, read_yaml(path), path)
+    if cfg.generator is not None:
+        return cfg, None, {}, [{"scenario": i} for i in range(cfg.generator.scenarios)]
+    assert cfg.base is not None
     base_path = Path(cfg.base) if Path(cfg.base).is_absolute() else Path(path).parent / cfg.base
     if not base_path.is_file():
         raise ConfigError(str(path), "base", f"run config {cfg.base!r} not found")
@@ -197,6 +218,36 @@ def _varied(base: dict, values: dict[str, Any]) -> dict:
     return data
 
 
+def _numbers(row: dict[str, Any]) -> dict[str, Any]:
+    """The metric columns as numbers: the comparison's "" (no pair, no sample) becomes None (a missing value)."""
+    return {k: (None if v == "" and k not in ("error", "status", "controller", "mode", "scenario") else v)
+            for k, v in row.items()}  # fmt: skip
+
+
+def run_generated(
+    generator: GeneratorConfig, runs: Sequence[tuple[int, dict[str, Any]]], influence: float
+) -> list[dict]:
+    """Every soak mode on the generated scenarios of the batch (see :mod:`geoavoid.scenarios`)."""
+    from .scenarios import controllers, soak_base, soak_scenario
+
+    base = soak_base(generator.threshold, generator.kp)
+    rows = []
+    for index, values in runs:
+        scenario = soak_scenario(base, generator.seed, values["scenario"], generator.duration)
+        for controller in controllers():
+            row: dict[str, Any] = {"run": index, "axis:scenario": json.dumps(values["scenario"]),
+                                   "scenario": scenario.name, "controller": controller.name,
+                                   "mode": controller.mode}  # fmt: skip
+            try:
+                result = simulate(scenario, controller)
+                row.update(_numbers(metrics(result, influence)))
+                row["nan"] = not all(np.all(np.isfinite(x)) for x in (result.q, result.qdot, result.gap, result.H))
+            except Exception as err:  # noqa: BLE001 - a crash is a row, the sweep goes on
+                row.update(status="error", error=f"{type(err).__name__}: {err}")
+            rows.append(row)
+    return rows
+
+
 def run_batch(base: dict, base_path: str, runs: Sequence[tuple[int, dict[str, Any]]], influence: float) -> list[dict]:
     """Every controller on every variation of the batch; a run that raises is a row with its error.
 
@@ -219,17 +270,18 @@ def run_batch(base: dict, base_path: str, runs: Sequence[tuple[int, dict[str, An
             row: dict[str, Any] = {"run": index, **varied, "scenario": scenario.name, "controller": controller.name,
                                    "mode": controller.mode}  # fmt: skip
             try:
-                row.update(metrics(simulate(scenario, controller), influence))
+                row.update(_numbers(metrics(simulate(scenario, controller), influence)))
             except Exception as err:  # noqa: BLE001 - a crash is a row, the sweep goes on
                 row.update(status="error", error=f"{type(err).__name__}: {err}")
             rows.append(row)
     return rows
 
 
-def _digest(path: str | Path, base_path: Path) -> str:
+def _digest(path: str | Path, base_path: Path | None) -> str:
     sha = hashlib.sha256(__version__.encode())
     for file in (Path(path), base_path):
-        sha.update(file.read_bytes())
+        if file is not None:
+            sha.update(file.read_bytes())
     return sha.hexdigest()
 
 
@@ -241,8 +293,11 @@ def _client(scheduler: str | None, workers: int | None, processes: bool):
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
     if address:
         return Client(address), None
+    # One BLAS thread per worker process: the workers are the parallelism (numpy's threads would compete).
+    single = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    extra = {"env": single} if processes else {}
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=processes,
-                           dashboard_address=None)  # fmt: skip
+                           dashboard_address=None, **extra)  # fmt: skip
     return Client(cluster), cluster
 
 
@@ -285,10 +340,15 @@ def sweep(
                 f.unlink()
             logger.warning("discarded %d batches: the sweep config, its base config or the version changed", len(stale))
     rows_dir.mkdir(parents=True, exist_ok=True)
-    write_json(state_path, {"config": str(path), "base": str(base_path), "inputs_sha256": digest})
+    write_json(state_path, {"config": str(path), "base": str(base_path or ""), "inputs_sha256": digest})
     batches = [list(enumerate(runs))[k : k + cfg.batch_size] for k in range(0, len(runs), cfg.batch_size)]
     todo = [k for k in range(len(batches)) if not (rows_dir / f"batch_{k:05d}.parquet").is_file()]
     done_before = len(batches) - len(todo)
+
+    if cfg.generator is not None:
+        task, head = run_generated, (cfg.generator,)
+    else:
+        task, head = run_batch, (base, str(base_path))
 
     def save(k: int, rows: list[dict]) -> None:
         frame = pd.DataFrame(rows)
@@ -304,7 +364,7 @@ def sweep(
         progress(finished, len(batches))
     if todo and serial:
         for k in todo:
-            save(k, run_batch(base, str(base_path), batches[k], cfg.influence_distance))
+            save(k, task(*head, batches[k], cfg.influence_distance))
             finished += 1
             if progress is not None:
                 progress(finished, len(batches))
@@ -313,7 +373,7 @@ def sweep(
 
         client, cluster = _client(scheduler, workers, processes)
         try:
-            futures = {client.submit(run_batch, base, str(base_path), batches[k], cfg.influence_distance,
+            futures = {client.submit(task, *head, batches[k], cfg.influence_distance,
                                      key=f"geoavoid-batch-{digest[:12]}-{k}", retries=2): k for k in todo}  # fmt: skip
             for future in as_completed(futures):
                 save(futures[future], future.result())

@@ -30,22 +30,28 @@ def _scalar(value: str) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
+def _stat(f: Any, x: Any, *args: Any) -> float:
+    return float(f(x, *args)) if len(x) else float("nan")
+
+
 def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
     """``report.md`` (per controller: runs, collision-free rate, distributions) and the figures."""
     ok = table[table["status"] != "error"]
     lines = [f"# Sweep {cfg.name or ''}".rstrip(), "", cfg.description, "",
-             f"- base config: `{cfg.base}`; {cfg.mode} over {', '.join(f'`{a.key}`' for a in cfg.axes)}",
+             (f"- base config: `{cfg.base}`; {cfg.mode} over {', '.join(f'`{a.key}`' for a in cfg.axes)}"
+              if cfg.base else f"- generator: {cfg.generator.kind}, {cfg.generator.scenarios} scenarios, "
+              f"seed {cfg.generator.seed}, {cfg.generator.duration} s each"),
              f"- {table['run'].nunique()} variations x controllers = {len(table)} rows; "
              f"{int((table['status'] == 'error').sum())} error rows", "",
              "| controller | runs | collision-free | rate | min gap p5 / median [mm] | max ee err median [mm] "
              "| peak joint speed median [rad/s] | solve time median [us] |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for controller, group in ok.groupby("controller", sort=False):
-        gap = group["min_gap_m"].astype(float) * 1e3
+        gap = group["min_gap_m"].astype(float).dropna() * 1e3  # runs without a pair have no gap
         free = int((~group["penetrates"].astype(bool)).sum())
         lines.append(
             f"| {controller} | {len(group)} | {free} | {free / max(len(group), 1):.2f} | "
-            f"{np.percentile(gap, 5):.1f} / {np.median(gap):.1f} | "
+            f"{_stat(np.percentile, gap, 5):.1f} / {_stat(np.median, gap):.1f} | "
             f"{np.median(group['max_ee_error_m'].astype(float)) * 1e3:.2f} | "
             f"{np.median(group['max_qdot_rad_s'].astype(float)):.2f} | "
             f"{np.median(group['solve_time_median_s'].astype(float)) * 1e6:.0f} |"
@@ -60,7 +66,25 @@ def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
     return write_text(out_dir / "report.md", "\n".join(lines) + "\n")
 
 
+def _distribution(ok: Any, out_dir: Path) -> Path:
+    """The minimum gap of every run, per controller (box and whiskers p1-p99), with the contact line."""
+    controllers = list(dict.fromkeys(ok["controller"]))
+    data = [ok[ok["controller"] == c]["min_gap_m"].astype(float).dropna().to_numpy() * 1e3 for c in controllers]
+    fig, ax = plt.subplots(figsize=(1.4 * len(controllers) + 2, 4))
+    ax.boxplot(data, whis=(1, 99))
+    ax.set_xticks(range(1, len(controllers) + 1), controllers, rotation=20, ha="right", fontsize=8)
+    ax.axhline(0.0, color="k", linewidth=0.8)
+    ax.set_ylabel("minimum gap of a run [mm] (0 = contact)")
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, out_dir / "min_gap_by_controller.png")
+
+
 def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
+    if ok.empty:
+        return []
+    if getattr(cfg, "generator", None) is not None:  # random scenarios: the distribution is the figure
+        return [_distribution(ok, out_dir)]
     axes = _axis_columns(ok)
     numeric = [a for a in axes if all(_scalar(v) is not None for v in ok[a])]
     out: list[Path] = []
