@@ -26,6 +26,7 @@ that the plain path and the fused step both read (:meth:`PairModel.obstacle_stat
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -156,26 +157,66 @@ def _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_
             _point_gradient(centre_grad, p, 1.0, cx, cy, cz, u, JP, k, m)
 
 
+def srdf_disabled_pairs(path: str | Path) -> set[frozenset[str]]:
+    """The body pairs an SRDF's ``<disable_collisions link1=... link2=...>`` elements disable.
+
+    Raises:
+        ModelError: When the file cannot be read or is not XML.
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(str(path)).getroot()
+    except (OSError, ET.ParseError) as err:
+        raise ModelError(f"cannot read SRDF {str(path)!r}: {err}") from err
+    return {frozenset((e.get("link1", ""), e.get("link2", ""))) for e in root.iter("disable_collisions")}
+
+
+def _joints_of(robot: Robot, link) -> set[int]:  # noqa: ANN001 - a LinkSpec
+    frames = robot.model.frames
+    return {frames[robot.frame_id(f)].parentJoint for f in (link.frame_start, link.frame_end)}
+
+
+def adjacent_links(robot: Robot, a: str, b: str) -> bool:
+    """Whether links ``a`` and ``b`` touch by construction.
+
+    They share an end frame, or an end of one moves with the same joint as an
+    end of the other (two capsules of one body, as a URDF's collision
+    geometries often are). Capsules of neighbouring bodies are an SRDF's to
+    disable (``robot.srdf``), or ``exclude``'s.
+    """
+    links = {lk.name: lk for lk in robot.links}
+    la, lb = links[a], links[b]
+    if {la.frame_start, la.frame_end} & {lb.frame_start, lb.frame_end}:
+        return True
+    return bool(_joints_of(robot, la) & _joints_of(robot, lb))
+
+
 def self_collision_pairs(
     robot: Robot,
     pairs: str | Sequence[Sequence[str]] = "auto",
     exclude_adjacent: bool = True,
     exclude: Sequence[Sequence[str]] = (),
+    disabled_bodies: set[frozenset[str]] | None = None,
 ) -> tuple[tuple[str, str], ...]:
     """The link pairs to check for self-collision.
 
     Args:
         robot: The robot and its capsule links.
         pairs: ``"auto"`` (every pair of distinct links) or a list of ``[link_a, link_b]``.
-        exclude_adjacent: With ``"auto"``, drop the pairs whose links share a
-            frame (their capsules touch by construction).
+        exclude_adjacent: With ``"auto"``, drop the pairs that touch by
+            construction (:func:`adjacent_links`).
         exclude: Pairs to drop, in either order.
+        disabled_bodies: With ``"auto"``, drop the pairs whose links stand for
+            two bodies that an SRDF disables (:func:`srdf_disabled_pairs`;
+            a link stands for :attr:`~geoavoid.robot.LinkSpec.body`), or that
+            stand for the same body.
 
     Raises:
         ModelError: For an unknown link, or a pair naming one link twice.
     """
     names = robot.link_names
-    ends = {lk.name: {lk.frame_start, lk.frame_end} for lk in robot.links}
+    body = {lk.name: lk.body for lk in robot.links}
 
     def checked(pair: Sequence[str], what: str) -> tuple[str, str]:
         if len(pair) != 2:
@@ -188,6 +229,11 @@ def self_collision_pairs(
             raise ModelError(f"{what}: a pair names link {a!r} twice")
         return a, b
 
+    def disabled(a: str, b: str) -> bool:
+        if disabled_bodies is None:
+            return False
+        return body[a] == body[b] or frozenset((body[a], body[b])) in disabled_bodies
+
     dropped = {frozenset(checked(p, "exclude")) for p in exclude}
     if isinstance(pairs, str):
         if pairs != "auto":
@@ -196,7 +242,7 @@ def self_collision_pairs(
             (a, b)
             for n, a in enumerate(names)
             for b in names[n + 1 :]
-            if not (exclude_adjacent and ends[a] & ends[b])
+            if not (exclude_adjacent and adjacent_links(robot, a, b)) and not disabled(a, b)
         ]
     else:
         chosen = [checked(p, "pairs") for p in pairs]

@@ -141,6 +141,10 @@ def why_not(scenario: Scenario, controller: Controller) -> str:
     """Why :class:`FusedStep` cannot run ``controller`` on ``scenario`` ("" when it can)."""
     if not HAVE_NUMBA:
         return "numba is not installed"
+    if scenario.stack is not None:
+        return "the fused step runs the one end-effector task of `task:`; this scenario has a task stack (`tasks:`)"
+    if scenario.robot.nq != scenario.robot.nv:
+        return f"the fused step needs nq == nv; this robot has nq = {scenario.robot.nq}, nv = {scenario.robot.nv}"
     plan = controller.fused_plan()
     return plan if isinstance(plan, str) else ""
 

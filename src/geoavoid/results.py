@@ -52,6 +52,16 @@ class SimulationResult:
             (``compile_time``) and without progress reporting.
         compile_time: Time of that first untimed step [s]: numba compiling or
             loading its kernels, and one step.
+        task_names: Names of the stack's tasks (empty for the ``task:`` shorthand,
+            whose error is ``ee_position_error`` and ``ee_orientation_error``).
+        level_priorities: Priority of each level of the stack.
+        task_linear_error: Norm of each task's linear error [m] (NaN when it has
+            no linear rows), shape (N, T).
+        task_angular_error: Norm of each task's angular or joint error [rad]
+            (NaN when it has none), shape (N, T).
+        task_residual: :math:`|J_t \\dot q - \\dot x_t|` per task, shape (N, T).
+        level_met: Whether each level was met (every task of it within
+            :data:`geoavoid.tasks.stack.MET_ABS` + ``MET_REL`` |xdot|), shape (N, L).
         stopped: Why the run stopped early ("" when it ran to the end).
         moving_obstacles: Names of the obstacles that move.
         obstacle_position: Where each moving obstacle's reference point is (the
@@ -86,6 +96,12 @@ class SimulationResult:
     moving_obstacles: tuple[str, ...] = ()
     obstacle_position: np.ndarray | None = None
     compile_time: float = 0.0
+    task_names: tuple[str, ...] = ()
+    level_priorities: tuple[int, ...] = ()
+    task_linear_error: np.ndarray | None = None
+    task_angular_error: np.ndarray | None = None
+    task_residual: np.ndarray | None = None
+    level_met: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -129,7 +145,7 @@ class SimulationResult:
         samples = max(len(self.t), 1)
 
         def peak(x: np.ndarray) -> float | None:
-            return float(x.max()) if len(x) else None
+            return float(np.nanmax(x)) if len(x) and not np.all(np.isnan(x)) else None
 
         counts = Counter(str(s) for s in self.status)
         fallbacks = Counter(str(f) for f in self.fallback if f)
@@ -150,6 +166,33 @@ class SimulationResult:
             "failure_reasons": dict(Counter(str(r) for r in self.reason if r)),
             "iterations": self._iterations(),
             "pairs": {name: self.pair_summary(j) for j, name in enumerate(self.pair_names)},
+            **({"tasks": self.task_summary(), "levels": self.level_summary()} if self.task_names else {}),
+        }
+
+    def task_summary(self) -> dict[str, Any]:
+        """Per task: its peak and final errors [m, rad] (None where it has no such rows) and residual."""
+
+        def stat(x: np.ndarray, fn) -> float | None:  # noqa: ANN001
+            return None if len(x) == 0 or np.all(np.isnan(x)) else float(fn(x))
+
+        out = {}
+        for j, name in enumerate(self.task_names):
+            lin, ang, res = self.task_linear_error[:, j], self.task_angular_error[:, j], self.task_residual[:, j]
+            out[name] = {
+                "max_linear_error_m": stat(lin, np.nanmax),
+                "final_linear_error_m": stat(lin[-1:], np.nanmax),
+                "max_angular_error_rad": stat(ang, np.nanmax),
+                "final_angular_error_rad": stat(ang[-1:], np.nanmax),
+                "max_residual": stat(res, np.nanmax),
+            }
+        return out
+
+    def level_summary(self) -> dict[str, Any]:
+        """Per level: the samples in which it was met."""
+        met = self.level_met if self.level_met is not None else np.zeros((len(self.t), 0), dtype=bool)
+        return {
+            str(p): {"samples_met": int(met[:, i].sum()), "samples": len(self.t)}
+            for i, p in enumerate(self.level_priorities)
         }
 
     def _iterations(self) -> dict[str, Any]:
@@ -185,6 +228,12 @@ class SimulationResult:
             inside = np.flatnonzero(self.gap[:, j] < 0.0)
             if len(inside):
                 parts.append(f"{name} penetrates from t = {self.t[inside[0]]:.3f} s")
+        if self.level_met is not None:
+            for i, p in enumerate(self.level_priorities):
+                missed = int(len(self.t) - self.level_met[:, i].sum())
+                if missed:
+                    above = "the levels above" if i else "the joint box and the distance rows"
+                    parts.append(f"level {p} not met in {missed} of {len(self.t)} samples (it gives way to {above})")
         return "; ".join(parts)
 
     def timeseries_csv(self) -> str:
@@ -212,6 +261,9 @@ class SimulationResult:
         ]
         for name in self.moving_obstacles:
             header += [f"{name}_x", f"{name}_y", f"{name}_z"]
+        for name in self.task_names:
+            header += [f"task_{name}_linear_error", f"task_{name}_angular_error", f"task_{name}_residual"]
+        header += [f"level_{p}_met" for p in self.level_priorities]
         writer.writerow(header)
         qdot_norm = self.qdot_norm
         for k in range(len(self.t)):
@@ -236,6 +288,11 @@ class SimulationResult:
             ]
             if self.obstacle_position is not None:
                 row += [f"{v:.12g}" for v in self.obstacle_position[k].ravel()]
+            for j in range(len(self.task_names)):
+                row += [f"{self.task_linear_error[k, j]:.12g}", f"{self.task_angular_error[k, j]:.12g}",
+                        f"{self.task_residual[k, j]:.12g}"]  # fmt: skip
+            if self.level_met is not None:
+                row += [str(bool(v)).lower() for v in self.level_met[k]]
             writer.writerow(row)
         return buffer.getvalue()
 
@@ -243,9 +300,18 @@ class SimulationResult:
 class StepLog:
     """Preallocated arrays filled one sample at a time by the simulation loop."""
 
-    def __init__(self, n: int, nq: int, nv: int, pair_names: tuple[str, ...]) -> None:
-        P = len(pair_names)
+    def __init__(
+        self, n: int, nq: int, nv: int, pair_names: tuple[str, ...], task_names: tuple[str, ...] = (),
+        level_priorities: tuple[int, ...] = (),
+    ) -> None:  # fmt: skip
+        P, T = len(pair_names), len(task_names)
         self.pair_names = pair_names
+        self.task_names = task_names
+        self.level_priorities = level_priorities
+        self.task_linear_error = np.full((n, T), np.nan)
+        self.task_angular_error = np.full((n, T), np.nan)
+        self.task_residual = np.zeros((n, T))
+        self.level_met = np.zeros((n, len(level_priorities)), dtype=bool)
         self.t = np.zeros(n)
         self.q = np.zeros((n, nq))
         self.qdot = np.zeros((n, nv))
@@ -268,7 +334,11 @@ class StepLog:
 
     def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray, result: StepResult) -> None:
         """Store sample ``k`` from the context of the step."""
-        self.record_values(k, t, ctx.q, ctx.pairs.gap, ctx.pairs.centre, ctx.potential.H, error, result)
+        if ctx.stack is None:
+            self.record_values(k, t, ctx.q, ctx.pairs.gap, ctx.pairs.centre, ctx.potential.H, error, result)
+            return
+        self.record_values(k, t, ctx.q, ctx.pairs.gap, ctx.pairs.centre, ctx.potential.H, np.zeros(6), result)
+        self.record_stack(k, ctx.stack, result.qdot)
 
     def record_values(
         self,
@@ -309,6 +379,16 @@ class StepLog:
         self.active_pairs[k] = ";".join(result.active_rows)
         self.slack_norm[k] = result.slack_norm
         self.reason[k] = result.reason
+
+    def record_stack(self, k: int, stack, qdot: np.ndarray) -> None:  # noqa: ANN001 - a StackValue
+        """Store sample ``k``'s per-task errors, residuals and levels met; the first task's errors are also the ee errors."""
+        for j, value in enumerate(stack.values):
+            self.task_linear_error[k, j] = value.linear_error
+            self.task_angular_error[k, j] = value.angular_error
+        self.task_residual[k] = stack.residuals(qdot)
+        self.level_met[k] = stack.met(qdot)
+        self.ee_position_error[k] = self.task_linear_error[k, 0]
+        self.ee_orientation_error[k] = self.task_angular_error[k, 0]
 
     def fill_errors(self, pose_error) -> None:
         """Compute the deferred pose errors with ``pose_error(t, p, R) -> (6,)``."""
@@ -354,4 +434,10 @@ class StepLog:
             reason=self.reason,
             wall_time=wall_time,
             stopped=stopped,
+            task_names=self.task_names,
+            level_priorities=self.level_priorities,
+            task_linear_error=self.task_linear_error if self.task_names else None,
+            task_angular_error=self.task_angular_error if self.task_names else None,
+            task_residual=self.task_residual if self.task_names else None,
+            level_met=self.level_met if self.task_names else None,
         )

@@ -21,8 +21,12 @@ import pinocchio as pin
 
 from .exceptions import ModelError, UnknownFrame
 
+#: What "no limit" is clamped to in the limits the controllers read (Pinocchio uses the largest double).
+_UNLIMITED = 1e10
+
 Convention = Literal["standard", "modified"]
 ThetaReading = Literal["home", "offset"]
+RootJoint = Literal["fixed", "planar", "free_flyer"]
 
 
 @dataclass(frozen=True)
@@ -37,15 +41,21 @@ class DHRow:
 
 @dataclass(frozen=True)
 class LinkSpec:
-    """A link: a capsule of ``radius`` [m] around a segment between two frame origins.
+    """A link: a capsule of ``radius`` [m] around a segment between two points of the robot.
 
-    The segment runs from the origin of ``frame_start`` to that of ``frame_end``.
+    The segment runs from the point ``start_offset`` [m] of frame ``frame_start``
+    (in that frame's axes; default its origin) to the point ``end_offset`` of
+    ``frame_end``. ``body`` names the URDF link the capsule stands for in an
+    SRDF (default: the body its start frame moves with, see :meth:`Robot.body_of`).
     """
 
     name: str
     frame_start: str
     frame_end: str
     radius: float
+    start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    end_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    body: str | None = None
 
 
 def _rz(angle: float) -> pin.SE3:
@@ -196,10 +206,14 @@ class Robot:
     """A Pinocchio model, its end-effector frame and its capsule links.
 
     Args:
-        model: The Pinocchio model.
-        links: The capsule links, each between two frame origins.
-        end_effector: Name of the end-effector frame.
+        model: The Pinocchio model (copied when a link end has an offset: the
+            offset points become operational frames ``<link>_start`` / ``<link>_end``).
+        links: The capsule links, each between two points of the robot.
+        end_effector: Name of the end-effector frame; None for a robot whose
+            tasks name their own frames (``KinematicState.J`` is then zero).
         home: Home configuration, shape (nq,), default ``pin.neutral``.
+        skipped_geometries: Names of URDF collision geometries that were not
+            turned into capsules (meshes, boxes), for the warnings.
 
     Raises:
         ModelError: When a frame does not exist, a radius is not positive or
@@ -210,16 +224,21 @@ class Robot:
         self,
         model: pin.Model,
         links: Sequence[LinkSpec],
-        end_effector: str,
+        end_effector: str | None,
         home: np.ndarray | None = None,
+        skipped_geometries: Sequence[str] = (),
     ) -> None:
-        self.model = model
-        self.data = model.createData()
-        self.links = tuple(links)
-        names = [link.name for link in self.links]
+        links = tuple(links)
+        names = [link.name for link in links]
         if len(set(names)) != len(names):
             raise ModelError(f"link names must be unique; got {names}")
-        self.ee_frame_id = self._frame_id(end_effector)
+        if any(np.any(link.start_offset) or np.any(link.end_offset) for link in links):
+            model = pin.Model(model)
+        self.model = model
+        self.links = tuple(self._with_offset_frames(link) for link in links)
+        self.data = model.createData()
+        self.skipped_geometries = tuple(skipped_geometries)
+        self.ee_frame_id = 0 if end_effector is None else self._frame_id(end_effector)
         self.end_effector = end_effector
         point_names: list[str] = []
         for link in self.links:
@@ -238,7 +257,79 @@ class Robot:
         self.home = pin.neutral(model) if home is None else np.asarray(home, dtype=float)
         self.q_min = np.asarray(model.lowerPositionLimit, dtype=float).copy()
         self.q_max = np.asarray(model.upperPositionLimit, dtype=float).copy()
-        self.qdot_max = np.asarray(model.velocityLimit, dtype=float).copy()
+        self.qdot_max = np.minimum(np.asarray(model.velocityLimit, dtype=float), _UNLIMITED)
+        # The box works in the velocity space: one coordinate per nv. Joints with
+        # nq == nv == 1 have position limits there; the planar and free-flyer
+        # bases (and other multi-dof joints) have speed limits only.
+        self._box_q = np.full(self.nv, -1, dtype=int)
+        for joint in model.joints[1:]:
+            if joint.nq == 1 and joint.nv == 1:
+                self._box_q[joint.idx_v] = joint.idx_q
+        self._identity_box = bool(self.nq == self.nv and np.all(self._box_q == np.arange(self.nv)))
+
+    @property
+    def box_lower(self) -> np.ndarray:
+        """Lower position limits in the box's coordinates (nv,) [rad or m]; unlimited for multi-dof joints."""
+        if self._identity_box:
+            return np.maximum(self.q_min, -_UNLIMITED)
+        return np.where(self._box_q >= 0, np.maximum(self.q_min[np.maximum(self._box_q, 0)], -_UNLIMITED), -_UNLIMITED)
+
+    @property
+    def box_upper(self) -> np.ndarray:
+        """Upper position limits in the box's coordinates (nv,) [rad or m]; unlimited for multi-dof joints."""
+        if self._identity_box:
+            return np.minimum(self.q_max, _UNLIMITED)
+        return np.where(self._box_q >= 0, np.minimum(self.q_max[np.maximum(self._box_q, 0)], _UNLIMITED), _UNLIMITED)
+
+    def box_coordinates(self, q: np.ndarray) -> np.ndarray:
+        """The configuration in the box's coordinates, shape (nv,): ``q`` of one-dof joints, 0 elsewhere."""
+        if self._identity_box:
+            return q
+        return np.where(self._box_q >= 0, np.asarray(q)[np.maximum(self._box_q, 0)], 0.0)
+
+    def _with_offset_frames(self, link: LinkSpec) -> LinkSpec:
+        """``link`` with its offset ends replaced by new operational frames on the same joints."""
+        ends = []
+        for which, frame, offset in (("start", link.frame_start, link.start_offset), ("end", link.frame_end, link.end_offset)):
+            if not np.any(offset):
+                ends.append(frame)
+                continue
+            parent = self.model.frames[self._frame_id(frame)]
+            name = f"{link.name}_{which}"
+            if self.model.existFrame(name):
+                raise ModelError(f"link {link.name!r}: the model already has a frame {name!r}")
+            placement = parent.placement * pin.SE3(np.eye(3), np.asarray(offset, dtype=float))
+            self.model.addFrame(pin.Frame(name, parent.parentJoint, self._frame_id(frame), placement, pin.FrameType.OP_FRAME))
+            ends.append(name)
+        return LinkSpec(link.name, ends[0], ends[1], link.radius, body=link.body or self.body_of(link.frame_start))
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio id of frame ``name``.
+
+        Raises:
+            UnknownFrame: When the model has no such frame.
+        """
+        return self._frame_id(name)
+
+    def body_of(self, frame: str) -> str:
+        """The URDF link (BODY frame) that ``frame`` moves with, as an SRDF names it.
+
+        A BODY frame is its own; any other frame follows its parent frames on
+        the same joint until a BODY frame, or else takes the first body that
+        joint carries (the joint's name when it carries none, as in a D-H model).
+        """
+        frames = self.model.frames
+        i = self._frame_id(frame)
+        while True:
+            f = frames[i]
+            if f.type == pin.FrameType.BODY:
+                return f.name
+            parent = f.parentFrame
+            if f.type == pin.FrameType.JOINT or parent == i or frames[parent].parentJoint != f.parentJoint:
+                break
+            i = parent
+        carried = [g.name for g in frames if g.type == pin.FrameType.BODY and g.parentJoint == f.parentJoint]
+        return carried[0] if carried else self.model.names[f.parentJoint]
 
     @property
     def nq(self) -> int:
@@ -368,27 +459,44 @@ class Robot:
         cls,
         path: str | Path,
         links: Sequence[LinkSpec],
-        end_effector: str,
+        end_effector: str | None,
         locked_joints: Sequence[str] = (),
         locked_values: Sequence[float] | None = None,
+        root_joint: RootJoint = "fixed",
+        collision_capsules: bool = False,
+        package_dirs: Sequence[str | Path] = (),
     ) -> Robot:
-        """Robot from a URDF file; meshes are not needed.
+        """Robot from a URDF file; meshes are not needed unless ``collision_capsules`` reads them.
 
         Args:
             path: URDF file.
-            links: Capsule links between frames of the URDF model.
-            end_effector: Frame of the end effector.
+            links: Capsule links between points of the URDF model.
+            end_effector: Frame of the end effector (None: tasks name theirs).
             locked_joints: Joints removed from the model (e.g. gripper fingers),
                 held at ``locked_values`` (default: their neutral value).
             locked_values: Values [rad or m] of the locked joints.
+            root_joint: ``"fixed"`` (the URDF's root is the world), ``"planar"``
+                (x, y, yaw: a mobile base) or ``"free_flyer"`` (a floating base).
+            collision_capsules: Also turn the URDF's capsule, cylinder and sphere
+                collision geometries into links (:func:`urdf_collision_links`),
+                before ``links``.
+            package_dirs: Where ``package://`` mesh paths are looked up.
 
         Raises:
             ModelError: If the file cannot be parsed or a joint is unknown.
         """
+        roots = {"fixed": None, "planar": pin.JointModelPlanar, "free_flyer": pin.JointModelFreeFlyer}
+        if root_joint not in roots:
+            raise ModelError(f"unknown root joint {root_joint!r}; expected one of {list(roots)}")
         try:
-            full = pin.buildModelFromUrdf(str(path))
+            make_root = roots[root_joint]
+            full = pin.buildModelFromUrdf(str(path)) if make_root is None else pin.buildModelFromUrdf(str(path), make_root())
+            geometry = None
+            if collision_capsules:
+                geometry = pin.buildGeomFromUrdf(full, str(path), pin.COLLISION, [str(d) for d in package_dirs])
         except (ValueError, RuntimeError) as err:
             raise ModelError(f"cannot read URDF {str(path)!r}: {err}") from err
+        model = full
         if locked_joints:
             ids = []
             for name in locked_joints:
@@ -399,7 +507,48 @@ class Robot:
             if locked_values is not None:
                 for name, value in zip(locked_joints, locked_values, strict=True):
                     q_ref[full.joints[full.getJointId(name)].idx_q] = value
-            model = pin.buildReducedModel(full, ids, q_ref)
+            if geometry is None:
+                model = pin.buildReducedModel(full, ids, q_ref)
+            else:
+                model, geometry = pin.buildReducedModel(full, geometry, ids, q_ref)
+        skipped: list[str] = []
+        if geometry is not None:
+            from_urdf, skipped = urdf_collision_links(model, geometry)
+            links = [*from_urdf, *links]
+        return cls(model, links, end_effector, skipped_geometries=skipped)
+
+
+def urdf_collision_links(model: pin.Model, geometry: pin.GeometryModel) -> tuple[list[LinkSpec], list[str]]:
+    r"""Capsule links from a collision :class:`pinocchio.GeometryModel`, and the names of the geometries skipped.
+
+    * a capsule gives the same capsule;
+    * a cylinder of radius r and length 2h gives the capsule of the same axis,
+      length and radius, which contains it (it adds two half-spheres of radius r);
+    * a sphere gives a capsule of zero length;
+    * meshes, boxes and other shapes are skipped (they are returned by name).
+
+    Each capsule runs between two new points of its geometry's parent joint
+    (its placement times :math:`(0, 0, \pm h)`), stands for the URDF link of
+    its parent frame in an SRDF, and is named after the geometry.
+    """
+    import coal
+
+    links: list[LinkSpec] = []
+    skipped: list[str] = []
+    for obj in geometry.geometryObjects:
+        shape = obj.geometry
+        if isinstance(shape, (coal.Capsule, coal.Cylinder)):
+            half = float(shape.halfLength)
+        elif isinstance(shape, coal.Sphere):
+            half = 0.0
         else:
-            model = full
-        return cls(model, links, end_effector)
+            skipped.append(obj.name)
+            continue
+        joint_frame = next(i for i, f in enumerate(model.frames)
+                           if f.type == pin.FrameType.JOINT and f.parentJoint == obj.parentJoint) if obj.parentJoint else 0  # fmt: skip
+        start = obj.placement.act(np.array([0.0, 0.0, -half]))
+        end = obj.placement.act(np.array([0.0, 0.0, half]))
+        name = model.frames[joint_frame].name
+        links.append(LinkSpec(obj.name.replace("-", "_"), name, name, float(shape.radius),
+                              tuple(start), tuple(end), body=model.frames[obj.parentFrame].name))  # fmt: skip
+    return links, skipped

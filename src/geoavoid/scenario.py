@@ -12,6 +12,7 @@ from .geometry.shapes import Obstacle
 from .potential import QuadraticPotential
 from .robot import Robot
 from .task import EndEffectorVelocityTask
+from .tasks import TaskStack
 
 
 @dataclass(frozen=True)
@@ -23,11 +24,12 @@ class Scenario:
         robot: The robot and its capsule links.
         obstacles: The obstacles.
         q0: Initial configuration, shape (nq,) [rad].
-        task: End-effector task.
+        task: End-effector task (the ``task:`` shorthand), or None with ``stack``.
         potential: The criterion H (eq. 16).
         dt: Integration period [s].
         duration: Simulated time [s].
         self_pairs: Link pairs ``(a, b)`` checked for self-collision.
+        stack: The task stack (``tasks:``), or None with ``task``.
         pairs: The collision pairs (links x obstacles, then the self pairs), derived.
 
     Raises:
@@ -39,14 +41,19 @@ class Scenario:
     robot: Robot
     obstacles: tuple[Obstacle, ...]
     q0: np.ndarray
-    task: EndEffectorVelocityTask
+    task: EndEffectorVelocityTask | None
     potential: QuadraticPotential
     dt: float
     duration: float
     self_pairs: tuple[tuple[str, str], ...] = ()
+    stack: TaskStack | None = None
     pairs: PairModel = field(init=False)
 
     def __post_init__(self) -> None:
+        if (self.task is None) == (self.stack is None):
+            raise ModelError(f"scenario {self.name!r}: expected exactly one of an end-effector task and a task stack")
+        if self.stack is not None and self.robot.nq == len(self.q0):
+            self.stack.start(self.robot, np.asarray(self.q0, dtype=float))  # resolves frames and joints early
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         object.__setattr__(self, "self_pairs", tuple(tuple(p) for p in self.self_pairs))
         pairs = PairModel(self.robot, self.obstacles, self.self_pairs)

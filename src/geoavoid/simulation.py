@@ -47,12 +47,22 @@ def evaluate(
         xdot: Task twist to command [m/s, rad/s]; default the scenario task's command.
 
     Returns:
-        ``(ctx, error)`` with ``error`` the pose error (6,) [m, rad].
+        ``(ctx, error)`` with ``error`` the pose error (6,) [m, rad] of the
+        end-effector task; for a task stack ``error`` is None and ``ctx.stack``
+        holds every task's error.
     """
     robot = scenario.robot
     kin = robot.kinematics(q)
     pairs = scenario.pairs.evaluate(kin, t)  # the obstacles at time t
     potential = scenario.potential.evaluate(pairs)
+    if scenario.stack is not None:  # a task stack: every task reads the kinematics just computed
+        stack = scenario.stack.evaluate(robot, q, t)
+        ctx = ControlContext(
+            step=step, t=t, dt=scenario.dt, q=q, kin=kin, pairs=pairs, potential=potential, xdot=np.zeros(0),
+            q_min=robot.box_lower, q_max=robot.box_upper, qdot_max=robot.qdot_max, pair_names=scenario.pairs.names,
+            stack=stack, q_box=robot.box_coordinates(q),
+        )  # fmt: skip
+        return ctx, None
     if p0 is None or R0 is None:
         p_now, _ = scenario.task.desired_pose(t, np.zeros(3), np.eye(3))
         p0 = kin.ee_position - p_now
@@ -67,10 +77,11 @@ def evaluate(
         pairs=pairs,
         potential=potential,
         xdot=scenario.task.command(t, error) if xdot is None else np.asarray(xdot, dtype=float),
-        q_min=robot.q_min,
-        q_max=robot.q_max,
+        q_min=robot.box_lower,
+        q_max=robot.box_upper,
         qdot_max=robot.qdot_max,
         pair_names=scenario.pairs.names,
+        q_box=robot.box_coordinates(q),
     )
     return ctx, error
 
@@ -104,9 +115,13 @@ def simulate(
     """
     robot = scenario.robot
     n = scenario.n_steps
-    log = StepLog(n + 1, robot.nq, robot.nv, scenario.pairs.names)
+    stack = scenario.stack
+    log = StepLog(n + 1, robot.nq, robot.nv, scenario.pairs.names,
+                  stack.names if stack else (), stack.priorities if stack else ())  # fmt: skip
     controller.reset()
     q = np.array(scenario.q0, dtype=float)
+    if stack is not None:
+        stack.start(robot, q)
     kin0 = robot.kinematics(q)
     p0, R0 = kin0.ee_position.copy(), kin0.ee_rotation.copy()
     fused = FusedStep(scenario, controller, p0, R0) if fast and eligible(scenario, controller) else None
@@ -151,7 +166,8 @@ def simulate(
             tick = time.perf_counter()
             progress(k + 1, n + 1)  # samples done, of all samples
             progress_time += time.perf_counter() - tick  # not the controller's time
-    log.fill_errors(lambda t, p, R: scenario.task.pose_error(t, p, R, p0, R0))  # deferred ones, in the wall time
+    if scenario.task is not None:
+        log.fill_errors(lambda t, p, R: scenario.task.pose_error(t, p, R, p0, R0))  # deferred ones, in the wall time
     wall = time.perf_counter() - start - progress_time
     result = log.finish(scenario.name, controller.name, controller.mode, wall, stopped)
     result = replace(result, compile_time=compile_time)

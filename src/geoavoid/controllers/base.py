@@ -14,6 +14,7 @@ import numpy as np
 from ..collision import PairDistances
 from ..potential import PotentialValue
 from ..robot import KinematicState
+from ..tasks import StackValue
 from .linalg import Damping
 
 
@@ -30,10 +31,14 @@ class ControlContext:
         pairs: Distances of every (link, obstacle) pair.
         potential: Value and gradient of the criterion H.
         xdot: Commanded end-effector twist, shape (6,) [m/s, rad/s].
-        q_min: Lower joint limits, shape (nq,) [rad].
-        q_max: Upper joint limits, shape (nq,) [rad].
+        q_min: Lower joint limits in the box's coordinates, shape (nv,) [rad]
+            (:meth:`~geoavoid.robot.Robot.box_coordinates`; unlimited for base joints).
+        q_max: Upper joint limits, likewise, shape (nv,) [rad].
         qdot_max: Joint speed limits, shape (nv,) [rad/s].
         pair_names: ``"<link>-<obstacle>"`` of each pair, in the order of ``pairs``.
+        stack: The task stack's value (a ``tasks:`` scenario), or None: then
+            ``xdot`` and ``kin.J`` are the one end-effector task.
+        q_box: ``q`` in the box's coordinates, shape (nv,); None means ``q`` itself.
     """
 
     step: int
@@ -48,6 +53,8 @@ class ControlContext:
     q_max: np.ndarray
     qdot_max: np.ndarray
     pair_names: tuple[str, ...] = ()
+    stack: StackValue | None = None
+    q_box: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -66,6 +73,7 @@ class StepResult:
         fallback: Name of the fallback that fired, "" when none.
         reason: Why the first solve failed (the solver's status or the error it
             raised) when a fallback fired, "" otherwise.
+        level_solve_times: Per QP of a cascade, its solve time [s] (empty otherwise).
     """
 
     qdot: np.ndarray
@@ -78,6 +86,7 @@ class StepResult:
     slack_norm: float = 0.0
     fallback: str = ""
     reason: str = ""
+    level_solve_times: tuple[float, ...] = ()
 
 
 class FusedPlan(NamedTuple):

@@ -1,5 +1,8 @@
 r"""Gradient projection in the null space of the task (paper eq. 17, sign as in docs/design.md).
 
+A task stack uses the recursive scheme of :mod:`.null_space`, which is this
+formula when the stack has one level.
+
 .. math:: \dot q = J^\# \dot x - k\,(I - J^\# J)\,\nabla_q H
 
 with :math:`k > 0` [rad^2/s] so that the self-motion descends the potential
@@ -16,6 +19,7 @@ import numpy as np
 from ..exceptions import ModelError
 from .base import ControlContext, Controller, FusedPlan, StepResult
 from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
+from .null_space import recursive_null_space
 
 
 class GradientProjection(Controller):
@@ -42,8 +46,11 @@ class GradientProjection(Controller):
         return FusedPlan("solve", self.k, self.damping)
 
     def step(self, ctx: ControlContext) -> StepResult:
-        """Joint velocity [rad/s] following the task and descending H."""
+        """Joint velocity [rad/s] following the task (or the stack, :mod:`.null_space`) and descending H."""
         start = time.perf_counter()
+        if ctx.stack is not None:
+            solved = recursive_null_space(ctx.stack.levels, ctx.potential.gradient, self.k, self.damping)
+            return StepResult(solved.qdot, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)
         J = ctx.kin.J
         grad = ctx.potential.gradient  # [1/rad]
         if self.fast:

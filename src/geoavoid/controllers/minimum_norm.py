@@ -1,6 +1,8 @@
 r"""Minimum-norm resolved-rate control, the paper's run without avoidance (u1, f1).
 
 .. math:: \dot q = J^\# \dot x
+
+A task stack takes the recursive null-space scheme of :mod:`.null_space` with k = 0.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ import time
 
 from .base import ControlContext, Controller, FusedPlan, StepResult
 from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
+from .null_space import recursive_null_space
 
 
 class MinimumNorm(Controller):
@@ -28,8 +31,11 @@ class MinimumNorm(Controller):
         return FusedPlan("solve", 0.0, self.damping)
 
     def step(self, ctx: ControlContext) -> StepResult:
-        """Minimum-norm joint velocity [rad/s]."""
+        """Minimum-norm joint velocity [rad/s] (of the stack without potential, :mod:`.null_space`)."""
         start = time.perf_counter()
+        if ctx.stack is not None:
+            solved = recursive_null_space(ctx.stack.levels, ctx.potential.gradient, 0.0, self.damping)
+            return StepResult(solved.qdot, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)
         if self.fast:
             solved = apply_damped_pseudoinverse(ctx.kin.J, ctx.xdot, self.damping)
             return StepResult(solved.x, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)

@@ -22,6 +22,9 @@ distance row per pair whose surface gap is below the influence distance
 active inequality the KKT conditions give
 :math:`\dot q = J^+ \dot x - k (I - J^+ J) \nabla H`: gradient projection.
 
+A task stack (several tasks or levels) is solved as the cascade of
+:mod:`.cascade`, whose last QP is this one.
+
 On a failed step the ``on_failure`` policy applies in order: ``relax``
 (solve again with the slack), ``gradient_projection`` (the closed form), or
 ``stop`` (raise :class:`~geoavoid.exceptions.NoSolutionFound` naming the step
@@ -41,6 +44,7 @@ import qpsolvers
 from ..exceptions import ModelError, NoSolutionFound
 from ..solvers import PersistentOSQP, check_solver, solve
 from .base import ControlContext, Controller, FusedPlan, StepResult
+from .cascade import solve_cascade
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
 from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, velocity_box
@@ -122,7 +126,8 @@ class QPProblem(NamedTuple):
 
 def joint_velocity_bounds(ctx: ControlContext, qdot_max: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Box bounds on the joint velocity [rad/s] at the step ``ctx`` (see :func:`velocity_bounds`)."""
-    return velocity_bounds(ctx.q, ctx.q_min, ctx.q_max, ctx.qdot_max if qdot_max is None else qdot_max, ctx.dt)
+    q = ctx.q if ctx.q_box is None else ctx.q_box
+    return velocity_bounds(q, ctx.q_min, ctx.q_max, ctx.qdot_max if qdot_max is None else qdot_max, ctx.dt)
 
 
 def velocity_bounds(
@@ -267,9 +272,58 @@ class QPController(Controller):
             qp.problem, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast
         )
 
+    def _step_stack(self, ctx: ControlContext, names: tuple[str, ...]) -> StepResult:
+        """The cascade of :mod:`.cascade` for a task stack, with the failure policy."""
+        assert ctx.stack is not None
+        s = self.settings
+        start = time.perf_counter()
+        nv = ctx.kin.J.shape[1]
+        W = _cost_matrix(nv, False, s.weight, s.rho)
+        G, h, row_names = distance_rows(ctx, s.rows, names)
+        lb = ub = None
+        qdot_max = s.speed_limits(ctx.qdot_max)
+        if s.joint_limits and not unlimited(ctx.q_min, ctx.q_max, qdot_max):
+            lb, ub = joint_velocity_bounds(ctx, qdot_max)
+        build_time = time.perf_counter() - start
+
+        def solve_one(problem: qpsolvers.Problem):
+            return solve(problem, s.solver, s.solver_settings, None, native=s.fast)
+
+        relax = s.rho if "relax" in s.on_failure else None
+        start = time.perf_counter()
+        result = solve_cascade(ctx.stack.levels, W, s.k * ctx.potential.gradient, G, h, lb, ub, solve_one, relax)
+        cascade_time = time.perf_counter() - start
+        solve_time = float(sum(result.level_solve_times))
+        build_time += cascade_time - solve_time  # the cascade's own linear algebra counts as building
+        sigma_min = float(np.linalg.svd(ctx.stack.levels[0].J, compute_uv=False)[-1])
+        if result.qdot is not None:
+            return StepResult(
+                result.qdot,
+                status="relaxed" if result.relaxed else "ok",
+                sigma_min=sigma_min,
+                build_time=build_time,
+                solve_time=solve_time,
+                iterations=result.iterations,
+                active_rows=row_names,
+                fallback="relax" if result.relaxed else "",
+                level_solve_times=result.level_solve_times,
+            )
+        where = "the final QP" if result.failed == 0 else f"the QP of level {result.failed}"
+        reason = f"{where}: {result.message}"
+        if "gradient_projection" in s.on_failure:
+            fallback = self._fallback.step(ctx)
+            return StepResult(
+                fallback.qdot, status="fallback", sigma_min=fallback.sigma_min, build_time=build_time,
+                solve_time=solve_time + fallback.solve_time, iterations=result.iterations, active_rows=row_names,
+                fallback="gradient_projection", reason=reason, level_solve_times=result.level_solve_times,
+            )  # fmt: skip
+        raise NoSolutionFound(ctx.step, reason, row_names)
+
     def step(self, ctx: ControlContext) -> StepResult:
         """Joint velocity [rad/s] of the QP, or of the fallback the policy picks."""
         names = ctx.pair_names or tuple(f"pair{i}" for i in range(len(ctx.pairs.gap)))
+        if ctx.stack is not None:
+            return self._step_stack(ctx, names)
         start = time.perf_counter()
         qp = build_qp(ctx, self.settings, names)
         build_time = time.perf_counter() - start

@@ -1,0 +1,21 @@
+r"""Orientation task: the rotation of a frame only (the frame task's angular rows).
+
+.. math:: e = \log(R_d R^T), \qquad J = {}^{0}J_{frame}[3:6]
+"""
+
+from __future__ import annotations
+
+from .frame import FrameTask
+
+
+class OrientationTask(FrameTask):
+    """The 3-D orientation of ``frame`` [rad]; rows ``rx, ry, rz``."""
+
+    kind = "orientation"
+    rows = ("rx", "ry", "rz")
+    linear_rows = ()
+
+    def full_value(self, robot, q, t):  # noqa: ANN001, ANN201 - see FrameTask
+        """The angular rows of :meth:`FrameTask.full_value`."""
+        error, J, feedforward = super().full_value(robot, q, t)
+        return error[3:], J[3:], feedforward[3:]

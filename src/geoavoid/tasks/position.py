@@ -1,0 +1,20 @@
+r"""Position task: the origin of a frame only (the frame task's linear rows).
+
+.. math:: e = p_d - p, \qquad J = {}^{0}J_{frame}[0:3]
+"""
+
+from __future__ import annotations
+
+from .frame import FrameTask
+
+
+class PositionTask(FrameTask):
+    """The 3-D position of ``frame``'s origin [m]; rows ``x, y, z``."""
+
+    kind = "position"
+    rows = ("x", "y", "z")
+
+    def full_value(self, robot, q, t):  # noqa: ANN001, ANN201 - see FrameTask
+        """The linear rows of :meth:`FrameTask.full_value`."""
+        error, J, feedforward = super().full_value(robot, q, t)
+        return error[:3], J[:3], feedforward[:3]

@@ -1,0 +1,86 @@
+r"""Posture task: joints held at (or driven to) target values.
+
+.. math:: e = (q^* \ominus q)_S, \qquad J = I_S, \qquad \dot x_c = K e
+
+with :math:`q^* \ominus q` Pinocchio's ``difference`` (in the tangent space,
+[rad] or [m] per joint) and S the selected joints' velocity indices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import ModelError
+from .base import Task
+
+if TYPE_CHECKING:
+    from ..robot import Robot
+
+
+class PostureTask(Task):
+    """Joints ``joints`` (default: all) towards ``target`` (default: the initial configuration).
+
+    Args:
+        joints: Joint names of the model; None for every joint.
+        target: Target value per named joint [rad or m] (one-dof joints), or None for their initial values.
+        (others): see :class:`~geoavoid.tasks.base.Task`; ``components`` is not used (``joints`` selects).
+    """
+
+    kind = "posture"
+
+    def __init__(
+        self,
+        name: str,
+        joints: Sequence[str] | None = None,
+        target: Mapping[str, float] | None = None,
+        **options,
+    ) -> None:
+        options.setdefault("feedback_gain", 1.0)
+        super().__init__(name, **options)
+        self.joints = None if joints is None else tuple(joints)
+        self.target = dict(target or {})
+        self._rows = np.zeros(0, dtype=int)
+        self._q_ref = np.zeros(0)
+
+    @property
+    def dim(self) -> int:
+        """Number of selected velocity coordinates (known after :meth:`start`)."""
+        return len(self._rows)
+
+    def start(self, robot: Robot, q0: np.ndarray) -> None:
+        """Resolve the joints and the target configuration :math:`q^*` (``q0`` where no target is given)."""
+        model = robot.model
+        names = [model.names[j] for j in range(1, model.njoints)] if self.joints is None else list(self.joints)
+        rows: list[int] = []
+        q_ref = np.array(q0, dtype=float)
+        for name in names:
+            if not model.existJointName(name):
+                known = [model.names[j] for j in range(1, model.njoints)]
+                raise ModelError(f"task {self.name!r}: joint {name!r} is not in the model; known joints: {known}")
+            joint = model.joints[model.getJointId(name)]
+            rows.extend(range(joint.idx_v, joint.idx_v + joint.nv))
+            if name in self.target:
+                if joint.nq != 1:
+                    raise ModelError(f"task {self.name!r}: a target needs a one-dof joint; {name!r} has nq = {joint.nq}")
+                q_ref[joint.idx_q] = self.target[name]
+        unknown = sorted(set(self.target) - set(names))
+        if unknown:
+            raise ModelError(f"task {self.name!r}: targets for joints not in its list: {unknown}")
+        self._rows = np.array(rows, dtype=int)
+        self._q_ref = q_ref
+        self.mask = np.arange(len(rows))
+        self._linear = np.zeros(len(rows), dtype=bool)
+        self.components = tuple(str(r) for r in rows)
+
+    def full_value(self, robot: Robot, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint error, selection Jacobian and zero feed-forward."""
+        if not len(self._rows):
+            raise ModelError(f"task {self.name!r} was not started (Task.start) before its first value")
+        error = pin.difference(robot.model, q, self._q_ref)[self._rows]
+        J = np.zeros((len(self._rows), robot.nv))
+        J[np.arange(len(self._rows)), self._rows] = 1.0
+        return error, J, np.zeros(len(self._rows))

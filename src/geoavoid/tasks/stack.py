@@ -1,0 +1,114 @@
+r"""A stack of tasks in priority levels, and its value at one step.
+
+Tasks with the same ``priority`` form one level; level 1 is the highest.
+Inside a level, task t's rows are scaled by :math:`\sqrt{w_t}`, so the
+least-squares problem of the level is :math:`\min \sum_t w_t |J_t \dot q - \dot x_t|^2`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from ..exceptions import ModelError
+from .base import Task, TaskValue
+
+if TYPE_CHECKING:
+    from ..robot import Robot
+
+#: A task's level is met when :math:`|J_t \dot q - \dot x_t| \le` ``MET_ABS + MET_REL`` :math:`|\dot x_t|`.
+MET_ABS = 1e-5
+MET_REL = 1e-3
+
+
+class Level(NamedTuple):
+    """One priority level at one step.
+
+    Attributes:
+        priority: Its priority (1 the highest).
+        tasks: Indices of its tasks in the stack.
+        J: Weighted Jacobian rows of its tasks, stacked, shape (m, nv).
+        xdot: Weighted commanded velocities, stacked, shape (m,).
+        hard: Per row, whether the row belongs to a hard task, shape (m,).
+    """
+
+    priority: int
+    tasks: tuple[int, ...]
+    J: np.ndarray
+    xdot: np.ndarray
+    hard: np.ndarray
+
+
+class StackValue(NamedTuple):
+    """Every task's :class:`~geoavoid.tasks.base.TaskValue` and the levels, at one step."""
+
+    values: tuple[TaskValue, ...]
+    levels: tuple[Level, ...]
+
+    def residuals(self, qdot: np.ndarray) -> np.ndarray:
+        """:math:`|J_t \\dot q - \\dot x_t|` per task, unweighted, shape (T,) [m/s, rad/s]."""
+        return np.array([np.linalg.norm(v.jacobian @ qdot - v.command) for v in self.values])
+
+    def met(self, qdot: np.ndarray) -> np.ndarray:
+        """Per level, whether every task of it is met by ``qdot`` (see ``MET_ABS``, ``MET_REL``), shape (L,)."""
+        residual = self.residuals(qdot)
+        ok = residual <= MET_ABS + MET_REL * np.array([np.linalg.norm(v.command) for v in self.values])
+        return np.array([bool(ok[list(level.tasks)].all()) for level in self.levels])
+
+
+class TaskStack:
+    """Tasks grouped into priority levels.
+
+    Args:
+        tasks: The tasks; names must be unique.
+
+    Raises:
+        ModelError: With no task or repeated names.
+    """
+
+    def __init__(self, tasks: Sequence[Task]) -> None:
+        self.tasks = tuple(tasks)
+        if not self.tasks:
+            raise ModelError("a task stack needs at least one task")
+        names = [t.name for t in self.tasks]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ModelError(f"task names must be unique; repeated: {dupes}")
+        priorities = sorted({t.priority for t in self.tasks})
+        self.priorities = tuple(priorities)
+        self.level_tasks = tuple(tuple(i for i, t in enumerate(self.tasks) if t.priority == p) for p in priorities)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Task names, in order."""
+        return tuple(t.name for t in self.tasks)
+
+    @property
+    def n_levels(self) -> int:
+        """Number of priority levels."""
+        return len(self.priorities)
+
+    @property
+    def dim(self) -> int:
+        """Total number of task rows (after :meth:`start` for posture tasks)."""
+        return sum(t.dim for t in self.tasks)
+
+    def start(self, robot: Robot, q0: np.ndarray) -> None:
+        """Start every task at ``q0`` (their start poses); leaves the robot's kinematics at ``q0``."""
+        for task in self.tasks:
+            task.start(robot, q0)
+        robot.kinematics(q0)
+
+    def evaluate(self, robot: Robot, q: np.ndarray, t: float) -> StackValue:
+        """Every task and level at ``q`` (the robot's kinematics already computed there), time ``t`` [s]."""
+        values = tuple(task.value(robot, q, t) for task in self.tasks)
+        levels = []
+        for priority, members in zip(self.priorities, self.level_tasks, strict=True):
+            scale = [np.sqrt(self.tasks[i].weight) for i in members]
+            J = np.vstack([s * values[i].jacobian for s, i in zip(scale, members, strict=True)])
+            xdot = np.concatenate([s * values[i].command for s, i in zip(scale, members, strict=True)])
+            hard = np.concatenate([np.full(values[i].jacobian.shape[0], self.tasks[i].hard) for i in members])
+            levels.append(Level(priority, members, J, xdot, hard))
+        return StackValue(values, tuple(levels))
