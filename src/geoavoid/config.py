@@ -22,14 +22,15 @@ import math
 import types
 import typing
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, Field, ValidationError, model_validator
+import pinocchio as pin
+from pydantic import BaseModel, BeforeValidator, Discriminator, Field, Tag, ValidationError, model_validator
 from ruamel.yaml import YAML, YAMLError
 from ruamel.yaml.constructor import DuplicateKeyError
 
-from .collision import self_collision_pairs
+from .collision import self_collision_pairs, srdf_disabled_pairs
 from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
@@ -42,9 +43,19 @@ from .geometry.shapes import Obstacle
 from .potential import QuadraticPotential
 from .robot import DHRow, LinkSpec, Robot
 from .scenario import Scenario
-from .schema import Angle, Name, NonNegative, Positive, StrictModel, Vec3, Vec6, parse_angle
+from .schema import Angle, AngleVec3, Name, NonNegative, Positive, PositiveInt, StrictModel, Vec3, Vec6, parse_angle
 from .solvers import check_settings, check_solver
 from .task import EndEffectorVelocityTask
+from .tasks import (
+    CentreOfMassTask,
+    FrameTask,
+    OrientationTask,
+    PositionTask,
+    PostureTask,
+    Task,
+    TaskStack,
+    Trajectory,
+)
 
 __all__ = [
     "ExperimentConfig",
@@ -79,16 +90,48 @@ class URDFConfig(_Model):
 
     path: Annotated[str, Field(min_length=1)]
     locked_joints: list[str] = []
+    root_joint: Literal["fixed", "planar", "free_flyer"] = "fixed"  # the base: fixed, mobile (x, y, yaw) or floating
+
+
+class LinkEndConfig(_Model):
+    """A point of a body: ``offset`` [length] in the axes of ``frame``, from its origin."""
+
+    frame: Name
+    offset: Vec3 = [0.0, 0.0, 0.0]
 
 
 class LinkConfig(_Model):
-    """A capsule link between two frame origins."""
+    """A capsule link between two points: frame names, or ``{frame, offset}``."""
 
+    tag: ClassVar[str] = "link"
     name: Name
-    start: Name
-    end: Name
+    start: Union[Name, LinkEndConfig]
+    end: Union[Name, LinkEndConfig]
     radius: Positive
     weight: NonNegative = 1.0
+    body: Name | None = None  # the URDF link it stands for in an SRDF (default: its start frame's body)
+
+
+class URDFCollisionLinksConfig(_Model):
+    """``{from_urdf_collision: true}``: every capsule, cylinder and sphere collision geometry of the URDF.
+
+    Each becomes a link of ``weight`` named after its geometry
+    (:func:`geoavoid.robot.urdf_collision_links`).
+    """
+
+    tag: ClassVar[str] = "from_urdf_collision"
+    from_urdf_collision: Literal[True]
+    weight: NonNegative = 1.0
+
+
+def _link_kind(value: Any) -> str:
+    return "from_urdf_collision" if isinstance(value, dict) and "from_urdf_collision" in value else "link"
+
+
+LinkEntry = Annotated[
+    Union[Annotated[LinkConfig, Tag("link")], Annotated[URDFCollisionLinksConfig, Tag("from_urdf_collision")]],
+    Discriminator(_link_kind),
+]
 
 
 class JointLimits(_Model):
@@ -137,8 +180,9 @@ class RobotConfig(_Model):
 
     dh: DHConfig | None = None
     urdf: URDFConfig | None = None
+    srdf: Annotated[str, Field(min_length=1)] | None = None  # drops the pairs it disables from self_collision auto
     end_effector: Name | None = None
-    links: Annotated[list[LinkConfig], Field(min_length=1)]
+    links: Annotated[list[LinkEntry], Field(min_length=1)]
     joint_limits: JointLimits | None = None
     self_collision: SelfCollisionConfig | None = None
 
@@ -146,8 +190,8 @@ class RobotConfig(_Model):
     def _one_source(self) -> RobotConfig:
         if (self.dh is None) == (self.urdf is None):
             raise ValueError("expected exactly one of 'dh' and 'urdf'")
-        if self.urdf is not None and self.end_effector is None:
-            raise ValueError("a URDF robot needs 'end_effector' (a frame name)")
+        if self.dh is not None and any(isinstance(lk, URDFCollisionLinksConfig) for lk in self.links):
+            raise ValueError("links: from_urdf_collision needs a 'urdf' robot")
         return self
 
 
@@ -177,6 +221,97 @@ class TaskConfig(_Model):
     feedback_gain: NonNegative = 0.0
     dt: Positive
     duration: Positive
+
+
+class SimulationConfig(_Model):
+    """Timing of a ``tasks:`` run: ``dt`` and ``duration`` [s], and the initial joints."""
+
+    initial_joints: list[Angle] | None = None
+    dt: Positive
+    duration: Positive
+
+
+class TargetConfig(_Model):
+    """A fixed desired pose: ``position`` [length] in the base frame, ``rpy`` [rad] (roll, pitch, yaw)."""
+
+    position: Vec3 | None = None
+    rpy: AngleVec3 | None = None
+
+
+class _TaskConfigBase(_Model):
+    name: Name
+    priority: PositiveInt = 1
+    weight: Positive = 1.0
+    hard: bool = False
+    feedback_gain: NonNegative = 0.0
+
+    @model_validator(mode="after")
+    def _target_needs_gain(self) -> _TaskConfigBase:
+        if getattr(self, "target", None) is not None and self.feedback_gain == 0:
+            raise ValueError("a target is reached through feedback; expected feedback_gain > 0 [1/s]")
+        return self
+
+
+Spatial = Literal["x", "y", "z", "rx", "ry", "rz"]
+Linear = Literal["x", "y", "z"]
+Angular = Literal["rx", "ry", "rz"]
+
+
+class FrameTaskConfig(_TaskConfigBase):
+    """6-D pose of ``frame`` (default ``robot.end_effector``): ``velocity`` [length/s, rad/s] or a target."""
+
+    kind: Literal["frame"]
+    frame: Name | None = None
+    velocity: Vec6 = [0.0] * 6
+    oscillation: OscillationConfig | None = None
+    target: TargetConfig | None = None
+    components: Annotated[list[Spatial], Field(min_length=1)] | None = None
+
+
+class PositionTaskConfig(_TaskConfigBase):
+    """Position of ``frame``'s origin: ``velocity`` [length/s] or ``target.position``."""
+
+    kind: Literal["position"]
+    frame: Name | None = None
+    velocity: Vec3 = [0.0] * 3
+    oscillation: OscillationConfig | None = None
+    target: TargetConfig | None = None
+    components: Annotated[list[Linear], Field(min_length=1)] | None = None
+
+
+class OrientationTaskConfig(_TaskConfigBase):
+    """Orientation of ``frame``: ``angular_velocity`` [rad/s] or ``target.rpy``."""
+
+    kind: Literal["orientation"]
+    frame: Name | None = None
+    angular_velocity: Vec3 = [0.0] * 3
+    target: TargetConfig | None = None
+    components: Annotated[list[Angular], Field(min_length=1)] | None = None
+
+
+class PostureTaskConfig(_TaskConfigBase):
+    """Joints (default all) held at their initial values or driven to ``target`` {joint: value [rad]}."""
+
+    kind: Literal["posture"]
+    joints: Annotated[list[Name], Field(min_length=1)] | None = None
+    target: dict[str, Angle] | None = None
+    feedback_gain: NonNegative = 1.0
+
+
+class CentreOfMassTaskConfig(_TaskConfigBase):
+    """The centre of mass: ``velocity`` [length/s] or ``target.position``; needs a model with inertias."""
+
+    kind: Literal["centre_of_mass"]
+    velocity: Vec3 = [0.0] * 3
+    oscillation: OscillationConfig | None = None
+    target: TargetConfig | None = None
+    components: Annotated[list[Linear], Field(min_length=1)] | None = None
+
+
+TaskEntryConfig = Annotated[
+    Union[FrameTaskConfig, PositionTaskConfig, OrientationTaskConfig, PostureTaskConfig, CentreOfMassTaskConfig],
+    Field(discriminator="kind"),
+]
 
 
 class PotentialConfig(_Model):
@@ -287,16 +422,42 @@ class ExperimentConfig(_Model):
     paper_figure: bool = False  # also write fig5.png, the paper's Fig. 5 (centre distances to spheres)
     robot: RobotConfig
     obstacles: list[ObstacleConfig] = []
-    task: TaskConfig
+    task: TaskConfig | None = None  # the shorthand: one frame task on robot.end_effector, with the timing
+    tasks: Annotated[list[TaskEntryConfig], Field(min_length=1)] | None = None
+    simulation: SimulationConfig | None = None  # the timing of a tasks: run
     potential: PotentialConfig
     controllers: Annotated[list[ControllerConfig], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _task_or_tasks(self) -> ExperimentConfig:
+        if (self.task is None) == (self.tasks is None):
+            raise ValueError("expected exactly one of 'task' (one end-effector task) and 'tasks' (a stack)")
+        if self.tasks is not None and self.simulation is None:
+            raise ValueError("'tasks' needs 'simulation' (dt, duration, initial_joints)")
+        if self.task is not None and self.simulation is not None:
+            raise ValueError("'simulation' goes with 'tasks'; with 'task' the timing is in 'task'")
+        if self.task is not None and self.robot.end_effector is None:
+            raise ValueError("'task' moves robot.end_effector; expected robot.end_effector (a frame name)")
+        if self.tasks is not None and self.robot.end_effector is None:
+            unnamed = [t.name for t in self.tasks if getattr(t, "frame", "") is None]
+            if unnamed:
+                raise ValueError(f"tasks {unnamed} name no frame and robot.end_effector is not set")
+        return self
+
+    @property
+    def timing(self) -> TaskConfig | SimulationConfig:
+        """The block with ``dt``, ``duration`` and ``initial_joints``."""
+        timing = self.task if self.task is not None else self.simulation
+        assert timing is not None
+        return timing
 
     @model_validator(mode="after")
     def _unique_names(self) -> ExperimentConfig:
         for what, items in (
             ("obstacles", self.obstacles),
             ("controllers", self.controllers),
-            ("robot.links", self.robot.links),
+            ("robot.links", [lk for lk in self.robot.links if isinstance(lk, LinkConfig)]),
+            ("tasks", self.tasks or []),
         ):
             names = [item.name for item in items]
             dupes = sorted({n for n in names if names.count(n) > 1})
@@ -343,7 +504,8 @@ def _walk(model: Any, loc: tuple[Any, ...]) -> tuple[Any, list[str]]:
                 current = typing.get_args(current)[0]
             continue
         if typing.get_origin(current) is Union:
-            members = [m for m in typing.get_args(current) if isinstance(m, type) and issubclass(m, BaseModel)]
+            members = [_unwrap(m) for m in typing.get_args(current)]
+            members = [m for m in members if isinstance(m, type) and issubclass(m, BaseModel)]
             tagged = [m for m in members if part in _tags(m)]
             if tagged:
                 current = tagged[0]
@@ -357,7 +519,10 @@ def _walk(model: Any, loc: tuple[Any, ...]) -> tuple[Any, list[str]]:
 
 
 def _tags(model: type[BaseModel]) -> tuple[str, ...]:
-    for field_name in ("type", "mode"):
+    own = getattr(model, "tag", None)
+    if isinstance(own, str):
+        return (own,)
+    for field_name in ("type", "mode", "kind"):
         field = model.model_fields.get(field_name)
         if field is not None and typing.get_origin(field.annotation) is Literal:
             return typing.get_args(field.annotation)
@@ -487,11 +652,23 @@ def _check_length(file: str | Path, key: str, values: list[float] | None, n: int
         raise ConfigError(str(file), key, f"expected {n} values (one per joint); got {len(values)}")
 
 
+def _link_end(end: str | LinkEndConfig, scale: float) -> tuple[str, tuple[float, float, float]]:
+    """(frame, offset [m]) of a link end."""
+    if isinstance(end, str):
+        return end, (0.0, 0.0, 0.0)
+    return end.frame, tuple(float(v) * scale for v in end.offset)  # type: ignore[return-value]
+
+
 def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
     """The :class:`Robot` of a config, in SI units."""
     scale = LENGTH_SCALE[cfg.units]
     rc = cfg.robot
-    links = [LinkSpec(lk.name, lk.start, lk.end, lk.radius * scale) for lk in rc.links]
+    links = []
+    for lk in rc.links:
+        if not isinstance(lk, LinkConfig):
+            continue
+        (start, start_offset), (end, end_offset) = _link_end(lk.start, scale), _link_end(lk.end, scale)
+        links.append(LinkSpec(lk.name, start, end, lk.radius * scale, start_offset, end_offset, lk.body))
     try:
         if rc.dh is not None:
             dh = rc.dh
@@ -516,11 +693,13 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
         urdf = resolve_urdf(rc.urdf.path, path)
         if not urdf.is_file():
             raise ConfigError(str(path), "robot.urdf.path", f"file {str(urdf)!r} not found")
-        assert rc.end_effector is not None
-        return Robot.from_urdf(urdf, links, rc.end_effector, rc.urdf.locked_joints)
+        collision = any(isinstance(lk, URDFCollisionLinksConfig) for lk in rc.links)
+        package_dirs = [urdf.parent, *urdf.parents]
+        return Robot.from_urdf(urdf, links, rc.end_effector, rc.urdf.locked_joints, root_joint=rc.urdf.root_joint,
+                               collision_capsules=collision, package_dirs=package_dirs[:4])  # fmt: skip
     except UnknownFrame as err:
         keys = [f"robot.links[{i}].{end}" for i, lk in enumerate(rc.links) for end in ("start", "end")
-                if getattr(lk, end) == err.frame]  # fmt: skip
+                if isinstance(lk, LinkConfig) and _frame_of(getattr(lk, end)) == err.frame]  # fmt: skip
         if rc.end_effector == err.frame:
             keys.append("robot.end_effector")
         raise ConfigError(str(path), keys[0] if keys else "robot", str(err)) from err
@@ -528,6 +707,10 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
         if isinstance(err, ConfigError):
             raise
         raise ConfigError(str(path), "robot", str(err)) from err
+
+
+def _frame_of(end: str | LinkEndConfig | None) -> str | None:
+    return end.frame if isinstance(end, LinkEndConfig) else end
 
 
 def build_obstacles(cfg: ExperimentConfig, path: str | Path) -> tuple[Obstacle, ...]:
@@ -548,19 +731,37 @@ def build_self_pairs(cfg: ExperimentConfig, robot: Robot, path: str | Path) -> t
     sc = cfg.robot.self_collision
     if sc is None:
         return ()
+    disabled = None
+    if cfg.robot.srdf is not None:
+        srdf = resolve_urdf(cfg.robot.srdf, path)
+        if not srdf.is_file():
+            raise ConfigError(str(path), "robot.srdf", f"file {str(srdf)!r} not found")
+        try:
+            disabled = srdf_disabled_pairs(srdf)
+        except GeoavoidError as err:
+            raise ConfigError(str(path), "robot.srdf", str(err)) from err
     try:
-        return self_collision_pairs(robot, sc.pairs, sc.exclude_adjacent, sc.exclude)
+        return self_collision_pairs(robot, sc.pairs, sc.exclude_adjacent, sc.exclude, disabled)
     except GeoavoidError as err:
         raise ConfigError(str(path), "robot.self_collision", str(err)) from err
 
 
-def pair_weights(cfg: ExperimentConfig, obstacles: int, self_pairs: tuple[tuple[str, str], ...], path: str | Path):
+def _link_weights(cfg: ExperimentConfig, robot: Robot) -> dict[str, float]:
+    """Each link's weight: its own, or its ``from_urdf_collision`` entry's for the URDF's capsules."""
+    own = {lk.name: lk.weight for lk in cfg.robot.links if isinstance(lk, LinkConfig)}
+    urdf = [lk.weight for lk in cfg.robot.links if isinstance(lk, URDFCollisionLinksConfig)]
+    return {name: own.get(name, urdf[0] if urdf else 1.0) for name in robot.link_names}
+
+
+def pair_weights(
+    cfg: ExperimentConfig, robot: Robot, obstacles: int, self_pairs: tuple[tuple[str, str], ...], path: str | Path
+):
     """One weight per pair (eq. 17b): the link's for an environment pair, the product of both links' for a self pair.
 
     ``robot.self_collision.weights`` gives a self pair its own weight instead.
     """
-    link_weight = {lk.name: lk.weight for lk in cfg.robot.links}
-    weights = [link_weight[lk.name] for lk in cfg.robot.links for _ in range(obstacles)]
+    link_weight = _link_weights(cfg, robot)
+    weights = [link_weight[name] for name in robot.link_names for _ in range(obstacles)]
     own: dict[frozenset[str], float] = {}
     sc = cfg.robot.self_collision
     for j, pw in enumerate(sc.weights if sc is not None else []):
@@ -575,46 +776,102 @@ def pair_weights(cfg: ExperimentConfig, obstacles: int, self_pairs: tuple[tuple[
     return np.array(weights, dtype=float)
 
 
+def _trajectory(tc: Any, scale: float) -> Trajectory:
+    """The SI :class:`~geoavoid.tasks.Trajectory` of a task block with velocity, oscillation and target."""
+    target = getattr(tc, "target", None)
+    oscillation = getattr(tc, "oscillation", None)
+    velocity = np.array(tc.velocity[:3], dtype=float) * scale
+    return Trajectory(
+        velocity,
+        None if oscillation is None else np.array(oscillation.amplitude) * scale,
+        0.0 if oscillation is None else oscillation.frequency,
+        None if target is None or target.position is None else np.array(target.position) * scale,
+    )
+
+
+def build_task(tc: Any, cfg: ExperimentConfig) -> Task:
+    """One :class:`~geoavoid.tasks.Task` from its validated ``tasks:`` entry, in SI units."""
+    scale = LENGTH_SCALE[cfg.units]
+    options = {"priority": tc.priority, "weight": tc.weight, "hard": tc.hard, "feedback_gain": tc.feedback_gain}
+    if isinstance(tc, PostureTaskConfig):
+        return PostureTask(tc.name, tc.joints, tc.target, **options)
+    options["components"] = tc.components
+    if isinstance(tc, CentreOfMassTaskConfig):
+        return CentreOfMassTask(tc.name, _trajectory(tc, scale), **options)
+    frame = tc.frame or cfg.robot.end_effector
+    rotation = None
+    if tc.target is not None and tc.target.rpy is not None:
+        rotation = pin.rpy.rpyToMatrix(*tc.target.rpy)
+    if isinstance(tc, OrientationTaskConfig):
+        return OrientationTask(tc.name, frame, None, tc.angular_velocity, rotation, **options)
+    if isinstance(tc, PositionTaskConfig):
+        return PositionTask(tc.name, frame, _trajectory(tc, scale), **options)
+    return FrameTask(tc.name, frame, _trajectory(tc, scale), tc.velocity[3:], rotation, **options)
+
+
+def build_stack(cfg: ExperimentConfig, path: str | Path) -> TaskStack:
+    """The :class:`~geoavoid.tasks.TaskStack` of ``tasks:``."""
+    assert cfg.tasks is not None
+    tasks = []
+    for i, tc in enumerate(cfg.tasks):
+        try:
+            tasks.append(build_task(tc, cfg))
+        except GeoavoidError as err:
+            raise ConfigError(str(path), f"tasks[{i}]", str(err)) from err
+    return TaskStack(tasks)
+
+
 def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
     """The SI :class:`Scenario` of a validated config."""
     scale = LENGTH_SCALE[cfg.units]
     robot = build_robot(cfg, path)
     obstacles = build_obstacles(cfg, path)
     self_pairs = build_self_pairs(cfg, robot, path)
-    tc = cfg.task
+    tc = cfg.timing
+    block = "task" if cfg.task is not None else "simulation"
     if tc.initial_joints is None:
         q0 = robot.home.copy()
     else:
-        _check_length(path, "task.initial_joints", tc.initial_joints, robot.nq)
+        _check_length(path, f"{block}.initial_joints", tc.initial_joints, robot.nq)
         q0 = np.array(tc.initial_joints, dtype=float)
     if tc.duration < tc.dt:
-        raise ConfigError(str(path), "task.duration", f"expected duration >= dt = {tc.dt}; got {tc.duration}")
-    velocity = np.array(tc.velocity, dtype=float)
-    velocity[:3] *= scale  # [length/s] -> [m/s]
+        raise ConfigError(str(path), f"{block}.duration", f"expected duration >= dt = {tc.dt}; got {tc.duration}")
+    task = stack = None
+    if cfg.task is not None:
+        velocity = np.array(cfg.task.velocity, dtype=float)
+        velocity[:3] *= scale  # [length/s] -> [m/s]
+        osc = cfg.task.oscillation
+        task = EndEffectorVelocityTask(velocity, cfg.task.feedback_gain,
+                                       None if osc is None else np.array(osc.amplitude) * scale,
+                                       0.0 if osc is None else osc.frequency)  # fmt: skip
+    else:
+        stack = build_stack(cfg, path)
     pc = cfg.potential
-    weights = pair_weights(cfg, len(obstacles), self_pairs, path)
+    weights = pair_weights(cfg, robot, len(obstacles), self_pairs, path)
     potential = QuadraticPotential(
         kp=pc.kp / scale**2,  # [length^-2] -> [m^-2]
         threshold=pc.threshold * scale,
         threshold_on=pc.threshold_on,
         weights=weights,
     )
-    return Scenario(
-        name=cfg.name or Path(path).stem,
-        robot=robot,
-        obstacles=obstacles,
-        q0=q0,
-        task=EndEffectorVelocityTask(
-            velocity,
-            tc.feedback_gain,
-            None if tc.oscillation is None else np.array(tc.oscillation.amplitude) * scale,
-            0.0 if tc.oscillation is None else tc.oscillation.frequency,
-        ),
-        potential=potential,
-        dt=tc.dt,
-        duration=tc.duration,
-        self_pairs=self_pairs,
-    )
+    try:
+        return Scenario(
+            name=cfg.name or Path(path).stem,
+            robot=robot,
+            obstacles=obstacles,
+            q0=q0,
+            task=task,
+            potential=potential,
+            dt=tc.dt,
+            duration=tc.duration,
+            self_pairs=self_pairs,
+            stack=stack,
+        )
+    except UnknownFrame as err:
+        keys = [f"tasks[{i}].frame" for i, t in enumerate(cfg.tasks or []) if getattr(t, "frame", None) == err.frame]
+        raise ConfigError(str(path), keys[0] if keys else "tasks", str(err)) from err
+    except GeoavoidError as err:
+        raise ConfigError(str(path), "tasks" if stack is not None else "task", str(err)) from err
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -667,27 +924,41 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
       ``default_speed_limit``;
     * ``units: mm`` with every link shorter than 1 mm (lengths that look like metres);
     * initial joint values beyond 2 pi;
-    * an obstacle whose gap to every link exceeds twice the arm's extent at the start.
+    * an obstacle whose gap to every link exceeds twice the arm's extent at the start;
+    * URDF collision geometries that are not capsules, cylinders or spheres (skipped);
+    * a QP's ``task:`` key in a config with a task stack (it applies to the shorthand only).
     """
     out = []
     robot = scenario.robot
     unlimited_joints = bool(np.any(robot.qdot_max >= 1e6))
+    task_rows = 6 if scenario.stack is None else scenario.stack.dim
     for i, cc in enumerate(cfg.controllers):
-        if isinstance(cc, GradientProjectionConfig) and robot.nv <= 6:
+        if isinstance(cc, GradientProjectionConfig) and robot.nv <= task_rows:
             out.append(
-                f"{path}: controllers[{i}]: gradient projection on a robot with {robot.nv} joints for a 6-D task "
-                "has no null space: it moves exactly as min-norm"
+                f"{path}: controllers[{i}]: gradient projection on a robot with {robot.nv} joints for "
+                f"{task_rows} task rows has no null space: it moves exactly as min-norm"
+            )
+        if isinstance(cc, QPConfig) and scenario.stack is not None and "task" in cc.model_fields_set:
+            out.append(
+                f"{path}: controllers[{i}].task: applies to the task: shorthand only; a stack sets hard: per task "
+                "(a failed level relaxes its hard rows when on_failure has relax)"
             )
         if isinstance(cc, QPConfig) and cc.distance_rows.form != "none" and unlimited_joints:
             limit = cc.default_speed_limit
             what = f"capped at {limit:g} rad/s (default_speed_limit)" if limit > 0 else "not capped (limit 0)"
             out.append(f"{path}: controllers[{i}].distance_rows: joints without a speed limit are {what}")
+    if robot.skipped_geometries:
+        names = list(robot.skipped_geometries)
+        shown = ", ".join(names[:8]) + (f" and {len(names) - 8} more" if len(names) > 8 else "")
+        out.append(f"{path}: robot.links: from_urdf_collision skipped {len(names)} geometries that are not capsules, "
+                   f"cylinders or spheres (meshes, boxes): {shown}")  # fmt: skip
     kin = robot.kinematics(scenario.q0)
     lengths = np.linalg.norm(kin.segment_end - kin.segment_start, axis=1)
     if cfg.units == "mm" and len(lengths) and lengths.max() < 1e-3:
         out.append(f"{path}: units: every link is shorter than 1 mm; are the lengths in metres?")
-    if cfg.task.initial_joints is not None and np.any(np.abs(scenario.q0) > 2 * math.pi):
-        out.append(f"{path}: task.initial_joints: values beyond 2 pi rad ({np.abs(scenario.q0).max():.3g}); degrees?")
+    if cfg.timing.initial_joints is not None and np.any(np.abs(scenario.q0) > 2 * math.pi):
+        block = "task" if cfg.task is not None else "simulation"
+        out.append(f"{path}: {block}.initial_joints: values beyond 2 pi rad ({np.abs(scenario.q0).max():.3g}); degrees?")
     if scenario.obstacles:
         extent = float(np.linalg.norm(kin.points - kin.points[:1], axis=1).max())
         gaps = scenario.pairs.evaluate(kin).gap

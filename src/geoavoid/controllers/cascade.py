@@ -20,7 +20,9 @@ as equalities to the next QP. The last QP is the step of :mod:`.qp`:
 level this is one QP, the same as the single-task QP (no N, no z).
 
 ``epsilon`` = ``REGULARIZATION`` keeps each level strictly convex (a level
-usually fixes fewer rows than there are joints).
+usually fixes fewer rows than there are joints). After the first solve,
+:math:`z = 0` (the solution of the levels above) stays feasible: a row or bound
+it meets only within the solver's tolerance is not tightened below it.
 """
 
 from __future__ import annotations
@@ -73,6 +75,8 @@ def _inequalities(G: np.ndarray, h: np.ndarray, lb, ub, x0: np.ndarray, N: np.nd
     """Rows :math:`G(x_0 + N z) \\le h` and the box on :math:`x_0 + N z`, in z (box as bounds when N = I, x_0 = 0)."""
     Gz = G @ N if len(h) else None
     hz = h - G @ x0 if len(h) else None
+    if hz is not None and not identity:
+        hz = np.maximum(hz, 0.0)  # x0 meets the rows within the solver's tolerance: keep z = 0 feasible
     if lb is None:
         return Gz, hz, None, None
     if identity:
@@ -81,10 +85,10 @@ def _inequalities(G: np.ndarray, h: np.ndarray, lb, ub, x0: np.ndarray, N: np.nd
     finite_u, finite_l = ub < UNBOUNDED, lb > -UNBOUNDED
     if finite_u.any():
         rows.append(N[finite_u])
-        rhs.append(ub[finite_u] - x0[finite_u])
+        rhs.append(np.maximum(ub[finite_u] - x0[finite_u], 0.0))
     if finite_l.any():
         rows.append(-N[finite_l])
-        rhs.append(-(lb[finite_l] - x0[finite_l]))
+        rhs.append(np.maximum(x0[finite_l] - lb[finite_l], 0.0))
     if Gz is not None:
         rows.append(Gz)
         rhs.append(hz)
