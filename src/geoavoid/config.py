@@ -463,7 +463,7 @@ class ExperimentConfig(_Model):
             dupes = sorted({n for n in names if names.count(n) > 1})
             if dupes:
                 raise ValueError(f"{what}: names must be unique; repeated: {dupes}")
-        clash = sorted({ob.name for ob in self.obstacles} & {lk.name for lk in self.robot.links})
+        clash = sorted({ob.name for ob in self.obstacles} & {getattr(lk, "name", "") for lk in self.robot.links})
         if clash:
             raise ValueError(f"obstacles: names must differ from link names (pairs are named <a>-<b>); both: {clash}")
         return self

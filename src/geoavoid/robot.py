@@ -493,7 +493,7 @@ class Robot:
             full = pin.buildModelFromUrdf(str(path)) if make_root is None else pin.buildModelFromUrdf(str(path), make_root())
             geometry = None
             if collision_capsules:
-                geometry = pin.buildGeomFromUrdf(full, str(path), pin.COLLISION, [str(d) for d in package_dirs])
+                geometry = pin.buildGeomFromUrdf(full, str(path), pin.COLLISION, package_dirs=[str(d) for d in package_dirs])
         except (ValueError, RuntimeError) as err:
             raise ModelError(f"cannot read URDF {str(path)!r}: {err}") from err
         model = full

@@ -19,10 +19,14 @@ as equalities to the next QP. The last QP is the step of :mod:`.qp`:
 :math:`\min \tfrac12 \dot q^T W \dot q + k \nabla H^T \dot q`. With one hard
 level this is one QP, the same as the single-task QP (no N, no z).
 
-``epsilon`` = ``REGULARIZATION`` keeps each level strictly convex (a level
-usually fixes fewer rows than there are joints). After the first solve,
+``epsilon`` = ``REGULARIZATION`` keeps each level strictly convex in name (a
+level usually fixes fewer rows than there are joints); that is not enough for
+daqp, which the QP controller then runs with its proximal-point option
+``eps_prox`` (exact for semi-definite costs) on the level QPs. After the first solve,
 :math:`z = 0` (the solution of the levels above) stays feasible: a row or bound
-it meets only within the solver's tolerance is not tightened below it.
+it meets only within the solver's tolerance is not tightened below it, and
+every row and bound gets a slack of ``MARGIN`` = 1e-10 (z = 0 sits on several
+rows at once, a degenerate vertex that quadprog refuses).
 """
 
 from __future__ import annotations
@@ -38,6 +42,9 @@ from .rows import UNBOUNDED
 
 #: :math:`\epsilon` of the level QPs, relative to the largest diagonal entry of the level's cost.
 REGULARIZATION = 1e-9
+#: Slack [m/s, rad/s] added to every row and bound after the first solve: z = 0 sits on
+#: several of them at once, a degenerate vertex that active-set solvers (quadprog) refuse.
+MARGIN = 1e-10
 #: Relative singular-value tolerance of the null-space bases.
 RANK_TOLERANCE = 1e-9
 
@@ -76,7 +83,7 @@ def _inequalities(G: np.ndarray, h: np.ndarray, lb, ub, x0: np.ndarray, N: np.nd
     Gz = G @ N if len(h) else None
     hz = h - G @ x0 if len(h) else None
     if hz is not None and not identity:
-        hz = np.maximum(hz, 0.0)  # x0 meets the rows within the solver's tolerance: keep z = 0 feasible
+        hz = np.maximum(hz, 0.0) + MARGIN  # x0 meets the rows within the solver's tolerance: keep z = 0 feasible
     if lb is None:
         return Gz, hz, None, None
     if identity:
@@ -85,16 +92,20 @@ def _inequalities(G: np.ndarray, h: np.ndarray, lb, ub, x0: np.ndarray, N: np.nd
     finite_u, finite_l = ub < UNBOUNDED, lb > -UNBOUNDED
     if finite_u.any():
         rows.append(N[finite_u])
-        rhs.append(np.maximum(ub[finite_u] - x0[finite_u], 0.0))
+        rhs.append(np.maximum(ub[finite_u] - x0[finite_u], 0.0) + MARGIN)
     if finite_l.any():
         rows.append(-N[finite_l])
-        rhs.append(np.maximum(x0[finite_l] - lb[finite_l], 0.0))
+        rhs.append(np.maximum(x0[finite_l] - lb[finite_l], 0.0) + MARGIN)
     if Gz is not None:
         rows.append(Gz)
         rhs.append(hz)
     if not rows:
         return None, None, None, None
-    return np.vstack(rows), np.concatenate(rhs), None, None
+    Gz, hz = np.vstack(rows), np.concatenate(rhs)
+    keep = np.abs(Gz).max(axis=1) > RANK_TOLERANCE  # a row the levels above fixed: 0 <= rhs holds, and
+    if not keep.any():  # some solvers (quadprog) fail on zero rows
+        return None, None, None, None
+    return Gz[keep], hz[keep], None, None
 
 
 def solve_cascade(
@@ -105,7 +116,7 @@ def solve_cascade(
     h: np.ndarray,
     lb: np.ndarray | None,
     ub: np.ndarray | None,
-    solve: Callable[[qpsolvers.Problem], SolveOutcome],
+    solve: Callable[[qpsolvers.Problem, bool], SolveOutcome],
     relax_weight: float | None = None,
 ) -> CascadeResult:
     """Solve the cascade of the module docstring.
@@ -116,7 +127,9 @@ def solve_cascade(
         linear: Linear term of the final QP, :math:`k \\nabla H` (nv,).
         G, h: Distance rows :math:`G \\dot q \\le h` [m/s].
         lb, ub: Joint box (nv,) or None.
-        solve: Solves a ``qpsolvers.Problem``.
+        solve: Solves a ``qpsolvers.Problem``; its second argument says whether
+            the problem is a level's (positive semi-definite up to
+            ``REGULARIZATION``: a solver may want its own proximal option) or the final one.
         relax_weight: When set, a QP that fails with hard rows is solved again
             with them as soft rows of this weight (``relaxed``).
     """
@@ -154,7 +167,7 @@ def solve_cascade(
             Gz, hz, lbz, ubz = _inequalities(G, h, lb, ub, x0, N, identity)
             Aeq = A_eq @ N if len(b_eq) else None
             beq = b_eq - A_eq @ x0 if len(b_eq) else None
-            outcome = solve(qpsolvers.Problem(P, q, Gz, hz, Aeq, beq, lbz, ubz))
+            outcome = solve(qpsolvers.Problem(P, q, Gz, hz, Aeq, beq, lbz, ubz), A_s is not None)
             times.append(outcome.solve_time)
             if outcome.iterations >= 0 and iterations >= 0:
                 iterations += outcome.iterations

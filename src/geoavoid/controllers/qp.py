@@ -53,6 +53,10 @@ __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings
 
 FailureAction = Literal["relax", "gradient_projection", "stop"]
 
+#: daqp's ``eps_prox`` on the level QPs of a cascade (unless solver_settings set it): without it
+#: daqp reports some of these semi-definite QPs infeasible (measured on panda_moving_obstacles.yaml).
+LEVEL_EPS_PROX = 1e-8
+
 
 @dataclass(frozen=True)
 class QPSettings:
@@ -157,7 +161,27 @@ def distance_rows(
     G, h, active = np.empty((P, nv)), np.empty(P), np.zeros(P, dtype=np.bool_)
     r = fill_distance_rows(rows.packed(ctx.dt), pairs.gap, np.ascontiguousarray(pairs.gap_gradient),
                            pairs.feedforward, G, h, active)  # fmt: skip
-    return G[:r], h[:r], tuple(names[i] for i in np.flatnonzero(active))
+    G, h = unique_rows(G[:r], h[:r])
+    return G, h, tuple(names[i] for i in np.flatnonzero(active))
+
+
+def unique_rows(G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r""":math:`G x \le h` with repeated rows of G merged (the smallest h kept).
+
+    Two capsules that meet an obstacle at the same point (a URDF's sphere at
+    the end of its cylinder) give the same row twice; active-set solvers
+    (daqp, quadprog) report such a degenerate set as infeasible.
+    """
+    if len(h) < 2:
+        return G, h
+    keys = np.round(G, 12)
+    _, first, group = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    if len(first) == len(h):
+        return G, h
+    tightest = np.full(len(first), np.inf)
+    np.minimum.at(tightest, group.ravel(), h)
+    order = np.argsort(first)
+    return G[first[order]], tightest[order]
 
 
 @functools.lru_cache(maxsize=64)
@@ -286,8 +310,12 @@ class QPController(Controller):
             lb, ub = joint_velocity_bounds(ctx, qdot_max)
         build_time = time.perf_counter() - start
 
-        def solve_one(problem: qpsolvers.Problem):
-            return solve(problem, s.solver, s.solver_settings, None, native=s.fast)
+        level_settings = dict(s.solver_settings)
+        if s.solver == "daqp":  # its proximal-point iterations for the semi-definite level QPs
+            level_settings.setdefault("eps_prox", LEVEL_EPS_PROX)
+
+        def solve_one(problem: qpsolvers.Problem, level: bool):
+            return solve(problem, s.solver, level_settings if level else s.solver_settings, None, native=s.fast)
 
         relax = s.rho if "relax" in s.on_failure else None
         start = time.perf_counter()

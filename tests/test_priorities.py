@@ -1,0 +1,143 @@
+"""Priorities: the recursive null-space scheme and the QP cascade against independent solutions."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from geoavoid.controllers.cascade import null_space_basis, solve_cascade
+from geoavoid.controllers.linalg import Damping
+from geoavoid.controllers.null_space import recursive_null_space
+from geoavoid.solvers import solve
+from geoavoid.tasks import Level
+
+
+def _level(priority, J, x, hard=False):
+    return Level(priority, (priority - 1,), np.asarray(J, float), np.asarray(x, float), np.full(len(x), hard))
+
+
+def test_one_level_is_eq17():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        J, x, g = rng.normal(size=(3, 7)), rng.normal(size=3), rng.normal(size=7)
+        k = 0.7
+        Jp = np.linalg.pinv(J)
+        expected = Jp @ x - k * (np.eye(7) - Jp @ J) @ g
+        assert np.abs(recursive_null_space([_level(1, J, x)], g, k, Damping()).qdot - expected).max() < 1e-12
+
+
+def test_recursive_null_space_keeps_the_higher_level():
+    """Conflicting levels: level 1 is met exactly, level 2 in the least-squares sense within N_1."""
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        J1, x1 = rng.normal(size=(3, 6)), rng.normal(size=3)
+        J2, x2 = rng.normal(size=(5, 6)), rng.normal(size=5)  # 3 + 5 > 6: level 2 cannot be met
+        qdot = recursive_null_space([_level(1, J1, x1), _level(2, J2, x2)], np.zeros(6), 0.0, Damping()).qdot
+        assert np.abs(J1 @ qdot - x1).max() < 1e-10
+        # Level 2 optimal in the null space of level 1: the residual is orthogonal to J2 N1.
+        N1 = null_space_basis(J1)
+        assert np.abs((J2 @ N1).T @ (J2 @ qdot - x2)).max() < 1e-9
+        assert np.linalg.norm(J2 @ qdot - x2) > 1e-3
+
+
+def _lexicographic_on_face(levels, W, c, A_face, b_face):
+    """Lexicographic optimum restricted to {A_face x = b_face}: null-space method, exact pseudo-inverses."""
+    n = W.shape[0]
+    if len(b_face):
+        x = np.linalg.lstsq(A_face, b_face, rcond=None)[0]
+        if np.abs(A_face @ x - b_face).max() > 1e-9:
+            return None, None
+        N = null_space_basis(A_face)
+    else:
+        x, N = np.zeros(n), np.eye(n)
+    costs = []
+    for level in levels:
+        A, b = level.J, level.xdot
+        AN = A @ N
+        if AN.shape[1]:
+            x = x + N @ (np.linalg.pinv(AN) @ (b - A @ x))
+            N = N @ null_space_basis(AN)
+        costs.append(float(np.sum((A @ x - b) ** 2)))
+    if N.shape[1]:
+        x = x - N @ np.linalg.solve(N.T @ W @ N, N.T @ (W @ x + c))
+    costs.append(float(0.5 * x @ W @ x + c @ x))
+    return x, costs
+
+
+def _brute_force(levels, W, c, lb, ub):
+    """Every face of the box (each bound free, at its lower or at its upper value): the lexicographic best."""
+    n = W.shape[0]
+    best_x, best = None, None
+    for choice in itertools.product((0, 1, 2), repeat=n):
+        rows = [i for i in range(n) if choice[i]]
+        A_face = np.eye(n)[rows]
+        b_face = np.array([lb[i] if choice[i] == 1 else ub[i] for i in rows])
+        x, costs = _lexicographic_on_face(levels, W, c, A_face, b_face)
+        if x is None or np.any(x < lb - 1e-9) or np.any(x > ub + 1e-9):
+            continue
+        if best is None or _lex_less(costs, best):
+            best_x, best = x, costs
+    return best_x, best
+
+
+def _lex_less(a, b, tol=1e-9):
+    for u, v in zip(a, b, strict=True):
+        if u < v - tol * max(1.0, abs(v)):
+            return True
+        if u > v + tol * max(1.0, abs(v)):
+            return False
+    return False
+
+
+@pytest.mark.parametrize("solver", ["daqp", "quadprog"])
+def test_cascade_matches_brute_force_lexicographic_solution(solver):
+    """Random small problems, three soft levels and a box that binds: same optimum, level by level."""
+    rng = np.random.default_rng(2)
+    checked = 0
+    for trial in range(40):
+        n = 4
+        levels = [_level(1, rng.normal(size=(1, n)), rng.normal(size=1) * 2),
+                  _level(2, rng.normal(size=(2, n)), rng.normal(size=2) * 2),
+                  _level(3, rng.normal(size=(2, n)), rng.normal(size=2))]  # fmt: skip
+        W, c = np.diag(rng.uniform(0.5, 2.0, n)), rng.normal(size=n) * 0.3
+        lb, ub = -rng.uniform(0.2, 1.0, n), rng.uniform(0.2, 1.0, n)
+        expected, costs = _brute_force(levels, W, c, lb, ub)
+        result = solve_cascade(levels, W, c, np.zeros((0, n)), np.zeros(0), lb, ub,
+                               lambda p, level: solve(p, solver, {"eps_prox": 1e-8} if level and solver == "daqp" else {}))  # fmt: skip
+        assert result.qdot is not None, result.message
+        x = result.qdot
+        got = [float(np.sum((lv.J @ x - lv.xdot) ** 2)) for lv in levels] + [float(0.5 * x @ W @ x + c @ x)]
+        np.testing.assert_allclose(got, costs, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(x, expected, atol=1e-5)
+        checked += int(np.any(np.isclose(x, lb, atol=1e-7) | np.isclose(x, ub, atol=1e-7)))
+    assert checked > 10  # the box binds in many of them
+
+
+def test_cascade_hard_level_is_an_equality_and_rows_hold():
+    """A hard level is met exactly; the distance rows and the box hold in every level."""
+    rng = np.random.default_rng(3)
+    n = 7
+    J1, x1 = rng.normal(size=(3, n)), rng.normal(size=3)
+    J2, x2 = rng.normal(size=(6, n)), rng.normal(size=6) * 5
+    G, h = rng.normal(size=(2, n)), np.array([0.1, 0.2])
+    lb, ub = -np.ones(n), np.ones(n)
+    levels = [_level(1, J1, x1, hard=True), _level(2, J2, x2)]
+    result = solve_cascade(levels, np.eye(n), np.zeros(n), G, h, lb, ub, lambda p, level: solve(p, "daqp"))
+    x = result.qdot
+    assert x is not None and np.abs(J1 @ x - x1).max() < 1e-9
+    assert np.all(G @ x <= h + 1e-9) and np.all(x >= lb - 1e-9) and np.all(x <= ub + 1e-9)
+    assert np.linalg.norm(J2 @ x - x2) > 0.1  # sacrificed
+
+
+def test_one_hard_level_without_rows_is_gradient_projection():
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        J, x, g = rng.normal(size=(6, 7)), rng.normal(size=6), rng.normal(size=7)
+        k = 0.3
+        result = solve_cascade([_level(1, J, x, hard=True)], np.eye(7), k * g, np.zeros((0, 7)), np.zeros(0),
+                               None, None, lambda p, level: solve(p, "daqp"))  # fmt: skip
+        Jp = np.linalg.pinv(J)
+        assert len(result.level_solve_times) == 1  # one QP, as the single-task QP
+        assert np.abs(result.qdot - (Jp @ x - k * (np.eye(7) - Jp @ J) @ g)).max() < 1e-8

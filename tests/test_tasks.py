@@ -1,0 +1,145 @@
+"""Tasks: every kind's Jacobian against finite differences of its error, masks, and the stack."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from geoavoid.exceptions import ModelError
+from geoavoid.robot import Robot
+from geoavoid.robots import example_robot_data_dir
+from geoavoid.tasks import (
+    CentreOfMassTask,
+    FrameTask,
+    OrientationTask,
+    PositionTask,
+    PostureTask,
+    TaskStack,
+    Trajectory,
+)
+
+TALOS_LOCKED = [f"leg_{s}_{i}_joint" for s in ("left", "right") for i in range(1, 7)] + [
+    "gripper_left_joint", "gripper_right_joint"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def talos():
+    path = example_robot_data_dir() / "talos_data/robots/talos_reduced.urdf"
+    return Robot.from_urdf(path, [], None, TALOS_LOCKED)
+
+
+def _random_q(robot, rng):
+    lo, hi = np.maximum(robot.q_min, -3), np.minimum(robot.q_max, 3)
+    return lo + (hi - lo) * rng.uniform(0.2, 0.8, robot.nq)
+
+
+def _error(task, robot, q, t=0.0):
+    robot.kinematics(q)
+    return task.value(robot, q, t).error
+
+
+def _tasks():
+    return [
+        FrameTask("hand", "gripper_left_base_link"),
+        PositionTask("elbow", "arm_right_4_joint"),
+        OrientationTask("head", "head_2_link"),
+        PostureTask("torso", ["torso_1_joint", "torso_2_joint", "arm_left_4_joint"]),
+        PostureTask("all"),
+        CentreOfMassTask("com"),
+        FrameTask("hand_xz", "gripper_right_base_link", components=["x", "z", "ry"]),
+    ]
+
+
+@pytest.mark.parametrize("index", range(7), ids=[t.name for t in _tasks()])
+def test_task_jacobian_matches_finite_differences(talos, index):
+    r"""At zero error (the task started at q), :math:`de/dq\, v = -J v` for every kind (central differences)."""
+    rng = np.random.default_rng(index)
+    robot = talos
+    for _ in range(3):
+        q = _random_q(robot, rng)
+        task = _tasks()[index]
+        task.start(robot, q)
+        robot.kinematics(q)
+        value = task.value(robot, q, 0.0)
+        assert np.abs(value.error).max() < 1e-12  # started here
+        assert value.jacobian.shape == (task.dim, robot.nv)
+        v = rng.normal(size=robot.nv)
+        eps = 1e-6
+        fd = (_error(task, robot, pin.integrate(robot.model, q, eps * v))
+              - _error(task, robot, pin.integrate(robot.model, q, -eps * v))) / (2 * eps)  # fmt: skip
+        assert np.abs(fd + value.jacobian @ v).max() < 1e-6 * max(1.0, np.abs(fd).max())
+
+
+def test_linear_rows_are_exact_away_from_zero_error(talos):
+    """Position and CoM errors are differences of points: their Jacobian holds at any error."""
+    rng = np.random.default_rng(7)
+    robot = talos
+    q0 = _random_q(robot, rng)
+    for task in (PositionTask("p", "arm_left_7_joint"), CentreOfMassTask("c")):
+        task.start(robot, q0)
+        q = _random_q(robot, rng)  # far from q0: a large error
+        robot.kinematics(q)
+        value = task.value(robot, q, 0.0)
+        assert np.linalg.norm(value.error) > 0.01
+        v = rng.normal(size=robot.nv)
+        fd = (_error(task, robot, pin.integrate(robot.model, q, 1e-6 * v))
+              - _error(task, robot, pin.integrate(robot.model, q, -1e-6 * v))) / 2e-6  # fmt: skip
+        assert np.abs(fd + value.jacobian @ v).max() < 1e-6
+
+
+def test_mask_keeps_rows_and_commands_feed_forward_plus_feedback(talos):
+    robot = talos
+    q = robot.home.copy()
+    full = FrameTask("f", "gripper_right_base_link", Trajectory(np.array([0.1, 0.0, -0.2])), [0.0, 0.3, 0.0],
+                     feedback_gain=4.0)  # fmt: skip
+    masked = FrameTask("m", "gripper_right_base_link", Trajectory(np.array([0.1, 0.0, -0.2])), [0.0, 0.3, 0.0],
+                       feedback_gain=4.0, components=["z", "ry"])  # fmt: skip
+    for task in (full, masked):
+        task.start(robot, q)
+    q1 = pin.integrate(robot.model, q, np.full(robot.nv, 0.05))
+    robot.kinematics(q1)
+    a, b = full.value(robot, q1, 0.5), masked.value(robot, q1, 0.5)
+    assert np.array_equal(b.jacobian, a.jacobian[[2, 4]]) and np.array_equal(b.error, a.error[[2, 4]])
+    np.testing.assert_allclose(a.command, np.array([0.1, 0, -0.2, 0, 0.3, 0]) + 4.0 * a.error, atol=1e-15)
+    assert b.linear_error == pytest.approx(abs(a.error[2])) and b.angular_error == pytest.approx(abs(a.error[4]))
+
+
+def test_centre_of_mass_first_leaves_frame_jacobians_right(talos):
+    """jacobianCenterOfMass recomputes kinematics: a frame task after it still reads the right Jacobian."""
+    robot = talos
+    q = _random_q(robot, np.random.default_rng(3))
+    stack = TaskStack([CentreOfMassTask("com"), FrameTask("hand", "gripper_left_base_link", priority=2)])
+    stack.start(robot, q)
+    robot.kinematics(q)
+    value = stack.evaluate(robot, q, 0.0)
+    data = robot.model.createData()
+    fid = robot.frame_id("gripper_left_base_link")
+    J = pin.computeFrameJacobian(robot.model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    assert np.abs(value.values[1].jacobian - J).max() < 1e-12
+
+
+def test_stack_levels_weights_and_errors(talos):
+    robot = talos
+    stack = TaskStack([
+        PositionTask("a", "arm_left_7_joint", priority=2, weight=4.0),
+        PostureTask("b", ["head_1_joint"], priority=1),
+        PositionTask("c", "arm_right_7_joint", priority=2, hard=True),
+    ])  # fmt: skip
+    assert stack.priorities == (1, 2) and stack.level_tasks == ((1,), (0, 2))
+    stack.start(robot, robot.home)
+    value = stack.evaluate(robot, robot.home, 0.0)
+    level = value.levels[1]
+    assert np.allclose(level.J[:3], 2.0 * value.values[0].jacobian) and list(level.hard) == [False] * 3 + [True] * 3
+    with pytest.raises(ModelError, match="unique"):
+        TaskStack([PostureTask("x"), PostureTask("x")])
+    with pytest.raises(ModelError, match="components"):
+        PositionTask("p", "arm_left_7_joint", components=["rx"])
+    with pytest.raises(ModelError, match="not in the model"):
+        PostureTask("p", ["no_such_joint"]).start(robot, robot.home)
+    no_mass = Robot(pin.buildSampleModelManipulator(), [], None)
+    no_mass.model.inertias[1] = pin.Inertia.Zero()
+    for i in range(no_mass.model.njoints):
+        no_mass.model.inertias[i] = pin.Inertia.Zero()
+    with pytest.raises(ModelError, match="no inertias"):
+        CentreOfMassTask("c").start(no_mass, pin.neutral(no_mass.model))
