@@ -50,4 +50,4 @@ controllers:
     mode: qp
     solver: daqp
     k: 0.05
-    distance_rows: {form: damper, safe_distance: 0.01, influence_distance: 0.1, xi: 0.2}
+    distance_rows: {form: damper, safe_distance: 0.01, influence_distance: 0.1, xi: 0.5}

@@ -16,7 +16,7 @@ from typing import Any
 
 from ._version import __version__
 from .files import write_json, write_text
-from .report import plot_distances, plot_fig5, plot_scene
+from .report import plot_distances, plot_fig5, plot_scene, plot_tasks
 from .results import SimulationResult
 from .scenario import Scenario
 
@@ -77,7 +77,7 @@ def write_run(
     """Write what ``geoavoid run`` writes for ``results`` into ``out_dir`` (created if needed) and return it.
 
     ``timeseries_<controller>.csv``, ``summary.json``, ``distances.png``,
-    ``scene.png``, and ``fig5.png`` with ``paper_figure``.
+    ``scene.png``, ``tasks.png`` for a task stack, and ``fig5.png`` with ``paper_figure``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -85,6 +85,8 @@ def write_run(
         write_text(out / f"timeseries_{res.controller}.csv", res.timeseries_csv())
     write_json(out / "summary.json", run_summary(scenario, results, config))
     plot_distances(scenario, results, out / "distances.png")
+    if scenario.stack is not None:
+        plot_tasks(scenario, results, out / "tasks.png")
     if paper_figure:
         plot_fig5(scenario, results, out / "fig5.png")
     plot_scene(scenario, results, out / "scene.png")

@@ -93,6 +93,73 @@ def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path
                      scenario.robot.link_names, series, path)  # fmt: skip
 
 
+def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
+    """Per task its error against time, and the closest pair's gap beside them: the figure of a task stack.
+
+    One panel per task: the linear error [mm] (solid, left axis) and the
+    angular or joint error [deg] (dashed, right axis); the ticks along the
+    bottom of a panel mark the samples in which the task's level was not met,
+    one row per controller. The last panel is the smallest gap over every pair [mm].
+    """
+    stack = scenario.stack
+    assert stack is not None
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    n = len(stack.tasks) + 1
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.2 * rows), squeeze=False, sharex=True)
+    level_of = {i: stack.priorities.index(task.priority) for i, task in enumerate(stack.tasks)}
+    for j, task in enumerate(stack.tasks):
+        ax = axes[j // cols][j % cols]
+        twin = None
+        top = 0.0
+        for c, res in enumerate(results):
+            color = colors[c % len(colors)]
+            lin, ang = res.task_linear_error[:, j], res.task_angular_error[:, j]
+            if not np.all(np.isnan(lin)):
+                ax.plot(res.t, lin * 1e3, "-", color=color, linewidth=1.4)
+                top = max(top, float(np.nanmax(lin)) * 1e3)
+            if not np.all(np.isnan(ang)):
+                twin = twin or ax.twinx()
+                twin.plot(res.t, np.degrees(ang), "--", color=color, linewidth=1.2)
+        for c, res in enumerate(results):
+            missed = ~res.level_met[:, level_of[j]]
+            if missed.any():  # a strip along the bottom of the panel, one row per controller
+                ax.plot(res.t[missed], np.full(missed.sum(), 0.03 + 0.05 * c), "|", color=colors[c % len(colors)],
+                        markersize=4, transform=ax.get_xaxis_transform())  # fmt: skip
+        kind = "hard" if task.hard else f"w {task.weight:g}"
+        ax.set_title(f"{task.name} ({task.kind}, priority {task.priority}, {kind})", fontsize=9)
+        if top > 0:
+            ax.set_ylabel("linear error [mm]")
+        else:
+            ax.set_yticks([])  # no linear rows: the right axis holds the error
+        if twin is not None:
+            twin.set_ylabel("angular error [deg]", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    ax = axes[(n - 1) // cols][(n - 1) % cols]
+    for c, res in enumerate(results):
+        if res.gap.shape[1]:
+            ax.plot(res.t, res.gap.min(axis=1) * 1e3, color=colors[c % len(colors)], linewidth=1.4)
+    ax.axhline(0.0, color="k", linewidth=0.8)
+    ax.set_title("closest pair: smallest gap (0 = contact)", fontsize=9)
+    ax.set_ylabel("gap [mm]")
+    ax.grid(True, alpha=0.3)
+    for k in range(n, rows * cols):
+        axes[k // cols][k % cols].set_visible(False)
+    for k in range(n):
+        axes[k // cols][k % cols].tick_params(labelbottom=True)
+        axes[k // cols][k % cols].set_xlabel("t [s]", fontsize=8)
+    handles = [plt.Line2D([], [], color=colors[i % len(colors)], linewidth=2, label=r.controller)
+               for i, r in enumerate(results)]  # fmt: skip
+    handles += [plt.Line2D([], [], color="0.3", label="linear [mm]"),
+                plt.Line2D([], [], color="0.3", linestyle="--", label="angular [deg]"),
+                plt.Line2D([], [], color="0.3", marker="|", linestyle="", label="level not met")]  # fmt: skip
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.suptitle(f"{scenario.name}: task errors and the closest pair", fontsize=11)
+    fig.tight_layout(rect=(0, 0.06, 1, 0.95))
+    return _save(fig, path)
+
+
 def plot_fig5(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
     """The paper's Fig. 5: centre distance [mm] of each (link, sphere) pair against time, per controller.
 

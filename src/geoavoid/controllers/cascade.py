@@ -26,7 +26,10 @@ daqp, which the QP controller then runs with its proximal-point option
 :math:`z = 0` (the solution of the levels above) stays feasible: a row or bound
 it meets only within the solver's tolerance is not tightened below it, and
 every row and bound gets a slack of ``MARGIN`` = 1e-10 (z = 0 sits on several
-rows at once, a degenerate vertex that quadprog refuses).
+rows at once, a degenerate vertex that quadprog refuses). So a QP that fails
+after the first solve, with no new hard rows, costs only its own level: the
+step keeps the solution of the levels above (``skipped``; the controller's
+status ``level_skipped``, with the solver's reason).
 """
 
 from __future__ import annotations
@@ -59,6 +62,9 @@ class CascadeResult(NamedTuple):
         failed: Priority of the level whose QP failed (0: the final QP), None on success.
         message: The solver's status of the failure ("" on success).
         relaxed: Whether hard rows were made soft (weight ``rho``) to get here.
+        skipped: Priorities of the levels whose QP failed after a first solve
+            (0: the final QP); the step keeps the solution of the levels above
+            them (z = 0, feasible by construction), so the step still succeeds.
     """
 
     qdot: np.ndarray | None
@@ -67,6 +73,7 @@ class CascadeResult(NamedTuple):
     failed: int | None
     message: str
     relaxed: bool
+    skipped: tuple[int, ...] = ()
 
 
 def null_space_basis(M: np.ndarray, tolerance: float = RANK_TOLERANCE) -> np.ndarray:
@@ -142,6 +149,8 @@ def solve_cascade(
     times: list[float] = []
     iterations = 0
     relaxed = False
+    skipped: list[int] = []
+    messages: list[str] = []
     stages = [(lv.priority, lv.J[~lv.hard], lv.xdot[~lv.hard], lv.J[lv.hard], lv.xdot[lv.hard]) for lv in levels]
     stages.append((0, None, None, np.zeros((0, nv)), np.zeros(0)))  # the final QP
     for priority, A_s, b_s, A_h, b_h in stages:
@@ -180,9 +189,17 @@ def solve_cascade(
                 A_eq, b_eq = np.zeros((0, nv)), np.zeros(0)
                 relaxed = True
                 continue
+            if not identity and not len(b_eq):  # z = 0 is feasible: keep the levels above, skip this one
+                break
             return CascadeResult(None, tuple(times), iterations, priority, outcome.message, relaxed)
-        assert outcome.x is not None
-        z = outcome.x
+        if not outcome.found:
+            skipped.append(priority)
+            messages.append(f"{'the final QP' if priority == 0 else f'the QP of level {priority}'}: {outcome.message}")
+            if priority == 0:
+                break
+            z = np.zeros(N.shape[1])
+        else:
+            z = outcome.x
         x0 = x0 + N @ z
         if priority == 0:
             break
@@ -193,4 +210,4 @@ def solve_cascade(
         pending_b.clear()
         if N.shape[1] == 0:
             break  # nothing left to move: the later levels and the potential cannot act
-    return CascadeResult(x0, tuple(times), iterations, None, "", relaxed)
+    return CascadeResult(x0, tuple(times), iterations, None, "; ".join(messages), relaxed, tuple(skipped))

@@ -325,9 +325,11 @@ class QPController(Controller):
         build_time += cascade_time - solve_time  # the cascade's own linear algebra counts as building
         sigma_min = float(np.linalg.svd(ctx.stack.levels[0].J, compute_uv=False)[-1])
         if result.qdot is not None:
+            status = "relaxed" if result.relaxed else ("level_skipped" if result.skipped else "ok")
             return StepResult(
                 result.qdot,
-                status="relaxed" if result.relaxed else "ok",
+                status=status,
+                reason=result.message,
                 sigma_min=sigma_min,
                 build_time=build_time,
                 solve_time=solve_time,
