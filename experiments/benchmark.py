@@ -72,6 +72,9 @@ from geoavoid.robot import LinkSpec, Robot
 from geoavoid.scenario import Scenario
 from geoavoid.solvers import installed_solvers, solve
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import wholebody  # noqa: E402 - experiments/wholebody.py, beside this file
+
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = DistanceRows("damper", safe_distance=0.01, influence_distance=0.1, xi=0.05)
 # The Panda scene is tighter: the rows of configs/panda_obstacles.yaml keep its QPs feasible.
@@ -528,6 +531,30 @@ def versions() -> dict[str, str]:
     return out
 
 
+def wholebody_ratios(out: dict) -> dict:
+    """The whole-body ratios of ``out["wholebody"]``."""
+    wb = out["wholebody"]
+    ratios = {
+        "wholebody_pink_over_qp": wb["pink"]["median_us"] / wb["modes"]["qp_cascade"]["median_us"] if wb["pink"] else None,
+        "wholebody_gp_over_floor": wb["modes"]["gradient_projection"]["median_us"] / wb["floor"]["median_us"],
+    }
+    scaling = out.get("self_collision_scaling")
+    if scaling:
+        ratios["self_pairs_50_over_1_gp"] = scaling["ratio_50_over_1"]["gradient_projection"]
+        ratios["self_pairs_50_over_1_qp"] = scaling["ratio_50_over_1"]["qp_rows_daqp"]
+    return ratios
+
+
+def run_wholebody(quick: bool) -> dict:
+    """The whole-body part alone (``--only wholebody``)."""
+    steps = 1000 if quick else 2000
+    out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": 200, "quick": quick}
+    out["wholebody"] = wholebody.run(ROOT, steps, 200)
+    out["self_collision_scaling"] = wholebody.self_collision_scaling(ROOT, steps)
+    out["ratios"] = wholebody_ratios(out)
+    return out
+
+
 def run(quick: bool, quiet: bool = False) -> dict:
     """Every measurement of the benchmark."""
     steps = 1000 if quick else 2000
@@ -535,12 +562,12 @@ def run(quick: bool, quiet: bool = False) -> dict:
     solvers = [s for s in ("daqp", "quadprog", "proxqp", "piqp", "osqp", "clarabel") if s in installed_solvers()]
     paper = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
     out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": warmup, "quick": quick}
-    phases = iter(range(1, 8))
+    phases = iter(range(1, 9))
     progress = Progress("benchmark", unit="phases", quiet=quiet)
 
     def phase(name: str) -> None:
         progress.describe(name)
-        progress(next(phases), 7)
+        progress(next(phases), 8)
 
     out["paper"] = interleaved(
         paper,
@@ -606,6 +633,12 @@ def run(quick: bool, quiet: bool = False) -> dict:
         walls = [simulate(paper, c).wall_time for _ in range(3 if quick else 5)]
         out["paper_run_wall_ms"][c.name] = 1e3 * float(np.median(walls))
 
+    phase("whole body next")
+    try:
+        out["wholebody"] = wholebody.run(ROOT, steps, warmup)
+        out["self_collision_scaling"] = wholebody.self_collision_scaling(ROOT, steps)
+    except ModelError:  # the robots extra is optional
+        out["wholebody"] = None
     phase("done")
     floor_gp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]
     floor_qp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["native_daqp"]["median_us"]
@@ -636,14 +669,53 @@ def run(quick: bool, quiet: bool = False) -> dict:
         if "daqp" in out["generic_overhead"]
         else None,
     }
+    if out.get("wholebody"):
+        out["ratios"].update(wholebody_ratios(out))
     return out
+
+
+def _row(name, s):
+    return f"| {name} | {s['median_us']:.1f} | {s['p95_us']:.1f} | {s['p99_us']:.1f} |"
+
+
+def wholebody_markdown(r: dict) -> list[str]:
+    """The whole-body tables."""
+    wb = r.get("wholebody")
+    if not wb:
+        return []
+    robot = wb["robot"]
+    lines = [
+        "## Whole body: Talos, configs/talos_bimanual.yaml",
+        "",
+        f"{robot['nv']} joints, {robot['tasks']} tasks in {robot['levels']} levels, {robot['pairs']} pairs "
+        f"({robot['self_pairs']} self pairs); each step as `simulate` takes it (the fused stack step for min-norm and "
+        "gradient projection, its compiled context and the cascade for the QP), and on the plain path. Rounds of "
+        "every mode and of Pink interleaved.",
+        "",
+        "| what | median | p95 | p99 |",
+        "|---|---:|---:|---:|",
+    ]
+    lines += [_row(f"geoavoid {name}", s) for name, s in wb["modes"].items()]
+    lines += [_row(f"geoavoid qp_cascade: {label}", s) for label, s in wb["qp_cascade_per_qp"].items()]
+    if wb["pink"]:
+        lines.append(_row("Pink: 2 FrameTasks + PostureTask, SelfCollisionBarrier on every pair, daqp", wb["pink"]))
+    lines.append(_row("floor: the Pinocchio calls and reads of a step", wb["floor"]))
+    lines += ["", f"Distance rows of the cascade per step: median {wb['qp_cascade_rows']['median']:.0f}, "
+              f"max {wb['qp_cascade_rows']['max']}.", ""]  # fmt: skip
+    sc = r.get("self_collision_scaling")
+    if sc:
+        lines += ["## Self-collision scaling (fused step, Talos, one hand task)", "",
+                  "| self pairs | gradient projection median | QP rows daqp median |", "|---:|---:|---:|"]  # fmt: skip
+        for n in ("1", "50"):
+            lines.append(f"| {n} | {sc['gradient_projection'][n]['median_us']:.1f} | "
+                         f"{sc['qp_rows_daqp'][n]['median_us']:.1f} |")  # fmt: skip
+        lines.append("")
+    return lines
 
 
 def markdown(r: dict) -> str:
     """The benchmark as Markdown tables."""
-
-    def row(name, s):
-        return f"| {name} | {s['median_us']:.1f} | {s['p95_us']:.1f} | {s['p99_us']:.1f} |"
+    row = _row
 
     lines = [
         "# geoavoid benchmark",
@@ -729,7 +801,8 @@ def markdown(r: dict) -> str:
             )
     lines += ["", "## Paper Section III run (401 steps), wall time", "", "| controller | ms |", "|---|---:|"]
     lines += [f"| {k} | {v:.1f} |" for k, v in r["paper_run_wall_ms"].items()]
-    lines += ["", "## Ratios", "", "| ratio | value |", "|---|---:|"]
+    lines += [""] + wholebody_markdown(r)
+    lines += ["## Ratios", "", "| ratio | value |", "|---|---:|"]
     lines += [f"| {k} | {'n/a' if v is None else f'{v:.2f}'} |" for k, v in r["ratios"].items()]
     return "\n".join(lines) + "\n"
 
@@ -740,7 +813,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="1,000 steps per figure (under a minute)")
     parser.add_argument("--out", default="results/benchmark")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--only", choices=["wholebody"], help="run one part alone (written as <out>/wholebody.*)")
     args = parser.parse_args(argv)
+    if args.only == "wholebody":
+        result = run_wholebody(args.quick)
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "wholebody.json").write_text(json.dumps(result, indent=2) + "\n")
+        text = "\n".join(["# geoavoid whole-body benchmark", "", f"- machine: {result['machine']}",
+                          "- versions: " + ", ".join(f"{k} {v}" for k, v in result["versions"].items()), "",
+                          *wholebody_markdown(result), "| ratio | value |", "|---|---:|",
+                          *[f"| {k} | {v:.2f} |" for k, v in result["ratios"].items() if v is not None]]) + "\n"  # fmt: skip
+        (out / "wholebody.md").write_text(text)
+        print(text)
+        return 0
     result = run(args.quick, args.quiet)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import copy
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import yaml
+from conftest import CONFIGS
 
 from geoavoid.cli import main
 from geoavoid.config import load_config
 from geoavoid.exceptions import ConfigError
-
-from conftest import CONFIGS
 
 PAPER = CONFIGS / "paper_simulation.yaml"
 
@@ -195,7 +192,8 @@ def test_numbers_are_read_as_yaml_1_2_reads_them(tmp_path):
 
 def test_figures_group_pairs_by_obstacle_and_need_no_obstacle(tmp_path, recwarn):
     """Panels per obstacle and one for the self pairs; a scene without obstacles draws without a warning;
-    fig5.png only where the config asks for it."""
+    fig5.png only where the config asks for it.
+    """
     from geoavoid.report import _panels
 
     groups = _panels(["a-ball", "b-ball", "a-wall", "a-b"], ["a", "b"])

@@ -91,7 +91,7 @@ def test_motion_velocity_is_the_derivative_of_the_offset(motion):
 
 
 def test_feedforward_is_the_rate_of_the_gap_from_the_obstacle_motion(paper_scenario):
-    """n . v_B = d(gap)/dt at fixed q, for a moving obstacle of each kind with points (sphere, box, plane)."""
+    """N . v_B = d(gap)/dt at fixed q, for a moving obstacle of each kind with points (sphere, box, plane)."""
     from geoavoid.geometry import Box, Plane
 
     v = ConstantVelocity([0.05, -0.1, 0.2])

@@ -7,6 +7,7 @@ import csv
 import numpy as np
 import pytest
 import yaml
+from conftest import CONFIGS
 
 import geoavoid.comparison as comparison_module
 from geoavoid.cli import main
@@ -14,8 +15,6 @@ from geoavoid.comparison import COLUMNS, execute, prepare
 from geoavoid.comparison_report import shifted_geometric_mean, solver_ranking
 from geoavoid.config import build_controller
 from geoavoid.simulation import simulate
-
-from conftest import CONFIGS
 
 
 @pytest.fixture(scope="module")

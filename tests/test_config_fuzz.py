@@ -9,14 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from conftest import CONFIGS
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from geoavoid.config import build_controllers, build_scenario, load_config
 from geoavoid.exceptions import ConfigError
 from geoavoid.simulation import simulate
-
-from conftest import CONFIGS
 
 BASES = [yaml.safe_load((CONFIGS / f"{name}.yaml").read_text()) for name in ("paper_simulation", "cylinder_tilted")]
 BASES.append(copy.deepcopy(BASES[0]))

@@ -15,7 +15,8 @@ needs_c = pytest.mark.skipif(daqp_c.library() is None, reason="installed daqp is
 
 def test_installed_daqp_is_one_whose_layout_was_verified():
     """Fails, rather than skips, on a daqp release nobody checked: otherwise the fused QP would
-    silently fall back to the plain path and the fast == plain tests would compare it with itself."""
+    silently fall back to the plain path and the fast == plain tests would compare it with itself.
+    """
     from importlib import metadata
 
     version = metadata.version("daqp")
@@ -126,7 +127,7 @@ def test_warm_started_daqp_is_not_fused(paper_scenario):
 
 @needs_c
 def test_dense_qp_buffers_cannot_be_rebound():
-    """daqp holds their addresses: rebinding one would leave it reading freed memory."""
+    """Daqp holds their addresses: rebinding one would leave it reading freed memory."""
     qp = daqp_c.DenseQP(3, 5)
     with pytest.raises(AttributeError):
         qp.f = np.ones(3)

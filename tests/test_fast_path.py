@@ -1,5 +1,6 @@
 """The fast path (lean sphere distances, one-solve pseudo-inverse, native daqp) and the
-plain path (general kernels, SVD, qpsolvers) give the same trajectories to 1e-10."""
+plain path (general kernels, SVD, qpsolvers) give the same trajectories to 1e-10.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +8,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import CONFIGS
 
 from geoavoid import DistanceRows, GradientProjection, MinimumNorm, QPController, QPSettings, simulate
 from geoavoid.controllers.linalg import Damping
-
-from conftest import CONFIGS
 
 ROWS = DistanceRows("damper", 0.01, 0.1, 0.05)
 
@@ -19,7 +19,8 @@ ROWS = DistanceRows("damper", 0.01, 0.1, 0.05)
 @pytest.fixture
 def handed_back(monkeypatch):
     """The times of the steps the fused kernel hands back to the plain path (a silent fallback
-    would otherwise let these tests compare the plain path with itself)."""
+    would otherwise let these tests compare the plain path with itself).
+    """
     from geoavoid.fused import FusedStep
 
     times: list[float] = []
@@ -156,7 +157,8 @@ def test_fused_and_plain_agree_on_variants(paper_scenario, variant, handed_back)
 def test_fused_and_plain_agree_with_cylinders(name, handed_back):
     """Capsule-cylinder pairs in the kernel (Brent's method compiled from the plain path's source), every
     controller of the config, on the gap and on the centre threshold; the Panda mixes spheres and a column
-    and has joint limits (needs the robots extra)."""
+    and has joint limits (needs the robots extra).
+    """
     from geoavoid.config import build_controllers, build_scenario, load_config
     from geoavoid.exceptions import ModelError
     from geoavoid.robots import example_robot_data_dir

@@ -6,12 +6,11 @@ import csv
 
 import pytest
 import yaml
+from conftest import CONFIGS
 
 import geoavoid.comparison as comparison_module
 from geoavoid.cli import main
 from geoavoid.files import atomic_write, write_json, write_text
-
-from conftest import CONFIGS
 
 
 def test_interrupted_write_leaves_the_old_file_and_no_temporary(tmp_path):

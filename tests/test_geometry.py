@@ -30,7 +30,7 @@ def _cylinder_sdf(p, center, axis, half, radius):
 
 
 def _frame_along(p0, p1):
-    """coal transform whose z axis runs from p0 to p1, origin at the mid-point."""
+    """Coal transform whose z axis runs from p0 to p1, origin at the mid-point."""
     u = p1 - p0
     length = np.linalg.norm(u)
     z = u / length if length > 0 else np.array([0.0, 0, 1])
@@ -49,7 +49,7 @@ _VARIANTS = (
 
 
 def _coal_distance(shape1, tf1, shape2, tf2):
-    """coal's distance: collision status from ``coal.collide``; where separated,
+    """Coal's distance: collision status from ``coal.collide``; where separated,
     the median of the distances of coal's three GJK variants.
 
     Each variant alone is off on a few capsule-cylinder cases in 10,000 (the
@@ -89,7 +89,7 @@ def _random_segments(rng, n, zero_length=False):
 
 
 def _random_cylinders(rng, n):
-    """n cylinders: base in [-1, 1]^3, axis up to 1.7 m, radius 0.05-0.5 m."""
+    """N cylinders: base in [-1, 1]^3, axis up to 1.7 m, radius 0.05-0.5 m."""
     base = rng.uniform(-1, 1, (n, 3))
     top = base + rng.uniform(-1, 1, (n, 3))
     return base, top, rng.uniform(0.05, 0.5, n)
@@ -246,7 +246,8 @@ def test_paper_sphere_cases_equal_general_routine():
 def test_paper_start_is_case_2_despite_negative_x_e(paper_robot):
     """Errata 1, 2: at the paper's start x_e < 0, yet D1 lies on SE (0 <= t1 <= 1),
     which the test 0 <= x_D1 <= x_e would deny; D2 lies before E on EW (case 2,
-    t2 < 0), where d_f = |O1 E| - r - r0, not OW - r."""
+    t2 < 0), where d_f = |O1 E| - r - r0, not OW - r.
+    """
     from conftest import Q0_SIMULATION
 
     kin = paper_robot.kinematics(Q0_SIMULATION)
@@ -293,7 +294,8 @@ def test_invalid_shapes():
 def test_cylinder_minimiser_is_well_conditioned():
     """An ulp-sized change of the segment moves t* by ulps, not by the 1e-8 to which function
     values alone resolve a smooth minimum (the gradient of the gap is taken at t*, so a noisy t*
-    would make it a noisy function of q). Cases at an end point or a kink are included."""
+    would make it a noisy function of q). Cases at an end point or a kink are included.
+    """
     rng = np.random.default_rng(21)
     n = 3000
     a, b, r0 = _random_segments(rng, n)

@@ -10,6 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import CONFIGS
 
 import geoavoid.solvers as solvers_module
 from geoavoid import GradientProjection, MinimumNorm, QPController, QPSettings, load_scenario, simulate
@@ -18,12 +19,9 @@ from geoavoid.controllers.linalg import Damping
 from geoavoid.controllers.qp import DistanceRows
 from geoavoid.exceptions import NoSolutionFound
 from geoavoid.geometry import Cylinder, Sphere
-from geoavoid.potential import QuadraticPotential
 from geoavoid.robot import LinkSpec, Robot
 from geoavoid.scenario import Scenario
 from geoavoid.simulation import evaluate
-
-from conftest import CONFIGS
 
 ADAPTIVE = Damping("adaptive", mu=0.05, epsilon=0.05)
 
@@ -55,7 +53,8 @@ def _start_points(scenario):
 
 def test_start_in_penetration_pushes_out(base, tmp_path, capsys):
     """Start with the elbow inside a sphere: gradient projection drives the gap up;
-    the penetration is flagged from t = 0; the QP with hard rows relaxes or falls back."""
+    the penetration is flagged from t = 0; the QP with hard rows relaxes or falls back.
+    """
     _, ends = _start_points(base)
     scenario = _with_obstacles(base, [Sphere("sphere", ends[0] + [0.0, 0.0, 0.05], 0.1)])
     assert scenario.pairs.evaluate(scenario.robot.kinematics(scenario.q0)).gap.min() < 0
@@ -80,7 +79,8 @@ def test_start_in_penetration_pushes_out(base, tmp_path, capsys):
 
 def test_start_outside_the_joint_limits_returns_at_top_speed(base):
     """q3 starts 0.33 rad above its upper limit: the QP's box brings it back at the
-    speed limit (1 rad/s), the task gives way through the slack, and q3 then stays inside."""
+    speed limit (1 rad/s), the task gives way through the slack, and q3 then stays inside.
+    """
     robot = base.robot
     q_max, v_max = robot.q_max.copy(), robot.qdot_max.copy()
     try:
@@ -100,7 +100,8 @@ def test_start_outside_the_joint_limits_returns_at_top_speed(base):
 
 def test_stretched_arm_singularity(base):
     """The D-H zero posture stretches the arm (rank 4). Plain pseudo-inverse: finite but
-    up to ~100 rad/s; adaptive damped least squares keeps |qdot| below 1 rad/s."""
+    up to ~100 rad/s; adaptive damped least squares keeps |qdot| below 1 rad/s.
+    """
     scenario = replace(base, q0=base.robot.home.copy(), duration=0.5)
     plain = simulate(scenario, MinimumNorm("mn"))
     damped = simulate(scenario, MinimumNorm("mn", ADAPTIVE))
@@ -113,7 +114,8 @@ def test_stretched_arm_singularity(base):
 
 def test_wrist_alignment_loses_the_redundancy_not_the_rank(base):
     """q6 = 0 makes the axes of joints 5 and 7 coincide (alpha5 = -alpha6): J keeps rank 6
-    with two equal columns, min-norm splits the motion equally between them."""
+    with two equal columns, min-norm splits the motion equally between them.
+    """
     q0 = base.q0.copy()
     q0[5] = 0.0
     kin = base.robot.kinematics(q0)
@@ -126,7 +128,8 @@ def test_wrist_alignment_loses_the_redundancy_not_the_rank(base):
 
 def test_task_that_cannot_be_met(base):
     """0.5 m/s along x for 2 s leaves the workspace: the error grows and is recorded, the
-    damped controller stays bounded; the QP with speed limits relaxes the task."""
+    damped controller stays bounded; the QP with speed limits relaxes the task.
+    """
     task = replace(base.task, velocity=np.array([0.5, 0, 0, 0, 0, 0]))
     scenario = replace(base, task=task)
     damped = simulate(scenario, MinimumNorm("mn", ADAPTIVE))
@@ -171,7 +174,8 @@ def test_zero_length_link(base):
 
 def test_two_obstacles_pinching_one_link(base):
     """Spheres on either side of the forearm, 15 mm gaps: the potentials push opposite ways;
-    the QP with hard rows keeps both gaps above d_safe or records its fallbacks."""
+    the QP with hard rows keeps both gaps above d_safe or records its fallbacks.
+    """
     starts, ends = _start_points(base)
     mid = 0.5 * (starts[1] + ends[1])
     axis = (ends[1] - starts[1]) / np.linalg.norm(ends[1] - starts[1])
@@ -192,7 +196,8 @@ def test_two_obstacles_pinching_one_link(base):
 
 def test_segment_parallel_to_a_cylinder_axis(base):
     """A cylinder parallel to the forearm, 20 mm away: a continuum of closest points; the
-    gap is exact, its gradient finite, and gradient projection moves away."""
+    gap is exact, its gradient finite, and gradient projection moves away.
+    """
     starts, ends = _start_points(base)
     axis = ends[1] - starts[1]
     side = np.cross(axis, [0.0, 0.0, 1.0])
@@ -209,7 +214,8 @@ def test_segment_parallel_to_a_cylinder_axis(base):
 
 def test_sphere_centre_on_a_link_axis(base):
     """The sphere's centre on the forearm's axis: gap = -(r + r0), the normal is chosen
-    perpendicular to the link, and the run stays finite and moves the link off the centre."""
+    perpendicular to the link, and the run stays finite and moves the link off the centre.
+    """
     starts, ends = _start_points(base)
     scenario = _with_obstacles(base, [Sphere("ball", 0.5 * (starts[1] + ends[1]), 0.05)])
     result = simulate(scenario, GradientProjection("gp", 1.0))
@@ -227,7 +233,8 @@ def _infeasible_rows(base):
 
 def test_infeasible_qp_with_hard_rows(base):
     """Rows that no bounded velocity satisfies: relaxing the task does not help, the
-    gradient-projection fallback fires at every such step, and each use is counted."""
+    gradient-projection fallback fires at every such step, and each use is counted.
+    """
     scenario = _infeasible_rows(base)
     robot = scenario.robot
     v_max = robot.qdot_max.copy()

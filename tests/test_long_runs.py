@@ -7,10 +7,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import CONFIGS, ROOT
 
 from geoavoid import Damping, DistanceRows, GradientProjection, QPController, QPSettings, load_scenario, simulate
-
-from conftest import CONFIGS, ROOT
 
 
 @pytest.fixture(scope="module")

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import CONFIGS
 
 from geoavoid.config import build_controllers, load_config
 from geoavoid.simulation import simulate
-
-from conftest import CONFIGS
 
 MM = 1e-3
 

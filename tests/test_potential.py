@@ -6,10 +6,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from geoavoid.collision import PairModel
 from geoavoid.controllers.linalg import Damping, damped_pseudoinverse
 from geoavoid.geometry import Cylinder, Sphere
 from geoavoid.potential import QuadraticPotential
-from geoavoid.collision import PairModel
 
 
 def _scene(robot):

@@ -33,9 +33,9 @@ def test_readme_table_is_what_the_paper_run_prints(tmp_path, capsys):
 
 def test_readme_yaml_blocks_are_valid_configs(tmp_path):
     """Every complete config the README shows (a block with robot, task, potential and controllers) loads."""
-    from geoavoid.config import load_config
-
     import yaml
+
+    from geoavoid.config import load_config
 
     text = (ROOT / "README.md").read_text()
     checked = 0

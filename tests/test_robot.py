@@ -198,7 +198,8 @@ def test_dh_errors():
 
 def test_panda_config_runs_every_controller(tmp_path):
     """configs/panda_obstacles.yaml: min-norm hits the ball, gradient projection and the
-    QP with the damper do not (needs the robots extra)."""
+    QP with the damper do not (needs the robots extra).
+    """
     from conftest import CONFIGS
 
     from geoavoid.config import build_controllers, build_scenario, load_config

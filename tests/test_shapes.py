@@ -14,7 +14,7 @@ N = 10_000
 
 
 def _rotations(rng, n):
-    """n random rotation matrices (QR of Gaussian matrices, determinant +1)."""
+    """N random rotation matrices (QR of Gaussian matrices, determinant +1)."""
     Q, R = np.linalg.qr(rng.normal(size=(n, 3, 3)))
     Q = Q * np.sign(np.diagonal(R, axis1=1, axis2=2))[:, None, :]
     Q[np.linalg.det(Q) < 0, :, 0] *= -1

@@ -106,7 +106,7 @@ def test_mask_keeps_rows_and_commands_feed_forward_plus_feedback(talos):
 
 
 def test_centre_of_mass_first_leaves_frame_jacobians_right(talos):
-    """jacobianCenterOfMass recomputes kinematics: a frame task after it still reads the right Jacobian."""
+    """JacobianCenterOfMass recomputes kinematics: a frame task after it still reads the right Jacobian."""
     robot = talos
     q = _random_q(robot, np.random.default_rng(3))
     stack = TaskStack([CentreOfMassTask("com"), FrameTask("hand", "gripper_left_base_link", priority=2)])

@@ -7,6 +7,7 @@ import io
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import CONFIGS
 from ruamel.yaml import YAML
 
 from geoavoid import build_controllers, build_scenario, load_config, simulate
@@ -17,8 +18,6 @@ from geoavoid.controllers.minimum_norm import MinimumNorm
 from geoavoid.controllers.qp import QPController, QPSettings
 from geoavoid.exceptions import ConfigError
 from geoavoid.robots import example_robot_data_dir
-
-from conftest import CONFIGS
 
 
 def _write(tmp_path, data, name="c.yaml"):
@@ -222,3 +221,18 @@ def test_bad_stack_configs_name_the_key(tmp_path, change, key, message):
         build_scenario(cfg, path)
     assert info.value.key.startswith(key), info.value
     assert message in str(info.value)
+
+
+@pytest.mark.parametrize("config", ["talos_bimanual", "tiago_base_and_arm", "panda_moving_obstacles"])
+def test_point_jacobians_from_joint_jacobians_match_pinocchio(config):
+    """The fused steps' point Jacobians (joint Jacobians, compiled) equal getFrameJacobian's, bases included."""
+    path = CONFIGS / f"{config}.yaml"
+    robot = build_scenario(load_config(path), path).robot
+    pin.seed(0)
+    for _ in range(5):
+        q = pin.randomConfiguration(robot.model, np.maximum(robot.q_min, -3), np.minimum(robot.q_max, 3))
+        plain = robot.kinematic_arrays(q)
+        n = len(robot.point_frame_ids)
+        fused = robot.kinematic_arrays(q, (np.empty((n, 3)), np.empty((n, 3, robot.nv))))
+        assert np.abs(plain[0] - fused[0]).max() == 0.0
+        assert np.abs(plain[1] - fused[1]).max() < 1e-13

@@ -390,6 +390,16 @@ class StepLog:
         self.ee_position_error[k] = self.task_linear_error[k, 0]
         self.ee_orientation_error[k] = self.task_angular_error[k, 0]
 
+    def record_task_values(self, k: int, linear: np.ndarray, angular: np.ndarray, residual: np.ndarray,
+                           met: np.ndarray) -> None:  # fmt: skip
+        """Store sample ``k``'s per-task values as the fused stack step computed them (tasks in config order)."""
+        self.task_linear_error[k] = linear
+        self.task_angular_error[k] = angular
+        self.task_residual[k] = residual
+        self.level_met[k] = met
+        self.ee_position_error[k] = linear[0]
+        self.ee_orientation_error[k] = angular[0]
+
     def fill_errors(self, pose_error) -> None:
         """Compute the deferred pose errors with ``pose_error(t, p, R) -> (6,)``."""
         for k, t, p, R in self._deferred:

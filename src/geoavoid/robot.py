@@ -19,7 +19,31 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
+from ._compiled import njit
 from .exceptions import ModelError, UnknownFrame
+
+
+@njit
+def point_jacobians(J, points, support, out):  # noqa: ANN001, ANN201 - compiled
+    r"""Translational Jacobians of points from the joint Jacobians :math:`J` (6, nv) in the WORLD frame.
+
+    Column c of :math:`J` is a twist at the world origin, so a point p moving
+    with it has :math:`v = v_c + \omega_c \times p`; ``support`` (K, nv) says
+    which columns move each point. Fills ``out`` (K, 3, nv) [m/rad].
+    """  # pragma: no cover - compiled
+    for k in range(points.shape[0]):
+        px, py, pz = points[k, 0], points[k, 1], points[k, 2]
+        for c in range(J.shape[1]):
+            if support[k, c]:
+                wx, wy, wz = J[3, c], J[4, c], J[5, c]
+                out[k, 0, c] = J[0, c] + wy * pz - wz * py
+                out[k, 1, c] = J[1, c] + wz * px - wx * pz
+                out[k, 2, c] = J[2, c] + wx * py - wy * px
+            else:
+                out[k, 0, c] = 0.0
+                out[k, 1, c] = 0.0
+                out[k, 2, c] = 0.0
+
 
 #: What "no limit" is clamped to in the limits the controllers read (Pinocchio uses the largest double).
 _UNLIMITED = 1e10
@@ -250,6 +274,13 @@ class Robot:
                     point_names.append(frame)
         self.point_names = tuple(point_names)
         self._point_ids = [self._frame_id(name) for name in point_names]
+        # Which velocity coordinates move each link point: the joints supporting its frame's joint.
+        self._point_support = np.zeros((len(point_names), model.nv), dtype=np.bool_)
+        for k, fid in enumerate(self._point_ids):
+            for j in model.supports[model.frames[fid].parentJoint]:
+                if j:
+                    joint = model.joints[j]
+                    self._point_support[k, joint.idx_v : joint.idx_v + joint.nv] = True
         self._placements_of: object = None  # the data whose oMf _placements refers to (see _placements)
         self._start_index = np.array([point_names.index(lk.frame_start) for lk in self.links], int)
         self._end_index = np.array([point_names.index(lk.frame_end) for lk in self.links], int)
@@ -368,7 +399,10 @@ class Robot:
         """The raw outputs of the Pinocchio calls at ``q``, without the :class:`KinematicState`.
 
         One ``computeJointJacobians`` (which runs the forward kinematics), one
-        ``updateFramePlacements``, then one ``getFrameJacobian`` per frame used.
+        ``updateFramePlacements``, then one ``getFrameJacobian`` per frame used;
+        with ``out``, the link points' Jacobians come from the joint Jacobians
+        instead (:func:`point_jacobians`, one compiled call): the plain path and
+        the fused steps then check each other.
 
         Args:
             q: Configuration, shape (nq,) [rad].
@@ -388,11 +422,11 @@ class Robot:
         if out is None:
             points = np.array([placement.translation for placement in placements])
             J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
-        else:
+        else:  # the fused steps: the point Jacobians from the joint Jacobians, compiled (point_jacobians)
             points, J_points = out
-            for k, i in enumerate(self._point_ids):
+            for k in range(len(placements)):
                 points[k] = placements[k].translation
-                J_points[k] = pin.getFrameJacobian(model, data, i, world)[:3]
+            point_jacobians(data.J, points, self._point_support, J_points)
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, world)
         return points, J_points, J, ee.translation.copy(), ee.rotation.copy()
 

@@ -17,9 +17,11 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 
+from ._compiled import HAVE_NUMBA
 from .controllers.base import ControlContext, Controller, StepResult
 from .exceptions import NoSolutionFound
 from .fused import FusedResult, FusedStep, eligible
+from .fused_stack import FusedStackResult, FusedStackStep
 from .results import SimulationResult, StepLog
 from .scenario import Scenario
 
@@ -98,7 +100,8 @@ def simulate(
         scenario: The scenario.
         controller: Any :class:`~geoavoid.controllers.base.Controller`.
         progress: Called as ``progress(samples_done, n_samples)`` after each sample.
-        fast: The fused kernel of :mod:`geoavoid.fused` where the controller
+        fast: The fused kernel of :mod:`geoavoid.fused` (of
+            :mod:`geoavoid.fused_stack` for a task stack) where the controller
             allows it (controllers have their own ``fast`` flag for their
             linear algebra); False runs the plain path throughout. Both call
             the same compiled distance, potential and row routines.
@@ -125,11 +128,16 @@ def simulate(
     kin0 = robot.kinematics(q)
     p0, R0 = kin0.ee_position.copy(), kin0.ee_rotation.copy()
     fused = FusedStep(scenario, controller, p0, R0) if fast and eligible(scenario, controller) else None
+    stack_step = FusedStackStep(scenario, controller) if fast and stack is not None and HAVE_NUMBA else None
+    fused_stack = stack_step if stack_step is not None and stack_step.fused else None
+    context = stack_step.context if stack_step is not None else None  # a stack's QP: the compiled context
     # One untimed first step: numba compiles (or loads from its cache) the kernels
     # here, not inside the first controller's timed loop.
     start = time.perf_counter()
-    if fused is None or fused.step(q, 0.0) is None:
-        ctx, _ = evaluate(scenario, q, 0.0, 0, p0, R0)
+    if fused_stack is not None:
+        fused_stack.step(q, 0.0)
+    if (fused is None or fused.step(q, 0.0) is None) and fused_stack is None:
+        ctx = context(q, 0.0, 0) if context is not None else evaluate(scenario, q, 0.0, 0, p0, R0)[0]
         try:
             controller.step(ctx)
         except NoSolutionFound:
@@ -142,13 +150,21 @@ def simulate(
     for k in range(n + 1):
         t = k * scenario.dt
         step = fused.step(q, t) if fused is not None else None
-        result: StepResult | FusedResult
-        if step is not None:  # its qdot is finite; it has the fields of a StepResult
+        stacked = fused_stack.step(q, t) if fused_stack is not None else None
+        result: StepResult | FusedResult | FusedStackResult
+        if stacked is not None:  # the fused stack step: finite, with the fields of a StepResult
+            result = stacked
+            log.record_values(k, t, q, stacked.gap, stacked.centre, stacked.H, np.zeros(6), stacked)
+            log.record_task_values(k, stacked.linear_error, stacked.angular_error, stacked.residual, stacked.level_met)
+        elif step is not None:  # its qdot is finite; it has the fields of a StepResult
             result = step
             ee_pose = (step.ee_position, step.ee_rotation)
             log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, step, ee_pose)
         else:  # the plain path, also for any step the fused kernel hands back
-            ctx, error = evaluate(scenario, q, t, k, p0, R0)
+            if context is not None:
+                ctx, error = context(q, t, k), None
+            else:
+                ctx, error = evaluate(scenario, q, t, k, p0, R0)
             try:
                 result = controller.step(ctx)
             except NoSolutionFound as err:

@@ -12,7 +12,8 @@ With levels :math:`(J_i, \dot x_i)`, :math:`i = 1..p`, and :math:`N_0 = I`:
 Level 1 is met in the least-squares sense, each lower level as well as it can
 be in the null space of the levels above, and the potential's gradient acts in
 the null space of them all. :math:`^\#` is the damped pseudo-inverse of
-:mod:`.linalg`. With one level this is eq. 17,
+:mod:`.linalg` (computed here from the level's Gram matrix, one compiled
+routine for the plain path and the fused step). With one level this is eq. 17,
 :math:`J^\# \dot x - k (I - J^\# J) \nabla H`, exactly.
 """
 
@@ -23,8 +24,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._compiled import njit
 from ..tasks import Level
-from .linalg import Damping, damped_pseudoinverse
+from .linalg import METHOD_CODE, Damping, damping_mu2
+
+#: Eigenvalues of :math:`(J_i N)(J_i N)^T` below this fraction of the largest (and of 1) are dropped when
+#: undamped: singular values below 1e-7 of the largest, where the Gram matrix's rounding starts.
+GRAM_CUTOFF = 1e-14
 
 
 class StackedSolve(NamedTuple):
@@ -34,19 +40,54 @@ class StackedSolve(NamedTuple):
     sigma_min: float
 
 
-def recursive_null_space(levels: Sequence[Level], gradient: np.ndarray, k: float, damping: Damping) -> StackedSolve:
-    """:math:`\\dot q` of the module docstring; ``k`` [rad^2/s] (0: the stack without the potential)."""
-    nv = levels[0].J.shape[1]
+@njit
+def stacked_null_space(J, x, level_rows, row_weight, g, k, method, mu, epsilon):  # noqa: ANN001, ANN201
+    r"""The scheme of the module docstring, compiled: rows ``level_rows[i]:level_rows[i+1]`` of J (M, nv) and x (M,).
+
+    Each row is scaled by ``row_weight``; :math:`(J_i N)^\#` is
+    :math:`(J_i N)^T U \mathrm{diag}(1/(\lambda + \mu^2)) U^T` from the
+    eigen-decomposition :math:`(J_i N)(J_i N)^T = U \Lambda U^T`, equal to the
+    SVD form; the damping (method code, mu, epsilon) is chosen per level from
+    its smallest singular value. Returns (qdot, sigma_min of level 1).
+    """  # pragma: no cover - compiled
+    nv = J.shape[1]
     qdot = np.zeros(nv)
     N = np.eye(nv)
-    sigma_min = float("nan")
-    for i, level in enumerate(levels):
-        JN = level.J @ N
-        pinv = damped_pseudoinverse(JN, damping)
-        if i == 0:
-            sigma_min = pinv.sigma_min
-        qdot = qdot + pinv.J_pinv @ (level.xdot - level.J @ qdot)
-        N = N - pinv.J_pinv @ JN
-    if k:
-        qdot = qdot - k * (N @ gradient)
-    return StackedSolve(qdot, sigma_min)
+    sigma_first = np.nan
+    for level in range(len(level_rows) - 1):
+        a, b = level_rows[level], level_rows[level + 1]
+        m = b - a
+        Jl = np.empty((m, nv))
+        xl = np.empty(m)
+        for i in range(m):
+            w = row_weight[a + i]
+            xl[i] = w * x[a + i]
+            for j in range(nv):
+                Jl[i, j] = w * J[a + i, j]
+        JN = Jl @ N
+        lam, U = np.linalg.eigh(JN @ JN.T)
+        sigma = np.sqrt(max(lam[0], 0.0))
+        if level == 0:
+            sigma_first = sigma
+        mu2 = damping_mu2(sigma, method, mu, epsilon)
+        cutoff = GRAM_CUTOFF * max(lam[-1], 1.0) if mu2 == 0.0 else 0.0
+        inv = np.zeros(m)
+        for i in range(m):
+            if lam[i] > cutoff and lam[i] + mu2 > 0.0:
+                inv[i] = 1.0 / (lam[i] + mu2)
+        pinv = JN.T @ ((U * inv) @ U.T)  # (nv, m)
+        qdot = qdot + pinv @ (xl - Jl @ qdot)
+        N = N - pinv @ JN
+    if k != 0.0:
+        qdot = qdot - k * (N @ g)
+    return qdot, sigma_first
+
+
+def recursive_null_space(levels: Sequence[Level], gradient: np.ndarray, k: float, damping: Damping) -> StackedSolve:
+    r""":math:`\dot q` of the module docstring for weighted ``levels``; ``k`` [rad^2/s] (0: without the potential)."""
+    J = np.ascontiguousarray(np.vstack([level.J for level in levels]))
+    x = np.concatenate([level.xdot for level in levels])
+    rows = np.cumsum([0] + [len(level.xdot) for level in levels]).astype(np.int64)
+    qdot, sigma = stacked_null_space(J, x, rows, np.ones(len(x)), np.ascontiguousarray(gradient, dtype=float),
+                                     float(k), METHOD_CODE[damping.method], damping.mu, damping.epsilon)  # fmt: skip
+    return StackedSolve(qdot, float(sigma))

@@ -174,14 +174,18 @@ def unique_rows(G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     if len(h) < 2:
         return G, h
-    keys = np.round(G, 12)
-    _, first, group = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    if len(first) == len(h):
+    seen: dict[bytes, int] = {}
+    keep: list[int] = []
+    bound = h.copy()
+    for i, row in enumerate(np.round(G, 12)):
+        j = seen.setdefault(row.tobytes(), i)
+        if j == i:
+            keep.append(i)
+        else:
+            bound[j] = min(bound[j], h[i])
+    if len(keep) == len(h):
         return G, h
-    tightest = np.full(len(first), np.inf)
-    np.minimum.at(tightest, group.ravel(), h)
-    order = np.argsort(first)
-    return G[first[order]], tightest[order]
+    return G[keep], bound[keep]
 
 
 @functools.lru_cache(maxsize=64)
@@ -323,7 +327,8 @@ class QPController(Controller):
         cascade_time = time.perf_counter() - start
         solve_time = float(sum(result.level_solve_times))
         build_time += cascade_time - solve_time  # the cascade's own linear algebra counts as building
-        sigma_min = float(np.linalg.svd(ctx.stack.levels[0].J, compute_uv=False)[-1])
+        J1 = ctx.stack.levels[0].J
+        sigma_min = float(sigma_min_of(np.ascontiguousarray(J1)) if J1.shape[0] <= J1.shape[1] else 0.0)
         if result.qdot is not None:
             status = "relaxed" if result.relaxed else ("level_skipped" if result.skipped else "ok")
             return StepResult(

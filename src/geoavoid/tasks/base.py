@@ -141,11 +141,25 @@ class Task(ABC):
     def full_value(self, robot: Robot, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(error, jacobian, feed-forward velocity)`` of every row, at the robot's current kinematics."""
 
+    def fill(self, robot: Robot, q: np.ndarray, t: float, J: np.ndarray, command: np.ndarray, error: np.ndarray) -> None:
+        """Write the masked Jacobian (m, nv), command (m,) and error (m,) at ``q``, time ``t`` [s], into the arrays given."""
+        e, Jf, feedforward = self.full_value(robot, q, t)
+        if len(self.mask) == len(e):  # no mask
+            error[:], J[:], command[:] = e, Jf, feedforward
+        else:
+            error[:], J[:], command[:] = e[self.mask], Jf[self.mask], feedforward[self.mask]
+        if self.feedback_gain:
+            command += self.feedback_gain * error
+
+    @property
+    def linear_mask(self) -> np.ndarray:
+        """Which of the task's (masked) rows are linear [m], shape (m,)."""
+        return self._linear
+
     def value(self, robot: Robot, q: np.ndarray, t: float) -> TaskValue:
         """The masked :class:`TaskValue` at ``q`` (the robot's kinematics computed there), time ``t`` [s]."""
-        error, J, feedforward = self.full_value(robot, q, t)
-        error, J, feedforward = error[self.mask], J[self.mask], feedforward[self.mask]
-        command = feedforward + self.feedback_gain * error if self.feedback_gain else feedforward.copy()
+        J, command, error = np.empty((self.dim, robot.nv)), np.empty(self.dim), np.empty(self.dim)
+        self.fill(robot, q, t, J, command, error)
         linear = float(np.linalg.norm(error[self._linear])) if self._linear.any() else float("nan")
         angular = float(np.linalg.norm(error[~self._linear])) if (~self._linear).any() else float("nan")
         return TaskValue(error, J, command, linear, angular)

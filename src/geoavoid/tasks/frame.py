@@ -54,6 +54,7 @@ class FrameTask(Task):
         self.target_rotation = None if target_rotation is None else np.asarray(target_rotation, dtype=float)
         if self.angular_velocity.shape != (3,):
             raise ModelError(f"task {name!r}: angular velocity must have 3 values; got {self.angular_velocity.shape}")
+        self._rotating = bool(self.angular_velocity.any())
         self._frame_id: int | None = None
         self._p0 = np.zeros(3)
         self._R0 = np.eye(3)
@@ -68,24 +69,30 @@ class FrameTask(Task):
 
     def desired_pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired position [m] and rotation at ``t`` [s]."""
-        p = self.trajectory.position(t, self._p0)
+        return self.trajectory.position(t, self._p0), self._desired_rotation(t)
+
+    def _placement(self, robot: Robot):  # noqa: ANN202 - a pinocchio SE3 (a reference into data.oMf)
+        if self._frame_id is None:
+            raise ModelError(f"task {self.name!r} was not started (Task.start) before its first value")
+        return robot.data.oMf[self._frame_id]
+
+    def _jacobian(self, robot: Robot) -> np.ndarray:
+        return pin.getFrameJacobian(robot.model, robot.data, self._frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+
+    def _desired_rotation(self, t: float) -> np.ndarray:
         if self.target_rotation is not None:
-            return p, self.target_rotation
-        if not self.angular_velocity.any():
-            return p, self._R0
-        return p, pin.exp3(self.angular_velocity * t) @ self._R0
+            return self.target_rotation
+        if not self._rotating:
+            return self._R0
+        return pin.exp3(self.angular_velocity * t) @ self._R0
 
     def full_value(self, robot: Robot, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pose error, LOCAL_WORLD_ALIGNED Jacobian and desired twist (6 rows each)."""
-        if self._frame_id is None:
-            raise ModelError(f"task {self.name!r} was not started (Task.start) before its first value")
-        placement = robot.data.oMf[self._frame_id]
-        p_d, R_d = self.desired_pose(t)
+        placement = self._placement(robot)
         error = np.empty(6)
-        error[:3] = p_d - placement.translation
-        error[3:] = pin.log3(R_d @ placement.rotation.T)
-        J = pin.getFrameJacobian(robot.model, robot.data, self._frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        error[:3] = self.trajectory.position(t, self._p0) - placement.translation
+        error[3:] = pin.log3(self._desired_rotation(t) @ placement.rotation.T)
         feedforward = np.empty(6)
         feedforward[:3] = self.trajectory.linear_velocity(t)
         feedforward[3:] = 0.0 if self.target_rotation is not None else self.angular_velocity
-        return error, J, feedforward
+        return error, self._jacobian(robot), feedforward

@@ -5,6 +5,9 @@ r"""Orientation task: the rotation of a frame only (the frame task's angular row
 
 from __future__ import annotations
 
+import numpy as np
+import pinocchio as pin
+
 from .frame import FrameTask
 
 
@@ -17,5 +20,6 @@ class OrientationTask(FrameTask):
 
     def full_value(self, robot, q, t):  # noqa: ANN001, ANN201 - see FrameTask
         """The angular rows of :meth:`FrameTask.full_value`."""
-        error, J, feedforward = super().full_value(robot, q, t)
-        return error[3:], J[3:], feedforward[3:]
+        error = pin.log3(self._desired_rotation(t) @ self._placement(robot).rotation.T)
+        feedforward = np.zeros(3) if self.target_rotation is not None else self.angular_velocity
+        return error, self._jacobian(robot)[3:], feedforward

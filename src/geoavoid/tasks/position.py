@@ -16,5 +16,5 @@ class PositionTask(FrameTask):
 
     def full_value(self, robot, q, t):  # noqa: ANN001, ANN201 - see FrameTask
         """The linear rows of :meth:`FrameTask.full_value`."""
-        error, J, feedforward = super().full_value(robot, q, t)
-        return error[:3], J[:3], feedforward[:3]
+        error = self.trajectory.position(t, self._p0) - self._placement(robot).translation
+        return error, self._jacobian(robot)[:3], self.trajectory.linear_velocity(t)

@@ -96,19 +96,50 @@ class TaskStack:
         return sum(t.dim for t in self.tasks)
 
     def start(self, robot: Robot, q0: np.ndarray) -> None:
-        """Start every task at ``q0`` (their start poses); leaves the robot's kinematics at ``q0``."""
+        r"""Start every task at ``q0`` (their start poses) and lay out the buffers; leaves the kinematics at ``q0``.
+
+        The rows of every task are stacked level by level (:attr:`order`), in
+        :attr:`J`, :attr:`command` and :attr:`error`; :attr:`task_rows` (T + 1)
+        and :attr:`level_rows` (L + 1) are the offsets, in that order;
+        :attr:`row_weight` is :math:`\sqrt{w_t}` per row and :attr:`row_linear`
+        whether a row is linear.
+        """
         for task in self.tasks:
             task.start(robot, q0)
         robot.kinematics(q0)
+        self.order = tuple(i for members in self.level_tasks for i in members)
+        dims = [self.tasks[i].dim for i in self.order]
+        self.task_rows = np.concatenate([[0], np.cumsum(dims)]).astype(np.int64)
+        rows_of_level = [sum(self.tasks[i].dim for i in members) for members in self.level_tasks]
+        self.level_rows = np.concatenate([[0], np.cumsum(rows_of_level)]).astype(np.int64)
+        m = int(self.task_rows[-1])
+        self.J = np.zeros((m, robot.nv))
+        self.command = np.zeros(m)
+        self.error = np.zeros(m)
+        self.row_weight = np.concatenate([np.full(d, np.sqrt(self.tasks[i].weight)) for i, d in zip(self.order, dims)])
+        self.row_linear = np.concatenate([self.tasks[i].linear_mask for i in self.order]).astype(np.bool_)
+        self.row_hard = np.concatenate([np.full(d, self.tasks[i].hard) for i, d in zip(self.order, dims)])
+
+    def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
+        """Every task's rows at ``q`` (the robot's kinematics already computed there), time ``t`` [s], into the buffers."""
+        for n, i in enumerate(self.order):
+            a, b = self.task_rows[n], self.task_rows[n + 1]
+            self.tasks[i].fill(robot, q, t, self.J[a:b], self.command[a:b], self.error[a:b])
 
     def evaluate(self, robot: Robot, q: np.ndarray, t: float) -> StackValue:
         """Every task and level at ``q`` (the robot's kinematics already computed there), time ``t`` [s]."""
-        values = tuple(task.value(robot, q, t) for task in self.tasks)
+        self.fill(robot, q, t)
+        values: list[TaskValue | None] = [None] * len(self.tasks)
+        for n, i in enumerate(self.order):
+            a, b = self.task_rows[n], self.task_rows[n + 1]
+            error, linear = self.error[a:b].copy(), self.row_linear[a:b]
+            values[i] = TaskValue(error, self.J[a:b].copy(), self.command[a:b].copy(),
+                                  float(np.linalg.norm(error[linear])) if linear.any() else float("nan"),
+                                  float(np.linalg.norm(error[~linear])) if (~linear).any() else float("nan"))  # fmt: skip
         levels = []
-        for priority, members in zip(self.priorities, self.level_tasks, strict=True):
-            scale = [np.sqrt(self.tasks[i].weight) for i in members]
-            J = np.vstack([s * values[i].jacobian for s, i in zip(scale, members, strict=True)])
-            xdot = np.concatenate([s * values[i].command for s, i in zip(scale, members, strict=True)])
-            hard = np.concatenate([np.full(values[i].jacobian.shape[0], self.tasks[i].hard) for i in members])
-            levels.append(Level(priority, members, J, xdot, hard))
-        return StackValue(values, tuple(levels))
+        for lv, (priority, members) in enumerate(zip(self.priorities, self.level_tasks, strict=True)):
+            a, b = self.level_rows[lv], self.level_rows[lv + 1]
+            w = self.row_weight[a:b]
+            levels.append(Level(priority, members, w[:, None] * self.J[a:b], w * self.command[a:b],
+                                self.row_hard[a:b].copy()))  # fmt: skip
+        return StackValue(tuple(values), tuple(levels))  # type: ignore[arg-type]

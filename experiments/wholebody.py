@@ -1,0 +1,303 @@
+"""The whole-body part of the benchmark: the Talos scene in every mode, its floor, and Pink on the same problem.
+
+Used by ``experiments/benchmark.py`` (``--only wholebody`` runs this part alone).
+
+* geoavoid: ``configs/talos_bimanual.yaml`` (18 joints, two hand tasks at
+  level 1, a torso-and-head posture at level 2, a table, a pole, 17 self
+  pairs): min-norm and gradient projection with the recursive null-space
+  scheme, the QP cascade on daqp with every distance row (damper form, every
+  pair inside 0.08 m), each closed-loop step as ``simulate`` takes it (the
+  fused stack step, :mod:`geoavoid.fused_stack`, for min-norm and gradient
+  projection; its compiled context for the cascade), and on the plain path
+  (``evaluate`` + the controller); for the cascade the solve time of each of
+  its QPs and the number of distance rows.
+* floor: the Pinocchio calls such a step reads: joint Jacobians (with the
+  forward kinematics), frame placements, and the Jacobian and placement of
+  every capsule end point and task frame.
+* Pink (``bench`` extra) on the same problem: a FrameTask per hand (the right
+  one position only), a PostureTask on the torso and head joints (cost 0 on
+  the arms), one weighted QP on daqp; every pair of the scene (the 17 self
+  pairs and the 16 link-obstacle pairs, as coal capsules, a box and a
+  cylinder) in one ``SelfCollisionBarrier``, and the joint velocity limits.
+* self-collision scaling: the fused step (one end-effector task) on Talos with
+  one self pair against 50.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+
+from geoavoid import GradientProjection, QPController, QPSettings, evaluate
+from geoavoid.collision import self_collision_pairs
+from geoavoid.config import build_controllers, build_scenario, load_config
+from geoavoid.controllers.rows import DistanceRows
+from geoavoid.fused import FusedStep
+from geoavoid.fused_stack import FusedStackStep
+from geoavoid.geometry import Box, Cylinder
+from geoavoid.robot import LinkSpec, Robot
+from geoavoid.scenario import Scenario
+from geoavoid.task import EndEffectorVelocityTask
+
+
+def _stats(samples) -> dict:
+    x = np.asarray(samples) * 1e6
+    return {"median_us": float(np.median(x)), "p95_us": float(np.percentile(x, 95)),
+            "p99_us": float(np.percentile(x, 99)), "n": int(len(x))}  # fmt: skip
+
+
+def talos(root):
+    """The Talos scene and its controllers (those of the config)."""
+    path = root / "configs" / "talos_bimanual.yaml"
+    cfg = load_config(path)
+    scenario = build_scenario(cfg, path)
+    return scenario, build_controllers(cfg, path, scenario.robot.nv)
+
+
+def _steps(scenario: Scenario, controller, n: int, state: dict, plain: bool = False) -> tuple[list[float], list]:
+    """``n`` closed-loop steps from ``state`` as ``simulate`` takes them; times and results.
+
+    The fused stack step for min-norm and gradient projection, the compiled
+    context and the cascade for the QP; ``plain``: evaluate + controller.
+    """
+    robot = scenario.robot
+    times, results = [], []
+    fused = None if plain else FusedStackStep(scenario, controller)
+    for _ in range(n):
+        if state["k"] == scenario.n_steps:
+            state["q"], state["k"] = scenario.q0.copy(), 0
+            controller.reset()
+        t0 = time.perf_counter()
+        t = state["k"] * scenario.dt
+        result = fused.step(state["q"], t) if fused is not None and fused.fused else None
+        if result is None:
+            ctx = fused.context(state["q"], t, state["k"]) if fused is not None else evaluate(scenario, state["q"], t)[0]
+            result = controller.step(ctx)
+        state["q"] = pin.integrate(robot.model, state["q"], result.qdot * scenario.dt)
+        times.append(time.perf_counter() - t0)
+        results.append(result)
+        state["k"] += 1
+    return times, results
+
+
+def floor(scenario: Scenario, qs: np.ndarray, steps: int) -> list[float]:
+    """The Pinocchio calls and reads of one stacked step (see the module docstring)."""
+    robot = scenario.robot
+    model, data = robot.model, robot.data
+    frames = list(robot.point_frame_ids)
+    frames += [robot.frame_id(t.frame) for t in scenario.stack.tasks if hasattr(t, "frame")]
+    placements = [data.oMf[f] for f in frames]
+    world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    times = []
+    for i in range(steps):
+        q = qs[i % len(qs)]
+        t0 = time.perf_counter()
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for f, placement in zip(frames, placements, strict=True):
+            pin.getFrameJacobian(model, data, f, world)
+            placement.translation  # noqa: B018
+            placement.rotation  # noqa: B018
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def pink_collision_model(scenario: Scenario, q: np.ndarray):
+    """Every pair of the scenario as coal shapes in a GeometryModel: capsules on a joint, the obstacles on the world.
+
+    A capsule is attached to the joint that moves its end point, with the
+    placement it has at ``q``; the function checks at a second configuration
+    that the segment is rigid on that joint (true of the Talos capsules).
+    """
+    import coal
+
+    robot = scenario.robot
+    model = robot.model
+    geometry = pin.GeometryModel()
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    ids = {}
+    for link, (a, b) in zip(robot.links, robot.link_point_index, strict=True):
+        start = data.oMf[robot.point_frame_ids[a]].translation
+        end = data.oMf[robot.point_frame_ids[b]].translation
+        joint = model.frames[robot.point_frame_ids[b]].parentJoint
+        axis = end - start
+        length = float(np.linalg.norm(axis))
+        rotation = pin.Quaternion.FromTwoVectors(np.array([0, 0, 1.0]), axis / length).matrix() if length > 0 else np.eye(3)
+        world = pin.SE3(rotation, 0.5 * (start + end))
+        placement = data.oMi[joint].inverse() * world
+        ids[link.name] = geometry.addGeometryObject(
+            pin.GeometryObject(link.name, joint, placement, coal.Capsule(link.radius, 0.5 * length))
+        )
+    for ob in scenario.obstacles:
+        if isinstance(ob, Box):
+            shape, placement = coal.Box(*(2 * ob.half_extents)), pin.SE3(ob.rotation, ob.center)
+        elif isinstance(ob, Cylinder):
+            axis = ob.top - ob.base
+            rotation = pin.Quaternion.FromTwoVectors(np.array([0, 0, 1.0]), axis / np.linalg.norm(axis)).matrix()
+            shape = coal.Cylinder(ob.radius, float(np.linalg.norm(axis)))
+            placement = pin.SE3(rotation, 0.5 * (ob.base + ob.top))
+        else:
+            raise ValueError(f"no coal shape for {ob.kind}")
+        ids[ob.name] = geometry.addGeometryObject(pin.GeometryObject(ob.name, 0, placement, shape))
+    for name in scenario.pairs.names:
+        a, b = name.split("-", 1)
+        geometry.addCollisionPair(pin.CollisionPair(ids[a], ids[b]))
+    return geometry
+
+
+def pink_steps_factory(scenario: Scenario, n_pairs: int):
+    """A function that runs n Pink steps on the Talos problem and returns their times."""
+    import pink
+    from pink.barriers import SelfCollisionBarrier
+    from pink.limits import VelocityLimit
+    from pink.tasks import FrameTask, PostureTask
+
+    robot = scenario.robot
+    model = robot.model
+    data = model.createData()
+    geometry = pink_collision_model(scenario, scenario.q0)
+    geometry_data = pin.GeometryData(geometry)
+    stack = scenario.stack
+    left, right, posture = stack.tasks
+    hands = [FrameTask(left.frame, position_cost=1.0, orientation_cost=1.0),
+             FrameTask(right.frame, position_cost=1.0, orientation_cost=0.0)]  # fmt: skip
+    cost = np.zeros(robot.nv)
+    cost[posture._rows] = 1e-2
+    posture_task = PostureTask(cost=cost)
+    barrier = SelfCollisionBarrier(n_collision_pairs=n_pairs, gain=1.0, d_min=0.01)
+    limit = VelocityLimit(model)
+    state = {"q": scenario.q0.copy(), "k": 0}
+
+    def targets(configuration):
+        state["start"] = [configuration.get_transform_frame_to_world(t.frame).copy() for t in (left, right)]
+        posture_task.set_target(scenario.q0)
+
+    def steps(n: int) -> list[float]:
+        times = []
+        for _ in range(n):
+            if state["k"] == scenario.n_steps or "start" not in state:
+                state["q"], state["k"] = scenario.q0.copy(), 0
+                targets(pink.Configuration(model, data, state["q"]))
+            t0 = time.perf_counter()
+            configuration = pink.Configuration(model, data, state["q"], collision_model=geometry,
+                                               collision_data=geometry_data)  # fmt: skip
+            t = state["k"] * scenario.dt
+            for task, start, spec in zip(hands, state["start"], (left, right), strict=True):
+                target = start.copy()
+                target.translation = spec.trajectory.position(t, start.translation)
+                task.set_target(target)
+            velocity = pink.solve_ik(configuration, [*hands, posture_task], scenario.dt, solver="daqp",
+                                     limits=[limit], barriers=[barrier], safety_break=False)  # fmt: skip
+            state["q"] = pin.integrate(model, state["q"], velocity * scenario.dt)
+            times.append(time.perf_counter() - t0)
+            state["k"] += 1
+        return times
+
+    return steps
+
+
+def self_collision_scaling(root, steps: int, rounds: int = 8) -> dict | None:
+    """The fused gradient-projection and QP steps on Talos (one hand task) with 1 and with 50 self pairs."""
+    scenario, _ = talos(root)
+    robot = scenario.robot
+    extra = [
+        LinkSpec("left_shoulder", "arm_left_1_joint", "arm_left_2_joint", 0.07),
+        LinkSpec("right_shoulder", "arm_right_1_joint", "arm_right_2_joint", 0.07),
+        LinkSpec("pelvis", "base_link", "base_link", 0.15),
+        LinkSpec("left_wrist", "arm_left_6_joint", "arm_left_7_joint", 0.04),
+        LinkSpec("right_wrist", "arm_right_6_joint", "arm_right_7_joint", 0.04),
+    ]
+    links = [LinkSpec(lk.name, lk.frame_start, lk.frame_end, lk.radius, body=lk.body) for lk in robot.links] + extra
+    whole = Robot(robot.model, links, "gripper_right_base_link")
+    pairs = self_collision_pairs(whole, "auto", exclude_adjacent=True)
+    # Only pairs clear at the start (what an SRDF's "adjacent" and "never" pairs leave out).
+    probe = Scenario("probe", whole, (), scenario.q0, EndEffectorVelocityTask(np.zeros(6)),
+                     replace(scenario.potential, weights=np.ones(len(pairs))), scenario.dt, scenario.duration,
+                     self_pairs=pairs)  # fmt: skip
+    gap = probe.pairs.evaluate(whole.kinematics(scenario.q0)).gap
+    pairs = tuple(p for p, g in zip(pairs, gap, strict=True) if g > 0.02)
+    if len(pairs) < 50:
+        return None
+    task = EndEffectorVelocityTask(np.array([0.0, -0.05, 0.0, 0, 0, 0]))
+    out: dict = {"self_pairs": [1, 50]}
+    cases = {}
+    for n in (1, 50):
+        chosen = pairs[:n]
+        cases[n] = Scenario(f"talos_self_{n}", whole, (), scenario.q0, task,
+                            replace(scenario.potential, weights=np.ones(n)), scenario.dt, scenario.duration,
+                            self_pairs=chosen)  # fmt: skip
+    rows = DistanceRows("damper", safe_distance=0.01, influence_distance=0.08, xi=0.1)
+    pooled = {(n, m): [] for n in cases for m in ("gradient_projection", "qp_rows_daqp")}
+    for _ in range(rounds):
+        for n, sc in cases.items():
+            for m, controller in (("gradient_projection", GradientProjection("gp", 1.0)),
+                                  ("qp_rows_daqp", QPController("qp", QPSettings(solver="daqp", k=0.05, rows=rows)))):  # fmt: skip
+                kin = whole.kinematics(sc.q0)
+                fused = FusedStep(sc, controller, kin.ee_position, kin.ee_rotation)
+                q = sc.q0.copy()
+                for k in range(steps // rounds + 20):
+                    t0 = time.perf_counter()
+                    result = fused.step(q, k * sc.dt)
+                    elapsed = time.perf_counter() - t0
+                    if result is None:
+                        raise RuntimeError(f"the fused step handed back step {k} of {sc.name} ({m})")
+                    q = pin.integrate(whole.model, q, result.qdot * sc.dt)
+                    if k >= 20:
+                        pooled[(n, m)].append(elapsed)
+    for (n, m), times in pooled.items():
+        out.setdefault(m, {})[str(n)] = _stats(times)
+    out["ratio_50_over_1"] = {m: out[m]["50"]["median_us"] / out[m]["1"]["median_us"]
+                              for m in ("gradient_projection", "qp_rows_daqp")}  # fmt: skip
+    return out
+
+
+def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
+    """Every whole-body figure (see the module docstring)."""
+    scenario, controllers = talos(root)
+    by_name = {c.name: c for c in controllers}
+    mn, gp, qp = by_name["minimum_norm"], by_name["gradient_projection"], by_name["qp_cascade"]
+    modes = {"minimum_norm": mn, "gradient_projection": gp, "qp_cascade": qp,
+             "gradient_projection (plain path)": gp, "qp_cascade (plain path)": qp}  # fmt: skip
+    per_round = max(steps // rounds, 1)
+    states = {name: {"q": scenario.q0.copy(), "k": 0} for name in modes}
+    times: dict[str, list[float]] = {name: [] for name in modes}
+    levels: list[tuple[float, ...]] = []
+    rows: list[int] = []
+    try:
+        pink_steps = pink_steps_factory(scenario, len(scenario.pairs.names))
+    except ImportError:
+        pink_steps = None
+    pink_times: list[float] = []
+    for name, controller in modes.items():
+        _steps(scenario, controller, warmup, states[name], plain="plain" in name)
+    if pink_steps is not None:
+        pink_steps(warmup)
+    for _ in range(rounds):
+        for name, controller in modes.items():
+            t, results = _steps(scenario, controller, per_round, states[name], plain="plain" in name)
+            times[name] += t
+            if name == "qp_cascade":
+                levels += [r.level_solve_times for r in results]
+                rows += [len(r.active_rows) for r in results]
+        if pink_steps is not None:
+            pink_times += pink_steps(per_round)
+    qs = np.array([states["minimum_norm"]["q"]] + [scenario.q0])
+    out = {
+        "robot": {"nv": scenario.robot.nv, "pairs": scenario.pairs.n_pairs, "self_pairs": len(scenario.self_pairs),
+                  "levels": scenario.stack.n_levels, "tasks": len(scenario.stack.tasks)},  # fmt: skip
+        "modes": {name: _stats(t) for name, t in times.items()},
+        "floor": _stats(floor(scenario, qs, steps)),
+        "pink": _stats(pink_times) if pink_times else None,
+        "qp_cascade_per_qp": {},
+        "qp_cascade_rows": {"median": float(np.median(rows)), "max": int(np.max(rows))},
+    }
+    depth = max(len(level) for level in levels)
+    for i in range(depth):
+        got = [level[i] for level in levels if len(level) > i]
+        label = "final QP" if i == depth - 1 else f"level {i + 1} QP"
+        out["qp_cascade_per_qp"][label] = _stats(got)
+    return out
