@@ -15,7 +15,7 @@ robot:
   srdf: "example-robot-data:panda_description/srdf/panda.srdf"
   end_effector: panda_hand
   links:
-    - {from_urdf_collision: true, weight: 1.0}   # 35 spheres and cylinders; a cylinder becomes its capsule
+    - {from_urdf_collision: true, weight: 1.0}   # its 39 spheres and cylinders; a cylinder becomes its capsule
   self_collision: {pairs: auto, exclude_adjacent: true}
 
 obstacles:

@@ -74,7 +74,9 @@ def _steps(scenario: Scenario, controller, n: int, state: dict, plain: bool = Fa
         t = state["k"] * scenario.dt
         result = fused.step(state["q"], t) if fused is not None and fused.fused else None
         if result is None:
-            ctx = fused.context(state["q"], t, state["k"]) if fused is not None else evaluate(scenario, state["q"], t)[0]
+            ctx = (
+                fused.context(state["q"], t, state["k"]) if fused is not None else evaluate(scenario, state["q"], t)[0]
+            )
             result = controller.step(ctx)
         state["q"] = pin.integrate(robot.model, state["q"], result.qdot * scenario.dt)
         times.append(time.perf_counter() - t0)
@@ -126,7 +128,9 @@ def pink_collision_model(scenario: Scenario, q: np.ndarray):
         joint = model.frames[robot.point_frame_ids[b]].parentJoint
         axis = end - start
         length = float(np.linalg.norm(axis))
-        rotation = pin.Quaternion.FromTwoVectors(np.array([0, 0, 1.0]), axis / length).matrix() if length > 0 else np.eye(3)
+        rotation = (
+            pin.Quaternion.FromTwoVectors(np.array([0, 0, 1.0]), axis / length).matrix() if length > 0 else np.eye(3)
+        )
         world = pin.SE3(rotation, 0.5 * (start + end))
         placement = data.oMi[joint].inverse() * world
         ids[link.name] = geometry.addGeometryObject(
@@ -287,8 +291,13 @@ def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
             pink_times += pink_steps(per_round)
     qs = np.array([states["minimum_norm"]["q"]] + [scenario.q0])
     out = {
-        "robot": {"nv": scenario.robot.nv, "pairs": scenario.pairs.n_pairs, "self_pairs": len(scenario.self_pairs),
-                  "levels": scenario.stack.n_levels, "tasks": len(scenario.stack.tasks)},  # fmt: skip
+        "robot": {
+            "nv": scenario.robot.nv,
+            "pairs": scenario.pairs.n_pairs,
+            "self_pairs": len(scenario.self_pairs),
+            "levels": scenario.stack.n_levels,
+            "tasks": len(scenario.stack.tasks),
+        },  # fmt: skip
         "modes": {name: _stats(t) for name, t in times.items()},
         "floor": _stats(floor(scenario, qs, steps)),
         "pink": _stats(pink_times) if pink_times else None,

@@ -63,7 +63,9 @@ def test_every_config_key_is_in_the_configuration_reference():
     from geoavoid.geometry import motion, registry
     from geoavoid.sweep import Axis, GeneratorConfig, RandomRange, SweepConfig
 
-    models = (c.ExperimentConfig, c.RobotConfig, c.DHConfig, c.URDFConfig, c.LinkConfig, c.JointLimits,
+    models = (c.ExperimentConfig, c.RobotConfig, c.DHConfig, c.URDFConfig, c.LinkConfig, c.LinkEndConfig,
+              c.URDFCollisionLinksConfig, c.SimulationConfig, c.TargetConfig, c.FrameTaskConfig, c.PositionTaskConfig,
+              c.OrientationTaskConfig, c.PostureTaskConfig, c.CentreOfMassTaskConfig, c.JointLimits,
               c.SelfCollisionConfig, c.SelfPairConfig, *registry.CONFIG_MODELS, motion.MotionConfig,
               motion.OscillationMotionConfig, c.TaskConfig, c.OscillationConfig, c.PotentialConfig,
               c.MinimumNormConfig, c.GradientProjectionConfig, c.DampingConfig, c.QPConfig, c.DistanceRowsConfig,

@@ -239,5 +239,9 @@ def test_kinematic_arrays_follow_a_replaced_data(paper_robot):
         finally:
             robot.data = saved
     out = (np.empty_like(reference[0]), np.empty_like(reference[1]))
-    for got, expected in zip(paper_robot.kinematic_arrays(q, out), reference, strict=True):
-        np.testing.assert_array_equal(got, expected)
+    got = paper_robot.kinematic_arrays(q, out)
+    for k, expected in enumerate(reference):
+        if k == 1:  # with buffers, the point Jacobians come from the joint Jacobians: another computation
+            np.testing.assert_allclose(got[k], expected, rtol=0, atol=1e-14)
+        else:
+            np.testing.assert_array_equal(got[k], expected)

@@ -236,3 +236,22 @@ def test_point_jacobians_from_joint_jacobians_match_pinocchio(config):
         fused = robot.kinematic_arrays(q, (np.empty((n, 3)), np.empty((n, 3, robot.nv))))
         assert np.abs(plain[0] - fused[0]).max() == 0.0
         assert np.abs(plain[1] - fused[1]).max() < 1e-13
+
+
+def test_fused_stack_step_and_compiled_context_equal_the_plain_path(tmp_path):
+    """Min-norm and gradient projection through the fused stack step, the cascade through its compiled context."""
+    from geoavoid.fused_stack import FusedStackStep
+
+    path = _talos(tmp_path, _read(CONFIGS / "talos_bimanual.yaml")["tasks"])
+    cfg = load_config(path)
+    scenario = build_scenario(cfg, path)
+    for controller in build_controllers(cfg, path, scenario.robot.nv):
+        fused = FusedStackStep(scenario, controller)
+        assert fused.fused == (controller.mode != "qp")
+        a = simulate(scenario, controller, fast=True)
+        b = simulate(scenario, controller, fast=False)
+        assert np.abs(a.q - b.q).max() < 1e-10, controller.name
+        assert np.abs(a.gap - b.gap).max() < 1e-10
+        assert np.abs(a.task_residual - b.task_residual).max() < 1e-10
+        assert np.nanmax(np.abs(a.task_linear_error - b.task_linear_error)) < 1e-10
+        assert (a.level_met == b.level_met).all() and list(a.status) == list(b.status)

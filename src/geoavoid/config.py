@@ -958,7 +958,8 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
         out.append(f"{path}: units: every link is shorter than 1 mm; are the lengths in metres?")
     if cfg.timing.initial_joints is not None and np.any(np.abs(scenario.q0) > 2 * math.pi):
         block = "task" if cfg.task is not None else "simulation"
-        out.append(f"{path}: {block}.initial_joints: values beyond 2 pi rad ({np.abs(scenario.q0).max():.3g}); degrees?")
+        biggest = np.abs(scenario.q0).max()
+        out.append(f"{path}: {block}.initial_joints: values beyond 2 pi rad ({biggest:.3g}); degrees?")
     if scenario.obstacles:
         extent = float(np.linalg.norm(kin.points - kin.points[:1], axis=1).max())
         gaps = scenario.pairs.evaluate(kin).gap

@@ -222,7 +222,7 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
             continue
         for q, color, label in ((res.q[0], "tab:blue", "t = 0"), (res.q[-1], "tab:green", f"t = {res.t[-1]:g} s")):
             kin = robot.kinematics(q)
-            if label == "t = 0":
+            if label == "t = 0" and len(robot.point_names) <= 8:  # more labels would hide the robot
                 for k, name in enumerate(robot.point_names):
                     x, y, z = kin.points[k] * 1e3
                     ax.text(x, y, z, f" {name}", fontsize=7, color="tab:blue")

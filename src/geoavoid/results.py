@@ -381,7 +381,7 @@ class StepLog:
         self.reason[k] = result.reason
 
     def record_stack(self, k: int, stack, qdot: np.ndarray) -> None:  # noqa: ANN001 - a StackValue
-        """Store sample ``k``'s per-task errors, residuals and levels met; the first task's errors are also the ee errors."""
+        """Store sample ``k``'s per-task errors, residuals and levels met (the first task's errors: the ee errors)."""
         for j, value in enumerate(stack.values):
             self.task_linear_error[k, j] = value.linear_error
             self.task_angular_error[k, j] = value.angular_error

@@ -321,7 +321,8 @@ class Robot:
     def _with_offset_frames(self, link: LinkSpec) -> LinkSpec:
         """``link`` with its offset ends replaced by new operational frames on the same joints."""
         ends = []
-        for which, frame, offset in (("start", link.frame_start, link.start_offset), ("end", link.frame_end, link.end_offset)):
+        ends_given = (("start", link.frame_start, link.start_offset), ("end", link.frame_end, link.end_offset))
+        for which, frame, offset in ends_given:
             if not np.any(offset):
                 ends.append(frame)
                 continue
@@ -330,7 +331,8 @@ class Robot:
             if self.model.existFrame(name):
                 raise ModelError(f"link {link.name!r}: the model already has a frame {name!r}")
             placement = parent.placement * pin.SE3(np.eye(3), np.asarray(offset, dtype=float))
-            self.model.addFrame(pin.Frame(name, parent.parentJoint, self._frame_id(frame), placement, pin.FrameType.OP_FRAME))
+            frame_id = self._frame_id(frame)
+            self.model.addFrame(pin.Frame(name, parent.parentJoint, frame_id, placement, pin.FrameType.OP_FRAME))
             ends.append(name)
         return LinkSpec(link.name, ends[0], ends[1], link.radius, body=link.body or self.body_of(link.frame_start))
 
@@ -524,10 +526,14 @@ class Robot:
             raise ModelError(f"unknown root joint {root_joint!r}; expected one of {list(roots)}")
         try:
             make_root = roots[root_joint]
-            full = pin.buildModelFromUrdf(str(path)) if make_root is None else pin.buildModelFromUrdf(str(path), make_root())
+            if make_root is None:
+                full = pin.buildModelFromUrdf(str(path))
+            else:
+                full = pin.buildModelFromUrdf(str(path), make_root())
             geometry = None
             if collision_capsules:
-                geometry = pin.buildGeomFromUrdf(full, str(path), pin.COLLISION, package_dirs=[str(d) for d in package_dirs])
+                dirs = [str(d) for d in package_dirs]
+                geometry = pin.buildGeomFromUrdf(full, str(path), pin.COLLISION, package_dirs=dirs)
         except (ValueError, RuntimeError) as err:
             raise ModelError(f"cannot read URDF {str(path)!r}: {err}") from err
         model = full
@@ -578,8 +584,10 @@ def urdf_collision_links(model: pin.Model, geometry: pin.GeometryModel) -> tuple
         else:
             skipped.append(obj.name)
             continue
-        joint_frame = next(i for i, f in enumerate(model.frames)
-                           if f.type == pin.FrameType.JOINT and f.parentJoint == obj.parentJoint) if obj.parentJoint else 0  # fmt: skip
+        joint_frame = 0  # the universe's frame for a geometry on the world
+        if obj.parentJoint:
+            joint_frame = next(i for i, f in enumerate(model.frames)
+                               if f.type == pin.FrameType.JOINT and f.parentJoint == obj.parentJoint)  # fmt: skip
         start = obj.placement.act(np.array([0.0, 0.0, -half]))
         end = obj.placement.act(np.array([0.0, 0.0, half]))
         name = model.frames[joint_frame].name

@@ -132,8 +132,10 @@ def solve_cascade(
         levels: The stack's levels, highest first.
         W: Cost matrix of the final QP (nv, nv).
         linear: Linear term of the final QP, :math:`k \\nabla H` (nv,).
-        G, h: Distance rows :math:`G \\dot q \\le h` [m/s].
-        lb, ub: Joint box (nv,) or None.
+        G: Distance rows, :math:`G \\dot q \\le h` (r, nv).
+        h: Their bounds (r,) [m/s].
+        lb: Lower joint box (nv,) [rad/s], or None.
+        ub: Upper joint box (nv,) [rad/s], or None.
         solve: Solves a ``qpsolvers.Problem``; its second argument says whether
             the problem is a level's (positive semi-definite up to
             ``REGULARIZATION``: a solver may want its own proximal option) or the final one.

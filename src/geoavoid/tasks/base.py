@@ -141,8 +141,10 @@ class Task(ABC):
     def full_value(self, robot: Robot, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(error, jacobian, feed-forward velocity)`` of every row, at the robot's current kinematics."""
 
-    def fill(self, robot: Robot, q: np.ndarray, t: float, J: np.ndarray, command: np.ndarray, error: np.ndarray) -> None:
-        """Write the masked Jacobian (m, nv), command (m,) and error (m,) at ``q``, time ``t`` [s], into the arrays given."""
+    def fill(
+        self, robot: Robot, q: np.ndarray, t: float, J: np.ndarray, command: np.ndarray, error: np.ndarray
+    ) -> None:
+        """Write the masked Jacobian (m, nv), command (m,) and error (m,) at ``q``, time ``t`` [s] into the arrays."""
         e, Jf, feedforward = self.full_value(robot, q, t)
         if len(self.mask) == len(e):  # no mask
             error[:], J[:], command[:] = e, Jf, feedforward

@@ -2,7 +2,9 @@ r"""Frame task: the 6-D pose of any frame, linear rows first, in the base frame.
 
 .. math::
 
-    p_d(t) = p_0 + v t + a \sin(2\pi f t) \ (\text{or a target } p^*), \qquad R_d(t) = \exp(\hat\omega t) R_0\ (\text{or } R^*)
+    p_d(t) = p_0 + v t + a \sin(2\pi f t) \ (\text{or a target } p^*),
+
+    R_d(t) = \exp(\hat\omega t) R_0\ (\text{or } R^*)
 
     e = [p_d - p;\ \log(R_d R^T)], \qquad J = {}^{0}J_{frame} \ (\text{LOCAL\_WORLD\_ALIGNED})
 

@@ -65,7 +65,9 @@ class PostureTask(Task):
             rows.extend(range(joint.idx_v, joint.idx_v + joint.nv))
             if name in self.target:
                 if joint.nq != 1:
-                    raise ModelError(f"task {self.name!r}: a target needs a one-dof joint; {name!r} has nq = {joint.nq}")
+                    raise ModelError(
+                        f"task {self.name!r}: a target needs a one-dof joint; {name!r} has nq = {joint.nq}"
+                    )
                 q_ref[joint.idx_q] = self.target[name]
         unknown = sorted(set(self.target) - set(names))
         if unknown:

@@ -116,12 +116,14 @@ class TaskStack:
         self.J = np.zeros((m, robot.nv))
         self.command = np.zeros(m)
         self.error = np.zeros(m)
-        self.row_weight = np.concatenate([np.full(d, np.sqrt(self.tasks[i].weight)) for i, d in zip(self.order, dims)])
+        self.row_weight = np.concatenate(
+            [np.full(d, np.sqrt(self.tasks[i].weight)) for i, d in zip(self.order, dims, strict=True)]
+        )
         self.row_linear = np.concatenate([self.tasks[i].linear_mask for i in self.order]).astype(np.bool_)
-        self.row_hard = np.concatenate([np.full(d, self.tasks[i].hard) for i, d in zip(self.order, dims)])
+        self.row_hard = np.concatenate([np.full(d, self.tasks[i].hard) for i, d in zip(self.order, dims, strict=True)])
 
     def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
-        """Every task's rows at ``q`` (the robot's kinematics already computed there), time ``t`` [s], into the buffers."""
+        """Every task's rows at ``q`` (kinematics computed there), time ``t`` [s], into the buffers."""
         for n, i in enumerate(self.order):
             a, b = self.task_rows[n], self.task_rows[n + 1]
             self.tasks[i].fill(robot, q, t, self.J[a:b], self.command[a:b], self.error[a:b])
@@ -133,9 +135,9 @@ class TaskStack:
         for n, i in enumerate(self.order):
             a, b = self.task_rows[n], self.task_rows[n + 1]
             error, linear = self.error[a:b].copy(), self.row_linear[a:b]
-            values[i] = TaskValue(error, self.J[a:b].copy(), self.command[a:b].copy(),
-                                  float(np.linalg.norm(error[linear])) if linear.any() else float("nan"),
-                                  float(np.linalg.norm(error[~linear])) if (~linear).any() else float("nan"))  # fmt: skip
+            lin = float(np.linalg.norm(error[linear])) if linear.any() else float("nan")
+            ang = float(np.linalg.norm(error[~linear])) if (~linear).any() else float("nan")
+            values[i] = TaskValue(error, self.J[a:b].copy(), self.command[a:b].copy(), lin, ang)
         levels = []
         for lv, (priority, members) in enumerate(zip(self.priorities, self.level_tasks, strict=True)):
             a, b = self.level_rows[lv], self.level_rows[lv + 1]
