@@ -182,8 +182,6 @@ def _solve_daqp_native(
     problem: qpsolvers.Problem, settings: dict[str, Any], initvals: np.ndarray | None
 ) -> SolveOutcome:
     """daqp.solve called directly, with qpsolvers' layout: box, then inequalities, then equalities."""
-    import daqp
-
     P, f, G, h, A, b, lb, ub = problem.unpack()
     n = f.size
     ms = 0 if lb is None and ub is None else n
@@ -203,9 +201,25 @@ def _solve_daqp_native(
     A_total = np.vstack(rows) if len(rows) > 1 else (rows[0] if rows else np.zeros((0, n)))
     sense = np.zeros(ms + mineq + meq, dtype=np.int32)
     sense[ms + mineq :] = 5  # equality
+    return solve_daqp_layout(P, f, A_total, bupper, blower, sense, settings, initvals)
+
+
+def solve_daqp_layout(
+    H: np.ndarray,
+    f: np.ndarray,
+    A: np.ndarray,
+    bupper: np.ndarray,
+    blower: np.ndarray,
+    sense: np.ndarray,
+    settings: dict[str, Any] | None = None,
+    initvals: np.ndarray | None = None,
+) -> SolveOutcome:
+    """``daqp.solve`` on a QP already in daqp's layout (simple bounds first, then rows; sense 5: equality)."""
+    import daqp
+
     start = time.perf_counter()
     try:
-        x, _, exitflag, info = daqp.solve(P, f, A_total, bupper, blower, sense, primal_start=initvals, **settings)
+        x, _, exitflag, info = daqp.solve(H, f, A, bupper, blower, sense, primal_start=initvals, **(settings or {}))
     except Exception as err:  # noqa: BLE001 - the policy decides
         return SolveOutcome(False, None, time.perf_counter() - start, -1, f"{type(err).__name__}: {err}")
     elapsed = time.perf_counter() - start

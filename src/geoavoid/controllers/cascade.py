@@ -30,6 +30,12 @@ rows at once, a degenerate vertex that quadprog refuses). So a QP that fails
 after the first solve, with no new hard rows, costs only its own level: the
 step keeps the solution of the levels above (``skipped``; the controller's
 status ``level_skipped``, with the solver's reason).
+
+Each QP is built by one compiled routine (:func:`build_stage`) in daqp's own
+layout (:class:`StageQP`: simple bounds, then two-sided rows and equalities),
+and the null-space update is another (:func:`advance`); the solver backend
+either hands the stage to daqp as it is or rewrites it as a
+``qpsolvers.Problem`` for any other solver (:func:`to_problem`).
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ from typing import NamedTuple
 import numpy as np
 import qpsolvers
 
+from .._compiled import njit
 from ..solvers import SolveOutcome
 from .rows import UNBOUNDED
 
@@ -78,41 +85,146 @@ class CascadeResult(NamedTuple):
 
 def null_space_basis(M: np.ndarray, tolerance: float = RANK_TOLERANCE) -> np.ndarray:
     """Orthonormal basis (n, n - rank) of the null space of M (m, n), by SVD."""
+    return _null_space_basis(np.ascontiguousarray(M, dtype=float), tolerance)
+
+
+@njit
+def _null_space_basis(M, tolerance):  # noqa: ANN001, ANN202 - compiled
+    n = M.shape[1]
     if M.shape[0] == 0:
-        return np.eye(M.shape[1])
+        return np.eye(n)
     _, sigma, Vt = np.linalg.svd(M)
-    rank = int(np.sum(sigma > tolerance * max(1.0, float(sigma[0]) if len(sigma) else 1.0)))
-    return Vt[rank:].T.copy()
+    top = max(1.0, sigma[0]) if len(sigma) else 1.0
+    rank = 0
+    for value in sigma:
+        if value > tolerance * top:
+            rank += 1
+    return np.ascontiguousarray(Vt[rank:].T)
 
 
-def _inequalities(G: np.ndarray, h: np.ndarray, lb, ub, x0: np.ndarray, N: np.ndarray, identity: bool):
-    """Rows :math:`G(x_0 + N z) \\le h` and the box on :math:`x_0 + N z`, in z (box as bounds when N = I, x_0 = 0)."""
-    Gz = G @ N if len(h) else None
-    hz = h - G @ x0 if len(h) else None
-    if hz is not None and not identity:
-        hz = np.maximum(hz, 0.0) + MARGIN  # x0 meets the rows within the solver's tolerance: keep z = 0 feasible
-    if lb is None:
-        return Gz, hz, None, None
-    if identity:
-        return Gz, hz, lb, ub
-    rows, rhs = [], []
-    finite_u, finite_l = ub < UNBOUNDED, lb > -UNBOUNDED
-    if finite_u.any():
-        rows.append(N[finite_u])
-        rhs.append(np.maximum(ub[finite_u] - x0[finite_u], 0.0) + MARGIN)
-    if finite_l.any():
-        rows.append(-N[finite_l])
-        rhs.append(np.maximum(x0[finite_l] - lb[finite_l], 0.0) + MARGIN)
-    if Gz is not None:
-        rows.append(Gz)
-        rhs.append(hz)
-    if not rows:
-        return None, None, None, None
-    Gz, hz = np.vstack(rows), np.concatenate(rhs)
-    keep = np.abs(Gz).max(axis=1) > RANK_TOLERANCE  # a row the levels above fixed: 0 <= rhs holds, and
-    if not keep.any():  # some solvers (quadprog) fail on zero rows
-        return None, None, None, None
-    return Gz[keep], hz[keep], None, None
+class StageQP(NamedTuple):
+    """One QP of the cascade in daqp's layout, in z (n variables).
+
+    :math:`\\min \\tfrac12 z^T H z + f^T z` s.t. ``blower[:ms] <= z[:ms] <=
+    bupper[:ms]`` (simple bounds), and for each row i of A,
+    ``blower[ms+i] <= A_i z <= bupper[ms+i]`` (``sense`` 0) or
+    ``A_i z = bupper[ms+i]`` (``sense`` 5). Bounds beyond ``UNBOUNDED`` mean none.
+    """
+
+    H: np.ndarray
+    f: np.ndarray
+    A: np.ndarray
+    bupper: np.ndarray
+    blower: np.ndarray
+    sense: np.ndarray
+    ms: int
+
+
+@njit
+def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, identity, regularization, margin,
+                tolerance):  # fmt: skip  # noqa: ANN001, ANN201 - compiled
+    """The QP of one stage (module docstring), in z; returns (H, f, A, bupper, blower, sense, ms).
+
+    ``A_s, b_s``: soft rows of the cost (the level's, or relaxed hard rows in
+    the final QP); ``A_e, b_e``: equalities; ``final``: the cost is
+    :math:`\\tfrac12 q^T W q + linear^T q` (W = diag(w)) plus the soft rows;
+    ``lb, ub`` of length 0: no box. After the first solve (not ``identity``)
+    the rows and bounds are relaxed to keep z = 0 feasible (plus ``margin``)
+    and rows that vanish in z are dropped.
+    """  # pragma: no cover - compiled
+    nv, r = N.shape
+    AN = A_s @ N
+    H = AN.T @ AN
+    f = AN.T @ (A_s @ x0 - b_s)
+    if final:
+        for i in range(r):
+            for j in range(r):
+                acc = 0.0
+                for v in range(nv):
+                    acc += N[v, i] * w[v] * N[v, j]
+                H[i, j] += acc
+            acc = 0.0
+            for v in range(nv):
+                acc += N[v, i] * (w[v] * x0[v] + linear[v])
+            f[i] += acc
+    else:
+        top = 1.0
+        for i in range(r):
+            top = max(top, H[i, i])
+        for i in range(r):
+            H[i, i] += regularization * top
+    has_box = len(lb) == nv
+    n_box = nv if has_box else 0
+    rows = np.empty((n_box + G.shape[0] + A_e.shape[0], r))
+    bu = np.empty(rows.shape[0])
+    bl = np.empty(rows.shape[0])
+    sense = np.zeros(rows.shape[0], dtype=np.int32)
+    m = 0
+    ms = 0
+    if has_box and identity:  # simple bounds on z = qdot
+        for v in range(nv):
+            bu[m], bl[m] = ub[v], lb[v]
+            m += 1
+        ms = nv
+    elif has_box:
+        for v in range(nv):
+            norm = 0.0
+            for i in range(r):
+                norm = max(norm, abs(N[v, i]))
+            if norm <= tolerance:
+                continue
+            rows[m - ms] = N[v]
+            hi = ub[v] - x0[v]
+            lo = lb[v] - x0[v]
+            bu[m] = max(hi, 0.0) + margin if ub[v] < UNBOUNDED else 1e30
+            bl[m] = min(lo, 0.0) - margin if lb[v] > -UNBOUNDED else -1e30
+            m += 1
+    GN = G @ N
+    Gx = G @ x0
+    for p in range(G.shape[0]):
+        if not identity:
+            norm = 0.0
+            for i in range(r):
+                norm = max(norm, abs(GN[p, i]))
+            if norm <= tolerance:
+                continue
+        rows[m - ms] = GN[p]
+        bu[m] = h[p] - Gx[p] if identity else max(h[p] - Gx[p], 0.0) + margin
+        bl[m] = -1e30
+        m += 1
+    EN = A_e @ N
+    Ex = A_e @ x0
+    for e in range(A_e.shape[0]):
+        rows[m - ms] = EN[e]
+        bu[m] = b_e[e] - Ex[e]
+        bl[m] = bu[m]
+        sense[m] = 5
+        m += 1
+    return H, f, np.ascontiguousarray(rows[: m - ms]), bu[:m].copy(), bl[:m].copy(), sense[:m].copy(), ms
+
+
+@njit
+def advance(x0, N, z, fixed, tolerance):  # noqa: ANN001, ANN201 - compiled
+    """:math:`x_0 + N z` and N times a basis of the null space of ``fixed`` N (the rows this stage fixed)."""
+    x = x0 + N @ z
+    return x, np.ascontiguousarray(N @ _null_space_basis(np.ascontiguousarray(fixed @ N), tolerance))
+
+
+def to_problem(stage: StageQP) -> qpsolvers.Problem:
+    """The stage as a ``qpsolvers.Problem``: bounds, one-sided rows for each finite side, equalities."""
+    ms = stage.ms
+    lb = stage.blower[:ms] if ms else None
+    ub = stage.bupper[:ms] if ms else None
+    A, bu, bl, sense = stage.A, stage.bupper[ms:], stage.blower[ms:], stage.sense[ms:]
+    ineq = sense == 0
+    upper = ineq & (bu < UNBOUNDED)
+    lower = ineq & (bl > -UNBOUNDED)
+    G = np.vstack([A[upper], -A[lower]]) if (upper.any() or lower.any()) else None
+    h = np.concatenate([bu[upper], -bl[lower]]) if G is not None else None
+    eq = sense == 5
+    A_eq = A[eq] if eq.any() else None
+    b_eq = bu[eq] if eq.any() else None
+    return qpsolvers.Problem(stage.H, stage.f, G, h, A_eq, b_eq, lb, ub)
 
 
 def solve_cascade(
@@ -123,29 +235,37 @@ def solve_cascade(
     h: np.ndarray,
     lb: np.ndarray | None,
     ub: np.ndarray | None,
-    solve: Callable[[qpsolvers.Problem, bool], SolveOutcome],
+    solve: Callable[[StageQP, bool], SolveOutcome],
     relax_weight: float | None = None,
 ) -> CascadeResult:
     """Solve the cascade of the module docstring.
 
     Args:
         levels: The stack's levels, highest first.
-        W: Cost matrix of the final QP (nv, nv).
+        W: Cost matrix of the final QP (nv, nv), diagonal.
         linear: Linear term of the final QP, :math:`k \\nabla H` (nv,).
         G: Distance rows, :math:`G \\dot q \\le h` (r, nv).
         h: Their bounds (r,) [m/s].
         lb: Lower joint box (nv,) [rad/s], or None.
         ub: Upper joint box (nv,) [rad/s], or None.
-        solve: Solves a ``qpsolvers.Problem``; its second argument says whether
-            the problem is a level's (positive semi-definite up to
-            ``REGULARIZATION``: a solver may want its own proximal option) or the final one.
+        solve: Solves a :class:`StageQP`; its second argument says whether the
+            stage is a level's (positive semi-definite up to ``REGULARIZATION``:
+            a solver may want its own proximal option) or the final one.
         relax_weight: When set, a QP that fails with hard rows is solved again
             with them as soft rows of this weight (``relaxed``).
     """
     nv = W.shape[0]
+    w = np.ascontiguousarray(np.diag(W), dtype=float)
+    linear = np.ascontiguousarray(linear, dtype=float)
+    G = np.ascontiguousarray(G, dtype=float).reshape(-1, nv)
+    h = np.ascontiguousarray(h, dtype=float)
+    no_box = np.zeros(0)
+    lb_c = no_box if lb is None else np.ascontiguousarray(lb, dtype=float)
+    ub_c = no_box if ub is None else np.ascontiguousarray(ub, dtype=float)
     x0 = np.zeros(nv)
     N = np.eye(nv)
     identity = True
+    none_rows = np.zeros((0, nv))
     pending_A: list[np.ndarray] = []
     pending_b: list[np.ndarray] = []
     times: list[float] = []
@@ -153,32 +273,28 @@ def solve_cascade(
     relaxed = False
     skipped: list[int] = []
     messages: list[str] = []
-    stages = [(lv.priority, lv.J[~lv.hard], lv.xdot[~lv.hard], lv.J[lv.hard], lv.xdot[lv.hard]) for lv in levels]
-    stages.append((0, None, None, np.zeros((0, nv)), np.zeros(0)))  # the final QP
+    stages = []
+    for lv in levels:
+        if lv.hard.any():
+            stages.append((lv.priority, lv.J[~lv.hard], lv.xdot[~lv.hard], lv.J[lv.hard], lv.xdot[lv.hard]))
+        else:  # no hard row: no copies
+            stages.append((lv.priority, lv.J, lv.xdot, none_rows, np.zeros(0)))
+    stages.append((0, None, None, none_rows, np.zeros(0)))  # the final QP
     for priority, A_s, b_s, A_h, b_h in stages:
         if len(b_h):
             pending_A.append(A_h)
             pending_b.append(b_h)
         if A_s is not None and not len(b_s):
             continue  # hard rows only: they go on to the next QP
-        A_eq = np.vstack(pending_A) if pending_A else np.zeros((0, nv))
+        final = A_s is None
+        A_eq = np.ascontiguousarray(np.vstack(pending_A)) if pending_A else none_rows
         b_eq = np.concatenate(pending_b) if pending_b else np.zeros(0)
-        soft_extra = (np.zeros((0, nv)), np.zeros(0))
+        A_cost = none_rows if final else np.ascontiguousarray(A_s)
+        b_cost = np.zeros(0) if final else np.ascontiguousarray(b_s)
         for attempt in (0, 1):
-            A_cost = np.vstack([A_s, soft_extra[0]]) if A_s is not None else soft_extra[0]
-            b_cost = np.concatenate([b_s, soft_extra[1]]) if A_s is not None else soft_extra[1]
-            AN = A_cost @ N
-            if A_s is None:  # the final QP, plus any relaxed rows
-                P = N.T @ W @ N + AN.T @ AN
-                q = N.T @ (W @ x0 + linear) + AN.T @ (A_cost @ x0 - b_cost)
-            else:
-                P = AN.T @ AN
-                P = P + REGULARIZATION * max(1.0, float(np.max(np.diag(P)))) * np.eye(N.shape[1])
-                q = AN.T @ (A_cost @ x0 - b_cost)
-            Gz, hz, lbz, ubz = _inequalities(G, h, lb, ub, x0, N, identity)
-            Aeq = A_eq @ N if len(b_eq) else None
-            beq = b_eq - A_eq @ x0 if len(b_eq) else None
-            outcome = solve(qpsolvers.Problem(P, q, Gz, hz, Aeq, beq, lbz, ubz), A_s is not None)
+            stage = StageQP(*build_stage(A_cost, b_cost, A_eq, b_eq, final, w, linear, G, h, lb_c, ub_c, x0, N,
+                                         identity, REGULARIZATION, MARGIN, RANK_TOLERANCE))  # fmt: skip
+            outcome = solve(stage, not final)
             times.append(outcome.solve_time)
             if outcome.iterations >= 0 and iterations >= 0:
                 iterations += outcome.iterations
@@ -187,8 +303,10 @@ def solve_cascade(
             if outcome.found:
                 break
             if attempt == 0 and relax_weight is not None and len(b_eq):
-                soft_extra = (np.sqrt(relax_weight) * A_eq, np.sqrt(relax_weight) * b_eq)
-                A_eq, b_eq = np.zeros((0, nv)), np.zeros(0)
+                scale = np.sqrt(relax_weight)
+                A_cost = np.ascontiguousarray(np.vstack([A_cost, scale * A_eq]))
+                b_cost = np.concatenate([b_cost, scale * b_eq])
+                A_eq, b_eq = none_rows, np.zeros(0)
                 relaxed = True
                 continue
             if not identity and not len(b_eq):  # z = 0 is feasible: keep the levels above, skip this one
@@ -196,17 +314,16 @@ def solve_cascade(
             return CascadeResult(None, tuple(times), iterations, priority, outcome.message, relaxed)
         if not outcome.found:
             skipped.append(priority)
-            messages.append(f"{'the final QP' if priority == 0 else f'the QP of level {priority}'}: {outcome.message}")
-            if priority == 0:
+            messages.append(f"{'the final QP' if final else f'the QP of level {priority}'}: {outcome.message}")
+            if final:
                 break
             z = np.zeros(N.shape[1])
         else:
-            z = outcome.x
-        x0 = x0 + N @ z
-        if priority == 0:
+            z = np.ascontiguousarray(outcome.x[: N.shape[1]])
+        if final:
+            x0 = x0 + N @ z
             break
-        fixed = np.vstack([A_eq, A_cost]) @ N
-        N = N @ null_space_basis(fixed)
+        x0, N = advance(x0, N, z, np.ascontiguousarray(np.vstack([A_eq, A_cost])), RANK_TOLERANCE)
         identity = False
         pending_A.clear()
         pending_b.clear()

@@ -42,9 +42,9 @@ import numpy as np
 import qpsolvers
 
 from ..exceptions import ModelError, NoSolutionFound
-from ..solvers import PersistentOSQP, check_solver, solve
+from ..solvers import PersistentOSQP, check_solver, solve, solve_daqp_layout
 from .base import ControlContext, Controller, FusedPlan, StepResult
-from .cascade import solve_cascade
+from .cascade import StageQP, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
 from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, velocity_box
@@ -318,8 +318,11 @@ class QPController(Controller):
         if s.solver == "daqp":  # its proximal-point iterations for the semi-definite level QPs
             level_settings.setdefault("eps_prox", LEVEL_EPS_PROX)
 
-        def solve_one(problem: qpsolvers.Problem, level: bool):
-            return solve(problem, s.solver, level_settings if level else s.solver_settings, None, native=s.fast)
+        def solve_one(stage: StageQP, level: bool):
+            settings = level_settings if level else s.solver_settings
+            if s.fast and s.solver == "daqp":  # the stage is in daqp's layout already
+                return solve_daqp_layout(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense, settings)
+            return solve(to_problem(stage), s.solver, settings, None, native=s.fast)
 
         relax = s.rho if "relax" in s.on_failure else None
         start = time.perf_counter()

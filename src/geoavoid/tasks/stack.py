@@ -7,6 +7,7 @@ least-squares problem of the level is :math:`\min \sum_t w_t |J_t \dot q - \dot 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -121,6 +122,14 @@ class TaskStack:
         )
         self.row_linear = np.concatenate([self.tasks[i].linear_mask for i in self.order]).astype(np.bool_)
         self.row_hard = np.concatenate([np.full(d, self.tasks[i].hard) for i, d in zip(self.order, dims, strict=True)])
+        # Per task in stack order: its rows, where its linear and angular rows are (for the error norms).
+        self._slices = []
+        for n, i in enumerate(self.order):
+            a, b = int(self.task_rows[n]), int(self.task_rows[n + 1])
+            linear = self.row_linear[a:b]
+            self._slices.append((i, a, b, np.flatnonzero(linear) + a, np.flatnonzero(~linear) + a))
+        self._level_slices = [(int(self.level_rows[k]), int(self.level_rows[k + 1]), self.row_hard[self.level_rows[k] :
+                               self.level_rows[k + 1]].copy()) for k in range(len(self.priorities))]  # fmt: skip
 
     def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
         """Every task's rows at ``q`` (kinematics computed there), time ``t`` [s], into the buffers."""
@@ -132,16 +141,15 @@ class TaskStack:
         """Every task and level at ``q`` (the robot's kinematics already computed there), time ``t`` [s]."""
         self.fill(robot, q, t)
         values: list[TaskValue | None] = [None] * len(self.tasks)
-        for n, i in enumerate(self.order):
-            a, b = self.task_rows[n], self.task_rows[n + 1]
-            error, linear = self.error[a:b].copy(), self.row_linear[a:b]
-            lin = float(np.linalg.norm(error[linear])) if linear.any() else float("nan")
-            ang = float(np.linalg.norm(error[~linear])) if (~linear).any() else float("nan")
-            values[i] = TaskValue(error, self.J[a:b].copy(), self.command[a:b].copy(), lin, ang)
-        levels = []
-        for lv, (priority, members) in enumerate(zip(self.priorities, self.level_tasks, strict=True)):
-            a, b = self.level_rows[lv], self.level_rows[lv + 1]
-            w = self.row_weight[a:b]
-            levels.append(Level(priority, members, w[:, None] * self.J[a:b], w * self.command[a:b],
-                                self.row_hard[a:b].copy()))  # fmt: skip
-        return StackValue(tuple(values), tuple(levels))  # type: ignore[arg-type]
+        e = self.error
+        for i, a, b, lin_rows, ang_rows in self._slices:
+            lin = math.sqrt(float(e[lin_rows] @ e[lin_rows])) if len(lin_rows) else math.nan
+            ang = math.sqrt(float(e[ang_rows] @ e[ang_rows])) if len(ang_rows) else math.nan
+            values[i] = TaskValue(e[a:b].copy(), self.J[a:b].copy(), self.command[a:b].copy(), lin, ang)
+        w = self.row_weight
+        levels = tuple(
+            Level(priority, members, w[a:b, None] * self.J[a:b], w[a:b] * self.command[a:b], hard)
+            for priority, members, (a, b, hard) in zip(self.priorities, self.level_tasks, self._level_slices,
+                                                        strict=True)
+        )  # fmt: skip
+        return StackValue(tuple(values), levels)  # type: ignore[arg-type]
