@@ -141,3 +141,17 @@ def test_one_hard_level_without_rows_is_gradient_projection():
         Jp = np.linalg.pinv(J)
         assert len(result.level_solve_times) == 1  # one QP, as the single-task QP
         assert np.abs(result.qdot - (Jp @ x - k * (np.eye(7) - Jp @ J) @ g)).max() < 1e-8
+
+
+def test_null_space_basis_against_the_svd():
+    """The pivoted-QR basis spans the SVD's null space, orthonormal, rank decided as the SVD decides it."""
+    rng = np.random.default_rng(5)
+    for m, n, rank in [(3, 7, 3), (12, 18, 12), (12, 18, 9), (5, 5, 5), (6, 4, 4), (4, 9, 1), (0, 5, 0)]:
+        M = rng.normal(size=(m, rank)) @ rng.normal(size=(rank, n)) if m else np.zeros((0, n))
+        N = null_space_basis(M)
+        s = np.linalg.svd(M, compute_uv=False) if m else np.zeros(0)
+        expected = n - int(np.sum(s > 1e-9 * max(1.0, s[0] if len(s) else 1.0)))
+        assert N.shape == (n, expected), (m, n, rank)
+        assert expected == 0 or np.abs(N.T @ N - np.eye(expected)).max() < 1e-12
+        if m and expected:
+            assert np.abs(M @ N).max() < 1e-10 * max(1.0, s[0])

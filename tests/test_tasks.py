@@ -10,6 +10,7 @@ from geoavoid.exceptions import ModelError
 from geoavoid.robot import Robot
 from geoavoid.robots import example_robot_data_dir
 from geoavoid.tasks import (
+    Task,
     CentreOfMassTask,
     FrameTask,
     OrientationTask,
@@ -143,3 +144,50 @@ def test_stack_levels_weights_and_errors(talos):
         no_mass.model.inertias[i] = pin.Inertia.Zero()
     with pytest.raises(ModelError, match="no inertias"):
         CentreOfMassTask("c").start(no_mass, pin.neutral(no_mass.model))
+
+
+def test_compiled_pose_tasks_equal_the_python_reference(talos):
+    """TaskStack.fill (the compiled pose tasks) against each task's Python full_value (pin.log3, getFrameJacobian)."""
+    robot = talos
+    rng = np.random.default_rng(11)
+    q0 = _random_q(robot, rng)
+    tasks = [
+        FrameTask("a", "gripper_left_base_link", Trajectory(np.array([0.1, -0.2, 0.05]), np.array([0.0, 0.02, 0.03]),
+                  0.4), [0.2, -0.1, 0.3], feedback_gain=3.0),
+        FrameTask("b", "arm_right_7_joint", Trajectory(np.zeros(3), target=np.array([0.3, -0.4, 0.1])),
+                  target_rotation=pin.rpy.rpyToMatrix(0.3, -2.9, 3.1), feedback_gain=2.0, components=["x", "ry", "rz"]),
+        PositionTask("c", "head_2_link", Trajectory(np.array([0.0, 0.0, 0.1])), priority=2, feedback_gain=1.0),
+        OrientationTask("d", "arm_left_4_joint", None, [0.0, 0.5, -0.5], priority=2, components=["rx", "rz"]),
+        PostureTask("e", ["torso_1_joint"], priority=3),
+    ]  # fmt: skip
+    stack = TaskStack(tasks)
+    stack.start(robot, q0)
+    for trial in range(20):
+        q = _random_q(robot, rng)
+        t = rng.uniform(0, 5)
+        robot.kinematics(q)
+        stack.fill(robot, q, t)
+        for n, i in enumerate(stack.order):
+            a, b = stack.task_rows[n], stack.task_rows[n + 1]
+            J, x, e = np.empty((b - a, robot.nv)), np.empty(b - a), np.empty(b - a)
+            Task.fill(tasks[i], robot, q, t, J, x, e)  # the Python reference
+            assert np.abs(stack.J[a:b] - J).max() < 1e-12, (trial, tasks[i].name)
+            assert np.abs(stack.error[a:b] - e).max() < 1e-9, (trial, tasks[i].name)
+            assert np.abs(stack.command[a:b] - x).max() < 1e-8, (trial, tasks[i].name)
+
+
+def test_compiled_log3_near_zero_and_pi():
+    from geoavoid.tasks.compiled import log3
+
+    rng = np.random.default_rng(12)
+    for angle in (0.0, 1e-9, 1e-6, 1e-3, 0.5, 3.0, np.pi - 1e-3, np.pi - 1e-6, np.pi - 1e-9):
+        for _ in range(20):
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            R = pin.exp3(angle * axis)
+            expected = pin.log3(R)
+            got = log3(R)
+            if angle > np.pi - 1e-5:  # the axis sign is ambiguous at pi: compare rotations
+                assert np.abs(pin.exp3(got) - R).max() < 1e-6
+            else:
+                assert np.abs(got - expected).max() < 1e-9 * max(1.0, angle), angle

@@ -84,22 +84,79 @@ class CascadeResult(NamedTuple):
 
 
 def null_space_basis(M: np.ndarray, tolerance: float = RANK_TOLERANCE) -> np.ndarray:
-    """Orthonormal basis (n, n - rank) of the null space of M (m, n), by SVD."""
+    """Orthonormal basis (n, n - rank) of the null space of M (m, n) (pivoted QR, :func:`_null_space_basis`)."""
     return _null_space_basis(np.ascontiguousarray(M, dtype=float), tolerance)
 
 
 @njit
 def _null_space_basis(M, tolerance):  # noqa: ANN001, ANN202 - compiled
-    n = M.shape[1]
-    if M.shape[0] == 0:
+    """Householder QR of M^T with column pivoting (rank revealing): the last n - rank columns of Q.
+
+    A row of M is dependent when its pivot is below ``tolerance`` times the
+    largest (and 1). Small dense loops: LAPACK's SVD costs about 20 us per call
+    on these 12 x 18 matrices here, this about 2.
+    """  # pragma: no cover - compiled
+    m, n = M.shape
+    if m == 0:
         return np.eye(n)
-    _, sigma, Vt = np.linalg.svd(M)
-    top = max(1.0, sigma[0]) if len(sigma) else 1.0
+    A = np.ascontiguousarray(M.T).copy()  # (n, m): its columns are the rows of M
+    Q = np.eye(n)
+    norms = np.empty(m)
+    for j in range(m):
+        acc = 0.0
+        for i in range(n):
+            acc += A[i, j] * A[i, j]
+        norms[j] = acc
     rank = 0
-    for value in sigma:
-        if value > tolerance * top:
-            rank += 1
-    return np.ascontiguousarray(Vt[rank:].T)
+    top = -1.0
+    v = np.empty(n)
+    for k in range(min(m, n)):
+        p = k  # the column of largest remaining norm
+        for j in range(k + 1, m):
+            if norms[j] > norms[p]:
+                p = j
+        if p != k:
+            for i in range(n):
+                A[i, k], A[i, p] = A[i, p], A[i, k]
+            norms[k], norms[p] = norms[p], norms[k]
+        alpha = 0.0
+        for i in range(k, n):
+            alpha += A[i, k] * A[i, k]
+        alpha = np.sqrt(alpha)
+        if top < 0.0:
+            top = max(alpha, 1.0)
+        if alpha <= tolerance * top:
+            break
+        rank += 1
+        sign = 1.0 if A[k, k] >= 0.0 else -1.0
+        for i in range(n):
+            v[i] = A[i, k] if i >= k else 0.0
+        v[k] += sign * alpha
+        vv = 0.0
+        for i in range(k, n):
+            vv += v[i] * v[i]
+        if vv == 0.0:
+            continue
+        for j in range(k, m):  # A <- (I - 2 v v^T / vv) A
+            d = 0.0
+            for i in range(k, n):
+                d += v[i] * A[i, j]
+            d *= 2.0 / vv
+            for i in range(k, n):
+                A[i, j] -= d * v[i]
+        for r in range(n):  # Q <- Q (I - 2 v v^T / vv)
+            d = 0.0
+            for i in range(k, n):
+                d += Q[r, i] * v[i]
+            d *= 2.0 / vv
+            for i in range(k, n):
+                Q[r, i] -= d * v[i]
+        for j in range(k + 1, m):  # the remaining norms, below row k
+            acc = 0.0
+            for i in range(k + 1, n):
+                acc += A[i, j] * A[i, j]
+            norms[j] = acc
+    return np.ascontiguousarray(Q[:, rank:])
 
 
 class StageQP(NamedTuple):

@@ -26,7 +26,7 @@ import numpy as np
 
 from .._compiled import njit
 from ..tasks import Level
-from .linalg import METHOD_CODE, Damping, damping_mu2
+from .linalg import METHOD_CODE, Damping, damping_mu2, gram
 
 #: Eigenvalues of :math:`(J_i N)(J_i N)^T` below this fraction of the largest (and of 1) are dropped when
 #: undamped: singular values below 1e-7 of the largest, where the Gram matrix's rounding starts.
@@ -38,6 +38,61 @@ class StackedSolve(NamedTuple):
 
     qdot: np.ndarray
     sigma_min: float
+
+
+@njit
+def _damped_pinv(JN, method, mu, epsilon):  # noqa: ANN001, ANN202 - compiled
+    """:math:`(J N)^\\#` (nv, m) and the smallest singular value of J N (m, nv).
+
+    The eigenvalues of the Gram matrix give sigma_min and the damping; a full
+    rank (or damped) Gram matrix is then inverted by Cholesky,
+    :math:`(JN)^T (G + \\mu^2 I)^{-1}`; a rank-deficient undamped one through its
+    eigenvectors, dropping the directions below ``GRAM_CUTOFF``. Both are
+    the same pseudo-inverse (the Cholesky route is about 5 us cheaper on
+    these sizes).
+    """  # pragma: no cover - compiled
+    m, nv = JN.shape
+    G = gram(JN)
+    lam = np.linalg.eigvalsh(G)
+    sigma = np.sqrt(max(lam[0], 0.0))
+    mu2 = damping_mu2(sigma, method, mu, epsilon)
+    cutoff = GRAM_CUTOFF * max(lam[-1], 1.0) if mu2 == 0.0 else 0.0
+    if lam[0] > cutoff or mu2 > 0.0:
+        L = np.zeros((m, m))
+        ok = True
+        for j in range(m):
+            acc = G[j, j] + mu2
+            for k in range(j):
+                acc -= L[j, k] * L[j, k]
+            if not acc > 0.0:
+                ok = False
+                break
+            L[j, j] = np.sqrt(acc)
+            for i in range(j + 1, m):
+                acc = G[i, j]
+                for k in range(j):
+                    acc -= L[i, k] * L[j, k]
+                L[i, j] = acc / L[j, j]
+        if ok:
+            X = np.empty((m, nv))  # (G + mu^2 I)^-1 JN, column by column
+            for c in range(nv):
+                for i in range(m):
+                    acc = JN[i, c]
+                    for k in range(i):
+                        acc -= L[i, k] * X[k, c]
+                    X[i, c] = acc / L[i, i]
+                for i in range(m - 1, -1, -1):
+                    acc = X[i, c]
+                    for k in range(i + 1, m):
+                        acc -= L[k, i] * X[k, c]
+                    X[i, c] = acc / L[i, i]
+            return np.ascontiguousarray(X.T), sigma
+    lam, U = np.linalg.eigh(G)
+    inv = np.zeros(m)
+    for i in range(m):
+        if lam[i] > cutoff and lam[i] + mu2 > 0.0:
+            inv[i] = 1.0 / (lam[i] + mu2)
+    return JN.T @ ((U * inv) @ U.T), sigma
 
 
 @njit
@@ -65,17 +120,9 @@ def stacked_null_space(J, x, level_rows, row_weight, g, k, method, mu, epsilon):
             for j in range(nv):
                 Jl[i, j] = w * J[a + i, j]
         JN = Jl @ N
-        lam, U = np.linalg.eigh(JN @ JN.T)
-        sigma = np.sqrt(max(lam[0], 0.0))
+        pinv, sigma = _damped_pinv(JN, method, mu, epsilon)
         if level == 0:
             sigma_first = sigma
-        mu2 = damping_mu2(sigma, method, mu, epsilon)
-        cutoff = GRAM_CUTOFF * max(lam[-1], 1.0) if mu2 == 0.0 else 0.0
-        inv = np.zeros(m)
-        for i in range(m):
-            if lam[i] > cutoff and lam[i] + mu2 > 0.0:
-                inv[i] = 1.0 / (lam[i] + mu2)
-        pinv = JN.T @ ((U * inv) @ U.T)  # (nv, m)
         qdot = qdot + pinv @ (xl - Jl @ qdot)
         N = N - pinv @ JN
     if k != 0.0:

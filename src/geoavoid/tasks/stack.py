@@ -128,13 +128,53 @@ class TaskStack:
             a, b = int(self.task_rows[n]), int(self.task_rows[n + 1])
             linear = self.row_linear[a:b]
             self._slices.append((i, a, b, np.flatnonzero(linear) + a, np.flatnonzero(~linear) + a))
+        self._setup_pose_kernel(robot)
         self._level_slices = [(int(self.level_rows[k]), int(self.level_rows[k + 1]), self.row_hard[self.level_rows[k] :
                                self.level_rows[k + 1]].copy()) for k in range(len(self.priorities))]  # fmt: skip
 
+    def _setup_pose_kernel(self, robot: Robot) -> None:
+        """The pose tasks go through :func:`~geoavoid.tasks.compiled.fill_pose_tasks`; the others through ``fill``."""
+        from .compiled import WIDTH, pack_pose
+        from .frame import FrameTask
+
+        pose, other = [], []
+        for n, i in enumerate(self.order):
+            (pose if isinstance(self.tasks[i], FrameTask) else other).append((n, i))
+        self._other = [(i, int(self.task_rows[n]), int(self.task_rows[n + 1])) for n, i in other]
+        self._pose = [self.tasks[i] for _, i in pose]
+        T = len(pose)
+        self._pose_params = np.array([pack_pose(task) for task in self._pose]).reshape(T, WIDTH)
+        self._pose_rows = np.full((T, 6), -1, dtype=np.int64)
+        for k, task in enumerate(self._pose):
+            first = {"frame": 0, "position": 0, "orientation": 3}[task.kind]
+            self._pose_rows[k, : task.dim] = first + task.mask
+        self._pose_offsets = np.array([self.task_rows[n] for n, _ in pose], dtype=np.int64)
+        self._pose_frames = [robot.frame_id(task.frame) for task in self._pose]
+        self._pose_support = np.zeros((T, robot.nv), dtype=np.bool_)
+        model = robot.model
+        for k, fid in enumerate(self._pose_frames):
+            for j in model.supports[model.frames[fid].parentJoint]:
+                if j:
+                    joint = model.joints[j]
+                    self._pose_support[k, joint.idx_v : joint.idx_v + joint.nv] = True
+        self._pose_p = np.zeros((T, 3))
+        self._pose_R = np.zeros((T, 3, 3))
+        self._pose_refs: tuple[object, list] = (None, [])
+
     def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
         """Every task's rows at ``q`` (kinematics computed there), time ``t`` [s], into the buffers."""
-        for n, i in enumerate(self.order):
-            a, b = self.task_rows[n], self.task_rows[n + 1]
+        from .compiled import fill_pose_tasks
+
+        if self._pose:
+            data = robot.data
+            if self._pose_refs[0] is not data:  # references into data.oMf, taken again if data is replaced
+                self._pose_refs = (data, [data.oMf[f] for f in self._pose_frames])
+            for k, placement in enumerate(self._pose_refs[1]):
+                self._pose_p[k] = placement.translation
+                self._pose_R[k] = placement.rotation
+            fill_pose_tasks(data.J, self._pose_p, self._pose_R, self._pose_support, self._pose_params,
+                            self._pose_rows, self._pose_offsets, float(t), self.J, self.command, self.error)  # fmt: skip
+        for i, a, b in self._other:
             self.tasks[i].fill(robot, q, t, self.J[a:b], self.command[a:b], self.error[a:b])
 
     def evaluate(self, robot: Robot, q: np.ndarray, t: float) -> StackValue:

@@ -1,0 +1,161 @@
+r"""The pose tasks (frame, position, orientation) of a stack evaluated in one compiled call.
+
+:meth:`geoavoid.tasks.TaskStack.fill` reads each pose task's frame placement
+out of Pinocchio and calls :func:`fill_pose_tasks` once for all of them; the
+other kinds (posture, centre of mass) keep their Python ``fill``. The
+formulas are those of :mod:`geoavoid.tasks.frame`, with the frame's
+LOCAL_WORLD_ALIGNED Jacobian taken from the joint Jacobians Pinocchio has
+computed (WORLD frame, at the world origin):
+:math:`J = [v_c + \omega_c \times p;\ \omega_c]` over the columns that move
+the frame. The Python ``full_value`` of each task (``pin.log3``,
+``getFrameJacobian``) stays the reference it is tested against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._compiled import njit, njit_inline
+
+#: Width of a pose task's packed parameter row (see :func:`pack_pose`).
+WIDTH = 40
+
+
+def pack_pose(task) -> np.ndarray:  # noqa: ANN001 - a FrameTask (or Position-, OrientationTask)
+    """A pose task's parameters as one row: p0, v, amplitude, f, target p, R0, omega, target R, K."""
+    row = np.zeros(WIDTH)
+    tr = task.trajectory
+    row[1:4] = task._p0
+    row[4:7] = tr.velocity[:3]
+    if tr.amplitude is not None:
+        row[7:10], row[10], row[11] = tr.amplitude, tr.frequency, 1.0
+    if tr.target is not None:
+        row[12:15], row[15] = tr.target, 1.0
+    row[16:25] = np.asarray(task._R0).ravel()
+    row[25:28] = task.angular_velocity
+    row[28] = float(task._rotating)
+    if task.target_rotation is not None:
+        row[29:38], row[38] = np.asarray(task.target_rotation).ravel(), 1.0
+    row[39] = task.feedback_gain
+    return row
+
+
+@njit_inline
+def _exp3(wx, wy, wz, out):  # noqa: ANN001, ANN202 - compiled
+    """Rodrigues: out = exp([w]x) (3, 3)."""
+    theta = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if theta < 1e-12:
+        a, b = 1.0, 0.5
+    else:
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / (theta * theta)
+    K = ((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0))
+    for i in range(3):
+        for j in range(3):
+            kk = 0.0
+            for m in range(3):
+                kk += K[i][m] * K[m][j]
+            out[i, j] = (1.0 if i == j else 0.0) + a * K[i][j] + b * kk
+
+
+@njit
+def log3(R):  # noqa: ANN001, ANN201 - compiled
+    """The rotation vector of R (3, 3) [rad]: the inverse of :func:`_exp3`, careful near 0 and pi."""
+    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    c = min(1.0, max(-1.0, 0.5 * (trace - 1.0)))
+    theta = math.acos(c)
+    vx, vy, vz = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    if theta < 1e-5:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + ...
+        k = 0.5 + theta * theta / 12.0
+        return np.array([k * vx, k * vy, k * vz])
+    if math.pi - theta > 1e-4:
+        k = theta / (2.0 * math.sin(theta))
+        return np.array([k * vx, k * vy, k * vz])
+    # Near pi: (R + R^T) / 2 = c I + (1 - c) a a^T gives the axis a, the skew part its sign.
+    scale = 1.0 / (1.0 - c)
+    i = 0
+    best = -1.0
+    for j in range(3):
+        dj = (R[j, j] - c) * scale
+        if dj > best:
+            best, i = dj, j
+    a = np.empty(3)
+    a[i] = math.sqrt(max(best, 0.0))
+    for j in range(3):
+        if j != i:
+            a[j] = 0.5 * (R[i, j] + R[j, i]) * scale / a[i]
+    norm = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    sign = -1.0 if vx * a[0] + vy * a[1] + vz * a[2] < 0.0 else 1.0
+    return np.array([sign * theta * a[0] / norm, sign * theta * a[1] / norm, sign * theta * a[2] / norm])
+
+
+@njit
+def fill_pose_tasks(Jw, frame_p, frame_R, support, params, rows, offsets, t, J_out, command, error):  # noqa: ANN001, ANN201
+    """Every pose task's masked rows at time ``t`` [s] into ``J_out``, ``command`` and ``error`` (stack buffers).
+
+    ``Jw`` (6, nv): Pinocchio's joint Jacobians (``data.J``); ``frame_p``
+    (T, 3), ``frame_R`` (T, 3, 3): each task's frame placement; ``support``
+    (T, nv): the columns that move it; ``params`` (T, WIDTH): :func:`pack_pose`;
+    ``rows`` (T, 6): the full rows kept (-1 padding); ``offsets`` (T,): the
+    task's first row in the buffers.
+    """  # pragma: no cover - compiled
+    nv = Jw.shape[1]
+    Rd = np.empty((3, 3))
+    E = np.empty((3, 3))
+    e = np.empty(6)
+    ff = np.empty(6)
+    for k in range(params.shape[0]):
+        prm = params[k]
+        px, py, pz = frame_p[k, 0], frame_p[k, 1], frame_p[k, 2]
+        omega_f = 2.0 * math.pi * prm[10]
+        s_osc = math.sin(omega_f * t) if prm[11] else 0.0
+        c_osc = omega_f * math.cos(omega_f * t) if prm[11] else 0.0
+        for i in range(3):
+            base = prm[12 + i] if prm[15] else prm[1 + i]
+            e[i] = base + prm[4 + i] * t + prm[7 + i] * s_osc - frame_p[k, i]
+            ff[i] = prm[4 + i] + prm[7 + i] * c_osc
+        if prm[38]:
+            for i in range(3):
+                for j in range(3):
+                    Rd[i, j] = prm[29 + 3 * i + j]
+            ff[3] = ff[4] = ff[5] = 0.0
+        elif prm[28]:
+            _exp3(prm[25] * t, prm[26] * t, prm[27] * t, E)
+            for i in range(3):
+                for j in range(3):
+                    acc = 0.0
+                    for m in range(3):
+                        acc += E[i, m] * prm[16 + 3 * m + j]
+                    Rd[i, j] = acc
+            ff[3], ff[4], ff[5] = prm[25], prm[26], prm[27]
+        else:
+            for i in range(3):
+                for j in range(3):
+                    Rd[i, j] = prm[16 + 3 * i + j]
+            ff[3] = ff[4] = ff[5] = 0.0
+        M = Rd @ frame_R[k].T
+        w = log3(M)
+        e[3], e[4], e[5] = w[0], w[1], w[2]
+        gain = prm[39]
+        o = offsets[k]
+        n = 0
+        for r in rows[k]:
+            if r < 0:
+                break
+            error[o + n] = e[r]
+            command[o + n] = ff[r] + gain * e[r]
+            for c in range(nv):
+                if not support[k, c]:
+                    J_out[o + n, c] = 0.0
+                elif r >= 3:
+                    J_out[o + n, c] = Jw[r, c]
+                else:
+                    wx, wy, wz = Jw[3, c], Jw[4, c], Jw[5, c]
+                    if r == 0:
+                        J_out[o + n, c] = Jw[0, c] + wy * pz - wz * py
+                    elif r == 1:
+                        J_out[o + n, c] = Jw[1, c] + wz * px - wx * pz
+                    else:
+                        J_out[o + n, c] = Jw[2, c] + wx * py - wy * px
+            n += 1
