@@ -19,7 +19,9 @@ Metrics of a row (lengths in [m], times in [s]):
   that each solver is timed through the same interface: ``daqp.solve``, a
   persistent OSQP, ``qpsolvers.solve_problem`` for the others (the fused
   path's direct C call to daqp would rank daqp by its binding, not its speed);
-* ``failed_samples`` (first solve failed), ``relaxed_samples``, ``fallback_samples``.
+* ``failed_samples`` (first solve failed), ``relaxed_samples``, ``fallback_samples``,
+  ``level_skipped_samples`` (a task stack's cascade: a level QP failed after
+  the first and the step kept the levels above it).
 """
 
 from __future__ import annotations
@@ -79,6 +81,7 @@ COLUMNS = (
     "failed_samples",
     "relaxed_samples",
     "fallback_samples",
+    "level_skipped_samples",
     "samples",
     "wall_time_s",
     "error",
@@ -228,6 +231,7 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
     n = len(result.t)
     fallback = np.array([f == "gradient_projection" for f in result.fallback], dtype=bool)
     relaxed = np.array([s == "relaxed" for s in result.status], dtype=bool)
+    skipped = np.array([s == "level_skipped" for s in result.status], dtype=bool)
     return {
         "status": "stopped" if result.stopped else "ok",
         "min_gap_m": float(gap.min()) if gap.size else "",
@@ -240,9 +244,10 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
         "solve_time_median_s": _percentile(result.solve_time, 50),
         "solve_time_p95_s": _percentile(result.solve_time, 95),
         "solve_time_p99_s": _percentile(result.solve_time, 99),
-        "failed_samples": int(np.sum(relaxed | fallback)),
+        "failed_samples": int(np.sum(relaxed | fallback | skipped)),
         "relaxed_samples": int(relaxed.sum()),
         "fallback_samples": int(fallback.sum()),
+        "level_skipped_samples": int(skipped.sum()),
         "samples": len(result.t),
         "wall_time_s": result.wall_time,
         "error": result.stopped,

@@ -184,7 +184,9 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
     for r in failures:
         what = (
             r["error"]
-            or f"{r['failed_samples']} samples failed at the first solve ({r['relaxed_samples']} relaxed, {r['fallback_samples']} fell back to gradient projection)"
+            or f"{r['failed_samples']} samples failed at the first solve ({r['relaxed_samples']} relaxed, "
+            f"{r['fallback_samples']} fell back to gradient projection, {r.get('level_skipped_samples', 0)} kept the "
+            "levels above a failed level QP)"
         )
         lines.append(f"- {r['scenario']} / {r['controller']} / {r['solver']}: {r['status']}: {what}")
     lines.append("")

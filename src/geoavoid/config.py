@@ -799,6 +799,7 @@ def build_task(tc: Any, cfg: ExperimentConfig) -> Task:
     if isinstance(tc, CentreOfMassTaskConfig):
         return CentreOfMassTask(tc.name, _trajectory(tc, scale), **options)
     frame = tc.frame or cfg.robot.end_effector
+    assert frame is not None  # ExperimentConfig checks that every task has a frame
     rotation = None
     if tc.target is not None and tc.target.rpy is not None:
         rotation = pin.rpy.rpyToMatrix(*tc.target.rpy)

@@ -237,6 +237,7 @@ class FusedStep:
         scenario.pairs.obstacle_state(t)  # refreshes the buffers of self.scene in place
         P, JP, J, p_ee, R_ee = scenario.robot.kinematic_arrays(q, self._kinematics)
         task = scenario.task
+        assert task is not None  # why_not refuses a task stack
         if xdot is not None:
             error = None
             xdot = np.asarray(xdot, dtype=float)

@@ -17,6 +17,7 @@ from .controllers.base import ControlContext, StepResult
 
 if TYPE_CHECKING:
     from .fused import FusedResult
+    from .fused_stack import FusedStackResult
 
 
 @dataclass(frozen=True)
@@ -332,7 +333,7 @@ class StepLog:
         self.reason = np.full(n, "", dtype=object)
         self._deferred: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
-    def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray, result: StepResult) -> None:
+    def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray | None, result: StepResult) -> None:
         """Store sample ``k`` from the context of the step."""
         if ctx.stack is None:
             self.record_values(k, t, ctx.q, ctx.pairs.gap, ctx.pairs.centre, ctx.potential.H, error, result)
@@ -349,7 +350,7 @@ class StepLog:
         centre: np.ndarray,
         H: float,
         error: np.ndarray | None,
-        result: StepResult | FusedResult,
+        result: StepResult | FusedResult | FusedStackResult,
         ee_pose: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """Store sample ``k`` from its values.

@@ -36,7 +36,7 @@ def evaluate(
     p0: np.ndarray | None = None,
     R0: np.ndarray | None = None,
     xdot: np.ndarray | None = None,
-) -> tuple[ControlContext, np.ndarray]:
+) -> tuple[ControlContext, np.ndarray | None]:
     """The :class:`ControlContext` of one step at ``q``, and the task pose error.
 
     Args:
@@ -65,11 +65,13 @@ def evaluate(
             stack=stack, q_box=robot.box_coordinates(q),
         )  # fmt: skip
         return ctx, None
+    task = scenario.task
+    assert task is not None  # a scenario has a task or a stack
     if p0 is None or R0 is None:
-        p_now, _ = scenario.task.desired_pose(t, np.zeros(3), np.eye(3))
+        p_now, _ = task.desired_pose(t, np.zeros(3), np.eye(3))
         p0 = kin.ee_position - p_now
-        R0 = pin.exp3(-scenario.task.velocity[3:] * t) @ kin.ee_rotation
-    error = scenario.task.error(t, kin, p0, R0)
+        R0 = pin.exp3(-task.velocity[3:] * t) @ kin.ee_rotation
+    error = task.error(t, kin, p0, R0)
     ctx = ControlContext(
         step=step,
         t=t,
@@ -78,7 +80,7 @@ def evaluate(
         kin=kin,
         pairs=pairs,
         potential=potential,
-        xdot=scenario.task.command(t, error) if xdot is None else np.asarray(xdot, dtype=float),
+        xdot=task.command(t, error) if xdot is None else np.asarray(xdot, dtype=float),
         q_min=robot.box_lower,
         q_max=robot.box_upper,
         qdot_max=robot.qdot_max,
@@ -182,17 +184,17 @@ def simulate(
             tick = time.perf_counter()
             progress(k + 1, n + 1)  # samples done, of all samples
             progress_time += time.perf_counter() - tick  # not the controller's time
-    if scenario.task is not None:
-        log.fill_errors(lambda t, p, R: scenario.task.pose_error(t, p, R, p0, R0))  # deferred ones, in the wall time
+    task = scenario.task
+    if task is not None:
+        log.fill_errors(lambda t, p, R: task.pose_error(t, p, R, p0, R0))  # deferred ones, in the wall time
     wall = time.perf_counter() - start - progress_time
-    result = log.finish(scenario.name, controller.name, controller.mode, wall, stopped)
-    result = replace(result, compile_time=compile_time)
+    run = replace(log.finish(scenario.name, controller.name, controller.mode, wall, stopped), compile_time=compile_time)
     moving = scenario.pairs.moving
     if not moving:
-        return result
+        return run
     # Where the moving obstacles were at each sample (for the record; outside the timed loop).
-    position = np.array([scenario.pairs.params_at(float(t))[0][list(moving), :3] for t in result.t]).reshape(
-        len(result.t), len(moving), 3
+    position = np.array([scenario.pairs.params_at(float(t))[0][list(moving), :3] for t in run.t]).reshape(
+        len(run.t), len(moving), 3
     )
     names = tuple(scenario.obstacles[o].name for o in moving)
-    return replace(result, moving_obstacles=names, obstacle_position=position)
+    return replace(run, moving_obstacles=names, obstacle_position=position)

@@ -49,8 +49,8 @@ class GradientProjection(Controller):
         """Joint velocity [rad/s] following the task (or the stack, :mod:`.null_space`) and descending H."""
         start = time.perf_counter()
         if ctx.stack is not None:
-            solved = recursive_null_space(ctx.stack.levels, ctx.potential.gradient, self.k, self.damping)
-            return StepResult(solved.qdot, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)
+            stacked = recursive_null_space(ctx.stack.levels, ctx.potential.gradient, self.k, self.damping)
+            return StepResult(stacked.qdot, sigma_min=stacked.sigma_min, solve_time=time.perf_counter() - start)
         J = ctx.kin.J
         grad = ctx.potential.gradient  # [1/rad]
         if self.fast:

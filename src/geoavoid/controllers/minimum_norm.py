@@ -34,8 +34,8 @@ class MinimumNorm(Controller):
         """Minimum-norm joint velocity [rad/s] (of the stack without potential, :mod:`.null_space`)."""
         start = time.perf_counter()
         if ctx.stack is not None:
-            solved = recursive_null_space(ctx.stack.levels, ctx.potential.gradient, 0.0, self.damping)
-            return StepResult(solved.qdot, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)
+            stacked = recursive_null_space(ctx.stack.levels, ctx.potential.gradient, 0.0, self.damping)
+            return StepResult(stacked.qdot, sigma_min=stacked.sigma_min, solve_time=time.perf_counter() - start)
         if self.fast:
             solved = apply_damped_pseudoinverse(ctx.kin.J, ctx.xdot, self.damping)
             return StepResult(solved.x, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)

@@ -137,7 +137,8 @@ class TaskStack:
         from .compiled import WIDTH, pack_pose
         from .frame import FrameTask
 
-        pose, other = [], []
+        pose: list[tuple[int, int]] = []
+        other: list[tuple[int, int]] = []
         for n, i in enumerate(self.order):
             (pose if isinstance(self.tasks[i], FrameTask) else other).append((n, i))
         self._other = [(i, int(self.task_rows[n]), int(self.task_rows[n + 1])) for n, i in other]
@@ -172,8 +173,10 @@ class TaskStack:
             for k, placement in enumerate(self._pose_refs[1]):
                 self._pose_p[k] = placement.translation
                 self._pose_R[k] = placement.rotation
-            fill_pose_tasks(data.J, self._pose_p, self._pose_R, self._pose_support, self._pose_params,
-                            self._pose_rows, self._pose_offsets, float(t), self.J, self.command, self.error)  # fmt: skip
+            fill_pose_tasks(
+                data.J, self._pose_p, self._pose_R, self._pose_support, self._pose_params, self._pose_rows,
+                self._pose_offsets, float(t), self.J, self.command, self.error,
+            )  # fmt: skip
         for i, a, b in self._other:
             self.tasks[i].fill(robot, q, t, self.J[a:b], self.command[a:b], self.error[a:b])
 
