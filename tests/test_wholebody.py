@@ -255,3 +255,57 @@ def test_fused_stack_step_and_compiled_context_equal_the_plain_path(tmp_path):
         assert np.abs(a.task_residual - b.task_residual).max() < 1e-10
         assert np.nanmax(np.abs(a.task_linear_error - b.task_linear_error)) < 1e-10
         assert (a.level_met == b.level_met).all() and list(a.status) == list(b.status)
+
+
+def test_compare_writes_the_task_figures_of_a_stack(tmp_path):
+    from geoavoid.cli import main
+
+    data = _read(CONFIGS / "talos_bimanual.yaml")
+    data["simulation"]["duration"] = 0.2
+    _write(tmp_path, data, "talos.yaml")
+    comparison = {"name": "wb", "units": "m", "scenarios": ["talos.yaml"], "solvers": ["daqp"],
+                  "influence_distance": 0.1, "controllers": data["controllers"][1:]}  # fmt: skip
+    path = _write(tmp_path, comparison, "compare.yaml")
+    assert main(["compare", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert (tmp_path / "out" / "tasks_talos_bimanual.png").stat().st_size > 10_000  # the config's name
+    assert (tmp_path / "out" / "distances_talos_bimanual.png").is_file()
+
+
+def test_free_flyer_base_is_integrated_on_its_manifold(tmp_path):
+    """Talos on a floating base: 6 base velocities with speed limits only, the quaternion stays unit."""
+    data = _read(CONFIGS / "talos_bimanual.yaml")
+    data["robot"]["urdf"]["root_joint"] = "free_flyer"
+    data["simulation"]["initial_joints"] = [0, 0, 1.0, 0, 0, 0, 1] + data["simulation"]["initial_joints"]
+    data["simulation"]["duration"] = 0.5
+    data["tasks"].append({"name": "base", "kind": "frame", "frame": "base_link", "priority": 1,
+                          "velocity": [0.1, 0, 0, 0, 0, 0.2], "feedback_gain": 2.0})  # fmt: skip
+    path = _write(tmp_path, data)
+    cfg = load_config(path)
+    scenario = build_scenario(cfg, path)
+    robot = scenario.robot
+    assert (robot.nq, robot.nv) == (25, 24)
+    assert np.all(robot.box_lower[:6] <= -1e9) and np.all(robot.box_upper[:6] >= 1e9)
+    for controller in build_controllers(cfg, path, robot.nv):
+        run = simulate(scenario, controller)
+        assert np.abs(np.linalg.norm(run.q[:, 3:7], axis=1) - 1).max() < 1e-9, controller.name
+        assert 0.04 < run.q[-1, 0] < 0.06, controller.name  # the base moved 0.05 m along x (0.1 m/s for 0.5 s)
+        assert run.level_met[:, 0].mean() > 0.9, controller.name
+
+
+def test_urdf_meshes_are_skipped_with_a_warning_that_names_them(tmp_path):
+    data = _read(CONFIGS / "talos_bimanual.yaml")
+    data["robot"]["links"].append({"from_urdf_collision": True})
+    data["robot"].pop("self_collision")
+    data["robot"].pop("srdf")
+    data["simulation"]["duration"] = 0.05
+    path = _write(tmp_path, data)
+    cfg = load_config(path)
+    scenario = build_scenario(cfg, path)
+    skipped = scenario.robot.skipped_geometries
+    assert len(skipped) > 10  # Talos's collision model is mostly meshes
+    names = scenario.robot.link_names
+    assert names[:4] == ("wrist_left_ft_link_0", "wrist_left_ft_tool_link_0", "wrist_right_ft_link_0",
+                         "wrist_right_ft_tool_link_0")  # its four cylinders, before the hand-written links  # fmt: skip
+    assert names[4:] == tuple(lk["name"] for lk in data["robot"]["links"][:-1])
+    warnings = [w for w in load_warnings(cfg, scenario, path) if "from_urdf_collision skipped" in w]
+    assert len(warnings) == 1 and skipped[0] in warnings[0]

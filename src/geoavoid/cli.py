@@ -12,6 +12,7 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,7 @@ from .exceptions import ConfigError, GeoavoidError
 from .files import atomic_write, write_json, write_text
 from .output import versions, write_run
 from .progress import Progress
-from .report import plot_gaps, summary_table
+from .report import plot_gaps, plot_tasks, summary_table
 from .simulation import simulate
 from .view import load_run, write_scene_html
 
@@ -64,6 +65,10 @@ def _series_path(out_dir: Path, key: tuple[str, ...]) -> Path:
 def _save_series(path: Path, result: Any) -> None:
     def write(tmp: str) -> None:
         with open(tmp, "wb") as f:
+            tasks = {}
+            if result.task_names:  # a task stack: its errors and levels met, for tasks_<scenario>.png
+                tasks = {"task_linear_error": result.task_linear_error, "task_angular_error": result.task_angular_error,
+                         "level_met": result.level_met}  # fmt: skip
             np.savez(
                 f,
                 t=result.t,
@@ -71,6 +76,7 @@ def _save_series(path: Path, result: Any) -> None:
                 gap=result.gap,
                 solve_time=result.solve_time,
                 pair_names=np.array(result.pair_names),
+                **tasks,
             )
 
     atomic_write(path, write)
@@ -167,6 +173,9 @@ def compare(config: str, out: str | None, quiet: bool = False) -> int:
                 {name: (data["t"], data["gap"]) for name, data in series.items()},
                 out_dir / f"distances_{scenario_name}.png",
             )  # fmt: skip
+        if scenario.stack is not None and series and all("level_met" in d for d in series.values()):
+            runs = [SimpleNamespace(controller=name, **data) for name, data in series.items()]
+            plot_tasks(scenario, runs, out_dir / f"tasks_{scenario_name}.png")  # type: ignore[arg-type]
     if solve_times:
         plot_solve_times({k: np.concatenate(v) for k, v in solve_times.items()}, out_dir / "solve_times.png")
     write_text(out_dir / "report.md", report_markdown(comparison, ordered, versions()))

@@ -694,9 +694,9 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
         if not urdf.is_file():
             raise ConfigError(str(path), "robot.urdf.path", f"file {str(urdf)!r} not found")
         collision = any(isinstance(lk, URDFCollisionLinksConfig) for lk in rc.links)
-        package_dirs = [urdf.parent, *urdf.parents]
+        package_dirs = [urdf.parent, *urdf.parents]  # package://<name>/... resolves in any of them
         return Robot.from_urdf(urdf, links, rc.end_effector, rc.urdf.locked_joints, root_joint=rc.urdf.root_joint,
-                               collision_capsules=collision, package_dirs=package_dirs[:4])  # fmt: skip
+                               collision_capsules=collision, package_dirs=package_dirs)  # fmt: skip
     except UnknownFrame as err:
         keys = [f"robot.links[{i}].{end}" for i, lk in enumerate(rc.links) for end in ("start", "end")
                 if isinstance(lk, LinkConfig) and _frame_of(getattr(lk, end)) == err.frame]  # fmt: skip
