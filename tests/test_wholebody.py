@@ -309,3 +309,18 @@ def test_urdf_meshes_are_skipped_with_a_warning_that_names_them(tmp_path):
     assert names[4:] == tuple(lk["name"] for lk in data["robot"]["links"][:-1])
     warnings = [w for w in load_warnings(cfg, scenario, path) if "from_urdf_collision skipped" in w]
     assert len(warnings) == 1 and skipped[0] in warnings[0]
+
+
+def test_a_stack_scenario_pickles_and_runs_the_same(tmp_path):
+    """What a Dask worker receives: the scenario pickled, its Pinocchio references taken again."""
+    import pickle
+
+    data = _read(CONFIGS / "talos_bimanual.yaml")
+    data["simulation"]["duration"] = 0.3
+    path = _write(tmp_path, data)
+    cfg = load_config(path)
+    scenario = build_scenario(cfg, path)
+    controller = build_controllers(cfg, path, scenario.robot.nv)[1]
+    a = simulate(scenario, controller)
+    b = simulate(pickle.loads(pickle.dumps(scenario)), controller)
+    assert np.abs(a.q - b.q).max() == 0.0 and np.abs(a.task_residual - b.task_residual).max() == 0.0

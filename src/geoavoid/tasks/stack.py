@@ -81,6 +81,12 @@ class TaskStack:
         self.priorities = tuple(priorities)
         self.level_tasks = tuple(tuple(i for i, t in enumerate(self.tasks) if t.priority == p) for p in priorities)
 
+    def __getstate__(self) -> dict:
+        """Copies and pickles leave out the references into ``data.oMf`` (taken again on the next fill)."""
+        state = self.__dict__.copy()
+        state["_pose_refs"] = (None, [])
+        return state
+
     @property
     def names(self) -> tuple[str, ...]:
         """Task names, in order."""
