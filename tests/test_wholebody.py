@@ -324,3 +324,18 @@ def test_a_stack_scenario_pickles_and_runs_the_same(tmp_path):
     a = simulate(scenario, controller)
     b = simulate(pickle.loads(pickle.dumps(scenario)), controller)
     assert np.abs(a.q - b.q).max() == 0.0 and np.abs(a.task_residual - b.task_residual).max() == 0.0
+
+
+def test_the_printed_table_shows_the_closest_pairs_of_a_large_scene(tmp_path):
+    from geoavoid.report import TABLE_CLOSEST, summary_table
+
+    data = _read(CONFIGS / "talos_bimanual.yaml")
+    data["simulation"]["duration"] = 0.1
+    _, runs = _run(_write(tmp_path, data))
+    text = summary_table(list(runs.values()))
+    for name, run in runs.items():
+        rows = [line for line in text.splitlines() if line.startswith(name + " ") and " mm " in line]
+        closest = sorted(run.pair_names, key=lambda p: run.gap[:, run.pair_names.index(p)].min())[:TABLE_CLOSEST]
+        assert [line.split()[1] for line in rows] == closest
+        assert f"its {TABLE_CLOSEST} closest of 33 pairs" in text
+    assert "a task stack: max ee err is its first task's" in text

@@ -249,26 +249,53 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
     return _save(fig, path)
 
 
+#: With more pairs than this, the table shows each controller's closest ones only.
+TABLE_PAIRS = 12
+#: How many of the closest pairs it then shows.
+TABLE_CLOSEST = 5
+
+
 def summary_table(results: Sequence[SimulationResult]) -> str:
-    """A plain-text table: per controller and pair, centre distances, min gap, penetration, peak speed and task error."""
+    """A plain-text table: per controller and pair, centre distances, min gap, penetration, peak speed and task error.
+
+    With more than ``TABLE_PAIRS`` pairs, each controller shows its
+    ``TABLE_CLOSEST`` closest pairs (smallest gap first) and says how many it
+    leaves out; ``summary.json`` has every pair.
+    """
+    width = max([24] + [len(name) for res in results for name in res.pair_names[:TABLE_PAIRS]])
+    if any(len(res.pair_names) > TABLE_PAIRS for res in results):  # the closest pairs only: any may be shown
+        width = max([width] + [len(name) for res in results for name in res.pair_names])
     header = (
-        f"{'controller':<22} {'pair':<24} {'centre t=0':>11} {'centre end':>11} {'min gap':>9} {'penetrates':>12}"
+        f"{'controller':<22} {'pair':<{width}} {'centre t=0':>11} {'centre end':>11} {'min gap':>9} {'penetrates':>12}"
         f" {'max|qdot|':>10} {'max ee err':>11}"
     )
     lines = [header, "-" * len(header)]
+    stacked = False
     for res in results:
         if len(res.t) == 0:
             lines.append(f"{res.controller:<22} stopped before the first step: {res.stopped}")
             continue
-        ee = float(res.ee_position_error.max()) * 1e3
-        for j, name in enumerate(res.pair_names):
+        stacked = stacked or bool(res.task_names)
+        errors = res.ee_position_error
+        ee = float(np.nanmax(errors)) * 1e3 if not np.all(np.isnan(errors)) else float("nan")
+        shown = list(range(len(res.pair_names)))
+        if len(shown) > TABLE_PAIRS:
+            shown = sorted(shown, key=lambda j: float(res.gap[:, j].min()))[:TABLE_CLOSEST]
+        for j in shown:
+            name = res.pair_names[j]
             s = res.pair_summary(j)
             first = s["first_penetration_t"]
             pen = f"from {first:.3f} s" if first is not None else "no"
             lines.append(
-                f"{res.controller:<22} {name:<24} {s['centre_distance_m']['initial'] * 1e3:>8.2f} mm"
+                f"{res.controller:<22} {name:<{width}} {s['centre_distance_m']['initial'] * 1e3:>8.2f} mm"
                 f" {s['centre_distance_m']['final'] * 1e3:>8.2f} mm {s['gap_m']['min'] * 1e3:>6.1f} mm"
                 f" {pen:>12} {res.qdot_norm.max():>10.3f} {ee:>8.2f} mm"
             )
+        if len(shown) < len(res.pair_names):
+            lines.append(f"{res.controller:<22} ... its {len(shown)} closest of {len(res.pair_names)} pairs "
+                         "(every pair in summary.json)")  # fmt: skip
     lines.append("(lengths in mm, |qdot| in rad/s; max ee err: the largest end-effector position error of the run)")
+    if stacked:
+        lines.append("(a task stack: max ee err is its first task's largest linear error, for a target task its "
+                     "distance at the start; every task's errors are in summary.json and tasks.png)")  # fmt: skip
     return "\n".join(lines)
