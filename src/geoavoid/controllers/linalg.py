@@ -98,22 +98,32 @@ def gram(J):  # noqa: ANN001, ANN201 - compiled
 
 
 @njit
-def cholesky_solve(M, v):  # noqa: ANN001, ANN201 - compiled
-    """:math:`M^{-1} v` for a symmetric positive definite M, by Cholesky; None if a pivot is not > 0."""
+def cholesky_factor(M, shift):  # noqa: ANN001, ANN201 - compiled
+    """Lower L with :math:`L L^T = M + \\mathrm{shift}\\, I` (M symmetric), or an empty array if a pivot is not > 0."""
     n = M.shape[0]
     L = np.zeros((n, n))
     for j in range(n):
-        acc = M[j, j]
+        acc = M[j, j] + shift
         for k in range(j):
             acc -= L[j, k] * L[j, k]
         if not acc > 0.0:
-            return None
+            return np.zeros((0, 0))
         L[j, j] = np.sqrt(acc)
         for i in range(j + 1, n):
             acc = M[i, j]
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             L[i, j] = acc / L[j, j]
+    return L
+
+
+@njit
+def cholesky_solve(M, v):  # noqa: ANN001, ANN201 - compiled
+    """:math:`M^{-1} v` for a symmetric positive definite M, by Cholesky; None if a pivot is not > 0."""
+    n = M.shape[0]
+    L = cholesky_factor(M, 0.0)
+    if L.shape[0] != n:
+        return None
     y = np.empty(n)
     for i in range(n):  # L y = v
         acc = v[i]

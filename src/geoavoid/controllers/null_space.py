@@ -26,7 +26,7 @@ import numpy as np
 
 from .._compiled import njit
 from ..tasks import Level
-from .linalg import METHOD_CODE, Damping, damping_mu2, gram
+from .linalg import METHOD_CODE, Damping, cholesky_factor, damping_mu2, gram
 
 #: Eigenvalues of :math:`(J_i N)(J_i N)^T` below this fraction of the largest (and of 1) are dropped when
 #: undamped: singular values below 1e-7 of the largest, where the Gram matrix's rounding starts.
@@ -58,21 +58,8 @@ def _damped_pinv(JN, method, mu, epsilon):  # noqa: ANN001, ANN202 - compiled
     mu2 = damping_mu2(sigma, method, mu, epsilon)
     cutoff = GRAM_CUTOFF * max(lam[-1], 1.0) if mu2 == 0.0 else 0.0
     if lam[0] > cutoff or mu2 > 0.0:
-        L = np.zeros((m, m))
-        ok = True
-        for j in range(m):
-            acc = G[j, j] + mu2
-            for k in range(j):
-                acc -= L[j, k] * L[j, k]
-            if not acc > 0.0:
-                ok = False
-                break
-            L[j, j] = np.sqrt(acc)
-            for i in range(j + 1, m):
-                acc = G[i, j]
-                for k in range(j):
-                    acc -= L[i, k] * L[j, k]
-                L[i, j] = acc / L[j, j]
+        L = cholesky_factor(G, mu2)
+        ok = L.shape[0] == m
         if ok:
             X = np.empty((m, nv))  # (G + mu^2 I)^-1 JN, column by column
             for c in range(nv):
