@@ -205,25 +205,10 @@ def pinocchio_floor(scenario: Scenario, steps: int, read_outputs: bool = True) -
     them out of Pinocchio costs about as much as the calls).
     """
     robot = scenario.robot
-    model, data = robot.model, robot.data
     frames = list(robot.point_frame_ids) + [robot.ee_frame_id]
-    placements = [data.oMf[f] for f in frames]  # references, as Robot keeps them: no lookup per step
-    world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     qs = simulate(replace(scenario, duration=scenario.dt * 200), MinimumNorm("mn")).q
-    times = []
-    for i in range(steps):
-        q = qs[i % len(qs)]
-        t0 = time.perf_counter()
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        for f, placement in zip(frames, placements, strict=True):
-            pin.getFrameJacobian(model, data, f, world)
-            if read_outputs:
-                placement.translation  # noqa: B018
-        if read_outputs:
-            placements[-1].rotation  # noqa: B018
-        times.append(time.perf_counter() - t0)
-    return times
+    rotations = (len(frames) - 1,) if read_outputs else ()
+    return wholebody.frames_floor(robot, frames, qs, steps, translations=read_outputs, rotations=rotations)
 
 
 def linear_solve_floor(steps: int) -> list[float]:

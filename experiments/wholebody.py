@@ -85,13 +85,17 @@ def _steps(scenario: Scenario, controller, n: int, state: dict, plain: bool = Fa
     return times, results
 
 
-def floor(scenario: Scenario, qs: np.ndarray, steps: int) -> list[float]:
-    """The Pinocchio calls and reads of one stacked step (see the module docstring)."""
-    robot = scenario.robot
+def frames_floor(robot, frames, qs: np.ndarray, steps: int, translations: bool = True, rotations=()) -> list[float]:  # noqa: ANN001
+    """Times of the Pinocchio calls of one step: joint Jacobians, placements, one frame Jacobian per frame.
+
+    With ``translations`` each frame's position is read out too, and the
+    rotation of the frames at the indices ``rotations`` (through references
+    kept from one step to the next, as ``Robot`` keeps them). ``qs``: the
+    configurations cycled through.
+    """
     model, data = robot.model, robot.data
-    frames = list(robot.point_frame_ids)
-    frames += [robot.frame_id(t.frame) for t in scenario.stack.tasks if hasattr(t, "frame")]
     placements = [data.oMf[f] for f in frames]
+    rotated = [placements[i] for i in rotations]
     world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     times = []
     for i in range(steps):
@@ -101,10 +105,20 @@ def floor(scenario: Scenario, qs: np.ndarray, steps: int) -> list[float]:
         pin.updateFramePlacements(model, data)
         for f, placement in zip(frames, placements, strict=True):
             pin.getFrameJacobian(model, data, f, world)
-            placement.translation  # noqa: B018
+            if translations:
+                placement.translation  # noqa: B018
+        for placement in rotated:
             placement.rotation  # noqa: B018
         times.append(time.perf_counter() - t0)
     return times
+
+
+def floor(scenario: Scenario, qs: np.ndarray, steps: int) -> list[float]:
+    """The Pinocchio calls and reads of one stacked step: every capsule point, every task frame (with its rotation)."""
+    robot = scenario.robot
+    frames = list(robot.point_frame_ids)
+    frames += [robot.frame_id(t.frame) for t in scenario.stack.tasks if hasattr(t, "frame")]
+    return frames_floor(robot, frames, qs, steps, rotations=range(len(frames)))
 
 
 def pink_collision_model(scenario: Scenario, q: np.ndarray):

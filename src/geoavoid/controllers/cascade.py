@@ -46,7 +46,7 @@ from typing import NamedTuple
 import numpy as np
 import qpsolvers
 
-from .._compiled import njit
+from .._compiled import njit, njit_inline
 from ..solvers import SolveOutcome
 from .rows import UNBOUNDED
 
@@ -177,6 +177,15 @@ class StageQP(NamedTuple):
     ms: int
 
 
+@njit_inline
+def _vanishes(row, tolerance):  # noqa: ANN001, ANN202 - compiled
+    """Whether every entry of ``row`` is within ``tolerance`` of 0 (a row the levels above fixed)."""
+    for value in row:
+        if abs(value) > tolerance:
+            return False
+    return True
+
+
 @njit
 def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, identity, regularization, margin,
                 tolerance):  # fmt: skip  # noqa: ANN001, ANN201 - compiled
@@ -225,10 +234,7 @@ def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, ident
         ms = nv
     elif has_box:
         for v in range(nv):
-            norm = 0.0
-            for i in range(r):
-                norm = max(norm, abs(N[v, i]))
-            if norm <= tolerance:
+            if _vanishes(N[v], tolerance):
                 continue
             rows[m - ms] = N[v]
             hi = ub[v] - x0[v]
@@ -239,12 +245,8 @@ def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, ident
     GN = G @ N
     Gx = G @ x0
     for p in range(G.shape[0]):
-        if not identity:
-            norm = 0.0
-            for i in range(r):
-                norm = max(norm, abs(GN[p, i]))
-            if norm <= tolerance:
-                continue
+        if not identity and _vanishes(GN[p], tolerance):
+            continue
         rows[m - ms] = GN[p]
         bu[m] = h[p] - Gx[p] if identity else max(h[p] - Gx[p], 0.0) + margin
         bl[m] = -1e30

@@ -15,6 +15,8 @@ import numpy as np
 
 from ..exceptions import ModelError
 from .base import Task, TaskValue
+from .compiled import WIDTH, fill_pose_tasks, pack_pose
+from .frame import FrameTask
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -140,9 +142,6 @@ class TaskStack:
 
     def _setup_pose_kernel(self, robot: Robot) -> None:
         """The pose tasks go through :func:`~geoavoid.tasks.compiled.fill_pose_tasks`; the others through ``fill``."""
-        from .compiled import WIDTH, pack_pose
-        from .frame import FrameTask
-
         pose: list[tuple[int, int]] = []
         other: list[tuple[int, int]] = []
         for n, i in enumerate(self.order):
@@ -170,8 +169,6 @@ class TaskStack:
 
     def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
         """Every task's rows at ``q`` (kinematics computed there), time ``t`` [s], into the buffers."""
-        from .compiled import fill_pose_tasks
-
         if self._pose:
             data = robot.data
             if self._pose_refs[0] is not data:  # references into data.oMf, taken again if data is replaced
