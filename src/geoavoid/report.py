@@ -17,6 +17,8 @@ from .results import SimulationResult  # noqa: E402
 from .scenario import Scenario  # noqa: E402
 
 _LINESTYLES = ["-", "--", "-.", ":"]
+#: The gap figure's legend names the line styles up to this many.
+LEGEND_STYLES = 10
 
 
 def _save(fig: plt.Figure, path: str | Path) -> Path:
@@ -45,7 +47,7 @@ def plot_gaps(
 
     ``series`` maps a controller's name to ``(t [s], gap (N, P) [m])``. Gap 0 is
     contact for every shape. Colour: the controller; line style: the pair's
-    first link (or the self pair). Pairs that no controller brings into contact
+    first link (or the self pair; listed up to LEGEND_STYLES). Pairs that no controller brings into contact
     are drawn faded. The legend stands outside the panels.
     """
     groups = _panels(pair_names, link_names)
@@ -77,7 +79,10 @@ def plot_gaps(
     for k in range(len(groups), rows * cols):
         axes[k // cols][k % cols].set_visible(False)
     handles = [plt.Line2D([], [], color=colors[i % len(colors)], linewidth=2, label=c) for i, c in enumerate(series)]
-    handles += [plt.Line2D([], [], color="0.3", linestyle=st, label=key) for key, st in styles.items()]
+    if len(styles) <= LEGEND_STYLES:
+        handles += [plt.Line2D([], [], color="0.3", linestyle=st, label=key) for key, st in styles.items()]
+    else:  # a whole-body scene: four line styles cannot tell its links apart; the CSV names every pair
+        handles.append(plt.Line2D([], [], color="0.3", label=f"line style: the pair's link ({len(styles)} kinds)"))
     handles.append(plt.Line2D([], [], color="0.3", alpha=0.35, label="faded: never in contact"))
     fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False)
     fig.suptitle(title or "surface gap of each pair (0 = contact)", fontsize=11)
