@@ -673,15 +673,17 @@ def wholebody_markdown(r: dict) -> list[str]:
         "## Whole body: Talos, configs/talos_bimanual.yaml",
         "",
         f"{robot['nv']} joints, {robot['tasks']} tasks in {robot['levels']} levels, {robot['pairs']} pairs "
-        f"({robot['self_pairs']} self pairs); each step as `simulate` takes it (the fused stack step for min-norm and "
-        "gradient projection, its compiled context and the cascade for the QP), and on the plain path. Rounds of "
-        "every mode and of Pink interleaved.",
+        f"({robot['self_pairs']} self pairs); each step as `simulate` takes it (the fused stack step in every mode: "
+        "the cascade's QPs go to daqp's C entry point from compiled code), and on the plain path (the cascade's QPs "
+        "through `daqp.solve`). Rounds of every mode and of Pink interleaved.",
         "",
         "| what | median | p95 | p99 |",
         "|---|---:|---:|---:|",
     ]
     lines += [_row(f"geoavoid {name}", s) for name, s in wb["modes"].items()]
-    lines += [_row(f"geoavoid qp_cascade: {label}", s) for label, s in wb["qp_cascade_per_qp"].items()]
+    lines += [_row(f"geoavoid qp_cascade: {label}, daqp's C call", s) for label, s in wb["qp_cascade_per_qp"].items()]
+    lines += [_row(f"geoavoid qp_cascade (plain path): {label}, daqp.solve", s)
+              for label, s in wb.get("qp_cascade_plain_per_qp", {}).items()]  # fmt: skip
     if wb["pink"]:
         lines.append(_row("Pink: 2 FrameTasks + PostureTask, SelfCollisionBarrier on every pair, daqp", wb["pink"]))
     lines.append(_row("floor: the Pinocchio calls and reads of a step", wb["floor"]))

@@ -7,10 +7,11 @@ Used by ``experiments/benchmark.py`` (``--only wholebody`` runs this part alone)
   pairs): min-norm and gradient projection with the recursive null-space
   scheme, the QP cascade on daqp with every distance row (damper form, every
   pair inside 0.08 m), each closed-loop step as ``simulate`` takes it (the
-  fused stack step, :mod:`geoavoid.fused_stack`, for min-norm and gradient
-  projection; its compiled context for the cascade), and on the plain path
-  (``evaluate`` + the controller); for the cascade the solve time of each of
-  its QPs and the number of distance rows.
+  fused stack step of :mod:`geoavoid.fused_stack` in every mode; the cascade's
+  QPs go to daqp's C entry point from compiled code), and on the plain path
+  (``evaluate`` + the controller, the cascade's QPs through ``daqp.solve``);
+  for the cascade the solve time of each of its QPs on both paths and the
+  number of distance rows.
 * floor: the Pinocchio calls such a step reads: joint Jacobians (with the
   forward kinematics), frame placements, and the Jacobian and placement of
   every capsule end point and task frame.
@@ -283,7 +284,7 @@ def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
     per_round = max(steps // rounds, 1)
     states = {name: {"q": scenario.q0.copy(), "k": 0} for name in modes}
     times: dict[str, list[float]] = {name: [] for name in modes}
-    levels: list[tuple[float, ...]] = []
+    levels: dict[str, list[tuple[float, ...]]] = {"qp_cascade": [], "qp_cascade (plain path)": []}
     rows: list[int] = []
     try:
         pink_steps = pink_steps_factory(scenario, len(scenario.pairs.names))
@@ -298,8 +299,9 @@ def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
         for name, controller in modes.items():
             t, results = _steps(scenario, controller, per_round, states[name], plain="plain" in name)
             times[name] += t
+            if name in levels:
+                levels[name] += [r.level_solve_times for r in results]
             if name == "qp_cascade":
-                levels += [r.level_solve_times for r in results]
                 rows += [len(r.active_rows) for r in results]
         if pink_steps is not None:
             pink_times += pink_steps(per_round)
@@ -315,12 +317,18 @@ def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
         "modes": {name: _stats(t) for name, t in times.items()},
         "floor": _stats(floor(scenario, qs, steps)),
         "pink": _stats(pink_times) if pink_times else None,
-        "qp_cascade_per_qp": {},
+        "qp_cascade_per_qp": _per_qp(levels["qp_cascade"]),
+        "qp_cascade_plain_per_qp": _per_qp(levels["qp_cascade (plain path)"]),
         "qp_cascade_rows": {"median": float(np.median(rows)), "max": int(np.max(rows))},
     }
+    return out
+
+
+def _per_qp(levels: list[tuple[float, ...]]) -> dict:
+    """Statistics of each QP of the cascade (level 1, level 2, ..., the final QP) over the steps."""
     depth = max(len(level) for level in levels)
+    out = {}
     for i in range(depth):
         got = [level[i] for level in levels if len(level) > i]
-        label = "final QP" if i == depth - 1 else f"level {i + 1} QP"
-        out["qp_cascade_per_qp"][label] = _stats(got)
+        out["final QP" if i == depth - 1 else f"level {i + 1} QP"] = _stats(got)
     return out

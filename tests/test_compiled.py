@@ -5,6 +5,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
+
 import geoavoid
 from geoavoid._compiled import compiled_sources, drop_stale_caches
 
@@ -32,3 +34,19 @@ def test_caches_are_dropped_when_a_compiled_source_changes(tmp_path):
     shape.write_text(shape.read_text() + "\n# edited\n")
     assert drop_stale_caches(root)  # one shape module alone changed: fused.py's kernels go too
     assert not kernel.exists() and not routine.exists() and other.exists()
+
+
+def test_the_compiled_clock_is_perf_counters_clock():
+    """clock_seconds (the fused steps' solve times) reads the clock time.perf_counter reads, to microseconds."""
+    import time
+
+    from geoavoid._compiled import clock_seconds, monotonic_clock
+
+    clock = monotonic_clock()
+    if clock is None:
+        pytest.skip("no clock_gettime in this platform's C library")
+    clock_seconds(clock)  # compile
+    before = time.perf_counter()
+    now = clock_seconds(clock)
+    after = time.perf_counter()
+    assert before - 1e-6 <= now <= after + 1e-6

@@ -133,3 +133,71 @@ def test_dense_qp_buffers_cannot_be_rebound():
         qp.f = np.ones(3)
     with pytest.raises(AttributeError):
         qp.extra = 1  # no new attributes either (slots)
+
+
+def _semidefinite_problem(rng, n, n_eq):
+    """A rank-deficient cost (the cascade's level QPs): H = A^T A with fewer rows than variables, a box, equalities."""
+    M = rng.normal(size=(max(1, n - 3), n))
+    H = M.T @ M
+    f = M.T @ rng.normal(size=len(M))
+    A = rng.normal(size=(n_eq, n))
+    bupper = np.concatenate([np.ones(n), rng.normal(size=n_eq) * 0.1])
+    blower = np.concatenate([-np.ones(n), bupper[n:]])
+    sense = np.zeros(n + n_eq, dtype=np.int32)
+    sense[n:] = 5
+    return H, f, A, bupper, blower, sense
+
+
+@needs_c
+@pytest.mark.parametrize("eps_prox", [1e-8, 0.0, -1e-6])
+def test_eps_prox_is_the_setting_daqp_solve_sets(eps_prox):
+    """DenseQP.solve and solve_in_place (from compiled code) with eps_prox equal daqp.solve with it.
+
+    On semi-definite costs, where the setting changes the iterations; most
+    solves use fewer variables than the buffers hold.
+    """
+    from geoavoid._compiled import njit
+
+    @njit
+    def compiled(handle, n, m, ms, eps):
+        return daqp_c.solve_in_place(handle, n, m, ms, eps)
+
+    rng = np.random.default_rng(11)
+    qp = daqp_c.DenseQP(8, 8 + 3)
+    differs = 0
+    for _ in range(60):
+        n, n_eq = int(rng.integers(4, 9)), int(rng.integers(0, 4))
+        problem = _semidefinite_problem(rng, n, n_eq)
+        x_ref, _, flag_ref, info = daqp.solve(*(a.copy() for a in problem), eps_prox=eps_prox)
+        _, _, _, default_info = daqp.solve(*(a.copy() for a in problem))
+        differs += default_info["iterations"] != info["iterations"]
+        H, f, A, bupper, blower, sense = problem
+        m = len(bupper)
+        for call in ("solve", "solve_in_place") if n == qp.n else ("solve_in_place",):
+            qp.handle[4][: n * n] = H.ravel()  # row-major with this solve's n
+            qp.handle[5][:n] = f
+            qp.handle[6][: len(A) * n] = A.ravel()
+            qp.bupper[:m], qp.blower[:m], qp.sense[:m] = bupper, blower, sense
+            if call == "solve":
+                flag, iterations = qp.solve(m, n, eps_prox)
+            else:
+                flag, iterations = compiled(qp.handle, n, m, n, eps_prox)
+            assert (flag, iterations) == (flag_ref, info["iterations"]), call
+            if flag_ref > 0:
+                np.testing.assert_allclose(qp.x[:n], x_ref, rtol=0, atol=1e-12)
+    if eps_prox != -1e-6:  # not the default: the setting reached daqp
+        assert differs > 0
+
+
+def test_library_refuses_defaults_that_do_not_read_back(monkeypatch):
+    """A daqp whose settings struct moved (the defaults are elsewhere) is not called through its C entry point."""
+    if daqp_c.library() is None:
+        pytest.skip("installed daqp is not in geoavoid.daqp_c.VERIFIED")
+    monkeypatch.setattr(daqp_c, "_DEFAULTS_AT", {6: 1e30, 7: -1e-6, 8: 42.0})
+    daqp_c.library.cache_clear()
+    try:
+        assert daqp_c.library() is None
+    finally:
+        monkeypatch.undo()
+        daqp_c.library.cache_clear()
+    assert daqp_c.library() is not None

@@ -155,3 +155,64 @@ def test_null_space_basis_against_the_svd():
         assert expected == 0 or np.abs(N.T @ N - np.eye(expected)).max() < 1e-12
         if m and expected:
             assert np.abs(M @ N).max() < 1e-10 * max(1.0, s[0])
+
+
+def _random_stack(rng, nv):
+    """Stack buffers of 1 to 3 levels, each of soft and hard rows (some hard only, some soft only), weighted."""
+    n_levels = int(rng.integers(1, 4))
+    dims = [int(rng.integers(1, 5)) for _ in range(n_levels)]
+    J = rng.normal(size=(sum(dims), nv))
+    x = rng.normal(size=sum(dims))
+    level_rows = np.concatenate([[0], np.cumsum(dims)]).astype(np.int64)
+    kind = rng.integers(0, 3, n_levels)  # 0 soft, 1 hard, 2 mixed
+    row_hard = np.concatenate([np.full(d, k == 1) if k < 2 else rng.random(d) < 0.5 for d, k in zip(dims, kind, strict=True)])
+    row_weight = np.sqrt(rng.uniform(0.1, 3.0, sum(dims)))
+    return J, x, level_rows, row_weight, row_hard.astype(np.bool_)
+
+
+def test_compiled_cascade_equals_solve_cascade_on_daqp():
+    """cascade_on_daqp (the fused steps') and solve_cascade with daqp.solve: the same QPs, the same answers.
+
+    Random stacks with hard, soft and mixed levels, distance rows, with and
+    without a box; where daqp fails a QP, the compiled one says so (status 1)
+    and solve_cascade, which has the failure policy, skipped or failed there too.
+    """
+    from geoavoid import daqp_c
+    from geoavoid._compiled import monotonic_clock
+    from geoavoid.controllers.cascade import cascade_on_daqp
+    from geoavoid.controllers.qp import LEVEL_EPS_PROX
+    from geoavoid.solvers import solve_daqp_layout
+    from geoavoid.tasks.stack import Level
+
+    if daqp_c.library() is None:
+        pytest.skip("installed daqp is not in geoavoid.daqp_c.VERIFIED")
+    rng = np.random.default_rng(12)
+    nv = 7
+    solved = failed = 0
+    for trial in range(150):
+        J, x, level_rows, row_weight, row_hard = _random_stack(rng, nv)
+        G = rng.normal(size=(int(rng.integers(0, 4)), nv))
+        h = rng.uniform(-0.05, 0.3, len(G))
+        box = trial % 3 != 0
+        lb, ub = (-rng.uniform(0.3, 2.0, nv), rng.uniform(0.3, 2.0, nv)) if box else (np.zeros(0), np.zeros(0))
+        w, linear = rng.uniform(0.5, 2.0, nv), rng.normal(size=nv) * 0.2
+        qp = daqp_c.DenseQP(nv, nv + len(h) + len(x))
+        qdot, status, times, _ = cascade_on_daqp(J, x, level_rows, row_weight, row_hard, w, linear, G, h, lb, ub,
+                                                 qp.handle, np.array([LEVEL_EPS_PROX, qp.default_eps_prox]),
+                                                 monotonic_clock())  # fmt: skip
+        levels = [Level(i + 1, (i,), row_weight[a:b, None] * J[a:b], row_weight[a:b] * x[a:b], row_hard[a:b])
+                  for i, (a, b) in enumerate(zip(level_rows[:-1], level_rows[1:], strict=True))]  # fmt: skip
+        reference = solve_cascade(
+            levels, np.diag(w), linear, G, h, lb if box else None, ub if box else None,
+            lambda stage, level: solve_daqp_layout(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense,
+                                                   {"eps_prox": LEVEL_EPS_PROX} if level else {}),
+        )  # fmt: skip
+        if status == 0:
+            assert reference.qdot is not None and not reference.skipped
+            assert np.abs(qdot - reference.qdot).max() == 0.0
+            assert len(times) == len(reference.level_solve_times) and np.all(times > 0)
+            solved += 1
+        else:
+            assert reference.qdot is None or reference.skipped
+            failed += 1
+    assert solved > 100 and failed > 0  # both branches met

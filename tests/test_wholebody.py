@@ -239,7 +239,7 @@ def test_point_jacobians_from_joint_jacobians_match_pinocchio(config):
 
 
 def test_fused_stack_step_and_compiled_context_equal_the_plain_path(tmp_path):
-    """Min-norm and gradient projection through the fused stack step, the cascade through its compiled context."""
+    """Every mode through the fused stack step (the cascade on daqp's C entry point) equals the plain path."""
     from geoavoid.fused_stack import FusedStackStep
 
     path = _talos(tmp_path, _read(CONFIGS / "talos_bimanual.yaml")["tasks"])
@@ -247,7 +247,7 @@ def test_fused_stack_step_and_compiled_context_equal_the_plain_path(tmp_path):
     scenario = build_scenario(cfg, path)
     for controller in build_controllers(cfg, path, scenario.robot.nv):
         fused = FusedStackStep(scenario, controller)
-        assert fused.fused == (controller.mode != "qp")
+        assert fused.fused, controller.name
         a = simulate(scenario, controller, fast=True)
         b = simulate(scenario, controller, fast=False)
         assert np.abs(a.q - b.q).max() < 1e-10, controller.name
@@ -255,6 +255,35 @@ def test_fused_stack_step_and_compiled_context_equal_the_plain_path(tmp_path):
         assert np.abs(a.task_residual - b.task_residual).max() < 1e-10
         assert np.nanmax(np.abs(a.task_linear_error - b.task_linear_error)) < 1e-10
         assert (a.level_met == b.level_met).all() and list(a.status) == list(b.status)
+
+
+@pytest.mark.parametrize("config", ["talos_bimanual", "tiago_base_and_arm", "panda_moving_obstacles"])
+def test_fused_cascade_takes_the_steps_daqp_solves_and_hands_back_the_others(config, monkeypatch):
+    """The fused cascade equals the plain cascade on the compiled context; a step daqp does not solve goes back.
+
+    Same inputs, same routines, same C solver: the same trajectory to the last
+    bit. The Panda has a sample whose level QP daqp does not solve: the plain
+    path takes it (``level_skipped``, the same reason), the fused kernel every other.
+    """
+    from geoavoid.fused_stack import FusedStackStep
+
+    path = CONFIGS / f"{config}.yaml"
+    cfg = load_config(path)
+    scenario = build_scenario(cfg, path)
+    controller = next(c for c in build_controllers(cfg, path, scenario.robot.nv) if c.mode == "qp")
+    fast = simulate(scenario, controller)
+    with monkeypatch.context() as patch:  # every step handed back: the compiled context and solve_cascade
+        patch.setattr(FusedStackStep, "_cascade", lambda self, q, P, JP: None)
+        plain = simulate(scenario, controller)
+    assert np.abs(fast.q - plain.q).max() == 0.0
+    assert list(fast.status) == list(plain.status) and list(fast.reason) == list(plain.reason)
+    assert list(fast.active_pairs) == list(plain.active_pairs)
+    fused = FusedStackStep(scenario, controller)
+    scenario.stack.start(scenario.robot, scenario.q0)
+    handed_back = [k for k in range(len(fast.t)) if fused.step(fast.q[k], float(fast.t[k])) is None]
+    assert handed_back == [k for k, status in enumerate(plain.status) if status != "ok"]
+    if config == "panda_moving_obstacles":
+        assert len(handed_back) == 1  # the level_skipped sample
 
 
 def test_compare_writes_the_task_figures_of_a_stack(tmp_path):

@@ -13,10 +13,16 @@ are dropped whenever the content of any of its modules changes
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import functools
 import hashlib
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 
 def compiled_sources(root: Path = Path(__file__).parent) -> tuple[str, ...]:
@@ -82,3 +88,37 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return f
 
     njit_inline = njit
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+@functools.cache
+def monotonic_clock() -> tuple | None:
+    """``(clock_gettime, CLOCK_MONOTONIC, timespec buffer)`` for :func:`clock_seconds`, or None where libc has none.
+
+    ``time.perf_counter`` reads the same clock on Linux; compiled code cannot
+    call it, so the fused steps time their solver calls with this one.
+    """
+    clock_id = getattr(time, "CLOCK_MONOTONIC", None)
+    name = ctypes.util.find_library("c")
+    if clock_id is None or name is None:
+        return None
+    try:
+        address = ctypes.cast(ctypes.CDLL(name).clock_gettime, ctypes.c_void_p).value
+    except (OSError, AttributeError):
+        return None
+    function = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int, ctypes.c_void_p)(address)
+    timespec = np.zeros(2, dtype=np.int64)
+    if ctypes.sizeof(_Timespec) != timespec.nbytes or function(clock_id, timespec.ctypes.data) != 0:
+        return None
+    return function, int(clock_id), timespec
+
+
+@njit
+def clock_seconds(clock):  # noqa: ANN001, ANN201 - compiled
+    """The monotonic clock of :func:`monotonic_clock` [s], from compiled code."""
+    function, clock_id, timespec = clock
+    function(clock_id, timespec.ctypes.data)
+    return timespec[0] + 1e-9 * timespec[1]

@@ -3,21 +3,28 @@ r"""daqp's C solver, ``daqp_quadprog``, on buffers allocated once.
 :func:`daqp.solve`, daqp's Python wrapper, spends about 3 µs per call on
 argument handling and fresh output arrays around a C solve of about 1 µs for
 the QPs of this library (7 variables, 6 equalities, a few rows). A
-:class:`DenseQP` keeps daqp's problem and result structs pointing at numpy
-arrays that live as long as it does; the caller writes the problem into those
-arrays (the fused kernel does so in compiled code) and :meth:`DenseQP.solve`
-calls ``daqp_quadprog`` through ctypes:
+:class:`DenseQP` keeps daqp's problem, result and settings structs in numpy
+arrays that live as long as it does, pointing at its problem buffers; the
+caller writes the problem into those buffers and either calls
+:meth:`DenseQP.solve` (through ctypes) or, from compiled code,
+:func:`solve_in_place` on :attr:`DenseQP.handle` (numba calls the C function
+itself):
 
 .. math:: \min_x \tfrac12 x^T H x + f^T x \quad \text{s.t.} \quad
           b_l \le [x_{0..m_s};\; A x] \le b_u,
 
 rows with ``sense`` 5 being equalities, exactly as :func:`daqp.solve` takes them.
+A solve may use fewer variables than the buffers hold: H and A are then read
+row-major with the smaller row length (``n`` of the solve).
 
 The struct layouts are those of daqp's ``types.h`` and ``api.h``, which are the
-same in every version of :data:`VERIFIED`; with any other daqp installed,
-:func:`library` is None and callers keep to :func:`daqp.solve`. The settings
-are daqp's defaults, written by ``daqp_default_settings`` into a buffer larger
-than the struct, so their layout is never read here.
+same in every version of :data:`VERIFIED` (headers compared); with any other
+daqp installed, :func:`library` is None and callers keep to :func:`daqp.solve`.
+The settings are daqp's defaults, written by ``daqp_default_settings``; the one
+setting changed here, ``eps_prox`` (the proximal-point weight, for
+semi-definite costs), sits after five tolerances, two ints and ``fval_bound``
+in every verified version (byte 56). :func:`library` checks that the defaults
+read back there, and refuses the library if they do not.
 """
 
 from __future__ import annotations
@@ -29,12 +36,20 @@ from importlib import metadata
 
 import numpy as np
 
+from ._compiled import njit
+
 logger = logging.getLogger(__name__)
 
-#: daqp releases whose ``DAQPProblem`` and ``DAQPResult`` match the structs below (headers compared).
+#: daqp releases whose ``DAQPProblem``, ``DAQPResult`` and the start of ``DAQPSettings`` match the layout here.
 VERIFIED = ("0.9.1", "0.10.0", "0.10.1", "0.10.2", "0.10.3", "0.11.0")
 
 _SETTINGS_BYTES = 1024  # > sizeof(DAQPSettings) (136 bytes in 0.11.0)
+#: Index of ``eps_prox`` among the settings read as doubles (byte 56), and the defaults around it.
+EPS_PROX = 7
+_DEFAULTS_AT = {6: 1e30, 7: -1e-6, 8: -1.0}  # fval_bound, eps_prox, eta_prox (constants.h)
+#: ``problem`` and ``result`` as int32 words: n, m, ms of DAQPProblem; exitflag, iter of DAQPResult.
+_N, _M, _MS = 0, 1, 2
+_EXITFLAG, _ITER = 8, 9
 
 
 class _Problem(ctypes.Structure):
@@ -72,9 +87,16 @@ class _Result(ctypes.Structure):
     ]
 
 
+assert _Problem.n.offset // 4 == _N and _Problem.m.offset // 4 == _M and _Problem.ms.offset // 4 == _MS
+assert _Result.exitflag.offset // 4 == _EXITFLAG and _Result.iter.offset // 4 == _ITER
+
+#: ``daqp_quadprog(result, problem, settings)`` as numba can call it.
+_QUADPROG = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+
+
 @functools.cache
 def library() -> ctypes.CDLL | None:
-    """The daqp extension module as a C library, or None (daqp missing or not in :data:`VERIFIED`)."""
+    """The daqp extension module as a C library, or None (daqp missing, not in :data:`VERIFIED`, or other defaults)."""
     try:
         import daqp
 
@@ -89,17 +111,23 @@ def library() -> ctypes.CDLL | None:
     lib.daqp_quadprog.restype = None
     lib.daqp_default_settings.argtypes = [ctypes.c_void_p]
     lib.daqp_default_settings.restype = None
+    settings = np.zeros(_SETTINGS_BYTES // 8)
+    lib.daqp_default_settings(settings.ctypes.data)
+    read = {i: float(settings[i]) for i in _DEFAULTS_AT}
+    if read != _DEFAULTS_AT:
+        logger.info("daqp %s: default settings %s, expected %s; daqp.solve is used", version, read, _DEFAULTS_AT)
+        return None
     return lib
 
 
 class DenseQP:
-    """daqp's problem of ``n`` variables and up to ``max_constraints`` constraints, in fixed buffers.
+    """daqp's problem of up to ``n`` variables and ``max_constraints`` constraints, in fixed buffers.
 
     daqp's problem struct holds the addresses of the buffers, so they are
     read-only attributes: write into them (``qp.f[:] = ...``), never rebind them.
 
     Args:
-        n: Number of variables.
+        n: Number of variables (the largest, when solves use fewer).
         max_constraints: Largest ``m`` (simple bounds plus rows of ``A``) to be solved.
 
     Attributes (written by the caller before :meth:`solve`):
@@ -109,9 +137,11 @@ class DenseQP:
         bupper, blower: Bounds (max_constraints,): ``ms`` simple bounds, then the rows.
         sense: daqp constraint types (max_constraints,) int32: 0 inequality, 5 equality.
         x: The solution (n,), written by :meth:`solve`.
+        default_eps_prox: daqp's default ``eps_prox`` (negative: automatic).
     """
 
-    __slots__ = ("_lib", "_buffers", "_problem", "_result", "_settings", "_args", "n", "max_constraints")
+    __slots__ = ("_lib", "_buffers", "_structs", "_problem", "_result", "_args", "n", "max_constraints", "handle",
+                 "default_eps_prox")  # fmt: skip
 
     def __init__(self, n: int, max_constraints: int) -> None:
         lib = library()
@@ -121,31 +151,44 @@ class DenseQP:
         self.n, self.max_constraints = n, max_constraints
         m = max_constraints
         self._buffers = (
-            np.zeros((n, n)),  # H
+            np.zeros(n * n),  # H, flat: row-major with the n of each solve
             np.zeros(n),  # f
-            np.zeros((m, n)),  # A
+            np.zeros(m * n),  # A, flat likewise
             np.zeros(m),  # bupper
             np.zeros(m),  # blower
             np.zeros(m, dtype=np.int32),  # sense
             np.zeros(n),  # x
             np.zeros(m),  # lam
         )
-        self._problem = _Problem(n, 0, 0, *(a.ctypes.data for a in self._buffers[:6]), None, 0, 0)
-        self._result = _Result(self._buffers[6].ctypes.data, self._buffers[7].ctypes.data)
-        self._settings = ctypes.create_string_buffer(_SETTINGS_BYTES)
-        lib.daqp_default_settings(self._settings)
-        self._args = (ctypes.addressof(self._result), ctypes.addressof(self._problem), ctypes.addressof(self._settings))
+        problem = np.zeros(ctypes.sizeof(_Problem) // 4, dtype=np.int32)
+        result = np.zeros(ctypes.sizeof(_Result) // 4, dtype=np.int32)
+        settings = np.zeros(_SETTINGS_BYTES // 8)
+        self._structs = (problem, result, settings)  # the structs' memory, as numpy arrays
+        self._problem = _Problem.from_buffer(problem)
+        self._problem.n = n
+        for name, buffer in zip(("H", "f", "A", "bupper", "blower", "sense"), self._buffers[:6], strict=True):
+            setattr(self._problem, name, buffer.ctypes.data)
+        self._result = _Result.from_buffer(result)
+        self._result.x, self._result.lam = self._buffers[6].ctypes.data, self._buffers[7].ctypes.data
+        lib.daqp_default_settings(settings.ctypes.data)
+        self.default_eps_prox = float(settings[EPS_PROX])
+        self._args = (result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
+        quadprog = _QUADPROG(ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value)
+        #: What :func:`solve_in_place` takes: the C function, the three structs and the buffers.
+        self.handle = (quadprog, problem, result, settings, *self._buffers[:7])
 
-    H = property(lambda self: self._buffers[0], doc="Cost matrix (n, n).")
+    H = property(lambda self: self._buffers[0].reshape(self.n, self.n), doc="Cost matrix (n, n).")
     f = property(lambda self: self._buffers[1], doc="Cost vector (n,).")
-    A = property(lambda self: self._buffers[2], doc="Constraint rows (max_constraints, n).")
+    A = property(lambda self: self._buffers[2].reshape(self.max_constraints, self.n), doc="Rows (max_constraints, n).")
     bupper = property(lambda self: self._buffers[3], doc="Upper bounds (max_constraints,).")
     blower = property(lambda self: self._buffers[4], doc="Lower bounds (max_constraints,).")
     sense = property(lambda self: self._buffers[5], doc="Constraint types (max_constraints,) int32.")
     x = property(lambda self: self._buffers[6], doc="The solution (n,).")
 
-    def solve(self, m: int, ms: int) -> tuple[int, int]:
+    def solve(self, m: int, ms: int, eps_prox: float | None = None) -> tuple[int, int]:
         """Solve with the first ``m`` constraints, of which the first ``ms`` are simple bounds.
+
+        ``eps_prox``: daqp's proximal weight for this solve (default: daqp's default).
 
         Returns:
             ``(exitflag, iterations)`` as daqp reports them (exitflag 1 or 2: solved); the
@@ -153,7 +196,24 @@ class DenseQP:
         """
         if not 0 <= ms <= m <= self.max_constraints or ms > self.n:
             raise ValueError(f"DenseQP.solve: need 0 <= ms <= m <= {self.max_constraints}, ms <= n; got m={m}, ms={ms}")
-        problem = self._problem
-        problem.m, problem.ms = m, ms
+        problem, result, settings = self._structs
+        problem[_N], problem[_M], problem[_MS] = self.n, m, ms
+        settings[EPS_PROX] = self.default_eps_prox if eps_prox is None else eps_prox
         self._lib.daqp_quadprog(*self._args)
-        return self._result.exitflag, self._result.iter
+        return int(result[_EXITFLAG]), int(result[_ITER])
+
+
+@njit
+def solve_in_place(handle, n, m, ms, eps_prox):  # noqa: ANN001, ANN201 - compiled
+    """:meth:`DenseQP.solve` from compiled code, on ``n`` variables: returns (exitflag, iterations).
+
+    The caller has written H (n x n, row-major) into ``handle[4]``, f into
+    ``handle[5]``, A (m - ms rows of n) into ``handle[6]``, the bounds and
+    senses into ``handle[7:10]``; the solution is in ``handle[10][:n]``.
+    The sizes are the caller's to keep within the buffers.
+    """  # pragma: no cover - compiled
+    quadprog, problem, result, settings = handle[0], handle[1], handle[2], handle[3]
+    problem[_N], problem[_M], problem[_MS] = n, m, ms
+    settings[EPS_PROX] = eps_prox
+    quadprog(result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
+    return result[_EXITFLAG], result[_ITER]

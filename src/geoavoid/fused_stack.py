@@ -1,19 +1,25 @@
-r"""The fused step of a task stack for min-norm and gradient projection.
+r"""The fused step of a task stack: min-norm, gradient projection and the QP cascade.
 
 :class:`FusedStackStep` does what :func:`~geoavoid.simulation.evaluate` and
 the controller's ``step`` do for a ``tasks:`` scenario, in one compiled call
 after the Pinocchio calls: the pair distances and gradients and eq. 16 (the
-routines of :mod:`geoavoid.fused`), the recursive null-space scheme
-(:func:`~geoavoid.controllers.null_space.stacked_null_space`, the routine the
-plain path calls), and every task's residual, error norms and level met. Only
-the Pinocchio calls, each task's rows (:meth:`~geoavoid.tasks.Task.fill`),
-the obstacle poses and the integration stay in Python.
+routines of :mod:`geoavoid.fused`); then either the recursive null-space
+scheme (:func:`~geoavoid.controllers.null_space.stacked_null_space`, the
+routine the plain path calls) or, for the QP on daqp, the box, the distance
+rows and the cascade (:func:`~geoavoid.controllers.cascade.cascade_on_daqp`:
+the stages of :func:`~geoavoid.controllers.cascade.solve_cascade` from the
+same routines, each QP handed to daqp's C entry point from compiled code);
+and every task's residual, error norms and level met. Only the Pinocchio
+calls, each task's rows (:meth:`~geoavoid.tasks.Task.fill`), the obstacle
+poses and the integration stay in Python.
 
-The QP cascade has no fused kernel (its QPs go through
-:func:`geoavoid.solvers.solve`), but :meth:`FusedStackStep.context` gives it
-the same compiled kinematics, distances and potential: the
-:class:`~geoavoid.controllers.base.ControlContext` of
-:func:`~geoavoid.simulation.evaluate`, faster.
+A step the kernel does not finish as the plain path would (a QP that daqp
+does not solve, a non-finite velocity) is handed back: the plain path takes
+it and applies the controller's failure policy. Any other QP (another
+solver, solver settings, a warm start) runs on :meth:`FusedStackStep.context`:
+the :class:`~geoavoid.controllers.base.ControlContext` of
+:func:`~geoavoid.simulation.evaluate` from the same compiled kinematics,
+distances and potential, faster.
 """
 
 from __future__ import annotations
@@ -23,10 +29,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._compiled import HAVE_NUMBA, njit
+from . import daqp_c
+from ._compiled import HAVE_NUMBA, monotonic_clock, njit
 from .collision import PairDistances
 from .controllers.base import ControlContext, Controller, FusedPlan
+from .controllers.cascade import cascade_on_daqp
+from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
+from .controllers.qp import LEVEL_EPS_PROX, unlimited
+from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
+from .exceptions import ModelError
 from .fused import _all_finite, _distances_and_potential
 from .potential import PotentialValue
 from .robot import KinematicState
@@ -35,15 +47,12 @@ from .tasks.stack import MET_ABS, MET_REL
 
 
 @njit
-def _stack_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_rows, row_weight, row_linear, k,
-                  damping, gap, centre, grad, centre_grad, witness, ff):  # fmt: skip  # pragma: no cover - compiled
-    """Distances, eq. 16, the scheme, and per task (in stack order) residual, linear and angular error; per level met.
+def _task_report(J, x, error, qdot, level_rows, task_rows, row_linear):  # pragma: no cover - compiled
+    """Per task (in stack order) residual :math:`|J_t \\dot q - \\dot x_t|`, linear and angular error; per level met.
 
-    Returns (qdot, H, sigma_min, residual (T,), linear (T,), angular (T,), met (L,), code): code 0 ok, 3 a
-    non-finite velocity.
+    Returns (residual (T,), linear (T,), angular (T,), met (L,)); a task
+    without linear (angular) rows has NaN there.
     """
-    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
-    qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, int(damping[0]), damping[1], damping[2])
     T = len(task_rows) - 1
     residual, linear, angular = np.empty(T), np.full(T, np.nan), np.full(T, np.nan)
     met_task = np.empty(T, dtype=np.bool_)
@@ -75,8 +84,57 @@ def _stack_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_r
         while task_rows[n] >= level_rows[level + 1]:
             level += 1
         met[level] = met[level] and met_task[n]
+    return residual, linear, angular, met
+
+
+@njit
+def _stack_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_rows, row_weight, row_linear, k,
+                  damping, gap, centre, grad, centre_grad, witness, ff):  # fmt: skip  # pragma: no cover - compiled
+    """Distances, eq. 16, the scheme, and per task (in stack order) residual, linear and angular error; per level met.
+
+    Returns (qdot, H, sigma_min, residual (T,), linear (T,), angular (T,), met (L,), code): code 0 ok, 3 a
+    non-finite velocity.
+    """
+    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
+    qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, int(damping[0]), damping[1], damping[2])
+    residual, linear, angular, met = _task_report(J, x, error, qdot, level_rows, task_rows, row_linear)
     code = 0 if _all_finite(qdot) else 3
     return qdot, H, sigma, residual, linear, angular, met, code
+
+
+@njit
+def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_rows, row_weight, row_linear,
+                    row_hard, k, qp_scene, q_box, gap, centre, grad, centre_grad, witness, ff, active, G, h, qp,
+                    clock):  # fmt: skip  # pragma: no cover - compiled
+    """Distances, eq. 16, the box and the distance rows, the QP cascade on daqp's C entry point, and the report.
+
+    ``qp_scene`` is (w (nv,), rows packed, limits (3, nv) or (0, nv), dt,
+    eps_prox (level QPs, final QP)). Returns (qdot, H, sigma_min, residual,
+    linear, angular, met, code, distance rows, solve times per QP [s],
+    iterations): code 0 ok, 1 a QP that daqp did not solve.
+    """
+    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
+    w, rows, limits, dt, eps_prox = qp_scene
+    nv = J.shape[1]
+    r = merge_repeated_rows(G, h, fill_distance_rows(rows, gap, grad, ff, G, h, active))
+    lb, ub = np.empty(0), np.empty(0)
+    if limits.shape[0] == 3:
+        lb, ub = np.empty(nv), np.empty(nv)
+        velocity_box(q_box, limits, dt, lb, ub)
+    qdot, code, times, iterations = cascade_on_daqp(J, x, level_rows, row_weight, row_hard, w, k * g, G[:r], h[:r],
+                                                    lb, ub, qp, eps_prox, clock)  # fmt: skip
+    a, b = level_rows[0], level_rows[1]
+    sigma = 0.0
+    if b - a <= nv:  # as the plain path: level 1's weighted rows
+        J1 = np.empty((b - a, nv))
+        for i in range(a, b):
+            for j in range(nv):
+                J1[i - a, j] = row_weight[i] * J[i, j]
+        sigma = sigma_min_of(J1)
+    residual, linear, angular, met = _task_report(J, x, error, qdot, level_rows, task_rows, row_linear)
+    if code == 0 and not _all_finite(qdot):
+        code = 3
+    return qdot, H, sigma, residual, linear, angular, met, code, r, times, iterations
 
 
 class FusedStackResult(NamedTuple):
@@ -99,6 +157,7 @@ class FusedStackResult(NamedTuple):
     slack_norm: float = 0.0
     fallback: str = ""
     reason: str = ""
+    level_solve_times: tuple[float, ...] = ()
 
 
 def why_not_stack(scenario: Scenario, controller: Controller) -> str:
@@ -111,26 +170,27 @@ def why_not_stack(scenario: Scenario, controller: Controller) -> str:
         return "numba is not installed"
     if scenario.stack is None:
         return "the scenario has the one-task shorthand (task:); geoavoid.fused runs it"
-    plan = controller.fused_plan()
+    plan = controller.fused_plan(stack=True)
     if isinstance(plan, str):
         return plan
-    if plan.kind != "solve":
-        return "a task stack's QP is a cascade of QPs: its context is fused, its solves are not"
+    if plan.kind == "qp" and monotonic_clock() is None:
+        return "this platform's C library has no clock_gettime to time the cascade's solves from compiled code"
     return ""
 
 
 class FusedStackStep:
-    """One closed-loop step of a task stack (min-norm or gradient projection), fused.
+    """One closed-loop step of a task stack (min-norm, gradient projection or the QP cascade on daqp), fused.
 
     Raises:
         ValueError: With the reason, if it does not apply (:func:`why_not_stack`).
+        ModelError: If a QP weight vector does not have one entry per joint.
     """
 
     def __init__(self, scenario: Scenario, controller: Controller) -> None:
         if not HAVE_NUMBA or scenario.stack is None:
             raise ValueError(f"{controller.name}: the fused stack step does not apply on {scenario.name}: "
                              f"{why_not_stack(scenario, controller)}")  # fmt: skip
-        plan = controller.fused_plan()
+        plan = controller.fused_plan(stack=True)
         self.fused = not why_not_stack(scenario, controller)  # step() applies; else only context()
         robot, pairs, potential = scenario.robot, scenario.pairs, scenario.potential
         self.scenario, self.stack, self.controller = scenario, scenario.stack, controller
@@ -147,6 +207,25 @@ class FusedStackStep:
         self.k = plan.k if isinstance(plan, FusedPlan) else 0.0
         self.damping = plan.damping.packed() if isinstance(plan, FusedPlan) else np.zeros(3)
         self._to_config_order = np.argsort(np.array(self.stack.order))
+        self.plan = plan if self.fused else None
+        if self.fused and plan.kind == "qp":
+            self._setup_qp(plan.settings, pairs.n_pairs)
+
+    def _setup_qp(self, s, n_pairs: int) -> None:  # noqa: ANN001 - QPSettings
+        """The QP's box, rows and daqp buffers, as the plain path builds them (``QPController._step_stack``)."""
+        robot, nv = self.scenario.robot, self.scenario.robot.nv
+        W = np.asarray(s.weight, dtype=float)
+        if W.ndim and W.shape != (nv,):
+            raise ModelError(f"{self.controller.name}: QP weight has {W.size} values for {nv} joints")
+        qdot_max = s.speed_limits(robot.qdot_max)
+        box = s.joint_limits and not unlimited(robot.box_lower, robot.box_upper, qdot_max)
+        limits = np.vstack([robot.box_lower, robot.box_upper, qdot_max]) if box else np.zeros((0, nv))
+        self._qp_scene = (np.broadcast_to(W, (nv,)).copy(), s.rows.packed(self.scenario.dt), limits,
+                          float(self.scenario.dt), np.array([LEVEL_EPS_PROX, np.nan]))  # fmt: skip
+        self._rows = (np.zeros(n_pairs, dtype=np.bool_), np.empty((n_pairs, nv)), np.empty(n_pairs))
+        self._qp: daqp_c.DenseQP | None = None  # sized on the first step (the stack's rows are known after start)
+        self._clock = monotonic_clock()
+        self._row_names: dict[bytes, tuple[str, ...]] = {}
 
     def context(self, q: np.ndarray, t: float, step: int) -> ControlContext:
         """The :class:`~geoavoid.controllers.base.ControlContext` at ``q``, time ``t`` [s], from the compiled routines.
@@ -171,11 +250,17 @@ class FusedStackStep:
         )  # fmt: skip
 
     def step(self, q: np.ndarray, t: float) -> FusedStackResult | None:
-        """The step at ``q``, time ``t`` [s]; None when the plain path must take it (a non-finite velocity)."""
+        """The step at ``q``, time ``t`` [s]; None when the plain path must take it.
+
+        The plain path takes a step whose velocity is not finite, and a QP of
+        the cascade that daqp does not solve (its failure policy applies there).
+        """
         scenario, stack = self.scenario, self.stack
         scenario.pairs.obstacle_state(t)
         P, JP, _, _, _ = scenario.robot.kinematic_arrays(q, self._kinematics)
         stack.fill(scenario.robot, q, t)
+        if self.plan is not None and self.plan.kind == "qp":
+            return self._cascade(q, P, JP)
         start = time.perf_counter()
         qdot, H, sigma, residual, linear, angular, met, code = _stack_kernel(
             P, JP, self.scene, *self._threshold, stack.J, stack.command, stack.error, stack.level_rows,
@@ -188,3 +273,37 @@ class FusedStackStep:
         back = self._to_config_order
         return FusedStackResult(qdot, self.gap.copy(), self.centre.copy(), H, sigma, residual[back], linear[back],
                                 angular[back], met, solve_time)  # fmt: skip
+
+    def _cascade(self, q: np.ndarray, P: np.ndarray, JP: np.ndarray) -> FusedStackResult | None:
+        """The QP cascade of the step, in :func:`_cascade_kernel`."""
+        stack, robot = self.stack, self.scenario.robot
+        nv, M = robot.nv, stack.J.shape[0]
+        if self._qp is None or self._qp.max_constraints != nv + len(self.gap) + M:
+            self._qp = daqp_c.DenseQP(nv, nv + len(self.gap) + M)
+            self._qp_scene[4][1] = self._qp.default_eps_prox  # the final QP: daqp's defaults, as on the plain path
+        active, G, h = self._rows
+        start = time.perf_counter()
+        qdot, H, sigma, residual, linear, angular, met, code, _, times, iterations = _cascade_kernel(
+            P, JP, self.scene, *self._threshold, stack.J, stack.command, stack.error, stack.level_rows,
+            stack.task_rows, stack.row_weight, stack.row_linear, stack.row_hard, self.plan.k, self._qp_scene,
+            robot.box_coordinates(q), self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff,
+            active, G, h, self._qp.handle, self._clock,
+        )  # fmt: skip
+        elapsed = time.perf_counter() - start
+        if code:
+            return None
+        solve_time = float(times.sum())
+        back = self._to_config_order
+        return FusedStackResult(
+            qdot, self.gap.copy(), self.centre.copy(), H, sigma, residual[back], linear[back], angular[back], met,
+            solve_time, build_time=elapsed - solve_time, iterations=int(iterations),
+            active_rows=self._active_names(active), level_solve_times=tuple(times.tolist()),
+        )  # fmt: skip
+
+    def _active_names(self, active: np.ndarray) -> tuple[str, ...]:
+        """Names of the pairs with a distance row this step (the same few sets recur: cached)."""
+        key = active.tobytes()
+        names = self._row_names.get(key)
+        if names is None:
+            names = self._row_names[key] = tuple(self.scenario.pairs.names[i] for i in np.flatnonzero(active))
+        return names

@@ -121,8 +121,11 @@ class Controller(ABC):
     def reset(self) -> None:  # noqa: B027 - optional hook
         """Forget any state kept between steps (warm starts); called before a run."""
 
-    def fused_plan(self) -> FusedPlan | str:
-        """How the fused step runs this controller, or the reason it cannot (a sentence)."""
+    def fused_plan(self, stack: bool = False) -> FusedPlan | str:
+        """How the fused step runs this controller, or the reason it cannot (a sentence).
+
+        ``stack``: the plan for a task stack (:mod:`geoavoid.fused_stack`).
+        """
         return f"controller {self.name!r} (mode {self.mode}) has no fused step"
 
     @abstractmethod

@@ -46,7 +46,8 @@ from typing import NamedTuple
 import numpy as np
 import qpsolvers
 
-from .._compiled import njit, njit_inline
+from .._compiled import clock_seconds, njit, njit_inline
+from ..daqp_c import solve_in_place
 from ..solvers import SolveOutcome
 from .rows import UNBOUNDED
 
@@ -389,3 +390,99 @@ def solve_cascade(
         if N.shape[1] == 0:
             break  # nothing left to move: the later levels and the potential cannot act
     return CascadeResult(x0, tuple(times), iterations, None, "; ".join(messages), relaxed, tuple(skipped))
+
+
+@njit
+def _level_rows(J, x, row_weight, row_hard, a, b, hard):  # noqa: ANN001, ANN202 - compiled
+    """The weighted rows ``a:b`` of the stack that are hard (``hard``) or soft: (rows (k, nv), values (k,))."""
+    k = 0
+    for i in range(a, b):
+        if row_hard[i] == hard:
+            k += 1
+    A = np.empty((k, J.shape[1]))
+    v = np.empty(k)
+    k = 0
+    for i in range(a, b):
+        if row_hard[i] == hard:
+            w = row_weight[i]
+            for j in range(J.shape[1]):
+                A[k, j] = w * J[i, j]
+            v[k] = w * x[i]
+            k += 1
+    return A, v
+
+
+@njit
+def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, w, linear, G, h, lb, ub, qp, eps_prox, clock):  # noqa: ANN001, ANN201
+    r"""The cascade of :func:`solve_cascade`, compiled, each QP solved by daqp's C entry point.
+
+    The same stages in the same order, from the same routines
+    (:func:`build_stage`, :func:`advance`), on the stack's buffers: rows
+    ``level_rows[i]:level_rows[i+1]`` of J (M, nv) and x (M,) are level i,
+    scaled by ``row_weight``, ``row_hard`` marks the hard rows. ``qp`` is
+    :attr:`geoavoid.daqp_c.DenseQP.handle` (buffers of nv variables and at
+    least nv + len(h) + M constraints); ``eps_prox`` is daqp's for the level
+    QPs and for the final QP; ``clock``: :func:`~geoavoid._compiled.monotonic_clock`.
+    There is no failure policy: a QP that daqp does not solve ends the
+    cascade with status 1 (the caller hands the step to :func:`solve_cascade`).
+
+    Returns:
+        ``(qdot (nv,), status, solve times [s] per QP solved, iterations summed)``.
+    """  # pragma: no cover - compiled
+    nv = J.shape[1]
+    x0 = np.zeros(nv)
+    N = np.eye(nv)
+    identity = True
+    n_levels = len(level_rows) - 1
+    times = np.empty(n_levels + 1)
+    solved = 0
+    iterations = 0
+    A_eq = np.zeros((0, nv))
+    b_eq = np.zeros(0)
+    H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf, x_buf = qp[4], qp[5], qp[6], qp[7], qp[8], qp[9], qp[10]
+    for level in range(n_levels + 1):
+        final = level == n_levels
+        if final:
+            A_cost, b_cost = np.zeros((0, nv)), np.zeros(0)
+        else:
+            a, b = level_rows[level], level_rows[level + 1]
+            A_hard, b_hard = _level_rows(J, x, row_weight, row_hard, a, b, True)
+            if len(b_hard):
+                A_eq = np.vstack((A_eq, A_hard))
+                b_eq = np.concatenate((b_eq, b_hard))
+            A_cost, b_cost = _level_rows(J, x, row_weight, row_hard, a, b, False)
+            if not len(b_cost):
+                continue  # hard rows only: they go on to the next QP
+        Hs, fs, As, bus, bls, senses, ms = build_stage(
+            A_cost, b_cost, A_eq, b_eq, final, w, linear, G, h, lb, ub, x0, N, identity, REGULARIZATION, MARGIN,
+            RANK_TOLERANCE,
+        )  # fmt: skip
+        n = N.shape[1]
+        m = len(bus)
+        for i in range(n):
+            f_buf[i] = fs[i]
+            for j in range(n):
+                H_buf[i * n + j] = Hs[i, j]
+        for i in range(m - ms):
+            for j in range(n):
+                A_buf[i * n + j] = As[i, j]
+        for i in range(m):
+            bu_buf[i], bl_buf[i], sense_buf[i] = bus[i], bls[i], senses[i]
+        start = clock_seconds(clock)
+        exitflag, it = solve_in_place(qp, n, m, ms, eps_prox[0] if not final else eps_prox[1])
+        times[solved] = clock_seconds(clock) - start
+        solved += 1
+        iterations += it
+        z = x_buf[:n].copy()
+        if exitflag <= 0 or not np.all(np.isfinite(z)):
+            return x0, 1, times[:solved], iterations
+        if final:
+            x0 = x0 + N @ z
+            break
+        x0, N = advance(x0, N, z, np.ascontiguousarray(np.vstack((A_eq, A_cost))), RANK_TOLERANCE)
+        identity = False
+        A_eq = np.zeros((0, nv))
+        b_eq = np.zeros(0)
+        if N.shape[1] == 0:
+            break  # nothing left to move: the later levels and the potential cannot act
+    return x0, 0, times[:solved], iterations

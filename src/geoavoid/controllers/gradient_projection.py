@@ -39,7 +39,7 @@ class GradientProjection(Controller):
         self.damping = damping or Damping()
         self.fast = fast
 
-    def fused_plan(self) -> FusedPlan | str:
+    def fused_plan(self, stack: bool = False) -> FusedPlan | str:
         """The damped solve of the fused step, unless ``fast`` is off."""
         if not self.fast:
             return f"controller {self.name!r} has fast=False (the plain path, by request)"

@@ -47,7 +47,7 @@ from .base import ControlContext, Controller, FusedPlan, StepResult
 from .cascade import StageQP, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
-from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, velocity_box
+from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, merge_repeated_rows, velocity_box
 
 __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings", "build_qp", "velocity_bounds"]
 
@@ -161,31 +161,8 @@ def distance_rows(
     G, h, active = np.empty((P, nv)), np.empty(P), np.zeros(P, dtype=np.bool_)
     r = fill_distance_rows(rows.packed(ctx.dt), pairs.gap, np.ascontiguousarray(pairs.gap_gradient),
                            pairs.feedforward, G, h, active)  # fmt: skip
-    G, h = unique_rows(G[:r], h[:r])
-    return G, h, tuple(names[i] for i in np.flatnonzero(active))
-
-
-def unique_rows(G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    r""":math:`G x \le h` with repeated rows of G merged (the smallest h kept).
-
-    Two capsules that meet an obstacle at the same point (a URDF's sphere at
-    the end of its cylinder) give the same row twice; active-set solvers
-    (daqp, quadprog) report such a degenerate set as infeasible.
-    """
-    if len(h) < 2:
-        return G, h
-    seen: dict[bytes, int] = {}
-    keep: list[int] = []
-    bound = h.copy()
-    for i, row in enumerate(np.round(G, 12)):
-        j = seen.setdefault(row.tobytes(), i)
-        if j == i:
-            keep.append(i)
-        else:
-            bound[j] = min(bound[j], h[i])
-    if len(keep) == len(h):
-        return G, h
-    return G[keep], bound[keep]
+    r = merge_repeated_rows(G, h, r)  # repeated rows (see there) make active-set solvers fail
+    return G[:r], h[:r], tuple(names[i] for i in np.flatnonzero(active))
 
 
 @functools.lru_cache(maxsize=64)
@@ -270,8 +247,12 @@ class QPController(Controller):
         if self._osqp is not None:
             self._osqp = PersistentOSQP(self.settings.solver_settings)
 
-    def fused_plan(self) -> FusedPlan | str:
-        """The fused QP needs daqp's C entry point, cold started, default settings and a hard task."""
+    def fused_plan(self, stack: bool = False) -> FusedPlan | str:
+        """The fused QP needs daqp's C entry point, cold started, default settings and a hard task.
+
+        ``stack``: for a task stack's cascade, where the tasks say which rows
+        are hard (``task:`` of the settings is not read).
+        """
         from .. import daqp_c
 
         s = self.settings
@@ -280,7 +261,7 @@ class QPController(Controller):
             return f"{name} has fast=False (the plain path, by request)"
         if s.solver != "daqp":
             return f"{name} uses solver {s.solver!r}; the fused QP runs daqp only"
-        if s.task != "hard":
+        if s.task != "hard" and not stack:
             return f"{name} has a relaxed task; the fused QP has a hard task only"
         if s.solver_settings:
             return f"{name} has solver_settings {sorted(s.solver_settings)}; the fused QP runs daqp's defaults"

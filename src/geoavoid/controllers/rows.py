@@ -120,3 +120,40 @@ def fill_distance_rows(rows, gap, grad, ff, G, h, active):  # noqa: ANN001, ANN2
                 h[r] = gain * (gap[p] - d_safe) + ff[p]  # [m/s]
             r += 1
     return r
+
+
+#: Two distance rows are the same row when every entry differs by at most this [m/rad].
+SAME_ROW = 1e-12
+
+
+@njit
+def merge_repeated_rows(G, h, r):  # noqa: ANN001, ANN201 - compiled
+    r"""Merge the repeated rows among the first ``r`` of :math:`G \dot q \le h`, in place; return how many remain.
+
+    A row equal to an earlier one (every entry within ``SAME_ROW``) is dropped
+    and the earlier keeps the smaller bound. Two capsules that meet an obstacle
+    at the same point (a URDF's sphere at the end of its cylinder) give the
+    same row twice; active-set solvers (daqp, quadprog) report such a
+    degenerate set as infeasible. The kept rows stay in order.
+    """
+    kept = 0
+    for i in range(r):
+        same = -1
+        for j in range(kept):
+            equal = True
+            for v in range(G.shape[1]):
+                if abs(G[i, v] - G[j, v]) > SAME_ROW:
+                    equal = False
+                    break
+            if equal:
+                same = j
+                break
+        if same >= 0:
+            h[same] = min(h[same], h[i])
+            continue
+        if kept != i:
+            for v in range(G.shape[1]):
+                G[kept, v] = G[i, v]
+            h[kept] = h[i]
+        kept += 1
+    return kept
