@@ -146,9 +146,16 @@ def test_stack_levels_weights_and_errors(talos):
         CentreOfMassTask("c").start(no_mass, pin.neutral(no_mass.model))
 
 
-def test_compiled_pose_tasks_equal_the_python_reference(talos):
-    """TaskStack.fill (the compiled pose tasks) against each task's Python full_value (pin.log3, getFrameJacobian)."""
+@pytest.mark.parametrize("view", [True, False], ids=["placements_view", "frame_by_frame"])
+def test_compiled_pose_tasks_equal_the_python_reference(talos, view, monkeypatch):
+    """TaskStack.fill (the compiled pose and posture rows) against each task's Python full_value.
+
+    The references: pin.log3, getFrameJacobian, pin.difference. With the
+    placements read in place (placements_view) and frame by frame (its fallback).
+    """
     robot = talos
+    if not view:
+        monkeypatch.setattr(robot, "placements", lambda: None)
     rng = np.random.default_rng(11)
     q0 = _random_q(robot, rng)
     tasks = [
@@ -159,9 +166,11 @@ def test_compiled_pose_tasks_equal_the_python_reference(talos):
         PositionTask("c", "head_2_link", Trajectory(np.array([0.0, 0.0, 0.1])), priority=2, feedback_gain=1.0),
         OrientationTask("d", "arm_left_4_joint", None, [0.0, 0.5, -0.5], priority=2, components=["rx", "rz"]),
         PostureTask("e", ["torso_1_joint"], priority=3),
+        PostureTask("f", ["arm_left_4_joint", "head_1_joint"], {"head_1_joint": 0.3}, priority=3, feedback_gain=2.5),
     ]  # fmt: skip
     stack = TaskStack(tasks)
     stack.start(robot, q0)
+    assert stack._other == [] and len(stack._posture) == 3  # every row compiled
     for trial in range(20):
         q = _random_q(robot, rng)
         t = rng.uniform(0, 5)
@@ -174,6 +183,22 @@ def test_compiled_pose_tasks_equal_the_python_reference(talos):
             assert np.abs(stack.J[a:b] - J).max() < 1e-12, (trial, tasks[i].name)
             assert np.abs(stack.error[a:b] - e).max() < 1e-9, (trial, tasks[i].name)
             assert np.abs(stack.command[a:b] - x).max() < 1e-8, (trial, tasks[i].name)
+
+
+def test_placements_view_is_data_omf_in_place(talos):
+    """Every frame's rotation and translation, after each new configuration, without reading them again."""
+    from geoavoid.robot import placements_view
+
+    robot = talos
+    data = robot.model.createData()
+    view = placements_view(data)
+    assert view is not None and view.shape == (robot.model.nframes, 12) and not view.flags.writeable
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        pin.framesForwardKinematics(robot.model, data, _random_q(robot, rng))
+        for f in range(robot.model.nframes):
+            np.testing.assert_array_equal(view[f, :9].reshape(3, 3, order="F"), data.oMf[f].rotation)
+            np.testing.assert_array_equal(view[f, 9:], data.oMf[f].translation)
 
 
 def test_compiled_log3_near_zero_and_pi():

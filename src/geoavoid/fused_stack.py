@@ -257,7 +257,7 @@ class FusedStackStep:
         """
         scenario, stack = self.scenario, self.stack
         scenario.pairs.obstacle_state(t)
-        P, JP, _, _, _ = scenario.robot.kinematic_arrays(q, self._kinematics)
+        P, JP, _, _, _ = scenario.robot.kinematic_arrays(q, self._kinematics, end_effector=False)
         stack.fill(scenario.robot, q, t)
         if self.plan is not None and self.plan.kind == "qp":
             return self._cascade(q, P, JP)

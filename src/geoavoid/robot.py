@@ -45,6 +45,51 @@ def point_jacobians(J, points, support, out):  # noqa: ANN001, ANN201 - compiled
                 out[k, 2, c] = 0.0
 
 
+_EMPTY = np.zeros(0)
+_EMPTY.setflags(write=False)
+
+#: Doubles per ``pin.SE3`` in ``data.oMf``: the rotation (column-major, 9), then the translation (3).
+SE3_DOUBLES = 12
+
+
+def placements_view(data: pin.Data) -> np.ndarray | None:
+    """``data.oMf`` as one read-only array (nframes, 12) that shares Pinocchio's memory, or None.
+
+    Each row is a frame's rotation (column-major) and translation
+    (:data:`SE3_DOUBLES`); it follows every ``updateFramePlacements``, so a
+    step reads every placement in compiled code instead of one Python access
+    per frame (about 0.4 us each). ``data.oMf`` is one ``std::vector``, so
+    this holds wherever Pinocchio lays an SE3 out as 12 doubles; the layout
+    is checked here, frame by frame (addresses and values), and None returned
+    where it does not hold: callers then read frame by frame. The view does not
+    keep ``data`` alive: keep a reference to ``data`` beside it.
+    """
+    oMf = data.oMf
+    n = len(oMf)
+    if n == 0:
+        return None
+    first = oMf[0].rotation
+    base = first.ctypes.data
+    step = SE3_DOUBLES * 8
+    view = np.lib.stride_tricks.as_strided(first, shape=(n, SE3_DOUBLES), strides=(step, 8), writeable=False)
+    for i in range(n):
+        rotation, translation = oMf[i].rotation, oMf[i].translation
+        if (rotation.ctypes.data != base + i * step or translation.ctypes.data != base + i * step + 72
+                or rotation.strides != (8, 24) or translation.strides != (8,)):  # fmt: skip
+            return None
+        if not (np.array_equal(view[i, :9], rotation.ravel(order="F")) and np.array_equal(view[i, 9:], translation)):
+            return None
+    return view
+
+
+@njit
+def gather_translations(placements, frames, out):  # noqa: ANN001, ANN201 - compiled
+    """``out[k]`` = the translation [m] of frame ``frames[k]`` in ``placements`` (:func:`placements_view`)."""
+    for k in range(len(frames)):
+        f = frames[k]
+        out[k, 0], out[k, 1], out[k, 2] = placements[f, 9], placements[f, 10], placements[f, 11]
+
+
 #: What "no limit" is clamped to in the limits the controllers read (Pinocchio uses the largest double).
 _UNLIMITED = 1e10
 
@@ -282,6 +327,8 @@ class Robot:
                     joint = model.joints[j]
                     self._point_support[k, joint.idx_v : joint.idx_v + joint.nv] = True
         self._placements_of: object = None  # the data whose oMf _placements refers to (see _placements)
+        self._view_of: tuple[object, np.ndarray | None] = (None, None)  # (data, its placements_view)
+        self._point_id_array = np.array(self._point_ids, dtype=np.int64)
         self._start_index = np.array([point_names.index(lk.frame_start) for lk in self.links], int)
         self._end_index = np.array([point_names.index(lk.frame_end) for lk in self.links], int)
         self.link_radii = np.array([link.radius for link in self.links], dtype=float)
@@ -396,7 +443,7 @@ class Robot:
         return int(self.model.getFrameId(name))
 
     def kinematic_arrays(
-        self, q: np.ndarray, out: tuple[np.ndarray, np.ndarray] | None = None
+        self, q: np.ndarray, out: tuple[np.ndarray, np.ndarray] | None = None, end_effector: bool = True
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The raw outputs of the Pinocchio calls at ``q``, without the :class:`KinematicState`.
 
@@ -411,6 +458,8 @@ class Robot:
             out: Buffers ``(points (K, 3), J_points (K, 3, nv))`` to fill and
                 return instead of fresh arrays (a caller that uses them before
                 the next call saves about a microsecond).
+            end_effector: False skips the end effector's Jacobian and pose
+                (a task stack reads its own frames); they are then empty arrays.
 
         Returns:
             ``(points (K, 3), J_points (K, 3, nv), J (6, nv), ee_position (3,), ee_rotation (3, 3))``,
@@ -426,9 +475,15 @@ class Robot:
             J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
         else:  # the fused steps: the point Jacobians from the joint Jacobians, compiled (point_jacobians)
             points, J_points = out
-            for k in range(len(placements)):
-                points[k] = placements[k].translation
+            view = self.placements()
+            if view is not None:
+                gather_translations(view, self._point_id_array, points)
+            else:
+                for k in range(len(placements)):
+                    points[k] = placements[k].translation
             point_jacobians(data.J, points, self._point_support, J_points)
+        if not end_effector:
+            return points, J_points, _EMPTY, _EMPTY, _EMPTY
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, world)
         return points, J_points, J, ee.translation.copy(), ee.rotation.copy()
 
@@ -437,7 +492,16 @@ class Robot:
         state = self.__dict__.copy()
         state["_placements_of"] = None
         state.pop("_placement_refs", None)
+        state["_view_of"] = (None, None)
         return state
+
+    def placements(self) -> np.ndarray | None:
+        """:func:`placements_view` of the robot's ``data`` (taken again if ``data`` is replaced), or None."""
+        data, view = self._view_of
+        if data is not self.data:
+            self._view_of = (self.data, placements_view(self.data))  # holds data as long as the view
+            view = self._view_of[1]
+        return view
 
     def _placements(self) -> tuple[list[pin.SE3], pin.SE3]:
         """References into ``data.oMf`` for the link points and the end effector.

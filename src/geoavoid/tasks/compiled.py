@@ -1,9 +1,11 @@
-r"""The pose tasks (frame, position, orientation) of a stack evaluated in one compiled call.
+r"""The pose tasks (frame, position, orientation) and the posture rows of a stack, in one compiled call.
 
-:meth:`geoavoid.tasks.TaskStack.fill` reads each pose task's frame placement
-out of Pinocchio and calls :func:`fill_pose_tasks` once for all of them; the
-other kinds (posture, centre of mass) keep their Python ``fill``. The
-formulas are those of :mod:`geoavoid.tasks.frame`, with the frame's
+:meth:`geoavoid.tasks.TaskStack.fill` calls :func:`fill_tasks` once for all
+of them, on Pinocchio's frame placements (read in place,
+:func:`geoavoid.robot.placements_view`); the centre of mass, and a posture
+task on a joint that is not one-dof (a free-flyer, a planar base, a
+continuous joint), keep their Python ``fill``. The pose formulas are those
+of :mod:`geoavoid.tasks.frame`, with the frame's
 LOCAL_WORLD_ALIGNED Jacobian taken from the joint Jacobians Pinocchio has
 computed (WORLD frame, at the world origin):
 :math:`J = [v_c + \omega_c \times p;\ \omega_c]` over the columns that move
@@ -91,29 +93,52 @@ def log3(R):  # noqa: ANN001, ANN201 - compiled
 
 
 @njit
-def fill_pose_tasks(Jw, frame_p, frame_R, support, params, rows, offsets, t, J_out, command, error):  # noqa: ANN001, ANN201
-    """Every pose task's masked rows at time ``t`` [s] into ``J_out``, ``command`` and ``error`` (stack buffers).
+def fill_tasks(Jw, placements, frames, support, params, rows, offsets, posture, posture_values, q, t, J_out, command,
+               error):  # fmt: skip  # noqa: ANN001, ANN201
+    """Every pose task's masked rows and every compiled posture row at time ``t`` [s] into the stack buffers.
 
-    ``Jw`` (6, nv): Pinocchio's joint Jacobians (``data.J``); ``frame_p``
-    (T, 3), ``frame_R`` (T, 3, 3): each task's frame placement; ``support``
-    (T, nv): the columns that move it; ``params`` (T, WIDTH): :func:`pack_pose`;
-    ``rows`` (T, 6): the full rows kept (-1 padding); ``offsets`` (T,): the
-    task's first row in the buffers.
+    ``Jw`` (6, nv): Pinocchio's joint Jacobians (``data.J``); ``placements``
+    (F, 12): frame placements (:func:`geoavoid.robot.placements_view`) and
+    ``frames`` (T,): each pose task's row there; ``support`` (T, nv): the
+    columns that move it; ``params`` (T, WIDTH): :func:`pack_pose`; ``rows``
+    (T, 6): the full rows kept (-1 padding); ``offsets`` (T,): the task's
+    first row in the buffers. ``posture`` (R, 3): buffer row, q index and v
+    index of each posture row; ``posture_values`` (R, 2): its target
+    :math:`q^*_i` and gain K [1/s]; ``q`` (nq,) the configuration.
     """  # pragma: no cover - compiled
+    fill_pose_tasks(Jw, placements, frames, support, params, rows, offsets, t, J_out, command, error)
+    for n in range(posture.shape[0]):
+        row, iq, iv = posture[n, 0], posture[n, 1], posture[n, 2]
+        e = posture_values[n, 0] - q[iq]
+        error[row] = e
+        command[row] = 0.0 + posture_values[n, 1] * e  # the feed-forward (0) and the feedback, as Task.fill
+        for c in range(J_out.shape[1]):
+            J_out[row, c] = 0.0
+        J_out[row, iv] = 1.0
+
+
+@njit
+def fill_pose_tasks(Jw, placements, frames, support, params, rows, offsets, t, J_out, command, error):  # noqa: ANN001, ANN201
+    """Every pose task's masked rows at time ``t`` [s] into ``J_out``, ``command`` and ``error`` (see :func:`fill_tasks`)."""  # noqa: E501
     nv = Jw.shape[1]
+    frame_R = np.empty((3, 3))
     Rd = np.empty((3, 3))
     E = np.empty((3, 3))
     e = np.empty(6)
     ff = np.empty(6)
     for k in range(params.shape[0]):
         prm = params[k]
-        px, py, pz = frame_p[k, 0], frame_p[k, 1], frame_p[k, 2]
+        f = frames[k]
+        px, py, pz = placements[f, 9], placements[f, 10], placements[f, 11]
+        for i in range(3):
+            for j in range(3):
+                frame_R[i, j] = placements[f, i + 3 * j]  # column-major
         omega_f = 2.0 * math.pi * prm[10]
         s_osc = math.sin(omega_f * t) if prm[11] else 0.0
         c_osc = omega_f * math.cos(omega_f * t) if prm[11] else 0.0
         for i in range(3):
             base = prm[12 + i] if prm[15] else prm[1 + i]
-            e[i] = base + prm[4 + i] * t + prm[7 + i] * s_osc - frame_p[k, i]
+            e[i] = base + prm[4 + i] * t + prm[7 + i] * s_osc - placements[f, 9 + i]
             ff[i] = prm[4 + i] + prm[7 + i] * c_osc
         if prm[38]:
             for i in range(3):
@@ -134,7 +159,7 @@ def fill_pose_tasks(Jw, frame_p, frame_R, support, params, rows, offsets, t, J_o
                 for j in range(3):
                     Rd[i, j] = prm[16 + 3 * i + j]
             ff[3] = ff[4] = ff[5] = 0.0
-        M = Rd @ frame_R[k].T
+        M = Rd @ frame_R.T
         w = log3(M)
         e[3], e[4], e[5] = w[0], w[1], w[2]
         gain = prm[39]

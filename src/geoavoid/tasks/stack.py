@@ -15,8 +15,9 @@ import numpy as np
 
 from ..exceptions import ModelError
 from .base import Task, TaskValue
-from .compiled import WIDTH, fill_pose_tasks, pack_pose
+from .compiled import WIDTH, fill_tasks, pack_pose
 from .frame import FrameTask
+from .posture import PostureTask
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -141,11 +142,18 @@ class TaskStack:
                                self.level_rows[k + 1]].copy()) for k in range(len(self.priorities))]  # fmt: skip
 
     def _setup_pose_kernel(self, robot: Robot) -> None:
-        """The pose tasks go through :func:`~geoavoid.tasks.compiled.fill_pose_tasks`; the others through ``fill``."""
+        """Pose tasks and one-dof postures go through :func:`~geoavoid.tasks.compiled.fill_tasks`; others ``fill``."""
         pose: list[tuple[int, int]] = []
+        posture: list[tuple[int, int]] = []
         other: list[tuple[int, int]] = []
         for n, i in enumerate(self.order):
-            (pose if isinstance(self.tasks[i], FrameTask) else other).append((n, i))
+            task = self.tasks[i]
+            if isinstance(task, FrameTask):
+                pose.append((n, i))
+            elif isinstance(task, PostureTask) and np.all(robot._box_q[task._rows] >= 0):  # one-dof joints only
+                posture.append((n, i))
+            else:
+                other.append((n, i))
         self._other = [(i, int(self.task_rows[n]), int(self.task_rows[n + 1])) for n, i in other]
         self._pose = [self.tasks[i] for _, i in pose]
         T = len(pose)
@@ -155,30 +163,48 @@ class TaskStack:
             first = {"frame": 0, "position": 0, "orientation": 3}[task.kind]
             self._pose_rows[k, : task.dim] = first + task.mask
         self._pose_offsets = np.array([self.task_rows[n] for n, _ in pose], dtype=np.int64)
-        self._pose_frames = [robot.frame_id(task.frame) for task in self._pose]
+        self._pose_frames = np.array([robot.frame_id(task.frame) for task in self._pose], dtype=np.int64)
         self._pose_support = np.zeros((T, robot.nv), dtype=np.bool_)
         model = robot.model
         for k, fid in enumerate(self._pose_frames):
-            for j in model.supports[model.frames[fid].parentJoint]:
+            for j in model.supports[model.frames[int(fid)].parentJoint]:
                 if j:
                     joint = model.joints[j]
                     self._pose_support[k, joint.idx_v : joint.idx_v + joint.nv] = True
-        self._pose_p = np.zeros((T, 3))
-        self._pose_R = np.zeros((T, 3, 3))
+        # Posture rows: (buffer row, q index, v index), (target, gain).
+        table, values = [], []
+        for n, i in posture:
+            task = self.tasks[i]
+            for r, v in enumerate(task._rows):
+                iq = int(robot._box_q[v])
+                table.append((int(self.task_rows[n]) + r, iq, int(v)))
+                values.append((float(task._q_ref[iq]), task.feedback_gain))
+        self._posture = np.array(table, dtype=np.int64).reshape(-1, 3)
+        self._posture_values = np.array(values, dtype=float).reshape(-1, 2)
+        self._compiled = bool(T or len(table))
+        self._pose_placements = np.zeros((T, 12))  # where the placements are read one by one (no placements_view)
         self._pose_refs: tuple[object, list] = (None, [])
+
+    def _placements(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+        """The frame placements (F, 12) the pose tasks read, and each pose task's row there."""
+        view = robot.placements()
+        if view is not None:
+            return view, self._pose_frames
+        data = robot.data
+        if self._pose_refs[0] is not data:  # references into data.oMf, taken again if data is replaced
+            self._pose_refs = (data, [data.oMf[int(f)] for f in self._pose_frames])
+        for k, placement in enumerate(self._pose_refs[1]):
+            self._pose_placements[k, :9] = placement.rotation.ravel(order="F")
+            self._pose_placements[k, 9:] = placement.translation
+        return self._pose_placements, np.arange(len(self._pose_frames))
 
     def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
         """Every task's rows at ``q`` (kinematics computed there), time ``t`` [s], into the buffers."""
-        if self._pose:
-            data = robot.data
-            if self._pose_refs[0] is not data:  # references into data.oMf, taken again if data is replaced
-                self._pose_refs = (data, [data.oMf[f] for f in self._pose_frames])
-            for k, placement in enumerate(self._pose_refs[1]):
-                self._pose_p[k] = placement.translation
-                self._pose_R[k] = placement.rotation
-            fill_pose_tasks(
-                data.J, self._pose_p, self._pose_R, self._pose_support, self._pose_params, self._pose_rows,
-                self._pose_offsets, float(t), self.J, self.command, self.error,
+        if self._compiled:
+            placements, frames = self._placements(robot)
+            fill_tasks(
+                robot.data.J, placements, frames, self._pose_support, self._pose_params, self._pose_rows,
+                self._pose_offsets, self._posture, self._posture_values, q, float(t), self.J, self.command, self.error,
             )  # fmt: skip
         for i, a, b in self._other:
             self.tasks[i].fill(robot, q, t, self.J[a:b], self.command[a:b], self.error[a:b])
