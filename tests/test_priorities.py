@@ -216,3 +216,37 @@ def test_compiled_cascade_equals_solve_cascade_on_daqp():
             assert reference.qdot is None or reference.skipped
             failed += 1
     assert solved > 100 and failed > 0  # both branches met
+
+
+@pytest.mark.parametrize("method,mu,epsilon", [(0, 0.0, 0.0), (1, 0.05, 0.0), (2, 0.05, 0.05), (2, 0.3, 0.8)])
+def test_lower_levels_pinv_without_eigenvalues_is_the_same(method, mu, epsilon):
+    """The lower levels' damped inverse (Cholesky tests, no eigenvalues) equals the one from the eigenvalues.
+
+    Full-rank, rank-deficient and nearly singular J N, with each damping method;
+    and both give the SVD's damped pseudo-inverse, :math:`(JN)^T M^{-1}`.
+    """
+    from geoavoid.controllers.linalg import gram
+    from geoavoid.controllers.null_space import level_inverse
+
+    rng = np.random.default_rng(13)
+    for trial in range(200):
+        m, n = int(rng.integers(1, 7)), int(rng.integers(6, 12))
+        JN = rng.normal(size=(m, n)) * 10.0 ** rng.uniform(-2, 1)
+        if trial % 3 == 1 and m > 1:
+            JN[-1] = JN[0] * rng.uniform(-1, 1)  # rank deficient
+        if trial % 3 == 2:
+            U, s, Vt = np.linalg.svd(JN, full_matrices=False)
+            s[-1] = epsilon * rng.uniform(0.5, 1.5) if epsilon else 1e-9  # sigma_min near epsilon (or tiny)
+            JN = (U * s) @ Vt
+        JN = np.ascontiguousarray(JN)
+        fast, sigma = level_inverse(gram(JN), method, mu, epsilon, False)
+        reference, sigma_ref = level_inverse(gram(JN), method, mu, epsilon, True)
+        assert np.isnan(sigma) or sigma == sigma_ref
+        scale = max(1.0, np.abs(reference).max())
+        assert np.abs(fast - reference).max() <= 1e-12 * scale, (trial, m, n)
+        U, s, Vt = np.linalg.svd(JN, full_matrices=False)
+        mu2 = {0: 0.0, 1: mu**2, 2: (1 - (s[-1] / epsilon) ** 2) * mu**2 if epsilon and s[-1] < epsilon else 0.0}[method]
+        keep = s > 1e-7 * max(1.0, s[0]) if mu2 == 0.0 else np.ones(len(s), bool)
+        svd_pinv = (Vt[keep].T * (s[keep] / (s[keep] ** 2 + mu2))) @ U[:, keep].T
+        if s[-1] > 1e-6 or mu2 > 0:  # away from the cutoff, where the two may decide the rank differently
+            assert np.abs(JN.T @ reference - svd_pinv).max() <= 1e-8 * max(1.0, np.abs(svd_pinv).max()), trial

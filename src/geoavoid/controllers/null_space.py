@@ -41,79 +41,147 @@ class StackedSolve(NamedTuple):
 
 
 @njit
-def _damped_pinv(JN, method, mu, epsilon):  # noqa: ANN001, ANN202 - compiled
-    """:math:`(J N)^\\#` (nv, m) and the smallest singular value of J N (m, nv).
+def _clear_of(G, floor):  # noqa: ANN001, ANN202 - compiled
+    """Whether every eigenvalue of the symmetric G is above ``floor``: :math:`G - floor\\, I` has a Cholesky factor."""
+    return cholesky_factor(G, -floor).shape[0] == G.shape[0]
 
-    The eigenvalues of the Gram matrix give sigma_min and the damping; a full
-    rank (or damped) Gram matrix is then inverted by Cholesky,
-    :math:`(JN)^T (G + \\mu^2 I)^{-1}`; a rank-deficient undamped one through its
-    eigenvectors, dropping the directions below ``GRAM_CUTOFF``. Both are
-    the same pseudo-inverse (the Cholesky route is about 5 us cheaper on
-    these sizes).
+
+@njit
+def _spd_inverse(G, shift):  # noqa: ANN001, ANN202 - compiled
+    """:math:`(G + shift\\, I)^{-1}` by Cholesky, :math:`L^{-T} L^{-1}`; an empty array if a pivot is not > 0."""
+    m = G.shape[0]
+    L = cholesky_factor(G, shift)
+    if L.shape[0] != m:
+        return np.zeros((0, 0))
+    Li = np.zeros((m, m))  # L^-1, lower triangular
+    for j in range(m):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, m):
+            acc = 0.0
+            for k in range(j, i):
+                acc -= L[i, k] * Li[k, j]
+            Li[i, j] = acc / L[i, i]
+    inverse = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(i, m):
+                acc += Li[k, i] * Li[k, j]
+            inverse[i, j] = acc
+            inverse[j, i] = acc
+    return inverse
+
+
+@njit
+def level_inverse(G, method, mu, epsilon, need_sigma):  # noqa: ANN001, ANN201 - compiled
+    """The damped inverse of a level's Gram matrix :math:`G = (J N)(J N)^T` (m, m), and sigma_min of J N.
+
+    :math:`(G + \\mu^2 I)^{-1}`, so that :math:`(J N)^\\# = (J N)^T` times it, with
+    the damping chosen from sigma_min (the eigenvalues of G); a rank-deficient
+    undamped G gets its pseudo-inverse from its eigenvectors, dropping the
+    directions below ``GRAM_CUTOFF``. Without ``need_sigma`` (sigma_min is
+    then NaN) the eigenvalues are skipped where a Cholesky test decides the
+    damping alone: constant damping; adaptive with every eigenvalue above
+    epsilon^2 (no damping); none with every eigenvalue above the cutoff (of
+    the trace, which bounds the largest).
     """  # pragma: no cover - compiled
-    m, nv = JN.shape
-    G = gram(JN)
+    m = G.shape[0]
+    if not need_sigma and m > 0:
+        top = 0.0
+        for i in range(m):
+            top += G[i, i]
+        cutoff = GRAM_CUTOFF * max(top, 1.0)
+        mu2 = -1.0
+        if method == 1:
+            mu2 = mu * mu
+        elif method == 2 and epsilon * epsilon > cutoff and _clear_of(G, epsilon * epsilon):
+            mu2 = 0.0
+        elif method == 0 and _clear_of(G, cutoff):
+            mu2 = 0.0
+        if mu2 >= 0.0:
+            inverse = _spd_inverse(G, mu2)
+            if inverse.shape[0] == m:
+                return inverse, np.nan
     lam = np.linalg.eigvalsh(G)
     sigma = np.sqrt(max(lam[0], 0.0))
     mu2 = damping_mu2(sigma, method, mu, epsilon)
     cutoff = GRAM_CUTOFF * max(lam[-1], 1.0) if mu2 == 0.0 else 0.0
     if lam[0] > cutoff or mu2 > 0.0:
-        L = cholesky_factor(G, mu2)
-        ok = L.shape[0] == m
-        if ok:
-            X = np.empty((m, nv))  # (G + mu^2 I)^-1 JN, column by column
-            for c in range(nv):
-                for i in range(m):
-                    acc = JN[i, c]
-                    for k in range(i):
-                        acc -= L[i, k] * X[k, c]
-                    X[i, c] = acc / L[i, i]
-                for i in range(m - 1, -1, -1):
-                    acc = X[i, c]
-                    for k in range(i + 1, m):
-                        acc -= L[k, i] * X[k, c]
-                    X[i, c] = acc / L[i, i]
-            return np.ascontiguousarray(X.T), sigma
+        inverse = _spd_inverse(G, mu2)
+        if inverse.shape[0] == m:
+            return inverse, sigma
     lam, U = np.linalg.eigh(G)
     inv = np.zeros(m)
     for i in range(m):
         if lam[i] > cutoff and lam[i] + mu2 > 0.0:
             inv[i] = 1.0 / (lam[i] + mu2)
-    return JN.T @ ((U * inv) @ U.T), sigma
+    return (U * inv) @ U.T, sigma
+
+
+@njit
+def _project(v, JN, inverse, rows):  # noqa: ANN001, ANN202 - compiled
+    """:math:`N v` in place, :math:`N = I - \\sum_j (J_j N_{j-1})^T M_j^{-1} (J_j N_{j-1})` over the first ``rows``."""
+    nv = JN.shape[1]
+    s = np.empty(rows)
+    for i in range(rows):
+        acc = 0.0
+        for c in range(nv):
+            acc += JN[i, c] * v[c]
+        s[i] = acc
+    for i in range(rows):  # the inverses are block diagonal: zeros between levels
+        acc = 0.0
+        for j in range(rows):
+            acc += inverse[i, j] * s[j]
+        for c in range(nv):
+            v[c] -= JN[i, c] * acc
 
 
 @njit
 def stacked_null_space(J, x, level_rows, row_weight, g, k, method, mu, epsilon):  # noqa: ANN001, ANN201
     r"""The scheme of the module docstring, compiled: rows ``level_rows[i]:level_rows[i+1]`` of J (M, nv) and x (M,).
 
-    Each row is scaled by ``row_weight``; :math:`(J_i N)^\#` is
-    :math:`(J_i N)^T U \mathrm{diag}(1/(\lambda + \mu^2)) U^T` from the
-    eigen-decomposition :math:`(J_i N)(J_i N)^T = U \Lambda U^T`, equal to the
-    SVD form; the damping (method code, mu, epsilon) is chosen per level from
-    its smallest singular value. Returns (qdot, sigma_min of level 1).
+    Each row is scaled by ``row_weight``. The null-space matrices are never
+    formed: by induction :math:`N_i = I - \sum_{j \le i} (J_j N_{j-1})^\#
+    (J_j N_{j-1})`, with :math:`(J_j N_{j-1})^\# = (J_j N_{j-1})^T M_j^{-1}`
+    and :math:`M_j^{-1}` from :func:`level_inverse`, so :math:`N_i v` costs
+    a few products with the rows above (:func:`_project`). The damping
+    (method code, mu, epsilon) is chosen per level. Returns (qdot, sigma_min
+    of level 1).
     """  # pragma: no cover - compiled
     nv = J.shape[1]
+    M = level_rows[-1]
+    JN = np.empty((M, nv))  # each level's J_i N_{i-1}, weighted
+    inverse = np.zeros((M, M))  # each level's M_i^-1, on the diagonal
     qdot = np.zeros(nv)
-    N = np.eye(nv)
     sigma_first = np.nan
     for level in range(len(level_rows) - 1):
         a, b = level_rows[level], level_rows[level + 1]
         m = b - a
-        Jl = np.empty((m, nv))
-        xl = np.empty(m)
+        z = np.empty(m)  # x_i - J_i qdot_{i-1}
         for i in range(m):
             w = row_weight[a + i]
-            xl[i] = w * x[a + i]
-            for j in range(nv):
-                Jl[i, j] = w * J[a + i, j]
-        JN = Jl @ N
-        pinv, sigma = _damped_pinv(JN, method, mu, epsilon)
+            acc = w * x[a + i]
+            for c in range(nv):
+                JN[a + i, c] = w * J[a + i, c]
+                acc -= JN[a + i, c] * qdot[c]
+            z[i] = acc
+            if level > 0:
+                _project(JN[a + i], JN, inverse, a)  # J_i N_{i-1}, row by row (N is symmetric)
+        Mi, sigma = level_inverse(gram(JN[a:b]), method, mu, epsilon, level == 0)
         if level == 0:
             sigma_first = sigma
-        qdot = qdot + pinv @ (xl - Jl @ qdot)
-        N = N - pinv @ JN
+        for i in range(m):
+            acc = 0.0
+            for j in range(m):
+                inverse[a + i, a + j] = Mi[i, j]
+                acc += Mi[i, j] * z[j]
+            for c in range(nv):
+                qdot[c] += JN[a + i, c] * acc
     if k != 0.0:
-        qdot = qdot - k * (N @ g)
+        v = g.copy()
+        _project(v, JN, inverse, M)
+        for c in range(nv):
+            qdot[c] -= k * v[c]
     return qdot, sigma_first
 
 
