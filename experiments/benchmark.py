@@ -523,6 +523,10 @@ def wholebody_ratios(out: dict) -> dict:
         "wholebody_pink_over_qp": wb["pink"]["median_us"] / wb["modes"]["qp_cascade"]["median_us"] if wb["pink"] else None,
         "wholebody_gp_over_floor": wb["modes"]["gradient_projection"]["median_us"] / wb["floor"]["median_us"],
     }
+    if "floor_calls_only" in wb:  # the stricter floor: the calls without the reads the fused step does in place
+        ratios["wholebody_gp_over_calls_only_floor"] = (
+            wb["modes"]["gradient_projection"]["median_us"] / wb["floor_calls_only"]["median_us"]
+        )
     scaling = out.get("self_collision_scaling")
     if scaling:
         ratios["self_pairs_50_over_1_gp"] = scaling["ratio_50_over_1"]["gradient_projection"]
@@ -687,6 +691,8 @@ def wholebody_markdown(r: dict) -> list[str]:
     if wb["pink"]:
         lines.append(_row("Pink: 2 FrameTasks + PostureTask, SelfCollisionBarrier on every pair, daqp", wb["pink"]))
     lines.append(_row("floor: the Pinocchio calls and reads of a step", wb["floor"]))
+    if "floor_calls_only" in wb:
+        lines.append(_row("floor: the same calls without reading anything out", wb["floor_calls_only"]))
     lines += ["", f"Distance rows of the cascade per step: median {wb['qp_cascade_rows']['median']:.0f}, "
               f"max {wb['qp_cascade_rows']['max']}.", ""]  # fmt: skip
     sc = r.get("self_collision_scaling")

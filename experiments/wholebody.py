@@ -14,7 +14,11 @@ Used by ``experiments/benchmark.py`` (``--only wholebody`` runs this part alone)
   number of distance rows.
 * floor: the Pinocchio calls such a step reads: joint Jacobians (with the
   forward kinematics), frame placements, and the Jacobian and placement of
-  every capsule end point and task frame.
+  every capsule end point and task frame, read out frame by frame as
+  Pinocchio's Python API gives them; and the same calls without reading
+  anything out. (The fused step reads the placements in place,
+  :func:`geoavoid.robot.placements_view`, and derives the point Jacobians
+  from the joint Jacobians, so its own Pinocchio part costs less than either.)
 * Pink (``bench`` extra) on the same problem: a FrameTask per hand (the right
   one position only), a PostureTask on the torso and head joints (cost 0 on
   the arms), one weighted QP on daqp; every pair of the scene (the 17 self
@@ -114,12 +118,15 @@ def frames_floor(robot, frames, qs: np.ndarray, steps: int, translations: bool =
     return times
 
 
-def floor(scenario: Scenario, qs: np.ndarray, steps: int) -> list[float]:
-    """The Pinocchio calls and reads of one stacked step: every capsule point, every task frame (with its rotation)."""
+def floor(scenario: Scenario, qs: np.ndarray, steps: int, reads: bool = True) -> list[float]:
+    """The Pinocchio calls and reads of one stacked step: every capsule point, every task frame (with its rotation).
+
+    ``reads`` False: the calls alone, nothing read out.
+    """
     robot = scenario.robot
     frames = list(robot.point_frame_ids)
     frames += [robot.frame_id(t.frame) for t in scenario.stack.tasks if hasattr(t, "frame")]
-    return frames_floor(robot, frames, qs, steps, rotations=range(len(frames)))
+    return frames_floor(robot, frames, qs, steps, translations=reads, rotations=range(len(frames)) if reads else ())
 
 
 def pink_collision_model(scenario: Scenario, q: np.ndarray):
@@ -316,6 +323,7 @@ def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
         },  # fmt: skip
         "modes": {name: _stats(t) for name, t in times.items()},
         "floor": _stats(floor(scenario, qs, steps)),
+        "floor_calls_only": _stats(floor(scenario, qs, steps, reads=False)),
         "pink": _stats(pink_times) if pink_times else None,
         "qp_cascade_per_qp": _per_qp(levels["qp_cascade"]),
         "qp_cascade_plain_per_qp": _per_qp(levels["qp_cascade (plain path)"]),
