@@ -206,3 +206,26 @@ def test_repeated_distance_rows_are_merged_keeping_the_smaller_bound():
     np.testing.assert_array_equal(G[:r], G_in[[0, 1, 3, 4]])
     np.testing.assert_array_equal(h[:r], [0.1, 0.05, 0.4, 0.5])
     assert merge_repeated_rows(G, h, 0) == 0
+
+
+@pytest.mark.parametrize("units,scale", [("mm", 1e-3), ("m", 1.0)])
+def test_distance_row_defaults_are_the_same_length_in_either_unit(tmp_path, capsys, units, scale):
+    """Left out, influence_distance is 0.1 m and xi 0.05 m/s, in a metre file as in a millimetre one (100 m before)."""
+    from geoavoid.config import build_controllers
+
+    data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    if units == "m":  # a metre config
+        data = yaml.safe_load((CONFIGS / "talos_bimanual.yaml").read_text())
+    data["controllers"] = [{"name": "qp", "mode": "qp", "k": 1.0, "distance_rows": {"form": "damper"}}]
+    path = tmp_path / "rows.yaml"
+    path.write_text(yaml.safe_dump(data))
+    cfg = load_config(path)
+    rows = build_controllers(cfg, path)[0].settings.rows
+    assert (rows.influence_distance, rows.xi, rows.safe_distance) == (0.1, 0.05, 0.0)
+    # A safe distance beyond the default influence distance is refused, naming the key and the default.
+    data["controllers"][0]["distance_rows"]["safe_distance"] = 0.2 / scale
+    path.write_text(yaml.safe_dump(data))
+    assert main(["run", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: controllers[0].distance_rows: expected influence_distance > safe_distance" in err
+    assert "default is 0.1 m" in err

@@ -100,7 +100,7 @@ class ComparisonConfig(_Model):
         "installed"
     )
     solver_settings: dict[str, dict[Name, dict[str, SettingValue]]] = {}
-    influence_distance: Positive = 100.0
+    influence_distance: Positive | None = None  # in ``units``; left out: 0.1 m
 
 
 def load_comparison(path: str | Path) -> ComparisonConfig:
@@ -275,7 +275,8 @@ def execute(comparison: Comparison, run: Run) -> tuple[dict[str, Any], Simulatio
         row.update({c: "" for c in COLUMNS if c not in row})
         row.update({"status": "error", "error": f"{type(err).__name__}: {err}".replace("\n", " ")})
         return row, None
-    row.update(metrics(result, cfg.influence_distance * LENGTH_SCALE[cfg.units]))
+    influence = 0.1 if cfg.influence_distance is None else cfg.influence_distance * LENGTH_SCALE[cfg.units]
+    row.update(metrics(result, influence))
     return row, result
 
 

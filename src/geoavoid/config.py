@@ -36,7 +36,7 @@ from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
 from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import DistanceRows, QPController, QPSettings
-from .exceptions import ConfigError, GeoavoidError, SolverError, UnknownFrame
+from .exceptions import ConfigError, GeoavoidError, ModelError, SolverError, UnknownFrame
 from .geometry import registry
 from .geometry.motion import Static
 from .geometry.shapes import Obstacle
@@ -359,19 +359,32 @@ class GradientProjectionConfig(_Model):
 
 
 class DistanceRowsConfig(_Model):
-    """Distance inequalities of the QP; lengths in the config's units, ``xi`` in [length/s], ``gamma`` in [1/s]."""
+    """Distance inequalities of the QP; lengths in the config's units, ``xi`` in [length/s], ``gamma`` in [1/s].
+
+    ``influence_distance`` and ``xi`` left out are 0.1 m and 0.05 m/s whatever
+    the units (:class:`~geoavoid.controllers.rows.DistanceRows`'s defaults).
+    """
 
     form: Literal["none", "linearized", "damper", "cbf"] = "none"
     safe_distance: NonNegative = 0.0
-    influence_distance: Positive = 100.0
-    xi: Positive = 50.0
+    influence_distance: Positive | None = None
+    xi: Positive | None = None
     gamma: Positive = 1.0
 
     @model_validator(mode="after")
     def _ordered(self) -> DistanceRowsConfig:
-        if self.form != "none" and self.influence_distance <= self.safe_distance:
+        given = self.influence_distance
+        if self.form != "none" and given is not None and given <= self.safe_distance:
             raise ValueError("expected influence_distance > safe_distance")
         return self
+
+    def si(self, units: str) -> DistanceRows:
+        """The rows in SI units (the defaults where a value is left out); ModelError if d_in <= d_s then."""
+        scale = LENGTH_SCALE[units]
+        default = DistanceRows()
+        influence = default.influence_distance if self.influence_distance is None else self.influence_distance * scale
+        xi = default.xi if self.xi is None else self.xi * scale
+        return DistanceRows(self.form, self.safe_distance * scale, influence, xi, self.gamma)
 
 
 SettingValue = Union[bool, int, float, str]
@@ -886,8 +899,6 @@ def _damping(dc: DampingConfig) -> Damping:
 
 def qp_settings(cc: QPConfig, units: str, solver: str | None = None) -> QPSettings:
     """SI :class:`QPSettings` of a validated QP block (``solver`` overrides its solver)."""
-    scale = LENGTH_SCALE[units]
-    rows = cc.distance_rows
     return QPSettings(
         solver=solver or cc.solver,
         solver_settings=dict(cc.solver_settings),
@@ -895,9 +906,7 @@ def qp_settings(cc: QPConfig, units: str, solver: str | None = None) -> QPSettin
         weight=tuple(cc.weight) if isinstance(cc.weight, list) else cc.weight,
         task=cc.task,
         rho=cc.slack_weight,
-        rows=DistanceRows(
-            rows.form, rows.safe_distance * scale, rows.influence_distance * scale, rows.xi * scale, rows.gamma
-        ),
+        rows=cc.distance_rows.si(units),
         joint_limits=cc.joint_limits,
         on_failure=tuple(cc.on_failure),
         warm_start=cc.warm_start,
@@ -993,5 +1002,11 @@ def build_controllers(cfg: ExperimentConfig, path: str | Path = "<config>", nv: 
                 raise ConfigError(str(path), f"controllers[{i}].solver", str(err)) from None
             for name, problem in check_settings(cc.solver, dict(cc.solver_settings)):
                 raise ConfigError(str(path), f"controllers[{i}].solver_settings.{name}", problem)
+            try:
+                cc.distance_rows.si(cfg.units)
+            except ModelError:  # only with the default influence distance: a given one is checked on load
+                raise ConfigError(str(path), f"controllers[{i}].distance_rows",
+                                  "expected influence_distance > safe_distance; influence_distance is left out, "
+                                  "and its default is 0.1 m") from None  # fmt: skip
         controllers.append(build_controller(cc, cfg.units))
     return controllers
