@@ -66,3 +66,14 @@ def test_interrupted_compare_resumes(tmp_path, monkeypatch, capsys):
     assert [r["solver"] for r in rows] == ["-", "daqp", "quadprog", "osqp"]
     assert all(r["status"] == "ok" for r in rows)
     assert not [p for p in out.rglob("*.tmp")]
+
+
+def test_written_files_get_the_mode_of_a_plain_open(tmp_path):
+    """Not mkstemp's private 0o600: results are read by others (a web server, a group's analysis)."""
+    import os
+    import stat
+
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    written = write_text(tmp_path / "atomic.txt", "x")
+    assert stat.S_IMODE(os.stat(written).st_mode) == stat.S_IMODE(os.stat(plain).st_mode)
