@@ -368,3 +368,19 @@ def test_the_printed_table_shows_the_closest_pairs_of_a_large_scene(tmp_path):
         assert [line.split()[1] for line in rows] == closest
         assert f"its {TABLE_CLOSEST} closest of 33 pairs" in text
     assert "a task stack: max ee err is its first task's" in text
+
+
+def test_a_deep_copy_per_thread_runs_a_stack_scenario_as_a_serial_run():
+    """What the README says of threads: each thread its own copy.deepcopy(scenario) gives the serial result."""
+    import copy
+    from concurrent.futures import ThreadPoolExecutor
+
+    path = CONFIGS / "talos_bimanual.yaml"
+    cfg = load_config(path)
+    scenario = build_scenario(cfg, path)
+    controllers = build_controllers(cfg, path, scenario.robot.nv)
+    serial = [simulate(scenario, c) for c in controllers]
+    with ThreadPoolExecutor(3) as pool:
+        threaded = list(pool.map(lambda c: simulate(copy.deepcopy(scenario), c), controllers))
+    for a, b in zip(serial, threaded, strict=True):
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.gap, b.gap), a.controller

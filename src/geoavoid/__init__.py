@@ -15,6 +15,7 @@ from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
 from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
 from .fused import FusedResult, FusedStep
+from .fused_stack import FusedStackResult, FusedStackStep
 from .geometry import Capsule, Cylinder, Proximity, Sphere
 from .output import write_run
 from .potential import QuadraticPotential
@@ -34,6 +35,8 @@ __all__ = [
     "DistanceRows",
     "EndEffectorVelocityTask",
     "FusedResult",
+    "FusedStackResult",
+    "FusedStackStep",
     "FusedStep",
     "GeoavoidError",
     "GradientProjection",
