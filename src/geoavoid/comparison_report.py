@@ -168,8 +168,8 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
             "A solve time is the solver call on geoavoid's architecture path, the same for every run: "
             "`daqp.solve` (daqp's own Python API), OSQP set up once per problem shape and updated after, "
             "`qpsolvers.solve_problem` for the others. For the one-task `task:` configs `geoavoid run` calls "
-            "daqp's C function directly (the fused path), about 2 us faster per step; a task stack's cascade "
-            "solves through `daqp.solve` there too. See the benchmark.",
+            "daqp's C function directly (the fused path), about 2 us faster per step, and so does a task stack's "
+            "cascade (from compiled code, 3 to 7 us faster per QP). See the benchmark.",
             "",
             "| solver | shifted geometric mean [us] | ratio to best | runs | failed runs |",
             "|---|---:|---:|---:|---:|",

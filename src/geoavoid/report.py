@@ -270,19 +270,18 @@ def summary_table(results: Sequence[SimulationResult]) -> str:
     width = max([24] + [len(name) for res in results for name in res.pair_names[:TABLE_PAIRS]])
     if any(len(res.pair_names) > TABLE_PAIRS for res in results):  # the closest pairs only: any may be shown
         width = max([width] + [len(name) for res in results for name in res.pair_names])
+    stacked = any(res.level_met is not None and res.level_met.shape[1] for res in results)
+    last = [_levels_met(res) if stacked else _max_ee_error(res) for res in results]
+    last_width = max([11] + [len(x) for x in last])
     header = (
         f"{'controller':<22} {'pair':<{width}} {'centre t=0':>11} {'centre end':>11} {'min gap':>9} {'penetrates':>12}"
-        f" {'max|qdot|':>10} {'max ee err':>11}"
+        f" {'max|qdot|':>10} {'levels met' if stacked else 'max ee err':>{last_width}}"
     )
     lines = [header, "-" * len(header)]
-    stacked = False
-    for res in results:
+    for res, ee in zip(results, last, strict=True):
         if len(res.t) == 0:
             lines.append(f"{res.controller:<22} stopped before the first step: {res.stopped}")
             continue
-        stacked = stacked or bool(res.task_names)
-        errors = res.ee_position_error
-        ee = float(np.nanmax(errors)) * 1e3 if not np.all(np.isnan(errors)) else float("nan")
         shown = list(range(len(res.pair_names)))
         if len(shown) > TABLE_PAIRS:
             shown = sorted(shown, key=lambda j: float(res.gap[:, j].min()))[:TABLE_CLOSEST]
@@ -294,13 +293,27 @@ def summary_table(results: Sequence[SimulationResult]) -> str:
             lines.append(
                 f"{res.controller:<22} {name:<{width}} {s['centre_distance_m']['initial'] * 1e3:>8.2f} mm"
                 f" {s['centre_distance_m']['final'] * 1e3:>8.2f} mm {s['gap_m']['min'] * 1e3:>6.1f} mm"
-                f" {pen:>12} {res.qdot_norm.max():>10.3f} {ee:>8.2f} mm"
+                f" {pen:>12} {res.qdot_norm.max():>10.3f} {ee:>{last_width}}"
             )
         if len(shown) < len(res.pair_names):
             lines.append(f"{res.controller:<22} ... its {len(shown)} closest of {len(res.pair_names)} pairs "
                          "(every pair in summary.json)")  # fmt: skip
-    lines.append("(lengths in mm, |qdot| in rad/s; max ee err: the largest end-effector position error of the run)")
     if stacked:
-        lines.append("(a task stack: max ee err is its first task's largest linear error, for a target task its "
-                     "distance at the start; every task's errors are in summary.json and tasks.png)")  # fmt: skip
+        lines.append("(lengths in mm, |qdot| in rad/s; levels met: the samples in which each priority level was met, "
+                     "level 1 first; every task's errors are in summary.json and tasks.png)")  # fmt: skip
+    else:
+        lines.append("(lengths in mm, |qdot| in rad/s; max ee err: the largest end-effector position error of the run)")
     return "\n".join(lines)
+
+
+def _max_ee_error(res: SimulationResult) -> str:
+    """The largest end-effector position error of a run, "<x> mm"."""
+    errors = res.ee_position_error
+    ee = float(np.nanmax(errors)) * 1e3 if len(errors) and not np.all(np.isnan(errors)) else float("nan")
+    return f"{ee:.2f} mm"
+
+
+def _levels_met(res: SimulationResult) -> str:
+    """Per priority level, in how many samples it was met: "401/401 388/401"."""
+    met = res.level_met if res.level_met is not None else np.zeros((len(res.t), 0), dtype=bool)
+    return " ".join(f"{int(met[:, i].sum())}/{len(met)}" for i in range(met.shape[1]))
