@@ -234,8 +234,15 @@ def test_point_jacobians_from_joint_jacobians_match_pinocchio(config):
         plain = robot.kinematic_arrays(q)
         n = len(robot.point_frame_ids)
         fused = robot.kinematic_arrays(q, (np.empty((n, 3)), np.empty((n, 3, robot.nv))))
+        assert robot.placements() is not None  # the points were read in place
         assert np.abs(plain[0] - fused[0]).max() == 0.0
         assert np.abs(plain[1] - fused[1]).max() < 1e-13
+        robot.placements = lambda: None  # the frame-by-frame fallback (an instance attribute over the method)
+        try:
+            by_frame = robot.kinematic_arrays(q, (np.empty((n, 3)), np.empty((n, 3, robot.nv))))
+        finally:
+            del robot.placements
+        assert np.abs(plain[0] - by_frame[0]).max() == 0.0 and np.abs(plain[1] - by_frame[1]).max() < 1e-13
 
 
 def test_fused_stack_step_and_compiled_context_equal_the_plain_path(tmp_path):
