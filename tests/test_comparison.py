@@ -194,3 +194,17 @@ def test_a_solver_setting_that_the_solver_does_not_take_is_a_config_error(small_
     err = capsys.readouterr().err
     assert "solver_settings.osqp.tight.eps_abz: osqp has no setting 'eps_abz' (did you mean 'eps_abs'?)" in err
     assert not (small_config.parent / "out").exists()  # nothing ran, nothing was written
+
+
+def test_resume_never_serves_rows_of_other_geoavoid_code(small_config, tmp_path, capsys, monkeypatch):
+    """The same version with other code (a new checkout) discards every row: the results may differ."""
+    from geoavoid import _version
+
+    out = tmp_path / "out"
+    assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    capsys.readouterr()
+    monkeypatch.setattr(_version, "source_digest", lambda: "another checkout")
+    assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "discarding 4 rows of short: their inputs changed" in err and "geoavoid's version or code" in err
+    assert "resuming" not in err

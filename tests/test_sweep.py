@@ -128,3 +128,15 @@ def test_the_packaged_base_scenario_is_the_paper_config():
 
     packaged = Path(geoavoid.__file__).parent / "data" / "paper_simulation.yaml"
     assert packaged.read_text() == (CONFIGS / "paper_simulation.yaml").read_text()
+
+
+def test_a_sweep_resumed_on_other_geoavoid_code_runs_every_batch_again(small_sweep, tmp_path, monkeypatch):
+    """The same version with other code (a new checkout): no batch of the old code is served."""
+    import geoavoid.sweep as sweep_module
+
+    first = sweep(small_sweep, tmp_path / "out", serial=True)
+    again = sweep(small_sweep, tmp_path / "out", serial=True)
+    assert again["resumed_batches"] == first["batches"]
+    monkeypatch.setattr(sweep_module, "source_digest", lambda: "another checkout")
+    other = sweep(small_sweep, tmp_path / "out", serial=True)
+    assert other["resumed_batches"] == 0 and other["rows"] == first["rows"]

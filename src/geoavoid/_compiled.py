@@ -16,7 +16,6 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
-import hashlib
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,10 +23,13 @@ from typing import Any
 
 import numpy as np
 
+from ._version import modules_digest, package_modules
+
 
 def compiled_sources(root: Path = Path(__file__).parent) -> tuple[str, ...]:
     """Every module of the package (relative paths, sorted): any of them may hold compiled code."""
-    return tuple(sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")))
+    return package_modules(root)
+
 
 _STAMP = "geoavoid-numba-sources.sha256"
 
@@ -35,15 +37,13 @@ _STAMP = "geoavoid-numba-sources.sha256"
 def drop_stale_caches(root: Path = Path(__file__).parent) -> bool:
     """Delete numba's cache files under ``root`` if any of :func:`compiled_sources` changed since the last call.
 
-    The SHA-256 of the sources is kept in ``root/__pycache__``. A read-only
-    install keeps its caches (numba then caches elsewhere, and an install
-    rewrites every file). Returns whether caches were dropped.
+    The SHA-256 of the sources (:func:`~geoavoid._version.modules_digest`) is
+    kept in ``root/__pycache__``. A read-only install keeps its caches (numba
+    then caches elsewhere, and an install rewrites every file). Returns
+    whether caches were dropped.
     """
     try:
-        sha = hashlib.sha256()
-        for name in compiled_sources(root):
-            sha.update(name.encode() + b"\0" + (root / name).read_bytes())
-        digest = sha.hexdigest()
+        digest = modules_digest(root)
         stamp = root / "__pycache__" / _STAMP
         if stamp.is_file() and stamp.read_text() == digest:
             return False

@@ -125,7 +125,7 @@ def compare(config: str, out: str | None, quiet: bool = False) -> int:
         for name, count in sorted(stale.items()):
             print(
                 f"discarding {count} rows of {name}: their inputs changed (the comparison config, the scenario "
-                "config, its robot file or the package version)",
+                "config, its robot file or geoavoid's version or code)",
                 file=sys.stderr,
             )
         if done:

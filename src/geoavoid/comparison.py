@@ -147,11 +147,12 @@ class Comparison:
         """SHA-256 of everything a row of ``scenario`` depends on.
 
         The comparison config, the scenario's config, the robot file it loads
-        (URDF), and the package version: a row whose digest changed is stale.
+        (URDF), and the package (its version and its code,
+        :func:`~geoavoid._version.source_digest`): a row whose digest changed is stale.
         """
-        from ._version import __version__
+        from ._version import __version__, source_digest
 
-        sha = hashlib.sha256(__version__.encode())
+        sha = hashlib.sha256(__version__.encode() + source_digest().encode())
         for file in (Path(self.path), *self.inputs.get(scenario, ())):
             sha.update(str(file).encode() + b"\0" + file.read_bytes())
         return sha.hexdigest()

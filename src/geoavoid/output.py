@@ -14,7 +14,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from ._version import __version__
+from ._version import __version__, source_digest
 from .files import write_json, write_text
 from .report import plot_distances, plot_fig5, plot_scene, plot_tasks
 from .results import SimulationResult
@@ -36,8 +36,8 @@ _PACKAGES = (
 
 
 def versions() -> dict[str, str]:
-    """Versions of Python, geoavoid and the packages that shape the numbers."""
-    out = {"python": platform.python_version(), "geoavoid": __version__}
+    """Versions of Python, geoavoid (and the digest of its code) and the packages that shape the numbers."""
+    out = {"python": platform.python_version(), "geoavoid": __version__, "geoavoid_source": source_digest()[:16]}
     for name in _PACKAGES:
         try:
             out[name] = metadata.version(name)

@@ -37,7 +37,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ._version import __version__
+from ._version import __version__, source_digest
 from .comparison import metrics
 from .config import build_controllers, build_scenario, read_yaml, validate
 from .exceptions import ConfigError, GeoavoidError
@@ -278,7 +278,8 @@ def run_batch(base: dict, base_path: str, runs: Sequence[tuple[int, dict[str, An
 
 
 def _digest(path: str | Path, base_path: Path | None) -> str:
-    sha = hashlib.sha256(__version__.encode())
+    """SHA-256 of the sweep config, its base config and the package (version and code): what its rows depend on."""
+    sha = hashlib.sha256(__version__.encode() + source_digest().encode())
     for file in (Path(path), base_path):
         if file is not None:
             sha.update(file.read_bytes())
@@ -338,7 +339,8 @@ def sweep(
             stale = sorted(rows_dir.glob("batch_*.parquet"))
             for f in stale:
                 f.unlink()
-            logger.warning("discarded %d batches: the sweep config, its base config or the version changed", len(stale))
+            logger.warning("discarded %d batches: the sweep config, its base config or geoavoid's version or code "
+                           "changed", len(stale))
     rows_dir.mkdir(parents=True, exist_ok=True)
     write_json(state_path, {"config": str(path), "base": str(base_path or ""), "inputs_sha256": digest})
     batches = [list(enumerate(runs))[k : k + cfg.batch_size] for k in range(0, len(runs), cfg.batch_size)]
