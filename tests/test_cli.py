@@ -271,3 +271,14 @@ def test_run_and_compare_say_which_kind_of_config_they_were_given(capsys):
     assert "this is a run config (it has 'robot'); run it with geoavoid run" in capsys.readouterr().err
     assert main(["run", str(CONFIGS / "solver_comparison.yaml"), "--out", "/nonexistent/never"]) == 2
     assert "this is a comparison config (it has 'scenarios'); run it with geoavoid compare" in capsys.readouterr().err
+
+
+def test_a_closed_pipe_ends_the_run_quietly_with_its_files_written(tmp_path):
+    """`geoavoid run ... | head -0`: no traceback, the shell's code for a closed pipe, every file there."""
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "geoavoid", "run", str(CONFIGS / "paper_simulation.yaml"),
+                                "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    process.stdout.close()  # the reader leaves before the table is printed
+    _, err = process.communicate(timeout=300)
+    assert process.returncode == 141 and b"Traceback" not in err, err.decode()
+    assert (out / "summary.json").is_file() and (out / "timeseries_gradient_projection.csv").is_file()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -269,6 +270,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GeoavoidError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader of stdout left (`geoavoid run ... | head`): the files are written
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second traceback when Python flushes stdout at exit
+        return 141  # 128 + SIGPIPE, what a shell reports for a command whose pipe closed
     return 1
 
 
