@@ -119,8 +119,10 @@ def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
                 for i in range(len(ys)):
                     for j in range(len(xs)):
                         if not np.isnan(values[i, j]):
+                            r, g, b, _ = im.cmap(im.norm(values[i, j]))  # white on dark cells, black on light
+                            ink = "white" if 0.299 * r + 0.587 * g + 0.114 * b < 0.5 else "black"
                             ax.text(j, i, f"{values[i, j]:.0f}" if column == "min_gap_m" else f"{values[i, j]:.1f}",
-                                    ha="center", va="center", fontsize=6)  # fmt: skip
+                                    ha="center", va="center", fontsize=7, color=ink)  # fmt: skip
                 fig.colorbar(im, ax=ax, label=label)
             others = f" (worst over {', '.join(a[5:] for a in numeric[2:])})" if len(numeric) > 2 else ""
             fig.suptitle(f"{label} per controller{others}", fontsize=10)
