@@ -305,6 +305,16 @@ def test_compare_writes_the_task_figures_of_a_stack(tmp_path):
     assert main(["compare", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
     assert (tmp_path / "out" / "tasks_talos_bimanual.png").stat().st_size > 10_000  # the config's name
     assert (tmp_path / "out" / "distances_talos_bimanual.png").is_file()
+    # A stack's rows say in how many samples each level was met; the report shows that, not one task's error.
+    import csv
+
+    with open(tmp_path / "out" / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        counts = [int(k) for k in row["levels_met"].split()]
+        assert len(counts) == 2 and all(0 <= k <= int(row["samples"]) for k in counts), row
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "levels met (samples, level 1 first)" in report and "max ee err" not in report
 
 
 def test_free_flyer_base_is_integrated_on_its_manifold(tmp_path):

@@ -21,7 +21,9 @@ Metrics of a row (lengths in [m], times in [s]):
   path's direct C call to daqp would rank daqp by its binding, not its speed);
 * ``failed_samples`` (first solve failed), ``relaxed_samples``, ``fallback_samples``,
   ``level_skipped_samples`` (a task stack's cascade: a level QP failed after
-  the first and the step kept the levels above it).
+  the first and the step kept the levels above it);
+* ``levels_met`` (a task stack): per priority level, level 1 first, the
+  number of samples in which it was met, separated by spaces ("" for ``task:``).
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ COLUMNS = (
     "samples_inside_influence",
     "max_ee_error_m",
     "rms_ee_error_m",
+    "levels_met",
     "max_qdot_rad_s",
     "chattering",
     "solve_time_median_s",
@@ -240,6 +243,8 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
         "samples_inside_influence": int(np.sum(gap.min(axis=1) < influence_distance)) if gap.size else 0,
         "max_ee_error_m": float(result.ee_position_error.max()) if n else "",
         "rms_ee_error_m": float(np.sqrt(np.mean(result.ee_position_error**2))) if n else "",
+        "levels_met": " ".join(str(int(k)) for k in result.level_met.sum(axis=0)) if result.level_met is not None
+        else "",
         "max_qdot_rad_s": float(result.qdot_norm.max()) if n else "",
         "chattering": float(np.linalg.norm(np.diff(qdot, axis=0), axis=1).sum()) if n > 1 else 0.0,
         "solve_time_median_s": _percentile(result.solve_time, 50),

@@ -142,17 +142,24 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
     for r in rows:
         by_scenario[r["scenario"]].append(r)
     for scenario, srows in by_scenario.items():
+        stacked = any(r.get("levels_met") for r in srows)  # a task stack: the levels met say more than one task's error
+        task_columns = "levels met (samples, level 1 first)" if stacked else "max ee err | rms ee err"
         lines += [
             f"## {scenario}",
             "",
-            "| controller | solver | status | min gap | penetrates | max ee err | rms ee err | max qdot [rad/s] | chattering | solve median / p95 / p99 | fail | fb |",
-            "|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+            f"| controller | solver | status | min gap | penetrates | {task_columns} | max qdot [rad/s] | chattering | "
+            "solve median / p95 / p99 | fail | fb |",
+            "|---|---|---|---:|---|" + ("---:|" if stacked else "---:|---:|") + "---:|---:|---:|---:|---:|",
         ]
         for r in srows:
             solver = r["solver"] if r["settings"] in ("-", "default") else f"{r['solver']}/{r['settings']}"
+            if stacked:
+                task = " ".join(f"{k}/{r['samples']}" for k in str(r.get("levels_met", "")).split())
+            else:
+                task = f"{_f(r, 'max_ee_error_m') * 1e3:.3f} | {_f(r, 'rms_ee_error_m') * 1e3:.3f}"
             lines.append(
                 f"| {r['controller']} | {solver} | {r['status']} | {_f(r, 'min_gap_m') * 1e3:.2f} | {r['penetrates']} "
-                f"| {_f(r, 'max_ee_error_m') * 1e3:.3f} | {_f(r, 'rms_ee_error_m') * 1e3:.3f} | {_f(r, 'max_qdot_rad_s'):.3f} "
+                f"| {task} | {_f(r, 'max_qdot_rad_s'):.3f} "
                 f"| {_f(r, 'chattering'):.3f} | {_f(r, 'solve_time_median_s') * 1e6:.0f} / {_f(r, 'solve_time_p95_s') * 1e6:.0f} "
                 f"/ {_f(r, 'solve_time_p99_s') * 1e6:.0f} | {r['failed_samples']} | {r['fallback_samples']} |"
             )
