@@ -109,6 +109,8 @@ def monotonic_clock() -> tuple | None:
         address = ctypes.cast(ctypes.CDLL(name).clock_gettime, ctypes.c_void_p).value
     except (OSError, AttributeError):
         return None
+    if not address:
+        return None
     function = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int, ctypes.c_void_p)(address)
     timespec = np.zeros(2, dtype=np.int64)
     if ctypes.sizeof(_Timespec) != timespec.nbytes or function(clock_id, timespec.ctypes.data) != 0:

@@ -164,16 +164,16 @@ class DenseQP:
         result = np.zeros(ctypes.sizeof(_Result) // 4, dtype=np.int32)
         settings = np.zeros(_SETTINGS_BYTES // 8)
         self._structs = (problem, result, settings)  # the structs' memory, as numpy arrays
-        self._problem = _Problem.from_buffer(problem)
+        self._problem = _Problem.from_buffer(problem)  # type: ignore[arg-type]  # numpy arrays are buffers
         self._problem.n = n
         for name, buffer in zip(("H", "f", "A", "bupper", "blower", "sense"), self._buffers[:6], strict=True):
-            setattr(self._problem, name, buffer.ctypes.data)
-        self._result = _Result.from_buffer(result)
+            setattr(self._problem, name, np.asarray(buffer).ctypes.data)
+        self._result = _Result.from_buffer(result)  # type: ignore[arg-type]
         self._result.x, self._result.lam = self._buffers[6].ctypes.data, self._buffers[7].ctypes.data
         lib.daqp_default_settings(settings.ctypes.data)
         self.default_eps_prox = float(settings[EPS_PROX])
         self._args = (result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
-        quadprog = _QUADPROG(ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value)
+        quadprog = _QUADPROG(int(ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value or 0))
         #: What :func:`solve_in_place` takes: the C function, the three structs and the buffers.
         self.handle = (quadprog, problem, result, settings, *self._buffers[:7])
 

@@ -207,9 +207,9 @@ class FusedStackStep:
         self.k = plan.k if isinstance(plan, FusedPlan) else 0.0
         self.damping = plan.damping.packed() if isinstance(plan, FusedPlan) else np.zeros(3)
         self._to_config_order = np.argsort(np.array(self.stack.order))
-        self.plan = plan if self.fused else None
-        if self.fused and plan.kind == "qp":
-            self._setup_qp(plan.settings, pairs.n_pairs)
+        self.plan: FusedPlan | None = plan if self.fused and isinstance(plan, FusedPlan) else None
+        if self.plan is not None and self.plan.kind == "qp":
+            self._setup_qp(self.plan.settings, pairs.n_pairs)
 
     def _setup_qp(self, s, n_pairs: int) -> None:  # noqa: ANN001 - QPSettings
         """The QP's box, rows and daqp buffers, as the plain path builds them (``QPController._step_stack``)."""
@@ -276,6 +276,7 @@ class FusedStackStep:
 
     def _cascade(self, q: np.ndarray, P: np.ndarray, JP: np.ndarray) -> FusedStackResult | None:
         """The QP cascade of the step, in :func:`_cascade_kernel`."""
+        assert self.plan is not None
         stack, robot = self.stack, self.scenario.robot
         nv, M = robot.nv, stack.J.shape[0]
         if self._qp is None or self._qp.max_constraints != nv + len(self.gap) + M:

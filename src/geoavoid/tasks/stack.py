@@ -155,7 +155,7 @@ class TaskStack:
             else:
                 other.append((n, i))
         self._other = [(i, int(self.task_rows[n]), int(self.task_rows[n + 1])) for n, i in other]
-        self._pose = [self.tasks[i] for _, i in pose]
+        self._pose: list[FrameTask] = [self.tasks[i] for _, i in pose]  # type: ignore[misc]  # FrameTask by the test above
         T = len(pose)
         self._pose_params = np.array([pack_pose(task) for task in self._pose]).reshape(T, WIDTH)
         self._pose_rows = np.full((T, 6), -1, dtype=np.int64)
@@ -174,11 +174,12 @@ class TaskStack:
         # Posture rows: (buffer row, q index, v index), (target, gain).
         table, values = [], []
         for n, i in posture:
-            task = self.tasks[i]
-            for r, v in enumerate(task._rows):
+            held = self.tasks[i]
+            assert isinstance(held, PostureTask)
+            for r, v in enumerate(held._rows):
                 iq = int(robot._box_q[v])
                 table.append((int(self.task_rows[n]) + r, iq, int(v)))
-                values.append((float(task._q_ref[iq]), task.feedback_gain))
+                values.append((float(held._q_ref[iq]), held.feedback_gain))
         self._posture = np.array(table, dtype=np.int64).reshape(-1, 3)
         self._posture_values = np.array(values, dtype=float).reshape(-1, 2)
         self._compiled = bool(T or len(table))
