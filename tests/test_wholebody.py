@@ -269,8 +269,9 @@ def test_fused_cascade_takes_the_steps_daqp_solves_and_hands_back_the_others(con
     """The fused cascade equals the plain cascade on the compiled context; a step daqp does not solve goes back.
 
     Same inputs, same routines, same C solver: the same trajectory to the last
-    bit. The Panda has a sample whose level QP daqp does not solve: the plain
-    path takes it (``level_skipped``, the same reason), the fused kernel every other.
+    bit. The Panda has a sample whose level-2 QP daqp does not solve at first:
+    the plain path takes it, solves it again with LEVEL_EPS_PROX_RETRY and says
+    so in the sample's reason; the fused kernel takes every other.
     """
     from geoavoid.fused_stack import FusedStackStep
 
@@ -288,9 +289,12 @@ def test_fused_cascade_takes_the_steps_daqp_solves_and_hands_back_the_others(con
     fused = FusedStackStep(scenario, controller)
     scenario.stack.start(scenario.robot, scenario.q0)
     handed_back = [k for k in range(len(fast.t)) if fused.step(fast.q[k], float(fast.t[k])) is None]
-    assert handed_back == [k for k, status in enumerate(plain.status) if status != "ok"]
+    assert handed_back == [k for k, (status, why) in enumerate(zip(plain.status, plain.reason, strict=True))
+                           if status != "ok" or why]  # fmt: skip
     if config == "panda_moving_obstacles":
-        assert len(handed_back) == 1  # the level_skipped sample
+        assert len(handed_back) == 1 and plain.status[handed_back[0]] == "ok"
+        assert "the QP of level 2: infeasible" in plain.reason[handed_back[0]]
+        assert plain.reason[handed_back[0]].endswith("solved again with eps_prox = 1e-05")
 
 
 def test_compare_writes_the_task_figures_of_a_stack(tmp_path):

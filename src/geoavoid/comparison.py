@@ -19,7 +19,8 @@ Metrics of a row (lengths in [m], times in [s]):
   that each solver is timed through the same interface: ``daqp.solve``, a
   persistent OSQP, ``qpsolvers.solve_problem`` for the others (the fused
   path's direct C call to daqp would rank daqp by its binding, not its speed);
-* ``failed_samples`` (first solve failed), ``relaxed_samples``, ``fallback_samples``,
+* ``failed_samples`` (a first solve failed: relaxed, fell back, skipped a
+  level, or solved on a second attempt), ``relaxed_samples``, ``fallback_samples``,
   ``level_skipped_samples`` (a task stack's cascade: a level QP failed after
   the first and the step kept the levels above it);
 * ``levels_met`` (a task stack): per priority level, level 1 first, the
@@ -250,7 +251,7 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
         "solve_time_median_s": _percentile(result.solve_time, 50),
         "solve_time_p95_s": _percentile(result.solve_time, 95),
         "solve_time_p99_s": _percentile(result.solve_time, 99),
-        "failed_samples": int(np.sum(relaxed | fallback | skipped)),
+        "failed_samples": int(np.sum(relaxed | fallback | skipped | (np.asarray(result.reason, dtype=str) != ""))),
         "relaxed_samples": int(relaxed.sum()),
         "fallback_samples": int(fallback.sum()),
         "level_skipped_samples": int(skipped.sum()),

@@ -189,11 +189,14 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
     if not failures:
         lines.append("Nothing: every run finished and every QP step was solved at the first attempt.")
     for r in failures:
+        counts = [int(float(r.get(k) or 0)) for k in ("failed_samples", "relaxed_samples", "fallback_samples",
+                                                      "level_skipped_samples")]  # fmt: skip
+        again = counts[0] - sum(counts[1:])  # the rest: a level QP solved on its second attempt
         what = (
             r["error"]
             or f"{r['failed_samples']} samples failed at the first solve ({r['relaxed_samples']} relaxed, "
             f"{r['fallback_samples']} fell back to gradient projection, {r.get('level_skipped_samples', 0)} kept the "
-            "levels above a failed level QP)"
+            f"levels above a failed level QP, {again} solved a level QP on a second attempt)"
         )
         lines.append(f"- {r['scenario']} / {r['controller']} / {r['solver']}: {r['status']}: {what}")
     lines.append("")

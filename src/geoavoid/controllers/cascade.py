@@ -295,7 +295,7 @@ def solve_cascade(
     h: np.ndarray,
     lb: np.ndarray | None,
     ub: np.ndarray | None,
-    solve: Callable[[StageQP, bool], SolveOutcome],
+    solve: Callable[[StageQP, int], SolveOutcome],
     relax_weight: float | None = None,
 ) -> CascadeResult:
     """Solve the cascade of the module docstring.
@@ -308,9 +308,10 @@ def solve_cascade(
         h: Their bounds (r,) [m/s].
         lb: Lower joint box (nv,) [rad/s], or None.
         ub: Upper joint box (nv,) [rad/s], or None.
-        solve: Solves a :class:`StageQP`; its second argument says whether the
-            stage is a level's (positive semi-definite up to ``REGULARIZATION``:
-            a solver may want its own proximal option) or the final one.
+        solve: Solves a :class:`StageQP`; its second argument is the priority
+            of the stage's level, 0 for the final QP (a level's QP is positive
+            semi-definite up to ``REGULARIZATION``: a solver may want its own
+            proximal option there).
         relax_weight: When set, a QP that fails with hard rows is solved again
             with them as soft rows of this weight (``relaxed``).
     """
@@ -354,7 +355,7 @@ def solve_cascade(
         for attempt in (0, 1):
             stage = StageQP(*build_stage(A_cost, b_cost, A_eq, b_eq, final, w, linear, G, h, lb_c, ub_c, x0, N,
                                          identity, REGULARIZATION, MARGIN, RANK_TOLERANCE))  # fmt: skip
-            outcome = solve(stage, not final)
+            outcome = solve(stage, priority)
             times.append(outcome.solve_time)
             if outcome.iterations >= 0 and iterations >= 0:
                 iterations += outcome.iterations

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
@@ -56,6 +56,10 @@ FailureAction = Literal["relax", "gradient_projection", "stop"]
 #: daqp's ``eps_prox`` on the level QPs of a cascade (unless solver_settings set it): without it
 #: daqp reports some of these semi-definite QPs infeasible (measured on panda_moving_obstacles.yaml).
 LEVEL_EPS_PROX = 1e-8
+#: ... and on a second attempt at a level QP daqp did not solve: a larger proximal weight copes with a
+#: cost almost flat along a direction the rows still bound (one Panda sample in 301 needs it; the
+#: proximal iterations still converge to the level's optimum, in more iterations).
+LEVEL_EPS_PROX_RETRY = 1e-5
 
 
 @dataclass(frozen=True)
@@ -296,14 +300,26 @@ class QPController(Controller):
         build_time = time.perf_counter() - start
 
         level_settings = dict(s.solver_settings)
+        retry = s.solver == "daqp" and "eps_prox" not in level_settings
         if s.solver == "daqp":  # its proximal-point iterations for the semi-definite level QPs
             level_settings.setdefault("eps_prox", LEVEL_EPS_PROX)
+        retried: list[str] = []
 
-        def solve_one(stage: StageQP, level: bool):
-            settings = level_settings if level else s.solver_settings
+        def solve_stage(stage: StageQP, settings: dict):
             if s.fast and s.solver == "daqp":  # the stage is in daqp's layout already
                 return solve_daqp_layout(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense, settings)
             return solve(to_problem(stage), s.solver, settings, None, native=s.fast)
+
+        def solve_one(stage: StageQP, priority: int):
+            outcome = solve_stage(stage, level_settings if priority else s.solver_settings)
+            if outcome.found or not (priority and retry):
+                return outcome
+            second = solve_stage(stage, {**level_settings, "eps_prox": LEVEL_EPS_PROX_RETRY})
+            if second.found:  # said in the record: the first attempt's reason, and the second's setting
+                retried.append(f"the QP of level {priority}: {outcome.message}; solved again with eps_prox = "
+                               f"{LEVEL_EPS_PROX_RETRY:g}")  # fmt: skip
+            it = outcome.iterations + second.iterations if min(outcome.iterations, second.iterations) >= 0 else -1
+            return replace(second, solve_time=outcome.solve_time + second.solve_time, iterations=it)
 
         relax = s.rho if "relax" in s.on_failure else None
         start = time.perf_counter()
@@ -318,7 +334,7 @@ class QPController(Controller):
             return StepResult(
                 result.qdot,
                 status=status,
-                reason=result.message,
+                reason="; ".join(m for m in (*retried, result.message) if m),
                 sigma_min=sigma_min,
                 build_time=build_time,
                 solve_time=solve_time,
