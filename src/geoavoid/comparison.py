@@ -244,8 +244,7 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
         "samples_inside_influence": int(np.sum(gap.min(axis=1) < influence_distance)) if gap.size else 0,
         "max_ee_error_m": float(result.ee_position_error.max()) if n else "",
         "rms_ee_error_m": float(np.sqrt(np.mean(result.ee_position_error**2))) if n else "",
-        "levels_met": " ".join(str(int(k)) for k in result.level_met.sum(axis=0)) if result.level_met is not None
-        else "",
+        "levels_met": " ".join(str(lv["samples_met"]) for lv in result.level_summary().values()),
         "max_qdot_rad_s": float(result.qdot_norm.max()) if n else "",
         "chattering": float(np.linalg.norm(np.diff(qdot, axis=0), axis=1).sum()) if n > 1 else 0.0,
         "solve_time_median_s": _percentile(result.solve_time, 50),

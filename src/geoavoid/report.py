@@ -270,7 +270,7 @@ def summary_table(results: Sequence[SimulationResult]) -> str:
     width = max([24] + [len(name) for res in results for name in res.pair_names[:TABLE_PAIRS]])
     if any(len(res.pair_names) > TABLE_PAIRS for res in results):  # the closest pairs only: any may be shown
         width = max([width] + [len(name) for res in results for name in res.pair_names])
-    stacked = any(res.level_met is not None and res.level_met.shape[1] for res in results)
+    stacked = any(res.level_summary() for res in results)
     last = [_levels_met(res) if stacked else _max_ee_error(res) for res in results]
     last_width = max([11] + [len(x) for x in last])
     header = (
@@ -314,6 +314,5 @@ def _max_ee_error(res: SimulationResult) -> str:
 
 
 def _levels_met(res: SimulationResult) -> str:
-    """Per priority level, in how many samples it was met: "401/401 388/401"."""
-    met = res.level_met if res.level_met is not None else np.zeros((len(res.t), 0), dtype=bool)
-    return " ".join(f"{int(met[:, i].sum())}/{len(met)}" for i in range(met.shape[1]))
+    """Per priority level, in how many samples it was met: "401/401 388/401" (from ``level_summary``)."""
+    return " ".join(f"{lv['samples_met']}/{lv['samples']}" for lv in res.level_summary().values())
