@@ -32,9 +32,8 @@ from ._compiled import HAVE_NUMBA, njit
 from .collision import evaluate_pairs
 from .controllers.base import Controller, FusedPlan
 from .controllers.linalg import damped_solve, sigma_min_of
-from .controllers.qp import unlimited
+from .controllers.qp import compiled_box_and_weights
 from .controllers.rows import fill_distance_rows, velocity_box
-from .exceptions import ModelError
 from .potential import potential_sum
 from .scenario import Scenario
 
@@ -207,14 +206,8 @@ class FusedStep:
         self.damping = plan.damping.packed()
         if plan.kind == "qp":
             s = plan.settings
-            W = np.asarray(s.weight, dtype=float)
-            if W.ndim and W.shape != (nv,):
-                raise ModelError(f"{controller.name}: QP weight has {W.size} values for {nv} joints")
-            self.W = np.broadcast_to(W, (nv,)).copy()
+            self.W, self.limits = compiled_box_and_weights(s, robot, controller.name)  # as build_qp reads them
             self.rows = s.rows.packed(scenario.dt)
-            qdot_max = s.speed_limits(robot.qdot_max)  # as build_qp: the default where unlimited, with rows
-            box = s.joint_limits and not unlimited(robot.q_min, robot.q_max, qdot_max)
-            self.limits = np.vstack([robot.q_min, robot.q_max, qdot_max]) if box else np.zeros((0, nv))
             self.active = np.zeros(n_pairs, dtype=np.bool_)
             # Constraints: box, one row per pair at most, the task equality.
             self.qp = daqp_c.DenseQP(nv, nv + n_pairs + 6)

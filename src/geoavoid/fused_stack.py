@@ -36,9 +36,8 @@ from .controllers.base import ControlContext, Controller, FusedPlan
 from .controllers.cascade import cascade_on_daqp
 from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
-from .controllers.qp import LEVEL_EPS_PROX, unlimited
+from .controllers.qp import LEVEL_EPS_PROX, compiled_box_and_weights
 from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
-from .exceptions import ModelError
 from .fused import _all_finite, _distances_and_potential
 from .potential import PotentialValue
 from .robot import KinematicState
@@ -214,14 +213,9 @@ class FusedStackStep:
     def _setup_qp(self, s, n_pairs: int) -> None:  # noqa: ANN001 - QPSettings
         """The QP's box, rows and daqp buffers, as the plain path builds them (``QPController._step_stack``)."""
         robot, nv = self.scenario.robot, self.scenario.robot.nv
-        W = np.asarray(s.weight, dtype=float)
-        if W.ndim and W.shape != (nv,):
-            raise ModelError(f"{self.controller.name}: QP weight has {W.size} values for {nv} joints")
-        qdot_max = s.speed_limits(robot.qdot_max)
-        box = s.joint_limits and not unlimited(robot.box_lower, robot.box_upper, qdot_max)
-        limits = np.vstack([robot.box_lower, robot.box_upper, qdot_max]) if box else np.zeros((0, nv))
-        self._qp_scene = (np.broadcast_to(W, (nv,)).copy(), s.rows.packed(self.scenario.dt), limits,
-                          float(self.scenario.dt), np.array([LEVEL_EPS_PROX, np.nan]))  # fmt: skip
+        w, limits = compiled_box_and_weights(s, robot, self.controller.name)
+        self._qp_scene = (w, s.rows.packed(self.scenario.dt), limits, float(self.scenario.dt),
+                          np.array([LEVEL_EPS_PROX, np.nan]))  # fmt: skip
         self._rows = (np.zeros(n_pairs, dtype=np.bool_), np.empty((n_pairs, nv)), np.empty(n_pairs))
         self._qp: daqp_c.DenseQP | None = None  # sized on the first step (the stack's rows are known after start)
         self._clock = monotonic_clock()

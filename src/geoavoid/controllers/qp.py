@@ -189,6 +189,26 @@ def unlimited(q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray) -> boo
     return bool(qdot_max.min() >= UNBOUNDED and q_max.min() >= UNBOUNDED and q_min.max() <= -UNBOUNDED)
 
 
+def compiled_box_and_weights(settings: QPSettings, robot, name: str) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+    """What the fused steps' QPs read: W's diagonal (nv,) and the box's limits (3, nv), or (0, nv) without a box.
+
+    The limits are (q_min, q_max, qdot_max) in the box's coordinates, with the
+    speed limits of :meth:`QPSettings.speed_limits`, as the plain path's
+    :func:`joint_velocity_bounds` reads them.
+
+    Raises:
+        ModelError: If the weight vector does not have one entry per joint.
+    """
+    nv = robot.nv
+    W = np.asarray(settings.weight, dtype=float)
+    if W.ndim and W.shape != (nv,):
+        raise ModelError(f"{name}: QP weight has {W.size} values for {nv} joints")
+    qdot_max = settings.speed_limits(robot.qdot_max)
+    box = settings.joint_limits and not unlimited(robot.box_lower, robot.box_upper, qdot_max)
+    limits = np.vstack([robot.box_lower, robot.box_upper, qdot_max]) if box else np.zeros((0, nv))
+    return np.broadcast_to(W, (nv,)).copy(), limits
+
+
 def build_qp(
     ctx: ControlContext, settings: QPSettings, pair_names: tuple[str, ...], relaxed: bool | None = None
 ) -> QPProblem:
