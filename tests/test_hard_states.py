@@ -232,8 +232,10 @@ def _infeasible_rows(base):
 
 
 def test_infeasible_qp_with_hard_rows(base):
-    """Rows that no bounded velocity satisfies: relaxing the task does not help, the
-    gradient-projection fallback fires at every such step, and each use is counted.
+    """Rows that no bounded velocity satisfies: relaxing the task does not help; the safety
+    level (least violation, box hard) fires at every such step, each use is counted, the
+    box holds, and no step falls back to gradient projection. With the safety level left
+    out of the policy, the gradient-projection fallback fires instead, brought into the box.
     """
     scenario = _infeasible_rows(base)
     robot = scenario.robot
@@ -243,8 +245,16 @@ def test_infeasible_qp_with_hard_rows(base):
         settings = QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.05, 0.2))
         result = simulate(scenario, QPController("qp", settings))
         summary = _finite(result)
+        assert summary["fallback_counts"].get("least_violation", 0) > 0
+        assert "gradient_projection" not in summary["fallback_counts"]
+        assert summary["status_counts"].get("least_violation", 0) == summary["fallback_counts"]["least_violation"]
+        assert summary["row_violations"]["samples"] == summary["fallback_counts"]["least_violation"]
+        assert np.abs(result.qdot).max() <= 0.05 + 1e-12
+        old = simulate(scenario, QPController("qp", replace(settings, on_failure=("relax", "gradient_projection"))))
+        summary = _finite(old)
         assert summary["fallback_counts"].get("gradient_projection", 0) > 0
         assert summary["status_counts"].get("fallback", 0) == summary["fallback_counts"]["gradient_projection"]
+        assert np.abs(old.qdot).max() <= 0.05 + 1e-12
         with pytest.raises(NoSolutionFound, match=r"step 0: .*active distance rows: .*forearm-ball"):
             kin = robot.kinematics(scenario.q0)
             ctx, _ = evaluate(scenario, scenario.q0, 0.0, 0, kin.ee_position, kin.ee_rotation)

@@ -415,10 +415,9 @@ class QPConfig(_Model):
     slack_weight: Positive = 1e6
     distance_rows: DistanceRowsConfig = DistanceRowsConfig()
     joint_limits: bool = True
-    on_failure: Annotated[list[Literal["relax", "gradient_projection", "stop"]], Field(min_length=1)] = [
-        "relax",
-        "gradient_projection",
-    ]
+    on_failure: Annotated[
+        list[Literal["relax", "least_violation", "gradient_projection", "stop"]], Field(min_length=1)
+    ] = ["relax", "least_violation", "gradient_projection"]
     warm_start: bool | None = None  # None: on, except for the active-set solvers daqp and quadprog
     default_speed_limit: NonNegative = 10.0  # [rad/s] for joints without a speed limit, when distance rows are on
 

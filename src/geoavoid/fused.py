@@ -134,6 +134,7 @@ class FusedResult(NamedTuple):
     slack_norm: float = 0.0  # the fused QP has a hard task
     fallback: str = ""  # a step that needs a fallback is handed back
     reason: str = ""
+    violated_rows: tuple[tuple[str, float], ...] = ()  # a solved QP meets every row
 
 
 def why_not(scenario: Scenario, controller: Controller) -> str:

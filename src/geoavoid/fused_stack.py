@@ -157,6 +157,7 @@ class FusedStackResult(NamedTuple):
     fallback: str = ""
     reason: str = ""
     level_solve_times: tuple[float, ...] = ()
+    violated_rows: tuple[tuple[str, float], ...] = ()  # a solved QP meets every row
 
 
 def why_not_stack(scenario: Scenario, controller: Controller) -> str:

@@ -68,6 +68,11 @@ class SimulationResult:
         obstacle_position: Where each moving obstacle's reference point is (the
             sphere's or box's centre, the cylinder's base, the capsule's start,
             the plane's point) at each sample [m], shape (N, len(moving_obstacles), 3).
+        violated_rows: The distance rows the sample's command does not meet, as
+            ``"<pair>:<violation in m/s>"`` joined by ``";"``, largest first ("" when
+            every row is met), shape (N,); see
+            :attr:`geoavoid.controllers.base.StepResult.violated_rows`.
+        worst_row_violation: The largest of them [m/s] (0 when none), shape (N,).
     """
 
     scenario: str
@@ -103,6 +108,8 @@ class SimulationResult:
     task_angular_error: np.ndarray | None = None
     task_residual: np.ndarray | None = None
     level_met: np.ndarray | None = None
+    violated_rows: np.ndarray | None = None
+    worst_row_violation: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -166,9 +173,32 @@ class SimulationResult:
             "fallback_counts": dict(fallbacks),
             "failure_reasons": dict(Counter(str(r) for r in self.reason if r)),
             "iterations": self._iterations(),
+            "row_violations": self.row_violation_summary(),
             "pairs": {name: self.pair_summary(j) for j, name in enumerate(self.pair_names)},
             **({"tasks": self.task_summary(), "levels": self.level_summary()} if self.task_names else {}),
         }
+
+    def row_violations(self) -> dict[str, dict[str, Any]]:
+        """Per pair whose row was not met: samples, the largest violation [m/s] and when, worst pair first."""
+        out: dict[str, dict[str, Any]] = {}
+        if self.violated_rows is None:
+            return out
+        for k, text in enumerate(self.violated_rows):
+            if not text:
+                continue
+            for item in str(text).split(";"):
+                pair, _, amount = item.rpartition(":")
+                value = float(amount)
+                entry = out.setdefault(pair, {"samples": 0, "max_m_s": 0.0, "t_max": None, "first_t": float(self.t[k])})
+                entry["samples"] += 1
+                if value > entry["max_m_s"]:
+                    entry["max_m_s"], entry["t_max"] = value, float(self.t[k])
+        return dict(sorted(out.items(), key=lambda item: -item[1]["max_m_s"]))
+
+    def row_violation_summary(self) -> dict[str, Any]:
+        """``summary.json``'s ``row_violations``: the samples whose command misses a distance row, and per pair."""
+        samples = 0 if self.violated_rows is None else int(sum(1 for v in self.violated_rows if v))
+        return {"samples": samples, "pairs": self.row_violations()}
 
     def task_summary(self) -> dict[str, Any]:
         """Per task: its peak and final errors [m, rad] (None where it has no such rows) and residual."""
@@ -225,6 +255,13 @@ class SimulationResult:
             relaxed = self.status == "relaxed"
             worst = float(self.ee_position_error[relaxed].max()) * 1e3
             parts.append(f"the relaxed task gave way by up to {worst:.1f} mm of end-effector error")
+        violations = self.row_violations()
+        if violations:
+            samples = self.row_violation_summary()["samples"]
+            worst = ", ".join(f"{pair} by up to {v['max_m_s'] * 1e3:.3g} mm/s at t = {v['t_max']:.3f} s "
+                              f"({v['samples']} samples)" for pair, v in list(violations.items())[:3])  # fmt: skip
+            more = f" and {len(violations) - 3} more pairs" if len(violations) > 3 else ""
+            parts.append(f"distance rows not met in {samples} of {len(self.t)} samples: {worst}{more}")
         for j, name in enumerate(self.pair_names):
             inside = np.flatnonzero(self.gap[:, j] < 0.0)
             if len(inside):
@@ -259,6 +296,8 @@ class SimulationResult:
             "active_pairs",
             "slack_norm",
             "failure_reason",
+            "worst_row_violation",
+            "violated_rows",
         ]
         for name in self.moving_obstacles:
             header += [f"{name}_x", f"{name}_y", f"{name}_z"]
@@ -286,6 +325,8 @@ class SimulationResult:
                 str(self.active_pairs[k]),
                 f"{self.slack_norm[k]:.12g}",
                 str(self.reason[k]),
+                f"{self.worst_row_violation[k]:.12g}" if self.worst_row_violation is not None else "0",
+                str(self.violated_rows[k]) if self.violated_rows is not None else "",
             ]
             if self.obstacle_position is not None:
                 row += [f"{v:.12g}" for v in self.obstacle_position[k].ravel()]
@@ -331,6 +372,8 @@ class StepLog:
         self.active_pairs = np.full(n, "", dtype=object)
         self.slack_norm = np.zeros(n)
         self.reason = np.full(n, "", dtype=object)
+        self.violated_rows = np.full(n, "", dtype=object)
+        self.worst_row_violation = np.zeros(n)
         self._deferred: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
     def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray | None, result: StepResult) -> None:
@@ -380,6 +423,10 @@ class StepLog:
         self.active_pairs[k] = ";".join(result.active_rows)
         self.slack_norm[k] = result.slack_norm
         self.reason[k] = result.reason
+        violated = result.violated_rows
+        if violated:
+            self.violated_rows[k] = ";".join(f"{pair}:{amount:.6g}" for pair, amount in violated)
+            self.worst_row_violation[k] = violated[0][1]
 
     def record_stack(self, k: int, stack, qdot: np.ndarray) -> None:  # noqa: ANN001 - a StackValue
         """Store sample ``k``'s per-task errors, residuals and levels met (the first task's errors: the ee errors)."""
@@ -443,6 +490,8 @@ class StepLog:
             active_pairs=self.active_pairs,
             slack_norm=self.slack_norm,
             reason=self.reason,
+            violated_rows=self.violated_rows,
+            worst_row_violation=self.worst_row_violation,
             wall_time=wall_time,
             stopped=stopped,
             task_names=self.task_names,

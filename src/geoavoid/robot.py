@@ -422,6 +422,16 @@ class Robot:
         return int(self.model.nv)
 
     @property
+    def velocity_names(self) -> tuple[str, ...]:
+        """Name of each joint velocity (nv,): the joint's name, with ``[i]`` for a joint of several dofs."""
+        names = [""] * self.nv
+        for j in range(1, self.model.njoints):
+            joint = self.model.joints[j]
+            for i in range(joint.nv):
+                names[joint.idx_v + i] = self.model.names[j] if joint.nv == 1 else f"{self.model.names[j]}[{i}]"
+        return tuple(names)
+
+    @property
     def point_frame_ids(self) -> tuple[int, ...]:
         """Pinocchio frame ids of the link points, in the order of ``KinematicState.points``."""
         return tuple(self._point_ids)

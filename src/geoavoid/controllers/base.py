@@ -74,6 +74,10 @@ class StepResult:
         reason: Why the first solve failed (the solver's status or the error it
             raised) when a fallback fired, "" otherwise.
         level_solve_times: Per QP of a cascade, its solve time [s] (empty otherwise).
+        violated_rows: ``(pair, violation [m/s])`` of each distance row the command
+            does not meet, largest first: the rows the safety level could not meet
+            (:mod:`.safety`), or the rows a fallback without them violates; empty
+            when every row is met.
     """
 
     qdot: np.ndarray
@@ -87,6 +91,7 @@ class StepResult:
     fallback: str = ""
     reason: str = ""
     level_solve_times: tuple[float, ...] = ()
+    violated_rows: tuple[tuple[str, float], ...] = ()
 
 
 class FusedPlan(NamedTuple):

@@ -26,9 +26,14 @@ A task stack (several tasks or levels) is solved as the cascade of
 :mod:`.cascade`, whose last QP is this one.
 
 On a failed step the ``on_failure`` policy applies in order: ``relax``
-(solve again with the slack), ``gradient_projection`` (the closed form), or
-``stop`` (raise :class:`~geoavoid.exceptions.NoSolutionFound` naming the step
-and the rows).
+(solve again with the task slack; a cascade relaxes its hard task rows),
+``least_violation`` (the safety level of :mod:`.safety`: the rows and the box
+that have no common solution are solved for their least violation, box hard,
+and the tasks in what remains; the rows are never dropped),
+``gradient_projection`` (the closed form, brought into the box), or ``stop``
+(raise :class:`~geoavoid.exceptions.NoSolutionFound` naming the step and the
+rows). The default is ``relax, least_violation, gradient_projection``: only a
+solver error reaches gradient projection.
 """
 
 from __future__ import annotations
@@ -42,16 +47,17 @@ import numpy as np
 import qpsolvers
 
 from ..exceptions import ModelError, NoSolutionFound
-from ..solvers import PersistentOSQP, check_solver, solve, solve_daqp_layout
+from ..solvers import PersistentOSQP, SolveOutcome, check_solver, solve, solve_daqp_layout
 from .base import ControlContext, Controller, FusedPlan, StepResult
 from .cascade import StageQP, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
-from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, merge_repeated_rows, velocity_box
+from .safety import least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
+from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, merge_rows_into, velocity_box
 
 __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings", "build_qp", "velocity_bounds"]
 
-FailureAction = Literal["relax", "gradient_projection", "stop"]
+FailureAction = Literal["relax", "least_violation", "gradient_projection", "stop"]
 
 #: daqp's ``eps_prox`` on the level QPs of a cascade (unless solver_settings set it): without it
 #: daqp reports some of these semi-definite QPs infeasible (measured on panda_moving_obstacles.yaml).
@@ -97,7 +103,7 @@ class QPSettings:
     rho: float = 1e6
     rows: DistanceRows = DistanceRows()
     joint_limits: bool = True
-    on_failure: tuple[FailureAction, ...] = ("relax", "gradient_projection")
+    on_failure: tuple[FailureAction, ...] = ("relax", "least_violation", "gradient_projection")
     warm_start: bool | None = None
     fast: bool = True
     default_speed_limit: float = 10.0
@@ -121,15 +127,17 @@ class QPProblem(NamedTuple):
 
     Attributes:
         problem: The ``qpsolvers.Problem``.
-        row_names: Pair name of each inequality row.
+        row_names: Names of the pairs inside the influence distance (their rows are sent).
         nv: Number of joint velocities; ``x[:nv]`` is :math:`\\dot q`.
         relaxed: Whether ``x[nv:]`` is the task slack.
+        row_pairs: The pair of each inequality row (repeated rows merged).
     """
 
     problem: qpsolvers.Problem
     row_names: tuple[str, ...]
     nv: int
     relaxed: bool
+    row_pairs: tuple[str, ...] = ()
 
 
 def joint_velocity_bounds(ctx: ControlContext, qdot_max: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -157,16 +165,23 @@ def velocity_bounds(
 
 def distance_rows(
     ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...]
-) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    r"""Inequalities :math:`G \dot q \le h` [m/s] of the pairs inside the influence distance (see :mod:`.rows`)."""
+) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], tuple[str, ...]]:
+    r"""Inequalities :math:`G \dot q \le h` [m/s] of the pairs inside the influence distance (see :mod:`.rows`).
+
+    Returns ``(G, h, pairs, row_pairs)``: ``pairs`` names every pair inside the
+    influence distance, ``row_pairs`` the pair of each row (repeated rows are
+    merged, so a row may stand for several pairs; it is named after the first).
+    """
     nv = ctx.kin.J.shape[1]
     pairs = ctx.pairs
     P = len(pairs.gap)
     G, h, active = np.empty((P, nv)), np.empty(P), np.zeros(P, dtype=np.bool_)
     r = fill_distance_rows(rows.packed(ctx.dt), pairs.gap, np.ascontiguousarray(pairs.gap_gradient),
                            pairs.feedforward, G, h, active)  # fmt: skip
-    r = merge_repeated_rows(G, h, r)  # repeated rows (see there) make active-set solvers fail
-    return G[:r], h[:r], tuple(names[i] for i in np.flatnonzero(active))
+    origin = np.empty(r, dtype=np.int64)
+    kept = merge_rows_into(G, h, r, origin)  # repeated rows (see there) make active-set solvers fail
+    pair_of_row = np.flatnonzero(active)[origin[:kept]]  # each kept row is named after its first pair
+    return G[:kept], h[:kept], tuple(names[i] for i in np.flatnonzero(active)), tuple(names[i] for i in pair_of_row)
 
 
 @functools.lru_cache(maxsize=64)
@@ -225,7 +240,7 @@ def build_qp(
     else:
         q = settings.k * ctx.potential.gradient
         A = J
-    G_q, h, names = distance_rows(ctx, settings.rows, pair_names)
+    G_q, h, names, row_pairs = distance_rows(ctx, settings.rows, pair_names)
     G = None
     if len(h):
         G = np.zeros((len(h), n))
@@ -240,7 +255,12 @@ def build_qp(
         else:
             lb, ub = lb_q, ub_q
     problem = qpsolvers.Problem(P, q, G, None if G is None else h, A, ctx.xdot.copy(), lb, ub)
-    return QPProblem(problem, names, nv, relaxed)
+    return QPProblem(problem, names, nv, relaxed, row_pairs)
+
+
+def _into(qdot: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> np.ndarray:
+    """The safety level's command clipped into the box: the box is hard, beyond the solver's tolerance too."""
+    return qdot if lb is None or ub is None else np.clip(qdot, lb, ub)
 
 
 class QPController(Controller):
@@ -305,6 +325,32 @@ class QPController(Controller):
             qp.problem, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast
         )
 
+    def _box(self, ctx: ControlContext) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The joint box of the step [rad/s], or (None, None) when the QP has none."""
+        qdot_max = self.settings.speed_limits(ctx.qdot_max)
+        if self.settings.joint_limits and not unlimited(ctx.q_min, ctx.q_max, qdot_max):
+            return joint_velocity_bounds(ctx, qdot_max)
+        return None, None
+
+    def _solve_once(self, problem: qpsolvers.Problem) -> SolveOutcome:
+        """One cold solve with the controller's solver and settings (the safety level's QPs)."""
+        return solve(problem, self.settings.solver, self.settings.solver_settings, None, native=self.settings.fast)
+
+    def _in_box(self, ctx: ControlContext, G: np.ndarray, h: np.ndarray, row_pairs: tuple[str, ...],
+                build_time: float, solve_time: float, iterations: int, active: tuple[str, ...], reason: str,
+                level_solve_times: tuple[float, ...] = ()) -> StepResult:  # fmt: skip
+        """The last fallback: gradient projection brought into the box (:func:`.safety.scale_into_box`)."""
+        result = self._fallback.step(ctx)
+        self._previous = None
+        lb, ub = self._box(ctx)
+        qdot = scale_into_box(result.qdot, lb, ub)
+        return StepResult(
+            qdot, status="fallback", sigma_min=result.sigma_min, build_time=build_time,
+            solve_time=solve_time + result.solve_time, iterations=iterations, active_rows=active,
+            fallback="gradient_projection", reason=reason, level_solve_times=level_solve_times,
+            violated_rows=row_violations(G, h, qdot, row_pairs),
+        )  # fmt: skip
+
     def _step_stack(self, ctx: ControlContext, names: tuple[str, ...]) -> StepResult:
         """The cascade of :mod:`.cascade` for a task stack, with the failure policy."""
         assert ctx.stack is not None
@@ -312,11 +358,8 @@ class QPController(Controller):
         start = time.perf_counter()
         nv = ctx.kin.J.shape[1]
         W = _cost_matrix(nv, False, s.weight, s.rho)
-        G, h, row_names = distance_rows(ctx, s.rows, names)
-        lb = ub = None
-        qdot_max = s.speed_limits(ctx.qdot_max)
-        if s.joint_limits and not unlimited(ctx.q_min, ctx.q_max, qdot_max):
-            lb, ub = joint_velocity_bounds(ctx, qdot_max)
+        G, h, row_names, row_pairs = distance_rows(ctx, s.rows, names)
+        lb, ub = self._box(ctx)
         build_time = time.perf_counter() - start
 
         level_settings = dict(s.solver_settings)
@@ -342,40 +385,62 @@ class QPController(Controller):
             return replace(second, solve_time=outcome.solve_time + second.solve_time, iterations=it)
 
         relax = s.rho if "relax" in s.on_failure else None
+        levels, linear = ctx.stack.levels, s.k * ctx.potential.gradient
         start = time.perf_counter()
-        result = solve_cascade(ctx.stack.levels, W, s.k * ctx.potential.gradient, G, h, lb, ub, solve_one, relax)
+        result = solve_cascade(levels, W, linear, G, h, lb, ub, solve_one, relax)
         cascade_time = time.perf_counter() - start
-        solve_time = float(sum(result.level_solve_times))
-        build_time += cascade_time - solve_time  # the cascade's own linear algebra counts as building
+        times = result.level_solve_times
         J1 = ctx.stack.levels[0].J
         sigma_min = float(sigma_min_of(np.ascontiguousarray(J1)) if J1.shape[0] <= J1.shape[1] else 0.0)
-        if result.qdot is not None:
-            status = "relaxed" if result.relaxed else ("level_skipped" if result.skipped else "ok")
-            return StepResult(
-                result.qdot,
-                status=status,
-                reason="; ".join(m for m in (*retried, result.message) if m),
-                sigma_min=sigma_min,
-                build_time=build_time,
-                solve_time=solve_time,
-                iterations=result.iterations,
-                active_rows=row_names,
-                fallback="relax" if result.relaxed else "",
-                level_solve_times=result.level_solve_times,
-            )
-        where = "the final QP" if result.failed == 0 else f"the QP of level {result.failed}"
-        reason = f"{where}: {result.message}"
-        if "gradient_projection" in s.on_failure:
-            fallback = self._fallback.step(ctx)
-            return StepResult(
-                fallback.qdot, status="fallback", sigma_min=fallback.sigma_min, build_time=build_time,
-                solve_time=solve_time + fallback.solve_time, iterations=result.iterations, active_rows=row_names,
-                fallback="gradient_projection", reason=reason, level_solve_times=result.level_solve_times,
-            )  # fmt: skip
-        raise NoSolutionFound(ctx.step, reason, row_names)
+        status = "relaxed" if result.relaxed else ("level_skipped" if result.skipped else "ok")
+        fallback = "relax" if result.relaxed else ""
+        qdot, iterations, violations = result.qdot, result.iterations, ()
+        messages = [*retried, result.message]
+        if qdot is None:
+            where = "the final QP" if result.failed == 0 else f"the QP of level {result.failed}"
+            reason = f"{where}: {result.message}"
+            for action in s.on_failure:
+                if action == "least_violation" and len(h):
+                    start = time.perf_counter()
+                    lv = least_violation(G, h, lb, ub, self._solve_once)
+                    times = (*times, lv.outcome.solve_time)
+                    if lv.qdot is None:
+                        reason += f"; the least-violation QP: {lv.outcome.message}"
+                        cascade_time += time.perf_counter() - start
+                        continue
+                    second = solve_cascade(levels, W, linear, G, relaxed_bounds(h, lv.slack), lb, ub, solve_one, relax)
+                    cascade_time += time.perf_counter() - start
+                    times = (*times, *second.level_solve_times)
+                    qdot = lv.qdot if second.qdot is None else _into(second.qdot, lb, ub)
+                    if second.qdot is None:
+                        reason += f"; the tasks' QP after the least-violation QP: {second.message}; its command was sent"
+                    status = fallback = "least_violation"
+                    violations = violated_rows(lv.slack, row_pairs)
+                    messages = [reason, *retried]
+                    break
+                if action == "gradient_projection":
+                    solve_time = float(sum(times))
+                    return self._in_box(ctx, G, h, row_pairs, build_time + cascade_time - solve_time, solve_time,
+                                        iterations, row_names, reason, times)  # fmt: skip
+            else:
+                raise NoSolutionFound(ctx.step, reason, row_names)
+        solve_time = float(sum(times))
+        return StepResult(
+            qdot,
+            status=status,
+            reason="; ".join(m for m in messages if m),
+            sigma_min=sigma_min,
+            build_time=build_time + cascade_time - solve_time,  # the cascade's own linear algebra counts as building
+            solve_time=solve_time,
+            iterations=iterations,
+            active_rows=row_names,
+            fallback=fallback,
+            level_solve_times=times,
+            violated_rows=violations,
+        )
 
     def step(self, ctx: ControlContext) -> StepResult:
-        """Joint velocity [rad/s] of the QP, or of the fallback the policy picks."""
+        """Joint velocity [rad/s] of the QP, or what the policy of :attr:`QPSettings.on_failure` gives."""
         names = ctx.pair_names or tuple(f"pair{i}" for i in range(len(ctx.pairs.gap)))
         if ctx.stack is not None:
             return self._step_stack(ctx, names)
@@ -386,6 +451,10 @@ class QPController(Controller):
         solve_time, iterations = outcome.solve_time, outcome.iterations
         status, fallback = "ok", ""
         first_reason = ""
+        violations: tuple[tuple[str, float], ...] = ()
+        nv = qp.nv
+        G = np.zeros((0, nv)) if qp.problem.G is None else qp.problem.G[:, :nv]
+        h = np.zeros(0) if qp.problem.h is None else qp.problem.h
         if not outcome.found:
             reason = first_reason = outcome.message
             for action in self.settings.on_failure:
@@ -399,20 +468,36 @@ class QPController(Controller):
                         status, fallback = "relaxed", "relax"
                         break
                     reason = outcome.message
-                elif action == "gradient_projection":
-                    result = self._fallback.step(ctx)
+                elif action == "least_violation" and len(h):
+                    lb, ub = self._box(ctx)
+                    lv = least_violation(G, h, lb, ub, self._solve_once)
+                    solve_time += lv.outcome.solve_time
+                    if lv.qdot is None:
+                        first_reason += f"; the least-violation QP: {lv.outcome.message}"
+                        continue
+                    # The tasks in what remains: the relaxed QP with the rows moved out by their violations.
+                    relaxed = qp if qp.relaxed else build_qp(ctx, self.settings, names, relaxed=True)
+                    P_, c_, G_, h_, A_, b_, lb_, ub_ = relaxed.problem.unpack()
+                    second = self._solve_once(qpsolvers.Problem(P_, c_, G_, relaxed_bounds(h_, lv.slack), A_, b_,
+                                                                lb_, ub_))  # fmt: skip
+                    solve_time += second.solve_time
+                    if second.found and second.x is not None:
+                        x = second.x
+                        qdot = _into(x[:nv], lb, ub)
+                        slack = float(np.linalg.norm(x[nv:]))
+                    else:
+                        first_reason += f"; the tasks' QP after the least-violation QP: {second.message}; its command was sent"
+                        qdot, slack = lv.qdot, float(np.linalg.norm(ctx.xdot - ctx.kin.J @ lv.qdot))
                     self._previous = None
                     return StepResult(
-                        result.qdot,
-                        status="fallback",
-                        sigma_min=result.sigma_min,
-                        build_time=build_time,
-                        solve_time=solve_time + result.solve_time,
-                        iterations=iterations,
-                        active_rows=qp.row_names,
-                        fallback="gradient_projection",
-                        reason=first_reason,
-                    )
+                        qdot, status="least_violation", sigma_min=self._sigma_min(ctx), build_time=build_time,
+                        solve_time=solve_time, iterations=iterations, active_rows=qp.row_names, slack_norm=slack,
+                        fallback="least_violation", reason=first_reason,
+                        violated_rows=violated_rows(lv.slack, qp.row_pairs),
+                    )  # fmt: skip
+                elif action == "gradient_projection":
+                    return self._in_box(ctx, G, h, qp.row_pairs, build_time, solve_time, iterations, qp.row_names,
+                                        first_reason)  # fmt: skip
                 elif action == "stop":
                     raise NoSolutionFound(ctx.step, reason, qp.row_names)
             else:
@@ -422,15 +507,10 @@ class QPController(Controller):
         self._previous = x
         qdot = x[: qp.nv]
         slack = float(np.linalg.norm(x[qp.nv :])) if qp.relaxed else 0.0
-        J = ctx.kin.J
-        if self.settings.fast:
-            sigma_min = float(sigma_min_of(np.ascontiguousarray(J)))
-        else:
-            sigma_min = float(np.linalg.svd(J, compute_uv=False)[-1])
         return StepResult(
             qdot,
             status=status,
-            sigma_min=sigma_min,
+            sigma_min=self._sigma_min(ctx),
             build_time=build_time,
             solve_time=solve_time,
             iterations=iterations if status == "ok" else outcome.iterations,
@@ -438,4 +518,12 @@ class QPController(Controller):
             slack_norm=slack,
             fallback=fallback,
             reason=first_reason,
+            violated_rows=violations,
         )
+
+    def _sigma_min(self, ctx: ControlContext) -> float:
+        """Smallest singular value of the task Jacobian (an SVD on the plain path)."""
+        J = ctx.kin.J
+        if self.settings.fast:
+            return float(sigma_min_of(np.ascontiguousarray(J)))
+        return float(np.linalg.svd(J, compute_uv=False)[-1])

@@ -128,13 +128,20 @@ SAME_ROW = 1e-12
 
 @njit
 def merge_repeated_rows(G, h, r):  # noqa: ANN001, ANN201 - compiled
+    """:func:`merge_rows_into` without the record of which row each kept row came from."""
+    return merge_rows_into(G, h, r, np.empty(r, dtype=np.int64))
+
+
+@njit
+def merge_rows_into(G, h, r, origin):  # noqa: ANN001, ANN201 - compiled
     r"""Merge the repeated rows among the first ``r`` of :math:`G \dot q \le h`, in place; return how many remain.
 
     A row equal to an earlier one (every entry within ``SAME_ROW``) is dropped
     and the earlier keeps the smaller bound. Two capsules that meet an obstacle
     at the same point (a URDF's sphere at the end of its cylinder) give the
     same row twice; active-set solvers (daqp, quadprog) report such a
-    degenerate set as infeasible. The kept rows stay in order.
+    degenerate set as infeasible. The kept rows stay in order; ``origin[j]``
+    (>= r entries) receives the index, among the first ``r``, of kept row j.
     """
     kept = 0
     for i in range(r):
@@ -155,5 +162,6 @@ def merge_repeated_rows(G, h, r):  # noqa: ANN001, ANN201 - compiled
             for v in range(G.shape[1]):
                 G[kept, v] = G[i, v]
             h[kept] = h[i]
+        origin[kept] = i
         kept += 1
     return kept

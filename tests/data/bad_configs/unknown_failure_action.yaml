@@ -1,5 +1,5 @@
 # expect key: controllers[2].on_failure[0]
-# expect message: 'relax', 'gradient_projection' or 'stop'
+# expect message: 'relax', 'least_violation', 'gradient_projection' or 'stop'
 name: paper_simulation
 description: Section III simulation, sphere obstacle, min-norm (u1/f1) vs gradient projection (u2/f2)
 units: mm

@@ -1,0 +1,135 @@
+"""The safety level: infeasible distance rows and box are solved for their least violation, never dropped."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import CONFIGS, ROOT
+
+from geoavoid import QPController, QPSettings, load_scenario, simulate
+from geoavoid.controllers.qp import DistanceRows
+from geoavoid.controllers.safety import least_violation, relaxed_bounds, scale_into_box, violated_rows
+from geoavoid.geometry import Sphere
+from geoavoid.scenario import Scenario
+from geoavoid.solvers import solve
+
+CASES = ROOT / "tests" / "data" / "cases"
+
+
+def _daqp(problem):
+    return solve(problem, "daqp")
+
+
+def test_least_violation_of_a_row_beyond_the_box_is_the_distance_to_it():
+    """qdot_1 >= 2 with |qdot| <= 1: the box is kept, the row misses by exactly 1 m/s; the other row holds."""
+    G = np.array([[-1.0, 0.0], [0.0, 1.0]])  # -qdot1 <= -2, qdot2 <= -0.5
+    h = np.array([-2.0, -0.5])
+    lb, ub = -np.ones(2), np.ones(2)
+    lv = least_violation(G, h, lb, ub, _daqp)
+    assert lv.outcome.found
+    np.testing.assert_allclose(lv.qdot, [1.0, -0.5], atol=1e-9)
+    np.testing.assert_allclose(lv.slack, [1.0, 0.0], atol=1e-9)
+    assert violated_rows(lv.slack, ("a", "b")) == (("a", pytest.approx(1.0, abs=1e-9)),)
+    # the second QP's rows: the violated one moved out by its violation, the met one kept (up to the margin)
+    h2 = relaxed_bounds(h, lv.slack)
+    assert np.all(G @ lv.qdot <= h2) and h2[1] == pytest.approx(-0.5, abs=1e-8)
+
+
+def test_a_row_no_joint_can_change_takes_its_own_violation_only():
+    """A static pair (zero gradient, in contact by 0.1 m/s of row): every other row stays hard."""
+    G = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, -1.0, 1.0]])
+    h = np.array([-0.1, 0.2, 0.3])
+    lv = least_violation(G, h, -np.ones(3), np.ones(3), _daqp)
+    np.testing.assert_allclose(lv.slack, [0.1, 0.0, 0.0], atol=1e-9)
+    assert np.all(G[1:] @ lv.qdot <= h[1:] + 1e-9)
+
+
+def test_scale_into_box_keeps_the_direction_and_the_box():
+    lb, ub = np.array([-1.0, -2.0, -1.0]), np.array([1.0, 2.0, 1.0])
+    qdot = np.array([4.0, -2.0, 0.5])
+    scaled = scale_into_box(qdot, lb, ub)
+    np.testing.assert_allclose(scaled, qdot / 4.0)  # one factor, set by joint 1
+    assert np.all(scaled >= lb) and np.all(scaled <= ub)
+    # a joint outside its position limits: the box excludes 0, the command is clipped per joint
+    clipped = scale_into_box(qdot, np.array([0.5, -2.0, -1.0]), ub)
+    np.testing.assert_allclose(clipped, [1.0, -2.0, 0.5])
+
+
+@pytest.fixture()
+def infeasible(paper_scenario):
+    """The paper scene with the sphere over the elbow (gap < 0 at q0), on a copy of the robot limited to 1 rad/s
+    per joint: the linearized row asks for more than the box allows, so rows and box have no common solution."""
+    base = copy.deepcopy(paper_scenario)
+    base.robot.qdot_max[:] = 1.0
+    kin = base.robot.kinematics(base.q0)
+    sphere = Sphere("sphere", kin.segment_end[0] + [0.0, 0.0, 0.05], 0.1)
+    weights = np.ones(len(base.robot.links))
+    return Scenario(base.name, base.robot, (sphere,), base.q0, base.task, replace(base.potential, weights=weights),
+                    base.dt, 0.5)
+
+
+ROWS = DistanceRows("linearized", 0.01, 0.1)
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_infeasible_rows_are_never_dropped_single_task(infeasible, fast):
+    """Every sample whose rows and box conflict solves their least violation: no gradient-projection fallback,
+    the box holds in every sample, the violated row is named and sized, and the gap grows."""
+    qp = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS))
+    run = simulate(infeasible, qp, fast=fast)
+    status = set(run.status)
+    assert "least_violation" in status and "fallback" not in status, status
+    assert np.all(np.abs(run.qdot) <= 1.0 + 1e-9)  # the box is never dropped
+    lv = run.status == "least_violation"
+    assert np.all(run.worst_row_violation[lv] > 0)
+    assert all(str(v).startswith("upper_arm-sphere:") for v in run.violated_rows[lv])  # the worst first
+    assert run.gap[-1, 0] > run.gap[0, 0] + 0.01  # pushed out
+    summary = run.summary()["row_violations"]
+    assert summary["samples"] == int(lv.sum()) and list(summary["pairs"])[0] == "upper_arm-sphere"
+    assert set(summary["pairs"]) <= {"upper_arm-sphere", "forearm-sphere"}  # the sphere sits on the elbow
+    assert "distance rows not met in" in run.notes() and "upper_arm-sphere by up to" in run.notes()
+
+
+def test_infeasible_single_task_fused_and_plain_paths_agree(infeasible):
+    """The fused step hands an infeasible QP to the one policy: the same trajectory on both paths."""
+    qp = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS))
+    fused, plain = simulate(infeasible, qp, fast=True), simulate(infeasible, qp, fast=False)
+    np.testing.assert_array_equal(fused.status, plain.status)
+    np.testing.assert_allclose(fused.qdot, plain.qdot, atol=1e-10)
+
+
+def test_old_policy_still_available_and_now_keeps_the_box(infeasible):
+    """on_failure [relax, gradient_projection] (no safety level): the fallback says which rows its command
+    violates, and is brought into the box."""
+    qp = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS, on_failure=("relax", "gradient_projection")))
+    run = simulate(infeasible, qp)
+    fallback = run.status == "fallback"
+    assert fallback.any()
+    assert np.all(np.abs(run.qdot) <= 1.0 + 1e-9)
+    named = {item.rpartition(":")[0] for v in run.violated_rows[fallback] if v for item in str(v).split(";")}
+    assert named and named <= {"upper_arm-sphere", "forearm-sphere"}
+
+
+@pytest.mark.parametrize(("solver", "eps_abs"), [("osqp", 1e-3), ("proxqp", 1e-5)])
+def test_safety_level_on_other_solvers(infeasible, solver, eps_abs):
+    """The same policy through qpsolvers; the box holds to the solver's own default tolerance ``eps_abs``."""
+    qp = QPController("qp", QPSettings(solver=solver, k=1.0, rows=ROWS))
+    run = simulate(replace(infeasible, duration=0.1), qp)
+    assert "least_violation" in set(run.status) and "fallback" not in set(run.status)
+    assert np.all(np.abs(run.qdot) <= 1.0 + eps_abs)
+
+
+def test_neo_scene_that_collided_keeps_a_positive_gap():
+    """The NEO-like scene (Panda, two spheres at 0.19 and 0.25 m/s) where the damper QP's fallback dropped its rows
+    and link3 entered sphere s1 by 17.2 mm: with the safety level no pair penetrates and no step falls back."""
+    scenario = load_scenario(CASES / "neo_var19_qp_damper.yaml")
+    from geoavoid.config import build_controllers, load_config
+
+    controller = build_controllers(load_config(CASES / "neo_var19_qp_damper.yaml"))[0]
+    run = simulate(scenario, controller)
+    assert run.gap.min() > 0.0, run.pair_names[int(np.argmin(run.gap.min(axis=0)))]
+    assert "fallback" not in set(run.status)
+    assert (run.status == "least_violation").sum() > 0  # the scene does reach infeasible rows
