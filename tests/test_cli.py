@@ -44,7 +44,7 @@ def test_summary_json_structure(paper_run):
     assert mn["mode"] == "minimum_norm" and gp["mode"] == "gradient_projection"
     assert mn["samples"] == 401 and mn["wall_time_per_sample_s"] > 0
     assert sum(mn["status_counts"].values()) == mn["samples"]  # one unit everywhere
-    for key in ("max_ee_position_error_m", "max_ee_orientation_error_rad", "max_qdot_rad_s"):
+    for key in ("max_ee_position_error_m", "max_ee_orientation_error_rad", "max_qdot_norm_rad_s"):
         assert isinstance(mn[key], float)
     pair = mn["pairs"]["upper_arm-sphere"]
     assert pair["centre_distance_m"]["initial"] == pytest.approx(0.16803, abs=5e-6)

@@ -31,7 +31,7 @@ from .view import load_run, write_scene_html
 
 logger = logging.getLogger(__name__)
 
-def run(config: str, out: str | None, quiet: bool = False, html: bool = True) -> int:
+def run(config: str, out: str | None, quiet: bool = False, html: bool = True, verify: bool = False) -> int:
     """``geoavoid run``: every controller of the config on its scenario."""
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
@@ -53,6 +53,8 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True) ->
         if note and not res.stopped:
             print(f"note: {res.controller}: {note}")
     print(f"results written to {out_dir}/")
+    if verify:
+        verify_command(str(out_dir))
     stopped = [res for res in results if res.stopped]
     for res in stopped:
         print(f"error: {res.controller}: {res.stopped}", file=sys.stderr)
@@ -204,6 +206,26 @@ def view(out_dir: str, open_browser: bool = True) -> int:
     return 0
 
 
+def verify_command(results: str) -> int:
+    """``geoavoid verify``: the run's trajectories replayed and every pair measured with coal (``verify.json``)."""
+    from .verify import verify_run, verify_table
+
+    report = verify_run(results)
+    for line in report["warnings"]:
+        print(f"warning: {line}", file=sys.stderr)
+    print(verify_table(report))
+    for name, v in report["controllers"].items():
+        if v["penetrates"]:
+            print(f"note: {name}: coal finds {v['min_gap_pair']} in contact ({v['min_gap_m'] * 1e3:.3f} mm at "
+                  f"t = {v['min_gap_t']:.3f} s)")  # fmt: skip
+        over = sorted({j for what in ("speed", "acceleration") if v["joints"][what]
+                       for j in v["joints"][what]["joints_over_limit"]})  # fmt: skip
+        if over:
+            print(f"note: {name}: joints over a speed or acceleration limit in the trajectory: {', '.join(over)}")
+    print(f"verification written to {Path(results) / 'verify.json'}")
+    return 0
+
+
 def sweep_command(config: str, out: str | None, scheduler: str | None, workers: int | None, quiet: bool) -> int:
     """``geoavoid sweep``: every variation of a sweep config on Dask; resumable."""
     from .sweep import sweep
@@ -228,6 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--out", help="output folder (default results/<config stem>/)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bars")
     p_run.add_argument("--no-html", action="store_true", help="do not write scene.html (the 3-D page)")
+    p_run.add_argument("--verify", action="store_true", help="then verify the run with coal (geoavoid verify)")
     p_cmp = sub.add_parser("compare", help="run a matrix of scenarios x controllers x solvers and report")
     p_cmp.add_argument("config", help="YAML comparison config")
     p_cmp.add_argument("--out", help="output folder (default results/<config stem>/)")
@@ -239,6 +262,8 @@ def build_parser() -> argparse.ArgumentParser:
                       "DASK_SCHEDULER_ADDRESS, else a local cluster)")  # fmt: skip
     p_sw.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
     p_sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    p_ver = sub.add_parser("verify", help="replay a run folder's trajectories and measure every pair with coal")
+    p_ver.add_argument("results", help="the output folder of geoavoid run")
     p_view = sub.add_parser("view", help="write (or refresh) scene.html of a run folder, and open it")
     p_view.add_argument("results", help="the output folder of geoavoid run")
     p_view.add_argument("--no-open", action="store_true", help="write the page, do not open a browser")
@@ -254,7 +279,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if out is not None and Path(out).exists() and not Path(out).is_dir():
             raise ConfigError(f"--out {out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
-            return run(args.config, args.out, args.quiet, not args.no_html)
+            return run(args.config, args.out, args.quiet, not args.no_html, args.verify)
+        if args.command == "verify":
+            return verify_command(args.results)
         if args.command == "sweep":
             return sweep_command(args.config, args.out, args.scheduler, args.workers, args.quiet)
         if args.command == "view":

@@ -205,7 +205,8 @@ def self_collision_pairs(
         robot: The robot and its capsule links.
         pairs: ``"auto"`` (every pair of distinct links) or a list of ``[link_a, link_b]``.
         exclude_adjacent: With ``"auto"``, drop the pairs that touch by
-            construction (:func:`adjacent_links`).
+            construction (:func:`adjacent_links`). ``"auto"`` always drops the
+            pairs of rigidly attached links (their gap cannot change).
         exclude: Pairs to drop, in either order.
         disabled_bodies: With ``"auto"``, drop the pairs whose links stand for
             two bodies that an SRDF disables (:func:`srdf_disabled_pairs`;
@@ -216,6 +217,7 @@ def self_collision_pairs(
         ModelError: For an unknown link, or a pair naming one link twice.
     """
     names = robot.link_names
+    index = {name: n for n, name in enumerate(names)}
     body = {lk.name: lk.body for lk in robot.links}
 
     def checked(pair: Sequence[str], what: str) -> tuple[str, str]:
@@ -243,6 +245,7 @@ def self_collision_pairs(
             for n, a in enumerate(names)
             for b in names[n + 1 :]
             if not (exclude_adjacent and adjacent_links(robot, a, b)) and not disabled(a, b)
+            and not robot.rigidly_attached(index[a], index[b])  # static: no joint changes their gap
         ]
     else:
         chosen = [checked(p, "pairs") for p in pairs]
@@ -251,6 +254,20 @@ def self_collision_pairs(
         if repeated:
             raise ModelError(f"pairs: repeated pairs {repeated}")
     return tuple(p for p in chosen if frozenset(p) not in dropped)
+
+
+def static_pairs(pairs: PairModel, robot: Robot) -> tuple[str, ...]:
+    """The pairs whose gap no joint can change: a link no joint moves against an obstacle that does not move,
+    or two links moved by exactly the same joints (rigidly attached, see :meth:`Robot.rigidly_attached`)."""
+    moved = robot.link_support.any(axis=1)
+    out = []
+    for p, name in enumerate(pairs.names):
+        a, b, o = int(pairs.link_index[p]), int(pairs.other_link[p]), int(pairs.obstacle_index[p])
+        if o >= 0 and not moved[a] and not pairs.obstacles[o].motion.moving:
+            out.append(name)
+        elif b >= 0 and robot.rigidly_attached(a, b):
+            out.append(name)
+    return tuple(out)
 
 
 class PairModel:

@@ -77,7 +77,8 @@ COLUMNS = (
     "max_ee_error_m",
     "rms_ee_error_m",
     "levels_met",
-    "max_qdot_rad_s",
+    "max_qdot_norm_rad_s",
+    "max_joint_speed_ratio",
     "chattering",
     "solve_time_median_s",
     "solve_time_p95_s",
@@ -85,6 +86,7 @@ COLUMNS = (
     "failed_samples",
     "relaxed_samples",
     "fallback_samples",
+    "least_violation_samples",
     "level_skipped_samples",
     "samples",
     "wall_time_s",
@@ -229,6 +231,11 @@ def _percentile(x: np.ndarray, p: float) -> float:
     return float(np.percentile(x, p)) if len(x) else float("nan")
 
 
+def _or_empty(value: float | None) -> float | str:
+    """A metric that may not apply (None): "" in the table."""
+    return "" if value is None else float(value)
+
+
 def metrics(result: SimulationResult, influence_distance: float) -> dict[str, Any]:
     """The metric columns of one finished (or stopped) run."""
     gap = result.gap
@@ -237,6 +244,7 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
     fallback = np.array([f == "gradient_projection" for f in result.fallback], dtype=bool)
     relaxed = np.array([s == "relaxed" for s in result.status], dtype=bool)
     skipped = np.array([s == "level_skipped" for s in result.status], dtype=bool)
+    least = np.array([s == "least_violation" for s in result.status], dtype=bool)
     return {
         "status": "stopped" if result.stopped else "ok",
         "min_gap_m": float(gap.min()) if gap.size else "",
@@ -245,7 +253,8 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
         "max_ee_error_m": float(result.ee_position_error.max()) if n else "",
         "rms_ee_error_m": float(np.sqrt(np.mean(result.ee_position_error**2))) if n else "",
         "levels_met": " ".join(str(lv["samples_met"]) for lv in result.level_summary().values()),
-        "max_qdot_rad_s": float(result.qdot_norm.max()) if n else "",
+        "max_qdot_norm_rad_s": float(result.qdot_norm.max()) if n else "",
+        "max_joint_speed_ratio": _or_empty(result.joint_limit_summary()["max_joint_speed_ratio"]),
         "chattering": float(np.linalg.norm(np.diff(qdot, axis=0), axis=1).sum()) if n > 1 else 0.0,
         "solve_time_median_s": _percentile(result.solve_time, 50),
         "solve_time_p95_s": _percentile(result.solve_time, 95),
@@ -253,6 +262,7 @@ def metrics(result: SimulationResult, influence_distance: float) -> dict[str, An
         "failed_samples": int(np.sum(relaxed | fallback | skipped | (np.asarray(result.reason, dtype=str) != ""))),
         "relaxed_samples": int(relaxed.sum()),
         "fallback_samples": int(fallback.sum()),
+        "least_violation_samples": int(least.sum()),
         "level_skipped_samples": int(skipped.sum()),
         "samples": len(result.t),
         "wall_time_s": result.wall_time,

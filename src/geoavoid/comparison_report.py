@@ -159,7 +159,7 @@ def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], vers
                 task = f"{_f(r, 'max_ee_error_m') * 1e3:.3f} | {_f(r, 'rms_ee_error_m') * 1e3:.3f}"
             lines.append(
                 f"| {r['controller']} | {solver} | {r['status']} | {_f(r, 'min_gap_m') * 1e3:.2f} | {r['penetrates']} "
-                f"| {task} | {_f(r, 'max_qdot_rad_s'):.3f} "
+                f"| {task} | {_f(r, 'max_qdot_norm_rad_s'):.3f} "
                 f"| {_f(r, 'chattering'):.3f} | {_f(r, 'solve_time_median_s') * 1e6:.0f} / {_f(r, 'solve_time_p95_s') * 1e6:.0f} "
                 f"/ {_f(r, 'solve_time_p99_s') * 1e6:.0f} | {r['failed_samples']} | {r['fallback_samples']} |"
             )

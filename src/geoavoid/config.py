@@ -30,7 +30,7 @@ from pydantic import BaseModel, BeforeValidator, Discriminator, Field, Tag, Vali
 from ruamel.yaml import YAML, YAMLError
 from ruamel.yaml.constructor import DuplicateKeyError
 
-from .collision import self_collision_pairs, srdf_disabled_pairs
+from .collision import self_collision_pairs, srdf_disabled_pairs, static_pairs
 from .controllers.base import Controller
 from .controllers.gradient_projection import GradientProjection
 from .controllers.linalg import Damping
@@ -140,6 +140,7 @@ class JointLimits(_Model):
     lower: list[Angle] | None = None
     upper: list[Angle] | None = None
     velocity: list[Positive] | None = None
+    acceleration: list[Positive] | None = None  # [rad/s^2]: bounds the change of a QP's command per step
 
 
 LinkPair = Annotated[list[Name], Field(min_length=2, max_length=2)]
@@ -347,6 +348,7 @@ class MinimumNormConfig(_Model):
     mode: Literal["minimum_norm"]
     name: Name
     damping: DampingConfig = DampingConfig()
+    speed_scaling: bool = False  # scale the command into the joint speed limits, direction kept
 
 
 class GradientProjectionConfig(_Model):
@@ -356,6 +358,7 @@ class GradientProjectionConfig(_Model):
     name: Name
     k: Positive
     damping: DampingConfig = DampingConfig()
+    speed_scaling: bool = False  # scale the command into the joint speed limits, direction kept
 
 
 class DistanceRowsConfig(_Model):
@@ -689,9 +692,10 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
             _check_length(path, "robot.joint_limits.lower", limits.lower, n)
             _check_length(path, "robot.joint_limits.upper", limits.upper, n)
             _check_length(path, "robot.joint_limits.velocity", limits.velocity, n)
+            _check_length(path, "robot.joint_limits.acceleration", limits.acceleration, n)
             to_rad = math.pi / 180.0 if dh.angle_unit == "deg" else 1.0
             rows = [DHRow(th * to_rad, al * to_rad, d * scale, a * scale) for th, al, d, a in dh.rows]
-            return Robot.from_dh(
+            robot = Robot.from_dh(
                 rows,
                 links,
                 rc.end_effector,
@@ -701,14 +705,21 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
                 limits.upper,
                 limits.velocity,
             )
+            return _limited(robot, path, acceleration=limits.acceleration)
         assert rc.urdf is not None
         urdf = resolve_urdf(rc.urdf.path, path)
         if not urdf.is_file():
             raise ConfigError(str(path), "robot.urdf.path", f"file {str(urdf)!r} not found")
         collision = any(isinstance(lk, URDFCollisionLinksConfig) for lk in rc.links)
         package_dirs = [urdf.parent, *urdf.parents]  # package://<name>/... resolves in any of them
-        return Robot.from_urdf(urdf, links, rc.end_effector, rc.urdf.locked_joints, root_joint=rc.urdf.root_joint,
-                               collision_capsules=collision, package_dirs=package_dirs)  # fmt: skip
+        robot = Robot.from_urdf(urdf, links, rc.end_effector, rc.urdf.locked_joints, root_joint=rc.urdf.root_joint,
+                                collision_capsules=collision, package_dirs=package_dirs)  # fmt: skip
+        limits = rc.joint_limits or JointLimits()
+        for key, values, n in (("lower", limits.lower, robot.nq), ("upper", limits.upper, robot.nq),
+                               ("velocity", limits.velocity, robot.nv),
+                               ("acceleration", limits.acceleration, robot.nv)):  # fmt: skip
+            _check_length(path, f"robot.joint_limits.{key}", values, n)
+        return _limited(robot, path, limits.lower, limits.upper, limits.velocity, limits.acceleration)
     except UnknownFrame as err:
         keys = [f"robot.links[{i}].{end}" for i, lk in enumerate(rc.links) for end in ("start", "end")
                 if isinstance(lk, LinkConfig) and _frame_of(getattr(lk, end)) == err.frame]  # fmt: skip
@@ -719,6 +730,14 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
         if isinstance(err, ConfigError):
             raise
         raise ConfigError(str(path), "robot", str(err)) from err
+
+
+def _limited(robot: Robot, path: str | Path, *limits: Any, **named: Any) -> Robot:
+    """``robot.with_limits(...)``, its error reported at ``robot.joint_limits``."""
+    try:
+        return robot.with_limits(*limits, **named)
+    except ModelError as err:
+        raise ConfigError(str(path), "robot.joint_limits", str(err)) from err
 
 
 def _frame_of(end: str | LinkEndConfig | None) -> str | None:
@@ -834,6 +853,18 @@ def build_stack(cfg: ExperimentConfig, path: str | Path) -> TaskStack:
     return TaskStack(tasks)
 
 
+def _check_within_limits(path: str | Path, key: str, robot: Robot, q0: np.ndarray) -> None:
+    """q0 inside the robot's position limits, else a ConfigError naming the first joint outside and its limits."""
+    outside = np.flatnonzero((q0 < robot.q_min - 1e-12) | (q0 > robot.q_max + 1e-12))
+    if len(outside):
+        i = int(outside[0])
+        names = [robot.model.names[j] for j in range(1, robot.model.njoints) for _ in range(robot.model.joints[j].nq)]
+        name = names[i] if i < len(names) else f"q{i + 1}"
+        more = f" (and {len(outside) - 1} more joints)" if len(outside) > 1 else ""
+        raise ConfigError(str(path), key, f"joint {name} (value {i + 1}) starts at {q0[i]:.6g}, outside its limits "
+                          f"[{robot.q_min[i]:.6g}, {robot.q_max[i]:.6g}]{more}")  # fmt: skip
+
+
 def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
     """The SI :class:`Scenario` of a validated config."""
     scale = LENGTH_SCALE[cfg.units]
@@ -847,6 +878,7 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
     else:
         _check_length(path, f"{block}.initial_joints", tc.initial_joints, robot.nq)
         q0 = np.array(tc.initial_joints, dtype=float)
+        _check_within_limits(path, f"{block}.initial_joints", robot, q0)
     if tc.duration < tc.dt:
         raise ConfigError(str(path), f"{block}.duration", f"expected duration >= dt = {tc.dt}; got {tc.duration}")
     task = stack = None
@@ -916,12 +948,16 @@ def qp_settings(cc: QPConfig, units: str, solver: str | None = None) -> QPSettin
 def build_controller(cc: Any, units: str = "m", solver: str | None = None) -> Controller:
     """A controller from its validated config block (``solver`` overrides a QP's solver)."""
     if isinstance(cc, MinimumNormConfig):
-        return MinimumNorm(cc.name, _damping(cc.damping))
+        return MinimumNorm(cc.name, _damping(cc.damping), speed_scaling=cc.speed_scaling)
     if isinstance(cc, GradientProjectionConfig):
-        return GradientProjection(cc.name, cc.k, _damping(cc.damping))
+        return GradientProjection(cc.name, cc.k, _damping(cc.damping), speed_scaling=cc.speed_scaling)
     if isinstance(cc, QPConfig):
         return QPController(cc.name, qp_settings(cc, units, solver))
     raise TypeError(f"no controller for {type(cc).__name__}")
+
+
+#: Pairs named one line each by :func:`load_warnings` (in contact, inside the safe distance); the rest are counted.
+PAIRS_LISTED = 10
 
 
 def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = "<config>") -> list[str]:
@@ -935,7 +971,12 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
     * initial joint values beyond 2 pi;
     * an obstacle whose gap to every link exceeds twice the arm's extent at the start;
     * URDF collision geometries that are not capsules, cylinders or spheres (skipped);
-    * a QP's ``task:`` key in a config with a task stack (it applies to the shorthand only).
+    * a QP's ``task:`` key in a config with a task stack (it applies to the shorthand only);
+    * every pair in contact (gap <= 0) or inside a QP's safe distance at q0, with its gap
+      (at most ``PAIRS_LISTED`` lines each, then a count);
+    * the static pairs, whose gap no joint can change (:func:`~geoavoid.collision.static_pairs`);
+    * lengths that look like the wrong unit: link radii, safe and influence distances
+      above 1 m in a metre file, or below 1 mm in a millimetre file.
     """
     out = []
     robot = scenario.robot
@@ -969,9 +1010,41 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
         block = "task" if cfg.task is not None else "simulation"
         biggest = np.abs(scenario.q0).max()
         out.append(f"{path}: {block}.initial_joints: values beyond 2 pi rad ({biggest:.3g}); degrees?")
+    scale = LENGTH_SCALE[cfg.units]
+    looks = (lambda v: v > 1.0, "above 1 m; millimetres in a metre file?") if cfg.units == "m" else (
+        lambda v: v < 1e-3, "below 1 mm; metres in a millimetre file?")  # fmt: skip
+    for n, lk in enumerate(robot.links):
+        if looks[0](lk.radius):
+            out.append(f"{path}: robot.links: link {lk.name!r} has radius {lk.radius / scale:g} {cfg.units}, {looks[1]}")
+    rows = [(i, cc.distance_rows) for i, cc in enumerate(cfg.controllers)
+            if isinstance(cc, QPConfig) and cc.distance_rows.form != "none"]  # fmt: skip
+    for i, dr in rows:
+        si = dr.si(cfg.units)
+        for key, value in (("safe_distance", si.safe_distance), ("influence_distance", si.influence_distance)):
+            if value > 0 and looks[0](value):
+                out.append(f"{path}: controllers[{i}].distance_rows.{key}: {value / scale:g} {cfg.units}, {looks[1]}")
+    pairs = scenario.pairs.evaluate(kin)
+    safe = max([dr.si(cfg.units).safe_distance for _, dr in rows], default=0.0)
+    static = set(static_pairs(scenario.pairs, robot))
+    order = np.argsort(pairs.gap, kind="stable")
+    touching = [int(p) for p in order if pairs.gap[p] <= 0.0 and scenario.pairs.names[p] not in static]
+    close = [int(p) for p in order if 0.0 < pairs.gap[p] < safe and scenario.pairs.names[p] not in static]
+    for chosen, what in ((touching, "in contact at the start"), (close, f"inside the safe distance ({safe:g} m) at the start")):
+        for p in chosen[:PAIRS_LISTED]:
+            out.append(f"{path}: pairs: {scenario.pairs.names[p]} {what}: gap {pairs.gap[p] / scale:.4g} {cfg.units}")
+        if len(chosen) > PAIRS_LISTED:
+            out.append(f"{path}: pairs: {len(chosen) - PAIRS_LISTED} more pairs {what} (the time series has every gap)")
+    if static:
+        names = [n for n in scenario.pairs.names if n in static]
+        gaps = {n: pairs.gap[scenario.pairs.names.index(n)] / scale for n in names}
+        shown = ", ".join(f"{n} (gap {gaps[n]:.4g} {cfg.units})" for n in names[:PAIRS_LISTED])
+        more = f" and {len(names) - PAIRS_LISTED} more" if len(names) > PAIRS_LISTED else ""
+        out.append(f"{path}: pairs: {len(names)} static pairs, whose gap no joint can change (a fixed link and a fixed "
+                   f"obstacle, or rigidly attached links): {shown}{more}; their rows constrain nothing else, and a "
+                   "violated one is reported in every sample")  # fmt: skip
     if scenario.obstacles:
         extent = float(np.linalg.norm(kin.points - kin.points[:1], axis=1).max())
-        gaps = scenario.pairs.evaluate(kin).gap
+        gaps = pairs.gap
         for o, ob in enumerate(scenario.obstacles):
             mine = gaps[scenario.pairs.obstacle_index == o]
             if len(mine) and extent > 0 and mine.min() > 2 * extent:

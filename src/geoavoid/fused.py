@@ -32,7 +32,7 @@ from ._compiled import HAVE_NUMBA, njit
 from .collision import evaluate_pairs
 from .controllers.base import Controller, FusedPlan
 from .controllers.linalg import damped_solve, sigma_min_of
-from .controllers.qp import compiled_box_and_weights
+from .controllers.qp import compiled_box_and_weights, has_acceleration_limits
 from .controllers.rows import fill_distance_rows, velocity_box
 from .potential import potential_sum
 from .scenario import Scenario
@@ -146,7 +146,11 @@ def why_not(scenario: Scenario, controller: Controller) -> str:
     if scenario.robot.nq != scenario.robot.nv:
         return f"the fused step needs nq == nv; this robot has nq = {scenario.robot.nq}, nv = {scenario.robot.nv}"
     plan = controller.fused_plan()
-    return plan if isinstance(plan, str) else ""
+    if isinstance(plan, str):
+        return plan
+    if plan.kind == "qp" and has_acceleration_limits(scenario.robot.qddot_max):
+        return "the robot has acceleration limits; the fused QP has no acceleration box (the plain path runs it)"
+    return ""
 
 
 def eligible(scenario: Scenario, controller: Controller) -> bool:

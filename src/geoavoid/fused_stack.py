@@ -36,7 +36,7 @@ from .controllers.base import ControlContext, Controller, FusedPlan
 from .controllers.cascade import cascade_on_daqp
 from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
-from .controllers.qp import LEVEL_EPS_PROX, compiled_box_and_weights
+from .controllers.qp import LEVEL_EPS_PROX, compiled_box_and_weights, has_acceleration_limits
 from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
 from .fused import _all_finite, _distances_and_potential
 from .potential import PotentialValue
@@ -173,6 +173,8 @@ def why_not_stack(scenario: Scenario, controller: Controller) -> str:
     plan = controller.fused_plan(stack=True)
     if isinstance(plan, str):
         return plan
+    if plan.kind == "qp" and has_acceleration_limits(scenario.robot.qddot_max):
+        return "the robot has acceleration limits; the fused cascade has no acceleration box (the plain path runs it)"
     if plan.kind == "qp" and monotonic_clock() is None:
         return "this platform's C library has no clock_gettime to time the cascade's solves from compiled code"
     return ""
@@ -241,7 +243,7 @@ class FusedStackStep:
         return ControlContext(
             step=step, t=t, dt=scenario.dt, q=q, kin=kin, pairs=pairs, potential=potential, xdot=np.zeros(0),
             q_min=robot.box_lower, q_max=robot.box_upper, qdot_max=robot.qdot_max, pair_names=scenario.pairs.names,
-            stack=stack.evaluate(robot, q, t), q_box=robot.box_coordinates(q),
+            stack=stack.evaluate(robot, q, t), q_box=robot.box_coordinates(q), qddot_max=robot.qddot_max,
         )  # fmt: skip
 
     def step(self, q: np.ndarray, t: float) -> FusedStackResult | None:

@@ -15,6 +15,11 @@ import numpy as np
 
 from .controllers.base import ControlContext, StepResult
 
+#: A joint limit at or beyond this is "none" [rad/s, rad/s^2] (the box's ``UNBOUNDED``).
+LIMITED_BELOW = 1e6
+#: A joint is over its limit when its ratio to it exceeds 1 by more than this (the solvers' tolerance).
+LIMIT_TOLERANCE = 1e-6
+
 if TYPE_CHECKING:
     from .fused import FusedResult
     from .fused_stack import FusedStackResult
@@ -73,6 +78,10 @@ class SimulationResult:
             every row is met), shape (N,); see
             :attr:`geoavoid.controllers.base.StepResult.violated_rows`.
         worst_row_violation: The largest of them [m/s] (0 when none), shape (N,).
+        velocity_names: Name of each joint velocity (nv,) (:attr:`geoavoid.robot.Robot.velocity_names`).
+        qdot_max: The robot's speed limit of each joint (nv,) [rad/s] (``UNBOUNDED`` or more: none).
+        qddot_max: Its acceleration limit of each joint (nv,) [rad/s^2] (``UNBOUNDED`` or more: none).
+        dt: The integration period [s] (for the accelerations).
     """
 
     scenario: str
@@ -110,6 +119,10 @@ class SimulationResult:
     level_met: np.ndarray | None = None
     violated_rows: np.ndarray | None = None
     worst_row_violation: np.ndarray | None = None
+    velocity_names: tuple[str, ...] = ()
+    qdot_max: np.ndarray | None = None
+    qddot_max: np.ndarray | None = None
+    dt: float = 0.0
 
     @property
     def steps(self) -> int:
@@ -120,6 +133,48 @@ class SimulationResult:
     def qdot_norm(self) -> np.ndarray:
         """:math:`|\\dot q|` per sample [rad/s]."""
         return np.linalg.norm(self.qdot, axis=1)
+
+    @property
+    def qddot(self) -> np.ndarray:
+        """Change of the command per step over dt [rad/s^2], shape (N, nv); the robot starts at rest (row 0: qdot_0 / dt)."""
+        if not len(self.qdot) or not self.dt > 0:
+            return np.zeros_like(self.qdot)
+        return np.diff(self.qdot, axis=0, prepend=np.zeros((1, self.qdot.shape[1]))) / self.dt
+
+    def joint_limit_summary(self) -> dict[str, Any]:
+        r"""Per-joint speed and acceleration peaks, their ratios to the joint's limits, and the joints over them.
+
+        ``max_joint_speed_ratio`` is :math:`\max_{k,i} |\dot q_{k,i}| / \dot q_{max,i}` over the
+        joints with a limit (None when none has one); ``exceeded`` lists, per joint over a limit
+        (ratio > 1 + ``LIMIT_TOLERANCE``), the samples and the largest ratio.
+        """
+        out: dict[str, Any] = {"max_joint_speed_rad_s": None, "max_joint_speed_joint": None,
+                               "max_joint_speed_ratio": None, "max_joint_speed_ratio_joint": None,
+                               "max_joint_acceleration_rad_s2": None, "max_joint_acceleration_ratio": None,
+                               "max_joint_acceleration_ratio_joint": None, "exceeded": {}}  # fmt: skip
+        if not len(self.qdot):
+            return out
+        names = self.velocity_names or tuple(f"v{i}" for i in range(self.qdot.shape[1]))
+        speed, accel = np.abs(self.qdot), np.abs(self.qddot)
+        k, i = np.unravel_index(int(np.argmax(speed)), speed.shape)
+        out["max_joint_speed_rad_s"], out["max_joint_speed_joint"] = float(speed[k, i]), names[i]
+        out["max_joint_acceleration_rad_s2"] = float(accel.max())
+        for what, values, limits in (("speed", speed, self.qdot_max), ("acceleration", accel, self.qddot_max)):
+            if limits is None:
+                continue
+            limited = np.asarray(limits) < LIMITED_BELOW
+            if not limited.any():
+                continue
+            ratio = np.where(limited, values / np.where(limited, limits, 1.0), 0.0)
+            k, i = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+            out[f"max_joint_{what}_ratio"], out[f"max_joint_{what}_ratio_joint"] = float(ratio[k, i]), names[i]
+            for j in np.flatnonzero((ratio > 1.0 + LIMIT_TOLERANCE).any(axis=0)):
+                over = ratio[:, j] > 1.0 + LIMIT_TOLERANCE
+                out["exceeded"].setdefault(names[j], {})[what] = {
+                    "samples": int(over.sum()), "max_ratio": float(ratio[:, j].max()), "limit": float(limits[j]),
+                    "first_t": float(self.t[np.flatnonzero(over)[0]]),
+                }  # fmt: skip
+        return out
 
     def pair_summary(self, j: int) -> dict[str, Any]:
         """Initial, final and minimal distances of pair ``j``, and penetration."""
@@ -165,7 +220,8 @@ class SimulationResult:
             "compile_time_s": self.compile_time,
             "max_ee_position_error_m": peak(self.ee_position_error),
             "max_ee_orientation_error_rad": peak(self.ee_orientation_error),
-            "max_qdot_rad_s": peak(self.qdot_norm),
+            "max_qdot_norm_rad_s": peak(self.qdot_norm),
+            **self.joint_limit_summary(),
             "min_sigma": None if len(self.sigma_min) == 0 else float(np.min(self.sigma_min)),
             "completed": not self.stopped,
             "stopped": self.stopped or None,
@@ -255,6 +311,11 @@ class SimulationResult:
             relaxed = self.status == "relaxed"
             worst = float(self.ee_position_error[relaxed].max()) * 1e3
             parts.append(f"the relaxed task gave way by up to {worst:.1f} mm of end-effector error")
+        for joint, limits in self.joint_limit_summary()["exceeded"].items():
+            for what, v in limits.items():
+                unit = "rad/s" if what == "speed" else "rad/s^2"
+                parts.append(f"{joint} over its {what} limit ({v['limit']:.4g} {unit}) in {v['samples']} samples, "
+                             f"up to {v['max_ratio']:.3g}x, from t = {v['first_t']:.3f} s")  # fmt: skip
         violations = self.row_violations()
         if violations:
             samples = self.row_violation_summary()["samples"]

@@ -11,6 +11,8 @@ All lengths are in [m], angles in [rad].
 
 from __future__ import annotations
 
+import copy
+
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -336,6 +338,8 @@ class Robot:
         self.q_min = np.asarray(model.lowerPositionLimit, dtype=float).copy()
         self.q_max = np.asarray(model.upperPositionLimit, dtype=float).copy()
         self.qdot_max = np.minimum(np.asarray(model.velocityLimit, dtype=float), _UNLIMITED)
+        #: Joint acceleration limits (nv,) [rad/s^2]; ``_UNLIMITED``: none (URDF has no such field).
+        self.qddot_max = np.full(model.nv, _UNLIMITED)
         # The box works in the velocity space: one coordinate per nv. Joints with
         # nq == nv == 1 have position limits there; the planar and free-flyer
         # bases (and other multi-dof joints) have speed limits only.
@@ -420,6 +424,54 @@ class Robot:
     def nv(self) -> int:
         """Dimension of the velocity vector."""
         return int(self.model.nv)
+
+    def with_limits(
+        self,
+        lower: Sequence[float] | None = None,
+        upper: Sequence[float] | None = None,
+        velocity: Sequence[float] | None = None,
+        acceleration: Sequence[float] | None = None,
+    ) -> Robot:
+        """A copy of this robot with other joint limits (None keeps a limit as it is).
+
+        Args:
+            lower: Lower position limits (nq,) [rad or m].
+            upper: Upper position limits (nq,) [rad or m].
+            velocity: Speed limits (nv,) [rad/s], > 0.
+            acceleration: Acceleration limits (nv,) [rad/s^2], > 0.
+
+        Raises:
+            ModelError: For a list of the wrong length, a non-positive speed or
+                acceleration limit, or a lower limit above its upper one.
+        """
+        robot = copy.copy(self)
+        for name, values, n, attr in (("lower", lower, self.nq, "q_min"), ("upper", upper, self.nq, "q_max"),
+                                      ("velocity", velocity, self.nv, "qdot_max"),
+                                      ("acceleration", acceleration, self.nv, "qddot_max")):  # fmt: skip
+            if values is None:
+                setattr(robot, attr, getattr(self, attr).copy())
+                continue
+            array = np.asarray(values, dtype=float)
+            if array.shape != (n,):
+                raise ModelError(f"joint limits {name}: expected {n} values, one per joint; got {array.size}")
+            if name in ("velocity", "acceleration") and not np.all(array > 0):
+                raise ModelError(f"joint limits {name}: expected values > 0; got {array.tolist()}")
+            setattr(robot, attr, np.minimum(array, _UNLIMITED) if name in ("velocity", "acceleration") else array)
+        bad = np.flatnonzero(robot.q_min > robot.q_max)
+        if len(bad):
+            i = int(bad[0])
+            raise ModelError(f"joint limits: joint {i + 1} has lower {robot.q_min[i]:g} above upper {robot.q_max[i]:g}")
+        return robot
+
+    @property
+    def link_support(self) -> np.ndarray:
+        """Which joint velocities move each link (L, nv) bool: those supporting either end's frame (a copy)."""
+        return self._point_support[self._start_index] | self._point_support[self._end_index]
+
+    def rigidly_attached(self, a: int, b: int) -> bool:
+        """Whether links ``a`` and ``b`` (indices) are moved by exactly the same joints at both ends (no relative motion)."""
+        rows = self._point_support[[self._start_index[a], self._end_index[a], self._start_index[b], self._end_index[b]]]
+        return bool(np.all(rows == rows[0]))
 
     @property
     def velocity_names(self) -> tuple[str, ...]:

@@ -62,7 +62,7 @@ def evaluate(
         ctx = ControlContext(
             step=step, t=t, dt=scenario.dt, q=q, kin=kin, pairs=pairs, potential=potential, xdot=np.zeros(0),
             q_min=robot.box_lower, q_max=robot.box_upper, qdot_max=robot.qdot_max, pair_names=scenario.pairs.names,
-            stack=stack, q_box=robot.box_coordinates(q),
+            stack=stack, q_box=robot.box_coordinates(q), qddot_max=robot.qddot_max,
         )  # fmt: skip
         return ctx, None
     task = scenario.task
@@ -86,6 +86,7 @@ def evaluate(
         qdot_max=robot.qdot_max,
         pair_names=scenario.pairs.names,
         q_box=robot.box_coordinates(q),
+        qddot_max=robot.qddot_max,
     )
     return ctx, error
 
@@ -167,6 +168,8 @@ def simulate(
                 ctx, error = context(q, t, k), None
             else:
                 ctx, error = evaluate(scenario, q, t, k, p0, R0)
+            if k:  # the command of the previous sample (the robot starts at rest)
+                ctx = replace(ctx, qdot_previous=log.qdot[k - 1])
             try:
                 result = controller.step(ctx)
             except NoSolutionFound as err:
@@ -188,7 +191,9 @@ def simulate(
     if task is not None:
         log.fill_errors(lambda t, p, R: task.pose_error(t, p, R, p0, R0))  # deferred ones, in the wall time
     wall = time.perf_counter() - start - progress_time
-    run = replace(log.finish(scenario.name, controller.name, controller.mode, wall, stopped), compile_time=compile_time)
+    run = replace(log.finish(scenario.name, controller.name, controller.mode, wall, stopped), compile_time=compile_time,
+                  velocity_names=robot.velocity_names, qdot_max=robot.qdot_max.copy(),
+                  qddot_max=robot.qddot_max.copy(), dt=scenario.dt)  # fmt: skip
     moving = scenario.pairs.moving
     if not moving:
         return run

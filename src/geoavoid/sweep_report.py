@@ -44,7 +44,7 @@ def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
              f"- {table['run'].nunique()} variations x controllers = {len(table)} rows; "
              f"{int((table['status'] == 'error').sum())} error rows", "",
              "| controller | runs | collision-free | rate | min gap p5 / median [mm] | max ee err median [mm] "
-             "| peak joint speed median [rad/s] | solve time median [us] |",
+             "| peak qdot norm median [rad/s] | solve time median [us] |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for controller, group in ok.groupby("controller", sort=False):
         gap = group["min_gap_m"].astype(float).dropna() * 1e3  # runs without a pair have no gap
@@ -53,7 +53,7 @@ def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
             f"| {controller} | {len(group)} | {free} | {free / max(len(group), 1):.2f} | "
             f"{_stat(np.percentile, gap, 5):.1f} / {_stat(np.median, gap):.1f} | "
             f"{np.median(group['max_ee_error_m'].astype(float)) * 1e3:.2f} | "
-            f"{np.median(group['max_qdot_rad_s'].astype(float)):.2f} | "
+            f"{np.median(group['max_qdot_norm_rad_s'].astype(float)):.2f} | "
             f"{np.median(group['solve_time_median_s'].astype(float)) * 1e6:.0f} |"
         )
     errors = table[table["status"] == "error"]
@@ -96,7 +96,7 @@ def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
         xs = sorted({_scalar(v) for v in ok[ax_x]})
         ys = sorted({_scalar(v) for v in ok[ax_y]})
         for column, label, name in (("min_gap_m", "min gap [mm]", "heatmap_min_gap"),
-                                    ("max_qdot_rad_s", "peak joint speed [rad/s]", "heatmap_peak_speed")):  # fmt: skip
+                                    ("max_qdot_norm_rad_s", "peak |qdot| [rad/s]", "heatmap_peak_speed")):  # fmt: skip
             fig, grid = plt.subplots(1, len(controllers), figsize=(4 * len(controllers) + 1, 3.6), squeeze=False)
             for c, controller in enumerate(controllers):
                 group = ok[ok["controller"] == controller]

@@ -6,7 +6,7 @@ Every mode turns the same :class:`ControlContext` into a :class:`StepResult`.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
@@ -39,6 +39,11 @@ class ControlContext:
         stack: The task stack's value (a ``tasks:`` scenario), or None: then
             ``xdot`` and ``kin.J`` are the one end-effector task.
         q_box: ``q`` in the box's coordinates, shape (nv,); None means ``q`` itself.
+        qddot_max: Joint acceleration limits, shape (nv,) [rad/s^2]; None or
+            ``UNBOUNDED`` entries: none.
+        qdot_previous: The joint velocity commanded at the previous step, shape
+            (nv,) [rad/s]; None: the robot is at rest. With ``qddot_max`` it bounds
+            the change of the command: :math:`|\\dot q - \\dot q_{prev}| \\le \\ddot q_{max} \\Delta t`.
     """
 
     step: int
@@ -55,6 +60,8 @@ class ControlContext:
     pair_names: tuple[str, ...] = ()
     stack: StackValue | None = None
     q_box: np.ndarray | None = None
+    qddot_max: np.ndarray | None = None
+    qdot_previous: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -92,6 +99,22 @@ class StepResult:
     reason: str = ""
     level_solve_times: tuple[float, ...] = ()
     violated_rows: tuple[tuple[str, float], ...] = ()
+
+
+def scale_into_speed_limits(result: StepResult, qdot_max: np.ndarray) -> StepResult:
+    r"""``result`` with its command scaled by one factor into :math:`|\dot q_i| \le \dot q_{max,i}` (direction kept).
+
+    :math:`\alpha = \min(1, \min_i \dot q_{max,i} / |\dot q_i|)`; a scaled sample has status ``speed_scaled``.
+    The option ``speed_scaling`` of min-norm and gradient projection (off by
+    default: the paper's method as published).
+    """
+    speed = np.abs(result.qdot)
+    over = speed > qdot_max
+    if not np.any(over):
+        return result
+    alpha = float(np.min(qdot_max[over] / speed[over]))
+    status = "speed_scaled" if result.status == "ok" else result.status
+    return replace(result, qdot=alpha * result.qdot, status=status)
 
 
 class FusedPlan(NamedTuple):

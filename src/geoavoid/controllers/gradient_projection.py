@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from ..exceptions import ModelError
-from .base import ControlContext, Controller, FusedPlan, StepResult
+from .base import ControlContext, Controller, FusedPlan, StepResult, scale_into_speed_limits
 from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
 from .null_space import recursive_null_space
 
@@ -31,21 +31,30 @@ class GradientProjection(Controller):
 
     mode = "gradient_projection"
 
-    def __init__(self, name: str, k: float, damping: Damping | None = None, fast: bool = True) -> None:
+    def __init__(self, name: str, k: float, damping: Damping | None = None, fast: bool = True,
+                 speed_scaling: bool = False) -> None:  # fmt: skip
         super().__init__(name)
         if not (np.isfinite(k) and k > 0):
             raise ModelError(f"gradient projection gain k must be > 0; got {k}")
         self.k = float(k)
         self.damping = damping or Damping()
         self.fast = fast
+        self.speed_scaling = speed_scaling
 
     def fused_plan(self, stack: bool = False) -> FusedPlan | str:
         """The damped solve of the fused step, unless ``fast`` is off."""
         if not self.fast:
             return f"controller {self.name!r} has fast=False (the plain path, by request)"
+        if self.speed_scaling:
+            return f"controller {self.name!r} has speed_scaling (the plain path scales its command)"
         return FusedPlan("solve", self.k, self.damping)
 
     def step(self, ctx: ControlContext) -> StepResult:
+        """The command of :meth:`_step`, scaled into the speed limits when ``speed_scaling`` is on."""
+        result = self._step(ctx)
+        return scale_into_speed_limits(result, ctx.qdot_max) if self.speed_scaling else result
+
+    def _step(self, ctx: ControlContext) -> StepResult:
         """Joint velocity [rad/s] following the task (or the stack, :mod:`.null_space`) and descending H."""
         start = time.perf_counter()
         if ctx.stack is not None:

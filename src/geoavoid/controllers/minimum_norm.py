@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 
-from .base import ControlContext, Controller, FusedPlan, StepResult
+from .base import ControlContext, Controller, FusedPlan, StepResult, scale_into_speed_limits
 from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
 from .null_space import recursive_null_space
 
@@ -19,18 +19,27 @@ class MinimumNorm(Controller):
 
     mode = "minimum_norm"
 
-    def __init__(self, name: str, damping: Damping | None = None, fast: bool = True) -> None:
+    def __init__(self, name: str, damping: Damping | None = None, fast: bool = True,
+                 speed_scaling: bool = False) -> None:  # fmt: skip
         super().__init__(name)
         self.damping = damping or Damping()
         self.fast = fast
+        self.speed_scaling = speed_scaling
 
     def fused_plan(self, stack: bool = False) -> FusedPlan | str:
         """The damped solve of the fused step, unless ``fast`` is off."""
         if not self.fast:
             return f"controller {self.name!r} has fast=False (the plain path, by request)"
+        if self.speed_scaling:
+            return f"controller {self.name!r} has speed_scaling (the plain path scales its command)"
         return FusedPlan("solve", 0.0, self.damping)
 
     def step(self, ctx: ControlContext) -> StepResult:
+        """The command of :meth:`_step`, scaled into the speed limits when ``speed_scaling`` is on."""
+        result = self._step(ctx)
+        return scale_into_speed_limits(result, ctx.qdot_max) if self.speed_scaling else result
+
+    def _step(self, ctx: ControlContext) -> StepResult:
         """Minimum-norm joint velocity [rad/s] (of the stack without potential, :mod:`.null_space`)."""
         start = time.perf_counter()
         if ctx.stack is not None:

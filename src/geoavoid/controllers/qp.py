@@ -141,9 +141,45 @@ class QPProblem(NamedTuple):
 
 
 def joint_velocity_bounds(ctx: ControlContext, qdot_max: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Box bounds on the joint velocity [rad/s] at the step ``ctx`` (see :func:`velocity_bounds`)."""
+    """Box bounds on the joint velocity [rad/s] at the step ``ctx``.
+
+    The position and speed box of :func:`velocity_bounds`, intersected with the
+    acceleration box :func:`acceleration_bounds` where the joints have
+    acceleration limits (``ctx.qddot_max``).
+    """
     q = ctx.q if ctx.q_box is None else ctx.q_box
-    return velocity_bounds(q, ctx.q_min, ctx.q_max, ctx.qdot_max if qdot_max is None else qdot_max, ctx.dt)
+    lb, ub = velocity_bounds(q, ctx.q_min, ctx.q_max, ctx.qdot_max if qdot_max is None else qdot_max, ctx.dt)
+    if has_acceleration_limits(ctx.qddot_max):
+        assert ctx.qddot_max is not None
+        lb, ub = acceleration_bounds(lb, ub, ctx.qdot_previous, ctx.qddot_max, ctx.dt)
+    return lb, ub
+
+
+def has_acceleration_limits(qddot_max: np.ndarray | None) -> bool:
+    """Whether any joint has an acceleration limit (below ``UNBOUNDED``)."""
+    return qddot_max is not None and bool(np.any(qddot_max < UNBOUNDED))
+
+
+def acceleration_bounds(
+    lb: np.ndarray, ub: np.ndarray, qdot_previous: np.ndarray | None, qddot_max: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""The box ``[lb, ub]`` [rad/s] intersected with :math:`|\dot q - \dot q_{prev}| \le \ddot q_{max} \Delta t`.
+
+    ``qdot_previous`` None: the robot is at rest (zeros). Where the two
+    intervals do not meet (a joint outside its position limits that must turn
+    faster than it can accelerate), the joint gets the end of its acceleration
+    interval nearest the box: the acceleration limit is the robot's, the box's
+    position part can only be approached.
+    """
+    prev = np.zeros_like(lb) if qdot_previous is None else np.asarray(qdot_previous, dtype=float)
+    step = np.minimum(qddot_max, UNBOUNDED) * dt
+    lo_a, hi_a = prev - step, prev + step
+    lo, hi = np.maximum(lb, lo_a), np.minimum(ub, hi_a)
+    empty = lo > hi
+    if np.any(empty):
+        nearest = np.where(hi_a < lb, hi_a, lo_a)
+        lo, hi = np.where(empty, nearest, lo), np.where(empty, nearest, hi)
+    return lo, hi
 
 
 def velocity_bounds(
@@ -247,7 +283,7 @@ def build_qp(
         G[:, :nv] = G_q
     lb = ub = None
     qdot_max = settings.speed_limits(ctx.qdot_max)
-    if settings.joint_limits and not unlimited(ctx.q_min, ctx.q_max, qdot_max):
+    if settings.joint_limits and (not unlimited(ctx.q_min, ctx.q_max, qdot_max) or has_acceleration_limits(ctx.qddot_max)):
         lb_q, ub_q = joint_velocity_bounds(ctx, qdot_max)
         if relaxed:
             lb, ub = np.full(n, -UNBOUNDED), np.full(n, UNBOUNDED)
@@ -328,7 +364,9 @@ class QPController(Controller):
     def _box(self, ctx: ControlContext) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The joint box of the step [rad/s], or (None, None) when the QP has none."""
         qdot_max = self.settings.speed_limits(ctx.qdot_max)
-        if self.settings.joint_limits and not unlimited(ctx.q_min, ctx.q_max, qdot_max):
+        if self.settings.joint_limits and (
+            not unlimited(ctx.q_min, ctx.q_max, qdot_max) or has_acceleration_limits(ctx.qddot_max)
+        ):
             return joint_velocity_bounds(ctx, qdot_max)
         return None, None
 
