@@ -226,6 +226,23 @@ def verify_command(results: str) -> int:
     return 0
 
 
+def acm_command(config: str, samples: int, seed: int, out: str | None) -> int:
+    """``geoavoid acm``: the allowed-collision matrix of the config's robot, written as SRDF."""
+    from .acm import acm_summary, allowed_collisions, srdf_text, write_srdf
+
+    if samples < 1:
+        raise ConfigError(f"--samples {samples}", "", "expected at least 1 random configuration")
+    cfg = load_config(config)
+    scenario = build_scenario(cfg, config)
+    robot = scenario.robot
+    disabled = allowed_collisions(robot, scenario.q0, samples, seed)
+    path = Path(out) if out else Path("results") / Path(config).stem / "acm.srdf"
+    write_srdf(path, srdf_text(robot.model.name or scenario.name, disabled, samples, seed))
+    print(acm_summary(disabled, len({lk.body or lk.name for lk in robot.links})))
+    print(f"SRDF written to {path} (use it as robot.srdf with self_collision: {{pairs: auto}})")
+    return 0
+
+
 def sweep_command(config: str, out: str | None, scheduler: str | None, workers: int | None, quiet: bool) -> int:
     """``geoavoid sweep``: every variation of a sweep config on Dask; resumable."""
     from .sweep import sweep
@@ -264,6 +281,11 @@ def build_parser() -> argparse.ArgumentParser:
     p_sw.add_argument("--quiet", action="store_true", help="no progress bar")
     p_ver = sub.add_parser("verify", help="replay a run folder's trajectories and measure every pair with coal")
     p_ver.add_argument("results", help="the output folder of geoavoid run")
+    p_acm = sub.add_parser("acm", help="compute the allowed-collision matrix of a config's robot, as SRDF")
+    p_acm.add_argument("config", help="YAML config file")
+    p_acm.add_argument("--samples", type=int, default=10_000, help="random configurations (default 10000)")
+    p_acm.add_argument("--seed", type=int, default=0, help="seed of the random configurations (default 0)")
+    p_acm.add_argument("--out", help="the SRDF file to write (default results/<config stem>/acm.srdf)")
     p_view = sub.add_parser("view", help="write (or refresh) scene.html of a run folder, and open it")
     p_view.add_argument("results", help="the output folder of geoavoid run")
     p_view.add_argument("--no-open", action="store_true", help="write the page, do not open a browser")
@@ -276,10 +298,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         out = getattr(args, "out", None)
-        if out is not None and Path(out).exists() and not Path(out).is_dir():
+        if out is not None and args.command != "acm" and Path(out).exists() and not Path(out).is_dir():
             raise ConfigError(f"--out {out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
             return run(args.config, args.out, args.quiet, not args.no_html, args.verify)
+        if args.command == "acm":
+            return acm_command(args.config, args.samples, args.seed, args.out)
         if args.command == "verify":
             return verify_command(args.results)
         if args.command == "sweep":
