@@ -140,3 +140,40 @@ def test_a_sweep_resumed_on_other_geoavoid_code_runs_every_batch_again(small_swe
     monkeypatch.setattr(sweep_module, "source_digest", lambda: "another checkout")
     other = sweep(small_sweep, tmp_path / "out", serial=True)
     assert other["resumed_batches"] == 0 and other["rows"] == first["rows"]
+
+
+def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path):
+    """The family generator: each sphere's start within the jitter, its speed in range, its direction within the
+    cone of its base direction, the same draws for the same seed; the sweep runs it and measures each run with
+    coal (verify: true), and the report counts successes."""
+    import numpy as np
+
+    from geoavoid.scenarios import moving_spheres_family
+
+    base = yaml.safe_load((CONFIGS / "panda_moving_spheres.yaml").read_text())
+    family = moving_spheres_family(base, 40, 3, 0.15, (0.1, 0.3), 30.0)
+    assert family == moving_spheres_family(base, 40, 3, 0.15, (0.1, 0.3), 30.0)
+    for values in family:
+        for o, ob in enumerate(base["obstacles"]):
+            offset = np.array(values[f"obstacles[{o}].center"]) - np.array(ob["center"])
+            assert np.abs(offset).max() <= 0.15 + 1e-6
+            v = np.array(values[f"obstacles[{o}].motion.velocity"])
+            axis = np.array(ob["motion"]["velocity"]) / np.linalg.norm(ob["motion"]["velocity"])
+            assert 0.1 - 1e-6 <= np.linalg.norm(v) <= 0.3 + 1e-6
+            assert np.degrees(np.arccos(np.clip(v @ axis / np.linalg.norm(v), -1, 1))) <= 30.0 + 1e-3
+    base["simulation"]["duration"] = 0.3
+    base["controllers"] = [c for c in base["controllers"] if c["name"] in ("minimum_norm", "qp_damper")]
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(base))
+    config = {"name": "family", "base": "base.yaml", "verify": True, "target_tolerance": 0.01, "batch_size": 2,
+              "generator": {"kind": "moving_spheres", "scenarios": 3, "seed": 0}}  # fmt: skip
+    (tmp_path / "family.yaml").write_text(yaml.safe_dump(config))
+    summary = sweep(tmp_path / "family.yaml", tmp_path / "out", serial=True)
+    assert summary["rows"] == 6
+    table = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    assert (table["verified_disagreement_m"].astype(float) < 1e-9).all()
+    assert (table["verified_min_gap_m"] <= table["min_gap_m"] + 1e-9).all()
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "| success |" in report and "generator moving_spheres: 3 scenes" in report
+    with pytest.raises(ConfigError, match="expected 'base'"):
+        (tmp_path / "nobase.yaml").write_text(yaml.safe_dump({k: v for k, v in config.items() if k != "base"}))
+        load_sweep(tmp_path / "nobase.yaml")

@@ -105,3 +105,49 @@ def soak_base(threshold: float | None = None, kp: float | None = None) -> Scenar
 def soak_scenario(base: Scenario, seed: int, index: int, duration: float) -> Scenario:
     """Scenario ``index`` of ``seed``: the same whichever run, process or machine draws it."""
     return random_scenario(base, np.random.default_rng([seed, index]), duration, index)
+
+
+def _cone(axis: np.ndarray, half_angle: float, rng: np.random.Generator) -> np.ndarray:
+    """A unit vector uniform on the spherical cap of ``half_angle`` [rad] around ``axis``."""
+    z = axis / np.linalg.norm(axis)
+    x = np.cross(z, [1.0, 0.0, 0.0])
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    cos_t = rng.uniform(np.cos(half_angle), 1.0)
+    phi = rng.uniform(0.0, 2 * np.pi)
+    sin_t = np.sqrt(max(0.0, 1.0 - cos_t**2))
+    return sin_t * np.cos(phi) * x + sin_t * np.sin(phi) * y + cos_t * z
+
+
+def moving_spheres_family(base: dict, n: int, seed: int, jitter: float, speed: tuple[float, float],
+                          cone_deg: float) -> list[dict]:  # fmt: skip
+    """``n`` seeded variations of a run config's moving spheres, as sweep variations (``obstacles[i].*`` values).
+
+    Scene i draws from ``default_rng([seed, i])``: for each sphere of ``base``
+    with a ``motion.velocity``, its centre moved by a uniform offset in
+    ``[-jitter, jitter]`` per axis, a speed uniform in ``speed`` and a direction
+    uniform within ``cone_deg`` of its base velocity's (lengths in the base's unit).
+
+    Raises:
+        ValueError: When the base config has no sphere with a constant velocity.
+    """
+    movers = [i for i, ob in enumerate(base.get("obstacles") or [])
+              if ob.get("type") == "sphere" and isinstance(ob.get("motion"), dict) and "velocity" in ob["motion"]]  # fmt: skip
+    if not movers:
+        raise ValueError("the base config has no sphere with motion: {velocity: ...} to vary")
+    out = []
+    for i in range(n):
+        rng = np.random.default_rng([seed, i])
+        values: dict = {}
+        for o in movers:
+            ob = base["obstacles"][o]
+            centre = np.asarray(ob["center"], dtype=float) + rng.uniform(-jitter, jitter, 3)
+            direction = _cone(np.asarray(ob["motion"]["velocity"], dtype=float), np.radians(cone_deg), rng)
+            velocity = rng.uniform(*speed) * direction
+            values[f"obstacles[{o}].center"] = [round(float(v), 6) for v in centre]
+            values[f"obstacles[{o}].motion.velocity"] = [round(float(v), 6) for v in velocity]
+        out.append(values)
+    return out
+

@@ -81,14 +81,32 @@ class Axis(StrictModel):
 
 
 class GeneratorConfig(StrictModel):
-    """The soak's random scenarios (:mod:`geoavoid.scenarios`): scenario i of ``seed``, every soak mode."""
+    """Generated scenarios.
 
-    kind: Literal["soak"]
+    ``soak``: the soak's random scenarios (:mod:`geoavoid.scenarios`),
+    scenario i of ``seed``, every soak mode (no ``base``).
+    ``moving_spheres``: a seeded family of the ``base`` config's scene
+    (:func:`geoavoid.scenarios.moving_spheres_family`): each sphere with a
+    ``motion.velocity`` gets its centre moved by up to ``jitter`` per axis,
+    a speed in ``speed`` and a direction within ``cone_deg`` of its base
+    direction; the base's controllers run on each.
+    """
+
+    kind: Literal["soak", "moving_spheres"]
     scenarios: PositiveInt
     seed: int = 0
-    duration: Annotated[float, Field(gt=0)] = 0.5  # [s]
-    threshold: Annotated[float, Field(gt=0)] | None = None  # lambda [m] instead of the paper's
-    kp: Annotated[float, Field(gt=0)] | None = None  # [m^-2] instead of the paper's
+    duration: Annotated[float, Field(gt=0)] = 0.5  # [s] (soak)
+    threshold: Annotated[float, Field(gt=0)] | None = None  # lambda [m] instead of the paper's (soak)
+    kp: Annotated[float, Field(gt=0)] | None = None  # [m^-2] instead of the paper's (soak)
+    jitter: Annotated[float, Field(ge=0)] = 0.15  # [base length unit] per axis (moving_spheres)
+    speed: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=2, max_length=2)] = [0.1, 0.3]  # [unit/s]
+    cone_deg: Annotated[float, Field(ge=0, le=180)] = 30.0  # (moving_spheres)
+
+    @model_validator(mode="after")
+    def _speeds(self) -> GeneratorConfig:
+        if self.speed[0] > self.speed[1]:
+            raise ValueError(f"speed: expected [low, high] with low <= high; got {self.speed}")
+        return self
 
 
 class SweepConfig(StrictModel):
@@ -105,11 +123,17 @@ class SweepConfig(StrictModel):
     batch_size: PositiveInt = 10
     influence_distance: Annotated[float, Field(gt=0)] = 0.1  # [m], for samples_inside_influence
 
+    verify: bool = False  # measure every run with coal, between samples too (geoavoid.verify): verified_* columns
+    target_tolerance: Annotated[float, Field(gt=0)] | None = None  # [m]: success = no contact, final ee error <= this
+
     @model_validator(mode="after")
     def _consistent(self) -> SweepConfig:
-        if (self.base is None) == (self.generator is None):
+        family = self.generator is not None and self.generator.kind == "moving_spheres"
+        if family and self.base is None:
+            raise ValueError("generator moving_spheres varies a 'base' run config; expected 'base'")
+        if not family and (self.base is None) == (self.generator is None):
             raise ValueError("expected exactly one of 'base' (a run config) and 'generator'")
-        if self.base is not None and not self.axes:
+        if self.base is not None and not self.axes and not family:
             raise ValueError("a sweep of a base config needs 'axes'")
         if self.generator is not None and self.axes:
             raise ValueError("a generator sweep varies the scenario; it takes no 'axes'")
@@ -187,7 +211,7 @@ def load_sweep(path: str | Path) -> tuple[SweepConfig, Path | None, dict, list[d
     from .config import ExperimentConfig
 
     cfg = validate(SweepConfig, read_yaml(path), path)
-    if cfg.generator is not None:
+    if cfg.generator is not None and cfg.generator.kind == "soak":
         return cfg, None, {}, [{"scenario": i} for i in range(cfg.generator.scenarios)]
     assert cfg.base is not None
     base_path = Path(cfg.base) if Path(cfg.base).is_absolute() else Path(path).parent / cfg.base
@@ -195,7 +219,16 @@ def load_sweep(path: str | Path) -> tuple[SweepConfig, Path | None, dict, list[d
         raise ConfigError(str(path), "base", f"run config {cfg.base!r} not found")
     base = read_yaml(base_path)
     validate(ExperimentConfig, base, base_path)
-    runs = variations(cfg)
+    if cfg.generator is not None:
+        from .scenarios import moving_spheres_family
+
+        g = cfg.generator
+        try:
+            runs = moving_spheres_family(base, g.scenarios, g.seed, g.jitter, tuple(g.speed), g.cone_deg)
+        except ValueError as err:
+            raise ConfigError(str(path), "generator", str(err)) from None
+    else:
+        runs = variations(cfg)
     for i, axis in enumerate(cfg.axes):
         probe = copy.deepcopy(base)
         try:
@@ -248,10 +281,13 @@ def run_generated(
     return rows
 
 
-def run_batch(base: dict, base_path: str, runs: Sequence[tuple[int, dict[str, Any]]], influence: float) -> list[dict]:
+def run_batch(base: dict, base_path: str, verify: bool, runs: Sequence[tuple[int, dict[str, Any]]],
+              influence: float) -> list[dict]:  # fmt: skip
     """Every controller on every variation of the batch; a run that raises is a row with its error.
 
     Runs on a Dask worker (or in-process): a pure function of its arguments.
+    With ``verify``, each run is also measured with coal (:func:`geoavoid.verify.verify_trajectory`):
+    ``verified_min_gap_m`` (between samples too), ``verified_penetrates``, ``verified_disagreement_m``.
     """
     from .config import ExperimentConfig
 
@@ -270,7 +306,14 @@ def run_batch(base: dict, base_path: str, runs: Sequence[tuple[int, dict[str, An
             row: dict[str, Any] = {"run": index, **varied, "scenario": scenario.name, "controller": controller.name,
                                    "mode": controller.mode}  # fmt: skip
             try:
-                row.update(_numbers(metrics(simulate(scenario, controller), influence)))
+                result = simulate(scenario, controller)
+                row.update(_numbers(metrics(result, influence)))
+                if verify:
+                    from .verify import verify_trajectory
+
+                    checked = verify_trajectory(scenario, result.t, result.q, result.gap)
+                    row.update(verified_min_gap_m=checked["min_gap_m"], verified_penetrates=checked["penetrates"],
+                               verified_disagreement_m=checked["max_disagreement_separated_m"])  # fmt: skip
             except Exception as err:  # noqa: BLE001 - a crash is a row, the sweep goes on
                 row.update(status="error", error=f"{type(err).__name__}: {err}")
             rows.append(row)
@@ -347,10 +390,10 @@ def sweep(
     todo = [k for k in range(len(batches)) if not (rows_dir / f"batch_{k:05d}.parquet").is_file()]
     done_before = len(batches) - len(todo)
 
-    if cfg.generator is not None:
+    if cfg.generator is not None and cfg.generator.kind == "soak":
         task, head = run_generated, (cfg.generator,)
     else:
-        task, head = run_batch, (base, str(base_path))
+        task, head = run_batch, (base, str(base_path), cfg.verify)
 
     def save(k: int, rows: list[dict]) -> None:
         frame = pd.DataFrame(rows)

@@ -37,25 +37,49 @@ def _stat(f: Any, x: Any, *args: Any) -> float:
 def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
     """``report.md`` (per controller: runs, collision-free rate, distributions) and the figures."""
     ok = table[table["status"] != "error"]
-    lines = [f"# Sweep {cfg.name or ''}".rstrip(), "", cfg.description, "",
-             (f"- base config: `{cfg.base}`; {cfg.mode} over {', '.join(f'`{a.key}`' for a in cfg.axes)}"
-              if cfg.base else f"- generator: {cfg.generator.kind}, {cfg.generator.scenarios} scenarios, "
-              f"seed {cfg.generator.seed}, {cfg.generator.duration} s each"),
+    verified = "verified_penetrates" in table.columns
+    gap_column = "verified_min_gap_m" if verified else "min_gap_m"
+    contact_column = "verified_penetrates" if verified else "penetrates"
+    tolerance = getattr(cfg, "target_tolerance", None)
+    success_head = " success |" if tolerance is not None else ""
+    generator = cfg.generator
+    if generator is not None and generator.kind == "moving_spheres":
+        source = (f"- base config: `{cfg.base}`; generator moving_spheres: {generator.scenarios} scenes, seed "
+                  f"{generator.seed}, centres jittered by up to {generator.jitter:g} per axis, speeds "
+                  f"{generator.speed[0]:g}-{generator.speed[1]:g}, directions within {generator.cone_deg:g} deg")
+    elif cfg.base:
+        source = f"- base config: `{cfg.base}`; {cfg.mode} over {', '.join(f'`{a.key}`' for a in cfg.axes)}"
+    else:
+        source = (f"- generator: {generator.kind}, {generator.scenarios} scenarios, "
+                  f"seed {generator.seed}, {generator.duration} s each")
+    lines = [f"# Sweep {cfg.name or ''}".rstrip(), "", cfg.description, "", source,
              f"- {table['run'].nunique()} variations x controllers = {len(table)} rows; "
              f"{int((table['status'] == 'error').sum())} error rows", "",
              "| controller | runs | collision-free | rate | min gap p5 / median [mm] | max ee err median [mm] "
-             "| peak qdot norm median [rad/s] | solve time median [us] |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+             "| peak qdot norm median [rad/s] | solve time median [us] |" + success_head,
+             "|---|---:|---:|---:|---:|---:|---:|---:|" + "---:|" * bool(success_head)]  # fmt: skip
     for controller, group in ok.groupby("controller", sort=False):
-        gap = group["min_gap_m"].astype(float).dropna() * 1e3  # runs without a pair have no gap
-        free = int((~group["penetrates"].astype(bool)).sum())
+        gap = group[gap_column].astype(float).dropna() * 1e3  # runs without a pair have no gap
+        contact = group[contact_column].astype(bool)
+        free = int((~contact).sum())
+        success = ""
+        if tolerance is not None:
+            reached = group["final_ee_error_m"].astype(float) <= tolerance
+            success = f" {int((reached & ~contact).sum())} ({(reached & ~contact).mean():.2f}) |"
         lines.append(
             f"| {controller} | {len(group)} | {free} | {free / max(len(group), 1):.2f} | "
             f"{_stat(np.percentile, gap, 5):.1f} / {_stat(np.median, gap):.1f} | "
             f"{np.median(group['max_ee_error_m'].astype(float)) * 1e3:.2f} | "
             f"{np.median(group['max_qdot_norm_rad_s'].astype(float)):.2f} | "
-            f"{np.median(group['solve_time_median_s'].astype(float)) * 1e6:.0f} |"
+            f"{np.median(group['solve_time_median_s'].astype(float)) * 1e6:.0f} |{success}"
         )
+    if verified:
+        disagreement = ok["verified_disagreement_m"].astype(float).max()
+        lines += ["", f"Contacts and gaps as coal measures them on the replayed trajectories, between samples too "
+                      f"(geoavoid.verify); coal and the recorded gaps agree to {disagreement:.1e} m at the samples."]
+    if tolerance is not None:
+        lines += ["", f"Success: no contact in the run and the first task's final error within "
+                      f"{tolerance * 1e3:g} mm."]
     errors = table[table["status"] == "error"]
     if len(errors):
         lines += ["", "## Errors", ""]
@@ -66,15 +90,15 @@ def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
     return write_text(out_dir / "report.md", "\n".join(lines) + "\n")
 
 
-def _distribution(ok: Any, out_dir: Path) -> Path:
-    """The minimum gap of every run, per controller (box and whiskers p1-p99), with the contact line."""
+def _distribution(ok: Any, out_dir: Path, column: str = "min_gap_m") -> Path:
+    """The minimum gap of every run (``column``), per controller (box and whiskers p1-p99), with the contact line."""
     controllers = list(dict.fromkeys(ok["controller"]))
-    data = [ok[ok["controller"] == c]["min_gap_m"].astype(float).dropna().to_numpy() * 1e3 for c in controllers]
+    data = [ok[ok["controller"] == c][column].astype(float).dropna().to_numpy() * 1e3 for c in controllers]
     fig, ax = plt.subplots(figsize=(1.4 * len(controllers) + 2, 4))
     ax.boxplot(data, whis=(1, 99))
     ax.set_xticks(range(1, len(controllers) + 1), controllers, rotation=20, ha="right", fontsize=8)
     ax.axhline(0.0, color="k", linewidth=0.8)
-    ax.set_ylabel("minimum gap of a run [mm] (0 = contact)")
+    ax.set_ylabel("minimum gap of a run [mm] (0 = contact)" + (", coal, between samples too" if column.startswith("verified") else ""))
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
     return _save(fig, out_dir / "min_gap_by_controller.png")
@@ -84,7 +108,8 @@ def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
     if ok.empty:
         return []
     if getattr(cfg, "generator", None) is not None:  # random scenarios: the distribution is the figure
-        return [_distribution(ok, out_dir)]
+        column = "verified_min_gap_m" if "verified_min_gap_m" in ok.columns else "min_gap_m"
+        return [_distribution(ok, out_dir, column)]
     axes = _axis_columns(ok)
     numeric = [a for a in axes if all(_scalar(v) is not None for v in ok[a])]
     out: list[Path] = []
