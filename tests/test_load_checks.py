@@ -102,3 +102,14 @@ def test_lengths_in_the_wrong_unit_are_said(tmp_path, units, radius, expect):
     path = _write(tmp_path, data)
     _, lines = _warnings(path)
     assert any("robot.links: link 'upper_arm' has radius" in line and expect in line for line in lines), lines
+
+
+def test_a_target_beyond_the_reach_is_said(tmp_path):
+    """The Panda's hand reaches at most the sum of its joint-to-joint distances (1.09 m to the TCP) from joint 1."""
+    data = _read(CONFIGS / "panda_moving_spheres.yaml")
+    _, lines = _warnings(CONFIGS / "panda_moving_spheres.yaml")
+    assert not any("beyond the reach" in line for line in lines)
+    data["tasks"][0]["target"]["position"] = [1.5, 0.0, 0.3]
+    _, lines = _warnings(_write(tmp_path, data))
+    assert any("tasks[0].target.position: 1.5 m from the first joint, beyond the reach of 'panda_hand_tcp' (1.09 m)"
+               in line for line in lines), lines

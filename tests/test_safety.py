@@ -133,3 +133,41 @@ def test_neo_scene_that_collided_keeps_a_positive_gap():
     assert run.gap.min() > 0.0, run.pair_names[int(np.argmin(run.gap.min(axis=0)))]
     assert "fallback" not in set(run.status)
     assert (run.status == "least_violation").sum() > 0  # the scene does reach infeasible rows
+
+
+def test_xarm7_base_in_the_floor_is_said_before_the_run_and_disables_nothing():
+    """A static pair in contact (the base capsule 20 mm inside a fixed floor): listed at load time; every step meets
+    every other row (base-floor alone is reported violated, by its own 111 mm/s), no step falls back, and the hand
+    keeps clear of the crossing ball (before: 301 of 301 steps fell back without naming the pair)."""
+    from geoavoid.config import build_controllers, load_config, load_warnings
+
+    path = CASES / "xarm7_base_in_floor.yaml"
+    cfg = load_config(path)
+    scenario = load_scenario(path)
+    lines = load_warnings(cfg, scenario, path)
+    assert any("static pairs" in line and "base-floor (gap -0.02 m)" in line for line in lines), lines
+    run = simulate(scenario, build_controllers(cfg, path, scenario.robot.nv)[0])
+    assert "fallback" not in set(run.status)
+    named = {item.rpartition(":")[0] for v in run.violated_rows if v for item in str(v).split(";")}
+    assert named == {"base-floor"}
+    assert run.worst_row_violation.max() == pytest.approx(0.5 * 0.04 / 0.18, rel=1e-6)  # xi (d_s - d) / (d_in - d_s)
+    others = [j for j, n in enumerate(run.pair_names) if n != "base-floor"]
+    assert run.gap[:, others].min() > 0.02 - 1e-3
+    assert np.abs(run.qdot).max() <= 3.14 + 1e-9  # the URDF's speed limits hold
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_neo_scene_stack_same_policy_on_both_paths(fast):
+    """The cascade's safety level on the fused path (which hands the infeasible step to the one policy) and on the
+    plain path: the same statuses and commands over the scene's first infeasible samples. (The two paths first
+    differ by 3e-16 rad/s at sample 52, an ordinary solved step, before any infeasible one: daqp's C entry and its
+    Python call round differently here; the trajectory carries that difference, so commands agree to 1e-6.)"""
+    scenario = replace(load_scenario(CASES / "neo_var19_qp_damper.yaml"), duration=1.0)
+    from geoavoid.config import build_controllers, load_config
+
+    controller = build_controllers(load_config(CASES / "neo_var19_qp_damper.yaml"))[0]
+    reference = simulate(scenario, controller, fast=False)
+    run = simulate(scenario, controller, fast=fast)
+    assert (reference.status == "least_violation").any()
+    np.testing.assert_array_equal(run.status, reference.status)
+    np.testing.assert_allclose(run.qdot, reference.qdot, atol=1e-6)

@@ -956,6 +956,44 @@ def build_controller(cc: Any, units: str = "m", solver: str | None = None) -> Co
     raise TypeError(f"no controller for {type(cc).__name__}")
 
 
+def arm_reach(robot: Robot, frame: str) -> tuple[np.ndarray, float] | None:
+    """The first moving joint's origin [m] and the reach [m] of ``frame`` from it, or None when it cannot be bounded.
+
+    For a chain of revolute joints the distances between consecutive joint
+    origins (and from the last to the frame) do not depend on q: their sum
+    bounds how far the frame can be from the first joint. A chain with any
+    other joint (prismatic, planar, free-flyer) is not bounded this way.
+    """
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    fid = robot.frame_id(frame)
+    chain = [j for j in model.supports[model.frames[fid].parentJoint] if j > 0]
+    if not chain or not all(model.joints[j].shortname().startswith(("JointModelR", "JointModelRevolute")) for j in chain):
+        return None
+    points = [data.oMi[j].translation.copy() for j in chain] + [data.oMf[fid].translation.copy()]
+    return points[0], float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:])))
+
+
+def _reach_warnings(cfg: ExperimentConfig, robot: Robot, scale: float, path: str | Path) -> list[str]:
+    """A task target (``tasks[i].target.position``) farther from the first joint than the arm reaches."""
+    out = []
+    for i, tc in enumerate(cfg.tasks or []):
+        target = getattr(tc, "target", None)
+        if target is None or target.position is None:
+            continue
+        frame = getattr(tc, "frame", None) or cfg.robot.end_effector
+        reach = arm_reach(robot, frame) if frame else None
+        if reach is None:
+            continue
+        origin, length = reach
+        distance = float(np.linalg.norm(np.asarray(target.position) * scale - origin))
+        if distance > length * (1 + 1e-9):
+            out.append(f"{path}: tasks[{i}].target.position: {distance / scale:.4g} {cfg.units} from the first joint, "
+                       f"beyond the reach of {frame!r} ({length / scale:.4g} {cfg.units}): the task cannot be met")  # fmt: skip
+    return out
+
+
 #: Pairs named one line each by :func:`load_warnings` (in contact, inside the safe distance); the rest are counted.
 PAIRS_LISTED = 10
 
@@ -976,7 +1014,8 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
       (at most ``PAIRS_LISTED`` lines each, then a count);
     * the static pairs, whose gap no joint can change (:func:`~geoavoid.collision.static_pairs`);
     * lengths that look like the wrong unit: link radii, safe and influence distances
-      above 1 m in a metre file, or below 1 mm in a millimetre file.
+      above 1 m in a metre file, or below 1 mm in a millimetre file;
+    * a task target beyond the arm's reach (:func:`arm_reach`).
     """
     out = []
     robot = scenario.robot
@@ -1042,6 +1081,7 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
         out.append(f"{path}: pairs: {len(names)} static pairs, whose gap no joint can change (a fixed link and a fixed "
                    f"obstacle, or rigidly attached links): {shown}{more}; their rows constrain nothing else, and a "
                    "violated one is reported in every sample")  # fmt: skip
+    out += _reach_warnings(cfg, robot, scale, path)
     if scenario.obstacles:
         extent = float(np.linalg.norm(kin.points - kin.points[:1], axis=1).max())
         gaps = pairs.gap
