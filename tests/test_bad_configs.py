@@ -68,4 +68,4 @@ def test_missing_and_unreadable_files(tmp_path, capsys):
         folder = tmp_path / "folder.yaml"
         folder.mkdir(exist_ok=True)
         assert main([command, str(folder)]) == 2
-        assert capsys.readouterr().err.startswith(f"error: {folder}: cannot read the file (IsADirectoryError")
+        assert capsys.readouterr().err == f"error: {folder}: not a regular file; expected a YAML config file\n"

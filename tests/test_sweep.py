@@ -177,3 +177,24 @@ def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path
     with pytest.raises(ConfigError, match="expected 'base'"):
         (tmp_path / "nobase.yaml").write_text(yaml.safe_dump({k: v for k, v in config.items() if k != "base"}))
         load_sweep(tmp_path / "nobase.yaml")
+
+
+def test_an_interrupted_final_write_leaves_no_results_file_and_no_temporary(small_sweep, tmp_path, monkeypatch):
+    """SIGINT (KeyboardInterrupt) while results.parquet is written: no valid-looking empty file under the final name
+    (before: a complete-looking parquet of 0 rows in 3 of 4 tries), no temporary file left; a rerun completes."""
+    original = pd.DataFrame.to_parquet
+
+    def interrupted(self, path, *args, **kwargs):
+        if len(self) > 20:  # the final table, not a batch
+            original(self.iloc[:0], path, *args, **kwargs)  # a valid, empty file: what an interrupted write left
+            raise KeyboardInterrupt
+        return original(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        sweep(small_sweep, tmp_path / "out", serial=True)
+    assert not (tmp_path / "out" / "results.parquet").exists()
+    assert not [p for p in (tmp_path / "out").rglob("*") if p.name.endswith(".tmp")]
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", original)
+    assert sweep(small_sweep, tmp_path / "out", serial=True)["rows"] == 100
+    assert len(pd.read_parquet(tmp_path / "out" / "results.parquet")) == 100

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import reprlib
 import types
 import typing
 from pathlib import Path
@@ -574,9 +575,66 @@ def _format_error(error: Any) -> tuple[str, str]:
     return path, f"{message[0].lower()}{message[1:]}; got {_short(received)}"
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 6, 6, 40, 40
+
+
 def _short(value: Any) -> str:
-    text = repr(value)
+    """A bounded ``repr``: a few items of a few levels (never the whole of a large or aliased value)."""
+    text = _REPR.repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+#: Bounds of a config file, checked before anything else reads it.
+MAX_FILE_BYTES = 10_000_000
+#: ... of the values it holds once its aliases are expanded, and of its nesting depth.
+MAX_VALUES = 1_000_000
+MAX_DEPTH = 64
+#: Every number of a config, in the file's units, is within this bound (larger ones overflow once scaled or squared).
+MAX_ABS = 1e12
+
+
+def _check_bounds(data: Any, path: str | Path) -> None:
+    """The expanded size and depth of the YAML data (aliases count as many times as they are used), and every
+    number's magnitude; a ConfigError naming the key of the first number out of bounds."""
+    sizes: dict[int, int] = {}
+
+    def size(node: Any, depth: int) -> int:
+        if depth > MAX_DEPTH:
+            raise ConfigError(str(path), "", f"nested deeper than {MAX_DEPTH} levels")
+        if not isinstance(node, (dict, list)):
+            return 1
+        if id(node) in sizes:  # an alias: its expanded size once more, counted without walking it again
+            return sizes[id(node)]
+        items = node.values() if isinstance(node, dict) else node
+        total = 1
+        for item in items:
+            total += size(item, depth + 1)
+            if total > MAX_VALUES:
+                raise ConfigError(str(path), "", f"the file expands to more than {MAX_VALUES:,} values (YAML anchors "
+                                  "and aliases count each time they are used)")  # fmt: skip
+        sizes[id(node)] = total
+        return total
+
+    size(data, 0)
+
+    def numbers(node: Any, key: str, seen: set[int]) -> None:
+        if isinstance(node, bool):
+            return
+        if isinstance(node, (int, float)):
+            if math.isfinite(node) and abs(node) > MAX_ABS:  # inf and NaN: the models' "finite number" says it
+                raise ConfigError(str(path), key, f"{_short(node)} is beyond the bound of {MAX_ABS:g} on every number "
+                                  "(in the file's units)")  # fmt: skip
+            return
+        if isinstance(node, (dict, list)):
+            if id(node) in seen:
+                return
+            seen.add(id(node))
+            pairs = node.items() if isinstance(node, dict) else enumerate(node)
+            for k, item in pairs:
+                numbers(item, f"{key}[{k}]" if isinstance(node, list) else (f"{key}.{k}" if key else str(k)), seen)
+
+    numbers(data, "", set())
 
 
 # ---------------------------------------------------------------- loading
@@ -598,6 +656,10 @@ def read_yaml(path: str | Path) -> Any:
     """
     p = Path(path)
     try:
+        if p.exists() and not p.is_file():
+            raise ConfigError(str(path), "", "not a regular file; expected a YAML config file")
+        if p.is_file() and p.stat().st_size > MAX_FILE_BYTES:
+            raise ConfigError(str(path), "", f"{p.stat().st_size:,} bytes; a config is at most {MAX_FILE_BYTES:,}")
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError as err:
         raise ConfigError(str(path), "", "file not found") from err
@@ -605,6 +667,8 @@ def read_yaml(path: str | Path) -> Any:
         raise ConfigError(str(path), "", f"cannot read the file ({err.__class__.__name__}: {err})") from err
     try:
         data = _yaml().load(text)
+    except RecursionError as err:
+        raise ConfigError(str(path), "", f"nested deeper than the YAML reader follows (at most {MAX_DEPTH} levels)") from err
     except DuplicateKeyError as err:
         mark = err.problem_mark
         key = str(err.problem).split('"')[1] if '"' in str(err.problem) else "?"
@@ -618,6 +682,7 @@ def read_yaml(path: str | Path) -> Any:
         raise ConfigError(str(path), "", "the file is empty (or only comments); expected a mapping of config keys")
     if not isinstance(data, dict):
         raise ConfigError(str(path), "", f"expected a mapping of config keys; got {type(data).__name__}")
+    _check_bounds(data, path)
     return data
 
 
@@ -900,7 +965,7 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
         weights=weights,
     )
     try:
-        return Scenario(
+        scenario = Scenario(
             name=cfg.name or Path(path).stem,
             robot=robot,
             obstacles=obstacles,
@@ -917,6 +982,25 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
         raise ConfigError(str(path), keys[0] if keys else "tasks", str(err)) from err
     except GeoavoidError as err:
         raise ConfigError(str(path), "tasks" if stack is not None else "task", str(err)) from err
+    _check_run_size(scenario, len(cfg.controllers), path, f"{block}.dt")
+    return scenario
+
+
+#: The most samples of one run, and the most memory its time series may take [bytes], before a run is refused.
+MAX_SAMPLES = 10_000_000
+MAX_SERIES_BYTES = 4 * 2**30
+
+
+def _check_run_size(scenario: Scenario, controllers: int, path: str | Path, key: str) -> None:
+    """Refuse a run whose sample count or time-series memory is beyond the bounds, with the numbers."""
+    samples = scenario.n_steps + 1
+    per_sample = 8 * (scenario.robot.nq + scenario.robot.nv * 2 + 2 * scenario.pairs.n_pairs + 24)
+    need = samples * per_sample * max(controllers, 1)
+    if samples > MAX_SAMPLES or need > MAX_SERIES_BYTES:
+        raise ConfigError(str(path), key, f"{samples:,} samples (duration {scenario.duration:g} s / dt "
+                          f"{scenario.dt:g} s) would take about {need / 2**30:.1f} GiB of time series for "
+                          f"{controllers} controllers; a run is at most {MAX_SAMPLES:,} samples and "
+                          f"{MAX_SERIES_BYTES / 2**30:.0f} GiB")  # fmt: skip
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -23,7 +23,9 @@ def atomic_write(path: str | Path, write: Callable[[str], None]) -> Path:
     """Call ``write(tmp_path)`` and rename the result onto ``path``.
 
     An interrupted write leaves ``path`` as it was (absent or the previous
-    version), never half-written. The file gets the mode a plain ``open()``
+    version), never half-written, and no temporary file: the data is fsynced
+    before the rename and the folder after it, so that a crash after the
+    call finds the new file whole. The file gets the mode a plain ``open()``
     would give it (``mkstemp``'s temporary file is private, 0o600).
     """
     target = Path(path)
@@ -33,11 +35,27 @@ def atomic_write(path: str | Path, write: Callable[[str], None]) -> Path:
     try:
         write(tmp)
         os.chmod(tmp, _new_file_mode())
+        _fsync(tmp)  # the bytes on disk before the name points at them
         os.replace(tmp, target)
+        _fsync(target.parent)  # and the rename itself
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return target
+
+
+def _fsync(path: str | Path) -> None:
+    """``fsync`` a file or a folder (where the platform allows a folder to be opened)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_text(path: str | Path, text: str) -> Path:

@@ -30,12 +30,19 @@ def _eval_angle(node: ast.AST) -> float:
     raise ValueError("not an arithmetic expression of numbers and pi")
 
 
+#: The longest angle expression accepted [characters].
+MAX_EXPRESSION = 200
+
+
 def parse_angle(value: Any) -> Any:
     """A number, or a string such as ``"9*pi/10"`` evaluated to a float [rad]."""
     if isinstance(value, str):
+        if len(value) > MAX_EXPRESSION:
+            raise ValueError(f"expected a number or a short expression of pi such as '9*pi/10'; got a string of "
+                             f"{len(value)} characters (at most {MAX_EXPRESSION})")  # fmt: skip
         try:
             result = _eval_angle(ast.parse(value.strip(), mode="eval").body)
-        except (SyntaxError, ValueError, ZeroDivisionError) as err:
+        except (SyntaxError, ValueError, ZeroDivisionError, RecursionError, MemoryError) as err:
             raise ValueError(f"expected a number or an expression of pi such as '9*pi/10'; got {value!r}") from err
         return result
     return value

@@ -41,7 +41,7 @@ from ._version import __version__, source_digest
 from .comparison import metrics
 from .config import build_controllers, build_scenario, read_yaml, validate
 from .exceptions import ConfigError, GeoavoidError
-from .files import write_json, write_text
+from .files import atomic_write, write_json, write_text
 from .schema import Name, PositiveInt, StrictModel
 from .simulation import simulate
 
@@ -397,9 +397,7 @@ def sweep(
 
     def save(k: int, rows: list[dict]) -> None:
         frame = pd.DataFrame(rows)
-        tmp = rows_dir / f".batch_{k:05d}.parquet.tmp"
-        frame.to_parquet(tmp, index=False)
-        os.replace(tmp, rows_dir / f"batch_{k:05d}.parquet")
+        atomic_write(rows_dir / f"batch_{k:05d}.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
 
     finished = done_before
     import time
@@ -432,7 +430,7 @@ def sweep(
     tasks_wall = time.perf_counter() - tasks_start
     frames = [pd.read_parquet(rows_dir / f"batch_{k:05d}.parquet") for k in range(len(batches))]
     table = pd.concat(frames, ignore_index=True).sort_values(["run", "controller"], kind="stable")
-    table.to_parquet(out_dir / "results.parquet", index=False)
+    atomic_write(out_dir / "results.parquet", lambda tmp: table.to_parquet(tmp, index=False))
     write_text(out_dir / "results.csv", table.to_csv(index=False))
     from .sweep_report import write_report
 
