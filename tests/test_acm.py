@@ -6,6 +6,7 @@ import io
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import pytest
 from conftest import CONFIGS
 from ruamel.yaml import YAML
 
@@ -70,4 +71,6 @@ def test_acm_is_deterministic_for_a_seed(tmp_path):
     assert main(["acm", str(path), "--samples", "100", "--seed", "7", "--out", str(a)]) == 0
     assert main(["acm", str(path), "--samples", "100", "--seed", "7", "--out", str(b)]) == 0
     assert a.read_text() == b.read_text()
-    assert main(["acm", str(path), "--samples", "0", "--out", str(a)]) == 2
+    with pytest.raises(SystemExit) as stop:  # argparse: "expected a whole number >= 1"
+        main(["acm", str(path), "--samples", "0", "--out", str(a)])
+    assert stop.value.code == 2

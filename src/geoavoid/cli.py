@@ -255,6 +255,17 @@ def sweep_command(config: str, out: str | None, scheduler: str | None, workers: 
     return 0
 
 
+def _positive(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1; got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1; got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``geoavoid`` command."""
     parser = argparse.ArgumentParser(
@@ -277,13 +288,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_sw.add_argument("--out", help="output folder (default results/<config stem>/)")
     p_sw.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://host:8786 (default "
                       "DASK_SCHEDULER_ADDRESS, else a local cluster)")  # fmt: skip
-    p_sw.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
+    p_sw.add_argument("--workers", type=_positive, help="workers of the local cluster (default: one per core)")
     p_sw.add_argument("--quiet", action="store_true", help="no progress bar")
     p_ver = sub.add_parser("verify", help="replay a run folder's trajectories and measure every pair with coal")
     p_ver.add_argument("results", help="the output folder of geoavoid run")
     p_acm = sub.add_parser("acm", help="compute the allowed-collision matrix of a config's robot, as SRDF")
     p_acm.add_argument("config", help="YAML config file")
-    p_acm.add_argument("--samples", type=int, default=10_000, help="random configurations (default 10000)")
+    p_acm.add_argument("--samples", type=_positive, default=10_000, help="random configurations (default 10000)")
     p_acm.add_argument("--seed", type=int, default=0, help="seed of the random configurations (default 0)")
     p_acm.add_argument("--out", help="the SRDF file to write (default results/<config stem>/acm.srdf)")
     p_view = sub.add_parser("view", help="write (or refresh) scene.html of a run folder, and open it")

@@ -1166,6 +1166,15 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
                    f"obstacle, or rigidly attached links): {shown}{more}; their rows constrain nothing else, and a "
                    "violated one is reported in every sample")  # fmt: skip
     out += _reach_warnings(cfg, robot, scale, path)
+    if cfg.robot.srdf is not None:
+        named = set().union(*srdf_disabled_pairs(resolve_urdf(cfg.robot.srdf, path))) - {""}
+        bodies = {f.name for f in robot.model.frames if f.type == pin.FrameType.BODY}
+        unknown = sorted(named - bodies)
+        if unknown:
+            shown = ", ".join(unknown[:8]) + (f" and {len(unknown) - 8} more" if len(unknown) > 8 else "")
+            what = "none of its" if len(unknown) == len(named) else f"{len(unknown)} of its {len(named)}"
+            out.append(f"{path}: robot.srdf: {what} links are links of this robot ({shown}); its "
+                       "disable_collisions entries for them do nothing")  # fmt: skip
     if scenario.obstacles:
         extent = float(np.linalg.norm(kin.points - kin.points[:1], axis=1).max())
         gaps = pairs.gap

@@ -11,7 +11,11 @@ All lengths are in [m], angles in [rad].
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import logging
+import os
+import tempfile
 
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +27,8 @@ import pinocchio as pin
 
 from ._compiled import njit
 from .exceptions import ModelError, UnknownFrame
+
+logger = logging.getLogger(__name__)
 
 
 @njit
@@ -651,17 +657,22 @@ class Robot:
         if root_joint not in roots:
             raise ModelError(f"unknown root joint {root_joint!r}; expected one of {list(roots)}")
         try:
-            make_root = roots[root_joint]
-            if make_root is None:
-                full = pin.buildModelFromUrdf(str(path))
-            else:
-                full = pin.buildModelFromUrdf(str(path), make_root())
-            geometry = None
-            if collision_capsules:
-                dirs = [str(d) for d in package_dirs]
-                geometry = pin.buildGeomFromUrdf(full, str(path), pin.COLLISION, package_dirs=dirs)
+            with _c_stderr_captured() as printed:
+                make_root = roots[root_joint]
+                if make_root is None:
+                    full = pin.buildModelFromUrdf(str(path))
+                else:
+                    full = pin.buildModelFromUrdf(str(path), make_root())
+                geometry = None
+                if collision_capsules:
+                    dirs = [str(d) for d in package_dirs]
+                    geometry = pin.buildGeomFromUrdf(full, str(path), pin.COLLISION, package_dirs=dirs)
         except (ValueError, RuntimeError) as err:
-            raise ModelError(f"cannot read URDF {str(path)!r}: {err}") from err
+            parser = " ".join(printed[0].split()) if printed and printed[0].strip() else ""
+            detail = " ".join(str(err).split()) + (f" (the URDF parser: {parser[:200]})" if parser else "")
+            raise ModelError(f"cannot read URDF {str(path)!r}: {detail}") from err
+        if printed and printed[0].strip():  # a URDF read with complaints: said once, on one line
+            logger.warning("URDF %s: %s", path, " ".join(printed[0].split())[:300])
         model = full
         if locked_joints:
             ids = []
@@ -682,6 +693,26 @@ class Robot:
             from_urdf, skipped = urdf_collision_links(model, geometry)
             links = [*from_urdf, *links]
         return cls(model, links, end_effector, skipped_geometries=skipped)
+
+
+@contextlib.contextmanager
+def _c_stderr_captured():  # noqa: ANN202
+    """What C++ code (urdfdom, Pinocchio) prints on file descriptor 2 inside the block, as ``[text]`` once it ends."""
+    printed: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # no descriptor 2 to take over: nothing is captured
+        yield printed
+        return
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield printed
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            printed.append(sink.read(4096).decode("utf-8", errors="replace"))
 
 
 def urdf_collision_links(model: pin.Model, geometry: pin.GeometryModel) -> tuple[list[LinkSpec], list[str]]:

@@ -137,6 +137,10 @@ class SweepConfig(StrictModel):
             raise ValueError("a sweep of a base config needs 'axes'")
         if self.generator is not None and self.axes:
             raise ValueError("a generator sweep varies the scenario; it takes no 'axes'")
+        keys = [axis.key for axis in self.axes]
+        repeated = sorted({k for k in keys if keys.count(k) > 1})
+        if repeated:
+            raise ValueError(f"axes: the key {repeated[0]!r} is on two axes; expected each key on one axis")
         for axis in self.axes:
             if self.mode == "grid" and axis.values is None:
                 raise ValueError(f"axis {axis.key!r}: a grid sweep needs 'values'")
