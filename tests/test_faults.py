@@ -53,3 +53,22 @@ def test_zero_workers_is_refused(tmp_path, capsys):
         main(["sweep", str(CONFIGS / "sweeps" / "paper_gains.yaml"), "--workers", "0", "--out", str(tmp_path)])
     assert stop.value.code == 2
     assert "expected a whole number >= 1; got 0" in capsys.readouterr().err
+
+
+def test_sigint_during_the_imports_is_one_line_and_130(tmp_path):
+    """An interrupt in the first second of `geoavoid run` (numba, Pinocchio and the figures still importing):
+    exit 130 and one line, no KeyboardInterrupt traceback."""
+    import shutil
+    import signal
+    import subprocess
+    import time
+
+    exe = shutil.which("geoavoid")
+    assert exe is not None
+    process = subprocess.Popen([exe, "run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path / "o")],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    time.sleep(0.6)  # `import geoavoid.cli` takes about 0.1 s here; the command's imports about 2 s
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 130, (out, err)
+    assert "Traceback" not in err and err.count("\n") == 1 and err.startswith("interrupted"), err

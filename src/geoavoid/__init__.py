@@ -6,25 +6,92 @@ registered shape (and between links), the quadratic potential of Liu et al.
 and the same step as a QP.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from ._version import __version__
-from .config import build_controllers, build_scenario, load_config, load_scenario
-from .controllers.base import ControlContext, Controller, StepResult
-from .controllers.gradient_projection import GradientProjection
-from .controllers.linalg import Damping
-from .controllers.minimum_norm import MinimumNorm
-from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
-from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
-from .fused import FusedResult, FusedStep
-from .fused_stack import FusedStackResult, FusedStackStep
-from .geometry import Capsule, Cylinder, Proximity, Sphere
-from .output import write_run
-from .potential import QuadraticPotential
-from .robot import DHRow, KinematicState, LinkSpec, Robot
-from .scenario import Scenario
-from .simulation import evaluate, simulate
-from .task import EndEffectorVelocityTask
+
+#: Where each public name lives: imported on first use (PEP 562), so that ``import geoavoid`` costs
+#: nothing and a name loads only the modules it needs (the figures, Dask and pandas only where used).
+_LAZY = {
+    "Box": ".geometry",
+    "Capsule": ".geometry",
+    "ConfigError": ".exceptions",
+    "ControlContext": ".controllers.base",
+    "Controller": ".controllers.base",
+    "Cylinder": ".geometry",
+    "DHRow": ".robot",
+    "Damping": ".controllers.linalg",
+    "DistanceRows": ".controllers.qp",
+    "EndEffectorVelocityTask": ".task",
+    "FusedResult": ".fused",
+    "FusedStackResult": ".fused_stack",
+    "FusedStackStep": ".fused_stack",
+    "FusedStep": ".fused",
+    "GeoavoidError": ".exceptions",
+    "GradientProjection": ".controllers.gradient_projection",
+    "KinematicState": ".robot",
+    "LinkSpec": ".robot",
+    "MinimumNorm": ".controllers.minimum_norm",
+    "ModelError": ".exceptions",
+    "NoSolutionFound": ".exceptions",
+    "Plane": ".geometry",
+    "Proximity": ".geometry",
+    "QPController": ".controllers.qp",
+    "QPSettings": ".controllers.qp",
+    "QuadraticPotential": ".potential",
+    "Robot": ".robot",
+    "Scenario": ".scenario",
+    "SolverError": ".exceptions",
+    "Sphere": ".geometry",
+    "StepResult": ".controllers.base",
+    "build_controllers": ".config",
+    "build_qp": ".controllers.qp",
+    "build_scenario": ".config",
+    "evaluate": ".simulation",
+    "load_config": ".config",
+    "load_scenario": ".config",
+    "simulate": ".simulation",
+    "write_run": ".output",
+}
+
+if TYPE_CHECKING:  # the names as type checkers and editors see them
+    from .config import build_controllers, build_scenario, load_config, load_scenario
+    from .controllers.base import ControlContext, Controller, StepResult
+    from .controllers.gradient_projection import GradientProjection
+    from .controllers.linalg import Damping
+    from .controllers.minimum_norm import MinimumNorm
+    from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
+    from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
+    from .fused import FusedResult, FusedStep
+    from .fused_stack import FusedStackResult, FusedStackStep
+    from .geometry import Box, Capsule, Cylinder, Plane, Proximity, Sphere
+    from .output import write_run
+    from .potential import QuadraticPotential
+    from .robot import DHRow, KinematicState, LinkSpec, Robot
+    from .scenario import Scenario
+    from .simulation import evaluate, simulate
+    from .task import EndEffectorVelocityTask
+
+
+def __getattr__(name: str) -> Any:
+    """Import ``name`` from its module on first use and keep it here."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'geoavoid' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])
+
 
 __all__ = [
+    "Box",
     "Capsule",
     "ConfigError",
     "ControlContext",
@@ -45,6 +112,7 @@ __all__ = [
     "MinimumNorm",
     "ModelError",
     "NoSolutionFound",
+    "Plane",
     "Proximity",
     "QPController",
     "QPSettings",

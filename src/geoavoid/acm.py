@@ -61,7 +61,8 @@ def allowed_collisions(robot: Robot, q_default: np.ndarray, samples: int = 10_00
     """The body pairs to disable (module docstring), in the order of the links."""
     names = robot.link_names
     body = [lk.body or lk.name for lk in robot.links]
-    capsule_pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1 :] if body[names.index(a)] != body[names.index(b)]]
+    capsule_pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1 :]
+                     if body[names.index(a)] != body[names.index(b)]]  # fmt: skip
     if not capsule_pairs:
         return []
     pairs = PairModel(robot, (), capsule_pairs)

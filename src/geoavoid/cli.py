@@ -16,23 +16,24 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
-import numpy as np
-
-from ._compiled import cache_is_cold
 from ._version import __version__
-from .config import build_controllers, build_scenario, load_config, load_warnings
 from .exceptions import ConfigError, GeoavoidError
-from .files import atomic_write, write_json, write_text
-from .output import versions, write_run
-from .progress import Progress
-from .report import plot_gaps, plot_tasks, summary_table
-from .simulation import simulate
-from .view import load_run, write_scene_html
+
+# The commands import what they use when they run (numba, Pinocchio, the figures): `geoavoid --help` and a
+# mistyped command answer at once, and an interrupt during those imports is one line like any other.
 
 logger = logging.getLogger(__name__)
 
 def run(config: str, out: str | None, quiet: bool = False, html: bool = True, verify: bool = False) -> int:
     """``geoavoid run``: every controller of the config on its scenario."""
+    from ._compiled import cache_is_cold
+    from .config import build_controllers, build_scenario, load_config, load_warnings
+    from .output import write_run
+    from .progress import Progress
+    from .report import summary_table
+    from .simulation import simulate
+    from .view import write_scene_html
+
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
     controllers = build_controllers(cfg, config, scenario.robot.nv)
@@ -66,6 +67,10 @@ def _series_path(out_dir: Path, key: tuple[str, ...]) -> Path:
 
 
 def _save_series(path: Path, result: Any) -> None:
+    import numpy as np
+
+    from .files import atomic_write
+
     def write(tmp: str) -> None:
         with open(tmp, "wb") as f:
             tasks = {}
@@ -86,6 +91,8 @@ def _save_series(path: Path, result: Any) -> None:
 
 
 def _load_series(path: Path) -> dict[str, Any] | None:
+    import numpy as np
+
     try:
         with np.load(path) as data:
             return {k: data[k] for k in data.files}
@@ -95,6 +102,8 @@ def _load_series(path: Path) -> dict[str, Any] | None:
 
 def compare(config: str, out: str | None, quiet: bool = False) -> int:
     """``geoavoid compare``: the matrix of a comparison config, resumable."""
+    import numpy as np
+
     from .comparison import prepare, run_matrix
     from .comparison_report import (
         plot_solve_times,
@@ -102,6 +111,10 @@ def compare(config: str, out: str | None, quiet: bool = False) -> int:
         report_markdown,
         results_csv,
     )
+    from .files import write_json, write_text
+    from .output import versions
+    from .progress import Progress
+    from .report import plot_gaps, plot_tasks
 
     comparison = prepare(config)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
@@ -189,6 +202,8 @@ def compare(config: str, out: str | None, quiet: bool = False) -> int:
 
 def view(out_dir: str, open_browser: bool = True) -> int:
     """``geoavoid view RESULTS_DIR``: write (or refresh) ``scene.html`` from the saved time series."""
+    from .view import load_run, write_scene_html
+
     scenario, results, warnings = load_run(out_dir)
     for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
@@ -229,6 +244,7 @@ def verify_command(results: str) -> int:
 def acm_command(config: str, samples: int, seed: int, out: str | None) -> int:
     """``geoavoid acm``: the allowed-collision matrix of the config's robot, written as SRDF."""
     from .acm import acm_summary, allowed_collisions, srdf_text, write_srdf
+    from .config import build_scenario, load_config
 
     if samples < 1:
         raise ConfigError(f"--samples {samples}", "", "expected at least 1 random configuration")
@@ -245,6 +261,7 @@ def acm_command(config: str, samples: int, seed: int, out: str | None) -> int:
 
 def sweep_command(config: str, out: str | None, scheduler: str | None, workers: int | None, quiet: bool) -> int:
     """``geoavoid sweep``: every variation of a sweep config on Dask; resumable."""
+    from .progress import Progress
     from .sweep import sweep
 
     out_dir = Path(out) if out else Path("results") / Path(config).stem

@@ -257,8 +257,11 @@ def self_collision_pairs(
 
 
 def static_pairs(pairs: PairModel, robot: Robot) -> tuple[str, ...]:
-    """The pairs whose gap no joint can change: a link no joint moves against an obstacle that does not move,
-    or two links moved by exactly the same joints (rigidly attached, see :meth:`Robot.rigidly_attached`)."""
+    """The pairs whose gap no joint can change.
+
+    A link no joint moves against an obstacle that does not move, or two links
+    moved by exactly the same joints (rigidly attached, see :meth:`Robot.rigidly_attached`).
+    """
     moved = robot.link_support.any(axis=1)
     out = []
     for p, name in enumerate(pairs.names):

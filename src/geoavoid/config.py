@@ -595,8 +595,11 @@ MAX_ABS = 1e12
 
 
 def _check_bounds(data: Any, path: str | Path) -> None:
-    """The expanded size and depth of the YAML data (aliases count as many times as they are used), and every
-    number's magnitude; a ConfigError naming the key of the first number out of bounds."""
+    """Check the expanded size and depth of the YAML data, and every number's magnitude.
+
+    Aliases count as many times as they are used; a number out of bounds is a
+    ConfigError naming its key.
+    """
     sizes: dict[int, int] = {}
 
     def size(node: Any, depth: int) -> int:
@@ -668,7 +671,8 @@ def read_yaml(path: str | Path) -> Any:
     try:
         data = _yaml().load(text)
     except RecursionError as err:
-        raise ConfigError(str(path), "", f"nested deeper than the YAML reader follows (at most {MAX_DEPTH} levels)") from err
+        raise ConfigError(str(path), "", f"nested deeper than the YAML reader follows (at most {MAX_DEPTH} "
+                          "levels)") from err
     except DuplicateKeyError as err:
         mark = err.problem_mark
         key = str(err.problem).split('"')[1] if '"' in str(err.problem) else "?"
@@ -1053,10 +1057,11 @@ def arm_reach(robot: Robot, frame: str) -> tuple[np.ndarray, float] | None:
     pin.framesForwardKinematics(model, data, pin.neutral(model))
     fid = robot.frame_id(frame)
     chain = [j for j in model.supports[model.frames[fid].parentJoint] if j > 0]
-    if not chain or not all(model.joints[j].shortname().startswith(("JointModelR", "JointModelRevolute")) for j in chain):
+    revolute = ("JointModelR", "JointModelRevolute")
+    if not chain or not all(model.joints[j].shortname().startswith(revolute) for j in chain):
         return None
     points = [data.oMi[j].translation.copy() for j in chain] + [data.oMf[fid].translation.copy()]
-    return points[0], float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:])))
+    return points[0], float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:], strict=False)))
 
 
 def _reach_warnings(cfg: ExperimentConfig, robot: Robot, scale: float, path: str | Path) -> list[str]:
@@ -1074,7 +1079,8 @@ def _reach_warnings(cfg: ExperimentConfig, robot: Robot, scale: float, path: str
         distance = float(np.linalg.norm(np.asarray(target.position) * scale - origin))
         if distance > length * (1 + 1e-9):
             out.append(f"{path}: tasks[{i}].target.position: {distance / scale:.4g} {cfg.units} from the first joint, "
-                       f"beyond the reach of {frame!r} ({length / scale:.4g} {cfg.units}): the task cannot be met")  # fmt: skip
+                       f"beyond the reach of {frame!r} ({length / scale:.4g} {cfg.units}): "
+                       "the task cannot be met")  # fmt: skip
     return out
 
 
@@ -1136,9 +1142,10 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
     scale = LENGTH_SCALE[cfg.units]
     looks = (lambda v: v > 1.0, "above 1 m; millimetres in a metre file?") if cfg.units == "m" else (
         lambda v: v < 1e-3, "below 1 mm; metres in a millimetre file?")  # fmt: skip
-    for n, lk in enumerate(robot.links):
+    for lk in robot.links:
         if looks[0](lk.radius):
-            out.append(f"{path}: robot.links: link {lk.name!r} has radius {lk.radius / scale:g} {cfg.units}, {looks[1]}")
+            out.append(f"{path}: robot.links: link {lk.name!r} has radius {lk.radius / scale:g} {cfg.units}, "
+                       f"{looks[1]}")  # fmt: skip
     rows = [(i, cc.distance_rows) for i, cc in enumerate(cfg.controllers)
             if isinstance(cc, QPConfig) and cc.distance_rows.form != "none"]  # fmt: skip
     for i, dr in rows:
@@ -1152,7 +1159,8 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
     order = np.argsort(pairs.gap, kind="stable")
     touching = [int(p) for p in order if pairs.gap[p] <= 0.0 and scenario.pairs.names[p] not in static]
     close = [int(p) for p in order if 0.0 < pairs.gap[p] < safe and scenario.pairs.names[p] not in static]
-    for chosen, what in ((touching, "in contact at the start"), (close, f"inside the safe distance ({safe:g} m) at the start")):
+    inside = f"inside the safe distance ({safe:g} m) at the start"
+    for chosen, what in ((touching, "in contact at the start"), (close, inside)):
         for p in chosen[:PAIRS_LISTED]:
             out.append(f"{path}: pairs: {scenario.pairs.names[p]} {what}: gap {pairs.gap[p] / scale:.4g} {cfg.units}")
         if len(chosen) > PAIRS_LISTED:

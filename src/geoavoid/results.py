@@ -136,7 +136,7 @@ class SimulationResult:
 
     @property
     def qddot(self) -> np.ndarray:
-        """Change of the command per step over dt [rad/s^2], shape (N, nv); the robot starts at rest (row 0: qdot_0 / dt)."""
+        """Change of the command per step over dt [rad/s^2], shape (N, nv); from rest (row 0: qdot_0 / dt)."""
         if not len(self.qdot) or not self.dt > 0:
             return np.zeros_like(self.qdot)
         return np.diff(self.qdot, axis=0, prepend=np.zeros((1, self.qdot.shape[1]))) / self.dt

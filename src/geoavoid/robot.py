@@ -16,7 +16,6 @@ import copy
 import logging
 import os
 import tempfile
-
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -475,7 +474,7 @@ class Robot:
         return self._point_support[self._start_index] | self._point_support[self._end_index]
 
     def rigidly_attached(self, a: int, b: int) -> bool:
-        """Whether links ``a`` and ``b`` (indices) are moved by exactly the same joints at both ends (no relative motion)."""
+        """Whether links ``a`` and ``b`` (indices) are moved by the same joints at both ends (no relative motion)."""
         rows = self._point_support[[self._start_index[a], self._end_index[a], self._start_index[b], self._end_index[b]]]
         return bool(np.all(rows == rows[0]))
 

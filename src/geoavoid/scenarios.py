@@ -133,8 +133,8 @@ def moving_spheres_family(base: dict, n: int, seed: int, jitter: float, speed: t
     Raises:
         ValueError: When the base config has no sphere with a constant velocity.
     """
-    movers = [i for i, ob in enumerate(base.get("obstacles") or [])
-              if ob.get("type") == "sphere" and isinstance(ob.get("motion"), dict) and "velocity" in ob["motion"]]  # fmt: skip
+    movers = [i for i, ob in enumerate(base.get("obstacles") or []) if ob.get("type") == "sphere"
+              and isinstance(ob.get("motion"), dict) and "velocity" in ob["motion"]]  # fmt: skip
     if not movers:
         raise ValueError("the base config has no sphere with motion: {velocity: ...} to vary")
     out = []

@@ -183,7 +183,8 @@ def verify_trajectory(scenario: Any, t: np.ndarray, q: np.ndarray, recorded: np.
         "penetrates": bool(worst >= 0 and best[worst] < 0),
     }
     if recorded is not None:
-        sep = [v["max_disagreement_separated_m"] for v in pairs.values() if v["max_disagreement_separated_m"] is not None]
+        sep = [v["max_disagreement_separated_m"] for v in pairs.values()
+               if v["max_disagreement_separated_m"] is not None]  # fmt: skip
         pen = [v["max_disagreement_penetrating_m"] for v in pairs.values()
                if v["max_disagreement_penetrating_m"] is not None]  # fmt: skip
         out["max_disagreement_separated_m"] = max(sep) if sep else None
@@ -216,20 +217,23 @@ def verify_run(out_dir: str | Path) -> dict[str, Any]:
             recorded = np.array([[float(r[f"gap_{name}"]) for name in scenario.pairs.names] for r in rows])
         except (OSError, KeyError, ValueError) as err:
             raise ConfigError(str(path), "gap_*", f"cannot read the recorded gaps ({err})") from err
-        report["controllers"][run.controller] = verify_trajectory(scenario, run.t, run.q, recorded.reshape(len(rows), -1))
+        recorded = recorded.reshape(len(rows), -1)
+        report["controllers"][run.controller] = verify_trajectory(scenario, run.t, run.q, recorded)
     write_json(folder / "verify.json", report)
     return report
 
 
 def verify_table(report: dict[str, Any]) -> str:
     """What ``geoavoid verify`` prints: per controller, coal's smallest gap (between samples too) and the agreement."""
-    lines = [f"{'controller':<22} {'checks':>7} {'min gap (coal)':>15} {'pair':<28} {'at t':>8} {'max |coal - recorded|':>22}"]
+    lines = [f"{'controller':<22} {'checks':>7} {'min gap (coal)':>15} {'pair':<28} {'at t':>8} "
+             f"{'max |coal - recorded|':>22}"]
     lines.append("-" * len(lines[0]))
     for name, v in report["controllers"].items():
         gap, at, disagreement = v["min_gap_m"], v["min_gap_t"], v.get("max_disagreement_separated_m")
         gap_text = "-" if gap is None else f"{gap * 1e3:.3f} mm"
         at_text = "-" if at is None else f"{at:.3f} s"
         agree = "-" if disagreement is None else f"{disagreement:.2e} m"
-        lines.append(f"{name:<22} {v['checks']:>7} {gap_text:>15} {v['min_gap_pair'] or '-':<28} {at_text:>8} {agree:>22}")
+        pair = v["min_gap_pair"] or "-"
+        lines.append(f"{name:<22} {v['checks']:>7} {gap_text:>15} {pair:<28} {at_text:>8} {agree:>22}")
     lines.append("(coal's gaps at the samples and between them; the agreement over the separated samples)")
     return "\n".join(lines)

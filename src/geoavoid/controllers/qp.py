@@ -52,8 +52,8 @@ from .base import ControlContext, Controller, FusedPlan, StepResult
 from .cascade import StageQP, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
-from .safety import least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
 from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, merge_rows_into, velocity_box
+from .safety import least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
 
 __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings", "build_qp", "velocity_bounds"]
 

@@ -110,7 +110,9 @@ def violated_rows(slack: np.ndarray, names: tuple[str, ...]) -> tuple[tuple[str,
     return tuple((names[i], float(slack[i])) for i in order if slack[i] > VIOLATION_TOLERANCE)
 
 
-def row_violations(G: np.ndarray, h: np.ndarray, qdot: np.ndarray, names: tuple[str, ...]) -> tuple[tuple[str, float], ...]:
+def row_violations(
+    G: np.ndarray, h: np.ndarray, qdot: np.ndarray, names: tuple[str, ...]
+) -> tuple[tuple[str, float], ...]:
     """The rows ``qdot`` violates: :func:`violated_rows` of :math:`\\max(0, G \\dot q - h)`."""
     if not len(h):
         return ()
@@ -131,7 +133,7 @@ def scale_into_box(qdot: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | Non
     if np.any(lb > 0.0) or np.any(ub < 0.0):
         return np.clip(qdot, lb, ub)
     alpha = 1.0
-    for v, lo, hi in zip(qdot, lb, ub):
+    for v, lo, hi in zip(qdot, lb, ub, strict=True):
         if v > hi:
             alpha = min(alpha, hi / v)
         elif v < lo:
