@@ -98,8 +98,9 @@ def _distribution(ok: Any, out_dir: Path, column: str = "min_gap_m") -> Path:
     ax.boxplot(data, whis=(1, 99))
     ax.set_xticks(range(1, len(controllers) + 1), controllers, rotation=20, ha="right", fontsize=8)
     ax.axhline(0.0, color="k", linewidth=0.8)
-    coal = ", coal, between samples too" if column.startswith("verified") else ""
-    ax.set_ylabel(f"minimum gap of a run [mm] (0 = contact){coal}")
+    ax.set_ylabel("minimum gap of a run [mm] (0 = contact)")
+    if column.startswith("verified"):
+        ax.set_title("measured by coal on the replayed runs, between samples too", fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
     return _save(fig, out_dir / "min_gap_by_controller.png")
