@@ -72,3 +72,78 @@ def test_sigint_during_the_imports_is_one_line_and_130(tmp_path):
     out, err = process.communicate(timeout=60)
     assert process.returncode == 130, (out, err)
     assert "Traceback" not in err and err.count("\n") == 1 and err.startswith("interrupted"), err
+
+
+def test_a_second_writer_of_a_folder_is_refused_naming_the_holder(tmp_path, capsys):
+    from geoavoid.files import folder_lock
+
+    out = tmp_path / "out"
+    with folder_lock(out, "run other.yaml"):
+        assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"error: {out}: another geoavoid is writing here (pid " in err
+    assert "geoavoid run other.yaml, since" in err
+    assert not (out / "summary.json").exists()  # nothing of the refused run
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet", "--no-html"]) == 0
+
+
+@pytest.mark.parametrize("case", ["parent_is_a_file", "name_too_long"])
+def test_an_out_that_cannot_be_made_is_one_line_before_any_work(tmp_path, capsys, case):
+    if case == "parent_is_a_file":
+        (tmp_path / "file").write_text("x")
+        out, cause = tmp_path / "file" / "out", "Not a directory"
+    else:
+        out, cause = tmp_path / ("x" * 300), "File name too long"
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"cannot write the results here ({cause})" in err, err
+
+
+@pytest.fixture()
+def tmpfs(tmp_path):
+    """A 64 KiB tmpfs (root only: skipped where this machine does not allow mounting)."""
+    import subprocess
+
+    mount = tmp_path / "mnt"
+    mount.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)], capture_output=True)
+    if made.returncode:
+        pytest.skip(f"cannot mount a tmpfs here ({made.stderr.decode().strip()})")
+    yield mount
+    subprocess.run(["umount", str(mount)], check=False)
+
+
+def test_a_read_only_out_is_refused_before_the_simulation(tmpfs, capsys):
+    import subprocess
+
+    subprocess.run(["mount", "-o", "remount,ro", str(tmpfs)], check=True)
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmpfs / "out")]) == 2
+    captured = capsys.readouterr()
+    assert "cannot write the results here (Read-only file system)" in captured.err
+    assert "done" not in captured.out + captured.err  # refused before any controller ran
+
+
+def test_a_full_disk_is_one_line_and_leaves_no_complete_looking_summary(tmpfs, capsys):
+    out = tmpfs / "out"
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet", "--no-html"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot write (No space left on device)" in err, err
+    # nothing that looks complete: the folder is gone if nothing was written, else it has no summary and no temporary
+    assert not out.exists() or (not (out / "summary.json").exists()
+                                and not [p for p in out.iterdir() if p.name.endswith(".tmp")])  # fmt: skip
+
+
+def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
+    import time
+
+    import geoavoid.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "SCHEDULER_TIMEOUT", 1.0)
+    out = tmp_path / "out"
+    start = time.perf_counter()
+    assert main(["sweep", str(CONFIGS / "sweeps" / "paper_gains.yaml"), "--scheduler", "tcp://127.0.0.1:9",
+                 "--out", str(out), "--quiet"]) == 2  # fmt: skip
+    assert time.perf_counter() - start < 30
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error: --scheduler tcp://127.0.0.1:9: no Dask scheduler answered within 1 s" in err
+    assert not out.exists()

@@ -26,13 +26,8 @@ logger = logging.getLogger(__name__)
 
 def run(config: str, out: str | None, quiet: bool = False, html: bool = True, verify: bool = False) -> int:
     """``geoavoid run``: every controller of the config on its scenario."""
-    from ._compiled import cache_is_cold
     from .config import build_controllers, build_scenario, load_config, load_warnings
-    from .output import write_run
-    from .progress import Progress
-    from .report import summary_table
-    from .simulation import simulate
-    from .view import write_scene_html
+    from .files import folder_lock
 
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
@@ -40,6 +35,20 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
     for line in load_warnings(cfg, scenario, config):
         print(f"warning: {line}", file=sys.stderr)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
+    with folder_lock(out_dir, f"run {config}"):  # the folder is writable and ours before any simulation
+        return _run_into(out_dir, cfg, scenario, controllers, config, quiet, html, verify)
+
+
+def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config: str, quiet: bool, html: bool,
+              verify: bool) -> int:  # fmt: skip
+    """The simulations of ``geoavoid run`` and their files, in the locked ``out_dir``."""
+    from ._compiled import cache_is_cold
+    from .output import write_run
+    from .progress import Progress
+    from .report import summary_table
+    from .simulation import simulate
+    from .view import write_scene_html
+
     if cache_is_cold():
         print("compiling kernels (first run, about 20 s; cached for later runs)...", file=sys.stderr, flush=True)
     results = []
@@ -102,22 +111,26 @@ def _load_series(path: Path) -> dict[str, Any] | None:
 
 def compare(config: str, out: str | None, quiet: bool = False) -> int:
     """``geoavoid compare``: the matrix of a comparison config, resumable."""
+    from .comparison import prepare
+    from .files import folder_lock
+
+    comparison = prepare(config)
+    out_dir = Path(out) if out else Path("results") / Path(config).stem
+    with folder_lock(out_dir, f"compare {config}"):
+        return _compare_into(comparison, config, out_dir, quiet)
+
+
+def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> int:
+    """The runs, table, figures and report of ``geoavoid compare``, in the locked ``out_dir``."""
     import numpy as np
 
-    from .comparison import prepare, run_matrix
-    from .comparison_report import (
-        plot_solve_times,
-        read_results_csv,
-        report_markdown,
-        results_csv,
-    )
+    from .comparison import run_matrix
+    from .comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
     from .files import write_json, write_text
     from .output import versions
     from .progress import Progress
     from .report import plot_gaps, plot_tasks
 
-    comparison = prepare(config)
-    out_dir = Path(out) if out else Path("results") / Path(config).stem
     digests = {name: comparison.inputs_digest(name) for name in comparison.scenarios}
     state_path = out_dir / "state.json"
     done: dict[tuple[str, str, str, str], dict[str, Any]] = {}
@@ -272,6 +285,14 @@ def sweep_command(config: str, out: str | None, scheduler: str | None, workers: 
     return 0
 
 
+def _is_file(path: Path) -> bool:
+    """Whether ``path`` is there and not a folder (a name the system refuses is the folder lock's to report)."""
+    try:
+        return path.exists() and not path.is_dir()
+    except OSError:
+        return False
+
+
 def _positive(text: str) -> int:
     """An argparse type: an integer >= 1."""
     try:
@@ -326,7 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         out = getattr(args, "out", None)
-        if out is not None and args.command != "acm" and Path(out).exists() and not Path(out).is_dir():
+        if out is not None and args.command != "acm" and _is_file(Path(out)):
             raise ConfigError(f"--out {out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
             return run(args.config, args.out, args.quiet, not args.no_html, args.verify)
@@ -353,6 +374,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # no second traceback when Python flushes stdout at exit
         return 141  # 128 + SIGPIPE, what a shell reports for a command whose pipe closed
+    except OSError as err:  # a storage fault while writing (a full disk, a folder made read-only): one line
+        where = err.filename or "the results"
+        print(f"error: {where}: cannot write ({err.strerror or err}); the files written before are complete",
+              file=sys.stderr)  # fmt: skip
+        return 1
     return 1
 
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import datetime
 import functools
 import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -71,3 +73,59 @@ def write_text(path: str | Path, text: str) -> Path:
 def write_json(path: str | Path, data: Any) -> Path:
     """Write ``data`` as indented JSON atomically; NaN and infinities are refused."""
     return write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
+
+
+LOCK_NAME = ".geoavoid.lock"
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | Path, command: str) -> Iterator[Path]:
+    """Hold the output folder for one writer: ``geoavoid run``, ``compare`` and ``sweep`` each take it.
+
+    The folder is created (and so checked writable) before any work; a second
+    writer is refused with one line naming the holder (its pid, command and
+    start time, kept in ``.geoavoid.lock`` while it writes). The lock is an
+    ``flock`` on that file: the system releases it when the holder ends,
+    however it ends; a holder that ends normally removes the file.
+
+    Raises:
+        ConfigError: When the folder cannot be created or written, or another
+            process holds it.
+    """
+    from .exceptions import ConfigError
+
+    out = Path(folder)
+    try:
+        created = not out.exists()
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as err:
+        raise ConfigError(str(out), "", f"cannot write the results here ({err.strerror or err})") from None
+    failed, held = True, False
+    try:
+        try:
+            import fcntl
+
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except ImportError:  # no flock on this platform: one writer is the user's to ensure
+            pass
+        except BlockingIOError:
+            holder = os.pread(fd, 300, 0).decode("utf-8", errors="replace").strip() or "another process"
+            raise ConfigError(str(out), "", f"another geoavoid is writing here ({holder}); wait for it to end "
+                              "or choose another --out") from None  # fmt: skip
+        if os.fstat(fd).st_ino != os.stat(out / LOCK_NAME).st_ino:  # its holder removed it as we took it
+            raise ConfigError(str(out), "", "another geoavoid finished writing here just now; run again")
+        since = datetime.datetime.now().isoformat(timespec="seconds")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}, geoavoid {command}, since {since}\n".encode(), 0)
+        held = True
+        yield out
+        failed = False
+    finally:
+        if held:  # removed while still held: a writer that opens it now sees a new file (the inode check above)
+            with contextlib.suppress(OSError):
+                (out / LOCK_NAME).unlink()
+        os.close(fd)  # releases the flock
+        if held and failed and created:
+            with contextlib.suppress(OSError):
+                out.rmdir()  # a folder this call made and nothing was written to: gone again

@@ -41,7 +41,7 @@ from ._version import __version__, source_digest
 from .comparison import metrics
 from .config import build_controllers, build_scenario, read_yaml, validate
 from .exceptions import ConfigError, GeoavoidError
-from .files import atomic_write, write_json, write_text
+from .files import atomic_write, folder_lock, write_json, write_text
 from .schema import Name, PositiveInt, StrictModel
 from .simulation import simulate
 
@@ -333,6 +333,10 @@ def _digest(path: str | Path, base_path: Path | None) -> str:
     return sha.hexdigest()
 
 
+#: How long a Dask scheduler has to answer [s] before the sweep ends in one line.
+SCHEDULER_TIMEOUT = 10.0
+
+
 def _client(scheduler: str | None, workers: int | None, processes: bool):
     from distributed import Client, LocalCluster
 
@@ -340,7 +344,13 @@ def _client(scheduler: str | None, workers: int | None, processes: bool):
         logging.getLogger(name).setLevel(logging.WARNING)  # its INFO lines are not ours to print
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
     if address:
-        return Client(address), None
+        try:
+            return Client(address, timeout=SCHEDULER_TIMEOUT), None
+        except (OSError, TimeoutError, ValueError, TypeError) as err:
+            what = "--scheduler" if scheduler else "DASK_SCHEDULER_ADDRESS"
+            detail = " ".join(str(err).split())[:200]
+            raise ConfigError(f"{what} {address}", "", f"no Dask scheduler answered within {SCHEDULER_TIMEOUT:g} s "
+                              f"({type(err).__name__}: {detail})") from None  # fmt: skip
     # One BLAS thread per worker process: the workers are the parallelism (numpy's threads would compete).
     single = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     extra = {"env": single} if processes else {}
@@ -370,10 +380,18 @@ def sweep(
         progress: Called as ``progress(batches_done, batches)``.
         serial: Run the batches in this process, without Dask (the reference).
     """
+    cfg, base_path, base, runs = load_sweep(path)
+    with folder_lock(out, f"sweep {path}"):
+        return _sweep_into(path, Path(out), cfg, base_path, base, runs, scheduler, workers, processes, progress,
+                           serial)  # fmt: skip
+
+
+def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Path | None, base: dict,
+                runs: list[dict[str, Any]], scheduler: str | None, workers: int | None, processes: bool,
+                progress: Callable[[int, int], None] | None, serial: bool) -> dict[str, Any]:  # fmt: skip
+    """The batches, table and report of :func:`sweep`, in the locked ``out_dir``."""
     import pandas as pd
 
-    cfg, base_path, base, runs = load_sweep(path)
-    out_dir = Path(out)
     rows_dir = out_dir / "rows"
     digest = _digest(path, base_path)
     state_path = out_dir / "state.json"
@@ -388,11 +406,13 @@ def sweep(
                 f.unlink()
             logger.warning("discarded %d batches: the sweep config, its base config or geoavoid's version or code "
                            "changed", len(stale))
-    rows_dir.mkdir(parents=True, exist_ok=True)
-    write_json(state_path, {"config": str(path), "base": str(base_path or ""), "inputs_sha256": digest})
     batches = [list(enumerate(runs))[k : k + cfg.batch_size] for k in range(0, len(runs), cfg.batch_size)]
     todo = [k for k in range(len(batches)) if not (rows_dir / f"batch_{k:05d}.parquet").is_file()]
     done_before = len(batches) - len(todo)
+    # The scheduler answers (or the sweep ends in one line) before anything of this sweep is written.
+    client, cluster = _client(scheduler, workers, processes) if todo and not serial else (None, None)
+    rows_dir.mkdir(parents=True, exist_ok=True)
+    write_json(state_path, {"config": str(path), "base": str(base_path or ""), "inputs_sha256": digest})
 
     if cfg.generator is not None and cfg.generator.kind == "soak":
         task, head = run_generated, (cfg.generator,)
@@ -418,7 +438,7 @@ def sweep(
     elif todo:
         from distributed import as_completed
 
-        client, cluster = _client(scheduler, workers, processes)
+        assert client is not None
         try:
             futures = {client.submit(task, *head, batches[k], cfg.influence_distance,
                                      key=f"geoavoid-batch-{digest[:12]}-{k}", retries=2): k for k in todo}  # fmt: skip
@@ -427,6 +447,10 @@ def sweep(
                 finished += 1
                 if progress is not None:
                     progress(finished, len(batches))
+        except (OSError, TimeoutError) as err:  # the scheduler went away: what is saved stays
+            raise GeoavoidError(f"the Dask scheduler stopped answering after {finished} of {len(batches)} batches "
+                                f"({type(err).__name__}: {err}); the {finished} batches done are kept in {rows_dir}: "
+                                "run the same command again to resume") from None  # fmt: skip
         finally:
             client.close()
             if cluster is not None:
