@@ -113,3 +113,14 @@ def test_a_target_beyond_the_reach_is_said(tmp_path):
     _, lines = _warnings(_write(tmp_path, data))
     assert any("tasks[0].target.position: 1.5 m from the first joint, beyond the reach of 'panda_hand_tcp' (1.09 m)"
                in line for line in lines), lines
+
+
+def test_millimetre_lengths_in_a_metre_file_are_said(tmp_path):
+    data = _read(CONFIGS / "paper_simulation.yaml")
+    data["units"] = "m"  # the D-H lengths stay in millimetres: links of 262 and 363 "m"
+    data["robot"]["links"] = [dict(lk, radius=0.04) for lk in data["robot"]["links"]]
+    data["obstacles"][0].update(center=[-0.23, 0.17, -0.1], radius=0.1)
+    data["potential"] = {"kp": 100.0, "threshold": 0.25, "threshold_on": "gap"}
+    data["task"]["velocity"] = [0.02, 0, -0.05, 0, 0, 0]
+    _, lines = _warnings(_write(tmp_path, data))
+    assert any("units: a link is 363 m long; are the lengths in millimetres?" in line for line in lines), lines

@@ -1095,7 +1095,8 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
       its null space is empty, so it moves exactly as min-norm;
     * QP distance rows on joints without a speed limit: the box caps them at
       ``default_speed_limit``;
-    * ``units: mm`` with every link shorter than 1 mm (lengths that look like metres);
+    * ``units: mm`` with every link shorter than 1 mm (lengths that look like metres), ``units: m``
+      with a link longer than 10 m (millimetres);
     * initial joint values beyond 2 pi;
     * an obstacle whose gap to every link exceeds twice the arm's extent at the start;
     * URDF collision geometries that are not capsules, cylinders or spheres (skipped);
@@ -1135,6 +1136,8 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
     lengths = np.linalg.norm(kin.segment_end - kin.segment_start, axis=1)
     if cfg.units == "mm" and len(lengths) and lengths.max() < 1e-3:
         out.append(f"{path}: units: every link is shorter than 1 mm; are the lengths in metres?")
+    if cfg.units == "m" and len(lengths) and lengths.max() > 10.0:
+        out.append(f"{path}: units: a link is {lengths.max():.4g} m long; are the lengths in millimetres?")
     if cfg.timing.initial_joints is not None and np.any(np.abs(scenario.q0) > 2 * math.pi):
         block = "task" if cfg.task is not None else "simulation"
         biggest = np.abs(scenario.q0).max()
