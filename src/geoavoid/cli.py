@@ -272,6 +272,17 @@ def acm_command(config: str, samples: int, seed: int, out: str | None) -> int:
     return 0
 
 
+def links_command(config: str) -> int:
+    """``geoavoid links``: the config's capsule links (those fitted to meshes included) as a ``links:`` block."""
+    from .config import build_scenario, load_config
+    from .output import links_block
+
+    cfg = load_config(config)
+    scenario = build_scenario(cfg, config)
+    print(links_block(scenario.robot, f"the capsules of {config} (fitted ones contain every vertex of their meshes)"))
+    return 0
+
+
 def sweep_command(config: str, out: str | None, scheduler: str | None, workers: int | None, quiet: bool) -> int:
     """``geoavoid sweep``: every variation of a sweep config on Dask; resumable."""
     from .progress import Progress
@@ -335,6 +346,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_acm.add_argument("--samples", type=_positive, default=10_000, help="random configurations (default 10000)")
     p_acm.add_argument("--seed", type=int, default=0, help="seed of the random configurations (default 0)")
     p_acm.add_argument("--out", help="the SRDF file to write (default results/<config stem>/acm.srdf)")
+    p_links = sub.add_parser("links", help="print a config's capsule links (fitted to meshes too) as a links: block")
+    p_links.add_argument("config", help="YAML config file")
     p_view = sub.add_parser("view", help="write (or refresh) scene.html of a run folder, and open it")
     p_view.add_argument("results", help="the output folder of geoavoid run")
     p_view.add_argument("--no-open", action="store_true", help="write the page, do not open a browser")
@@ -351,6 +364,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError(f"--out {out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
             return run(args.config, args.out, args.quiet, not args.no_html, args.verify)
+        if args.command == "links":
+            return links_command(args.config)
         if args.command == "acm":
             return acm_command(args.config, args.samples, args.seed, args.out)
         if args.command == "verify":

@@ -180,16 +180,25 @@ def _joints_of(robot: Robot, link) -> set[int]:  # noqa: ANN001 - a LinkSpec
 def adjacent_links(robot: Robot, a: str, b: str) -> bool:
     """Whether links ``a`` and ``b`` touch by construction.
 
-    They share an end frame, or an end of one moves with the same joint as an
+    They share an end frame, an end of one moves with the same joint as an
     end of the other (two capsules of one body, as a URDF's collision
-    geometries often are). Capsules of neighbouring bodies are an SRDF's to
-    disable (``robot.srdf``), or ``exclude``'s.
+    geometries often are), or each lies on one body and the two bodies are
+    one joint apart (a URDF's parent and child links, whose collision
+    geometries meet at that joint). Other neighbours are an SRDF's to disable
+    (``robot.srdf``), or ``exclude``'s.
     """
     links = {lk.name: lk for lk in robot.links}
     la, lb = links[a], links[b]
     if {la.frame_start, la.frame_end} & {lb.frame_start, lb.frame_end}:
         return True
-    return bool(_joints_of(robot, la) & _joints_of(robot, lb))
+    ja, jb = _joints_of(robot, la), _joints_of(robot, lb)
+    if ja & jb:
+        return True
+    if len(ja) != 1 or len(jb) != 1:  # a capsule spanning joints (D-H, hand-written): frames decide, as above
+        return False
+    parents = robot.model.parents  # two bodies one joint apart (a URDF's parent and child links): MoveIt's "Adjacent"
+    (a_joint,), (b_joint,) = ja, jb
+    return parents[b_joint] == a_joint or parents[a_joint] == b_joint
 
 
 def self_collision_pairs(

@@ -113,6 +113,12 @@ class LinkConfig(_Model):
     body: Name | None = None  # the URDF link it stands for in an SRDF (default: its start frame's body)
 
 
+class FitConfig(_Model):
+    """``fit: {capsules: k}``: k capsules per URDF link, slabs along its meshes' principal axis."""
+
+    capsules: Annotated[int, Field(ge=1, le=8)]
+
+
 class URDFCollisionLinksConfig(_Model):
     """``{from_urdf_collision: true}``: every capsule, cylinder and sphere collision geometry of the URDF.
 
@@ -123,6 +129,14 @@ class URDFCollisionLinksConfig(_Model):
     tag: ClassVar[str] = "from_urdf_collision"
     from_urdf_collision: Literal[True]
     weight: NonNegative = 1.0
+    fit: Union[Literal["capsule"], FitConfig, None] = None  # capsules fitted to each link's meshes and boxes
+
+    @property
+    def capsules_per_link(self) -> int:
+        """How many capsules ``fit`` asks for per URDF link (0: meshes and boxes are skipped)."""
+        if self.fit is None:
+            return 0
+        return 1 if self.fit == "capsule" else self.fit.capsules
 
 
 def _link_kind(value: Any) -> str:
@@ -779,10 +793,15 @@ def build_robot(cfg: ExperimentConfig, path: str | Path) -> Robot:
         urdf = resolve_urdf(rc.urdf.path, path)
         if not urdf.is_file():
             raise ConfigError(str(path), "robot.urdf.path", f"file {str(urdf)!r} not found")
-        collision = any(isinstance(lk, URDFCollisionLinksConfig) for lk in rc.links)
-        package_dirs = [urdf.parent, *urdf.parents]  # package://<name>/... resolves in any of them
+        entries = [lk for lk in rc.links if isinstance(lk, URDFCollisionLinksConfig)]
+        fit = max([lk.capsules_per_link for lk in entries], default=0)
         robot = Robot.from_urdf(urdf, links, rc.end_effector, rc.urdf.locked_joints, root_joint=rc.urdf.root_joint,
-                                collision_capsules=collision, package_dirs=package_dirs)  # fmt: skip
+                                collision_capsules=bool(entries), fit=fit)  # fmt: skip
+        if not robot.links:
+            found = ", ".join(f"{n} {k} geometries" for k, n in sorted(robot.collision_kinds.items())) or "no geometry"
+            key = f"robot.links[{rc.links.index(entries[0])}]" if entries else "robot.links"
+            raise ConfigError(str(path), key, f"from_urdf_collision found no capsule, cylinder or sphere ({found}); "
+                              "add fit: capsule to fit capsules to the meshes, or write the links")  # fmt: skip
         limits = rc.joint_limits or JointLimits()
         for key, values, n in (("lower", limits.lower, robot.nq), ("upper", limits.upper, robot.nq),
                                ("velocity", limits.velocity, robot.nv),
@@ -1127,11 +1146,16 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
             limit = cc.default_speed_limit
             what = f"capped at {limit:g} rad/s (default_speed_limit)" if limit > 0 else "not capped (limit 0)"
             out.append(f"{path}: controllers[{i}].distance_rows: joints without a speed limit are {what}")
+    kinds = robot.collision_kinds
     if robot.skipped_geometries:
         names = list(robot.skipped_geometries)
         shown = ", ".join(names[:8]) + (f" and {len(names) - 8} more" if len(names) > 8 else "")
         out.append(f"{path}: robot.links: from_urdf_collision skipped {len(names)} geometries that are not capsules, "
-                   f"cylinders or spheres (meshes, boxes): {shown}")  # fmt: skip
+                   f"cylinders or spheres (meshes, boxes; fit: capsule fits capsules to them): {shown}")  # fmt: skip
+    if kinds.get("fitted"):
+        read = ", ".join(f"{n} {k} geometries" for k, n in sorted(kinds.items()) if k != "fitted")
+        out.append(f"{path}: robot.links: from_urdf_collision read {read}; {kinds['fitted']} capsules fitted to the "
+                   "meshes and boxes, every vertex inside (geoavoid links CONFIG prints them as a links: block)")
     kin = robot.kinematics(scenario.q0)
     lengths = np.linalg.norm(kin.segment_end - kin.segment_start, axis=1)
     if cfg.units == "mm" and len(lengths) and lengths.max() < 1e-3:

@@ -48,6 +48,26 @@ def versions() -> dict[str, str]:
 
 
 
+def link_records(robot: Any) -> list[dict[str, Any]]:
+    """Each capsule link as given: name, start and end (frame, offset [m]), radius [m] and body."""
+    def end(frame: str, offset: Any) -> dict[str, Any]:
+        return {"frame": frame, "offset": [round(float(v), 9) for v in offset]}
+
+    return [{"name": lk.name, "start": end(lk.frame_start, lk.start_offset), "end": end(lk.frame_end, lk.end_offset),
+             "radius": round(float(lk.radius), 9), "body": lk.body} for lk in robot.link_specs]  # fmt: skip
+
+
+def links_block(robot: Any, comment: str) -> str:
+    """The links as a YAML ``links:`` block (metres), one flow mapping a line, to keep in a config and edit."""
+    lines = [f"links:   # {comment}; lengths in m"]
+    for r in link_records(robot):
+        start, end = r["start"], r["end"]
+        body = f", body: {r['body']}" if r["body"] else ""
+        lines.append(f"  - {{name: {r['name']}, start: {{frame: {start['frame']}, offset: {start['offset']}}}, "
+                     f"end: {{frame: {end['frame']}, offset: {end['offset']}}}, radius: {r['radius']}{body}}}")
+    return "\n".join(lines)
+
+
 def run_summary(
     scenario: Scenario, results: Sequence[SimulationResult], config: str | Path | None = None
 ) -> dict[str, Any]:
@@ -62,6 +82,7 @@ def run_summary(
         "units": "SI (m, rad, s)",
         "dt_s": scenario.dt,
         "duration_s": scenario.duration,
+        "links": link_records(scenario.robot),
         "controllers": {res.controller: res.summary() for res in results},
     })  # fmt: skip
     return summary

@@ -311,9 +311,13 @@ class Robot:
         if any(np.any(link.start_offset) or np.any(link.end_offset) for link in links):
             model = pin.Model(model)
         self.model = model
+        #: The links as given (frames and offsets), before their offset ends became frames of the model.
+        self.link_specs = links
         self.links = tuple(self._with_offset_frames(link) for link in links)
         self.data = model.createData()
         self.skipped_geometries = tuple(skipped_geometries)
+        #: How many collision geometries of each kind a URDF's collision model had (``from_urdf``).
+        self.collision_kinds: dict[str, int] = {}
         self.ee_frame_id = 0 if end_effector is None else self._frame_id(end_effector)
         self.end_effector = end_effector
         point_names: list[str] = []
@@ -631,7 +635,8 @@ class Robot:
         locked_values: Sequence[float] | None = None,
         root_joint: RootJoint = "fixed",
         collision_capsules: bool = False,
-        package_dirs: Sequence[str | Path] = (),
+        package_dirs: Sequence[str | Path] | None = None,
+        fit: int = 0,
     ) -> Robot:
         """Robot from a URDF file; meshes are not needed unless ``collision_capsules`` reads them.
 
@@ -647,7 +652,11 @@ class Robot:
             collision_capsules: Also turn the URDF's capsule, cylinder and sphere
                 collision geometries into links (:func:`urdf_collision_links`),
                 before ``links``.
-            package_dirs: Where ``package://`` mesh paths are looked up.
+            package_dirs: Where ``package://`` mesh paths are looked up; default
+                the URDF's folder and every folder above it (as a config does).
+            fit: With ``collision_capsules``, fit this many capsules to the
+                collision meshes (and boxes) of each URDF link
+                (:mod:`geoavoid.geometry.fit`: every vertex inside); 0 skips them.
 
         Raises:
             ModelError: If the file cannot be parsed or a joint is unknown.
@@ -664,7 +673,8 @@ class Robot:
                     full = pin.buildModelFromUrdf(str(path), make_root())
                 geometry = None
                 if collision_capsules:
-                    dirs = [str(d) for d in package_dirs]
+                    above = [Path(path).resolve().parent, *Path(path).resolve().parents]
+                    dirs = [str(d) for d in (above if package_dirs is None else package_dirs)]
                     geometry = pin.buildGeomFromUrdf(full, str(path), pin.COLLISION, package_dirs=dirs)
         except (ValueError, RuntimeError) as err:
             parser = " ".join(printed[0].split()) if printed and printed[0].strip() else ""
@@ -688,10 +698,17 @@ class Robot:
             else:
                 model, geometry = pin.buildReducedModel(full, geometry, ids, q_ref)
         skipped: list[str] = []
+        kinds: dict[str, int] = {}
         if geometry is not None:
-            from_urdf, skipped = urdf_collision_links(model, geometry)
+            from_urdf, skipped, kinds = urdf_collision_links(model, geometry, fit)
             links = [*from_urdf, *links]
-        return cls(model, links, end_effector, skipped_geometries=skipped)
+        robot = cls(model, links, end_effector, skipped_geometries=skipped)
+        robot.collision_kinds = kinds
+        made = ("capsule", "cylinder", "sphere", "fitted")
+        if geometry is not None and skipped and not any(k in kinds for k in made):
+            logger.warning("%s: the collision model has no capsule, cylinder or sphere; %d geometries skipped "
+                           "(meshes, boxes): pass fit=1 to fit capsules to them", path, len(skipped))  # fmt: skip
+        return robot
 
 
 @contextlib.contextmanager
@@ -714,39 +731,80 @@ def _c_stderr_captured():  # noqa: ANN202
             printed.append(sink.read(4096).decode("utf-8", errors="replace"))
 
 
-def urdf_collision_links(model: pin.Model, geometry: pin.GeometryModel) -> tuple[list[LinkSpec], list[str]]:
-    r"""Capsule links from a collision :class:`pinocchio.GeometryModel`, and the names of the geometries skipped.
+def urdf_collision_links(
+    model: pin.Model, geometry: pin.GeometryModel, fit: int = 0
+) -> tuple[list[LinkSpec], list[str], dict[str, int]]:
+    r"""Capsule links from a collision :class:`pinocchio.GeometryModel`, the geometries skipped, and a count per kind.
 
     * a capsule gives the same capsule;
     * a cylinder of radius r and length 2h gives the capsule of the same axis,
       length and radius, which contains it (it adds two half-spheres of radius r);
     * a sphere gives a capsule of zero length;
-    * meshes, boxes and other shapes are skipped (they are returned by name).
+    * meshes (and boxes) are skipped (returned by name), or with ``fit`` >= 1,
+      all of one URDF link's are fitted with ``fit`` capsules containing every
+      vertex (:func:`geoavoid.geometry.fit.fit_capsules`), named after that
+      link (``<link>_fit``, ``<link>_fit1``, ...);
+    * other shapes are skipped.
 
     Each capsule runs between two new points of its geometry's parent joint
     (its placement times :math:`(0, 0, \pm h)`), stands for the URDF link of
-    its parent frame in an SRDF, and is named after the geometry.
+    its parent frame in an SRDF, and is named after the geometry. The counts
+    are of ``capsule``, ``cylinder``, ``sphere``, ``mesh``, ``box`` and ``other``
+    geometries, and of ``fitted`` capsules.
     """
     import coal
 
+    from .geometry.fit import fit_capsules
+
     links: list[LinkSpec] = []
     skipped: list[str] = []
-    for obj in geometry.geometryObjects:
-        shape = obj.geometry
-        if isinstance(shape, (coal.Capsule, coal.Cylinder)):
-            half = float(shape.halfLength)
-        elif isinstance(shape, coal.Sphere):
-            half = 0.0
-        else:
-            skipped.append(obj.name)
-            continue
+    kinds: dict[str, int] = {}
+    hulls: dict[str, tuple[str, list[np.ndarray]]] = {}  # body -> (joint frame, vertices in the joint frame)
+
+    def joint_frame_of(obj) -> str:  # noqa: ANN001 - a GeometryObject
         joint_frame = 0  # the universe's frame for a geometry on the world
         if obj.parentJoint:
             joint_frame = next(i for i, f in enumerate(model.frames)
                                if f.type == pin.FrameType.JOINT and f.parentJoint == obj.parentJoint)  # fmt: skip
+        return model.frames[joint_frame].name
+
+    for obj in geometry.geometryObjects:
+        shape = obj.geometry
+        if isinstance(shape, (coal.Capsule, coal.Cylinder)):
+            half = float(shape.halfLength)
+            kind = "capsule" if isinstance(shape, coal.Capsule) else "cylinder"
+        elif isinstance(shape, coal.Sphere):
+            half, kind = 0.0, "sphere"
+        else:
+            kind = "box" if isinstance(shape, coal.Box) else ("mesh" if hasattr(shape, "vertices") else "other")
+            kinds[kind] = kinds.get(kind, 0) + 1
+            if fit >= 1 and kind in ("mesh", "box"):
+                if kind == "box":
+                    h = np.asarray(shape.halfSide, dtype=float)
+                    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
+                    vertices = corners
+                else:
+                    vertices = np.asarray(shape.vertices(), dtype=float).reshape(-1, 3)
+                placed = vertices @ obj.placement.rotation.T + obj.placement.translation
+                body = model.frames[obj.parentFrame].name
+                hulls.setdefault(body, (joint_frame_of(obj), []))[1].append(placed)
+            else:
+                skipped.append(obj.name)
+            continue
+        kinds[kind] = kinds.get(kind, 0) + 1
         start = obj.placement.act(np.array([0.0, 0.0, -half]))
         end = obj.placement.act(np.array([0.0, 0.0, half]))
-        name = model.frames[joint_frame].name
+        name = joint_frame_of(obj)
         links.append(LinkSpec(obj.name.replace("-", "_"), name, name, float(shape.radius),
                               tuple(start), tuple(end), body=model.frames[obj.parentFrame].name))  # fmt: skip
-    return links, skipped
+    for body, (frame, parts) in hulls.items():
+        try:
+            capsules = fit_capsules(np.vstack(parts), fit)
+        except ValueError as err:
+            raise ModelError(f"link {body!r}: cannot fit capsules to its collision meshes ({err})") from None
+        for i, cap in enumerate(capsules):
+            name = f"{body}_fit" + (str(i + 1) if len(capsules) > 1 else "")
+            links.append(LinkSpec(name.replace("-", "_"), frame, frame, float(cap.radius), tuple(cap.start),
+                                  tuple(cap.end), body=body))  # fmt: skip
+            kinds["fitted"] = kinds.get("fitted", 0) + 1
+    return links, skipped, kinds
