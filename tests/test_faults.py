@@ -147,3 +147,45 @@ def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsy
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "error: --scheduler tcp://127.0.0.1:9: no Dask scheduler answered within 1 s" in err
     assert not out.exists()
+
+
+def _paper_with(tmp_path, controllers):
+    data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    data["controllers"] = [c for c in data["controllers"] if c["name"] in controllers]
+    path = tmp_path / "paper.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_a_rerun_removes_the_older_runs_files_it_does_not_write(tmp_path):
+    """Two controllers, then one: the second's series of the first run goes; so does an old verify.json."""
+    import json
+
+    out = tmp_path / "out"
+    assert main(["run", str(_paper_with(tmp_path, ["minimum_norm", "gradient_projection"])), "--out", str(out),
+                 "--quiet", "--no-html", "--verify"]) == 0  # fmt: skip
+    assert (out / "timeseries_gradient_projection.csv").is_file() and (out / "verify.json").is_file()
+    assert "verify.json" in json.loads((out / "manifest.json").read_text())["files"]
+    assert main(["run", str(_paper_with(tmp_path, ["minimum_norm"])), "--out", str(out), "--quiet", "--no-html"]) == 0
+    assert not (out / "timeseries_gradient_projection.csv").exists() and not (out / "verify.json").exists()
+    files = json.loads((out / "manifest.json").read_text())["files"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(files + ["manifest.json"])
+
+
+def test_an_interrupted_run_into_an_older_runs_folder_is_not_read_as_complete(tmp_path, monkeypatch, capsys):
+    """The new series written, then an interrupt before the figures: no manifest, so view refuses in one line
+    (before: it rendered the mix of new series and the old summary without a word)."""
+    import geoavoid.output as output
+
+    out = tmp_path / "out"
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet", "--no-html"]) == 0
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(output, "plot_scene", interrupted)
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet", "--no-html"]) == 130
+    capsys.readouterr()
+    assert main(["view", str(out), "--no-open"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no manifest.json: the run that wrote this folder did not finish" in err

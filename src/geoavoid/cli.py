@@ -47,16 +47,13 @@ def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config:
     from .progress import Progress
     from .report import summary_table
     from .simulation import simulate
-    from .view import write_scene_html
 
     if cache_is_cold():
         print("compiling kernels (first run, about 20 s; cached for later runs)...", file=sys.stderr, flush=True)
     results = []
     for controller in controllers:
         results.append(simulate(scenario, controller, Progress(controller.name, quiet=quiet)))
-    write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure)
-    if html:
-        write_scene_html(out_dir / "scene.html", scenario, results)
+    write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure, html=html)
     print(summary_table(results))
     for res in results:
         note = res.notes()
@@ -215,12 +212,14 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
 
 def view(out_dir: str, open_browser: bool = True) -> int:
     """``geoavoid view RESULTS_DIR``: write (or refresh) ``scene.html`` from the saved time series."""
+    from .output import add_to_manifest
     from .view import load_run, write_scene_html
 
     scenario, results, warnings = load_run(out_dir)
     for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
     page = write_scene_html(Path(out_dir) / "scene.html", scenario, results)
+    add_to_manifest(out_dir, page.name)
     print(f"wrote {page}")
     if open_browser:
         import webbrowser

@@ -88,27 +88,85 @@ def run_summary(
     return summary
 
 
+#: The file a run folder is complete with: written last, it lists every file of the run.
+MANIFEST = "manifest.json"
+#: The names geoavoid writes into a run folder; those a new run does not write are removed (nothing else is).
+RUN_FILES = ("timeseries_*.csv", "summary.json", "distances.png", "scene.png", "tasks.png", "fig5.png",
+             "scene.html", "verify.json")  # fmt: skip
+
+
 def write_run(
     out_dir: str | Path,
     scenario: Scenario,
     results: Sequence[SimulationResult],
     config: str | Path | None = None,
     paper_figure: bool = False,
+    html: bool = False,
 ) -> Path:
     """Write what ``geoavoid run`` writes for ``results`` into ``out_dir`` (created if needed) and return it.
 
     ``timeseries_<controller>.csv``, ``summary.json``, ``distances.png``,
-    ``scene.png``, ``tasks.png`` for a task stack, and ``fig5.png`` with ``paper_figure``.
+    ``scene.png``, ``tasks.png`` for a task stack, ``fig5.png`` with
+    ``paper_figure``, ``scene.html`` with ``html``, and last ``manifest.json``.
+    The old manifest goes first, so that a folder is complete exactly when it
+    has a manifest (readers check it: :func:`read_manifest`); the files of an
+    older run that this one does not write (the series of a controller no
+    longer in the config, an old ``verify.json``) are removed.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    (out / MANIFEST).unlink(missing_ok=True)  # incomplete from here until the new manifest is written
+    written: list[Path] = []
     for res in results:
-        write_text(out / f"timeseries_{res.controller}.csv", res.timeseries_csv())
-    write_json(out / "summary.json", run_summary(scenario, results, config))
-    plot_distances(scenario, results, out / "distances.png")
+        written.append(write_text(out / f"timeseries_{res.controller}.csv", res.timeseries_csv()))
+    written.append(write_json(out / "summary.json", run_summary(scenario, results, config)))
+    written.append(plot_distances(scenario, results, out / "distances.png"))
     if scenario.stack is not None:
-        plot_tasks(scenario, results, out / "tasks.png")
+        written.append(plot_tasks(scenario, results, out / "tasks.png"))
     if paper_figure:
-        plot_fig5(scenario, results, out / "fig5.png")
-    plot_scene(scenario, results, out / "scene.png")
+        written.append(plot_fig5(scenario, results, out / "fig5.png"))
+    written.append(plot_scene(scenario, results, out / "scene.png"))
+    if html:
+        from .view import write_scene_html
+
+        written.append(write_scene_html(out / "scene.html", scenario, results))
+    names = {Path(p).name for p in written}
+    for pattern in RUN_FILES:
+        for old in out.glob(pattern):
+            if old.name not in names:
+                old.unlink()
+    write_json(out / MANIFEST, {"files": sorted(names), "geoavoid": __version__, "source": source_digest()[:16]})
     return out
+
+
+def read_manifest(out_dir: str | Path, needed: Sequence[str] = ()) -> list[str]:
+    """The files of a complete run folder; a ConfigError when it has no manifest, or one of ``needed`` (default:
+    every listed file) is not listed or not there."""
+    import json
+
+    from .exceptions import ConfigError
+
+    folder = Path(out_dir)
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise ConfigError(str(folder), "", f"no {MANIFEST}: the run that wrote this folder did not finish (or is from "
+                          "a geoavoid older than the manifest); run it again")  # fmt: skip
+    try:
+        files = list(json.loads(path.read_text())["files"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ConfigError(str(path), "files", f"cannot read the manifest ({err})") from None
+    missing = [name for name in (needed or files) if name not in files or not (folder / name).is_file()]
+    if missing:
+        raise ConfigError(str(folder), "", f"incomplete run folder: {', '.join(missing)} not there as its "
+                          f"{MANIFEST} says")  # fmt: skip
+    return files
+
+
+def add_to_manifest(out_dir: str | Path, name: str) -> None:
+    """List one more file (``scene.html`` from ``geoavoid view``, ``verify.json``) in a complete folder's manifest."""
+    import json
+
+    path = Path(out_dir) / MANIFEST
+    data = json.loads(path.read_text())
+    data["files"] = sorted(set(data["files"]) | {name})
+    write_json(path, data)

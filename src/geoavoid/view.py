@@ -234,10 +234,13 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     from .config import build_scenario, load_config
     from .exceptions import ConfigError
 
+    from .output import read_manifest
+
     folder = Path(out_dir)
     summary_path = folder / "summary.json"
     if not summary_path.is_file():
         raise ConfigError(str(folder), "", "no summary.json here; expected the output folder of geoavoid run")
+    read_manifest(folder, ["summary.json"])  # a folder whose run did not finish is not read
     try:
         summary = json.loads(summary_path.read_text())
         config = summary["config"]
@@ -250,6 +253,7 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
         warnings.append(f"{config} changed since the run: the page shows the saved trajectories in today's scenario")
     scenario = build_scenario(load_config(config), config)
     results = []
+    read_manifest(folder, [f"timeseries_{controller}.csv" for controller in summary.get("controllers", {})])
     for controller in summary.get("controllers", {}):
         with open(folder / f"timeseries_{controller}.csv", newline="") as f:
             rows = list(csv.DictReader(f))
