@@ -189,3 +189,26 @@ def test_an_interrupted_run_into_an_older_runs_folder_is_not_read_as_complete(tm
     assert main(["view", str(out), "--no-open"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no manifest.json: the run that wrote this folder did not finish" in err
+
+
+def test_each_command_names_the_kind_of_a_config_it_was_given(tmp_path, capsys):
+    """A run config to sweep, a sweep config to run, a typo in a sweep config (before: "unknown key 'units' (did you
+    mean 'units'?)" and the run config's keys)."""
+    assert main(["sweep", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path / "a")]) == 2
+    assert "this is a run config (it has 'robot'); run it with geoavoid run" in capsys.readouterr().err
+    assert main(["run", str(CONFIGS / "sweeps" / "paper_gains.yaml"), "--out", str(tmp_path / "b")]) == 2
+    assert "this is a sweep config (it has 'axes'); run it with geoavoid sweep" in capsys.readouterr().err
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("name: x\nbse: ../paper_simulation.yaml\n")
+    assert main(["sweep", str(typo), "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert "bse: unknown key 'bse' (did you mean 'base'?); expected one of ['axes', 'base'," in err
+
+
+def test_a_stack_runs_csv_holds_no_nan(tmp_path):
+    """Not-applicable task columns (the posture task's linear error, a position task's angular error) are empty."""
+    assert main(["run", str(CONFIGS / "panda_moving_obstacles.yaml"), "--out", str(tmp_path), "--quiet",
+                 "--no-html"]) == 0  # fmt: skip
+    for csv_file in tmp_path.glob("timeseries_*.csv"):
+        text = csv_file.read_text()
+        assert "nan" not in text.lower()

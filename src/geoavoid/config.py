@@ -559,20 +559,21 @@ def _tags(model: type[BaseModel]) -> tuple[str, ...]:
     return ()
 
 
-def _format_error(error: Any) -> tuple[str, str]:
-    """(key path, what was expected) for one pydantic error."""
+def _format_error(error: Any, model: type[BaseModel] | None = None) -> tuple[str, str]:
+    """(key path, what was expected) for one pydantic error of ``model`` (default: a run config)."""
+    model = model or ExperimentConfig
     loc = tuple(error["loc"])
     kind = error["type"]
     received = error.get("input")
     if kind == "extra_forbidden":
-        parent, shown = _walk(ExperimentConfig, loc[:-1])
+        parent, shown = _walk(model, loc[:-1])
         key = str(loc[-1])
         path = "".join(shown + [f".{key}" if shown else key])
         valid = sorted(parent.model_fields) if isinstance(parent, type) and issubclass(parent, BaseModel) else []
         close = difflib.get_close_matches(key, valid, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         return path, f"unknown key {key!r}{hint}; expected one of {valid}"
-    _, shown = _walk(ExperimentConfig, loc)
+    _, shown = _walk(model, loc)
     path = "".join(shown)
     if kind == "missing":
         return path, "required key is missing"
@@ -712,7 +713,7 @@ def validate(model: type[BaseModel], data: Any, path: str | Path) -> Any:
         errors = err.errors()
         # An unknown key usually explains a missing one (a typo): report it first.
         errors.sort(key=lambda e: e["type"] != "extra_forbidden")
-        key, expected = _format_error(errors[0])
+        key, expected = _format_error(errors[0], model)
         raise ConfigError(str(path), key, expected) from None
 
 
@@ -726,6 +727,12 @@ def load_config(path: str | Path) -> ExperimentConfig:
     if "scenarios" in data and "robot" not in data:
         raise ConfigError(
             str(path), "", "this is a comparison config (it has 'scenarios'); run it with geoavoid compare, "
+            "or give geoavoid run a config with 'robot', 'task', 'potential' and 'controllers'",
+        )  # fmt: skip
+    sweep_key = next((k for k in ("axes", "generator", "base") if k in data), None)
+    if sweep_key is not None and "robot" not in data:
+        raise ConfigError(
+            str(path), "", f"this is a sweep config (it has {sweep_key!r}); run it with geoavoid sweep, "
             "or give geoavoid run a config with 'robot', 'task', 'potential' and 'controllers'",
         )  # fmt: skip
     return validate(ExperimentConfig, data, path)

@@ -373,8 +373,8 @@ class SimulationResult:
                 row += [f"{self.centre[k, j]:.12g}", f"{self.gap[k, j]:.12g}"]
             row += [
                 f"{self.H[k]:.12g}",
-                f"{self.ee_position_error[k]:.12g}",
-                f"{self.ee_orientation_error[k]:.12g}",
+                _cell(self.ee_position_error[k]),  # a stack's first task; empty where it has no such rows
+                _cell(self.ee_orientation_error[k]),
                 f"{qdot_norm[k]:.12g}",
                 f"{self.sigma_min[k]:.12g}",
                 str(self.status[k]),
@@ -391,13 +391,18 @@ class SimulationResult:
             ]
             if self.obstacle_position is not None:
                 row += [f"{v:.12g}" for v in self.obstacle_position[k].ravel()]
-            for j in range(len(self.task_names)):
-                row += [f"{self.task_linear_error[k, j]:.12g}", f"{self.task_angular_error[k, j]:.12g}",
-                        f"{self.task_residual[k, j]:.12g}"]  # fmt: skip
+            for j in range(len(self.task_names)):  # a task without linear (or angular) rows: an empty cell
+                row += [_cell(self.task_linear_error[k, j]), _cell(self.task_angular_error[k, j]),
+                        _cell(self.task_residual[k, j])]  # fmt: skip
             if self.level_met is not None:
                 row += [str(bool(v)).lower() for v in self.level_met[k]]
             writer.writerow(row)
         return buffer.getvalue()
+
+
+def _cell(value: float) -> str:
+    """A CSV cell: the number, or empty where it does not apply (NaN)."""
+    return "" if np.isnan(value) else f"{value:.12g}"
 
 
 class StepLog:

@@ -214,7 +214,13 @@ def load_sweep(path: str | Path) -> tuple[SweepConfig, Path | None, dict, list[d
     """
     from .config import ExperimentConfig
 
-    cfg = validate(SweepConfig, read_yaml(path), path)
+    data = read_yaml(path)
+    for key, kind, command in (("robot", "run", "geoavoid run"), ("scenarios", "comparison", "geoavoid compare")):
+        if key in data and "base" not in data and "generator" not in data:
+            raise ConfigError(str(path), "", f"this is a {kind} config (it has {key!r}); run it with {command}, or "
+                              "give geoavoid sweep a sweep config with 'base' and 'axes', or a 'generator' "
+                              "(configs/sweeps/)")  # fmt: skip
+    cfg = validate(SweepConfig, data, path)
     if cfg.generator is not None and cfg.generator.kind == "soak":
         return cfg, None, {}, [{"scenario": i} for i in range(cfg.generator.scenarios)]
     assert cfg.base is not None
