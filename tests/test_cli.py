@@ -27,7 +27,7 @@ def paper_run(tmp_path_factory):
 def test_run_writes_every_output(paper_run):
     names = {p.name for p in paper_run.iterdir()}
     assert names == {
-        "summary.json", "distances.png", "fig5.png", "scene.png", "scene.html", "manifest.json",
+        "summary.json", "distances.png", "gap_matrix.png", "fig5.png", "scene.png", "scene.html", "manifest.json",
         "timeseries_minimum_norm.csv", "timeseries_gradient_projection.csv",
     }
     for png in ("distances.png", "fig5.png", "scene.png"):

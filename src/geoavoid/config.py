@@ -1220,13 +1220,16 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
     if scenario.obstacles:
         extent = float(np.linalg.norm(kin.points - kin.points[:1], axis=1).max())
         gaps = pairs.gap
+        far = []
         for o, ob in enumerate(scenario.obstacles):
             mine = gaps[scenario.pairs.obstacle_index == o]
             if len(mine) and extent > 0 and mine.min() > 2 * extent:
-                out.append(
-                    f"{path}: obstacles[{o}]: {ob.name!r} is {mine.min():.3g} m from every link, beyond twice the "
-                    f"arm's extent ({extent:.3g} m); is it where you meant?"
-                )
+                far.append((o, ob.name, float(mine.min())))
+        for o, name, gap in far[:PAIRS_LISTED]:
+            out.append(f"{path}: obstacles[{o}]: {name!r} is {gap:.3g} m from every link, beyond twice the arm's "
+                       f"extent ({extent:.3g} m); is it where you meant?")  # fmt: skip
+        if len(far) > PAIRS_LISTED:
+            out.append(f"{path}: obstacles: {len(far) - PAIRS_LISTED} more obstacles beyond twice the arm's extent")
     return out
 
 

@@ -16,7 +16,7 @@ from typing import Any
 
 from ._version import __version__, source_digest
 from .files import write_json, write_text
-from .report import plot_distances, plot_fig5, plot_scene, plot_tasks
+from .report import plot_distance_matrix, plot_distances, plot_fig5, plot_scene, plot_tasks
 from .results import SimulationResult
 from .scenario import Scenario
 
@@ -91,8 +91,8 @@ def run_summary(
 #: The file a run folder is complete with: written last, it lists every file of the run.
 MANIFEST = "manifest.json"
 #: The names geoavoid writes into a run folder; those a new run does not write are removed (nothing else is).
-RUN_FILES = ("timeseries_*.csv", "summary.json", "distances.png", "scene.png", "tasks.png", "fig5.png",
-             "scene.html", "verify.json")  # fmt: skip
+RUN_FILES = ("timeseries_*.csv", "summary.json", "distances.png", "gap_matrix.png", "scene.png", "tasks.png",
+             "fig5.png", "scene.html", "verify.json")  # fmt: skip
 
 
 def write_run(
@@ -106,7 +106,7 @@ def write_run(
     """Write what ``geoavoid run`` writes for ``results`` into ``out_dir`` (created if needed) and return it.
 
     ``timeseries_<controller>.csv``, ``summary.json``, ``distances.png``,
-    ``scene.png``, ``tasks.png`` for a task stack, ``fig5.png`` with
+    ``gap_matrix.png``, ``scene.png``, ``tasks.png`` for a task stack, ``fig5.png`` with
     ``paper_figure``, ``scene.html`` with ``html``, and last ``manifest.json``.
     The old manifest goes first, so that a folder is complete exactly when it
     has a manifest (readers check it: :func:`read_manifest`); the files of an
@@ -121,6 +121,7 @@ def write_run(
         written.append(write_text(out / f"timeseries_{res.controller}.csv", res.timeseries_csv()))
     written.append(write_json(out / "summary.json", run_summary(scenario, results, config)))
     written.append(plot_distances(scenario, results, out / "distances.png"))
+    written.append(plot_distance_matrix(scenario, results, out / "gap_matrix.png"))
     if scenario.stack is not None:
         written.append(plot_tasks(scenario, results, out / "tasks.png"))
     if paper_figure:
@@ -140,8 +141,11 @@ def write_run(
 
 
 def read_manifest(out_dir: str | Path, needed: Sequence[str] = ()) -> list[str]:
-    """The files of a complete run folder; a ConfigError when it has no manifest, or one of ``needed`` (default:
-    every listed file) is not listed or not there."""
+    """The files of a complete run folder.
+
+    A ConfigError when it has no manifest, or one of ``needed`` (default: every
+    listed file) is not listed or not there.
+    """
     import json
 
     from .exceptions import ConfigError

@@ -16,9 +16,17 @@ from .geometry import registry  # noqa: E402
 from .results import SimulationResult  # noqa: E402
 from .scenario import Scenario  # noqa: E402
 
-_LINESTYLES = ["-", "--", "-.", ":"]
-#: The gap figure's legend names the line styles up to this many.
-LEGEND_STYLES = 10
+#: Line styles of the pairs of one panel: ten that can be told apart, each named in the panel's legend.
+_STYLES = [("-", None), ("--", None), ("-.", None), (":", None), ("-", "o"), ("-", "s"), ("-", "^"), ("--", "o"),
+           ("--", "s"), ("--", "^")]  # fmt: skip
+#: The gap figure draws at most this many panels (the bodies that come closest) ...
+MAX_PANELS = 6
+#: ... and at most about this many curves per panel (its closest pairs, each for every controller).
+MAX_CURVES = 10
+#: The min-gap matrix shows at most this many links and bodies (the closest) ...
+MATRIX_SIZE = 40
+#: ... with colours from -this to +this [m] (or to the deepest contact), larger gaps saturated.
+MATRIX_SCALE = 0.1
 
 
 def _save(fig: plt.Figure, path: str | Path) -> Path:
@@ -36,6 +44,15 @@ def _panels(pair_names: Sequence[str], link_names: Sequence[str]) -> dict[str, l
     return groups
 
 
+def _smallest_gaps(series: dict[str, tuple[np.ndarray, np.ndarray]], n_pairs: int) -> np.ndarray:
+    """Each pair's smallest gap [m] over every controller's run (inf for a pair no run has samples of)."""
+    out = np.full(n_pairs, np.inf)
+    for _, gap in series.values():
+        if len(gap):
+            out = np.minimum(out, gap.min(axis=0))
+    return out
+
+
 def plot_gaps(
     title: str,
     pair_names: Sequence[str],
@@ -43,59 +60,135 @@ def plot_gaps(
     series: dict[str, tuple[np.ndarray, np.ndarray]],
     path: str | Path,
 ) -> Path:
-    """The signed surface gap [mm] of every pair against time: one panel per obstacle (and one for self pairs).
+    """The signed surface gap [mm] against time of the pairs that come closest, one panel per body.
 
     ``series`` maps a controller's name to ``(t [s], gap (N, P) [m])``. Gap 0 is
-    contact for every shape. Colour: the controller; line style: the pair's
-    first link (or the self pair; listed up to LEGEND_STYLES). Pairs that no controller brings into contact
-    are drawn faded. The legend stands outside the panels.
+    contact for every shape. At most ``MAX_PANELS`` panels, the bodies (an
+    obstacle, or every self pair together) whose pairs come closest, and in each
+    its ``MAX_CURVES // controllers`` closest pairs, drawn for every controller:
+    the figure's size does not grow with the number of obstacles or pairs, and
+    the titles say how many are left out (:func:`plot_gap_matrix` shows them
+    all). Colour: the controller; line style: the pair, named in the panel's legend.
     """
     groups = _panels(pair_names, link_names)
-    n = max(len(groups), 1)
+    smallest = _smallest_gaps(series, len(pair_names))
+    ranked = sorted(groups, key=lambda body: float(smallest[groups[body]].min()))
+    shown = ranked[:MAX_PANELS]
+    n = max(len(shown), 1)
     cols = min(n, 3)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols + 2.6, 3.2 * rows), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols + 2.0, 3.4 * rows), squeeze=False, sharex=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    contact = np.zeros(len(pair_names), dtype=bool)
-    for _, gap in series.values():
-        if len(gap):
-            contact |= (gap < 0.0).any(axis=0)
-    styles: dict[str, str] = {}
-    for k, (body, members) in enumerate(groups.items()):
+    per_panel = max(1, MAX_CURVES // max(len(series), 1))
+    for k, body in enumerate(shown):
         ax = axes[k // cols][k % cols]
-        for i, (t, gap) in enumerate(series.values()):
-            for j in members:
-                key = pair_names[j] if body == "self-collision" else pair_names[j].split("-", 1)[0]
-                style = styles.setdefault(key, _LINESTYLES[len(styles) % len(_LINESTYLES)])
-                ax.plot(t, gap[:, j] * 1e3, style, color=colors[i % len(colors)], linewidth=1.4,
-                        alpha=1.0 if contact[j] else 0.35)  # fmt: skip
+        members = sorted(groups[body], key=lambda j: float(smallest[j]))
+        chosen = members[:per_panel]
+        for s_index, j in enumerate(chosen):
+            line, marker = _STYLES[s_index % len(_STYLES)]
+            for i, (t, gap) in enumerate(series.values()):
+                if not len(t):
+                    continue
+                ax.plot(t, gap[:, j] * 1e3, linestyle=line, marker=marker, markevery=max(len(t) // 8, 1),
+                        markersize=3, color=colors[i % len(colors)], linewidth=1.3)  # fmt: skip
+            label = pair_names[j] if body == "self-collision" else pair_names[j].split("-", 1)[0]
+            ax.plot([], [], linestyle=line, marker=marker, markersize=3, color="0.3", label=label)
         ax.axhline(0.0, color="k", linewidth=0.8)
-        ax.set_title(body, fontsize=10)
+        more = f" (its {len(chosen)} closest of {len(members)} pairs)" if len(chosen) < len(members) else ""
+        ax.set_title(f"{body}{more}", fontsize=9)
+        ax.legend(fontsize=6, loc="best", frameon=False, ncol=2 if len(chosen) > 5 else 1)
         ax.grid(True, alpha=0.3)
         if k % cols == 0:
             ax.set_ylabel("gap [mm]")
         if k // cols == rows - 1:
             ax.set_xlabel("t [s]")
-    for k in range(len(groups), rows * cols):
+    for k in range(len(shown), rows * cols):
         axes[k // cols][k % cols].set_visible(False)
     handles = [plt.Line2D([], [], color=colors[i % len(colors)], linewidth=2, label=c) for i, c in enumerate(series)]
-    if len(styles) <= LEGEND_STYLES:
-        handles += [plt.Line2D([], [], color="0.3", linestyle=st, label=key) for key, st in styles.items()]
-    else:  # a whole-body scene: four line styles cannot tell its links apart; the CSV names every pair
-        handles.append(plt.Line2D([], [], color="0.3", label=f"line style: the pair's link ({len(styles)} kinds)"))
-    handles.append(plt.Line2D([], [], color="0.3", alpha=0.35, label="faded: never in contact"))
-    fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False)
-    fig.suptitle(title or "surface gap of each pair (0 = contact)", fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1 - 2.4 / (4.2 * cols + 2.6), 0.95))
+    fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False, title="controller", title_fontsize=8)
+    left_out = f"; the {len(shown)} closest of {len(groups)} bodies (gap_matrix.png has every pair)" \
+        if len(shown) < len(groups) else ""  # fmt: skip
+    fig.suptitle((title or "surface gap of each pair (0 = contact)") + left_out, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1 - 1.8 / (4.4 * cols + 2.0), 0.95))
+    return _save(fig, path)
+
+
+def plot_gap_matrix(
+    title: str,
+    pair_names: Sequence[str],
+    link_names: Sequence[str],
+    series: dict[str, tuple[np.ndarray, np.ndarray]],
+    path: str | Path,
+) -> Path:
+    """Each pair's smallest gap of the run [mm] as a matrix: links (rows) x bodies (obstacles, then links), per controller.
+
+    Colour: red for contact, green for clear, centred on 0; grey where a link and
+    a body form no pair. At most ``MATRIX_SIZE`` rows and columns, those with the
+    smallest gaps (the title says how many are left out).
+    """
+    bodies: list[str] = []
+    cells: dict[tuple[str, str], int] = {}
+    for j, name in enumerate(pair_names):
+        link, body = name.split("-", 1)
+        if body not in bodies:
+            bodies.append(body)
+        cells[(link, body)] = j
+    smallest = _smallest_gaps(series, len(pair_names))
+    rank_link = {lk: min((smallest[j] for (a, _), j in cells.items() if a == lk), default=np.inf) for lk in link_names}
+    rank_body = {b: min(smallest[j] for (_, c), j in cells.items() if c == b) for b in bodies}
+    rows_shown = sorted(rank_link, key=rank_link.get)[:MATRIX_SIZE]
+    cols_shown = sorted(bodies, key=rank_body.get)[:MATRIX_SIZE]
+    if not cols_shown:  # no obstacle and no self pair: a page that says so
+        fig, ax = plt.subplots(figsize=(4, 1.5))
+        ax.axis("off")
+        ax.text(0.5, 0.5, f"{title}: no pairs in this scene", ha="center", va="center", fontsize=9)
+        return _save(fig, path)
+    n = max(len(series), 1)
+    width = max(3.0, 1.8 + 0.14 * len(cols_shown))
+    fig, axes = plt.subplots(1, n, figsize=(width * n + 1.6, max(3.2, 2.4 + 0.14 * len(rows_shown))), squeeze=False,
+                             layout="constrained")  # fmt: skip
+    finite = smallest[np.isfinite(smallest)]
+    # The colour scale: +-MATRIX_SCALE, or the deepest contact if deeper; larger gaps are all green.
+    span = max(MATRIX_SCALE, -float(finite.min()) if len(finite) else 0.0) * 1e3
+    image = None
+    for c, (name, (_, gap)) in enumerate(series.items()):
+        ax = axes[0][c]
+        values = np.full((len(rows_shown), len(cols_shown)), np.nan)
+        for r, link in enumerate(rows_shown):
+            for k, body in enumerate(cols_shown):
+                j = cells.get((link, body), cells.get((body, link)))
+                if j is not None and len(gap):
+                    values[r, k] = gap[:, j].min() * 1e3
+        cmap = plt.get_cmap("RdYlGn").with_extremes(bad="0.85")
+        image = ax.imshow(values, cmap=cmap, vmin=-span, vmax=span, aspect="auto")
+        ax.set_xticks(range(len(cols_shown)), cols_shown, rotation=90, fontsize=6)
+        ax.set_yticks(range(len(rows_shown)), rows_shown, fontsize=6)
+        ax.set_title(name, fontsize=9)
+    if image is not None:
+        fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, extend="max", label="smallest gap [mm]")
+    left = []
+    if len(rows_shown) < len(link_names):
+        left.append(f"the {len(rows_shown)} closest of {len(link_names)} links")
+    if len(cols_shown) < len(bodies):
+        left.append(f"the {len(cols_shown)} closest of {len(bodies)} bodies")
+    fig.suptitle(title + (f" ({', '.join(left)})" if left else "") + f"\n< 0: contact; {span:g} mm and more: "
+                 "the same green; grey: no such pair", fontsize=9)  # fmt: skip
     return _save(fig, path)
 
 
 def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path, title: str = "") -> Path:
-    """The signed gap of every pair for every controller (:func:`plot_gaps`): the main figure of a run."""
+    """The signed gap of the closest pairs for every controller (:func:`plot_gaps`): the main figure of a run."""
     series = {res.controller: (res.t, res.gap) for res in results}
     names = scenario.pairs.names
-    return plot_gaps(title or f"{scenario.name}: surface gap of each pair (0 = contact)", names,
+    return plot_gaps(title or f"{scenario.name}: surface gap of the closest pairs (0 = contact)", names,
                      scenario.robot.link_names, series, path)  # fmt: skip
+
+
+def plot_distance_matrix(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
+    """Every pair's smallest gap of the run (:func:`plot_gap_matrix`)."""
+    series = {res.controller: (res.t, res.gap) for res in results}
+    return plot_gap_matrix(f"{scenario.name}: smallest gap of each pair", scenario.pairs.names,
+                           scenario.robot.link_names, series, path)  # fmt: skip
 
 
 def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
@@ -178,21 +271,25 @@ def plot_fig5(scenario: Scenario, results: Sequence[SimulationResult], path: str
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     paper_index = {"minimum_norm": 1, "gradient_projection": 2}
     paper_link = {"upper_arm": "u", "forearm": "f"}
+    smallest = _smallest_gaps({res.controller: (res.t, res.gap) for res in results}, pairs.n_pairs)
+    shown = sorted(np.argsort(smallest, kind="stable")[: max(1, MAX_CURVES // max(len(results), 1))].tolist())
     for i, res in enumerate(results):
-        for j, name in enumerate(res.pair_names):
+        for j in shown:  # the paper's two pairs; in a larger scene, the closest ones
+            name = res.pair_names[j]
             link = scenario.robot.links[int(pairs.link_index[j])].name
             label = f"{name} ({res.controller})"
             if res.mode in paper_index and link in paper_link:
                 label = f"{paper_link[link]}{paper_index[res.mode]}: {label}"
-            ax.plot(res.t, res.centre[:, j] * 1e3, _LINESTYLES[j % len(_LINESTYLES)], color=colors[i % len(colors)],
+            ax.plot(res.t, res.centre[:, j] * 1e3, _STYLES[j % 4][0], color=colors[i % len(colors)],
                     label=label)  # fmt: skip
-    contact = sorted(set(np.round((pairs.obstacle_radius + pairs.r0) * 1e3, 9)))
+    contact = sorted(set(np.round((pairs.obstacle_radius[shown] + pairs.r0[shown]) * 1e3, 9)))
     for value in contact:
         ax.axhline(value, color="k", linestyle=":", linewidth=1)
         ax.annotate(f"r + r0 = {value:g} mm", (0, value), textcoords="offset points", xytext=(4, 3), fontsize=8)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("distance from sphere centre to link [mm]")
-    ax.set_title(f"{scenario.name}: link-sphere distances (Fig. 5)")
+    more = f", the {len(shown)} closest of {pairs.n_pairs} pairs" if len(shown) < pairs.n_pairs else ""
+    ax.set_title(f"{scenario.name}: link-sphere distances (Fig. 5{more})")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
@@ -213,15 +310,18 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
     they are at the end (orange).
     """
     from .geometry import capsule
+    from .results import closest_obstacles
 
     n = max(len(results), 1)
     fig = plt.figure(figsize=(5 * n, 5.4))
     robot = scenario.robot
+    drawn = closest_obstacles(scenario.pairs.obstacle_index, results)
+    moving = [o for o in scenario.pairs.moving if o in set(drawn)]
     for i, res in enumerate(results):
         ax = fig.add_subplot(1, n, i + 1, projection="3d")
-        _draw_obstacles(ax, scenario, 0.0, "tab:red")
-        if scenario.pairs.moving and len(res.t):  # moving obstacles: also where they are at the end
-            _draw_obstacles(ax, scenario, float(res.t[-1]), "tab:orange", scenario.pairs.moving)
+        _draw_obstacles(ax, scenario, 0.0, "tab:red", drawn)
+        if moving and len(res.t):  # moving obstacles: also where they are at the end
+            _draw_obstacles(ax, scenario, float(res.t[-1]), "tab:orange", moving)
         if len(res.t) == 0:
             ax.set_title(f"{res.controller}: stopped before the first step", fontsize=10)
             continue
@@ -236,7 +336,9 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
                 seg = np.array([a, b]) * 1e3
                 ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color=color, linewidth=1)
             ax.plot([], [], "-", color=color, linewidth=6, alpha=0.4, label=label)
-        ax.set_title(res.controller, fontsize=10)
+        left_out = len(scenario.obstacles) - len(drawn)
+        ax.set_title(res.controller + (f" (the {len(drawn)} closest of {len(scenario.obstacles)} obstacles)"
+                                       if left_out else ""), fontsize=10)  # fmt: skip
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.set_zlabel("z [mm]")

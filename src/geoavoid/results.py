@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import io
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -567,3 +568,29 @@ class StepLog:
             task_residual=self.task_residual if self.task_names else None,
             level_met=self.level_met if self.task_names else None,
         )
+
+
+#: The figures and the 3-D page draw at most this many obstacles: those that come closest to the robot.
+MAX_DRAWN_OBSTACLES = 50
+
+
+def closest_obstacles(
+    obstacle_index: np.ndarray, results: Sequence[Any], limit: int = MAX_DRAWN_OBSTACLES
+) -> list[int]:
+    """The obstacles (indices) whose pairs come closest in any run, at most ``limit``, in their config order.
+
+    ``obstacle_index`` is each pair's obstacle (-1 for a self pair), as
+    :attr:`geoavoid.collision.PairModel.obstacle_index`.
+    """
+    n = int(obstacle_index.max()) + 1 if len(obstacle_index) else 0
+    if n <= limit:
+        return list(range(n))
+    nearest = np.full(n, np.inf)
+    for res in results:
+        if len(res.t):
+            pair_min = res.gap.min(axis=0)
+            for p, o in enumerate(obstacle_index):
+                if o >= 0:
+                    nearest[o] = min(nearest[o], pair_min[p])
+    return sorted(np.argsort(nearest, kind="stable")[:limit].tolist())
+

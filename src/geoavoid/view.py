@@ -136,8 +136,11 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
     n = max(len(results), 1)
     fig = make_subplots(rows=1, cols=n, specs=[[{"type": "scene"}] * n],
                         subplot_titles=[r.controller for r in results] or ["(no samples)"])  # fmt: skip
+    from .results import closest_obstacles
+
     robot, pairs = scenario.robot, scenario.pairs
     moving = set(pairs.moving)
+    drawn = closest_obstacles(pairs.obstacle_index, results)
     n_samples = max((len(r.t) for r in results), default=0)
     indices = frame_indices(n_samples, max_frames)
 
@@ -155,7 +158,8 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
                 which.append(index)
                 index += 1
             params, _ = pairs.params_at(t)
-            for o, ob in enumerate(scenario.obstacles):
+            for o in drawn:
+                ob = scenario.obstacles[o]
                 if full or o in moving:
                     pts, tris = obstacle_mesh(ob.kind, params[o])
                     out.append(_mesh_trace(pts, tris, OBSTACLE_COLOR, 0.35, ob.name, scene) if full else _xyz(pts))
@@ -189,6 +193,8 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
     note = (f"{len(indices)} frames of {n_samples} samples (subsampled: about one sample in "
             f"{n_samples / max(len(indices), 1):.0f})" if subsampled else f"all {n_samples} samples")  # fmt: skip
     layout = figure["layout"]
+    if len(drawn) < len(scenario.obstacles):
+        note += f"; the {len(drawn)} closest of {len(scenario.obstacles)} obstacles drawn"
     layout.update(
         title={"text": f"{scenario.name}: {note}; the line joins the closest pair (red: contact, orange: < 10 mm)"},
         showlegend=False,
@@ -233,7 +239,6 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
 
     from .config import build_scenario, load_config
     from .exceptions import ConfigError
-
     from .output import read_manifest
 
     folder = Path(out_dir)

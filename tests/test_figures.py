@@ -1,0 +1,92 @@
+"""Figures and pages that read at any size: capped panels, curves and obstacles, every style in a legend."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from conftest import CONFIGS
+
+import geoavoid.report as report
+from geoavoid import load_scenario, simulate
+from geoavoid.config import build_controllers, load_config, load_warnings
+from geoavoid.results import MAX_DRAWN_OBSTACLES, closest_obstacles
+
+
+@pytest.fixture(scope="module")
+def crowded(tmp_path_factory):
+    """The paper scene with 300 more spheres far around it: 602 pairs, one near sphere."""
+    data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    rng = np.random.default_rng(0)
+    centres = rng.uniform(-3000, 3000, (300, 3))
+    centres[:, 2] = np.abs(centres[:, 2]) + 2000
+    data["obstacles"] += [{"type": "sphere", "name": f"far{i}", "center": c.round(1).tolist(), "radius": 20}
+                          for i, c in enumerate(centres)]  # fmt: skip
+    data["task"]["duration"] = 0.2
+    path = tmp_path_factory.mktemp("crowded") / "crowded.yaml"
+    path.write_text(yaml.safe_dump(data))
+    scenario = load_scenario(path)
+    results = [simulate(scenario, c) for c in build_controllers(load_config(path), path)]
+    return path, scenario, results
+
+
+def _figure_of(monkeypatch, draw):
+    saved = []
+    monkeypatch.setattr(report, "_save", lambda fig, path: saved.append(fig) or path)
+    draw()
+    return saved[0]
+
+
+def test_the_gap_figure_caps_panels_and_curves_and_names_every_style(crowded, monkeypatch, tmp_path):
+    _, scenario, results = crowded
+    fig = _figure_of(monkeypatch, lambda: report.plot_distances(scenario, results, tmp_path / "d.png"))
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert 1 <= len(panels) <= report.MAX_PANELS
+    assert panels[0].get_title().startswith("sphere")  # the body that comes closest first
+    assert "closest of 301 bodies" in fig._suptitle.get_text()
+    for ax in panels:
+        drawn = [ln for ln in ax.get_lines() if len(ln.get_xdata()) and ln.get_color() != "k"]  # not the 0 line
+        assert 1 <= len(drawn) <= report.MAX_CURVES
+        styles = {(ln.get_linestyle(), str(ln.get_marker())) for ln in drawn}
+        legend = {(h.get_linestyle(), str(h.get_marker())) for h in ax.get_legend().legend_handles}
+        assert styles == legend  # every style drawn is in the panel's legend, and only those
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_the_gap_matrix_shows_the_closest_links_and_bodies(crowded, monkeypatch, tmp_path):
+    _, scenario, results = crowded
+    fig = _figure_of(monkeypatch, lambda: report.plot_distance_matrix(scenario, results, tmp_path / "m.png"))
+    images = [ax.get_images()[0] for ax in fig.axes if ax.get_images()]
+    assert len(images) == len(results)
+    values = images[0].get_array()
+    assert values.shape == (2, report.MATRIX_SIZE)  # 2 links; the 40 closest of 301 bodies
+    assert "the 40 closest of 301 bodies" in fig._suptitle.get_text()
+    # the cell of the near sphere and the upper arm holds the first controller's smallest gap of that pair [mm]
+    ax = next(ax for ax in fig.axes if ax.get_images())
+    row = [t.get_text() for t in ax.get_yticklabels()].index("upper_arm")
+    col = [t.get_text() for t in ax.get_xticklabels()].index("sphere")
+    sphere = scenario.pairs.names.index("upper_arm-sphere")
+    assert values[row, col] == pytest.approx(results[0].gap[:, sphere].min() * 1e3, rel=1e-12)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_the_scene_draws_the_closest_obstacles_only_and_says_so(crowded):
+    _, scenario, results = crowded
+    drawn = closest_obstacles(scenario.pairs.obstacle_index, results)
+    assert len(drawn) == MAX_DRAWN_OBSTACLES and 0 in drawn  # the near sphere among them
+    from geoavoid.view import scene_page
+
+    page = scene_page(scenario, results, max_frames=5)
+    assert f"the {MAX_DRAWN_OBSTACLES} closest of 301 obstacles drawn" in page
+    assert page.count('"far') <= 2 * MAX_DRAWN_OBSTACLES * len(results)  # names of drawn obstacles only
+
+
+def test_far_obstacle_warnings_collapse_into_a_count(crowded):
+    path, scenario, _ = crowded
+    lines = load_warnings(load_config(path), scenario, path)
+    far = [line for line in lines if "beyond twice the arm's extent" in line]
+    assert len(far) == 11 and "290 more obstacles beyond twice the arm's extent" in far[-1]
