@@ -198,3 +198,13 @@ def test_an_interrupted_final_write_leaves_no_results_file_and_no_temporary(smal
     monkeypatch.setattr(pd.DataFrame, "to_parquet", original)
     assert sweep(small_sweep, tmp_path / "out", serial=True)["rows"] == 100
     assert len(pd.read_parquet(tmp_path / "out" / "results.parquet")) == 100
+
+
+def test_axis_values_keep_their_types(small_sweep, tmp_path):
+    """A float axis is a float column (before: the string '1e-05', so df[df[axis] == 1e-5] was empty), with the base
+    config's length unit beside it."""
+    sweep(small_sweep, tmp_path / "out", serial=True)
+    table = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    assert table["axis:potential.kp"].dtype.kind == "f" and table["axis:potential.threshold"].dtype.kind in "if"
+    assert len(table[table["axis:potential.kp"] == 1e-5]) == 10  # 5 thresholds x 2 controllers
+    assert set(table["units"]) == {"mm"}

@@ -278,7 +278,7 @@ def run_generated(
     for index, values in runs:
         scenario = soak_scenario(base, generator.seed, values["scenario"], generator.duration)
         for controller in controllers():
-            row: dict[str, Any] = {"run": index, "axis:scenario": json.dumps(values["scenario"]),
+            row: dict[str, Any] = {"run": index, "axis:scenario": int(values["scenario"]),
                                    "scenario": scenario.name, "controller": controller.name,
                                    "mode": controller.mode}  # fmt: skip
             try:
@@ -289,6 +289,19 @@ def run_generated(
                 row.update(status="error", error=f"{type(err).__name__}: {err}")
             rows.append(row)
     return rows
+
+
+def _typed(value: Any) -> Any:
+    """An axis value as a Parquet cell of its own type: numbers as floats (ints stay ints), lists as lists."""
+    if isinstance(value, bool) or isinstance(value, str):
+        return value
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        return float(value)
+    if isinstance(value, (list, tuple)):
+        return [_typed(v) for v in value]
+    return json.dumps(value)  # anything else (a mapping) as its JSON text
 
 
 def run_batch(base: dict, base_path: str, verify: bool, runs: Sequence[tuple[int, dict[str, Any]]],
@@ -304,7 +317,8 @@ def run_batch(base: dict, base_path: str, verify: bool, runs: Sequence[tuple[int
     rows = []
     for index, values in runs:
         data = _varied(base, values)
-        varied = {f"axis:{k}": json.dumps(v) for k, v in values.items()}
+        # the values with their types (float, int, list), in the base config's units (its `units` column)
+        varied = {f"axis:{k}": _typed(v) for k, v in values.items()} | {"units": base.get("units", "m")}
         try:
             cfg = validate(ExperimentConfig, data, base_path)
             scenario = build_scenario(cfg, base_path)

@@ -25,9 +25,16 @@ def _axis_columns(table: Any) -> list[str]:
     return [c for c in table.columns if c.startswith("axis:")]
 
 
-def _scalar(value: str) -> float | None:
-    v = json.loads(value)
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+def _scalar(value: Any) -> float | None:
+    """An axis cell as a number, or None (a list, a string)."""
+    v = value
+    if isinstance(value, str):  # a JSON text (a mapping), or a plain string
+        try:
+            v = json.loads(value)
+        except ValueError:
+            return None
+    numeric = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+    return float(v) if numeric else None
 
 
 def _stat(f: Any, x: Any, *args: Any) -> float:
