@@ -233,3 +233,32 @@ def test_fused_step_says_why_it_does_not_apply(paper_scenario):
         with pytest.raises(ValueError, match=f"the fused step does not apply on paper_simulation: .*{reason}"):
             FusedStep(paper_scenario, controller)
     assert why_not(paper_scenario, GradientProjection("gp", 1.0)) == ""
+
+
+def test_the_fused_qp_merges_repeated_rows_as_the_plain_path_does(paper_scenario):
+    """A ball link at the elbow, of the upper arm's radius, and a sphere beyond the elbow on the upper arm's axis:
+    both pairs give the same distance row. The fused QP merges it as the plain path does (before, it sent both: a
+    degenerate set, which daqp may call infeasible) and takes the plain path's step."""
+    from geoavoid import FusedStep, QPController, QPSettings, evaluate
+    from geoavoid.controllers.qp import DistanceRows, distance_rows
+    from geoavoid.geometry import Sphere
+    from geoavoid.robot import LinkSpec, Robot
+    from geoavoid.scenario import Scenario
+
+    base = paper_scenario.robot
+    robot = Robot(base.model, [*base.links, LinkSpec("elbow", "frame_3", "frame_3", base.links[0].radius)],
+                  base.end_effector, base.home)  # fmt: skip
+    kin = robot.kinematics(paper_scenario.q0)
+    a, b = kin.segment_start[0], kin.segment_end[0]
+    centre = b + (b - a) / np.linalg.norm(b - a) * (0.04 + 0.05 + 0.05)  # 50 mm beyond the elbow, on the axis
+    scenario = Scenario("repeated", robot, (Sphere("s", centre, 0.05),), paper_scenario.q0, paper_scenario.task,
+                        replace(paper_scenario.potential, weights=np.ones(3)), 0.005, 0.05)  # fmt: skip
+    settings = QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.005, 0.1))
+    ctx, _ = evaluate(scenario, scenario.q0)
+    G, h, pairs, row_pairs = distance_rows(ctx, settings.rows, scenario.pairs.names)
+    assert "elbow-s" in pairs and "elbow-s" not in row_pairs  # merged into the upper arm's row (the same row)
+    assert len(row_pairs) < len(pairs)
+    qp = QPController("qp", settings)
+    fused = FusedStep(scenario, qp).step(scenario.q0, 0.0, xdot=ctx.xdot)
+    assert fused is not None and fused.active_rows == pairs
+    np.testing.assert_allclose(fused.qdot, qp.step(ctx).qdot, atol=1e-9)

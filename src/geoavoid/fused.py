@@ -33,7 +33,7 @@ from .collision import evaluate_pairs
 from .controllers.base import Controller, FusedPlan
 from .controllers.linalg import damped_solve, sigma_min_of
 from .controllers.qp import compiled_box_and_weights, has_acceleration_limits
-from .controllers.rows import fill_distance_rows, velocity_box
+from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
 from .potential import potential_sum
 from .scenario import Scenario
 
@@ -97,6 +97,7 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     if ms:
         velocity_box(q, limits, rows[4], blower[:ms], bupper[:ms])
     r = fill_distance_rows(rows, gap, grad, ff, A, bupper[ms:], active)
+    r = merge_repeated_rows(A, bupper[ms:], r)  # as the plain path and the cascade: repeated rows make daqp fail
     for i in range(ms + r):
         sense[i] = 0
     for i in range(ms, ms + r):
