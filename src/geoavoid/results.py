@@ -320,10 +320,10 @@ class SimulationResult:
         violations = self.row_violations()
         if violations:
             samples = self.row_violation_summary()["samples"]
-            worst = ", ".join(f"{pair} by up to {v['max_m_s'] * 1e3:.3g} mm/s at t = {v['t_max']:.3f} s "
+            named = ", ".join(f"{pair} by up to {v['max_m_s'] * 1e3:.3g} mm/s at t = {v['t_max']:.3f} s "
                               f"({v['samples']} samples)" for pair, v in list(violations.items())[:3])  # fmt: skip
             more = f" and {len(violations) - 3} more pairs" if len(violations) > 3 else ""
-            parts.append(f"distance rows not met in {samples} of {len(self.t)} samples: {worst}{more}")
+            parts.append(f"distance rows not met in {samples} of {len(self.t)} samples: {named}{more}")
         for j, name in enumerate(self.pair_names):
             inside = np.flatnonzero(self.gap[:, j] < 0.0)
             if len(inside):

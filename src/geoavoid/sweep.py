@@ -434,6 +434,8 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     rows_dir.mkdir(parents=True, exist_ok=True)
     write_json(state_path, {"config": str(path), "base": str(base_path or ""), "inputs_sha256": digest})
 
+    task: Callable[..., list[dict]]
+    head: tuple[Any, ...]
     if cfg.generator is not None and cfg.generator.kind == "soak":
         task, head = run_generated, (cfg.generator,)
     else:

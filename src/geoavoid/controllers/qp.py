@@ -432,7 +432,8 @@ class QPController(Controller):
         sigma_min = float(sigma_min_of(np.ascontiguousarray(J1)) if J1.shape[0] <= J1.shape[1] else 0.0)
         status = "relaxed" if result.relaxed else ("level_skipped" if result.skipped else "ok")
         fallback = "relax" if result.relaxed else ""
-        qdot, iterations, violations = result.qdot, result.iterations, ()
+        qdot, iterations = result.qdot, result.iterations
+        violations: tuple[tuple[str, float], ...] = ()
         messages = [*retried, result.message]
         if qdot is None:
             where = "the final QP" if result.failed == 0 else f"the QP of level {result.failed}"
@@ -516,6 +517,7 @@ class QPController(Controller):
                     # The tasks in what remains: the relaxed QP with the rows moved out by their violations.
                     relaxed = qp if qp.relaxed else build_qp(ctx, self.settings, names, relaxed=True)
                     P_, c_, G_, h_, A_, b_, lb_, ub_ = relaxed.problem.unpack()
+                    assert h_ is not None  # the rows are there: the least-violation QP was built from them
                     second = self._solve_once(qpsolvers.Problem(P_, c_, G_, relaxed_bounds(h_, lv.slack), A_, b_,
                                                                 lb_, ub_))  # fmt: skip
                     solve_time += second.solve_time
