@@ -28,6 +28,7 @@ def test_run_writes_every_output(paper_run):
     names = {p.name for p in paper_run.iterdir()}
     assert names == {
         "summary.json", "distances.png", "gap_matrix.png", "fig5.png", "scene.png", "scene.html", "manifest.json",
+        "config.yaml", "config.resolved.yaml",
         "timeseries_minimum_norm.csv", "timeseries_gradient_projection.csv",
     }
     for png in ("distances.png", "fig5.png", "scene.png"):

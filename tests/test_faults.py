@@ -212,3 +212,28 @@ def test_a_stack_runs_csv_holds_no_nan(tmp_path):
     for csv_file in tmp_path.glob("timeseries_*.csv"):
         text = csv_file.read_text()
         assert "nan" not in text.lower()
+
+
+def test_a_results_folder_stands_alone(tmp_path, monkeypatch, capsys):
+    """The run's config and its resolved form travel with the folder: view and verify work after the folder moved
+    and from another directory, with the scenario as it ran (the config edited since changes nothing)."""
+    import json
+    import shutil
+
+    config = _paper_with(tmp_path, ["minimum_norm"])
+    out = tmp_path / "out"
+    assert main(["run", str(config), "--out", str(out), "--quiet", "--no-html"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config_copy"] == "config.yaml" and summary["config_resolved"] == "config.resolved.yaml"
+    assert (out / "config.yaml").read_text() == config.read_text()
+    moved = tmp_path / "elsewhere" / "run"
+    shutil.move(str(out), str(moved))
+    config.write_text(config.read_text().replace("radius: 100", "radius: 150"))  # edited since the run
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    capsys.readouterr()
+    assert main(["view", "run", "--no-open"]) == 0
+    assert main(["verify", "run"]) == 0
+    err = capsys.readouterr().err
+    assert "changed since the run" not in err
+    report = json.loads((moved / "verify.json").read_text())
+    assert report["controllers"]["minimum_norm"]["max_disagreement_separated_m"] < 1e-9  # the sphere as it ran

@@ -738,6 +738,27 @@ def load_config(path: str | Path) -> ExperimentConfig:
     return validate(ExperimentConfig, data, path)
 
 
+def resolved_config(cfg: ExperimentConfig, path: str | Path) -> dict[str, Any]:
+    """The config with every default filled and its file paths absolute: it loads from anywhere as the run did.
+
+    ``example-robot-data:`` paths stay as they are (they name a package, not a place).
+    """
+    data = cfg.model_dump(mode="json", exclude_none=True, warnings=False)
+    robot = data.get("robot", {})
+
+    def absolute(value: str) -> str:
+        if value.startswith("example-robot-data:"):
+            return value
+        p = Path(value)
+        return str(p if p.is_absolute() else (Path(path).parent / p).resolve())
+
+    if "urdf" in robot:
+        robot["urdf"]["path"] = absolute(robot["urdf"]["path"])
+    if "srdf" in robot:
+        robot["srdf"] = absolute(robot["srdf"])
+    return data
+
+
 # ---------------------------------------------------------------- building objects
 
 

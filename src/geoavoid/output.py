@@ -76,6 +76,7 @@ def run_summary(
     if config is not None:
         summary["config"] = str(config)
         summary["config_sha256"] = hashlib.sha256(Path(config).read_bytes()).hexdigest()
+        summary["config_copy"], summary["config_resolved"] = CONFIG_COPY, CONFIG_RESOLVED
     summary.update({
         "versions": versions(),
         "scenario": scenario.name,
@@ -92,7 +93,9 @@ def run_summary(
 MANIFEST = "manifest.json"
 #: The names geoavoid writes into a run folder; those a new run does not write are removed (nothing else is).
 RUN_FILES = ("timeseries_*.csv", "summary.json", "distances.png", "gap_matrix.png", "scene.png", "tasks.png",
-             "fig5.png", "scene.html", "verify.json")  # fmt: skip
+             "fig5.png", "scene.html", "verify.json", "config.yaml", "config.resolved.yaml")  # fmt: skip
+#: The run's config as given, and resolved (every default filled, paths absolute): the folder stands alone.
+CONFIG_COPY, CONFIG_RESOLVED = "config.yaml", "config.resolved.yaml"
 
 
 def write_run(
@@ -105,6 +108,7 @@ def write_run(
 ) -> Path:
     """Write what ``geoavoid run`` writes for ``results`` into ``out_dir`` (created if needed) and return it.
 
+    ``config.yaml`` and ``config.resolved.yaml`` (with ``config``),
     ``timeseries_<controller>.csv``, ``summary.json``, ``distances.png``,
     ``gap_matrix.png``, ``scene.png``, ``tasks.png`` for a task stack, ``fig5.png`` with
     ``paper_figure``, ``scene.html`` with ``html``, and last ``manifest.json``.
@@ -117,6 +121,18 @@ def write_run(
     out.mkdir(parents=True, exist_ok=True)
     (out / MANIFEST).unlink(missing_ok=True)  # incomplete from here until the new manifest is written
     written: list[Path] = []
+    if config is not None:  # the folder stands alone: view and verify read these, from anywhere
+        import io
+
+        from ruamel.yaml import YAML
+
+        from .config import load_config, resolved_config
+
+        written.append(write_text(out / CONFIG_COPY, Path(config).read_text(encoding="utf-8")))
+        buffer = io.StringIO()
+        YAML(typ="safe", pure=True).dump(resolved_config(load_config(config), config), buffer)
+        written.append(write_text(out / CONFIG_RESOLVED, f"# {config}, every default filled, paths absolute\n"
+                                  + buffer.getvalue()))  # fmt: skip
     for res in results:
         written.append(write_text(out / f"timeseries_{res.controller}.csv", res.timeseries_csv()))
     written.append(write_json(out / "summary.json", run_summary(scenario, results, config)))

@@ -224,10 +224,11 @@ def write_scene_html(path: str | Path, scenario: Scenario, results: Sequence[Sim
 def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     """The scenario and the saved trajectories of a ``geoavoid run`` folder, and warnings.
 
-    Reads ``summary.json`` (the config it names, loaded again) and every
-    ``timeseries_<controller>.csv`` (t and q). A config whose SHA-256 differs
-    from the run's gives a warning: the page then shows the saved joint
-    trajectories in the scenario as the config is now.
+    Reads ``summary.json``, the run's own resolved config
+    (``config.resolved.yaml``, in the folder: it reads from any directory and
+    after the folder moved) and every ``timeseries_<controller>.csv`` (t and
+    q). A folder without that copy (from an older geoavoid) reads the config
+    that ``summary.json`` names, with a warning if it changed since the run.
 
     Raises:
         ConfigError: If the folder, its summary or its config cannot be read.
@@ -251,10 +252,13 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
         config = summary["config"]
     except (OSError, ValueError, KeyError) as err:
         raise ConfigError(str(summary_path), "config", f"cannot read the config path ({err})") from err
-    if not Path(config).is_file():
-        raise ConfigError(str(summary_path), "config", f"the run's config {config!r} is not found from here")
     warnings = []
-    if hashlib.sha256(Path(config).read_bytes()).hexdigest() != summary.get("config_sha256"):
+    own = folder / summary.get("config_resolved", "config.resolved.yaml")
+    if own.is_file():  # the run's own config, resolved: the scenario as it ran
+        config = str(own)
+    elif not Path(config).is_file():
+        raise ConfigError(str(summary_path), "config", f"the run's config {config!r} is not found from here")
+    elif hashlib.sha256(Path(config).read_bytes()).hexdigest() != summary.get("config_sha256"):
         warnings.append(f"{config} changed since the run: the page shows the saved trajectories in today's scenario")
     scenario = build_scenario(load_config(config), config)
     results = []
