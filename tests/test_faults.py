@@ -237,3 +237,36 @@ def test_a_results_folder_stands_alone(tmp_path, monkeypatch, capsys):
     assert "changed since the run" not in err
     report = json.loads((moved / "verify.json").read_text())
     assert report["controllers"]["minimum_norm"]["max_disagreement_separated_m"] < 1e-9  # the sphere as it ran
+
+
+def test_a_scheduler_without_workers_is_one_line(tmp_path, capsys, monkeypatch):
+    from distributed import LocalCluster
+
+    import geoavoid.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "WORKER_TIMEOUT", 1.0)
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        out = tmp_path / "out"
+        assert main(["sweep", str(CONFIGS / "sweeps" / "paper_gains.yaml"), "--scheduler", cluster.scheduler_address,
+                     "--out", str(out), "--quiet"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the scheduler has no worker after 1 s" in err
+    assert not out.exists()
+
+
+def test_a_sweep_of_ten_million_points_is_refused_at_once(tmp_path, capsys):
+    """A 10^7-point grid: refused in one line naming the bound, before any variation is built (before: 300 s and
+    3 GB, nothing said); max_variations raises the bound."""
+    import time
+
+    config = {"base": str(CONFIGS / "paper_simulation.yaml"), "mode": "grid", "axes": [
+        {"key": "potential.kp", "values": [1e-5 * (k + 1) for k in range(10_000)]},
+        {"key": "potential.threshold", "values": [50 + k for k in range(1_000)]}]}  # fmt: skip
+    path = tmp_path / "huge.yaml"
+    path.write_text(yaml.safe_dump(config))
+    start = time.perf_counter()
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert time.perf_counter() - start < 20
+    err = capsys.readouterr().err
+    assert "max_variations: the sweep has 10,000,000 variations, above the bound of 100,000" in err
+    assert not (tmp_path / "out").exists()

@@ -121,6 +121,7 @@ class SweepConfig(StrictModel):
     seed: int = 0
     axes: list[Axis] = []
     batch_size: PositiveInt = 10
+    max_variations: PositiveInt = 100_000  # a larger sweep is refused before anything is built (raise it to run one)
     influence_distance: Annotated[float, Field(gt=0)] = 0.1  # [m], for samples_inside_influence
 
     verify: bool = False  # measure every run with coal, between samples too (geoavoid.verify): verified_* columns
@@ -185,6 +186,15 @@ def set_key(data: dict, key: str, value: Any) -> None:
         nodes = nxt
 
 
+def variation_count(cfg: SweepConfig) -> int:
+    """How many variations the sweep has (without building them)."""
+    if cfg.generator is not None:
+        return cfg.generator.scenarios
+    if cfg.mode == "grid":
+        return int(np.prod([len(a.values or []) for a in cfg.axes])) if cfg.axes else 0
+    return cfg.samples
+
+
 def variations(cfg: SweepConfig) -> list[dict[str, Any]]:
     """The varied values of every variation, in order (grid: row-major over the axes; random: seeded)."""
     if cfg.mode == "grid":
@@ -221,6 +231,11 @@ def load_sweep(path: str | Path) -> tuple[SweepConfig, Path | None, dict, list[d
                               "give geoavoid sweep a sweep config with 'base' and 'axes', or a 'generator' "
                               "(configs/sweeps/)")  # fmt: skip
     cfg = validate(SweepConfig, data, path)
+    count = variation_count(cfg)
+    if count > cfg.max_variations:
+        raise ConfigError(str(path), "max_variations", f"the sweep has {count:,} variations, above the bound of "
+                          f"{cfg.max_variations:,}; set max_variations to run it (each variation is one run of "
+                          "every controller)")  # fmt: skip
     if cfg.generator is not None and cfg.generator.kind == "soak":
         return cfg, None, {}, [{"scenario": i} for i in range(cfg.generator.scenarios)]
     assert cfg.base is not None
@@ -353,8 +368,10 @@ def _digest(path: str | Path, base_path: Path | None) -> str:
     return sha.hexdigest()
 
 
-#: How long a Dask scheduler has to answer [s] before the sweep ends in one line.
+#: How long a Dask scheduler has to answer [s] before the sweep ends in one line ...
 SCHEDULER_TIMEOUT = 10.0
+#: ... and how long it may go without a worker [s].
+WORKER_TIMEOUT = 30.0
 
 
 def _client(scheduler: str | None, workers: int | None, processes: bool):
@@ -365,12 +382,19 @@ def _client(scheduler: str | None, workers: int | None, processes: bool):
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
     if address:
         try:
-            return Client(address, timeout=SCHEDULER_TIMEOUT), None
+            client = Client(address, timeout=SCHEDULER_TIMEOUT)
         except (OSError, TimeoutError, ValueError, TypeError) as err:
             what = "--scheduler" if scheduler else "DASK_SCHEDULER_ADDRESS"
             detail = " ".join(str(err).split())[:200]
             raise ConfigError(f"{what} {address}", "", f"no Dask scheduler answered within {SCHEDULER_TIMEOUT:g} s "
                               f"({type(err).__name__}: {detail})") from None  # fmt: skip
+        try:
+            client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+        except (OSError, TimeoutError):
+            client.close()
+            raise ConfigError(f"--scheduler {address}", "", f"the scheduler has no worker after {WORKER_TIMEOUT:g} s "
+                              "(start one with dask worker ADDRESS)") from None  # fmt: skip
+        return client, None
     # One BLAS thread per worker process: the workers are the parallelism (numpy's threads would compete).
     single = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     extra = {"env": single} if processes else {}
