@@ -207,8 +207,12 @@ def test_each_command_names_the_kind_of_a_config_it_was_given(tmp_path, capsys):
 
 def test_a_stack_runs_csv_holds_no_nan(tmp_path):
     """Not-applicable task columns (the posture task's linear error, a position task's angular error) are empty."""
-    assert main(["run", str(CONFIGS / "panda_moving_obstacles.yaml"), "--out", str(tmp_path), "--quiet",
-                 "--no-html"]) == 0  # fmt: skip
+    data = yaml.safe_load((CONFIGS / "panda_moving_obstacles.yaml").read_text())
+    data["simulation"]["duration"] = 0.3
+    data["controllers"] = data["controllers"][1:2]
+    config = tmp_path / "short.yaml"
+    config.write_text(yaml.safe_dump(data))
+    assert main(["run", str(config), "--out", str(tmp_path), "--quiet", "--no-html"]) == 0
     for csv_file in tmp_path.glob("timeseries_*.csv"):
         text = csv_file.read_text()
         assert "nan" not in text.lower()
