@@ -109,12 +109,10 @@ def soak_scenario(base: Scenario, seed: int, index: int, duration: float) -> Sce
 
 def _cone(axis: np.ndarray, half_angle: float, rng: np.random.Generator) -> np.ndarray:
     """A unit vector uniform on the spherical cap of ``half_angle`` [rad] around ``axis``."""
+    from .geometry.base import perpendicular_basis
+
     z = axis / np.linalg.norm(axis)
-    x = np.cross(z, [1.0, 0.0, 0.0])
-    if np.linalg.norm(x) < 1e-6:
-        x = np.cross(z, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    x, y = perpendicular_basis(z)
     cos_t = rng.uniform(np.cos(half_angle), 1.0)
     phi = rng.uniform(0.0, 2 * np.pi)
     sin_t = np.sqrt(max(0.0, 1.0 - cos_t**2))

@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from ._compiled import HAVE_NUMBA
 from .controllers.base import ControlContext, Controller, StepResult
+from .controllers.qp import has_acceleration_limits
 from .exceptions import NoSolutionFound
 from .fused import FusedResult, FusedStep, eligible
 from .fused_stack import FusedStackResult, FusedStackStep
@@ -125,6 +126,7 @@ def simulate(
     log = StepLog(n + 1, robot.nq, robot.nv, scenario.pairs.names,
                   stack.names if stack else (), stack.priorities if stack else ())  # fmt: skip
     controller.reset()
+    accelerations = has_acceleration_limits(robot.qddot_max)  # only then does a step read the previous command
     q = np.array(scenario.q0, dtype=float)
     if stack is not None:
         stack.start(robot, q)
@@ -168,7 +170,7 @@ def simulate(
                 ctx, error = context(q, t, k), None
             else:
                 ctx, error = evaluate(scenario, q, t, k, p0, R0)
-            if k:  # the command of the previous sample (the robot starts at rest)
+            if k and accelerations:  # the command of the previous sample (the robot starts at rest)
                 ctx = replace(ctx, qdot_previous=log.qdot[k - 1])
             try:
                 result = controller.step(ctx)

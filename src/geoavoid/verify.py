@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from .files import write_json
+from .geometry.base import perpendicular_basis
 
 #: Sub-steps are chosen so that no link point moves more than this fraction of the smallest radius between checks.
 MOTION_FRACTION = 0.1
@@ -47,11 +48,8 @@ def _frame_along(p0: np.ndarray, p1: np.ndarray) -> tuple[Any, float]:
     u = p1 - p0
     length = float(np.linalg.norm(u))
     z = u / length if length > 0 else np.array([0.0, 0.0, 1.0])
-    x = np.cross(z, [1.0, 0.0, 0.0])
-    if np.linalg.norm(x) < 1e-6:
-        x = np.cross(z, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    return coal.Transform3s(np.column_stack([x, np.cross(z, x), z]), 0.5 * (p0 + p1)), length
+    x, y = perpendicular_basis(z)
+    return coal.Transform3s(np.column_stack([x, y, z]), 0.5 * (p0 + p1)), length
 
 
 def capsule(p0: np.ndarray, p1: np.ndarray, radius: float) -> tuple[Any, Any]:

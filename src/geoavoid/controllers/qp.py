@@ -53,7 +53,7 @@ from .cascade import StageQP, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
 from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, merge_rows_into, velocity_box
-from .safety import least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
+from .safety import into_box, least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
 
 __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings", "build_qp", "velocity_bounds"]
 
@@ -294,11 +294,6 @@ def build_qp(
     return QPProblem(problem, names, nv, relaxed, row_pairs)
 
 
-def _into(qdot: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> np.ndarray:
-    """The safety level's command clipped into the box: the box is hard, beyond the solver's tolerance too."""
-    return qdot if lb is None or ub is None else np.clip(qdot, lb, ub)
-
-
 class QPController(Controller):
     """The QP step with the solver and the policies of :class:`QPSettings`."""
 
@@ -450,7 +445,7 @@ class QPController(Controller):
                     second = solve_cascade(levels, W, linear, G, relaxed_bounds(h, lv.slack), lb, ub, solve_one, relax)
                     cascade_time += time.perf_counter() - start
                     times = (*times, *second.level_solve_times)
-                    qdot = lv.qdot if second.qdot is None else _into(second.qdot, lb, ub)
+                    qdot = lv.qdot if second.qdot is None else into_box(second.qdot, lb, ub)
                     if second.qdot is None:
                         reason += f"; the tasks' QP after the least-violation QP: {second.message}; its command was sent"
                     status = fallback = "least_violation"
@@ -523,7 +518,7 @@ class QPController(Controller):
                     solve_time += second.solve_time
                     if second.found and second.x is not None:
                         x = second.x
-                        qdot = _into(x[:nv], lb, ub)
+                        qdot = into_box(x[:nv], lb, ub)
                         slack = float(np.linalg.norm(x[nv:]))
                     else:
                         first_reason += f"; the tasks' QP after the least-violation QP: {second.message}; its command was sent"

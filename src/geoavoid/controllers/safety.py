@@ -92,11 +92,14 @@ def least_violation(
     outcome = solve(least_violation_problem(G, h, lb, ub, weights))
     if not outcome.found or outcome.x is None:
         return LeastViolation(None, np.zeros(r), outcome)
-    qdot = np.asarray(outcome.x[:nv], dtype=float).copy()
-    if lb is not None and ub is not None:
-        qdot = np.clip(qdot, lb, ub)  # the box is hard: a solver's tolerance does not leave it
+    qdot = into_box(np.asarray(outcome.x[:nv], dtype=float), lb, ub)
     slack = np.maximum(G @ qdot - h, 0.0)
     return LeastViolation(qdot, slack, outcome)
+
+
+def into_box(qdot: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> np.ndarray:
+    """A command of the safety level clipped into the box: the box is hard, beyond a solver's tolerance too."""
+    return qdot.copy() if lb is None or ub is None else np.clip(qdot, lb, ub)
 
 
 def relaxed_bounds(h: np.ndarray, slack: np.ndarray) -> np.ndarray:

@@ -21,6 +21,18 @@ from .motion import MotionConfig
 PARAM_WIDTH = 16
 
 
+def perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (x, y) with (x, y, axis) a right-handed orthonormal frame; ``axis`` must be a unit vector.
+
+    x is ``axis`` crossed with the world's x axis (its y axis where those are parallel), normalised.
+    """
+    x = np.cross(axis, [1.0, 0.0, 0.0])
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(axis, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return x, np.cross(axis, x)
+
+
 def check_point(value: object, what: str) -> np.ndarray:
     """``value`` as 3 finite floats, or :class:`ModelError` naming ``what``."""
     p = np.asarray(value, dtype=float)

@@ -25,6 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .base import perpendicular_basis
+
 #: Added to every fitted radius [m]: the rounding of the containment test, never more.
 CONTAINMENT_MARGIN = 1e-9
 
@@ -84,11 +86,7 @@ def enclosing_circle(xy: np.ndarray, seed: int = 0) -> tuple[np.ndarray, float]:
 
 def _along(points: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
     """For direction u: a point of the best axis line, the least radius r0, the axial coordinates, the distances."""
-    x = np.cross(u, [1.0, 0.0, 0.0])
-    if np.linalg.norm(x) < 1e-6:
-        x = np.cross(u, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(u, x)
+    x, y = perpendicular_basis(u)
     xy = np.column_stack([points @ x, points @ y])
     centre, r0 = enclosing_circle(xy)
     origin = centre[0] * x + centre[1] * y
