@@ -132,12 +132,12 @@ def test_the_packaged_base_scenario_is_the_paper_config():
 
 def test_a_sweep_resumed_on_other_geoavoid_code_runs_every_batch_again(small_sweep, tmp_path, monkeypatch):
     """The same version with other code (a new checkout): no batch of the old code is served."""
-    import geoavoid.sweep as sweep_module
+    from geoavoid import _version
 
     first = sweep(small_sweep, tmp_path / "out", serial=True)
     again = sweep(small_sweep, tmp_path / "out", serial=True)
     assert again["resumed_batches"] == first["batches"]
-    monkeypatch.setattr(sweep_module, "source_digest", lambda: "another checkout")
+    monkeypatch.setattr(_version, "source_digest", lambda: "another checkout")
     other = sweep(small_sweep, tmp_path / "out", serial=True)
     assert other["resumed_batches"] == 0 and other["rows"] == first["rows"]
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+from collections.abc import Iterable
 from pathlib import Path
 
 __version__ = "0.1.0"
@@ -32,3 +33,16 @@ def source_digest() -> str:
     comparison or sweep does not serve rows the old code computed.
     """
     return modules_digest()
+
+
+def inputs_digest(files: Iterable[str | Path], extra: bytes = b"") -> str:
+    """SHA-256 of what a result depends on: the package (version and code), ``extra`` and every file in ``files``.
+
+    Each file contributes its path and its content, so an edited config, URDF,
+    SRDF or mesh changes the digest; a resumed comparison or sweep keys every
+    row on it and reruns the rows whose digest differs.
+    """
+    sha = hashlib.sha256(__version__.encode() + b"\0" + source_digest().encode() + b"\0" + extra)
+    for file in files:
+        sha.update(str(file).encode() + b"\0" + Path(file).read_bytes() + b"\0")
+    return sha.hexdigest()

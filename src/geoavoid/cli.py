@@ -7,7 +7,6 @@ file, the key and what was expected), 1 on any other failure.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import sys
@@ -68,6 +67,11 @@ def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config:
     return 1 if stopped else 0
 
 
+#: What ``geoavoid compare`` writes; those of an older comparison that this one does not write are removed.
+COMPARE_FILES = ("results.csv", "report.md", "state.json", "distances_*.png", "tasks_*.png", "solve_times.png",
+                 "runs/*.npz")  # fmt: skip
+
+
 def _series_path(out_dir: Path, key: tuple[str, ...]) -> Path:
     return out_dir / "runs" / ("__".join(key) + ".npz")
 
@@ -124,7 +128,7 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
     from .comparison import run_matrix
     from .comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
     from .files import write_json, write_text
-    from .output import versions
+    from .output import begin_folder, finish_folder, versions
     from .progress import Progress
     from .report import plot_gaps, plot_tasks
 
@@ -132,26 +136,26 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
     state_path = out_dir / "state.json"
     done: dict[tuple[str, str, str, str], dict[str, Any]] = {}
     stale: dict[str, int] = {}
-    if state_path.is_file() and (out_dir / "results.csv").is_file():
+    if (out_dir / "results.csv").is_file():
         try:
-            state = json.loads(state_path.read_text())
             previous = read_results_csv(out_dir / "results.csv")
         except (OSError, ValueError):
-            state, previous = {}, []
-        old_digests = state.get("inputs_sha256", {}) if isinstance(state, dict) else {}
+            previous = []
         keys = {run.key for run in comparison.runs}
         for row in previous:
-            key = (row["scenario"], row["controller"], row["solver"], row["settings"])
-            if old_digests.get(row["scenario"]) != digests.get(row["scenario"]):
-                stale[row["scenario"]] = stale.get(row["scenario"], 0) + 1  # its inputs changed: run it again
+            key = (row.get("scenario", ""), row.get("controller", ""), row.get("solver", ""), row.get("settings", ""))
+            if key not in keys:
+                continue
+            if row.get("inputs_sha256") != digests.get(key[0]):  # each row is keyed on its own inputs
+                stale[key[0]] = stale.get(key[0], 0) + 1  # its inputs changed: run it again
                 continue
             has_series = _series_path(out_dir, key).is_file()
-            if key in keys and (row["status"] == "error" or (row["status"] in ("ok", "stopped") and has_series)):
+            if row["status"] == "error" or (row["status"] in ("ok", "stopped") and has_series):
                 done[key] = row
         for name, count in sorted(stale.items()):
             print(
                 f"discarding {count} rows of {name}: their inputs changed (the comparison config, the scenario "
-                "config, its robot file or geoavoid's version or code)",
+                "config, its URDF, SRDF or meshes, or geoavoid's version or code)",
                 file=sys.stderr,
             )
         if done:
@@ -160,6 +164,7 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
                 file=sys.stderr,
             )
     out_dir.mkdir(parents=True, exist_ok=True)
+    begin_folder(out_dir)  # incomplete until the report is written
     write_json(state_path, {"config": str(config), "inputs_sha256": digests})
     rows: dict[tuple[str, str, str, str], dict[str, Any]] = dict(done)
     progress = Progress("compare", unit="runs", quiet=quiet)
@@ -177,6 +182,9 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
         write_text(out_dir / "results.csv", results_csv(ordered))
         progress(i + 1, total)
     ordered = read_results_csv(out_dir / "results.csv")
+    written = [out_dir / "results.csv", state_path]
+    kept = {(r["scenario"], r["controller"], r["solver"], r["settings"]) for r in ordered if r["status"] != "error"}
+    written += [_series_path(out_dir, key) for key in kept if _series_path(out_dir, key).is_file()]
     # Figures: the gaps of every controller per scenario (QP from the first solver that finished).
     solve_times: dict[str, list[np.ndarray]] = {}
     for scenario_name, scenario in comparison.scenarios.items():
@@ -193,18 +201,20 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
             if run.controller not in series:
                 series[run.controller] = data
         if series:
-            plot_gaps(
+            written.append(plot_gaps(
                 f"{scenario_name}: surface gap of each pair, every controller (0 = contact)",
                 scenario.pairs.names, scenario.robot.link_names,
                 {name: (data["t"], data["gap"]) for name, data in series.items()},
                 out_dir / f"distances_{scenario_name}.png",
-            )  # fmt: skip
+            ))  # fmt: skip
         if scenario.stack is not None and series and all("level_met" in d for d in series.values()):
             runs = [SimpleNamespace(controller=name, **data) for name, data in series.items()]
-            plot_tasks(scenario, runs, out_dir / f"tasks_{scenario_name}.png")  # type: ignore[arg-type]
+            written.append(plot_tasks(scenario, runs, out_dir / f"tasks_{scenario_name}.png"))  # type: ignore[arg-type]
     if solve_times:
-        plot_solve_times({k: np.concatenate(v) for k, v in solve_times.items()}, out_dir / "solve_times.png")
-    write_text(out_dir / "report.md", report_markdown(comparison, ordered, versions()))
+        written.append(plot_solve_times({k: np.concatenate(v) for k, v in solve_times.items()},
+                                        out_dir / "solve_times.png"))  # fmt: skip
+    written.append(write_text(out_dir / "report.md", report_markdown(comparison, ordered, versions())))
+    finish_folder(out_dir, written, COMPARE_FILES)
     failed = [r for r in ordered if r["status"] != "ok"]
     print(f"{len(ordered)} runs, {len(failed)} not ok; results written to {out_dir}/")
     return 0

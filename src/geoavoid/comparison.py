@@ -29,7 +29,6 @@ Metrics of a row (lengths in [m], times in [s]):
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import traceback
 from collections.abc import Callable, Iterator
@@ -52,8 +51,8 @@ from .config import (
     build_controller,
     build_controllers,
     build_scenario,
+    input_files,
     read_yaml,
-    resolve_urdf,
     validate,
 )
 from .exceptions import ConfigError, GeoavoidError, SolverError
@@ -92,6 +91,7 @@ COLUMNS = (
     "samples",
     "wall_time_s",
     "error",
+    "inputs_sha256",
 )
 
 
@@ -149,20 +149,22 @@ class Comparison:
     runs: list[Run]
     solvers: list[str]
     inputs: dict[str, tuple[Path, ...]] = field(default_factory=dict)
+    _digests: dict[str, str] = field(default_factory=dict, repr=False)
 
     def inputs_digest(self, scenario: str) -> str:
-        """SHA-256 of everything a row of ``scenario`` depends on.
+        """SHA-256 of everything a row of ``scenario`` depends on; a row whose digest differs is stale.
 
-        The comparison config, the scenario's config, the robot file it loads
-        (URDF), and the package (its version and its code,
-        :func:`~geoavoid._version.source_digest`): a row whose digest changed is stale.
+        The comparison config, the files the scenario's config reads
+        (:func:`~geoavoid.config.input_files`: the config, URDF, SRDF, fitted
+        meshes) and the package's version and code
+        (:func:`~geoavoid._version.inputs_digest`). Each row carries it in
+        ``inputs_sha256``; a resume checks it row by row.
         """
-        from ._version import __version__, source_digest
+        if scenario not in self._digests:
+            from ._version import inputs_digest
 
-        sha = hashlib.sha256(__version__.encode() + source_digest().encode())
-        for file in (Path(self.path), *self.inputs.get(scenario, ())):
-            sha.update(str(file).encode() + b"\0" + file.read_bytes())
-        return sha.hexdigest()
+            self._digests[scenario] = inputs_digest((Path(self.path), *self.inputs.get(scenario, ())))
+        return self._digests[scenario]
 
 
 def _scenario_path(entry: str, path: str | Path) -> Path:
@@ -191,10 +193,7 @@ def prepare(path: str | Path) -> Comparison:
         if scenario.name in scenarios:
             raise ConfigError(str(path), f"scenarios[{i}]", f"scenario name {scenario.name!r} appears twice")
         scenarios[scenario.name] = scenario
-        files = [scenario_path]
-        if experiment.robot.urdf is not None:
-            files.append(resolve_urdf(experiment.robot.urdf.path, scenario_path))
-        inputs[scenario.name] = tuple(files)
+        inputs[scenario.name] = input_files(experiment, scenario_path)
     names = [c.name for c in cfg.controllers]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -280,6 +279,7 @@ def execute(comparison: Comparison, run: Run) -> tuple[dict[str, Any], Simulatio
         "mode": run.mode,
         "solver": run.solver,
         "settings": run.settings,
+        "inputs_sha256": comparison.inputs_digest(run.scenario),
     }
     cfg = comparison.config
     try:

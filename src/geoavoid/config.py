@@ -773,6 +773,50 @@ def resolve_urdf(path: str, config_path: str | Path) -> Path:
     return p if p.is_absolute() else Path(config_path).parent / p
 
 
+def input_files(cfg: ExperimentConfig, path: str | Path) -> tuple[Path, ...]:
+    """Every file a run of the config reads: the config, its URDF and SRDF, and the meshes ``fit`` fits capsules to.
+
+    What a resumed comparison or sweep keys its rows on
+    (:func:`~geoavoid._version.inputs_digest`). A file that does not exist is
+    left out (loading the config names it).
+    """
+    files = [Path(path)]
+    rc = cfg.robot
+    urdf = resolve_urdf(rc.urdf.path, path) if rc.urdf is not None else None
+    if urdf is not None:
+        files.append(urdf)
+    if rc.srdf is not None:
+        files.append(resolve_urdf(rc.srdf, path))
+    fitted = any(isinstance(lk, URDFCollisionLinksConfig) and lk.capsules_per_link for lk in rc.links)
+    if urdf is not None and fitted and urdf.is_file():
+        files.extend(_collision_meshes(urdf))
+    return tuple(dict.fromkeys(f for f in files if f.is_file()))
+
+
+def _collision_meshes(urdf: Path) -> list[Path]:
+    """The mesh files of a URDF's ``<collision>`` elements, found as Robot.from_urdf finds them.
+
+    ``package://`` under the URDF's folder or any folder above it, else relative to the URDF.
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError):
+        return []  # loading the robot says what is wrong with the file
+    above = [urdf.resolve().parent, *urdf.resolve().parents]
+    found = []
+    for mesh in root.iterfind(".//collision/geometry/mesh"):
+        name = mesh.get("filename", "")
+        if name.startswith("package://"):
+            candidates = [d / name[len("package://") :] for d in above]
+        else:
+            name = name.removeprefix("file://")
+            candidates = [Path(name) if Path(name).is_absolute() else urdf.parent / name]
+        found.extend([c for c in candidates if c.is_file()][:1])
+    return found
+
+
 def _check_length(file: str | Path, key: str, values: list[float] | None, n: int) -> None:
     if values is not None and len(values) != n:
         raise ConfigError(str(file), key, f"expected {n} values (one per joint); got {len(values)}")

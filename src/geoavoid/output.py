@@ -119,7 +119,7 @@ def write_run(
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / MANIFEST).unlink(missing_ok=True)  # incomplete from here until the new manifest is written
+    begin_folder(out)
     written: list[Path] = []
     if config is not None:  # the folder stands alone: view and verify read these, from anywhere
         import io
@@ -147,13 +147,28 @@ def write_run(
         from .view import write_scene_html
 
         written.append(write_scene_html(out / "scene.html", scenario, results))
-    names = {Path(p).name for p in written}
-    for pattern in RUN_FILES:
+    finish_folder(out, written, RUN_FILES)
+    return out
+
+
+def begin_folder(out_dir: str | Path) -> None:
+    """Mark a results folder incomplete: its manifest goes first, before any file of the new run is written."""
+    (Path(out_dir) / MANIFEST).unlink(missing_ok=True)
+
+
+def finish_folder(out_dir: str | Path, written: Sequence[str | Path], patterns: Sequence[str]) -> None:
+    """Complete a results folder: remove what an older run left, then write the manifest, last.
+
+    The files matching ``patterns`` that this run did not write are removed; the
+    manifest lists ``written`` (paths relative to the folder, ``runs/a.npz`` included).
+    """
+    out = Path(out_dir)
+    names = {Path(p).resolve().relative_to(out.resolve()).as_posix() for p in written}
+    for pattern in patterns:
         for old in out.glob(pattern):
-            if old.name not in names:
+            if old.relative_to(out).as_posix() not in names and old.is_file():
                 old.unlink()
     write_json(out / MANIFEST, {"files": sorted(names), "geoavoid": __version__, "source": source_digest()[:16]})
-    return out
 
 
 def read_manifest(out_dir: str | Path, needed: Sequence[str] = ()) -> list[str]:

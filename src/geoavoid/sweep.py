@@ -24,7 +24,6 @@ the figures summarise them.
 from __future__ import annotations
 
 import copy
-import hashlib
 import itertools
 import json
 import logging
@@ -37,11 +36,12 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ._version import __version__, source_digest
+from ._version import inputs_digest
 from .comparison import metrics
 from .config import build_controllers, build_scenario, read_yaml, validate
 from .exceptions import ConfigError, GeoavoidError
 from .files import atomic_write, folder_lock, write_json, write_text
+from .output import begin_folder, finish_folder
 from .schema import Name, PositiveInt, StrictModel
 from .simulation import simulate
 
@@ -360,12 +360,33 @@ def run_batch(base: dict, base_path: str, verify: bool, runs: Sequence[tuple[int
 
 
 def _digest(path: str | Path, base_path: Path | None) -> str:
-    """SHA-256 of the sweep config, its base config and the package (version and code): what its rows depend on."""
-    sha = hashlib.sha256(__version__.encode() + source_digest().encode())
-    for file in (Path(path), base_path):
-        if file is not None:
-            sha.update(file.read_bytes())
-    return sha.hexdigest()
+    """SHA-256 of what a sweep's rows depend on (:func:`~geoavoid._version.inputs_digest`).
+
+    The sweep config, its base config, the files the base reads (URDF, SRDF,
+    fitted meshes) and the package's version and code.
+    """
+    files: list[Path] = [Path(path)]
+    if base_path is not None:
+        from .config import ExperimentConfig, input_files
+
+        files += input_files(validate(ExperimentConfig, read_yaml(base_path), base_path), base_path)
+    return inputs_digest(files)
+
+
+#: What ``geoavoid sweep`` writes besides ``rows/``; those of an older sweep that this one does not write are
+#: removed, and the table and report go at its start (a folder is complete exactly when it has a manifest).
+SWEEP_FILES = ("results.parquet", "results.csv", "report.md", "state.json", "*.png")
+
+
+def _batch_digest(path: Path) -> str | None:
+    """The inputs digest a batch file was computed from (None: unreadable, or written before batches had one)."""
+    import pyarrow.parquet as pq
+
+    try:
+        column = pq.read_table(path, columns=["inputs_sha256"]).column(0)
+        return str(column[0]) if len(column) else None
+    except (OSError, KeyError, ValueError):
+        return None
 
 
 #: How long a Dask scheduler has to answer [s] before the sweep ends in one line ...
@@ -439,23 +460,21 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     rows_dir = out_dir / "rows"
     digest = _digest(path, base_path)
     state_path = out_dir / "state.json"
-    if state_path.is_file():
-        try:
-            state = json.loads(state_path.read_text())
-        except ValueError:
-            state = {}
-        if state.get("inputs_sha256") != digest and rows_dir.is_dir():
-            stale = sorted(rows_dir.glob("batch_*.parquet"))
-            for f in stale:
-                f.unlink()
-            logger.warning("discarded %d batches: the sweep config, its base config or geoavoid's version or code "
-                           "changed", len(stale))
+    stale = [f for f in sorted(rows_dir.glob("batch_*.parquet")) if _batch_digest(f) != digest]
+    for f in stale:  # each batch is keyed on its own inputs (a rows/ folder alone is not trusted)
+        f.unlink()
+    if stale:
+        logger.warning("discarded %d batches: the sweep config, its base config, the base's URDF, SRDF or meshes, "
+                       "or geoavoid's version or code changed", len(stale))  # fmt: skip
     batches = [list(enumerate(runs))[k : k + cfg.batch_size] for k in range(0, len(runs), cfg.batch_size)]
     todo = [k for k in range(len(batches)) if not (rows_dir / f"batch_{k:05d}.parquet").is_file()]
     done_before = len(batches) - len(todo)
     # The scheduler answers (or the sweep ends in one line) before anything of this sweep is written.
     client, cluster = _client(scheduler, workers, processes) if todo and not serial else (None, None)
     rows_dir.mkdir(parents=True, exist_ok=True)
+    begin_folder(out_dir)
+    for name in ("results.parquet", "results.csv", "report.md"):  # an older table is not this sweep's
+        (out_dir / name).unlink(missing_ok=True)
     write_json(state_path, {"config": str(path), "base": str(base_path or ""), "inputs_sha256": digest})
 
     task: Callable[..., list[dict]]
@@ -466,7 +485,7 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
         task, head = run_batch, (base, str(base_path), cfg.verify)
 
     def save(k: int, rows: list[dict]) -> None:
-        frame = pd.DataFrame(rows)
+        frame = pd.DataFrame(rows).assign(inputs_sha256=digest)
         atomic_write(rows_dir / f"batch_{k:05d}.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
 
     finished = done_before
@@ -505,9 +524,10 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     frames = [pd.read_parquet(rows_dir / f"batch_{k:05d}.parquet") for k in range(len(batches))]
     table = pd.concat(frames, ignore_index=True).sort_values(["run", "controller"], kind="stable")
     atomic_write(out_dir / "results.parquet", lambda tmp: table.to_parquet(tmp, index=False))
-    write_text(out_dir / "results.csv", table.to_csv(index=False))
+    written = [out_dir / "results.parquet", write_text(out_dir / "results.csv", table.to_csv(index=False)), state_path]
     from .sweep_report import write_report
 
-    write_report(cfg, table, out_dir)
+    written += write_report(cfg, table, out_dir)
+    finish_folder(out_dir, written, SWEEP_FILES)
     return {"runs": len(runs), "rows": len(table), "batches": len(batches), "resumed_batches": done_before,
             "tasks_wall_s": tasks_wall}  # fmt: skip

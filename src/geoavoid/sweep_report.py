@@ -41,8 +41,8 @@ def _stat(f: Any, x: Any, *args: Any) -> float:
     return float(f(x, *args)) if len(x) else float("nan")
 
 
-def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
-    """``report.md`` (per controller: runs, collision-free rate, distributions) and the figures."""
+def write_report(cfg: Any, table: Any, out_dir: Path) -> list[Path]:
+    """``report.md`` (per controller: runs, collision-free rate, distributions) and the figures; their paths."""
     ok = table[table["status"] != "error"]
     verified = "verified_penetrates" in table.columns
     gap_column = "verified_min_gap_m" if verified else "min_gap_m"
@@ -94,7 +94,7 @@ def write_report(cfg: Any, table: Any, out_dir: Path) -> Path:
     figures = _figures(cfg, ok, out_dir)
     if figures:
         lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
-    return write_text(out_dir / "report.md", "\n".join(lines) + "\n")
+    return [write_text(out_dir / "report.md", "\n".join(lines) + "\n"), *figures]
 
 
 def _distribution(ok: Any, out_dir: Path, column: str = "min_gap_m") -> Path:
