@@ -179,3 +179,31 @@ def test_a_compare_folder_lists_what_it_holds_and_drops_what_an_older_comparison
     files = json.loads((out / "manifest.json").read_text())["files"]
     assert sum(f.startswith("runs/") for f in files) == 1 and len(list((out / "runs").iterdir())) == 1
     assert "solve_times.png" not in files and not (out / "solve_times.png").exists()
+
+
+def test_a_sigint_right_after_the_state_was_rewritten_resumes_to_rows_of_the_new_scenario(tmp_path):
+    """The same window driven by a real signal: `geoavoid compare` in a subprocess, SIGINT as soon as state.json
+    holds the new digest (the first row of the lengthened scenario takes about a second), then the resume."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scenario_file = _short_paper(tmp_path)
+    config, out = _comparison(tmp_path, scenario_file), tmp_path / "out"
+    assert main(["compare", str(config), "--out", str(out)]) == 0
+    old_state = (out / "state.json").read_text()
+    scenario = yaml.safe_load(scenario_file.read_text())
+    scenario["task"]["duration"] = 20.0  # 4,001 samples
+    scenario_file.write_text(yaml.safe_dump(scenario))
+    command = [sys.executable, "-m", "geoavoid", "compare", str(config), "--out", str(out), "--quiet"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while (out / "state.json").read_text() == old_state and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.005)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode in (0, 130), err
+    resumed = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert _samples(out) == [4001, 4001]
