@@ -145,14 +145,15 @@ def test_a_sweep_resumed_on_other_geoavoid_code_runs_every_batch_again(small_swe
 def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path):
     """The family generator: each sphere's start within the jitter, its speed in range, its direction within the
     cone of its base direction, the same draws for the same seed; the sweep runs it and measures each run with
-    coal (verify: true), and the report counts successes."""
+    coal (verify: true), and the report counts successes.
+    """
     import numpy as np
 
     from geoavoid.scenarios import moving_spheres_family
 
     base = yaml.safe_load((CONFIGS / "panda_moving_spheres.yaml").read_text())
-    family = moving_spheres_family(base, 40, 3, 0.15, (0.1, 0.3), 30.0)
-    assert family == moving_spheres_family(base, 40, 3, 0.15, (0.1, 0.3), 30.0)
+    family = moving_spheres_family(base, 40, 3, 0.15, (0.1, 0.3), 30.0).runs
+    assert family == moving_spheres_family(base, 40, 3, 0.15, (0.1, 0.3), 30.0).runs
     for values in family:
         for o, ob in enumerate(base["obstacles"]):
             offset = np.array(values[f"obstacles[{o}].center"]) - np.array(ob["center"])
@@ -181,7 +182,8 @@ def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path
 
 def test_an_interrupted_final_write_leaves_no_results_file_and_no_temporary(small_sweep, tmp_path, monkeypatch):
     """SIGINT (KeyboardInterrupt) while results.parquet is written: no valid-looking empty file under the final name
-    (before: a complete-looking parquet of 0 rows in 3 of 4 tries), no temporary file left; a rerun completes."""
+    (before: a complete-looking parquet of 0 rows in 3 of 4 tries), no temporary file left; a rerun completes.
+    """
     original = pd.DataFrame.to_parquet
 
     def interrupted(self, path, *args, **kwargs):
@@ -202,9 +204,51 @@ def test_an_interrupted_final_write_leaves_no_results_file_and_no_temporary(smal
 
 def test_axis_values_keep_their_types(small_sweep, tmp_path):
     """A float axis is a float column (before: the string '1e-05', so df[df[axis] == 1e-5] was empty), with the base
-    config's length unit beside it."""
+    config's length unit beside it.
+    """
     sweep(small_sweep, tmp_path / "out", serial=True)
     table = pd.read_parquet(tmp_path / "out" / "results.parquet")
     assert table["axis:potential.kp"].dtype.kind == "f" and table["axis:potential.threshold"].dtype.kind in "if"
     assert len(table[table["axis:potential.kp"] == 1e-5]) == 10  # 5 thresholds x 2 controllers
     assert set(table["units"]) == {"mm"}
+
+
+def test_the_family_redraws_exactly_the_scenes_no_controller_can_pass():
+    """Seed 0 of the shipped family: scene 5's first draw sends s1 through the Panda's shoulder (its centre 108.9 mm
+    from the shoulder capsule's centre, which no joint moves; radii 60 + 50 mm), so it is drawn again; the other 29
+    scenes are their first draws. Checked independently: at that time, 2,000 random configurations within the
+    limits all leave the shoulder capsule overlapping the sphere, by at least the stated overlap.
+    """
+    import numpy as np
+
+    from geoavoid.acm import random_configurations
+    from geoavoid.config import build_scenario, load_config
+    from geoavoid.scenarios import fixed_points, moving_spheres_family, unavoidable_contact
+
+    path = CONFIGS / "panda_moving_spheres.yaml"
+    scenario = build_scenario(load_config(path), path)
+    fixed = fixed_points(scenario.robot)
+    by_link = {}
+    for fp in fixed:
+        by_link.setdefault(fp.link, []).append(fp.point)
+    assert set(by_link) == {"link1", "link2"} and len(by_link["link1"]) == 21 and len(by_link["link2"]) == 1
+    np.testing.assert_allclose(by_link["link2"][0], [0, 0, 0.333], atol=1e-12)  # the shoulder
+    base = yaml.safe_load(path.read_text())
+    plain = moving_spheres_family(base, 30, 0, 0.15, (0.1, 0.3), 30.0)
+    screened = moving_spheres_family(base, 30, 0, 0.15, (0.1, 0.3), 30.0, fixed, 1.0, scenario.duration)
+    assert [r[:4] for r in screened.rejected] == [(5, 0, "s1", "link2")]
+    _, _, _, _, t, overlap = screened.rejected[0]
+    assert abs(t - 3.165) < 0.01 and 0.5e-3 < overlap < 2e-3
+    assert [r for i, r in enumerate(plain.runs) if i != 5] == [r for i, r in enumerate(screened.runs) if i != 5]
+    assert screened.runs[5] != plain.runs[5] and plain.rejected == []
+    drawn = plain.runs[5]
+    centre = np.array(drawn["obstacles[1].center"]) + t * np.array(drawn["obstacles[1].motion.velocity"])
+    link = scenario.robot.link_names.index("link2")
+    gaps = []
+    for q in random_configurations(scenario.robot, 2000, seed=1):
+        state = scenario.robot.kinematics(q)
+        a, b = state.segment_start[link], state.segment_end[link]
+        d = np.linalg.norm(centre - (a + np.clip((centre - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1) * (b - a)))
+        gaps.append(d - 0.06 - 0.05)
+    assert max(gaps) < 0 and max(gaps) <= -overlap + 1e-9
+    assert unavoidable_contact(centre + [0, 0, 0.3], np.zeros(3), 0.05, 1.0, fixed) is None

@@ -31,7 +31,7 @@ import os
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -44,6 +44,9 @@ from .files import atomic_write, folder_lock, write_json, write_text
 from .output import begin_folder, finish_folder
 from .schema import Name, PositiveInt, StrictModel
 from .simulation import simulate
+
+if TYPE_CHECKING:
+    from .scenarios import Family
 
 logger = logging.getLogger(__name__)
 
@@ -89,7 +92,10 @@ class GeneratorConfig(StrictModel):
     (:func:`geoavoid.scenarios.moving_spheres_family`): each sphere with a
     ``motion.velocity`` gets its centre moved by up to ``jitter`` per axis,
     a speed in ``speed`` and a direction within ``cone_deg`` of its base
-    direction; the base's controllers run on each.
+    direction; the base's controllers run on each. With ``avoidable_only``
+    (the default), a draw in which a sphere certainly touches a link that no
+    joint moves (:func:`geoavoid.scenarios.unavoidable_contact`) is drawn
+    again, and the report lists it.
     """
 
     kind: Literal["soak", "moving_spheres"]
@@ -101,6 +107,7 @@ class GeneratorConfig(StrictModel):
     jitter: Annotated[float, Field(ge=0)] = 0.15  # [base length unit] per axis (moving_spheres)
     speed: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=2, max_length=2)] = [0.1, 0.3]  # [unit/s]
     cone_deg: Annotated[float, Field(ge=0, le=180)] = 30.0  # (moving_spheres)
+    avoidable_only: bool = True  # redraw scenes no controller can pass (moving_spheres)
 
     @model_validator(mode="after")
     def _speeds(self) -> GeneratorConfig:
@@ -245,13 +252,7 @@ def load_sweep(path: str | Path) -> tuple[SweepConfig, Path | None, dict, list[d
     base = read_yaml(base_path)
     validate(ExperimentConfig, base, base_path)
     if cfg.generator is not None:
-        from .scenarios import moving_spheres_family
-
-        g = cfg.generator
-        try:
-            runs = moving_spheres_family(base, g.scenarios, g.seed, g.jitter, tuple(g.speed), g.cone_deg)
-        except ValueError as err:
-            raise ConfigError(str(path), "generator", str(err)) from None
+        runs = family(cfg, path, base_path, base).runs
     else:
         runs = variations(cfg)
     for i, axis in enumerate(cfg.axes):
@@ -357,6 +358,25 @@ def run_batch(base: dict, base_path: str, verify: bool, runs: Sequence[tuple[int
                 row.update(status="error", error=f"{type(err).__name__}: {err}")
             rows.append(row)
     return rows
+
+
+def family(cfg: SweepConfig, path: str | Path, base_path: Path, base: dict) -> Family:
+    """The scenes of a ``moving_spheres`` generator (and the draws it rejected as unavoidable); deterministic."""
+    from .config import LENGTH_SCALE, ExperimentConfig
+    from .scenarios import fixed_points, moving_spheres_family
+
+    g = cfg.generator
+    assert g is not None and g.kind == "moving_spheres"
+    fixed, scale, duration = [], 1.0, 0.0
+    if g.avoidable_only:
+        experiment = validate(ExperimentConfig, base, base_path)
+        scenario = build_scenario(experiment, base_path)
+        fixed, scale, duration = fixed_points(scenario.robot), LENGTH_SCALE[experiment.units], scenario.duration
+    try:
+        return moving_spheres_family(base, g.scenarios, g.seed, g.jitter, tuple(g.speed), g.cone_deg, fixed, scale,
+                                     duration)  # fmt: skip
+    except ValueError as err:
+        raise ConfigError(str(path), "generator", str(err)) from None
 
 
 def _digest(path: str | Path, base_path: Path | None) -> str:
@@ -527,7 +547,10 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     written = [out_dir / "results.parquet", write_text(out_dir / "results.csv", table.to_csv(index=False)), state_path]
     from .sweep_report import write_report
 
-    written += write_report(cfg, table, out_dir)
+    rejected = []
+    if cfg.generator is not None and cfg.generator.kind == "moving_spheres" and base_path is not None:
+        rejected = family(cfg, path, base_path, base).rejected
+    written += write_report(cfg, table, out_dir, rejected)
     finish_folder(out_dir, written, SWEEP_FILES)
     return {"runs": len(runs), "rows": len(table), "batches": len(batches), "resumed_batches": done_before,
             "tasks_wall_s": tasks_wall}  # fmt: skip

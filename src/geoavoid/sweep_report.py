@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +42,12 @@ def _stat(f: Any, x: Any, *args: Any) -> float:
     return float(f(x, *args)) if len(x) else float("nan")
 
 
-def write_report(cfg: Any, table: Any, out_dir: Path) -> list[Path]:
-    """``report.md`` (per controller: runs, collision-free rate, distributions) and the figures; their paths."""
+def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] = ()) -> list[Path]:
+    """``report.md`` (per controller: runs, collision-free rate, distributions) and the figures; their paths.
+
+    ``rejected``: the draws a ``moving_spheres`` generator rejected as
+    unavoidable, (scene, draw, sphere, link, time [s], overlap [m]) each.
+    """
     ok = table[table["status"] != "error"]
     verified = "verified_penetrates" in table.columns
     gap_column = "verified_min_gap_m" if verified else "min_gap_m"
@@ -72,9 +77,9 @@ def write_report(cfg: Any, table: Any, out_dir: Path) -> list[Path]:
         success = ""
         if tolerance is not None:
             reached = group["final_ee_error_m"].astype(float) <= tolerance
-            success = f" {int((reached & ~contact).sum())} ({(reached & ~contact).mean():.2f}) |"
+            success = f" {int((reached & ~contact).sum())} ({(reached & ~contact).mean():.1%}) |"
         lines.append(
-            f"| {controller} | {len(group)} | {free} | {free / max(len(group), 1):.2f} | "
+            f"| {controller} | {len(group)} | {free} | {free / max(len(group), 1):.1%} | "
             f"{_stat(np.percentile, gap, 5):.1f} / {_stat(np.median, gap):.1f} | "
             f"{np.median(group['max_ee_error_m'].astype(float)) * 1e3:.2f} | "
             f"{np.median(group['max_qdot_norm_rad_s'].astype(float)):.2f} | "
@@ -87,6 +92,15 @@ def write_report(cfg: Any, table: Any, out_dir: Path) -> list[Path]:
     if tolerance is not None:
         lines += ["", f"Success: no contact in the run and the first task's final error within "
                       f"{tolerance * 1e3:g} mm."]
+    if generator is not None and generator.kind == "moving_spheres":
+        if generator.avoidable_only:
+            lines += ["", f"Unavoidable draws redrawn: {len(rejected)}" + (":" if rejected else " (every first draw "
+                      "was avoidable).")]  # fmt: skip
+            lines += [f"- scene {i} draw {k}: sphere `{sphere}` certainly touches `{link}` at t = {t:.3f} s (at "
+                      f"least {overlap * 1e3:.1f} mm of overlap: its centre passes a point of that capsule that no "
+                      "joint moves), drawn again" for i, k, sphere, link, t, overlap in rejected]  # fmt: skip
+        else:
+            lines += ["", "Every draw kept (avoidable_only: false): some scenes may be unavoidable for any controller."]
     errors = table[table["status"] == "error"]
     if len(errors):
         lines += ["", "## Errors", ""]
