@@ -7,7 +7,8 @@ import pinocchio as pin
 import pytest
 
 from geoavoid import DistanceRows, QPController, QPSettings, daqp_c, simulate
-from geoavoid.fused import FusedStep, eligible
+from geoavoid.step_paths import capabilities
+from geoavoid.fused import FusedStep
 
 daqp = pytest.importorskip("daqp")
 needs_c = pytest.mark.skipif(daqp_c.library() is None, reason="installed daqp is not in geoavoid.daqp_c.VERIFIED")
@@ -112,7 +113,7 @@ def test_an_unverified_daqp_keeps_the_qp_on_the_plain_path(paper_scenario, monke
     try:
         assert daqp_c.library() is None
         controller = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=rows))
-        assert not eligible(paper_scenario, controller)
+        assert not capabilities(paper_scenario, controller).compiled
         with pytest.raises(RuntimeError, match="VERIFIED"):
             daqp_c.DenseQP(7, 10)
         result = simulate(paper_scenario, controller)
@@ -122,7 +123,7 @@ def test_an_unverified_daqp_keeps_the_qp_on_the_plain_path(paper_scenario, monke
 
 
 def test_warm_started_daqp_is_not_fused(paper_scenario):
-    assert not eligible(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, warm_start=True)))
+    assert not capabilities(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, warm_start=True))).compiled
 
 
 @needs_c

@@ -101,7 +101,10 @@ def test_persistent_osqp_agrees_with_osqp_through_qpsolvers(request, fixture):
 
 
 def test_fused_kernel_is_used_where_it_applies(paper_scenario):
-    from geoavoid.fused import eligible
+    from geoavoid.step_paths import capabilities
+
+    def eligible(scenario, controller):
+        return capabilities(scenario, controller).compiled
     from geoavoid.geometry import Cylinder
     from geoavoid.scenario import Scenario
 
@@ -220,7 +223,10 @@ def test_fused_step_refuses_what_it_cannot_run(paper_scenario):
 
 def test_fused_step_says_why_it_does_not_apply(paper_scenario):
     from geoavoid import FusedStep
-    from geoavoid.fused import why_not
+    from geoavoid.step_paths import capabilities
+
+    def why_not(scenario, controller):
+        return capabilities(scenario, controller).reason
 
     cases = {
         QPController("qp", QPSettings(solver="osqp", k=1.0)): "uses solver 'osqp'; the fused QP runs daqp only",

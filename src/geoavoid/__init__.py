@@ -17,6 +17,7 @@ from ._version import __version__
 #: nothing and a name loads only the modules it needs (the figures, Dask and pandas only where used).
 _LAZY = {
     "Box": ".geometry",
+    "Capabilities": ".step_paths",
     "Capsule": ".geometry",
     "ConfigError": ".exceptions",
     "ControlContext": ".controllers.base",
@@ -48,6 +49,7 @@ _LAZY = {
     "Sphere": ".geometry",
     "StepResult": ".controllers.base",
     "build_controllers": ".config",
+    "capabilities": ".step_paths",
     "build_qp": ".controllers.qp",
     "build_scenario": ".config",
     "evaluate": ".simulation",
@@ -73,6 +75,7 @@ if TYPE_CHECKING:  # the names as type checkers and editors see them
     from .robot import DHRow, KinematicState, LinkSpec, Robot
     from .scenario import Scenario
     from .simulation import evaluate, simulate
+    from .step_paths import Capabilities, capabilities
     from .task import EndEffectorVelocityTask
 
 
@@ -92,6 +95,7 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "Box",
+    "Capabilities",
     "Capsule",
     "ConfigError",
     "ControlContext",
@@ -124,6 +128,7 @@ __all__ = [
     "StepResult",
     "__version__",
     "build_controllers",
+    "capabilities",
     "build_qp",
     "build_scenario",
     "evaluate",

@@ -28,14 +28,15 @@ from typing import NamedTuple
 import numpy as np
 
 from . import daqp_c
-from ._compiled import HAVE_NUMBA, njit
+from ._compiled import njit
 from .collision import evaluate_pairs
 from .controllers.base import Controller, FusedPlan
 from .controllers.linalg import damped_solve, sigma_min_of
-from .controllers.qp import compiled_box_and_weights, has_acceleration_limits
+from .controllers.qp import compiled_box_and_weights
 from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
 from .potential import potential_sum
 from .scenario import Scenario
+from .step_paths import HANDED_BACK, capabilities
 
 
 @njit
@@ -138,27 +139,6 @@ class FusedResult(NamedTuple):
     violated_rows: tuple[tuple[str, float], ...] = ()  # a solved QP meets every row
 
 
-def why_not(scenario: Scenario, controller: Controller) -> str:
-    """Why :class:`FusedStep` cannot run ``controller`` on ``scenario`` ("" when it can)."""
-    if not HAVE_NUMBA:
-        return "numba is not installed"
-    if scenario.stack is not None:
-        return "the fused step runs the one end-effector task of `task:`; this scenario has a task stack (`tasks:`)"
-    if scenario.robot.nq != scenario.robot.nv:
-        return f"the fused step needs nq == nv; this robot has nq = {scenario.robot.nq}, nv = {scenario.robot.nv}"
-    plan = controller.fused_plan()
-    if isinstance(plan, str):
-        return plan
-    if plan.kind == "qp" and has_acceleration_limits(scenario.robot.qddot_max):
-        return "the robot has acceleration limits; the fused QP has no acceleration box (the plain path runs it)"
-    return ""
-
-
-def eligible(scenario: Scenario, controller: Controller) -> bool:
-    """Whether :class:`FusedStep` can run ``controller`` on ``scenario`` (:func:`why_not` says why not)."""
-    return not why_not(scenario, controller)
-
-
 class FusedStep:
     """One closed-loop step of an eligible (scenario, controller), fused.
 
@@ -179,7 +159,8 @@ class FusedStep:
     def __init__(
         self, scenario: Scenario, controller: Controller, p0: np.ndarray | None = None, R0: np.ndarray | None = None
     ) -> None:
-        reason = why_not(scenario, controller)
+        stack = "the fused step runs the one end-effector task of `task:`; this scenario has a task stack (`tasks:`)"
+        reason = stack if scenario.stack is not None else capabilities(scenario, controller).reason
         if reason:
             raise ValueError(f"{controller.name}: the fused step does not apply on {scenario.name}: {reason}")
         plan = controller.fused_plan()
@@ -189,6 +170,7 @@ class FusedStep:
             kin0 = robot.kinematics(scenario.q0)
             p0, R0 = kin0.ee_position, kin0.ee_rotation
         self.scenario, self.controller, self.plan = scenario, controller, plan
+        self.handed_back = ""  # why the last step returned None
         potential = scenario.potential
         n_pairs, nv = pairs.n_pairs, robot.nv
         # The gradients are read only within lambda (the potential) and within the
@@ -236,7 +218,7 @@ class FusedStep:
         scenario.pairs.obstacle_state(t)  # refreshes the buffers of self.scene in place
         P, JP, J, p_ee, R_ee = scenario.robot.kinematic_arrays(q, self._kinematics)
         task = scenario.task
-        assert task is not None  # why_not refuses a task stack
+        assert task is not None  # __init__ refuses a task stack
         if xdot is not None:
             error = None
             xdot = np.asarray(xdot, dtype=float)
@@ -254,6 +236,7 @@ class FusedStep:
             self.centre_grad, self.witness, self.ff,
         )  # fmt: skip
         if code:
+            self.handed_back = HANDED_BACK[int(code)]
             return None
         solve_time = time.perf_counter() - start
         return FusedResult(
@@ -272,8 +255,9 @@ class FusedStep:
         exitflag, iterations = self.qp.solve(m, ms)
         solve_time = time.perf_counter() - start
         x = self.qp.x.copy()
-        if exitflag <= 0 or not _all_finite(x):
-            return None  # the plain controller takes the step and applies its failure policy
+        if exitflag <= 0 or not _all_finite(x):  # the plain controller takes the step and applies its failure policy
+            self.handed_back = HANDED_BACK[1 if exitflag <= 0 else 3]
+            return None
         return FusedResult(
             x, self.gap.copy(), self.centre.copy(), H, error, p_ee, R_ee, sigma_min, "ok", build, solve_time,
             iterations, self._active_names(n_rows),

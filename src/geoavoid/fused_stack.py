@@ -36,12 +36,13 @@ from .controllers.base import ControlContext, Controller, FusedPlan
 from .controllers.cascade import cascade_on_daqp
 from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
-from .controllers.qp import LEVEL_EPS_PROX, compiled_box_and_weights, has_acceleration_limits
+from .controllers.qp import LEVEL_EPS_PROX, compiled_box_and_weights
 from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
 from .fused import _all_finite, _distances_and_potential
 from .potential import PotentialValue
 from .robot import KinematicState
 from .scenario import Scenario
+from .step_paths import HANDED_BACK, capabilities
 from .tasks.stack import MET_ABS, MET_REL
 
 
@@ -160,40 +161,22 @@ class FusedStackResult(NamedTuple):
     violated_rows: tuple[tuple[str, float], ...] = ()  # a solved QP meets every row
 
 
-def why_not_stack(scenario: Scenario, controller: Controller) -> str:
-    """Why :meth:`FusedStackStep.step` cannot run ``controller`` on ``scenario`` ("" when it can).
-
-    Where it cannot, :meth:`FusedStackStep.context` still serves any controller
-    on a stack scenario (with numba).
-    """
-    if not HAVE_NUMBA:
-        return "numba is not installed"
-    if scenario.stack is None:
-        return "the scenario has the one-task shorthand (task:); geoavoid.fused runs it"
-    plan = controller.fused_plan(stack=True)
-    if isinstance(plan, str):
-        return plan
-    if plan.kind == "qp" and has_acceleration_limits(scenario.robot.qddot_max):
-        return "the robot has acceleration limits; the fused cascade has no acceleration box (the plain path runs it)"
-    if plan.kind == "qp" and monotonic_clock() is None:
-        return "this platform's C library has no clock_gettime to time the cascade's solves from compiled code"
-    return ""
-
-
 class FusedStackStep:
     """One closed-loop step of a task stack (min-norm, gradient projection or the QP cascade on daqp), fused.
 
     Raises:
-        ValueError: With the reason, if it does not apply (:func:`why_not_stack`).
+        ValueError: With the reason, if it does not apply (:func:`~geoavoid.step_paths.capabilities`).
         ModelError: If a QP weight vector does not have one entry per joint.
     """
 
     def __init__(self, scenario: Scenario, controller: Controller) -> None:
         if not HAVE_NUMBA or scenario.stack is None:
-            raise ValueError(f"{controller.name}: the fused stack step does not apply on {scenario.name}: "
-                             f"{why_not_stack(scenario, controller)}")  # fmt: skip
+            reason = ("numba is not installed" if not HAVE_NUMBA else "the scenario has the one-task shorthand "
+                      "(task:); geoavoid.fused runs it")  # fmt: skip
+            raise ValueError(f"{controller.name}: the fused stack step does not apply on {scenario.name}: {reason}")
         plan = controller.fused_plan(stack=True)
-        self.fused = not why_not_stack(scenario, controller)  # step() applies; else only context()
+        self.fused = capabilities(scenario, controller).compiled  # step() applies; else only context()
+        self.handed_back = ""  # why the last step returned None
         robot, pairs, potential = scenario.robot, scenario.pairs, scenario.potential
         self.scenario, self.stack, self.controller = scenario, scenario.stack, controller
         cutoff = potential.threshold  # gradients only where they are read (see geoavoid.fused)
@@ -266,6 +249,7 @@ class FusedStackStep:
         )  # fmt: skip
         solve_time = time.perf_counter() - start
         if code:
+            self.handed_back = HANDED_BACK[int(code)]
             return None
         back = self._to_config_order
         return FusedStackResult(qdot, self.gap.copy(), self.centre.copy(), H, sigma, residual[back], linear[back],
@@ -289,6 +273,7 @@ class FusedStackStep:
         )  # fmt: skip
         elapsed = time.perf_counter() - start
         if code:
+            self.handed_back = HANDED_BACK[int(code)]
             return None
         solve_time = float(times.sum())
         back = self._to_config_order

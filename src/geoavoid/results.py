@@ -55,6 +55,8 @@ class SimulationResult:
         active_pairs: The pairs of those rows, ``";"``-joined, shape (N,).
         slack_norm: Norm of the task slack, shape (N,).
         reason: Why the sample's first QP solve failed ("" when it did not), shape (N,).
+        python_reason: Why the sample's step ran on the Python path ("" when it
+            ran compiled), shape (N,) (:mod:`geoavoid.step_paths`).
         wall_time: Wall time of the loop [s], without the first untimed step
             (``compile_time``) and without progress reporting.
         compile_time: Time of that first untimed step [s]: numba compiling or
@@ -120,6 +122,7 @@ class SimulationResult:
     level_met: np.ndarray | None = None
     violated_rows: np.ndarray | None = None
     worst_row_violation: np.ndarray | None = None
+    python_reason: np.ndarray | None = None
     velocity_names: tuple[str, ...] = ()
     qdot_max: np.ndarray | None = None
     qddot_max: np.ndarray | None = None
@@ -229,11 +232,18 @@ class SimulationResult:
             "status_counts": dict(counts),
             "fallback_counts": dict(fallbacks),
             "failure_reasons": dict(Counter(str(r) for r in self.reason if r)),
+            "step_path": self.step_path_summary(),
             "iterations": self._iterations(),
             "row_violations": self.row_violation_summary(),
             "pairs": {name: self.pair_summary(j) for j, name in enumerate(self.pair_names)},
             **({"tasks": self.task_summary(), "levels": self.level_summary()} if self.task_names else {}),
         }
+
+    def step_path_summary(self) -> dict[str, Any]:
+        """How many samples ran compiled and how many on the Python path, with each reason's count."""
+        reasons = Counter(str(r) for r in (self.python_reason if self.python_reason is not None else ()) if r)
+        python = sum(reasons.values())
+        return {"compiled_samples": len(self.t) - python, "python_samples": python, "python_reasons": dict(reasons)}
 
     def row_violations(self) -> dict[str, dict[str, Any]]:
         """Per pair whose row was not met: samples, the largest violation [m/s] and when, worst pair first."""
@@ -360,6 +370,7 @@ class SimulationResult:
             "failure_reason",
             "worst_row_violation",
             "violated_rows",
+            "python_path",
         ]
         for name in self.moving_obstacles:
             header += [f"{name}_x", f"{name}_y", f"{name}_z"]
@@ -389,6 +400,7 @@ class SimulationResult:
                 str(self.reason[k]),
                 f"{self.worst_row_violation[k]:.12g}" if self.worst_row_violation is not None else "0",
                 str(self.violated_rows[k]) if self.violated_rows is not None else "",
+                str(self.python_reason[k]) if self.python_reason is not None else "",
             ]
             if self.obstacle_position is not None:
                 row += [f"{v:.12g}" for v in self.obstacle_position[k].ravel()]
@@ -441,6 +453,7 @@ class StepLog:
         self.reason = np.full(n, "", dtype=object)
         self.violated_rows = np.full(n, "", dtype=object)
         self.worst_row_violation = np.zeros(n)
+        self.python_reason = np.full(n, "", dtype=object)
         self._deferred: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
     def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray | None, result: StepResult) -> None:
@@ -559,6 +572,7 @@ class StepLog:
             reason=self.reason,
             violated_rows=self.violated_rows,
             worst_row_violation=self.worst_row_violation,
+            python_reason=self.python_reason,
             wall_time=wall_time,
             stopped=stopped,
             task_names=self.task_names,

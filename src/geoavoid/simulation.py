@@ -21,10 +21,11 @@ from ._compiled import HAVE_NUMBA
 from .controllers.base import ControlContext, Controller, StepResult
 from .controllers.qp import has_acceleration_limits
 from .exceptions import NoSolutionFound
-from .fused import FusedResult, FusedStep, eligible
+from .fused import FusedResult, FusedStep
 from .fused_stack import FusedStackResult, FusedStackStep
 from .results import SimulationResult, StepLog
 from .scenario import Scenario
+from .step_paths import capabilities
 
 logger = logging.getLogger(__name__)
 
@@ -132,9 +133,12 @@ def simulate(
         stack.start(robot, q)
     kin0 = robot.kinematics(q)
     p0, R0 = kin0.ee_position.copy(), kin0.ee_rotation.copy()
-    fused = FusedStep(scenario, controller, p0, R0) if fast and eligible(scenario, controller) else None
+    plan = capabilities(scenario, controller) if fast else None
+    fused = FusedStep(scenario, controller, p0, R0) if plan and plan.compiled and stack is None else None
     stack_step = FusedStackStep(scenario, controller) if fast and stack is not None and HAVE_NUMBA else None
     fused_stack = stack_step if stack_step is not None and stack_step.fused else None
+    compiled = fused or fused_stack
+    python_reason = "fast=False: the Python path throughout" if plan is None else plan.reason
     context = stack_step.context if stack_step is not None else None  # a stack's QP: the compiled context
     # One untimed first step: numba compiles (or loads from its cache) the kernels
     # here, not inside the first controller's timed loop.
@@ -166,6 +170,7 @@ def simulate(
             ee_pose = (step.ee_position, step.ee_rotation)
             log.record_values(k, t, q, step.gap, step.centre, step.H, step.error, step, ee_pose)
         else:  # the plain path, also for any step the fused kernel hands back
+            log.python_reason[k] = compiled.handed_back if compiled is not None else python_reason
             if context is not None:
                 ctx, error = context(q, t, k), None
             else:
