@@ -192,7 +192,7 @@ def pink_steps_factory(scenario: Scenario, n_pairs: int):
     hands = [FrameTask(left.frame, position_cost=1.0, orientation_cost=1.0),
              FrameTask(right.frame, position_cost=1.0, orientation_cost=0.0)]  # fmt: skip
     cost = np.zeros(robot.nv)
-    cost[posture._rows] = 1e-2
+    cost[posture.velocity_rows] = 1e-2
     posture_task = PostureTask(cost=cost)
     barrier = SelfCollisionBarrier(n_collision_pairs=n_pairs, gain=1.0, d_min=0.01)
     limit = VelocityLimit(model)

@@ -220,7 +220,7 @@ class FusedStackStep:
         H, g = _distances_and_potential(P, JP, self.scene, *self._threshold, self.gap, self.centre, self.grad,
                                         self.centre_grad, self.witness, self.ff)  # fmt: skip
         per_pair = self.scene[5]
-        kin = KinematicState(q, p_ee, R_ee, J, P, JP, robot._start_index, robot._end_index)
+        kin = KinematicState(q, p_ee, R_ee, J, P, JP, robot.link_start_index, robot.link_end_index)
         pairs = PairDistances(self.gap, self.grad, self.centre, self.centre_grad, None, self.ff)  # type: ignore[arg-type]
         potential = PotentialValue(float(H), g, per_pair, per_pair > 0)
         return ControlContext(

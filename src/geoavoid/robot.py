@@ -498,6 +498,24 @@ class Robot:
         return tuple(self._point_ids)
 
     @property
+    def link_start_index(self) -> np.ndarray:
+        """Index (L,) in ``KinematicState.points`` of each link's start (not to be written)."""
+        return self._start_index
+
+    @property
+    def link_end_index(self) -> np.ndarray:
+        """Index (L,) in ``KinematicState.points`` of each link's end (not to be written)."""
+        return self._end_index
+
+    @property
+    def one_dof_config_index(self) -> np.ndarray:
+        """For each velocity coordinate (nv,), the configuration index of its one-dof joint.
+
+        -1 for the coordinates of multi-dof joints (planar and free-flyer bases), which have no position box.
+        """
+        return self._box_q
+
+    @property
     def link_point_index(self) -> np.ndarray:
         """Indices (L, 2) int64 of each link's start and end in ``KinematicState.points``."""
         return np.column_stack([self._start_index, self._end_index]).astype(np.int64).reshape(-1, 2)

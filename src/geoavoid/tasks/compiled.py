@@ -29,15 +29,15 @@ def pack_pose(task) -> np.ndarray:  # noqa: ANN001 - a FrameTask (or Position-, 
     """A pose task's parameters as one row: p0, v, amplitude, f, target p, R0, omega, target R, K."""
     row = np.zeros(WIDTH)
     tr = task.trajectory
-    row[1:4] = task._p0
+    row[1:4] = task.start_position
     row[4:7] = tr.velocity[:3]
     if tr.amplitude is not None:
         row[7:10], row[10], row[11] = tr.amplitude, tr.frequency, 1.0
     if tr.target is not None:
         row[12:15], row[15] = tr.target, 1.0
-    row[16:25] = np.asarray(task._R0).ravel()
+    row[16:25] = np.asarray(task.start_rotation).ravel()
     row[25:28] = task.angular_velocity
-    row[28] = float(task._rotating)
+    row[28] = float(task.rotating)
     if task.target_rotation is not None:
         row[29:38], row[38] = np.asarray(task.target_rotation).ravel(), 1.0
     row[39] = task.feedback_gain

@@ -69,6 +69,21 @@ class FrameTask(Task):
         self._p0 = placement.translation.copy()
         self._R0 = placement.rotation.copy()
 
+    @property
+    def start_position(self) -> np.ndarray:
+        """:math:`p_0` [m]: the frame's position at the start (after :meth:`start`)."""
+        return self._p0
+
+    @property
+    def start_rotation(self) -> np.ndarray:
+        """:math:`R_0`: the frame's rotation at the start (after :meth:`start`)."""
+        return self._R0
+
+    @property
+    def rotating(self) -> bool:
+        """Whether the desired rotation turns (a nonzero ``angular_velocity``)."""
+        return self._rotating
+
     def desired_pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired position [m] and rotation at ``t`` [s]."""
         return self.trajectory.position(t, self._p0), self._desired_rotation(t)

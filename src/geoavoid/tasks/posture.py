@@ -47,6 +47,16 @@ class PostureTask(Task):
         self._q_ref = np.zeros(0)
 
     @property
+    def velocity_rows(self) -> np.ndarray:
+        """The velocity coordinates the task holds (known after :meth:`start`)."""
+        return self._rows
+
+    @property
+    def q_reference(self) -> np.ndarray:
+        """The target configuration :math:`q^*` [rad], shape (nq,) (known after :meth:`start`)."""
+        return self._q_ref
+
+    @property
     def dim(self) -> int:
         """Number of selected velocity coordinates (known after :meth:`start`)."""
         return len(self._rows)

@@ -150,8 +150,8 @@ class TaskStack:
             task = self.tasks[i]
             if isinstance(task, FrameTask):
                 pose.append((n, i))
-            elif isinstance(task, PostureTask) and np.all(robot._box_q[task._rows] >= 0):  # one-dof joints only
-                posture.append((n, i))
+            elif isinstance(task, PostureTask) and np.all(robot.one_dof_config_index[task.velocity_rows] >= 0):
+                posture.append((n, i))  # one-dof joints only
             else:
                 other.append((n, i))
         self._other = [(i, int(self.task_rows[n]), int(self.task_rows[n + 1])) for n, i in other]
@@ -176,10 +176,10 @@ class TaskStack:
         for n, i in posture:
             held = self.tasks[i]
             assert isinstance(held, PostureTask)
-            for r, v in enumerate(held._rows):
-                iq = int(robot._box_q[v])
+            for r, v in enumerate(held.velocity_rows):
+                iq = int(robot.one_dof_config_index[v])
                 table.append((int(self.task_rows[n]) + r, iq, int(v)))
-                values.append((float(held._q_ref[iq]), held.feedback_gain))
+                values.append((float(held.q_reference[iq]), held.feedback_gain))
         self._posture = np.array(table, dtype=np.int64).reshape(-1, 3)
         self._posture_values = np.array(values, dtype=float).reshape(-1, 2)
         self._compiled = bool(T or len(table))
