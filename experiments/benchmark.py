@@ -366,6 +366,27 @@ def peer_rounds(scenario: Scenario, steps: int, warmup: int, rounds: int = 8) ->
     return {"pink": stats(pink_times), "qp_rows_daqp/fused": stats(qp_times)}
 
 
+def with_many_spheres(scenario: Scenario, n: int, rng: np.random.Generator, margin: float) -> Scenario:
+    """As :func:`with_spheres`, the candidates checked in one batch (10,000 spheres in seconds), broad phase on."""
+    kin = scenario.robot.kinematics(scenario.q0)
+    spheres = [scenario.obstacles[0]]
+    links = len(scenario.robot.links)
+    while len(spheres) < n:
+        direction = rng.normal(size=(n, 3))
+        direction /= np.linalg.norm(direction, axis=1)[:, None]
+        centres, radii = direction * rng.uniform(0.3, 1.5, (n, 1)), rng.uniform(0.02, 0.1, n)
+        batch = tuple(Sphere(f"c{i}", c, r) for i, (c, r) in enumerate(zip(centres, radii, strict=True)))
+        trial = Scenario("trial", scenario.robot, batch, scenario.q0, scenario.task,
+                         replace(scenario.potential, weights=np.ones(links * n)), scenario.dt, 1.0)  # fmt: skip
+        far = trial.pairs.evaluate(kin).gap.reshape(links, n).min(axis=0) > ROWS.influence_distance
+        for c, r in zip(centres[far], radii[far], strict=True):
+            if len(spheres) < n:
+                spheres.append(Sphere(f"s{len(spheres)}", c, float(r)))
+    return Scenario(f"{n}_spheres_broad_phase", scenario.robot, tuple(spheres), scenario.q0, scenario.task,
+                    replace(scenario.potential, weights=np.ones(links * n)), scenario.dt, scenario.duration,
+                    broad_phase_margin=margin)  # fmt: skip
+
+
 def with_spheres(scenario: Scenario, n: int, rng: np.random.Generator) -> Scenario:
     """The scenario with ``n`` spheres: the paper's, plus n - 1 spread 0.3-1.5 m around.
 
@@ -593,6 +614,10 @@ def run(quick: bool, quiet: bool = False) -> dict:
 
     rng = np.random.default_rng(1)
     cases = {f"spheres_{n}": with_spheres(paper, n, rng) for n in (1, 10, 100, 1000)}
+    # The broad phase (margin: the largest distance either controller reads, lambda or the rows' influence).
+    margin = max(paper.potential.threshold, ROWS.influence_distance)
+    for n in (1000, 10000):
+        cases[f"spheres_{n}_broad_phase"] = with_many_spheres(paper, n, np.random.default_rng(n), margin)
     cases["boxes_10_floor"] = with_boxes_and_floor(paper, 10, rng)
     cases["all_shapes"] = load_scenario(ROOT / "configs" / "all_shapes.yaml")
     self_scene = self_collision_scenario(paper)
@@ -608,6 +633,7 @@ def run(quick: bool, quiet: bool = False) -> dict:
     phase("scaling next")
     scaled = scaling_rounds(cases, steps // 2, warmup)
     out["scaling_obstacles"] = {str(n): scaled[f"spheres_{n}"] for n in (1, 10, 100, 1000)}
+    out["scaling_obstacles_broad_phase"] = {str(n): scaled[f"spheres_{n}_broad_phase"] for n in (1000, 10000)}
     out["shape_scenes"] = {
         name: {"pairs": cases[name].pairs.n_pairs, "self_pairs": len(cases[name].self_pairs), **scaled[name]}
         for name in ("boxes_10_floor", "all_shapes", "panda_self_collision")
@@ -646,6 +672,9 @@ def run(quick: bool, quiet: bool = False) -> dict:
         / scaling["1"]["gradient_projection"]["median_us"],
         "obstacles_1000_over_1_qp": scaling["1000"]["qp_rows_daqp"]["median_us"]
         / scaling["1"]["qp_rows_daqp"]["median_us"],
+        **{f"obstacles_{n}_over_1_{short}_broad_phase": out["scaling_obstacles_broad_phase"][n][label]["median_us"]
+           / scaling["1"][label]["median_us"]
+           for n in ("1000", "10000") for short, label in (("gp", "gradient_projection"), ("qp", "qp_rows_daqp"))},
         "gradient_projection_over_calls_only_floor": gp
         / (out["floor"]["pinocchio_calls_only"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]),
         "qp_over_calls_only_floor": qp
@@ -768,6 +797,9 @@ def markdown(r: dict) -> str:
     ]
     for n, v in r["scaling_obstacles"].items():
         lines.append(f"| {n} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |")
+    for n, v in r.get("scaling_obstacles_broad_phase", {}).items():
+        lines.append(f"| {n}, broad phase | {v['gradient_projection']['median_us']:.1f} | "
+                     f"{v['qp_rows_daqp']['median_us']:.1f} |")  # fmt: skip
     if r.get("shape_scenes"):
         lines += [
             "",

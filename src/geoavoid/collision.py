@@ -82,8 +82,8 @@ def _point(P, i):  # noqa: ANN001, ANN202 - compiled
 
 
 @njit
-def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # noqa: ANN001, ANN201
-                   gap, centre, grad, centre_grad, witness, ff):  # fmt: skip  # compiled
+def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # noqa: ANN001, ANN201 - compiled
+                   gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts):  # fmt: skip
     """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
 
     ``body_params`` (O + S, 16) holds B's packed row of every pair (the
@@ -96,10 +96,21 @@ def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # 
     ``gap <= cutoff`` [m] (left as it was elsewhere): a step that reads
     gradients and rates only there (the potential within lambda, rows within
     the influence distance; gap <= centre always) passes the largest of those
-    and skips the far pairs' Jacobian products. The distances are exact for
-    every pair. Points and packed rows reach the shape routines as tuples:
+    and skips the far pairs' Jacobian products. Points and packed rows reach the shape routines as tuples:
     array views there would cost a reference count each (about 40 ns per
     pair, measured).
+
+    The broad phase: with a finite ``margin`` [m], a pair whose bounding balls
+    (``pair_links`` (P, 2): A's link and B's, -1 for an obstacle, whose ball
+    is its column of ``body_bound`` (4, O + S): centre [m], radius [m]; a link's
+    ball is around its segment's middle, half its length plus its radius) are
+    more than ``margin`` apart is *culled*: its exact distance is not
+    computed, ``gap`` holds the lower bound ``|m_A - m_B| - R_A - R_B`` and
+    ``centre`` that bound plus the radii (both below the true values, both
+    above ``margin``). Every pair within ``margin`` is exact, so with
+    ``margin`` at least the largest distance a step reads, nothing a step
+    reads changes. ``counts[0]``: the pairs computed exactly. With an
+    infinite margin every distance is exact.
     """
     q = body_params
     p = table.shape[0] - 1
@@ -110,19 +121,89 @@ def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # 
             q[o, 3 + x] = P[m, x]
         q[o, 6] = radius[p, 1]
         p -= 1
-    near = np.empty(table.shape[0], dtype=np.int64)
+    n_pairs = table.shape[0]
+    todo = np.empty(n_pairs, dtype=np.int64)  # the pairs whose exact distance is computed
+    if margin < np.inf:
+        n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo)
+    else:
+        n_todo = n_pairs
+        for k in range(n_pairs):
+            todo[k] = k
+    near = np.empty(n_todo, dtype=np.int64)
     n_near = 0
-    for p in range(table.shape[0]):  # every distance; the loop stays small
+    for k in range(n_todo):  # every exact distance; the loop stays small
+        p = todo[k]
         g, c = _pair(p, P, table, radius, q)[2:10:7]
         gap[p], centre[p] = g, c
         if g <= cutoff:
             near[n_near] = p
             n_near += 1
+    n_exact = n_todo
+    counts[0] = n_exact
     for n in range(n_near):  # the near pairs again (the same call, the same numbers), with all the rest
         p = near[n]
         t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q)
         _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity,
                    grad, centre_grad, witness, ff)  # fmt: skip
+
+
+@njit
+def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre, todo):  # noqa: ANN001, ANN202
+    """The broad phase of :func:`evaluate_pairs`: bounds for the culled pairs, the others' indices in ``todo``.
+
+    The environment pairs are link-major (pair ``n O + o`` is link n against
+    obstacle o), so each link's ball meets the obstacles' balls in one tight
+    loop; the self pairs follow, one by one. Returns how many pairs are left.
+    """
+    n_pairs = table.shape[0]
+    n_env = n_pairs - n_self
+    n_obs = body_bound.shape[1] - n_self
+    step = max(n_obs, 1)
+    firsts = np.concatenate((np.arange(0, n_env, step), np.arange(n_env, n_pairs)))  # a row of every link
+    n_links = 0
+    for p in firsts:
+        n_links = max(n_links, pair_links[p, 0] + 1, pair_links[p, 1] + 1)
+    links = np.full((n_links, 4), np.nan)
+    for p in firsts:  # each link's ball (centre, half length + radius)
+        for side in range(2):
+            n = pair_links[p, side]
+            if n >= 0 and np.isnan(links[n, 3]):
+                i, j = table[p, 1 + 2 * side], table[p, 2 + 2 * side]
+                h2 = 0.0
+                for x in range(3):
+                    links[n, x] = 0.5 * (P[i, x] + P[j, x])
+                    h2 += (P[j, x] - P[i, x]) ** 2
+                links[n, 3] = 0.5 * np.sqrt(h2) + radius[p, side]
+    k = 0
+    bx, by, bz, rb = body_bound[0], body_bound[1], body_bound[2], body_bound[3]
+    culled = np.empty(n_obs, dtype=np.bool_)
+    for first in range(0, n_env, step):
+        n = pair_links[first, 0]
+        mx, my, mz, ra, r0 = links[n, 0], links[n, 1], links[n, 2], links[n, 3], radius[first, 0]
+        for o in range(n_obs):  # branch-free, so that it vectorizes
+            dx, dy, dz = bx[o] - mx, by[o] - my, bz[o] - mz
+            d2 = dx * dx + dy * dy + dz * dz
+            reach = ra + rb[o] + margin
+            culled[o] = d2 > reach * reach  # the balls more than margin apart (an infinite ball never is)
+            bound = np.sqrt(d2) - ra - rb[o]
+            gap[first + o] = bound
+            centre[first + o] = bound + r0
+        for o in range(n_obs):
+            if not culled[o]:
+                todo[k] = first + o
+                k += 1
+    for p in range(n_env, n_pairs):
+        a, b = pair_links[p, 0], pair_links[p, 1]
+        dx, dy, dz = links[b, 0] - links[a, 0], links[b, 1] - links[a, 1], links[b, 2] - links[a, 2]
+        d2 = dx * dx + dy * dy + dz * dz  # the other link's ball: its row of body_bound is not read
+        reach = links[a, 3] + links[b, 3] + margin
+        if d2 > reach * reach:
+            bound = np.sqrt(d2) - links[a, 3] - links[b, 3]
+            gap[p], centre[p] = bound, bound + radius[p, 0] + radius[p, 1]
+        else:
+            todo[k] = p
+            k += 1
+    return k
 
 
 @njit_inline
@@ -348,6 +429,16 @@ class PairModel:
         self.obstacle_velocity = self.body_velocity[:n_obs]
         self.moving = tuple(o for o, ob in enumerate(self.obstacles) if ob.motion.moving)
         self._slots = [registry.shape(ob.kind).POINT_SLOTS for ob in self.obstacles]
+        self._bounding = [registry.shape(ob.kind).bounding_sphere for ob in self.obstacles]
+        #: The broad phase (:func:`evaluate_pairs`): A's link and B's (-1 for an obstacle) per pair, the
+        #: obstacles' bounding balls (4, O + S) [m], refreshed with them, and the margin [m] (inf: off).
+        self.pair_links = np.column_stack([self.link_index, self.other_link]).astype(np.int64).reshape(-1, 2)
+        self.body_bound = np.zeros((4, n_obs + n_self))  # columns: x, y, z, R (contiguous rows vectorize)
+        for o in range(n_obs):
+            self.body_bound[:, o] = self._bounding[o](self.base_params[o])
+        self.margin = np.inf
+        #: How many pairs the last evaluation computed exactly (the others were culled).
+        self.exact_count = np.zeros(1, dtype=np.int64)
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
 
     @property
@@ -385,12 +476,21 @@ class PairModel:
             params, velocity = self.params_at(t)
             self.obstacle_params[:] = params
             self.obstacle_velocity[:] = velocity
+            for o in self.moving:
+                self.body_bound[:, o] = self._bounding[o](params[o])
         return self.obstacle_params, self.obstacle_velocity
 
     def buffers(self, nv: int) -> tuple[np.ndarray, ...]:
-        """Fresh output arrays of :func:`evaluate_pairs` (gap, centre, grad, centre_grad, witness, ff) for nv joints."""
+        """Fresh output arrays of :func:`evaluate_pairs` (gap, centre, grad, centre_grad, witness, ff) for nv joints.
+
+        Zeros: a culled pair (broad phase) keeps zero gradients, witness and rate.
+        """
         P = self.n_pairs
-        return np.empty(P), np.empty(P), np.empty((P, nv)), np.empty((P, nv)), np.empty((P, 8)), np.empty(P)
+        return np.zeros(P), np.zeros(P), np.zeros((P, nv)), np.zeros((P, nv)), np.zeros((P, 8)), np.zeros(P)
+
+    def culling(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """The broad phase's arguments of :func:`evaluate_pairs`: pair links, bounding balls, margin, counts."""
+        return self.pair_links, self.body_bound, float(self.margin), self.exact_count
 
     def evaluate(self, kin: KinematicState, t: float = 0.0) -> PairDistances:
         """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s]."""
@@ -398,7 +498,7 @@ class PairModel:
         gap, centre, grad, centre_grad, witness, ff = self.buffers(kin.J.shape[1])
         if self.n_pairs:
             evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, self.body_params, self.body_velocity,
-                           np.inf, gap, centre, grad, centre_grad, witness, ff)  # fmt: skip
+                           np.inf, gap, centre, grad, centre_grad, witness, ff, *self.culling())  # fmt: skip
         t_a, n = witness[:, 0], witness[:, 5:8]
         a = kin.points[self.table[:, A_START]]
         b = kin.points[self.table[:, A_END]]

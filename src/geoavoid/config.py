@@ -338,6 +338,18 @@ class PotentialConfig(_Model):
     threshold_on: Literal["gap", "centre"] = "gap"
 
 
+class BroadPhaseConfig(_Model):
+    """Cull far pairs: ``margin`` [length], or ``auto``, the largest distance a step reads.
+
+    A pair whose bounding balls are farther apart than the margin records a
+    lower bound of its gap instead of the exact value; every pair within it
+    is exact. The margin must be at least lambda and every controller's
+    ``influence_distance``, so that nothing a step reads changes.
+    """
+
+    margin: Union[Positive, Literal["auto"]] = "auto"
+
+
 # ---------------------------------------------------------------- controllers
 
 
@@ -457,6 +469,7 @@ class ExperimentConfig(_Model):
     simulation: SimulationConfig | None = None  # the timing of a tasks: run
     potential: PotentialConfig
     controllers: Annotated[list[ControllerConfig], Field(min_length=1)]
+    broad_phase: BroadPhaseConfig | None = None  # cull far pairs (large scenes); off: every pair exact
 
     @model_validator(mode="after")
     def _task_or_tasks(self) -> ExperimentConfig:
@@ -1071,6 +1084,7 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
             duration=tc.duration,
             self_pairs=self_pairs,
             stack=stack,
+            broad_phase_margin=broad_phase_margin(cfg, path),
         )
     except UnknownFrame as err:
         keys = [f"tasks[{i}].frame" for i, t in enumerate(cfg.tasks or []) if getattr(t, "frame", None) == err.frame]
@@ -1079,6 +1093,32 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
         raise ConfigError(str(path), "tasks" if stack is not None else "task", str(err)) from err
     _check_run_size(scenario, len(cfg.controllers), path, f"{block}.dt")
     return scenario
+
+
+def broad_phase_margin(cfg: ExperimentConfig, path: str | Path) -> float:
+    """The broad phase's margin [m] of a config (inf without ``broad_phase``).
+
+    Raises:
+        ConfigError: At ``broad_phase.margin`` when it is below the largest
+            distance a step reads (lambda, every controller's influence distance).
+    """
+    if cfg.broad_phase is None:
+        return math.inf
+    scale = LENGTH_SCALE[cfg.units]
+    reads = {"potential.threshold": cfg.potential.threshold * scale}
+    for i, cc in enumerate(cfg.controllers):
+        if isinstance(cc, QPConfig) and cc.distance_rows.form != "none":
+            influence = cc.distance_rows.si(cfg.units).influence_distance
+            reads[f"controllers[{i}].distance_rows.influence_distance"] = influence
+    key, largest = max(reads.items(), key=lambda kv: kv[1])
+    margin = cfg.broad_phase.margin
+    if margin == "auto":
+        return largest
+    if margin * scale < largest:
+        raise ConfigError(str(path), "broad_phase.margin", f"expected at least {largest / scale:g} (the largest "
+                          f"distance a step reads, {key}), so that culling changes nothing a step reads; got "
+                          f"{margin:g}")  # fmt: skip
+    return margin * scale
 
 
 #: The most samples of one run, and the most memory its time series may take [bytes], before a run is refused.

@@ -184,7 +184,7 @@ class FusedStackStep:
         if settings is not None and settings.rows.form != "none":
             cutoff = max(cutoff, settings.rows.influence_distance)
         self.scene = (pairs.table, pairs.radius, pairs.body_params, pairs.body_velocity, potential.scaled_weights,
-                      np.empty(pairs.n_pairs), float(cutoff))  # fmt: skip
+                      np.empty(pairs.n_pairs), float(cutoff), *pairs.culling())  # fmt: skip
         self._threshold = (potential.threshold, potential.threshold_on == "centre")
         n_points = len(robot.point_frame_ids)
         self._kinematics = (np.empty((n_points, 3)), np.empty((n_points, 3, robot.nv)))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -57,6 +58,9 @@ class SimulationResult:
         reason: Why the sample's first QP solve failed ("" when it did not), shape (N,).
         python_reason: Why the sample's step ran on the Python path ("" when it
             ran compiled), shape (N,) (:mod:`geoavoid.step_paths`).
+        exact_pairs: How many pairs the sample computed exactly, shape (N,); the
+            others were culled by the broad phase and record a lower bound of
+            their gap, above ``broad_phase_margin`` [m] (inf: no broad phase).
         wall_time: Wall time of the loop [s], without the first untimed step
             (``compile_time``) and without progress reporting.
         compile_time: Time of that first untimed step [s]: numba compiling or
@@ -123,6 +127,8 @@ class SimulationResult:
     violated_rows: np.ndarray | None = None
     worst_row_violation: np.ndarray | None = None
     python_reason: np.ndarray | None = None
+    exact_pairs: np.ndarray | None = None
+    broad_phase_margin: float = math.inf
     velocity_names: tuple[str, ...] = ()
     qdot_max: np.ndarray | None = None
     qddot_max: np.ndarray | None = None
@@ -233,11 +239,20 @@ class SimulationResult:
             "fallback_counts": dict(fallbacks),
             "failure_reasons": dict(Counter(str(r) for r in self.reason if r)),
             "step_path": self.step_path_summary(),
+            **({"broad_phase": self.broad_phase_summary()} if math.isfinite(self.broad_phase_margin) else {}),
             "iterations": self._iterations(),
             "row_violations": self.row_violation_summary(),
             "pairs": {name: self.pair_summary(j) for j, name in enumerate(self.pair_names)},
             **({"tasks": self.task_summary(), "levels": self.level_summary()} if self.task_names else {}),
         }
+
+    def broad_phase_summary(self) -> dict[str, Any]:
+        """The margin [m], the pairs, and how many each sample computed exactly (median, min, max)."""
+        exact = self.exact_pairs if self.exact_pairs is not None and len(self.exact_pairs) else np.zeros(1)
+        return {"margin_m": self.broad_phase_margin, "pairs": len(self.pair_names),
+                "exact_pairs_median": float(np.median(exact)), "exact_pairs_min": int(exact.min()),
+                "exact_pairs_max": int(exact.max()),
+                "note": "a pair's recorded gap above margin_m is a lower bound (culled), below it exact"}  # fmt: skip
 
     def step_path_summary(self) -> dict[str, Any]:
         """How many samples ran compiled and how many on the Python path, with each reason's count."""
@@ -372,6 +387,9 @@ class SimulationResult:
             "violated_rows",
             "python_path",
         ]
+        culling = math.isfinite(self.broad_phase_margin) and self.exact_pairs is not None
+        if culling:
+            header.append("exact_pairs")
         for name in self.moving_obstacles:
             header += [f"{name}_x", f"{name}_y", f"{name}_z"]
         for name in self.task_names:
@@ -402,6 +420,8 @@ class SimulationResult:
                 str(self.violated_rows[k]) if self.violated_rows is not None else "",
                 str(self.python_reason[k]) if self.python_reason is not None else "",
             ]
+            if culling:
+                row.append(int(self.exact_pairs[k]))
             if self.obstacle_position is not None:
                 row += [f"{v:.12g}" for v in self.obstacle_position[k].ravel()]
             for j in range(len(self.task_names)):  # a task without linear (or angular) rows: an empty cell
@@ -454,6 +474,7 @@ class StepLog:
         self.violated_rows = np.full(n, "", dtype=object)
         self.worst_row_violation = np.zeros(n)
         self.python_reason = np.full(n, "", dtype=object)
+        self.exact_pairs = np.full(n, P, dtype=np.int64)
         self._deferred: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
     def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray | None, result: StepResult) -> None:
@@ -573,6 +594,7 @@ class StepLog:
             violated_rows=self.violated_rows,
             worst_row_violation=self.worst_row_violation,
             python_reason=self.python_reason,
+            exact_pairs=self.exact_pairs,
             wall_time=wall_time,
             stopped=stopped,
             task_names=self.task_names,

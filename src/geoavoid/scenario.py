@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +31,10 @@ class Scenario:
         duration: Simulated time [s].
         self_pairs: Link pairs ``(a, b)`` checked for self-collision.
         stack: The task stack (``tasks:``), or None with ``task``.
+        broad_phase_margin: Pairs whose bounding balls are farther apart than
+            this [m] are culled (:func:`~geoavoid.collision.evaluate_pairs`: a
+            lower bound of their gap is recorded); inf (the default) computes
+            every pair exactly.
         pairs: The collision pairs (links x obstacles, then the self pairs), derived.
 
     Raises:
@@ -47,6 +52,7 @@ class Scenario:
     duration: float
     self_pairs: tuple[tuple[str, str], ...] = ()
     stack: TaskStack | None = None
+    broad_phase_margin: float = math.inf
     pairs: PairModel = field(init=False)
 
     def __post_init__(self) -> None:
@@ -57,6 +63,10 @@ class Scenario:
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         object.__setattr__(self, "self_pairs", tuple(tuple(p) for p in self.self_pairs))
         pairs = PairModel(self.robot, self.obstacles, self.self_pairs)
+        if not (self.broad_phase_margin >= 0):
+            raise ModelError(f"scenario {self.name!r}: the broad phase margin must be >= 0 [m]; got "
+                             f"{self.broad_phase_margin!r}")  # fmt: skip
+        pairs.margin = float(self.broad_phase_margin)
         object.__setattr__(self, "pairs", pairs)
         if len(self.potential.weights) != pairs.n_pairs:
             raise ModelError(

@@ -188,6 +188,7 @@ def simulate(
                 logger.warning("%s: step %d: non-finite joint velocity; holding still", controller.name, k)
                 result = replace(result, qdot=np.zeros(robot.nv), status="nonfinite", fallback="hold")
             log.record(k, t, ctx, error, result)
+        log.exact_pairs[k] = scenario.pairs.exact_count[0]
         if k < n:
             q = pin.integrate(robot.model, q, result.qdot * scenario.dt)
         if progress is not None:
@@ -200,7 +201,8 @@ def simulate(
     wall = time.perf_counter() - start - progress_time
     run = replace(log.finish(scenario.name, controller.name, controller.mode, wall, stopped), compile_time=compile_time,
                   velocity_names=robot.velocity_names, qdot_max=robot.qdot_max.copy(),
-                  qddot_max=robot.qddot_max.copy(), dt=scenario.dt)  # fmt: skip
+                  qddot_max=robot.qddot_max.copy(), dt=scenario.dt,
+                  broad_phase_margin=scenario.pairs.margin)  # fmt: skip
     moving = scenario.pairs.moving
     if not moving:
         return run

@@ -14,7 +14,9 @@ recorded configurations :math:`q_k` of each controller, and
   :math:`q_k \oplus s\, \dot q_k \Delta t`, ``pinocchio.interpolate``);
 * compares coal's gaps at the samples with the recorded ones (the largest
   disagreement, separated samples apart from penetrating ones, whose depth
-  coal computes with EPA);
+  coal computes with EPA; with a broad phase, a recorded gap above its margin
+  is a lower bound, and counts as a disagreement only by how much it exceeds
+  coal's);
 * recovers the joint velocities from the trajectory,
   :math:`\dot q_k = (q_{k+1} \ominus q_k) / \Delta t`, and their changes, and
   sets the per-joint peaks against the robot's speed and acceleration limits.
@@ -165,10 +167,15 @@ def verify_trajectory(scenario: Any, t: np.ndarray, q: np.ndarray, recorded: np.
         entry: dict[str, Any] = {"min_gap_m": float(best[p]), "t_min": float(best_t[p]),
                                  "min_gap_at_samples_m": float(at_samples[:, p].min()) if len(t) else None}  # fmt: skip
         if recorded is not None:
+            # Above the broad phase's margin a recorded gap is a lower bound (a culled pair): it must not exceed coal's.
+            bound = recorded[:, p] > scenario.pairs.margin
             diff = np.abs(at_samples[:, p] - recorded[:, p])
+            diff[bound] = np.maximum(recorded[bound, p] - at_samples[bound, p], 0.0)
             separated = at_samples[:, p] > 0
             entry["max_disagreement_separated_m"] = float(diff[separated].max()) if separated.any() else None
             entry["max_disagreement_penetrating_m"] = float(diff[~separated].max()) if (~separated).any() else None
+            if np.isfinite(scenario.pairs.margin):
+                entry["lower_bound_samples"] = int(bound.sum())
         pairs[name] = entry
     worst = int(np.argmin(best)) if len(names) else -1
     out: dict[str, Any] = {

@@ -211,3 +211,8 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
 #: The registry reads these two names of every shape module.
 OBSTACLE = Box
 CONFIG = BoxConfig
+
+
+def bounding_sphere(prm: np.ndarray) -> tuple[float, float, float, float]:
+    """(centre [m], radius [m]) of a ball holding the box: around its centre, to its corners."""
+    return float(prm[0]), float(prm[1]), float(prm[2]), float(np.linalg.norm(prm[12:15]))

@@ -136,3 +136,10 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
 #: The registry reads these two names of every shape module.
 OBSTACLE = Capsule
 CONFIG = CapsuleConfig
+
+
+def bounding_sphere(prm: np.ndarray) -> tuple[float, float, float, float]:
+    """(centre [m], radius [m]) of a ball holding the capsule: around the axis' middle, half its length plus r."""
+    a, b = np.asarray(prm[0:3], dtype=float), np.asarray(prm[3:6], dtype=float)
+    m = 0.5 * (a + b)
+    return float(m[0]), float(m[1]), float(m[2]), float(0.5 * np.linalg.norm(b - a) + prm[6])

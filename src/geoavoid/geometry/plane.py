@@ -14,6 +14,7 @@ the axis distance :math:`d + r_0`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -99,3 +100,8 @@ def draw(ax, prm: np.ndarray, color: str = "tab:brown", half_size: float = 0.4) 
 #: The registry reads these two names of every shape module.
 OBSTACLE = Plane
 CONFIG = PlaneConfig
+
+
+def bounding_sphere(prm: np.ndarray) -> tuple[float, float, float, float]:
+    """An infinite ball: a half-space has no bound, so the broad phase never culls a plane."""
+    return float(prm[0]), float(prm[1]), float(prm[2]), math.inf

@@ -4,7 +4,8 @@ Every shape module (:mod:`.sphere`, :mod:`.cylinder`, :mod:`.capsule`,
 :mod:`.box`, :mod:`.plane`) has the same parts: an obstacle dataclass with a
 ``params()`` packed row (``OBSTACLE``), a config model with
 ``build(scale, motion)`` (``CONFIG``), ``POINT_SLOTS``, a compiled
-``pair(a, b, r0, prm)`` and a ``draw(ax, prm)``. The config schema, the
+``pair(a, b, r0, prm)``, a ``draw(ax, prm)`` and a ``bounding_sphere(prm)``
+(a ball holding the shape, for the broad phase of :mod:`geoavoid.collision`). The config schema, the
 obstacle union and the figures take every module of :data:`SHAPES`. The compiled routine
 is the only implementation of its distance: the numpy API
 (:mod:`.distance`), the pair model (:mod:`geoavoid.collision`) and the fused

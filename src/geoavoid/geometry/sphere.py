@@ -88,3 +88,8 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
 #: The registry reads these two names of every shape module.
 OBSTACLE = Sphere
 CONFIG = SphereConfig
+
+
+def bounding_sphere(prm: np.ndarray) -> tuple[float, float, float, float]:
+    """(centre [m], radius [m]) of a ball holding the shape: the sphere itself (the broad phase's bound)."""
+    return float(prm[0]), float(prm[1]), float(prm[2]), float(prm[3])

@@ -1,0 +1,118 @@
+"""The broad phase: culling by bounding balls keeps every pair within the margin exact, records a true lower bound
+for the others, and changes nothing a step reads (gaps, gradients, rows, trajectories) on random scenes."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import yaml
+from conftest import CONFIGS
+
+from geoavoid import simulate
+from geoavoid.cli import main
+from geoavoid.config import build_controllers, load_config, load_scenario
+from geoavoid.exceptions import ConfigError
+from geoavoid.robot import Robot
+
+MM = 1e-3
+
+
+def _random_scene(tmp_path, seed, n=40, margin="auto"):
+    """all_shapes.yaml (every shape, a moving ball, a self pair) with n more random spheres, boxes, capsules and
+    cylinders around the arm, and the broad phase on."""
+    rng = np.random.default_rng(seed)
+    data = yaml.safe_load((CONFIGS / "all_shapes.yaml").read_text())
+    for i in range(n):
+        c = [round(float(v), 1) for v in rng.uniform([-900, -900, -400], [900, 900, 900])]
+        kind = ["sphere", "box", "capsule", "cylinder"][i % 4]
+        if kind == "sphere":
+            ob = {"type": "sphere", "center": c, "radius": float(rng.uniform(10, 80))}
+        elif kind == "box":
+            ob = {"type": "box", "center": c, "half_extents": [float(v) for v in rng.uniform(10, 80, 3)],
+                  "rpy": [float(v) for v in rng.uniform(-3, 3, 3)]}  # fmt: skip
+        else:
+            end = [round(v + float(d), 1) for v, d in zip(c, rng.uniform(-200, 200, 3), strict=True)]
+            keys = ("start", "end") if kind == "capsule" else ("base", "top")
+            ob = {"type": kind, keys[0]: c, keys[1]: end, "radius": float(rng.uniform(10, 50))}
+        if i % 7 == 0:
+            ob["motion"] = {"velocity": [float(v) for v in rng.uniform(-300, 300, 3)]}
+        data["obstacles"].append({"name": f"r{i}", **ob})
+    data["task"]["duration"] = 0.25
+    data["broad_phase"] = {"margin": margin}
+    path = tmp_path / f"scene_{seed}.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pairs_within_the_margin_are_exact_and_the_others_are_true_lower_bounds(tmp_path, seed):
+    culled = load_scenario(_random_scene(tmp_path, seed))
+    exact = replace(culled, broad_phase_margin=np.inf)
+    margin = culled.pairs.margin
+    assert margin == pytest.approx(max(culled.potential.threshold, 0.1))  # lambda or the rows' influence distance
+    robot: Robot = culled.robot
+    rng = np.random.default_rng(seed)
+    seen_culled = seen_exact = 0
+    for k in range(30):
+        q = robot.home + rng.uniform(-1.5, 1.5, robot.nq)
+        t = float(rng.uniform(0, 1))
+        kin = robot.kinematics(q)
+        a, b = exact.pairs.evaluate(kin, t), culled.pairs.evaluate(kin, t)
+        inside = b.gap <= margin
+        np.testing.assert_array_equal(b.gap[inside], a.gap[inside])
+        np.testing.assert_array_equal(b.centre[inside], a.centre[inside])
+        np.testing.assert_array_equal(b.gap_gradient[inside], a.gap_gradient[inside])
+        np.testing.assert_array_equal(b.feedforward[inside], a.feedforward[inside])
+        assert np.all(a.gap[~inside] > margin)  # a culled pair is truly beyond the margin ...
+        assert np.all(b.gap[~inside] <= a.gap[~inside] + 1e-12)  # ... and its record is below its gap
+        assert np.all(b.centre[~inside] <= a.centre[~inside] + 1e-12)
+        assert np.all(a.gap[a.gap <= margin] == b.gap[a.gap <= margin])  # no pair within the margin is culled
+        count = int(culled.pairs.exact_count[0])
+        assert count >= inside.sum() and count < culled.pairs.n_pairs
+        seen_culled += int((~inside).sum())
+        seen_exact += int(inside.sum())
+    assert seen_culled > 10 * seen_exact > 0  # most pairs are far: the test exercises both sides
+
+
+def test_trajectories_and_rows_do_not_change(tmp_path):
+    """Every controller of all_shapes.yaml (the QP's damper rows included), fused and plain: culling changes no
+    command, no row and no gap a step reads; the plain and fused paths agree as they do without it."""
+    path = _random_scene(tmp_path, 3)
+    culled = load_scenario(path)
+    exact = replace(culled, broad_phase_margin=np.inf)
+    for controller in build_controllers(load_config(path)):
+        for fast in (True, False):
+            a, b = simulate(exact, controller, fast=fast), simulate(culled, controller, fast=fast)
+            np.testing.assert_array_equal(a.q, b.q, err_msg=f"{controller.name} fast={fast}")
+            np.testing.assert_array_equal(a.active_pairs, b.active_pairs)
+            inside = b.gap <= culled.pairs.margin
+            np.testing.assert_array_equal(a.gap[inside], b.gap[inside])
+            assert np.all(b.gap <= a.gap + 1e-12)
+            assert b.exact_pairs.max() < culled.pairs.n_pairs and b.exact_pairs.min() >= 1
+            assert set(a.exact_pairs) == {culled.pairs.n_pairs}
+
+
+def test_a_margin_below_what_a_step_reads_is_refused(tmp_path):
+    path = _random_scene(tmp_path, 0, n=4, margin=50)  # mm; lambda is 100 mm in all_shapes.yaml
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    assert "broad_phase.margin: expected at least" in str(err.value) and "potential.threshold" in str(err.value)
+
+
+def test_the_run_records_the_counts_and_verify_agrees(tmp_path, capsys):
+    path = _random_scene(tmp_path, 4)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--no-html", "--verify"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for name, block in summary["controllers"].items():
+        bp = block["broad_phase"]
+        assert bp["pairs"] == len(block["pairs"]) and 1 <= bp["exact_pairs_min"] <= bp["exact_pairs_max"] < bp["pairs"]
+        header = (out / f"timeseries_{name}.csv").read_text().splitlines()[0].split(",")
+        assert "exact_pairs" in header
+    verified = json.loads((out / "verify.json").read_text())
+    for name, v in verified["controllers"].items():
+        assert v["max_disagreement_separated_m"] < 1e-9, name
+        assert sum(p.get("lower_bound_samples", 0) for p in v["pairs"].values()) > 0
