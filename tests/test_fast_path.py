@@ -96,7 +96,7 @@ def test_persistent_osqp_agrees_with_osqp_through_qpsolvers(request, fixture):
     a = simulate(scenario, fast)
     b = simulate(scenario, plain)
     assert set(a.status) == {"ok"} and list(a.status) == list(b.status)
-    assert fast._osqp.setups >= 2 and fast._osqp.setups < a.steps // 10  # mostly update()
+    assert fast._persistent.setups >= 2 and fast._persistent.setups < a.steps // 10  # mostly update()
     assert np.abs(a.q - b.q).max() < 1e-8
 
 

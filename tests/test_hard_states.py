@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import CONFIGS
 
-import geoavoid.solvers as solvers_module
+import geoavoid.solvers.generic as solvers_module
 from geoavoid import GradientProjection, MinimumNorm, QPController, QPSettings, load_scenario, simulate
 from geoavoid.cli import main
 from geoavoid.controllers.linalg import Damping

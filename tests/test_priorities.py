@@ -180,7 +180,7 @@ def test_compiled_cascade_equals_solve_cascade_on_daqp():
     from geoavoid import daqp_c
     from geoavoid._compiled import monotonic_clock
     from geoavoid.controllers.cascade import cascade_on_daqp
-    from geoavoid.controllers.qp import LEVEL_EPS_PROX
+    from geoavoid.solvers import LEVEL_EPS_PROX
     from geoavoid.solvers import solve_daqp_layout
     from geoavoid.tasks.stack import Level
 

@@ -36,12 +36,13 @@ from .controllers.base import ControlContext, Controller, FusedPlan
 from .controllers.cascade import cascade_on_daqp
 from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
-from .controllers.qp import LEVEL_EPS_PROX, compiled_box_and_weights
+from .controllers.qp import compiled_box_and_weights
 from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
 from .fused import _all_finite, _distances_and_potential
 from .potential import PotentialValue
 from .robot import KinematicState
 from .scenario import Scenario
+from .solvers.daqp import LEVEL_EPS_PROX
 from .step_paths import HANDED_BACK, capabilities
 from .tasks.stack import MET_ABS, MET_REL
 

@@ -47,7 +47,7 @@ import numpy as np
 import qpsolvers
 
 from ..exceptions import ModelError, NoSolutionFound
-from ..solvers import PersistentOSQP, SolveOutcome, check_solver, solve, solve_daqp_layout
+from ..solvers import REGISTRY, SolveOutcome, backend, check_solver, solve
 from .base import ControlContext, Controller, FusedPlan, StepResult
 from .cascade import StageQP, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
@@ -59,13 +59,6 @@ __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings
 
 FailureAction = Literal["relax", "least_violation", "gradient_projection", "stop"]
 
-#: daqp's ``eps_prox`` on the level QPs of a cascade (unless solver_settings set it): without it
-#: daqp reports some of these semi-definite QPs infeasible (measured on panda_moving_obstacles.yaml).
-LEVEL_EPS_PROX = 1e-8
-#: ... and on a second attempt at a level QP daqp did not solve: a larger proximal weight copes with a
-#: cost almost flat along a direction the rows still bound (one Panda sample in 301 needs it; the
-#: proximal iterations still converge to the level's optimum, in more iterations).
-LEVEL_EPS_PROX_RETRY = 1e-5
 
 
 @dataclass(frozen=True)
@@ -118,7 +111,7 @@ class QPSettings:
     def use_warm_start(self) -> bool:
         """Whether the previous solution is passed to the solver."""
         if self.warm_start is None:
-            return self.solver not in ("daqp", "quadprog")
+            return backend(self.solver).warm_start_by_default
         return self.warm_start
 
 
@@ -314,13 +307,17 @@ class QPController(Controller):
         check_solver(settings.solver)
         self._fallback = GradientProjection(f"{name}/fallback", settings.k, Damping())
         self._previous: np.ndarray | None = None
-        self._osqp = PersistentOSQP(settings.solver_settings) if settings.fast and settings.solver == "osqp" else None
+        self._persistent = self._new_persistent()
 
     def reset(self) -> None:
         """Forget the warm start and any persistent solver."""
         self._previous = None
-        if self._osqp is not None:
-            self._osqp = PersistentOSQP(self.settings.solver_settings)
+        self._persistent = self._new_persistent()
+
+    def _new_persistent(self):  # noqa: ANN202 - the back end's own type
+        """The back end's solver kept across steps (OSQP), on the fast path; else None."""
+        make = backend(self.settings.solver).persistent
+        return make(self.settings.solver_settings) if self.settings.fast and make is not None else None
 
     def fused_plan(self, stack: bool = False) -> FusedPlan | str:
         """The fused QP needs daqp's C entry point, cold started, default settings and a hard task.
@@ -334,8 +331,9 @@ class QPController(Controller):
         name = f"controller {self.name!r}"
         if not s.fast:
             return f"{name} has fast=False (the plain path, by request)"
-        if s.solver != "daqp":
-            return f"{name} uses solver {s.solver!r}; the fused QP runs daqp only"
+        if not backend(s.solver).compiled_entry:
+            compiled = " or ".join(n for n, b in REGISTRY.items() if b.compiled_entry)
+            return f"{name} uses solver {s.solver!r}; the fused QP runs {compiled} only"
         if s.task != "hard" and not stack:
             return f"{name} has a relaxed task; the fused QP has a hard task only"
         if s.solver_settings:
@@ -350,8 +348,8 @@ class QPController(Controller):
         initvals = None
         if self.settings.use_warm_start and self._previous is not None and len(self._previous) == qp.problem.P.shape[0]:
             initvals = self._previous
-        if self._osqp is not None:
-            return self._osqp.solve(qp.problem, initvals)
+        if self._persistent is not None:
+            return self._persistent.solve(qp.problem, initvals)
         return solve(
             qp.problem, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast
         )
@@ -395,25 +393,24 @@ class QPController(Controller):
         lb, ub = self._box(ctx)
         build_time = time.perf_counter() - start
 
-        level_settings = dict(s.solver_settings)
-        retry = s.solver == "daqp" and "eps_prox" not in level_settings
-        if s.solver == "daqp":  # its proximal-point iterations for the semi-definite level QPs
-            level_settings.setdefault("eps_prox", LEVEL_EPS_PROX)
+        solver = backend(s.solver)
+        level_settings, retry = solver.level_settings(s.solver_settings)  # daqp: eps_prox for semi-definite levels
         retried: list[str] = []
 
         def solve_stage(stage: StageQP, settings: dict):
-            if s.fast and s.solver == "daqp":  # the stage is in daqp's layout already
-                return solve_daqp_layout(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense, settings)
+            if s.fast and solver.layout_solve is not None:  # the stage is in daqp's layout already
+                return solver.layout_solve(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense, settings)
             return solve(to_problem(stage), s.solver, settings, None, native=s.fast)
 
         def solve_one(stage: StageQP, priority: int):
             outcome = solve_stage(stage, level_settings if priority else s.solver_settings)
-            if outcome.found or not (priority and retry):
+            if outcome.found or not (priority and retry is not None):
                 return outcome
-            second = solve_stage(stage, {**level_settings, "eps_prox": LEVEL_EPS_PROX_RETRY})
+            second = solve_stage(stage, retry)
             if second.found:  # said in the record: the first attempt's reason, and the second's setting
-                retried.append(f"the QP of level {priority}: {outcome.message}; solved again with eps_prox = "
-                               f"{LEVEL_EPS_PROX_RETRY:g}")  # fmt: skip
+                changed = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
+                                    for k, v in retry.items() if level_settings.get(k) != v)  # fmt: skip
+                retried.append(f"the QP of level {priority}: {outcome.message}; solved again with {changed}")
             it = outcome.iterations + second.iterations if min(outcome.iterations, second.iterations) >= 0 else -1
             return replace(second, solve_time=outcome.solve_time + second.solve_time, iterations=it)
 

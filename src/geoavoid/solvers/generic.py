@@ -1,0 +1,124 @@
+"""The generic back end: any solver qpsolvers wraps, through ``qpsolvers.solve_problem``.
+
+Also the back ends that need nothing else (ProxQP, PIQP, Clarabel, quadprog):
+each declares where its settings are read from.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+
+from .base import Backend, SolveOutcome
+
+#: Solvers that only take sparse matrices (given dense ones, qpsolvers converts and warns).
+_SPARSE_ONLY = tuple(s for s in qpsolvers.sparse_solvers if s not in qpsolvers.dense_solvers)
+
+
+def solve_generic(problem: qpsolvers.Problem, solver: str, settings: dict[str, Any] | None = None,
+                  initvals: np.ndarray | None = None) -> SolveOutcome:  # fmt: skip
+    """``qpsolvers.solve_problem`` with ``solver``; never raises for a failed solve."""
+    if solver in _SPARSE_ONLY:
+        problem = qpsolvers.Problem(
+            sp.csc_matrix(problem.P),
+            problem.q,
+            None if problem.G is None else sp.csc_matrix(problem.G),
+            problem.h,
+            None if problem.A is None else sp.csc_matrix(problem.A),
+            problem.b,
+            problem.lb,
+            problem.ub,
+        )
+    start = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            solution = qpsolvers.solve_problem(problem, solver=solver, initvals=initvals, **(settings or {}))
+    except Exception as err:  # noqa: BLE001 - a solver may raise anything; the policy decides
+        return SolveOutcome(False, None, time.perf_counter() - start, -1, f"{type(err).__name__}: {err}")
+    elapsed = time.perf_counter() - start
+    extras = solution.extras if isinstance(solution.extras, dict) else {}
+    x = solution.x
+    found = bool(solution.found) and x is not None and bool(np.all(np.isfinite(x)))
+    message = _status(extras) or ("solved" if found else "no solution")
+    return SolveOutcome(found, x if found else None, elapsed, _iterations(extras), message)
+
+
+def _iterations(extras: dict[str, Any]) -> int:
+    info = extras.get("info")
+    for attr in ("iter", "iter_ext", "iterations"):
+        if info is not None and hasattr(info, attr):
+            return int(getattr(info, attr))
+    if "iterations" in extras:
+        return int(np.asarray(extras["iterations"]).ravel()[0])
+    if "iter" in extras:
+        return int(extras["iter"])
+    return -1
+
+
+def _status(extras: dict[str, Any]) -> str:
+    for source in (extras.get("info"), extras):
+        if source is None:
+            continue
+        status = getattr(source, "status", None) if not isinstance(source, dict) else source.get("status")
+        if status is not None:
+            return str(status)
+    return ""
+
+
+
+def attributes(settings: Any) -> dict[str, Any]:
+    """The public, non-callable attributes of a solver's settings object, with their values."""
+    return {k: getattr(settings, k) for k in dir(settings) if not k.startswith("_")}
+
+
+def types_of(read: Callable[[], dict[str, Any]], extra: dict[str, type] | None = None
+             ) -> Callable[[], dict[str, type] | None]:  # fmt: skip
+    """A back end's ``setting_types``: the type of each default ``read()`` returns, plus ``extra``.
+
+    None when the solver cannot be read (its settings are then not checked).
+    """
+
+    def setting_types() -> dict[str, type] | None:
+        try:
+            names = read()
+        except Exception:  # noqa: BLE001 - a solver we cannot read is not checked
+            return None
+        return {**{k: type(v) for k, v in names.items() if not callable(v)}, **(extra or {})}
+
+    return setting_types
+
+
+def _proxqp() -> dict[str, Any]:
+    import proxsuite
+
+    return attributes(proxsuite.proxqp.dense.QP(1, 0, 0).settings)
+
+
+def _piqp() -> dict[str, Any]:
+    import piqp
+
+    return attributes(piqp.DenseSolver().settings)
+
+
+def _clarabel() -> dict[str, Any]:
+    import clarabel
+
+    return {k: v for k, v in attributes(clarabel.DefaultSettings()).items() if k != "default"}
+
+
+PROXQP = Backend("proxqp", types_of(_proxqp, {"backend": str, "verbose": bool}))
+PIQP = Backend("piqp", types_of(_piqp, {"backend": str, "verbose": bool}))
+CLARABEL = Backend("clarabel", types_of(_clarabel))
+QUADPROG = Backend("quadprog", types_of(dict, {"verbose": bool}), warm_start_by_default=False)
+
+
+def unknown(name: str) -> Backend:
+    """Any other solver qpsolvers wraps: through qpsolvers, its settings unchecked."""
+    return Backend(name, lambda: None)
