@@ -43,3 +43,19 @@ def paper_experiment_scenario():
 def paper_robot(paper_scenario):
     """The 7-DOF robot of Table 1 with r0 = 40 mm links."""
     return paper_scenario.robot
+
+
+def assert_drawn(path, min_px=200, min_ink=0.01):
+    """A PNG that shows something: at least ``min_px`` pixels each way and ``min_ink`` of them not background.
+
+    Fails on an empty figure (all white) or a blank canvas, which the PNG signature alone would let pass.
+    """
+    import matplotlib.image as mpimg
+
+    image = mpimg.imread(str(path))
+    assert image.ndim == 3 and min(image.shape[:2]) >= min_px, (path, image.shape)
+    rgb = image[..., :3]
+    background = np.median(rgb.reshape(-1, 3), axis=0)
+    ink = np.mean(np.abs(rgb - background).sum(axis=2) > 0.1)
+    assert ink >= min_ink, f"{path}: only {ink:.2%} of the pixels differ from the background"
+    return ink

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 import yaml
-from conftest import CONFIGS
+from conftest import CONFIGS, assert_drawn
 
 from geoavoid.cli import main
 from geoavoid.config import load_config
@@ -31,8 +31,8 @@ def test_run_writes_every_output(paper_run):
         "config.yaml", "config.resolved.yaml",
         "timeseries_minimum_norm.csv", "timeseries_gradient_projection.csv",
     }
-    for png in ("distances.png", "fig5.png", "scene.png"):
-        assert (paper_run / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for png in ("distances.png", "fig5.png", "scene.png", "gap_matrix.png"):
+        assert_drawn(paper_run / png)
 
 
 def test_summary_json_structure(paper_run):
@@ -44,7 +44,7 @@ def test_summary_json_structure(paper_run):
     gp = summary["controllers"]["gradient_projection"]
     assert mn["mode"] == "minimum_norm" and gp["mode"] == "gradient_projection"
     assert mn["samples"] == 401 and mn["wall_time_per_sample_s"] > 0
-    assert sum(mn["status_counts"].values()) == mn["samples"]  # one unit everywhere
+    assert sum(mn["status_counts"].values()) == 401  # one unit everywhere: 2 s / 5 ms + 1 samples
     for key in ("max_ee_position_error_m", "max_ee_orientation_error_rad", "max_qdot_norm_rad_s"):
         assert isinstance(mn[key], float)
     pair = mn["pairs"]["upper_arm-sphere"]

@@ -7,7 +7,7 @@ import csv
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIGS
+from conftest import CONFIGS, assert_drawn
 
 import geoavoid.comparison as comparison_module
 from geoavoid.cli import main
@@ -101,8 +101,8 @@ def test_compare_writes_csv_report_and_figures(small_config, tmp_path, capsys):
     report = (out / "report.md").read_text()
     for words in ("machine:", "versions:", "sha256", "osqp/tight", "## short", "Shifted geometric mean", "## What failed and why"):
         assert words in report
-    assert (out / "distances_short.png").read_bytes()[:4] == b"\x89PNG"
-    assert (out / "solve_times.png").read_bytes()[:4] == b"\x89PNG"
+    assert_drawn(out / "distances_short.png")
+    assert_drawn(out / "solve_times.png")
     # Run again: every row is already there.
     capsys.readouterr()
     assert main(["compare", str(small_config), "--out", str(out)]) == 0

@@ -35,7 +35,10 @@ def _finite(result):
     for name in ("q", "qdot", "gap", "centre", "H", "ee_position_error", "ee_orientation_error", "sigma_min", "slack_norm"):
         assert np.all(np.isfinite(getattr(result, name))), name
     summary = result.summary()
-    assert summary["samples"] == result.steps + 1
+    # Every sample on the grid t_k = k dt, none missing (a run cut short or a skipped sample fails here), and
+    # every sample counted once in the statuses.
+    np.testing.assert_allclose(result.t, np.arange(summary["samples"]) * result.dt, atol=1e-12)
+    assert not result.stopped and sum(summary["status_counts"].values()) == len(result.status)
     return summary
 
 
@@ -65,7 +68,7 @@ def test_start_in_penetration_pushes_out(base, tmp_path, capsys):
     assert pair["gap_m"]["final"] > pair["gap_m"]["initial"] + 0.05
     qp = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.01, 0.1))))
     summary = _finite(qp)
-    assert sum(summary["status_counts"].values()) == qp.steps + 1
+    assert sum(summary["status_counts"].values()) == scenario.n_steps + 1  # 2 s / 5 ms + 1: every sample ran
     assert qp.gap[-1].min() > qp.gap[0].min()
     # the CLI says it in one line
     config = tmp_path / "inside.yaml"
@@ -191,7 +194,7 @@ def test_two_obstacles_pinching_one_link(base):
     summary = _finite(qp)
     ok = qp.status == "ok"
     assert np.all(qp.gap[ok] > 0.005 - 2e-4)
-    assert summary["status_counts"].get("ok", 0) + summary["status_counts"].get("relaxed", 0) + summary["status_counts"].get("fallback", 0) == qp.steps + 1
+    assert summary["status_counts"].get("ok", 0) + summary["status_counts"].get("relaxed", 0) + summary["status_counts"].get("fallback", 0) == scenario.n_steps + 1
 
 
 def test_segment_parallel_to_a_cylinder_axis(base):

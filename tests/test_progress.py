@@ -42,4 +42,6 @@ def test_no_terminal_one_final_line_and_quiet_nothing():
 def test_quiet_run_prints_no_progress(tmp_path, capsys):
     assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path), "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert "done (" not in err
+    # Nothing on stderr but, on a cold numba cache, the one compile note (no bar, no per-controller line).
+    lines = [line for line in err.splitlines() if not line.startswith("compiling kernels (first run")]
+    assert lines == [], err

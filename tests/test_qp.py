@@ -96,7 +96,6 @@ def test_hard_rows_keep_the_safe_distance_and_meet_the_task(name, rows):
     q = scenario.q0.copy()
     kin0 = scenario.robot.kinematics(q)
     assert scenario.pairs.evaluate(kin0).gap.min() > rows.safe_distance  # feasible start
-    bound = np.inf
     binding = 0
     for k in range(scenario.n_steps + 1):
         ctx, _ = evaluate(scenario, q, k * scenario.dt, k, kin0.ee_position, kin0.ee_rotation)
@@ -105,7 +104,6 @@ def test_hard_rows_keep_the_safe_distance_and_meet_the_task(name, rows):
         assert result.status == "ok"
         np.testing.assert_allclose(ctx.kin.J @ result.qdot, ctx.xdot, atol=1e-8)  # task met
         binding += len(result.active_rows) > 0
-        bound = min(bound, ctx.pairs.gap.min())
         q = pin.integrate(scenario.robot.model, q, result.qdot * scenario.dt)
     assert binding > 0  # the rows were active
 

@@ -10,15 +10,23 @@ from geoavoid.cli import main
 
 
 def test_readme_python_examples_run(monkeypatch, capsys):
-    """Every python block of the README runs, and prints the active rows it says it prints."""
+    """Every python block of the README runs and prints what its comments say: the QP step's status and active
+    rows, the run folder's files, a solver back end registered (the registry restored after)."""
+    from geoavoid import solvers
+
     monkeypatch.chdir(ROOT)
+    monkeypatch.setattr(solvers, "REGISTRY", dict(solvers.REGISTRY))  # the example's back end stays in this test
     text = (ROOT / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    assert blocks
+    outputs = []
     for block in blocks:
         exec(compile(block, "README.md", "exec"), {})
-    out = capsys.readouterr().out
-    assert "ok" in out and "('upper_arm-sphere', 'forearm-sphere')" in out
+        outputs.append(capsys.readouterr().out)
+    library = next(out for block, out in zip(blocks, outputs, strict=True) if "FusedStackStep" in block)
+    assert re.search(r"\] ok \('upper_arm-sphere', 'forearm-sphere'\)\n", library), library
+    folder = next(out for block, out in zip(blocks, outputs, strict=True) if "write_run" in block)
+    assert all(f"'{name}'" in folder for name in ("summary.json", "manifest.json", "config.resolved.yaml"))
+    assert "my_quadprog" in solvers.REGISTRY and "my_quadprog" in solvers.installed_solvers()
 
 
 def test_readme_table_is_what_the_paper_run_prints(tmp_path, capsys):

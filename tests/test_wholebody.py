@@ -7,7 +7,7 @@ import io
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import CONFIGS
+from conftest import CONFIGS, assert_drawn
 from ruamel.yaml import YAML
 
 from geoavoid import build_controllers, build_scenario, load_config, simulate
@@ -307,7 +307,7 @@ def test_compare_writes_the_task_figures_of_a_stack(tmp_path):
                   "influence_distance": 0.1, "controllers": data["controllers"][1:]}  # fmt: skip
     path = _write(tmp_path, comparison, "compare.yaml")
     assert main(["compare", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
-    assert (tmp_path / "out" / "tasks_talos_bimanual.png").stat().st_size > 10_000  # the config's name
+    assert_drawn(tmp_path / "out" / "tasks_talos_bimanual.png")  # the config's name
     assert (tmp_path / "out" / "distances_talos_bimanual.png").is_file()
     # A stack's rows say in how many samples each level was met; the report shows that, not one task's error.
     import csv
