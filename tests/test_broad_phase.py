@@ -102,6 +102,7 @@ def test_a_margin_below_what_a_step_reads_is_refused(tmp_path):
     assert "broad_phase.margin: expected at least" in str(err.value) and "potential.threshold" in str(err.value)
 
 
+@pytest.mark.slow
 def test_the_run_records_the_counts_and_verify_agrees(tmp_path, capsys):
     path = _random_scene(tmp_path, 4)
     out = tmp_path / "out"

@@ -274,6 +274,7 @@ def test_run_and_compare_say_which_kind_of_config_they_were_given(capsys):
     assert "this is a comparison config (it has 'scenarios'); run it with geoavoid compare" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_closed_pipe_ends_the_run_quietly_with_its_files_written(tmp_path):
     """`geoavoid run ... | head -0`: no traceback, the shell's code for a closed pipe, every file there."""
     out = tmp_path / "out"

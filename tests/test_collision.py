@@ -253,6 +253,7 @@ def test_the_gradient_cutoff_never_drops_a_pair_inside_it(paper_scenario):
             np.testing.assert_array_equal(a[near], b[near])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config", ["moving_sphere", "all_shapes"])
 def test_new_configs_run_through_the_cli_with_the_obstacle_motion_in_the_time_series(config, tmp_path, capsys):
     import csv

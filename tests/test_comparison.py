@@ -34,6 +34,7 @@ def test_matrix_covers_every_scenario_controller_and_solver(comparison):
 TRAJECTORY_TOL = 1e-5  # [rad]: solvers at their stated tolerances over 400-800 steps
 
 
+@pytest.mark.slow
 def test_every_solver_solves_every_scenario_and_trajectories_agree(comparison):
     reference = {}
     checked = 0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import copy
 import tempfile
 from dataclasses import replace
@@ -81,6 +83,7 @@ def mutated(draw):
     max_examples=150, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]
 )
 @given(mutated())
+@pytest.mark.slow
 def test_mutated_config_is_accepted_and_runs_or_rejected_in_one_line(data):
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "mutated.yaml"

@@ -55,6 +55,7 @@ def test_zero_workers_is_refused(tmp_path, capsys):
     assert "expected a whole number >= 1; got 0" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_sigint_during_the_imports_is_one_line_and_130(tmp_path):
     """An interrupt in the first second of `geoavoid run` (numba, Pinocchio and the figures still importing):
     exit 130 and one line, no KeyboardInterrupt traceback."""
@@ -133,6 +134,7 @@ def test_a_full_disk_is_one_line_and_leaves_no_complete_looking_summary(tmpfs, c
                                 and not [p for p in out.iterdir() if p.name.endswith(".tmp")])  # fmt: skip
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
     import time
 
@@ -157,6 +159,7 @@ def _paper_with(tmp_path, controllers):
     return path
 
 
+@pytest.mark.slow
 def test_a_rerun_removes_the_older_runs_files_it_does_not_write(tmp_path):
     """Two controllers, then one: the second's series of the first run goes; so does an old verify.json."""
     import json
@@ -205,6 +208,7 @@ def test_each_command_names_the_kind_of_a_config_it_was_given(tmp_path, capsys):
     assert "bse: unknown key 'bse' (did you mean 'base'?); expected one of ['axes', 'base'," in err
 
 
+@pytest.mark.slow
 def test_a_stack_runs_csv_holds_no_nan(tmp_path):
     """Not-applicable task columns (the posture task's linear error, a position task's angular error) are empty."""
     data = yaml.safe_load((CONFIGS / "panda_moving_obstacles.yaml").read_text())
@@ -243,6 +247,7 @@ def test_a_results_folder_stands_alone(tmp_path, monkeypatch, capsys):
     assert report["controllers"]["minimum_norm"]["max_disagreement_separated_m"] < 1e-9  # the sphere as it ran
 
 
+@pytest.mark.slow
 def test_a_scheduler_without_workers_is_one_line(tmp_path, capsys, monkeypatch):
     from distributed import LocalCluster
 

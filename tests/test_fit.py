@@ -150,6 +150,7 @@ def test_links_prints_a_block_that_gives_the_same_capsules(tmp_path, capsys):
     assert kept.self_pairs == fitted.self_pairs
 
 
+@pytest.mark.slow
 def test_the_fitted_links_are_in_the_summary(tmp_path):
     assert main(["run", str(CONFIGS / "xarm7_meshes.yaml"), "--out", str(tmp_path), "--quiet", "--no-html"]) == 0
     links = json.loads((tmp_path / "summary.json").read_text())["links"]

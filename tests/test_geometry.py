@@ -115,6 +115,7 @@ def _coal_cylinder_case(a, b, r0, base, top, R):
     return _coal_distance(*_coal_capsule(a, b, r0), coal.Cylinder(R, length), tf)
 
 
+@pytest.mark.slow
 def test_capsule_cylinder_arbitrary_axis_against_coal():
     rng = np.random.default_rng(11)
     n = 10_000

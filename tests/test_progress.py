@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import io
 
 from conftest import CONFIGS
@@ -39,6 +41,7 @@ def test_no_terminal_one_final_line_and_quiet_nothing():
     assert quiet.getvalue() == ""
 
 
+@pytest.mark.slow
 def test_quiet_run_prints_no_progress(tmp_path, capsys):
     assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path), "--quiet"]) == 0
     err = capsys.readouterr().err

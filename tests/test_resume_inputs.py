@@ -66,6 +66,7 @@ def test_compare_interrupted_after_its_state_was_rewritten_serves_no_row_of_the_
     assert _samples(out) == [25, 25]
 
 
+@pytest.mark.slow
 def test_compare_after_the_srdf_changed_runs_the_rows_again(tmp_path, capsys):
     """Before, the digest covered the configs and the URDF, not the SRDF."""
     scenario = yaml.safe_load((CONFIGS / "xarm7_meshes.yaml").read_text())
@@ -181,6 +182,7 @@ def test_a_compare_folder_lists_what_it_holds_and_drops_what_an_older_comparison
     assert "solve_times.png" not in files and not (out / "solve_times.png").exists()
 
 
+@pytest.mark.slow
 def test_a_sigint_right_after_the_state_was_rewritten_resumes_to_rows_of_the_new_scenario(tmp_path):
     """The same window driven by a real signal: `geoavoid compare` in a subprocess, SIGINT as soon as state.json
     holds the new digest (the first row of the lengthened scenario takes about a second), then the resume."""

@@ -113,6 +113,7 @@ def test_old_policy_still_available_and_now_keeps_the_box(infeasible):
     assert named and named <= {"upper_arm-sphere", "forearm-sphere"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("solver", "eps_abs"), [("osqp", 1e-3), ("proxqp", 1e-5)])
 def test_safety_level_on_other_solvers(infeasible, solver, eps_abs):
     """The same policy through qpsolvers; the box holds to the solver's own default tolerance ``eps_abs``."""

@@ -33,6 +33,7 @@ def _coal_plane(a, b, r0, p, n):
     return _coal_distance(*_coal_capsule(a, b, r0), coal.Halfspace(n, float(n @ p)), coal.Transform3s())
 
 
+@pytest.mark.slow
 def test_capsule_capsule_against_coal():
     rng = np.random.default_rng(40)
     a, b, r0 = _random_segments(rng, N)
@@ -45,6 +46,7 @@ def test_capsule_capsule_against_coal():
     _compare(ours, theirs)
 
 
+@pytest.mark.slow
 def test_capsule_box_against_coal():
     rng = np.random.default_rng(41)
     a, b, r0 = _random_segments(rng, N)

@@ -33,6 +33,7 @@ def _table(out):
                                                                    "solve_time_p95_s", "solve_time_p99_s"])  # fmt: skip
 
 
+@pytest.mark.slow
 def test_dask_equals_serial_row_for_row(small_sweep, tmp_path):
     serial = sweep(small_sweep, tmp_path / "serial", serial=True)
     assert {k: serial[k] for k in ("runs", "rows", "batches", "resumed_batches")} == {
@@ -47,6 +48,7 @@ def test_dask_equals_serial_row_for_row(small_sweep, tmp_path):
     assert "collision-free" in (tmp_path / "dask" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_a_sweep_killed_half_way_resumes_to_the_same_table(small_sweep, tmp_path):
     full = sweep(small_sweep, tmp_path / "full", serial=True)
 
@@ -96,6 +98,7 @@ def test_axes_and_their_errors(tmp_path, small_sweep):
         load_sweep(small_sweep)
 
 
+@pytest.mark.slow
 def test_sweep_command(small_sweep, tmp_path, capsys):
     assert main(["sweep", str(small_sweep), "--out", str(tmp_path / "cli"), "--workers", "1", "--quiet"]) == 0
     assert "50 variations, 100 rows in 8 batches; results written to" in capsys.readouterr().out
@@ -130,6 +133,7 @@ def test_the_packaged_base_scenario_is_the_paper_config():
     assert packaged.read_text() == (CONFIGS / "paper_simulation.yaml").read_text()
 
 
+@pytest.mark.slow
 def test_a_sweep_resumed_on_other_geoavoid_code_runs_every_batch_again(small_sweep, tmp_path, monkeypatch):
     """The same version with other code (a new checkout): no batch of the old code is served."""
     from geoavoid import _version

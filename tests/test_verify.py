@@ -20,6 +20,7 @@ def _run(config, out, *extra):
     assert main(["run", str(config), "--out", str(out), "--quiet", "--no-html", *extra]) == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config", ["paper_simulation", "all_shapes", "moving_sphere"])
 def test_coal_agrees_with_the_recorded_gaps_at_the_samples(tmp_path, config):
     """Five exact shapes and a moving obstacle: coal's gaps at the samples are the recorded ones to 1e-9 m, and

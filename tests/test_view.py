@@ -82,6 +82,7 @@ def test_view_refreshes_the_page_from_the_saved_time_series(paper_page, capsys):
 
 
 @needs_chromium
+@pytest.mark.slow
 def test_headless_chromium_shows_the_robot(paper_page, tmp_path):
     from matplotlib.image import imread
 
@@ -97,6 +98,7 @@ def test_headless_chromium_shows_the_robot(paper_page, tmp_path):
 
 
 @needs_chromium
+@pytest.mark.slow
 def test_the_page_logs_no_javascript_error(paper_page, tmp_path):
     def console(page: Path) -> list[str]:
         done = subprocess.run([CHROMIUM, *BROWSER_FLAGS, "--enable-logging=stderr", "--v=0",
