@@ -256,3 +256,52 @@ def test_the_family_redraws_exactly_the_scenes_no_controller_can_pass():
         gaps.append(d - 0.06 - 0.05)
     assert max(gaps) < 0 and max(gaps) <= -overlap + 1e-9
     assert unavoidable_contact(centre + [0, 0, 0.3], np.zeros(3), 0.05, 1.0, fixed) is None
+
+
+def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path, monkeypatch):
+    """kp over four decades: the rate figure's x axis is logarithmic, every axis names its unit in the base's
+    length unit, and a heat map whose field is constant (the peak speed of a 20 ms run does not depend on kp or
+    lambda here) says so instead of spreading a colour bar over rounding noise."""
+    import numpy as np
+
+    import geoavoid.sweep_report as report
+    from geoavoid.sweep_report import axis_label, colour_range, log_spaced
+
+    assert log_spaced([1e-5, 1e-4, 1e-3]) and not log_spaced(list(range(1, 11))) and not log_spaced([0.1, 0.2, 0.3])
+    rng = np.random.default_rng(0)
+    assert log_spaced(np.exp(rng.uniform(np.log(1e-3), np.log(10), 200)))
+    assert not log_spaced(rng.uniform(1, 100, 200))
+    assert colour_range(np.full((2, 2), 5.0), centred=False)[2] and not colour_range(np.eye(2), centred=True)[2]
+    assert axis_label("axis:potential.kp", "mm") == "potential.kp [mm^-2]"
+    assert axis_label("axis:obstacles[0].center", "m") == "obstacles[0].center [m]"
+    base = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    base["task"]["duration"] = 0.02
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(base))
+    (tmp_path / "log.yaml").write_text(yaml.safe_dump({
+        "base": "base.yaml", "mode": "grid", "axes": [{"key": "potential.kp", "values": [1e-7, 1e-6, 1e-5, 1e-4]},
+                                                      {"key": "potential.threshold", "values": [100, 250]}]}))  # fmt: skip
+    drawn = {}
+    save = report._save
+
+    def keep(fig, path):
+        drawn[path.name] = [(ax.get_xscale(), ax.get_xlabel(), ax.get_ylabel(), ax.get_title()) for ax in fig.axes]
+        return save(fig, path)
+
+    monkeypatch.setattr(report, "_save", keep)
+    sweep(tmp_path / "log.yaml", tmp_path / "out", serial=True)
+    scale, xlabel, ylabel, _ = drawn["collision_free_rate.png"][0]
+    assert scale == "log" and xlabel == "potential.kp [mm^-2]" and ylabel == "collision-free rate [-]"
+    heat = drawn["heatmap_min_gap.png"][0]
+    assert heat[1] == "potential.kp [mm^-2] (log-spaced)" and heat[2] == "potential.threshold [mm]"
+    titles = [t for *_, t in drawn["heatmap_min_gap.png"] if t]
+    assert any(t.startswith("minimum_norm: constant") for t in titles), titles  # min-norm ignores kp and lambda
+    # A field that does not vary: said in the title, the colour bar around its value.
+    from types import SimpleNamespace
+
+    table = pd.DataFrame([{"run": i, "controller": "gp", "axis:a": float(a), "axis:b": float(b), "units": "m",
+                           "min_gap_m": 0.01 * i, "max_qdot_norm_rad_s": 2.5, "penetrates": False}
+                          for i, (a, b) in enumerate([(1, 1), (1, 2), (2, 1), (2, 2)])])  # fmt: skip
+    drawn.clear()
+    report._figures(SimpleNamespace(mode="grid", generator=None), table, tmp_path)
+    assert "constant, 2.5 everywhere" in drawn["heatmap_peak_speed.png"][0][3]
+    assert "constant" not in drawn["heatmap_min_gap.png"][0][3]

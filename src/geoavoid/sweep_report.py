@@ -38,6 +38,52 @@ def _scalar(value: Any) -> float | None:
     return float(v) if numeric else None
 
 
+#: The unit of a swept key by its last name, in the base config's length unit L (``units``); keys not listed
+#: are shown without one.
+_UNITS = {"threshold": "L", "radius": "L", "safe_distance": "L", "influence_distance": "L", "center": "L",
+          "half_extents": "L", "base": "L", "top": "L", "start": "L", "end": "L", "point": "L", "offset": "L",
+          "margin": "L", "kp": "L^-2", "xi": "L/s", "velocity": "L/s, rad/s", "gamma": "1/s", "feedback_gain": "1/s",
+          "k": "rad^2/s", "dt": "s", "duration": "s", "initial_joints": "rad", "weight": "-", "mu": "-",
+          "epsilon": "-", "jitter": "L", "amplitude": "L", "frequency": "Hz"}  # fmt: skip
+
+
+def axis_label(column: str, units: str) -> str:
+    """``axis:potential.kp`` as ``potential.kp [mm^-2]`` in the base config's length unit ``units``."""
+    key = column.removeprefix("axis:")
+    last = key.split(".")[-1].split("[")[0]
+    unit = _UNITS.get(last)
+    return f"{key} [{unit.replace('L', units)}]" if unit else key
+
+
+def log_spaced(values: Sequence[float]) -> bool:
+    """Whether an axis reads best on a log scale.
+
+    Positive values spanning at least a decade, spaced more evenly in log than
+    linearly (a grid of 1e-5, 1e-4, 1e-3; random draws from ``log: true``).
+    """
+    x = np.unique(np.asarray(values, dtype=float))
+    if len(x) < 3 or x[0] <= 0 or x[-1] / x[0] < 10:
+        return False
+    lin, log = np.diff(x), np.diff(np.log(x))
+    return float(np.std(log) / np.mean(log)) < float(np.std(lin) / np.mean(lin))
+
+
+def colour_range(values: np.ndarray, centred: bool) -> tuple[float, float, bool]:
+    """(vmin, vmax, constant) of a heat map's colour bar.
+
+    Symmetric about 0 when ``centred``; a constant field gets a range around
+    its value and is said to be constant.
+    """
+    lo, hi = float(np.nanmin(values)), float(np.nanmax(values))
+    if hi - lo <= 1e-12 * max(1.0, abs(hi)):
+        pad = max(abs(hi) * 0.1, 1.0)
+        return lo - pad, hi + pad, True
+    if centred:
+        span = max(abs(lo), abs(hi))
+        return -span, span, False
+    return lo, hi, False
+
+
 def _stat(f: Any, x: Any, *args: Any) -> float:
     return float(f(x, *args)) if len(x) else float("nan")
 
@@ -139,6 +185,7 @@ def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
     if not numeric or ok.empty:
         return out
     controllers = list(dict.fromkeys(ok["controller"]))
+    units = str(ok["units"].iloc[0]) if "units" in ok.columns else "m"
     if cfg.mode == "grid" and len(numeric) >= 2:  # heat maps of the first two numeric axes
         ax_x, ax_y = numeric[:2]
         xs = sorted({_scalar(v) for v in ok[ax_x]})
@@ -156,14 +203,14 @@ def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
                     values[i, j] = v if np.isnan(values[i, j]) else worst(values[i, j], v)
                 ax = grid[0][c]
                 cmap = "RdYlGn" if column == "min_gap_m" else "viridis"
-                span = max(abs(np.nanmin(values)), abs(np.nanmax(values)), 1e-9)
-                kw = {"vmin": -span, "vmax": span} if column == "min_gap_m" else {}  # gap 0 in the middle
-                im = ax.imshow(values, origin="lower", aspect="auto", cmap=cmap, **kw)
+                vmin, vmax, constant = colour_range(values, centred=column == "min_gap_m")  # gap 0 in the middle
+                im = ax.imshow(values, origin="lower", aspect="auto", cmap=cmap, vmin=vmin, vmax=vmax)
                 ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], rotation=45, fontsize=7)
                 ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
-                ax.set_xlabel(ax_x[5:], fontsize=8)
-                ax.set_ylabel(ax_y[5:], fontsize=8)
-                ax.set_title(controller, fontsize=9)
+                ax.set_xlabel(axis_label(ax_x, units) + (" (log-spaced)" if log_spaced(xs) else ""), fontsize=8)
+                ax.set_ylabel(axis_label(ax_y, units) + (" (log-spaced)" if log_spaced(ys) else ""), fontsize=8)
+                ax.set_title(controller + (f": constant, {np.nanmax(values):.3g} everywhere" if constant else ""),
+                             fontsize=9)  # fmt: skip
                 for i in range(len(ys)):
                     for j in range(len(xs)):
                         if not np.isnan(values[i, j]):
@@ -183,16 +230,23 @@ def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
         x = np.array([_scalar(v) for v in group[axis]])
         free = ~group["penetrates"].astype(bool).to_numpy()
         values = sorted(set(x))
-        if len(values) > 12:  # random axes: bins
-            edges = np.linspace(min(values), max(values), 9)
-            centre = 0.5 * (edges[1:] + edges[:-1])
+        if len(values) > 12:  # random axes: bins (log-spaced bins on a log axis)
+            if log_spaced(values):
+                edges = np.geomspace(min(values), max(values), 9)
+                centre = np.sqrt(edges[1:] * edges[:-1])
+            else:
+                edges = np.linspace(min(values), max(values), 9)
+                centre = 0.5 * (edges[1:] + edges[:-1])
             rate = [free[(x >= lo) & (x <= hi)].mean() if np.any((x >= lo) & (x <= hi)) else np.nan
                     for lo, hi in zip(edges[:-1], edges[1:], strict=True)]  # fmt: skip
             ax.plot(centre, rate, "o-", label=controller)
         else:
             ax.plot(values, [free[x == v].mean() for v in values], "o-", label=controller)
-    ax.set_xlabel(axis[5:])
-    ax.set_ylabel("collision-free rate")
+    all_x = [_scalar(v) for v in ok[axis]]
+    if log_spaced(all_x):
+        ax.set_xscale("log")
+    ax.set_xlabel(axis_label(axis, units))
+    ax.set_ylabel("collision-free rate [-]")
     ax.set_ylim(-0.05, 1.05)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
