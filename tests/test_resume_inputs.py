@@ -209,3 +209,19 @@ def test_a_sigint_right_after_the_state_was_rewritten_resumes_to_rows_of_the_new
     resumed = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert _samples(out) == [4001, 4001]
+
+
+def test_the_same_config_named_from_elsewhere_resumes(tmp_path, monkeypatch, capsys):
+    """The digest reads absolute paths: `compare small.yaml` then `compare ./sub/../small.yaml` resumes every row
+    (before, the path as typed entered the digest, so the second discarded them all)."""
+    scenario_file = _short_paper(tmp_path, duration=0.05)
+    config, out = _comparison(tmp_path, scenario_file), tmp_path / "out"
+    (tmp_path / "sub").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert main(["compare", "small.yaml", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["compare", str(config), "--out", str(out)]) == 0
+    assert "resuming: 2 of 2 rows" in capsys.readouterr().err
+    assert main(["compare", "./sub/../small.yaml", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "resuming: 2 of 2 rows" in err and "discarding" not in err

@@ -111,3 +111,43 @@ def test_the_page_logs_no_javascript_error(paper_page, tmp_path):
     broken.write_text("<html><body><script>undefinedFunction();</script></body></html>")
     assert any(errors.search(line) for line in console(broken))  # the check can fail
     assert [line for line in console(paper_page) if errors.search(line)] == []
+
+
+@pytest.mark.slow
+def test_view_draws_one_row_of_a_compare_folder_and_of_a_sweep_folder(tmp_path, capsys):
+    """A compare row from its saved trajectory, a sweep row simulated again (and checked against its row);
+    without --row, or with an unknown one, the rows are listed in one line."""
+    import yaml
+
+    from geoavoid.cli import main
+
+    scenario = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    scenario["task"]["duration"] = 0.1
+    scenario["name"] = "short"
+    (tmp_path / "short.yaml").write_text(yaml.safe_dump(scenario))
+    (tmp_path / "cmp.yaml").write_text(yaml.safe_dump({
+        "name": "cmp", "units": "mm", "scenarios": ["short.yaml"], "solvers": ["daqp"],
+        "controllers": [{"name": "gp", "mode": "gradient_projection", "k": 1.0}, {"name": "qp", "mode": "qp", "k": 1.0}]}))
+    assert main(["compare", str(tmp_path / "cmp.yaml"), "--out", str(tmp_path / "c")]) == 0
+    capsys.readouterr()
+    assert main(["view", str(tmp_path / "c"), "--no-open"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--row: choose a row" in err and "short/gp" in err and "short/qp/daqp/default" in err
+    assert main(["view", str(tmp_path / "c"), "--row", "short/qp", "--no-open"]) == 0
+    page = tmp_path / "c" / "scene_short__qp__daqp__default.html"
+    text = page.read_text()
+    assert "geoavoid-scene" in text and "frames" in text and "upper_arm" in text
+    assert "scene_short__qp__daqp__default.html" in json.loads((tmp_path / "c" / "manifest.json").read_text())["files"]
+    assert main(["view", str(tmp_path / "c"), "--row", "short/mn", "--no-open"]) == 2
+    assert "no row is 'short/mn'" in capsys.readouterr().err
+
+    base = dict(scenario, name="base")
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(base))
+    (tmp_path / "sw.yaml").write_text(yaml.safe_dump({"base": "base.yaml", "axes": [
+        {"key": "potential.kp", "values": [1e-5, 1e-4]}]}))  # fmt: skip
+    assert main(["sweep", str(tmp_path / "sw.yaml"), "--out", str(tmp_path / "s"), "--workers", "1", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["view", str(tmp_path / "s"), "--row", "1:gradient_projection", "--no-open"]) == 0
+    captured = capsys.readouterr()
+    assert "warning" not in captured.err and "scene_1_gradient_projection.html" in captured.out
+    assert "geoavoid-scene" in (tmp_path / "s" / "scene_1_gradient_projection.html").read_text()

@@ -38,11 +38,12 @@ def source_digest() -> str:
 def inputs_digest(files: Iterable[str | Path], extra: bytes = b"") -> str:
     """SHA-256 of what a result depends on: the package (version and code), ``extra`` and every file in ``files``.
 
-    Each file contributes its path and its content, so an edited config, URDF,
-    SRDF or mesh changes the digest; a resumed comparison or sweep keys every
-    row on it and reruns the rows whose digest differs.
+    Each file contributes its absolute path (the same file named from another
+    directory gives the same digest) and its content, so an edited config,
+    URDF, SRDF or mesh changes the digest; a resumed comparison or sweep keys
+    every row on it and reruns the rows whose digest differs.
     """
     sha = hashlib.sha256(__version__.encode() + b"\0" + source_digest().encode() + b"\0" + extra)
     for file in files:
-        sha.update(str(file).encode() + b"\0" + Path(file).read_bytes() + b"\0")
+        sha.update(str(Path(file).resolve()).encode() + b"\0" + Path(file).read_bytes() + b"\0")
     return sha.hexdigest()

@@ -90,6 +90,7 @@ def _save_series(path: Path, result: Any) -> None:
             np.savez(
                 f,
                 t=result.t,
+                q=result.q,
                 centre=result.centre,
                 gap=result.gap,
                 solve_time=result.solve_time,
@@ -165,7 +166,7 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
             )
     out_dir.mkdir(parents=True, exist_ok=True)
     begin_folder(out_dir)  # incomplete until the report is written
-    write_json(state_path, {"config": str(config), "inputs_sha256": digests})
+    write_json(state_path, {"config": str(Path(config).resolve()), "inputs_sha256": digests})
     rows: dict[tuple[str, str, str, str], dict[str, Any]] = dict(done)
     progress = Progress("compare", unit="runs", quiet=quiet)
     total = len(comparison.runs)
@@ -220,16 +221,31 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
     return 0
 
 
-def view(out_dir: str, open_browser: bool = True) -> int:
-    """``geoavoid view RESULTS_DIR``: write (or refresh) ``scene.html`` from the saved time series."""
-    from .output import add_to_manifest
-    from .view import load_run, write_scene_html
+def view(out_dir: str, open_browser: bool = True, row: str | None = None) -> int:
+    """``geoavoid view RESULTS_DIR [--row NAME]``: write (or refresh) the 3-D page of a run, compare or sweep folder.
 
-    scenario, results, warnings = load_run(out_dir)
+    A run folder gives ``scene.html`` from its saved time series; a compare
+    folder the page of one row (``scenario/controller[/solver[/settings]]``)
+    from its saved trajectory, ``scene_<row>.html``; a sweep folder the page
+    of one row (``run:controller``), simulated again from the sweep's config
+    (a sweep keeps metrics, not trajectories), ``scene_<run>_<controller>.html``.
+    """
+    from .output import add_to_manifest
+    from .view import load_compare_row, load_run, load_sweep_row, write_scene_html
+
+    folder = Path(out_dir)
+    if (folder / "summary.json").is_file():
+        scenario, results, warnings = load_run(folder)
+        name = "scene.html"
+    elif (folder / "results.parquet").is_file() or (folder / "rows").is_dir():
+        scenario, results, warnings, name = load_sweep_row(folder, row)
+    else:
+        scenario, results, warnings, name = load_compare_row(folder, row)
     for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
-    page = write_scene_html(Path(out_dir) / "scene.html", scenario, results)
-    add_to_manifest(out_dir, page.name)
+    page = write_scene_html(folder / name, scenario, results)
+    if (folder / "manifest.json").is_file():
+        add_to_manifest(folder, page.name)
     print(f"wrote {page}")
     if open_browser:
         import webbrowser
@@ -357,8 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_acm.add_argument("--out", help="the SRDF file to write (default results/<config stem>/acm.srdf)")
     p_links = sub.add_parser("links", help="print a config's capsule links (fitted to meshes too) as a links: block")
     p_links.add_argument("config", help="YAML config file")
-    p_view = sub.add_parser("view", help="write (or refresh) scene.html of a run folder, and open it")
-    p_view.add_argument("results", help="the output folder of geoavoid run")
+    p_view = sub.add_parser("view", help="write the 3-D page of a run, compare or sweep folder, and open it")
+    p_view.add_argument("results", help="the output folder of geoavoid run, compare or sweep")
+    p_view.add_argument("--row", help="compare: scenario/controller[/solver[/settings]]; sweep: run:controller "
+                        "(without it, the rows are listed)")  # fmt: skip
     p_view.add_argument("--no-open", action="store_true", help="write the page, do not open a browser")
     return parser
 
@@ -382,7 +400,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "sweep":
             return sweep_command(args.config, args.out, args.scheduler, args.workers, args.quiet)
         if args.command == "view":
-            return view(args.results, not args.no_open)
+            return view(args.results, not args.no_open, args.row)
         if args.command == "compare":
             return compare(args.config, args.out, args.quiet)
     except ConfigError as err:

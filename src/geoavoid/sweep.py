@@ -320,6 +320,32 @@ def _typed(value: Any) -> Any:
     return json.dumps(value)  # anything else (a mapping) as its JSON text
 
 
+def replay(path: str | Path, index: int, controller: str) -> tuple[Any, Any, str]:
+    """Variation ``index`` of the sweep ``path`` simulated again with its controller named ``controller``.
+
+    Returns (scenario, result, the inputs digest of the sweep now): a sweep
+    keeps metrics, not trajectories, and the run is deterministic, so this is
+    the trajectory the row measured while the digest is the batch's.
+
+    Raises:
+        ConfigError: For a soak sweep, an index or a controller the sweep does not have.
+    """
+    from .config import ExperimentConfig
+
+    cfg, base_path, base, runs = load_sweep(path)
+    if base_path is None:
+        raise ConfigError(str(path), "generator", "a soak sweep's rows are replayed by experiments/soak.py --only I")
+    if not 0 <= index < len(runs):
+        raise ConfigError(str(path), "run", f"expected a run index in 0..{len(runs) - 1}; got {index}")
+    data = _varied(base, runs[index])
+    experiment = validate(ExperimentConfig, data, base_path)
+    scenario = build_scenario(experiment, base_path)
+    controllers = {c.name: c for c in build_controllers(experiment, base_path, scenario.robot.nv)}
+    if controller not in controllers:
+        raise ConfigError(str(path), "controller", f"expected one of {sorted(controllers)}; got {controller!r}")
+    return scenario, simulate(scenario, controllers[controller]), _digest(path, base_path)
+
+
 def run_batch(base: dict, base_path: str, verify: bool, runs: Sequence[tuple[int, dict[str, Any]]],
               influence: float) -> list[dict]:  # fmt: skip
     """Every controller on every variation of the batch; a run that raises is a row with its error.
@@ -495,7 +521,7 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     begin_folder(out_dir)
     for name in ("results.parquet", "results.csv", "report.md"):  # an older table is not this sweep's
         (out_dir / name).unlink(missing_ok=True)
-    write_json(state_path, {"config": str(path), "base": str(base_path or ""), "inputs_sha256": digest})
+    write_json(state_path, {"config": str(Path(path).resolve()), "base": str(base_path or ""), "inputs_sha256": digest})
 
     task: Callable[..., list[dict]]
     head: tuple[Any, ...]
