@@ -78,7 +78,7 @@ def test_view_refreshes_the_page_from_the_saved_time_series(paper_page, capsys):
     assert main(["view", str(paper_page.parent), "--no-open"]) == 0
     assert paper_page.read_text() == before  # the same page from the CSVs as from the run
     assert main(["view", str(paper_page.parent / "nothing_here"), "--no-open"]) == 2
-    assert "no summary.json here" in capsys.readouterr().err
+    assert "expected the output folder of geoavoid run (summary.json), compare or sweep" in capsys.readouterr().err
 
 
 @needs_chromium
