@@ -39,7 +39,7 @@ from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import DistanceRows, QPController, QPSettings
 from .exceptions import ConfigError, GeoavoidError, ModelError, SolverError, UnknownFrame
 from .geometry import registry
-from .geometry.motion import Static
+from .geometry.motion import MotionConfig, Static
 from .geometry.shapes import Obstacle
 from .potential import QuadraticPotential
 from .robot import DHRow, LinkSpec, Robot
@@ -338,6 +338,20 @@ class PotentialConfig(_Model):
     threshold_on: Literal["gap", "centre"] = "gap"
 
 
+class ObstaclesFromConfig(_Model):
+    """A scene URDF whose collision elements become obstacles (:mod:`geoavoid.geometry.scene_urdf`).
+
+    ``urdf``: the file (relative to the config, or ``example-robot-data:<path>``);
+    ``position`` [length] and ``rpy`` [rad]: where its root goes in the world;
+    ``motion``: one motion for every obstacle of the scene.
+    """
+
+    urdf: Annotated[str, Field(min_length=1)]
+    position: Vec3 = [0.0, 0.0, 0.0]
+    rpy: AngleVec3 = [0.0, 0.0, 0.0]
+    motion: MotionConfig | None = None
+
+
 class BroadPhaseConfig(_Model):
     """Cull far pairs: ``margin`` [length], or ``auto``, the largest distance a step reads.
 
@@ -470,6 +484,7 @@ class ExperimentConfig(_Model):
     potential: PotentialConfig
     controllers: Annotated[list[ControllerConfig], Field(min_length=1)]
     broad_phase: BroadPhaseConfig | None = None  # cull far pairs (large scenes); off: every pair exact
+    obstacles_from: list[ObstaclesFromConfig] = []  # scene URDFs: their collision elements as obstacles
 
     @model_validator(mode="after")
     def _task_or_tasks(self) -> ExperimentConfig:
@@ -769,6 +784,8 @@ def resolved_config(cfg: ExperimentConfig, path: str | Path) -> dict[str, Any]:
         robot["urdf"]["path"] = absolute(robot["urdf"]["path"])
     if "srdf" in robot:
         robot["srdf"] = absolute(robot["srdf"])
+    for entry in data.get("obstacles_from", []):
+        entry["urdf"] = absolute(entry["urdf"])
     return data
 
 
@@ -800,6 +817,7 @@ def input_files(cfg: ExperimentConfig, path: str | Path) -> tuple[Path, ...]:
         files.append(urdf)
     if rc.srdf is not None:
         files.append(resolve_urdf(rc.srdf, path))
+    files.extend(resolve_urdf(entry.urdf, path) for entry in cfg.obstacles_from)
     fitted = any(isinstance(lk, URDFCollisionLinksConfig) and lk.capsules_per_link for lk in rc.links)
     if urdf is not None and fitted and urdf.is_file():
         files.extend(_collision_meshes(urdf))
@@ -918,7 +936,7 @@ def _frame_of(end: str | LinkEndConfig | None) -> str | None:
 
 
 def build_obstacles(cfg: ExperimentConfig, path: str | Path) -> tuple[Obstacle, ...]:
-    """The obstacles of a config, in SI units, each with its motion."""
+    """The obstacles of a config, in SI units, each with its motion; then those of its scene URDFs."""
     scale = LENGTH_SCALE[cfg.units]
     obstacles: list[Obstacle] = []
     for i, oc in enumerate(cfg.obstacles):
@@ -927,7 +945,34 @@ def build_obstacles(cfg: ExperimentConfig, path: str | Path) -> tuple[Obstacle, 
             obstacles.append(oc.build(scale, motion))
         except GeoavoidError as err:
             raise ConfigError(str(path), f"obstacles[{i}]", str(err)) from err
+    taken = {ob.name for ob in obstacles} | {lk.name for lk in cfg.robot.links if isinstance(lk, LinkConfig)}
+    for i, (scene, _) in enumerate(scene_obstacles(cfg, path)):
+        for ob in scene:
+            if ob.name in taken:
+                raise ConfigError(str(path), f"obstacles_from[{i}].urdf", f"its element {ob.name!r} has the name of "
+                                  "another obstacle or a link; names must differ")  # fmt: skip
+            taken.add(ob.name)
+        obstacles.extend(scene)
     return tuple(obstacles)
+
+
+def scene_obstacles(cfg: ExperimentConfig, path: str | Path) -> list[tuple[list, dict[str, int]]]:
+    """Each ``obstacles_from`` entry's obstacles [SI] and its skipped elements per kind (meshes)."""
+    from .geometry.scene_urdf import obstacles_from_urdf
+
+    scale = LENGTH_SCALE[cfg.units]
+    out = []
+    for i, entry in enumerate(cfg.obstacles_from):
+        urdf = resolve_urdf(entry.urdf, path)
+        if not urdf.is_file():
+            raise ConfigError(str(path), f"obstacles_from[{i}].urdf", f"file {str(urdf)!r} not found")
+        try:
+            motion = Static() if entry.motion is None else entry.motion.build(scale)
+            R = pin.rpy.rpyToMatrix(*(float(x) for x in entry.rpy))
+            out.append(obstacles_from_urdf(urdf, np.asarray(entry.position, dtype=float) * scale, R, motion))
+        except GeoavoidError as err:
+            raise ConfigError(str(path), f"obstacles_from[{i}]", str(err)) from err
+    return out
 
 
 def build_self_pairs(cfg: ExperimentConfig, robot: Robot, path: str | Path) -> tuple[tuple[str, str], ...]:
@@ -1240,6 +1285,11 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
     * a task target beyond the arm's reach (:func:`arm_reach`).
     """
     out = []
+    for i, (scene, skipped) in enumerate(scene_obstacles(cfg, path) if cfg.obstacles_from else []):
+        if skipped:
+            kinds = ", ".join(f"{n} {k}" for k, n in sorted(skipped.items()))
+            out.append(f"{path}: obstacles_from[{i}].urdf: {len(scene)} obstacles read; {kinds} elements skipped "
+                       "(geoavoid has no mesh obstacle: add a box or a cylinder around them)")  # fmt: skip
     robot = scenario.robot
     unlimited_joints = bool(np.any(robot.qdot_max >= 1e6))
     task_rows = 6 if scenario.stack is None else scenario.stack.dim
