@@ -305,3 +305,15 @@ def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path, monkeyp
     report._figures(SimpleNamespace(mode="grid", generator=None), table, tmp_path)
     assert "constant, 2.5 everywhere" in drawn["heatmap_peak_speed.png"][0][3]
     assert "constant" not in drawn["heatmap_min_gap.png"][0][3]
+
+
+def test_without_the_sweep_extra_a_sweep_is_one_line_naming_it(tmp_path, capsys, monkeypatch, small_sweep):
+    """The core install (pip install .) has no Dask, pandas or pyarrow: geoavoid sweep says which extra to add."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "distributed" else real(name, *a))
+    assert main(["sweep", str(small_sweep), "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "needs the sweep extra" in err and "dask[distributed] missing" in err
+    assert "pip install 'geoavoid[sweep]'" in err and not (tmp_path / "o").exists()

@@ -470,6 +470,24 @@ def _client(scheduler: str | None, workers: int | None, processes: bool):
     return Client(cluster), cluster
 
 
+#: The packages of the ``sweep`` extra, by the module each is imported as.
+SWEEP_EXTRA = {"distributed": "dask[distributed]", "pandas": "pandas", "pyarrow": "pyarrow"}
+
+
+def require_sweep_extra() -> None:
+    """Raise one line naming the ``sweep`` extra when one of its packages is not installed.
+
+    Raises:
+        GeoavoidError: ``geoavoid sweep needs ...: pip install 'geoavoid[sweep]'``.
+    """
+    import importlib.util
+
+    missing = [package for module, package in SWEEP_EXTRA.items() if importlib.util.find_spec(module) is None]
+    if missing:
+        raise GeoavoidError(f"geoavoid sweep needs the sweep extra, which is not installed ({', '.join(missing)} "
+                            "missing): pip install 'geoavoid[sweep]' (from a checkout: pip install '.[sweep]')")
+
+
 def sweep(
     path: str | Path,
     out: str | Path,
@@ -491,6 +509,7 @@ def sweep(
         progress: Called as ``progress(batches_done, batches)``.
         serial: Run the batches in this process, without Dask (the reference).
     """
+    require_sweep_extra()
     cfg, base_path, base, runs = load_sweep(path)
     with folder_lock(out, f"sweep {path}"):
         return _sweep_into(path, Path(out), cfg, base_path, base, runs, scheduler, workers, processes, progress,

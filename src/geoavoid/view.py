@@ -352,9 +352,10 @@ def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, list
     gap is compared with the table's; a difference, or inputs changed since
     the sweep, is a warning.
     """
-    import pandas as pd
+    from .sweep import replay, require_sweep_extra
 
-    from .sweep import replay
+    require_sweep_extra()
+    import pandas as pd
 
     folder = Path(out_dir)
     state = _state(folder, "sweep")
