@@ -151,3 +151,22 @@ def test_view_draws_one_row_of_a_compare_folder_and_of_a_sweep_folder(tmp_path, 
     captured = capsys.readouterr()
     assert "warning" not in captured.err and "scene_1_gradient_projection.html" in captured.out
     assert "geoavoid-scene" in (tmp_path / "s" / "scene_1_gradient_projection.html").read_text()
+
+
+def test_the_page_options_choose_frames_and_panels_and_a_wrong_name_ends_before_the_run(tmp_path, capsys):
+    """--html-frames and --html-controllers set what goes in scene.html (and so its size); a controller the
+    config does not have is one line, before any simulation, with nothing written."""
+    from geoavoid.cli import main
+    out = tmp_path / "o"
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet", "--html-frames", "40",
+                 "--html-controllers", "gradient_projection"]) == 0  # fmt: skip
+    page = (out / "scene.html").read_text()
+    assert "40 frames of 401 samples (subsampled: about one sample in 10)" in page
+    assert '"text":"gradient_projection"' in page and '"text":"minimum_norm"' not in page
+    assert main(["view", str(out), "--no-open", "--html-frames", "400"]) == 0  # barely subsampled: said plainly
+    assert "400 frames of 401 samples (subsampled: 1 sample left out)" in (out / "scene.html").read_text()
+    capsys.readouterr()
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path / "x"),
+                 "--html-controllers", "gp"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no controller 'gp' in this run" in err and not (tmp_path / "x").exists()

@@ -23,23 +23,28 @@ from .exceptions import ConfigError, GeoavoidError
 
 logger = logging.getLogger(__name__)
 
-def run(config: str, out: str | None, quiet: bool = False, html: bool = True, verify: bool = False) -> int:
+def run(config: str, out: str | None, quiet: bool = False, html: bool = True, verify: bool = False,
+        html_frames: int | None = None, html_controllers: list[str] | None = None) -> int:  # fmt: skip
     """``geoavoid run``: every controller of the config on its scenario."""
     from .config import build_controllers, build_scenario, load_config, load_warnings
     from .files import folder_lock
+    from .view import select_controllers
 
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
     controllers = build_controllers(cfg, config, scenario.robot.nv)
+    if html:  # a page option that names no controller of the config ends here, before any simulation
+        select_controllers([c.name for c in controllers], html_controllers)
     for line in load_warnings(cfg, scenario, config):
         print(f"warning: {line}", file=sys.stderr)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
     with folder_lock(out_dir, f"run {config}"):  # the folder is writable and ours before any simulation
-        return _run_into(out_dir, cfg, scenario, controllers, config, quiet, html, verify)
+        return _run_into(out_dir, cfg, scenario, controllers, config, quiet, html, verify,
+                         {"html_frames": html_frames, "html_controllers": html_controllers})  # fmt: skip
 
 
 def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config: str, quiet: bool, html: bool,
-              verify: bool) -> int:  # fmt: skip
+              verify: bool, page: dict[str, Any] | None = None) -> int:  # fmt: skip
     """The simulations of ``geoavoid run`` and their files, in the locked ``out_dir``."""
     from ._compiled import cache_is_cold
     from .output import write_run
@@ -52,7 +57,7 @@ def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config:
     results = []
     for controller in controllers:
         results.append(simulate(scenario, controller, Progress(controller.name, quiet=quiet)))
-    write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure, html=html)
+    write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure, html=html, **(page or {}))
     print(summary_table(results))
     for res in results:
         note = res.notes()
@@ -221,7 +226,8 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
     return 0
 
 
-def view(out_dir: str, open_browser: bool = True, row: str | None = None) -> int:
+def view(out_dir: str, open_browser: bool = True, row: str | None = None, frames: int | None = None,
+         controllers: list[str] | None = None) -> int:  # fmt: skip
     """``geoavoid view RESULTS_DIR [--row NAME]``: write (or refresh) the 3-D page of a run, compare or sweep folder.
 
     A run folder gives ``scene.html`` from its saved time series; a compare
@@ -231,7 +237,7 @@ def view(out_dir: str, open_browser: bool = True, row: str | None = None) -> int
     (a sweep keeps metrics, not trajectories), ``scene_<run>_<controller>.html``.
     """
     from .output import add_to_manifest
-    from .view import load_compare_row, load_run, load_sweep_row, write_scene_html
+    from .view import MAX_FRAMES, load_compare_row, load_run, load_sweep_row, write_scene_html
 
     folder = Path(out_dir)
     if (folder / "summary.json").is_file():
@@ -243,7 +249,7 @@ def view(out_dir: str, open_browser: bool = True, row: str | None = None) -> int
         scenario, results, warnings, name = load_compare_row(folder, row)
     for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
-    page = write_scene_html(folder / name, scenario, results)
+    page = write_scene_html(folder / name, scenario, results, frames or MAX_FRAMES, controllers)
     if (folder / "manifest.json").is_file():
         add_to_manifest(folder, page.name)
     print(f"wrote {page}")
@@ -329,6 +335,13 @@ def _is_file(path: Path) -> bool:
         return False
 
 
+def _page_options(parser: argparse.ArgumentParser) -> None:
+    """``--html-frames N`` and ``--html-controllers a,b``: what goes in the 3-D page (its size follows)."""
+    parser.add_argument("--html-frames", type=_positive, help="the most frames of scene.html (default 500)")
+    parser.add_argument("--html-controllers", type=lambda s: [n.strip() for n in s.split(",") if n.strip()],
+                        help="the controllers drawn in scene.html, comma-separated (default all)")  # fmt: skip
+
+
 def _positive(text: str) -> int:
     """An argparse type: an integer >= 1."""
     try:
@@ -352,6 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--out", help="output folder (default results/<config stem>/)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bars")
     p_run.add_argument("--no-html", action="store_true", help="do not write scene.html (the 3-D page)")
+    _page_options(p_run)
     p_run.add_argument("--verify", action="store_true", help="then verify the run with coal (geoavoid verify)")
     p_cmp = sub.add_parser("compare", help="run a matrix of scenarios x controllers x solvers and report")
     p_cmp.add_argument("config", help="YAML comparison config")
@@ -378,6 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_view.add_argument("--row", help="compare: scenario/controller[/solver[/settings]]; sweep: run:controller "
                         "(without it, the rows are listed)")  # fmt: skip
     p_view.add_argument("--no-open", action="store_true", help="write the page, do not open a browser")
+    _page_options(p_view)
     return parser
 
 
@@ -390,7 +405,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if out is not None and args.command != "acm" and _is_file(Path(out)):
             raise ConfigError(f"--out {out}", "", "is a file; expected a folder (new or existing) for the results")
         if args.command == "run":
-            return run(args.config, args.out, args.quiet, not args.no_html, args.verify)
+            return run(args.config, args.out, args.quiet, not args.no_html, args.verify, args.html_frames,
+                       args.html_controllers)  # fmt: skip
         if args.command == "links":
             return links_command(args.config)
         if args.command == "acm":
@@ -400,7 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "sweep":
             return sweep_command(args.config, args.out, args.scheduler, args.workers, args.quiet)
         if args.command == "view":
-            return view(args.results, not args.no_open, args.row)
+            return view(args.results, not args.no_open, args.row, args.html_frames, args.html_controllers)
         if args.command == "compare":
             return compare(args.config, args.out, args.quiet)
     except ConfigError as err:

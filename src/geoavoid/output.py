@@ -105,13 +105,16 @@ def write_run(
     config: str | Path | None = None,
     paper_figure: bool = False,
     html: bool = False,
+    html_frames: int | None = None,
+    html_controllers: Sequence[str] | None = None,
 ) -> Path:
     """Write what ``geoavoid run`` writes for ``results`` into ``out_dir`` (created if needed) and return it.
 
     ``config.yaml`` and ``config.resolved.yaml`` (with ``config``),
     ``timeseries_<controller>.csv``, ``summary.json``, ``distances.png``,
     ``gap_matrix.png``, ``scene.png``, ``tasks.png`` for a task stack, ``fig5.png`` with
-    ``paper_figure``, ``scene.html`` with ``html``, and last ``manifest.json``.
+    ``paper_figure``, ``scene.html`` with ``html`` (at most ``html_frames``
+    frames, the panels of ``html_controllers``), and last ``manifest.json``.
     The old manifest goes first, so that a folder is complete exactly when it
     has a manifest (readers check it: :func:`read_manifest`); the files of an
     older run that this one does not write (the series of a controller no
@@ -144,9 +147,10 @@ def write_run(
         written.append(plot_fig5(scenario, results, out / "fig5.png"))
     written.append(plot_scene(scenario, results, out / "scene.png"))
     if html:
-        from .view import write_scene_html
+        from .view import MAX_FRAMES, write_scene_html
 
-        written.append(write_scene_html(out / "scene.html", scenario, results))
+        written.append(write_scene_html(out / "scene.html", scenario, results, html_frames or MAX_FRAMES,
+                                        html_controllers))  # fmt: skip
     finish_folder(out, written, RUN_FILES)
     return out
 

@@ -190,8 +190,11 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
     steps = [{"args": [[f"{k}"], {"frame": {"duration": 0, "redraw": True}, "mode": "immediate"}],
               "label": f"{k * dt:.2f}", "method": "animate"} for k in indices]  # fmt: skip
     subsampled = len(indices) < n_samples
-    note = (f"{len(indices)} frames of {n_samples} samples (subsampled: about one sample in "
-            f"{n_samples / max(len(indices), 1):.0f})" if subsampled else f"all {n_samples} samples")  # fmt: skip
+    ratio = n_samples / max(len(indices), 1)
+    left = n_samples - len(indices)
+    how = f"about one sample in {ratio:.0f}" if ratio >= 2 else f"{left} sample{'s' * (left != 1)} left out"
+    note = f"{len(indices)} frames of {n_samples} samples (subsampled: {how})" if subsampled else ""
+    note = note or f"all {n_samples} samples"
     layout = figure["layout"]
     if len(drawn) < len(scenario.obstacles):
         note += f"; the {len(drawn)} closest of {len(scenario.obstacles)} obstacles drawn"
@@ -216,9 +219,31 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
 
 
 def write_scene_html(path: str | Path, scenario: Scenario, results: Sequence[SimulationResult],
-                     max_frames: int = MAX_FRAMES) -> Path:  # fmt: skip
-    """Write :func:`scene_page` to ``path`` (atomically) and return it."""
-    return write_text(Path(path), scene_page(scenario, results, max_frames))
+                     max_frames: int = MAX_FRAMES, controllers: Sequence[str] | None = None) -> Path:  # fmt: skip
+    """Write :func:`scene_page` to ``path`` (atomically) and return it.
+
+    ``max_frames``: the most frames of the page (``--html-frames``);
+    ``controllers``: the panels drawn, by controller name (``--html-controllers``; default all).
+    """
+    chosen = select_controllers([r.controller for r in results], controllers)
+    return write_text(Path(path), scene_page(scenario, [r for r in results if r.controller in chosen], max_frames))
+
+
+def select_controllers(names: Sequence[str], wanted: Sequence[str] | None) -> list[str]:
+    """The controllers a page draws: ``wanted`` (checked against ``names``), or all of them.
+
+    Raises:
+        ConfigError: At ``--html-controllers`` for a name the run does not have.
+    """
+    from .exceptions import ConfigError
+
+    if not wanted:
+        return list(names)
+    unknown = [w for w in wanted if w not in names]
+    if unknown:
+        raise ConfigError("--html-controllers", "", f"no controller {unknown[0]!r} in this run; its controllers: "
+                          f"{list(names)}")  # fmt: skip
+    return list(dict.fromkeys(wanted))
 
 
 def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
