@@ -134,7 +134,8 @@ def _compare_into(comparison: Any, config: str, out_dir: Path, quiet: bool) -> i
     from .comparison import run_matrix
     from .comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
     from .files import write_json, write_text
-    from .output import begin_folder, finish_folder, versions
+    from .folders import begin_folder, finish_folder
+    from .output import versions
     from .progress import Progress
     from .report import plot_gaps, plot_tasks
 
@@ -236,14 +237,16 @@ def view(out_dir: str, open_browser: bool = True, row: str | None = None, frames
     of one row (``run:controller``), simulated again from the sweep's config
     (a sweep keeps metrics, not trajectories), ``scene_<run>_<controller>.html``.
     """
-    from .output import add_to_manifest
-    from .view import MAX_FRAMES, load_compare_row, load_run, load_sweep_row, write_scene_html
+    from .folders import add_to_manifest
+    from .view import MAX_FRAMES, load_compare_row, load_run, write_scene_html
 
     folder = Path(out_dir)
     if (folder / "summary.json").is_file():
         scenario, results, warnings = load_run(folder)
         name = "scene.html"
     elif (folder / "results.parquet").is_file() or (folder / "rows").is_dir():
+        from .sweep import load_sweep_row
+
         scenario, results, warnings, name = load_sweep_row(folder, row)
     else:
         scenario, results, warnings, name = load_compare_row(folder, row)

@@ -129,3 +129,23 @@ def folder_lock(folder: str | Path, command: str) -> Iterator[Path]:
         if held and failed and created:
             with contextlib.suppress(OSError):
                 out.rmdir()  # a folder this call made and nothing was written to: gone again
+
+
+@contextlib.contextmanager
+def c_stderr_captured():  # noqa: ANN201
+    """What C++ code (urdfdom, Pinocchio) prints on file descriptor 2 inside the block, as ``[text]`` once it ends."""
+    printed: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # no descriptor 2 to take over: nothing is captured
+        yield printed
+        return
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield printed
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            printed.append(sink.read(4096).decode("utf-8", errors="replace"))

@@ -16,6 +16,7 @@ from typing import Any
 
 from ._version import __version__, source_digest
 from .files import write_json, write_text
+from .folders import MANIFEST, add_to_manifest, begin_folder, finish_folder, read_manifest  # noqa: F401 - the API
 from .report import plot_distance_matrix, plot_distances, plot_fig5, plot_scene, plot_tasks
 from .results import SimulationResult
 from .scenario import Scenario
@@ -90,7 +91,6 @@ def run_summary(
 
 
 #: The file a run folder is complete with: written last, it lists every file of the run.
-MANIFEST = "manifest.json"
 #: The names geoavoid writes into a run folder; those a new run does not write are removed (nothing else is).
 RUN_FILES = ("timeseries_*.csv", "summary.json", "distances.png", "gap_matrix.png", "scene.png", "tasks.png",
              "fig5.png", "scene.html", "verify.json", "config.yaml", "config.resolved.yaml")  # fmt: skip
@@ -153,59 +153,3 @@ def write_run(
                                         html_controllers))  # fmt: skip
     finish_folder(out, written, RUN_FILES)
     return out
-
-
-def begin_folder(out_dir: str | Path) -> None:
-    """Mark a results folder incomplete: its manifest goes first, before any file of the new run is written."""
-    (Path(out_dir) / MANIFEST).unlink(missing_ok=True)
-
-
-def finish_folder(out_dir: str | Path, written: Sequence[str | Path], patterns: Sequence[str]) -> None:
-    """Complete a results folder: remove what an older run left, then write the manifest, last.
-
-    The files matching ``patterns`` that this run did not write are removed; the
-    manifest lists ``written`` (paths relative to the folder, ``runs/a.npz`` included).
-    """
-    out = Path(out_dir)
-    names = {Path(p).resolve().relative_to(out.resolve()).as_posix() for p in written}
-    for pattern in patterns:
-        for old in out.glob(pattern):
-            if old.relative_to(out).as_posix() not in names and old.is_file():
-                old.unlink()
-    write_json(out / MANIFEST, {"files": sorted(names), "geoavoid": __version__, "source": source_digest()[:16]})
-
-
-def read_manifest(out_dir: str | Path, needed: Sequence[str] = ()) -> list[str]:
-    """The files of a complete run folder.
-
-    A ConfigError when it has no manifest, or one of ``needed`` (default: every
-    listed file) is not listed or not there.
-    """
-    import json
-
-    from .exceptions import ConfigError
-
-    folder = Path(out_dir)
-    path = folder / MANIFEST
-    if not path.is_file():
-        raise ConfigError(str(folder), "", f"no {MANIFEST}: the run that wrote this folder did not finish (or is from "
-                          "a geoavoid older than the manifest); run it again")  # fmt: skip
-    try:
-        files = list(json.loads(path.read_text())["files"])
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ConfigError(str(path), "files", f"cannot read the manifest ({err})") from None
-    missing = [name for name in (needed or files) if name not in files or not (folder / name).is_file()]
-    if missing:
-        raise ConfigError(str(folder), "", f"incomplete run folder: {', '.join(missing)} not there as its "
-                          f"{MANIFEST} says")  # fmt: skip
-    return files
-
-
-def add_to_manifest(out_dir: str | Path, name: str) -> None:
-    """List one more file (``scene.html`` from ``geoavoid view``, ``verify.json``) in a complete folder's manifest."""
-    import json
-
-    path = Path(out_dir) / MANIFEST
-    data = json.loads(path.read_text())
-    data["files"] = sorted(set(data["files"]) | {name})
-    write_json(path, data)

@@ -11,11 +11,8 @@ All lengths are in [m], angles in [rad].
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import logging
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +23,7 @@ import pinocchio as pin
 
 from ._compiled import njit
 from .exceptions import ModelError, UnknownFrame
+from .files import c_stderr_captured
 
 logger = logging.getLogger(__name__)
 
@@ -683,7 +681,7 @@ class Robot:
         if root_joint not in roots:
             raise ModelError(f"unknown root joint {root_joint!r}; expected one of {list(roots)}")
         try:
-            with _c_stderr_captured() as printed:
+            with c_stderr_captured() as printed:
                 make_root = roots[root_joint]
                 if make_root is None:
                     full = pin.buildModelFromUrdf(str(path))
@@ -727,26 +725,6 @@ class Robot:
             logger.warning("%s: the collision model has no capsule, cylinder or sphere; %d geometries skipped "
                            "(meshes, boxes): pass fit=1 to fit capsules to them", path, len(skipped))  # fmt: skip
         return robot
-
-
-@contextlib.contextmanager
-def _c_stderr_captured():  # noqa: ANN202
-    """What C++ code (urdfdom, Pinocchio) prints on file descriptor 2 inside the block, as ``[text]`` once it ends."""
-    printed: list[str] = []
-    try:
-        saved = os.dup(2)
-    except OSError:  # no descriptor 2 to take over: nothing is captured
-        yield printed
-        return
-    with tempfile.TemporaryFile(mode="w+b") as sink:
-        os.dup2(sink.fileno(), 2)
-        try:
-            yield printed
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            sink.seek(0)
-            printed.append(sink.read(4096).decode("utf-8", errors="replace"))
 
 
 def urdf_collision_links(

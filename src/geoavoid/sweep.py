@@ -41,7 +41,7 @@ from .comparison import metrics
 from .config import build_controllers, build_scenario, read_yaml, validate
 from .exceptions import ConfigError, GeoavoidError
 from .files import atomic_write, folder_lock, write_json, write_text
-from .output import begin_folder, finish_folder
+from .folders import begin_folder, finish_folder
 from .schema import Name, PositiveInt, StrictModel
 from .simulation import simulate
 
@@ -599,3 +599,34 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     finish_folder(out_dir, written, SWEEP_FILES)
     return {"runs": len(runs), "rows": len(table), "batches": len(batches), "resumed_batches": done_before,
             "tasks_wall_s": tasks_wall}  # fmt: skip
+
+
+def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Any, list, list[str], str]:
+    """The scenario and trajectory of one row of a ``geoavoid sweep`` folder (``run:controller``), simulated again.
+
+    A sweep keeps metrics, not trajectories: the row's variation is built
+    from the sweep's config and run again (deterministic), and its minimum
+    gap is compared with the table's; a difference, or inputs changed since
+    the sweep, is a warning.
+    """
+    from .folders import choose_row, read_study_state
+
+    require_sweep_extra()
+    import pandas as pd
+
+    folder = Path(out_dir)
+    state = read_study_state(folder, "sweep")
+    table = pd.read_parquet(folder / "results.parquet")
+    table = table[table["status"] != "error"]
+    names = [f"{int(r)}:{c}" for r, c in zip(table["run"], table["controller"], strict=True)]
+    chosen = choose_row(names, row, folder, "run:controller")
+    index, controller = chosen.split(":", 1)
+    scenario, result, digest = replay(state["config"], int(index), controller)
+    recorded = table.iloc[names.index(chosen)]
+    warnings = []
+    if recorded.get("inputs_sha256", digest) != digest:
+        warnings.append("the sweep's inputs changed since this row was computed: the page shows today's run")
+    elif len(result.gap.ravel()) and abs(float(np.min(result.gap)) - float(recorded["min_gap_m"])) > 1e-9:
+        warnings.append(f"the run again gives a minimum gap of {float(np.min(result.gap)):.6g} m, the row "
+                        f"{float(recorded['min_gap_m']):.6g} m")  # fmt: skip
+    return scenario, [result], warnings, f"scene_{index}_{controller}.html"

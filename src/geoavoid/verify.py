@@ -225,7 +225,7 @@ def verify_run(out_dir: str | Path) -> dict[str, Any]:
         recorded = recorded.reshape(len(rows), -1)
         report["controllers"][run.controller] = verify_trajectory(scenario, run.t, run.q, recorded)
     write_json(folder / "verify.json", report)
-    from .output import add_to_manifest
+    from .folders import add_to_manifest
 
     add_to_manifest(folder, "verify.json")
     return report

@@ -265,7 +265,7 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
 
     from .config import build_scenario, load_config
     from .exceptions import ConfigError
-    from .output import read_manifest
+    from .folders import read_manifest
 
     folder = Path(out_dir)
     summary_path = folder / "summary.json"
@@ -297,41 +297,6 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     return scenario, results, warnings
 
 
-def _state(folder: Path, kind: str) -> dict:
-    """A compare or sweep folder's ``state.json`` (its config's absolute path), checked complete by its manifest."""
-    import json
-
-    from .exceptions import ConfigError
-    from .output import read_manifest
-
-    state_path = folder / "state.json"
-    if not state_path.is_file():
-        raise ConfigError(str(folder), "", "expected the output folder of geoavoid run (summary.json), compare or "
-                          "sweep (state.json)")  # fmt: skip
-    read_manifest(folder, ["results.csv"] if kind == "compare" else ["results.parquet"])
-    try:
-        state = json.loads(state_path.read_text())
-        config = Path(state["config"])
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ConfigError(str(state_path), "config", f"cannot read the config path ({err})") from None
-    if not config.is_file():
-        raise ConfigError(str(state_path), "config", f"the {kind}'s config {str(config)!r} is not found from here")
-    return state
-
-
-def _choose(names: Sequence[str], row: str | None, folder: Path, form: str) -> str:
-    from .exceptions import ConfigError
-
-    shown = ", ".join(names[:12]) + (f" and {len(names) - 12} more" if len(names) > 12 else "")
-    if row is None:
-        raise ConfigError(str(folder), "--row", f"choose a row ({form}): {shown}")
-    matches = [n for n in names if n == row] or [n for n in names if n.startswith(row + "/")]
-    if len(matches) != 1:
-        what = "no row is" if not matches else f"{len(matches)} rows are"
-        raise ConfigError(str(folder), "--row", f"{what} {row!r}; rows ({form}): {shown}")
-    return matches[0]
-
-
 def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, list, list[str], str]:
     """The scenario, the saved trajectory and warnings of one row of a ``geoavoid compare`` folder, and its page name.
 
@@ -344,13 +309,14 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
     from .comparison import prepare
     from .comparison_report import read_results_csv
     from .exceptions import ConfigError
+    from .folders import choose_row, read_study_state
 
     folder = Path(out_dir)
-    state = _state(folder, "compare")
+    state = read_study_state(folder, "compare")
     rows = [r for r in read_results_csv(folder / "results.csv") if r["status"] != "error"]
     keys = {"/".join(k for k in (r["scenario"], r["controller"], r["solver"], r["settings"]) if k not in ("-",)): r
             for r in rows}  # fmt: skip
-    chosen = keys[_choose(list(keys), row, folder, "scenario/controller[/solver[/settings]]")]
+    chosen = keys[choose_row(list(keys), row, folder, "scenario/controller[/solver[/settings]]")]
     key = (chosen["scenario"], chosen["controller"], chosen["solver"], chosen["settings"])
     series = folder / "runs" / ("__".join(key) + ".npz")
     try:
@@ -367,34 +333,3 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
     label = "/".join(k for k in key[1:] if k not in ("-", "default"))
     name = "scene_" + "__".join(k for k in key if k not in ("-",)).replace("/", "_") + ".html"
     return comparison.scenarios[key[0]], [SimpleNamespace(controller=label, t=t, q=q)], warnings, name
-
-
-def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, list, list[str], str]:
-    """The scenario and trajectory of one row of a ``geoavoid sweep`` folder (``run:controller``), simulated again.
-
-    A sweep keeps metrics, not trajectories: the row's variation is built
-    from the sweep's config and run again (deterministic), and its minimum
-    gap is compared with the table's; a difference, or inputs changed since
-    the sweep, is a warning.
-    """
-    from .sweep import replay, require_sweep_extra
-
-    require_sweep_extra()
-    import pandas as pd
-
-    folder = Path(out_dir)
-    state = _state(folder, "sweep")
-    table = pd.read_parquet(folder / "results.parquet")
-    table = table[table["status"] != "error"]
-    names = [f"{int(r)}:{c}" for r, c in zip(table["run"], table["controller"], strict=True)]
-    chosen = _choose(names, row, folder, "run:controller")
-    index, controller = chosen.split(":", 1)
-    scenario, result, digest = replay(state["config"], int(index), controller)
-    recorded = table.iloc[names.index(chosen)]
-    warnings = []
-    if recorded.get("inputs_sha256", digest) != digest:
-        warnings.append("the sweep's inputs changed since this row was computed: the page shows today's run")
-    elif len(result.gap.ravel()) and abs(float(np.min(result.gap)) - float(recorded["min_gap_m"])) > 1e-9:
-        warnings.append(f"the run again gives a minimum gap of {float(np.min(result.gap)):.6g} m, the row "
-                        f"{float(recorded['min_gap_m']):.6g} m")  # fmt: skip
-    return scenario, [result], warnings, f"scene_{index}_{controller}.html"

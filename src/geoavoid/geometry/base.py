@@ -73,3 +73,18 @@ def any_perpendicular(ux: float, uy: float, uz: float) -> tuple[float, float, fl
     if norm > 1e-12:
         return px / norm, py / norm, pz / norm
     return 0.0, 0.0, 1.0
+
+
+def draw_tube(ax, base: np.ndarray, top: np.ndarray, radius: float, color: str = "tab:red") -> None:  # noqa: ANN001
+    """The lateral surface of a cylinder [m] on a 3-D matplotlib axis, in [mm]."""
+    axis = (top - base) / np.linalg.norm(top - base)
+    e1 = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    theta, s = np.mgrid[0 : 2 * np.pi : 24j, 0:1:2j]
+    pts = (
+        base[:, None, None]
+        + s[None] * (top - base)[:, None, None]
+        + radius * (np.cos(theta)[None] * e1[:, None, None] + np.sin(theta)[None] * e2[:, None, None])
+    ) * 1e3
+    ax.plot_surface(pts[0], pts[1], pts[2], color=color, alpha=0.25, linewidth=0)

@@ -25,7 +25,7 @@ import numpy as np
 
 from .._compiled import njit_inline
 from ..schema import Positive, Vec3
-from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
+from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, draw_tube, packed
 from .motion import Motion, Static
 
 POINT_SLOTS = (0, 3)
@@ -123,7 +123,6 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
 
 def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
     """The capsule ``prm`` (its cylinder and end spheres) on a 3-D matplotlib axis, in [mm]."""
-    from .cylinder import draw_tube
     from .sphere import draw as draw_ball
 
     c, e, r = prm[0:3], prm[3:6], prm[6]

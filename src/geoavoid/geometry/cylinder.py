@@ -27,7 +27,7 @@ import numpy as np
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import Positive, Vec3
-from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
+from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, draw_tube, packed
 from .capsule import segment_segment_pair
 from .motion import Motion, Static
 
@@ -311,21 +311,6 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     else:  # the link crosses the axis: any normal of the link
         cx, cy, cz = any_perpendicular(b[0] - a[0], b[1] - a[1], b[2] - a[2])
     return t, 0.0, sdf - r0, qx, qy, qz, -gx, -gy, -gz, dist, s, cx, cy, cz
-
-
-def draw_tube(ax, base: np.ndarray, top: np.ndarray, radius: float, color: str = "tab:red") -> None:  # noqa: ANN001
-    """The lateral surface of a cylinder [m] on a 3-D matplotlib axis, in [mm]."""
-    axis = (top - base) / np.linalg.norm(top - base)
-    e1 = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
-    theta, s = np.mgrid[0 : 2 * np.pi : 24j, 0:1:2j]
-    pts = (
-        base[:, None, None]
-        + s[None] * (top - base)[:, None, None]
-        + radius * (np.cos(theta)[None] * e1[:, None, None] + np.sin(theta)[None] * e2[:, None, None])
-    ) * 1e3
-    ax.plot_surface(pts[0], pts[1], pts[2], color=color, alpha=0.25, linewidth=0)
 
 
 def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001

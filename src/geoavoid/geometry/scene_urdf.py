@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import ModelError
+from ..files import c_stderr_captured
 from .box import Box
 from .capsule import Capsule
 from .cylinder import Cylinder
@@ -42,12 +43,10 @@ def obstacles_from_urdf(path: str | Path, position: Sequence[float] = (0.0, 0.0,
     Raises:
         ModelError: When the file cannot be read (one line, with the parser's words).
     """
-    from ..robot import _c_stderr_captured  # the same capture of the URDF parser's C++ output as for robots
-
     above = [Path(path).resolve().parent, *Path(path).resolve().parents]
     dirs = [str(d) for d in (above if package_dirs is None else package_dirs)]
     try:
-        with _c_stderr_captured() as printed:
+        with c_stderr_captured() as printed:
             model = pin.buildModelFromUrdf(str(path))
             geometry = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION, package_dirs=dirs)
     except (ValueError, RuntimeError) as err:

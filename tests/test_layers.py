@@ -1,0 +1,99 @@
+"""The import structure: no circle among the package's modules, and the layers hold (the core never imports
+the studies, the reports or the command line; geometry imports nothing of the package above it)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import geoavoid
+
+PACKAGE = Path(geoavoid.__file__).parent
+
+
+def _module(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(["geoavoid", *parts])
+
+
+def _imports() -> dict[str, set[str]]:
+    """Every module's imports of the package's modules, at the top and inside functions alike."""
+    modules = {_module(p): p for p in PACKAGE.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                # `from X import y`: the module X.y where y is one, else X itself (a name defined in X)
+                candidates = [f"{target}.{a.name}" if f"{target}.{a.name}" in modules else target for a in node.names]
+            elif isinstance(node, ast.Import):
+                candidates = [a.name for a in node.names]
+            else:
+                continue
+            found |= {c for c in candidates if c in modules and c != name}
+        graph[name] = found
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, on, stack, out, counter = {}, {}, set(), [], [], [0]
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+#: The studies, reports and command line: what the core (everything else but the package's front door) never imports.
+ABOVE_THE_CORE = {"geoavoid.cli", "geoavoid.__main__", "geoavoid.output", "geoavoid.report", "geoavoid.view",
+                  "geoavoid.verify", "geoavoid.comparison", "geoavoid.comparison_report", "geoavoid.sweep",
+                  "geoavoid.sweep_report"}  # fmt: skip
+#: What geometry may import of the package besides itself.
+BELOW_GEOMETRY = {"geoavoid._compiled", "geoavoid.exceptions", "geoavoid.schema", "geoavoid.files", "geoavoid._version"}
+
+
+def test_no_module_imports_another_that_imports_it_back():
+    assert _cycles(_imports()) == []
+
+
+def test_the_layers_hold():
+    graph = _imports()
+    core = [m for m in graph if m not in ABOVE_THE_CORE and m != "geoavoid"]
+    upward = sorted((m, t) for m in core for t in graph[m] if t in ABOVE_THE_CORE)
+    assert upward == [], upward
+    geometry = [m for m in graph if m.startswith("geoavoid.geometry")]
+    out_of_geometry = sorted((m, t) for m in geometry for t in graph[m]
+                             if not t.startswith("geoavoid.geometry") and t not in BELOW_GEOMETRY)  # fmt: skip
+    assert out_of_geometry == [], out_of_geometry
+    assert all("geoavoid.cli" not in graph[m] for m in graph if m not in ("geoavoid.__main__",))
