@@ -127,7 +127,8 @@ def test_a_read_only_out_is_refused_before_the_simulation(tmpfs, capsys):
 def test_a_full_disk_is_one_line_and_leaves_no_complete_looking_summary(tmpfs, capsys):
     out = tmpfs / "out"
     assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet", "--no-html"]) == 1
-    err = capsys.readouterr().err
+    err = "".join(line for line in capsys.readouterr().err.splitlines(keepends=True)
+                  if not line.startswith("compiling kernels (first run"))  # the note of a cold numba cache
     assert err.count("\n") == 1 and "cannot write (No space left on device)" in err, err
     # nothing that looks complete: the folder is gone if nothing was written, else it has no summary and no temporary
     assert not out.exists() or (not (out / "summary.json").exists()

@@ -170,3 +170,22 @@ def test_the_page_options_choose_frames_and_panels_and_a_wrong_name_ends_before_
                  "--html-controllers", "gp"]) == 2  # fmt: skip
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no controller 'gp' in this run" in err and not (tmp_path / "x").exists()
+
+
+def test_capsule_mesh_vertices_lie_on_the_capsule_and_cover_it():
+    """Every vertex of the drawn capsule is at distance r from its segment; the poles are at the ends, and the
+    mesh reaches around the whole axis (checked from the vertices alone, not from the template)."""
+    from geoavoid.view import capsule_mesh
+
+    rng = np.random.default_rng(3)
+    for n in (8, 12):
+        for _ in range(50):
+            a, b = rng.normal(size=3), rng.normal(size=3)
+            r = float(rng.uniform(0.01, 0.2))
+            pts, tris = capsule_mesh(a, b, r, n)
+            u = b - a
+            t = np.clip((pts - a) @ u / (u @ u), 0, 1)
+            np.testing.assert_allclose(np.linalg.norm(pts - (a + t[:, None] * u), axis=1), r, rtol=1e-12)
+            axis = u / np.linalg.norm(u)
+            assert np.isclose(((pts - a) @ axis).min(), -r) and np.isclose(((pts - b) @ axis).max(), r)
+            assert tris.min() == 0 and tris.max() == len(pts) - 1 and len(tris) == 2 * n * (len(pts) // n - 1)

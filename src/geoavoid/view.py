@@ -11,6 +11,7 @@ within 10 mm, green beyond). Long runs are subsampled to at most
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -34,7 +35,9 @@ def _sphere_mesh(c: np.ndarray, r: float, n: int = 8) -> tuple[np.ndarray, np.nd
     return pts, _grid_triangles(n, 2 * n, wrap=True)
 
 
+@functools.cache
 def _grid_triangles(rows: int, cols: int, wrap: bool) -> np.ndarray:
+    """Triangles of a rows x cols vertex grid (cached: the same few grids recur in every frame; not to be written)."""
     tris = []
     for i in range(rows - 1):
         for j in range(cols if wrap else cols - 1):
@@ -44,29 +47,46 @@ def _grid_triangles(rows: int, cols: int, wrap: bool) -> np.ndarray:
     return np.array(tris, dtype=int)
 
 
+def _cross(u: np.ndarray, v: Sequence[float]) -> np.ndarray:
+    return np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
+
+
 def _frame(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    e1 = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(axis, e1)
+    e1 = _cross(axis, (1.0, 0.0, 0.0) if abs(axis[0]) < 0.9 else (0.0, 1.0, 0.0))
+    e1 /= math.sqrt(float(e1 @ e1))
+    return e1, _cross(axis, e1)
+
+
+@functools.cache
+def _capsule_template(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A capsule's vertices in its own frame, n around each ring (cached: one template per n).
+
+    Per vertex: which end (0: a, 1: b), and the axial and two radial
+    coordinates per unit radius; the hemisphere at a from its pole to the
+    equator, then b's from the equator to its pole.
+    """
+    phi = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    ends, along, c1, c2 = [], [], [], []
+    for end, thetas in ((0, [math.pi / 2 * (1 - k / (n // 2)) for k in range(n // 2 + 1)]),
+                        (1, [math.pi / 2 * k / (n // 2) for k in range(n // 2 + 1)])):  # fmt: skip
+        for th in thetas:
+            ends += [end] * n
+            along += [(-1.0 if end == 0 else 1.0) * math.sin(th)] * n
+            c1 += list(math.cos(th) * np.cos(phi))
+            c2 += list(math.cos(th) * np.sin(phi))
+    return np.array(ends), np.array(along), np.array(c1), np.array(c2)
 
 
 def capsule_mesh(a: np.ndarray, b: np.ndarray, r: float, n: int = 12) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and triangles of the capsule a-b of radius r: two hemispheres joined by the tube."""
-    u = b - a
-    length = float(np.linalg.norm(u))
+    u = np.asarray(b, dtype=float) - a
+    length = math.sqrt(float(u @ u))
     axis = u / length if length > 1e-12 else np.array([0.0, 0, 1])
     e1, e2 = _frame(axis)
-    phi = np.linspace(0, 2 * math.pi, n, endpoint=False)
-    around = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2  # unit vectors around the axis
-    rings = []
-    for k in range(n // 2 + 1):  # the hemisphere at a, from its pole to the equator
-        th = math.pi / 2 * (1 - k / (n // 2))
-        rings.append(a - axis * r * math.sin(th) + r * math.cos(th) * around)
-    for k in range(n // 2 + 1):  # the hemisphere at b, from the equator to its pole
-        th = math.pi / 2 * k / (n // 2)
-        rings.append(b + axis * r * math.sin(th) + r * math.cos(th) * around)
-    pts = np.concatenate(rings)
-    return pts, _grid_triangles(len(rings), n, wrap=True)
+    ends, along, c1, c2 = _capsule_template(n)
+    base = np.where(ends[:, None] == 0, a, b)
+    pts = base + r * (along[:, None] * axis + c1[:, None] * e1 + c2[:, None] * e2)
+    return pts, _grid_triangles(len(ends) // n, n, wrap=True)
 
 
 def _box_mesh(c: np.ndarray, R: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
