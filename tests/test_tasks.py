@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import CONFIGS
 
 from geoavoid.exceptions import ModelError
 from geoavoid.robot import Robot
@@ -216,3 +217,22 @@ def test_compiled_log3_near_zero_and_pi():
                 assert np.abs(pin.exp3(got) - R).max() < 1e-6
             else:
                 assert np.abs(got - expected).max() < 1e-9 * max(1.0, angle), angle
+
+
+def test_a_stack_runs_summary_names_its_first_tasks_errors_for_that_task():
+    """A stack has no single end-effector: summary.json gives its first task's errors under that task's name
+    (and every task's in "tasks"); the task: shorthand keeps its end-effector keys."""
+    from dataclasses import replace
+
+    from geoavoid import simulate
+    from geoavoid.config import build_controllers, load_config, load_scenario
+
+    path = CONFIGS / "panda_moving_spheres.yaml"
+    scenario = replace(load_scenario(path), duration=0.05)
+    run = simulate(scenario, build_controllers(load_config(path))[0])
+    s = run.summary()
+    assert s["first_task"] == "reach" and "max_ee_position_error_m" not in s
+    assert s["max_first_task_linear_error_m"] == pytest.approx(s["tasks"]["reach"]["max_linear_error_m"])
+    paper = replace(load_scenario(CONFIGS / "paper_simulation.yaml"), duration=0.05)
+    shorthand = simulate(paper, build_controllers(load_config(CONFIGS / "paper_simulation.yaml"))[0]).summary()
+    assert "max_ee_position_error_m" in shorthand and "first_task" not in shorthand

@@ -228,8 +228,13 @@ class SimulationResult:
             "wall_time_s": self.wall_time,
             "wall_time_per_sample_s": self.wall_time / samples,
             "compile_time_s": self.compile_time,
-            "max_ee_position_error_m": peak(self.ee_position_error),
-            "max_ee_orientation_error_rad": peak(self.ee_orientation_error),
+            # The task: shorthand's end-effector errors; a stack's are its first task's, named for it (every task's
+            # are in "tasks").
+            **({"max_ee_position_error_m": peak(self.ee_position_error),
+                "max_ee_orientation_error_rad": peak(self.ee_orientation_error)} if not self.task_names else
+               {"first_task": self.task_names[0],
+                "max_first_task_linear_error_m": peak(self.ee_position_error),
+                "max_first_task_angular_error_rad": peak(self.ee_orientation_error)}),  # fmt: skip
             "max_qdot_norm_rad_s": peak(self.qdot_norm),
             **self.joint_limit_summary(),
             "min_sigma": None if len(self.sigma_min) == 0 else float(np.min(self.sigma_min)),
