@@ -1287,8 +1287,8 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
     out = []
     for i, (scene, skipped) in enumerate(scene_obstacles(cfg, path) if cfg.obstacles_from else []):
         if skipped:
-            kinds = ", ".join(f"{n} {k}" for k, n in sorted(skipped.items()))
-            out.append(f"{path}: obstacles_from[{i}].urdf: {len(scene)} obstacles read; {kinds} elements skipped "
+            listed = ", ".join(f"{n} {k}" for k, n in sorted(skipped.items()))
+            out.append(f"{path}: obstacles_from[{i}].urdf: {len(scene)} obstacles read; {listed} elements skipped "
                        "(geoavoid has no mesh obstacle: add a box or a cylinder around them)")  # fmt: skip
     robot = scenario.robot
     unlimited_joints = bool(np.any(robot.qdot_max >= 1e6))

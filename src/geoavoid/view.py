@@ -47,7 +47,7 @@ def _grid_triangles(rows: int, cols: int, wrap: bool) -> np.ndarray:
     return np.array(tris, dtype=int)
 
 
-def _cross(u: np.ndarray, v: Sequence[float]) -> np.ndarray:
+def _cross(u: np.ndarray, v: Sequence[float] | np.ndarray) -> np.ndarray:
     return np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
 
 

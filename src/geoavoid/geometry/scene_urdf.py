@@ -27,7 +27,7 @@ from .motion import Motion, Static
 from .sphere import Sphere
 
 
-def obstacles_from_urdf(path: str | Path, position: Sequence[float] = (0.0, 0.0, 0.0),
+def obstacles_from_urdf(path: str | Path, position: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
                         rotation: np.ndarray | None = None, motion: Motion | None = None,
                         package_dirs: Sequence[str | Path] | None = None) -> tuple[list, dict[str, int]]:  # fmt: skip
     """The obstacles of a scene URDF placed at (``position`` [m], ``rotation``), and the skipped elements per kind.
@@ -59,12 +59,14 @@ def obstacles_from_urdf(path: str | Path, position: Sequence[float] = (0.0, 0.0,
     pin.updateGeometryPlacements(model, data, geometry, gdata)
     root = pin.SE3(np.eye(3) if rotation is None else np.asarray(rotation, dtype=float), np.asarray(position, float))
     motion = motion or Static()
+    cls: type[Cylinder] | type[Capsule]
     per_link: dict[str, int] = {}
     for obj in geometry.geometryObjects:
         link = model.frames[obj.parentFrame].name if obj.parentFrame < len(model.frames) else obj.name
         per_link[link] = per_link.get(link, 0) + 1
     seen: dict[str, int] = {}
-    obstacles, skipped = [], {}
+    obstacles: list[Box | Sphere | Cylinder | Capsule] = []
+    skipped: dict[str, int] = {}
     for obj, placement in zip(geometry.geometryObjects, gdata.oMg, strict=True):
         link = model.frames[obj.parentFrame].name if obj.parentFrame < len(model.frames) else obj.name
         seen[link] = seen.get(link, 0) + 1
