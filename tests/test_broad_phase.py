@@ -110,6 +110,9 @@ def test_the_run_records_the_counts_and_verify_agrees(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     for name, block in summary["controllers"].items():
         bp = block["broad_phase"]
+        bounded = [p for p in block["pairs"].values() if p["gap_m"]["min_is_lower_bound"]]
+        assert bounded and all(p["gap_m"]["min"] > bp["margin_m"] for p in bounded)
+        assert all(p["gap_m"]["min"] <= bp["margin_m"] for p in block["pairs"].values() if p not in bounded)
         assert bp["pairs"] == len(block["pairs"]) and 1 <= bp["exact_pairs_min"] <= bp["exact_pairs_max"] < bp["pairs"]
         header = (out / f"timeseries_{name}.csv").read_text().splitlines()[0].split(",")
         assert "exact_pairs" in header

@@ -201,12 +201,16 @@ class SimulationResult:
             }
 
         inside = np.flatnonzero(self.gap[:, j] < 0.0)
-        return {
+        out = {
             "centre_distance_m": stats(self.centre[:, j]),
             "gap_m": stats(self.gap[:, j]),
             "penetrates": bool(len(inside)),
             "first_penetration_t": float(self.t[inside[0]]) if len(inside) else None,
         }
+        if math.isfinite(self.broad_phase_margin) and len(self.t):
+            # Above the broad phase's margin a recorded gap is a lower bound (the pair was culled there).
+            out["gap_m"]["min_is_lower_bound"] = bool(self.gap[:, j].min() > self.broad_phase_margin)
+        return out
 
     def summary(self) -> dict[str, Any]:
         """The per-controller block of ``summary.json``.
