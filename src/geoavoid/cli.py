@@ -53,7 +53,8 @@ def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config:
     from .simulation import simulate
 
     if cache_is_cold():
-        print("compiling kernels (first run, about 20 s; cached for later runs)...", file=sys.stderr, flush=True)
+        print("compiling kernels (first run: about 30 s on two cores, more for task stacks; cached for later runs)...",
+              file=sys.stderr, flush=True)  # fmt: skip
     results = []
     for controller in controllers:
         results.append(simulate(scenario, controller, Progress(controller.name, quiet=quiet)))
