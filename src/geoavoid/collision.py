@@ -122,24 +122,20 @@ def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # 
         q[o, 6] = radius[p, 1]
         p -= 1
     n_pairs = table.shape[0]
-    todo = np.empty(n_pairs, dtype=np.int64)  # the pairs whose exact distance is computed
-    if margin < np.inf:
-        n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo)
-    else:
-        n_todo = n_pairs
-        for k in range(n_pairs):
-            todo[k] = k
+    cull = margin < np.inf
+    todo = np.empty(n_pairs if cull else 0, dtype=np.int64)  # with the broad phase: the pairs left exact
+    n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo) if cull \
+        else n_pairs  # fmt: skip
     near = np.empty(n_todo, dtype=np.int64)
     n_near = 0
     for k in range(n_todo):  # every exact distance; the loop stays small
-        p = todo[k]
+        p = todo[k] if cull else k
         g, c = _pair(p, P, table, radius, q)[2:10:7]
         gap[p], centre[p] = g, c
         if g <= cutoff:
             near[n_near] = p
             n_near += 1
-    n_exact = n_todo
-    counts[0] = n_exact
+    counts[0] = n_todo
     for n in range(n_near):  # the near pairs again (the same call, the same numbers), with all the rest
         p = near[n]
         t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q)
