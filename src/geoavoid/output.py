@@ -16,7 +16,7 @@ from typing import Any
 
 from ._version import __version__, source_digest
 from .files import write_json, write_text
-from .folders import MANIFEST, add_to_manifest, begin_folder, finish_folder, read_manifest  # noqa: F401 - the API
+from .folders import begin_folder, finish_folder
 from .report import plot_distance_matrix, plot_distances, plot_fig5, plot_scene, plot_tasks
 from .results import SimulationResult
 from .scenario import Scenario
@@ -116,7 +116,7 @@ def write_run(
     ``paper_figure``, ``scene.html`` with ``html`` (at most ``html_frames``
     frames, the panels of ``html_controllers``), and last ``manifest.json``.
     The old manifest goes first, so that a folder is complete exactly when it
-    has a manifest (readers check it: :func:`read_manifest`); the files of an
+    has a manifest (readers check it: :func:`~geoavoid.folders.read_manifest`); the files of an
     older run that this one does not write (the series of a controller no
     longer in the config, an old ``verify.json``) are removed.
     """
