@@ -244,7 +244,7 @@ def test_the_gradient_cutoff_never_drops_a_pair_inside_it(paper_scenario):
         cutoff = 0.1
         full, cut = pm.buffers(scenario.robot.nv), pm.buffers(scenario.robot.nv)
         for out, c in ((full, np.inf), (cut, cutoff)):
-            evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.body_velocity, c, *out, *pm.culling())
+            evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, c, *out, *pm.culling())
         np.testing.assert_array_equal(cut[0], full[0])  # gaps
         np.testing.assert_array_equal(cut[1], full[1])  # centre distances
         near = full[0] <= cutoff

@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
-from conftest import CONFIGS
+from conftest import CONFIGS, ROOT
 
 from geoavoid.cli import main
 from geoavoid.config import input_files, load_config, load_scenario, load_warnings, resolved_config
@@ -27,9 +27,10 @@ def test_every_element_is_where_coal_puts_the_urdfs_own_geometry():
     p = np.array([0.4, -0.1, 0.05])
     obstacles, skipped = obstacles_from_urdf(TABLE, p, R)
     assert skipped == {} and sorted(o.name for o in obstacles) == ["lamp_0", "lamp_1", "legs_0", "legs_1",
-                                                                   "legs_2", "legs_3", "top"]  # fmt: skip
+                                                                   "legs_2", "legs_3", "rock", "top"]  # fmt: skip
+    assert next(o for o in obstacles if o.name == "rock").kind == "mesh"  # coal below: its triangles, not a hull
     model = pin.buildModelFromUrdf(str(TABLE))
-    geometry = pin.buildGeomFromUrdf(model, str(TABLE), pin.COLLISION)
+    geometry = pin.buildGeomFromUrdf(model, str(TABLE), pin.COLLISION, package_dirs=[str(TABLE.parent)])
     data, gdata = model.createData(), geometry.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
     pin.updateGeometryPlacements(model, data, geometry, gdata)
@@ -56,12 +57,13 @@ def test_every_element_is_where_coal_puts_the_urdfs_own_geometry():
 def _gaps(obstacles, a, b, r0):
     """Our gap of capsule (a, b, r0) to each obstacle, through the same compiled routines the steps call."""
     from geoavoid.geometry import registry
-    from geoavoid.geometry.registry import pair_distance
+    from geoavoid.geometry.registry import pair_distance, shape_data
 
+    data, rows = shape_data(obstacles)
     out = []
-    for ob in obstacles:
-        prm = tuple(float(v) for v in np.resize(ob.params(), 16))
-        out.append(pair_distance(registry.code(ob.kind), tuple(a), tuple(b), r0, prm)[2])
+    for ob, row in zip(obstacles, rows, strict=True):
+        prm = tuple(float(v) for v in row)
+        out.append(pair_distance(registry.code(ob.kind), tuple(a), tuple(b), r0, prm, data)[2])
     return out
 
 
@@ -69,11 +71,12 @@ def test_the_shipped_config_reads_the_scene_and_runs(tmp_path):
     path = CONFIGS / "panda_table_scene.yaml"
     scenario = load_scenario(path)
     names = {ob.name for ob in scenario.obstacles}
-    assert names == {"top", "legs_0", "legs_1", "legs_2", "legs_3", "lamp_0", "lamp_1"}
+    assert names == {"top", "legs_0", "legs_1", "legs_2", "legs_3", "lamp_0", "lamp_1", "rock"}
     top = next(ob for ob in scenario.obstacles if ob.name == "top")
     np.testing.assert_allclose(top.center, [0.55, 0.0, 0.38], atol=1e-12)  # position [m] added to the URDF's
     cfg = load_config(path)
-    assert TABLE.resolve() in [f.resolve() for f in input_files(cfg, path)]  # a resume keys on the scene too
+    read = [f.resolve() for f in input_files(cfg, path)]
+    assert TABLE.resolve() in read and (TABLE.parent / "meshes" / "rock.stl").resolve() in read  # a resume keys on them
     assert resolved_config(cfg, path)["obstacles_from"][0]["urdf"] == str(TABLE.resolve())
     assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-html"]) == 0
 
@@ -96,12 +99,15 @@ def _config(tmp_path, scene, extra_obstacles=()):
 
 
 def test_units_names_meshes_and_missing_files_are_each_one_line(tmp_path):
-    """A millimetre config places the scene in mm; a mesh element is skipped and said; a name clash and a
-    missing file name their key."""
+    """A millimetre config places the scene in mm; a mesh element becomes a mesh obstacle (a flat one is one line
+    naming it); a name clash and a missing file name their key."""
     scenario = load_scenario(_config(tmp_path, TABLE))
     top = next(ob for ob in scenario.obstacles if ob.name == "top")
     np.testing.assert_allclose(top.center, [0.55, 0.0, 0.38], atol=1e-12)  # 550 mm, the URDF in metres
     with_mesh = tmp_path / "with_mesh.urdf"
+    (tmp_path / "meshes").mkdir()
+    rock = (ROOT / "configs" / "scenes" / "meshes" / "rock.stl").read_bytes()
+    (tmp_path / "meshes" / "rock.stl").write_bytes(rock)  # the table's own mesh, beside the copy
     with_mesh.write_text(TABLE.read_text().replace('<link name="floor_origin"/>', '<link name="floor_origin"/>\n'
                          '  <link name="vase"><collision><geometry><mesh filename="vase.stl"/></geometry></collision>'
                          '</link>\n  <joint name="vase_fixed" type="fixed"><parent link="floor_origin"/>'
@@ -109,9 +115,14 @@ def test_units_names_meshes_and_missing_files_are_each_one_line(tmp_path):
     (tmp_path / "vase.stl").write_text("solid vase\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\n"
                                        "vertex 0 0.1 0\nendloop\nendfacet\nendsolid vase\n")  # fmt: skip
     path = _config(tmp_path, with_mesh)
-    cfg = load_config(path)
-    warnings = [w for w in load_warnings(cfg, load_scenario(path), path) if "obstacles_from" in w]
-    assert len(warnings) == 1 and "7 obstacles read; 1 mesh elements skipped" in warnings[0], warnings
+    with pytest.raises(ConfigError, match=r"obstacles_from\[0\]: .*element 'vase': .*at least 4 finite vertices"):
+        load_scenario(path)
+    solid = tmp_path / "vase.stl"
+    solid.write_bytes(rock)
+    scenario = load_scenario(path)
+    vase = next(ob for ob in scenario.obstacles if ob.name == "vase")
+    assert vase.kind == "mesh" and len(vase.hull_vertices) == 500
+    assert not [w for w in load_warnings(load_config(path), scenario, path) if "obstacles_from" in w]
     clash = _config(tmp_path, TABLE, [{"type": "sphere", "name": "top", "center": [0, 0, 0], "radius": 10}])
     with pytest.raises(ConfigError, match=r"obstacles_from\[0\]\.urdf: its element 'top' has the name of another"):
         load_scenario(clash)

@@ -1,5 +1,6 @@
 <?xml version="1.0"?>
-<!-- A table (a top and four legs) and a lamp on a stand, as collision primitives, for obstacles_from:
+<!-- A table (a top and four legs) and a lamp on a stand, as collision primitives, and a rock on the table (a mesh,
+     its convex hull the obstacle), for obstacles_from:
      (configs/panda_table_scene.yaml). The root is the floor under the table's centre. -->
 <robot name="table_scene">
   <link name="floor_origin"/>
@@ -16,7 +17,11 @@
     <collision><origin xyz="-0.05 0.25 0.75" rpy="0 0 0"/><geometry><sphere radius="0.06"/></geometry></collision>
     <collision><origin xyz="-0.05 0.25 0.565" rpy="0 0 0"/><geometry><cylinder radius="0.012" length="0.33"/></geometry></collision>
   </link>
+  <link name="rock">
+    <collision><origin xyz="0.12 -0.22 0.45" rpy="0 0 0.6"/><geometry><mesh filename="meshes/rock.stl"/></geometry></collision>
+  </link>
   <joint name="top_fixed" type="fixed"><parent link="floor_origin"/><child link="top"/></joint>
   <joint name="legs_fixed" type="fixed"><parent link="floor_origin"/><child link="legs"/></joint>
   <joint name="lamp_fixed" type="fixed"><parent link="floor_origin"/><child link="lamp"/></joint>
+  <joint name="rock_fixed" type="fixed"><parent link="floor_origin"/><child link="rock"/></joint>
 </robot>

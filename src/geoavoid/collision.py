@@ -36,7 +36,7 @@ from .exceptions import ModelError
 from .geometry import registry
 from .geometry.base import PARAM_WIDTH
 from .geometry.distance import Proximity
-from .geometry.registry import pair_distance
+from .geometry.registry import pair_distance, shape_data
 from .geometry.shapes import Obstacle
 
 if TYPE_CHECKING:
@@ -82,15 +82,16 @@ def _point(P, i):  # noqa: ANN001, ANN202 - compiled
 
 
 @njit
-def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # noqa: ANN001, ANN201 - compiled
+def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff,  # noqa: ANN001, ANN201 - compiled
                    gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts):  # fmt: skip
     """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
 
     ``body_params`` (O + S, 16) holds B's packed row of every pair (the
     obstacles, then one capsule row per self pair, written here from the link
     points; the self pairs come last in ``table``) and ``body_velocity`` (O + S, 3) [m/s] their velocities (zero for
-    links). Writes ``gap``, ``centre`` (P,) [m], ``grad``, ``centre_grad``
-    (P, nv) [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m],
+    links); ``shape_data`` is the scene's flat shape data (meshes' hulls,
+    clouds' trees; see :mod:`geoavoid.geometry.registry`). Writes ``gap``,
+    ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv) [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m],
     normal) and ``ff`` (P,) [m/s]; ``radius`` (P, 2) holds (r_A, r_B) [m].
     Everything but the distances is written only for pairs with
     ``gap <= cutoff`` [m] (left as it was elsewhere): a step that reads
@@ -130,7 +131,7 @@ def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # 
     n_near = 0
     for k in range(n_todo):  # every exact distance; the loop stays small
         p = todo[k] if cull else k
-        g, c = _pair(p, P, table, radius, q)[2:10:7]
+        g, c = _pair(p, P, table, radius, q, shape_data)[2:10:7]
         gap[p], centre[p] = g, c
         if g <= cutoff:
             near[n_near] = p
@@ -138,7 +139,7 @@ def evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,  # 
     counts[0] = n_todo
     for n in range(n_near):  # the near pairs again (the same call, the same numbers), with all the rest
         p = near[n]
-        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q)
+        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q, shape_data)
         _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity,
                    grad, centre_grad, witness, ff)  # fmt: skip
 
@@ -203,12 +204,12 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
 
 
 @njit_inline
-def _pair(p, P, table, radius, q):  # noqa: ANN001, ANN202 - compiled
+def _pair(p, P, table, radius, q, data):  # noqa: ANN001, ANN202 - compiled
     """The uniform pair tuple of pair p, B's packed row read from ``q`` as a tuple."""
     kind, i, j, o = table[p, 0], table[p, 1], table[p, 2], table[p, 5]
     prm = (q[o, 0], q[o, 1], q[o, 2], q[o, 3], q[o, 4], q[o, 5], q[o, 6], q[o, 7],
            q[o, 8], q[o, 9], q[o, 10], q[o, 11], q[o, 12], q[o, 13], q[o, 14], q[o, 15])  # fmt: skip
-    return pair_distance(kind, _point(P, i), _point(P, j), radius[p, 0], prm)
+    return pair_distance(kind, _point(P, i), _point(P, j), radius[p, 0], prm, data)
 
 
 @njit_inline
@@ -416,7 +417,8 @@ class PairModel:
         self.link_index = np.array(link_a, dtype=np.int64)
         self.other_link = np.array(link_b, dtype=np.int64)
         self.obstacle_index = np.array(obstacle, dtype=np.int64)
-        self.base_params = np.array([ob.params() for ob in self.obstacles], dtype=float).reshape(-1, PARAM_WIDTH)
+        self.shape_data, rows_of = shape_data(self.obstacles)
+        self.base_params = np.array(rows_of, dtype=float).reshape(-1, PARAM_WIDTH)
         n_obs, n_self = len(self.obstacles), len(self.self_pairs)
         self.body_params = np.zeros((n_obs + n_self, PARAM_WIDTH))
         self.body_params[:n_obs] = self.base_params
@@ -493,7 +495,8 @@ class PairModel:
         self.obstacle_state(t)
         gap, centre, grad, centre_grad, witness, ff = self.buffers(kin.J.shape[1])
         if self.n_pairs:
-            evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, self.body_params, self.body_velocity,
+            evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, self.body_params, self.shape_data,
+                           self.body_velocity,
                            np.inf, gap, centre, grad, centre_grad, witness, ff, *self.culling())  # fmt: skip
         t_a, n = witness[:, 0], witness[:, 5:8]
         a = kin.points[self.table[:, A_START]]

@@ -804,7 +804,10 @@ def resolve_urdf(path: str, config_path: str | Path) -> Path:
 
 
 def input_files(cfg: ExperimentConfig, path: str | Path) -> tuple[Path, ...]:
-    """Every file a run of the config reads: the config, its URDF and SRDF, and the meshes ``fit`` fits capsules to.
+    """Every file a run of the config reads.
+
+    The config, its URDF and SRDF, the meshes ``fit`` fits capsules to, scene
+    URDFs with their meshes, and the files of mesh and point-cloud obstacles.
 
     What a resumed comparison or sweep keys its rows on
     (:func:`~geoavoid._version.inputs_digest`). A file that does not exist is
@@ -817,7 +820,11 @@ def input_files(cfg: ExperimentConfig, path: str | Path) -> tuple[Path, ...]:
         files.append(urdf)
     if rc.srdf is not None:
         files.append(resolve_urdf(rc.srdf, path))
-    files.extend(resolve_urdf(entry.urdf, path) for entry in cfg.obstacles_from)
+    for entry in cfg.obstacles_from:
+        scene = resolve_urdf(entry.urdf, path)
+        files.append(scene)
+        files.extend(_collision_meshes(scene) if scene.is_file() else [])
+    files.extend(resolve_urdf(oc.file, path) for oc in cfg.obstacles if getattr(oc, "file", None))
     fitted = any(isinstance(lk, URDFCollisionLinksConfig) and lk.capsules_per_link for lk in rc.links)
     if urdf is not None and fitted and urdf.is_file():
         files.extend(_collision_meshes(urdf))
@@ -942,6 +949,8 @@ def build_obstacles(cfg: ExperimentConfig, path: str | Path) -> tuple[Obstacle, 
     for i, oc in enumerate(cfg.obstacles):
         try:
             motion = Static() if oc.motion is None else oc.motion.build(scale)
+            if getattr(oc, "file", None):  # a mesh's or a cloud's file, relative to the config
+                oc = oc.model_copy(update={"file": str(resolve_urdf(oc.file, path))})
             obstacles.append(oc.build(scale, motion))
         except GeoavoidError as err:
             raise ConfigError(str(path), f"obstacles[{i}]", str(err)) from err
@@ -1289,7 +1298,7 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
         if skipped:
             listed = ", ".join(f"{n} {k}" for k, n in sorted(skipped.items()))
             out.append(f"{path}: obstacles_from[{i}].urdf: {len(scene)} obstacles read; {listed} elements skipped "
-                       "(geoavoid has no mesh obstacle: add a box or a cylinder around them)")  # fmt: skip
+                       "(not a box, cylinder, sphere, capsule or mesh)")  # fmt: skip
     robot = scenario.robot
     unlimited_joints = bool(np.any(robot.qdot_max >= 1e6))
     task_rows = 6 if scenario.stack is None else scenario.stack.dim

@@ -51,8 +51,8 @@ def _all_finite(x):  # pragma: no cover - compiled
 @njit
 def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff):  # noqa: D417
     """Every pair (:func:`~geoavoid.collision.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad])."""
-    table, radius, body_params, body_velocity, wk, per_pair, cutoff, pair_links, body_bound, margin, counts = scene
-    evaluate_pairs(P, JP, table, radius, body_params, body_velocity, cutoff,
+    table, radius, body_params, shape_data, body_velocity, wk, per_pair, cutoff, pair_links, body_bound, margin, counts = scene  # noqa: E501
+    evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff,
                    gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts)  # fmt: skip
     if use_centre:
         return potential_sum(centre, centre_grad, wk, lam, per_pair)
@@ -181,7 +181,8 @@ class FusedStep:
         #: The scene as the kernels take it: the pair model's packed arrays (its
         #: obstacle buffers are refreshed in place each step), w_i kp, H_i and the gradient cutoff [m].
         self.scene = (
-            pairs.table, pairs.radius, pairs.body_params, pairs.body_velocity, potential.scaled_weights,
+            pairs.table, pairs.radius, pairs.body_params, pairs.shape_data, pairs.body_velocity,
+            potential.scaled_weights,
             np.empty(n_pairs), float(cutoff), *pairs.culling(),
         )  # fmt: skip
         self._threshold = (potential.threshold, potential.threshold_on == "centre")  # lam, on the centre

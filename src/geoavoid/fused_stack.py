@@ -184,7 +184,8 @@ class FusedStackStep:
         settings = getattr(controller, "settings", None)
         if settings is not None and settings.rows.form != "none":
             cutoff = max(cutoff, settings.rows.influence_distance)
-        self.scene = (pairs.table, pairs.radius, pairs.body_params, pairs.body_velocity, potential.scaled_weights,
+        self.scene = (pairs.table, pairs.radius, pairs.body_params, pairs.shape_data, pairs.body_velocity,
+                      potential.scaled_weights,
                       np.empty(pairs.n_pairs), float(cutoff), *pairs.culling())  # fmt: skip
         self._threshold = (potential.threshold, potential.threshold_on == "centre")
         n_points = len(robot.point_frame_ids)
@@ -220,7 +221,7 @@ class FusedStackStep:
         P, JP, J, p_ee, R_ee = robot.kinematic_arrays(q, self._kinematics)
         H, g = _distances_and_potential(P, JP, self.scene, *self._threshold, self.gap, self.centre, self.grad,
                                         self.centre_grad, self.witness, self.ff)  # fmt: skip
-        per_pair = self.scene[5]
+        per_pair = self.scene[6]
         kin = KinematicState(q, p_ee, R_ee, J, P, JP, robot.link_start_index, robot.link_end_index)
         pairs = PairDistances(self.gap, self.grad, self.centre, self.centre_grad, None, self.ff)  # type: ignore[arg-type]
         potential = PotentialValue(float(H), g, per_pair, per_pair > 0)

@@ -83,7 +83,36 @@ def obstacle_shape(ob: Any, t: float) -> tuple[Any, Any]:
         return coal.Cylinder(ob.radius, length), tf
     if ob.kind == "capsule":
         return capsule(ob.start + o, ob.end + o, ob.radius)
+    if ob.kind == "mesh":
+        return _convex(ob), coal.Transform3s(np.eye(3), o)
     raise ValueError(f"obstacle {ob.name!r}: kind {ob.kind!r} has no coal shape in geoavoid.verify")
+
+
+_CONVEX: dict[int, tuple[Any, Any]] = {}
+
+
+def _convex(ob: Any) -> Any:
+    """Coal's ``Convex`` hull of a mesh obstacle's hull vertices at its start pose (built once per obstacle)."""
+    import coal
+
+    kept = _CONVEX.get(id(ob))
+    if kept is not None and kept[0] is ob:
+        return kept[1]
+    vertices = coal.StdVec_Vec3s()
+    for v in ob.hull_vertices:
+        vertices.append(np.asarray(v, dtype=float))
+    shape = coal.Convex.convexHull(vertices, False, "")
+    _CONVEX[id(ob)] = (ob, shape)
+    return shape
+
+
+def cloud_gap(p0: np.ndarray, p1: np.ndarray, radius: float, ob: Any, t: float) -> float:
+    """The gap [m] of capsule p0-p1 to a point cloud at time ``t`` [s], by brute force over every point (numpy)."""
+    pts = ob.points + ob.motion.offset(t)
+    u = p1 - p0
+    uu = float(u @ u)
+    s = np.clip(((pts - p0) @ u) / uu, 0.0, 1.0) if uu > 0 else np.zeros(len(pts))
+    return float(np.min(np.linalg.norm(pts - (p0 + s[:, None] * u), axis=1))) - radius - ob.radius
 
 
 def coal_gap(shape1: Any, tf1: Any, shape2: Any, tf2: Any) -> float:
@@ -98,14 +127,20 @@ def coal_gap(shape1: Any, tf1: Any, shape2: Any, tf2: Any) -> float:
 
 
 def pair_gaps(scenario: Any, q: np.ndarray, t: float) -> np.ndarray:
-    """Coal's gap of every pair of ``scenario`` at ``q``, time ``t`` [s], in the order of ``scenario.pairs.names``."""
+    """Coal's gap of every pair of ``scenario`` at ``q``, time ``t`` [s], in the order of ``scenario.pairs.names``.
+
+    A point cloud has no coal shape here: its gap is the brute-force minimum over its points (:func:`cloud_gap`).
+    """
     robot, pairs = scenario.robot, scenario.pairs
     kin = robot.kinematics(q)
     links = [capsule(kin.segment_start[n], kin.segment_end[n], robot.link_radii[n]) for n in range(len(robot.links))]
-    bodies = [obstacle_shape(ob, t) for ob in scenario.obstacles]
+    bodies = [None if ob.kind == "points" else obstacle_shape(ob, t) for ob in scenario.obstacles]
     out = np.empty(pairs.n_pairs)
     for p in range(pairs.n_pairs):
         a, b, o = int(pairs.link_index[p]), int(pairs.other_link[p]), int(pairs.obstacle_index[p])
+        if o >= 0 and bodies[o] is None:  # a cloud: no coal shape, brute force instead
+            out[p] = cloud_gap(kin.segment_start[a], kin.segment_end[a], robot.link_radii[a], scenario.obstacles[o], t)
+            continue
         other = bodies[o] if o >= 0 else links[b]
         out[p] = coal_gap(*links[a], *other)
     return out

@@ -102,8 +102,31 @@ def _plane_mesh(p: np.ndarray, n: np.ndarray, half: float = 0.4) -> tuple[np.nda
     return pts, np.array([(0, 1, 2), (0, 2, 3)])
 
 
-def obstacle_mesh(kind: str, prm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices [m] and triangles of an obstacle from its packed row."""
+#: At most this many points of a cloud are drawn on the page.
+MAX_CLOUD_POINTS = 2000
+
+
+def obstacle_mesh(kind: str, prm: np.ndarray, data: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Vertices [m] and triangles of an obstacle from its packed row (``data``: the scene's shape data).
+
+    A point cloud has no triangles (None): at most :data:`MAX_CLOUD_POINTS` of its points, drawn as markers.
+
+    Raises:
+        ValueError: For a kind this page cannot draw.
+    """
+    if kind == "mesh":
+        from .geometry.mesh import triangles
+
+        assert data is not None
+        return triangles(prm, data)
+    if kind == "points":
+        from .geometry.points import cloud
+
+        assert data is not None
+        pts = cloud(prm, data)
+        if len(pts) > MAX_CLOUD_POINTS:
+            pts = pts[np.linspace(0, len(pts) - 1, MAX_CLOUD_POINTS).astype(int)]
+        return pts, None
     if kind == "sphere":
         return _sphere_mesh(prm[0:3], prm[3])
     if kind in ("cylinder", "capsule"):
@@ -120,7 +143,9 @@ def obstacle_mesh(kind: str, prm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return pts, np.array(tris)
     if kind == "box":
         return _box_mesh(prm[0:3], prm[3:12].reshape(3, 3), prm[12:15])
-    return _plane_mesh(prm[0:3], prm[3:6])
+    if kind == "plane":
+        return _plane_mesh(prm[0:3], prm[3:6])
+    raise ValueError(f"the scene page cannot draw obstacle kind {kind!r}")
 
 
 def gap_color(gap: float) -> str:
@@ -128,7 +153,10 @@ def gap_color(gap: float) -> str:
     return "#d62728" if gap < 0 else ("#ff7f0e" if gap < 0.01 else "#2ca02c")
 
 
-def _mesh_trace(pts: np.ndarray, tris: np.ndarray, color: str, opacity: float, name: str, scene: str) -> dict:
+def _mesh_trace(pts: np.ndarray, tris: np.ndarray | None, color: str, opacity: float, name: str, scene: str) -> dict:
+    if tris is None:  # a cloud: markers
+        return {"type": "scatter3d", "mode": "markers", **_xyz(pts), "marker": {"size": 1.5, "color": color},
+                "opacity": opacity, "name": name, "scene": scene, "hoverinfo": "name"}  # fmt: skip
     return {
         "type": "mesh3d", **_xyz(pts), "i": tris[:, 0].tolist(), "j": tris[:, 1].tolist(), "k": tris[:, 2].tolist(),
         "color": color, "opacity": opacity, "name": name, "flatshading": True, "scene": scene, "hoverinfo": "name",
@@ -181,7 +209,7 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
             for o in drawn:
                 ob = scenario.obstacles[o]
                 if full or o in moving:
-                    pts, tris = obstacle_mesh(ob.kind, params[o])
+                    pts, tris = obstacle_mesh(ob.kind, params[o], pairs.shape_data)
                     out.append(_mesh_trace(pts, tris, OBSTACLE_COLOR, 0.35, ob.name, scene) if full else _xyz(pts))
                     which.append(index)
                 index += 1

@@ -196,7 +196,7 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     return t, 0.0, sdf - r0, qx, qy, qz, nx, ny, nz, sdf, t, nx, ny, nz
 
 
-def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
+def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = None) -> None:  # noqa: ANN001, ARG001
     """The box ``prm`` (its six faces) on a 3-D matplotlib axis, in [mm]."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 

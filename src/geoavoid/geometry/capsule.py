@@ -121,7 +121,7 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     return s, u, dist - r0 - r1, qx, qy, qz, nx, ny, nz, dist, s, nx, ny, nz
 
 
-def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
+def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = None) -> None:  # noqa: ANN001, ARG001
     """The capsule ``prm`` (its cylinder and end spheres) on a 3-D matplotlib axis, in [mm]."""
     from .sphere import draw as draw_ball
 

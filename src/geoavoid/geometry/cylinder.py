@@ -313,7 +313,7 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     return t, 0.0, sdf - r0, qx, qy, qz, -gx, -gy, -gz, dist, s, cx, cy, cz
 
 
-def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
+def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = None) -> None:  # noqa: ANN001, ARG001
     """The cylinder ``prm`` on a 3-D matplotlib axis, in [mm]."""
     draw_tube(ax, prm[0:3], prm[3:6], prm[6], color)
 

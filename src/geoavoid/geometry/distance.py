@@ -24,7 +24,7 @@ import numpy as np
 from .._compiled import njit
 from .base import PARAM_WIDTH
 from .capsule import segment_segment_pair
-from .registry import code, pair_distance
+from .registry import code, pair_distance, shape_data
 
 
 class Proximity(NamedTuple):
@@ -48,10 +48,10 @@ class Proximity(NamedTuple):
 
 
 @njit
-def _pair_batch(kind, a, b, r0, prm, out):  # noqa: ANN001, ANN202 - compiled
+def _pair_batch(kind, a, b, r0, prm, data, out):  # noqa: ANN001, ANN202 - compiled
     """:func:`pair_distance` for every row, into ``out`` (N, 14)."""
     for k in range(a.shape[0]):
-        row = pair_distance(kind, a[k], b[k], r0[k], prm[k])
+        row = pair_distance(kind, a[k], b[k], r0[k], prm[k], data)
         for i in range(14):
             out[k, i] = row[i]
 
@@ -60,15 +60,20 @@ def _rows(n: int, x: np.ndarray | float, width: int) -> np.ndarray:
     return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float).reshape(-1, width), (n, width)))
 
 
-def pair_batch(kind: str, a: np.ndarray, b: np.ndarray, r0: np.ndarray, params: np.ndarray) -> np.ndarray:
-    """The uniform pair tuples (N, 14) of capsules (a, b, r0) against packed shapes ``params`` (N, <=16) of ``kind``."""
+def pair_batch(kind: str, a: np.ndarray, b: np.ndarray, r0: np.ndarray, params: np.ndarray,
+               data: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """The uniform pair tuples (N, 14) of capsules (a, b, r0) against packed shapes ``params`` (N, <=16) of ``kind``.
+
+    ``data`` is the shape data the rows point into (meshes, clouds; see :func:`~.registry.shape_data`).
+    """
     a2, b2 = np.atleast_2d(np.asarray(a, dtype=float)), np.atleast_2d(np.asarray(b, dtype=float))
     params = np.atleast_2d(np.asarray(params, dtype=float))
     n = max(a2.shape[0], b2.shape[0], params.shape[0])
     prm = np.zeros((n, PARAM_WIDTH))
     prm[:, : params.shape[1]] = params
     out = np.empty((n, 14))
-    _pair_batch(code(kind), _rows(n, a2, 3), _rows(n, b2, 3), _rows(n, r0, 1)[:, 0].copy(), prm, out)
+    data = np.zeros(1) if data is None else np.ascontiguousarray(data, dtype=float)
+    _pair_batch(code(kind), _rows(n, a2, 3), _rows(n, b2, 3), _rows(n, r0, 1)[:, 0].copy(), prm, data, out)
     return out
 
 
@@ -135,6 +140,13 @@ def capsule_plane(a: np.ndarray, b: np.ndarray, r0: np.ndarray, point: np.ndarra
     normal = np.asarray(normal, dtype=float).reshape(-1, 3)
     unit = normal / np.linalg.norm(normal, axis=1, keepdims=True)
     out = pair_batch("plane", a, b, r0, _stack(point, unit, widths=(3, 3)))
+    return _proximity(a, b, r0, out)
+
+
+def capsule_obstacle(a: np.ndarray, b: np.ndarray, r0: np.ndarray | float, obstacle: object) -> Proximity:
+    """Capsules (a, b, r0) against one obstacle of any registered kind (a mesh's hull, a cloud, ...) at its start."""
+    data, rows = shape_data([obstacle])
+    out = pair_batch(obstacle.kind, a, b, r0, rows[0], data)  # type: ignore[attr-defined]
     return _proximity(a, b, r0, out)
 
 

@@ -86,7 +86,7 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     return t, 0.0, sdf - r0, qx, qy, qz, -nx, -ny, -nz, sdf, t, -nx, -ny, -nz
 
 
-def draw(ax, prm: np.ndarray, color: str = "tab:brown", half_size: float = 0.4) -> None:  # noqa: ANN001
+def draw(ax, prm: np.ndarray, color: str = "tab:brown", data: np.ndarray | None = None, half_size: float = 0.4) -> None:  # noqa: ANN001, ARG001, E501
     """A square patch of the plane ``prm`` (``half_size`` [m] around its point) on a 3-D axis, in [mm]."""
     p, n = prm[0:3], prm[3:6]
     e1 = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])

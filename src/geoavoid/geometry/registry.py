@@ -1,11 +1,15 @@
 r"""The shape registry: kind -> (config model, obstacle class, compiled pair routine, drawing).
 
 Every shape module (:mod:`.sphere`, :mod:`.cylinder`, :mod:`.capsule`,
-:mod:`.box`, :mod:`.plane`) has the same parts: an obstacle dataclass with a
+:mod:`.box`, :mod:`.plane`, :mod:`.mesh`, :mod:`.points`) has the same parts: an obstacle dataclass with a
 ``params()`` packed row (``OBSTACLE``), a config model with
 ``build(scale, motion)`` (``CONFIG``), ``POINT_SLOTS``, a compiled
-``pair(a, b, r0, prm)``, a ``draw(ax, prm)`` and a ``bounding_sphere(prm)``
-(a ball holding the shape, for the broad phase of :mod:`geoavoid.collision`). The config schema, the
+``pair(a, b, r0, prm)``, a ``draw(ax, prm, color, data)`` and a ``bounding_sphere(prm)``
+(a ball holding the shape, for the broad phase of :mod:`geoavoid.collision`).
+A shape of variable size (a mesh's hull, a cloud's tree) also has a
+``DATA_SLOT``: its obstacle's ``data()`` is appended to the scene's one flat
+*shape data* array, ``params(offset)`` writes where it starts into that slot,
+and its ``pair(a, b, r0, prm, data)`` reads it there. The config schema, the
 obstacle union and the figures take every module of :data:`SHAPES`. The compiled routine
 is the only implementation of its distance: the numpy API
 (:mod:`.distance`), the pair model (:mod:`geoavoid.collision`) and the fused
@@ -34,14 +38,17 @@ functions without an experimental feature, so the dispatch is spelled out).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from types import ModuleType
+
+import numpy as np
 
 from .._compiled import njit_inline
 from ..exceptions import ModelError
-from . import box, capsule, cylinder, plane, sphere
+from . import box, capsule, cylinder, mesh, plane, points, sphere
 
 #: The shape modules; a kind's code is its index here.
-SHAPES: tuple[ModuleType, ...] = (sphere, cylinder, capsule, box, plane)
+SHAPES: tuple[ModuleType, ...] = (sphere, cylinder, capsule, box, plane, mesh, points)
 KINDS: tuple[str, ...] = tuple(m.__name__.rsplit(".", 1)[-1] for m in SHAPES)
 CONFIG_MODELS = tuple(m.CONFIG for m in SHAPES)
 OBSTACLE_TYPES = tuple(m.OBSTACLE for m in SHAPES)
@@ -66,9 +73,28 @@ def code(kind: str) -> int:
     return KINDS.index(kind)
 
 
+def shape_data(obstacles: Sequence) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The scene's flat shape data and each obstacle's packed row pointing into it.
+
+    A kind with a ``DATA_SLOT`` (a mesh, a cloud) appends its obstacle's
+    ``data()`` and gets its start as ``params(offset)``; the array holds at
+    least one float, so that its type is the same for every scene.
+    """
+    parts, rows, size = [np.zeros(1)], [], 1
+    for ob in obstacles:
+        if getattr(shape(ob.kind), "DATA_SLOT", None) is None:
+            rows.append(ob.params())
+            continue
+        block = np.asarray(ob.data(), dtype=float)
+        rows.append(ob.params(size))
+        parts.append(block)
+        size += len(block)
+    return np.concatenate(parts), rows
+
+
 @njit_inline
-def pair_distance(kind, a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
-    """The uniform pair tuple of capsule (a, b, r0) against the shape ``prm`` of code ``kind``."""
+def pair_distance(kind, a, b, r0, prm, data):  # noqa: ANN001, ANN201 - compiled
+    """The uniform pair tuple of capsule (a, b, r0) against the shape ``prm`` of code ``kind`` (data: ``data``)."""
     if kind == 0:
         return sphere.pair(a, b, r0, prm)
     if kind == 1:
@@ -79,5 +105,9 @@ def pair_distance(kind, a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
         return box.pair(a, b, r0, prm)
     if kind == 4:
         return plane.pair(a, b, r0, prm)
+    if kind == 5:
+        return mesh.pair(a, b, r0, prm, data)
+    if kind == 6:
+        return points.pair(a, b, r0, prm, data)
     nan = math.nan  # not reached: kinds are checked where pairs are built
     return nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan

@@ -1,13 +1,13 @@
-"""Obstacles from a scene URDF: every box, cylinder, sphere and capsule collision element at its pose.
+"""Obstacles from a scene URDF: every box, cylinder, sphere, capsule and mesh collision element at its pose.
 
 ``obstacles_from: {urdf: scene.urdf, position: [...], rpy: [...]}`` places the
 URDF's root at that pose in the world (metres and radians in the URDF as
 always; ``position`` in the config's length unit). Pinocchio reads the file
 (``buildGeomFromUrdf``, the joints at their neutral values); each collision
 element becomes the obstacle of its shape at its world pose, named after its
-link (``<link>`` for a link's only element, else ``<link>_<k>``). Mesh
-elements are not obstacles (geoavoid has no mesh obstacle): they are counted
-and said in one line.
+link (``<link>`` for a link's only element, else ``<link>_<k>``). A mesh
+element becomes a :class:`~.mesh.Mesh` obstacle (its convex hull, with the
+URDF's ``scale``); any other kind is counted and said in one line.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from ..files import c_stderr_captured
 from .box import Box
 from .capsule import Capsule
 from .cylinder import Cylinder
+from .mesh import Mesh
 from .motion import Motion, Static
 from .sphere import Sphere
 
@@ -65,7 +66,7 @@ def obstacles_from_urdf(path: str | Path, position: Sequence[float] | np.ndarray
         link = model.frames[obj.parentFrame].name if obj.parentFrame < len(model.frames) else obj.name
         per_link[link] = per_link.get(link, 0) + 1
     seen: dict[str, int] = {}
-    obstacles: list[Box | Sphere | Cylinder | Capsule] = []
+    obstacles: list[Box | Sphere | Cylinder | Capsule | Mesh] = []
     skipped: dict[str, int] = {}
     for obj, placement in zip(geometry.geometryObjects, gdata.oMg, strict=True):
         link = model.frames[obj.parentFrame].name if obj.parentFrame < len(model.frames) else obj.name
@@ -83,7 +84,12 @@ def obstacles_from_urdf(path: str | Path, position: Sequence[float] | np.ndarray
             axis = R[:, 2] * float(shape.halfLength)
             cls = Cylinder if kind == "Cylinder" else Capsule
             obstacles.append(cls(name, p - axis, p + axis, float(shape.radius), motion))
-        else:  # coal's BVHModel* and Convex: a mesh
-            what = "mesh" if kind.startswith(("BVHModel", "Convex")) else kind
-            skipped[what] = skipped.get(what, 0) + 1
+        elif hasattr(shape, "vertices"):  # coal's BVHModel* and Convex: a mesh, its hull the obstacle
+            vertices = np.asarray(shape.vertices(), dtype=float).reshape(-1, 3)
+            try:
+                obstacles.append(Mesh(name, vertices, p.copy(), R.copy(), motion, source=str(obj.meshPath)))
+            except ModelError as err:
+                raise ModelError(f"scene URDF {str(path)!r}, element {name!r}: {err}") from None
+        else:
+            skipped[kind] = skipped.get(kind, 0) + 1
     return obstacles, skipped

@@ -77,7 +77,7 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     return t, 0.0, dist - r - r0, qx, qy, qz, nx, ny, nz, dist, t, nx, ny, nz
 
 
-def draw(ax, prm: np.ndarray, color: str = "tab:red") -> None:  # noqa: ANN001
+def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = None) -> None:  # noqa: ANN001, ARG001
     """The sphere ``prm`` on a 3-D matplotlib axis, in [mm]."""
     u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
     c, r = prm[:3] * 1e3, prm[3] * 1e3
