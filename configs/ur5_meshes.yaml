@@ -1,9 +1,10 @@
 # The UR5 of example-robot-data, whose collision model is meshes only: two capsules fitted to each link's
-# meshes (fit: {capsules: 2}; every vertex inside), a table under the tool's path and a ball crossing it.
+# meshes (fit: {capsules: 2}; every vertex inside), a table under the tool's path with a rock
+# on it (a mesh, its convex hull the obstacle) and a ball crossing it.
 # A 3-D position task leaves gradient projection 3 joints of null space.
 # Needs the `robots` extra: pip install ".[robots]"
 name: ur5_meshes
-description: UR5 with two capsules fitted to each link's collision meshes, a table and a crossing ball
+description: UR5 with two capsules fitted to each link's collision meshes, a table, a rock (mesh) and a crossing ball
 units: m
 robot:
   urdf: {path: "example-robot-data:ur_description/urdf/ur5_robot.urdf"}
@@ -14,6 +15,7 @@ robot:
   self_collision: {pairs: auto, exclude_adjacent: true}
 obstacles:
   - {type: box, name: table, center: [0.45, 0.0, -0.05], half_extents: [0.25, 0.5, 0.05]}
+  - {type: mesh, name: rock, file: scenes/meshes/rock.stl, position: [0.5, 0.05, 0.05], rpy: [0, 0, 0.5]}
   - {type: sphere, name: ball, center: [0.45, 0.35, 0.3], radius: 0.05, motion: {velocity: [0, -0.1, 0]}}
 simulation:
   initial_joints: [0, -1.2, 1.6, -1.9, -1.57, 0]

@@ -1,8 +1,9 @@
 # The xArm7 of example-robot-data, whose collision model is meshes only: one capsule fitted to each link's
-# meshes (every vertex inside; `geoavoid links configs/xarm7_meshes.yaml` prints them), a table, and a ball
-# crossing past the hand. Needs the `robots` extra: pip install ".[robots]"
+# meshes (every vertex inside; `geoavoid links configs/xarm7_meshes.yaml` prints them), a table with a rock
+# on it (a mesh: configs/scenes/meshes/rock.stl, its convex hull the obstacle), and a ball crossing past the
+# hand. Needs the `robots` extra: pip install ".[robots]"
 name: xarm7_meshes
-description: xArm7 with capsules fitted to its collision meshes, a table and a crossing ball
+description: xArm7 with capsules fitted to its collision meshes, a table, a rock (mesh) and a crossing ball
 units: m
 robot:
   urdf: {path: "example-robot-data:xarm_description/urdf/xarm7.urdf"}
@@ -13,6 +14,7 @@ robot:
   self_collision: {pairs: auto, exclude_adjacent: true}
 obstacles:
   - {type: box, name: table, center: [0.5, 0.0, 0.04], half_extents: [0.2, 0.4, 0.04]}
+  - {type: mesh, name: rock, file: scenes/meshes/rock.stl, position: [0.5, -0.12, 0.13], rpy: [0, 0, 0.5]}
   - {type: sphere, name: ball, center: [0.35, 0.3, 0.4], radius: 0.05, motion: {velocity: [0, -0.12, 0]}}
 simulation:
   initial_joints: [0, 0.3, 0, 1.0, 0, 0.7, 0]
