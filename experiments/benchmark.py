@@ -32,6 +32,10 @@ Measured:
   ``configs/all_shapes.yaml`` (every kind, a moving ball, a self pair), and the
   Panda with six capsules and the self pairs that share no frame and are
   clear at the start;
+* geometry (``robots`` extra): the Panda against a 10,000-point cloud and
+  against one sphere, against a 500-vertex mesh and against one box of its
+  size (``points_10000_over_sphere_1``, ``mesh_500_over_box_1``), and the time
+  to fit the xArm7's capsules to its meshes (``--only geometry`` runs this alone);
 * the wall time of the paper's Section III run in each mode.
 """
 
@@ -194,6 +198,83 @@ def scaling_rounds(cases: dict[str, Scenario], steps: int, warmup: int, rounds: 
             ):
                 pooled[name][label] += closed_loop(scenario, controller, per_round, warmup // 4, raw=True)["times"]
     return {name: {label: stats(times) for label, times in by.items()} for name, by in pooled.items()}
+
+
+def geometry_cases(root: Path) -> dict[str, Scenario] | None:
+    """The Panda and task of ``configs/panda_obstacles.yaml`` with one obstacle where its lamp is, as four kinds.
+
+    A 10,000-point cloud on the lamp's sphere (points of radius 3 mm, 3 mm
+    inside its surface) against that sphere alone, and the 500-vertex rock
+    mesh against the box of the rock's extents, both at the lamp: each pair of
+    scenes gives the controllers nearly the same distances, so that their
+    ratio is the cost of the geometry. None without the ``robots`` extra.
+    """
+    from geoavoid.geometry.mesh import Mesh, read_mesh_vertices
+    from geoavoid.geometry.points import Points
+
+    try:
+        base = load_scenario(root / "configs" / "panda_obstacles.yaml")
+    except Exception:  # noqa: BLE001 - the robots extra is optional
+        return None
+    lamp = next(ob for ob in base.obstacles if ob.name == "lamp")
+    k = np.arange(10_000) + 0.5  # the Fibonacci lattice on the sphere
+    z = 1.0 - 2.0 * k / len(k)
+    phi = np.pi * (1.0 + 5**0.5) * k
+    ring = np.sqrt(1.0 - z * z)
+    shell = lamp.center + (lamp.radius - 0.003) * np.column_stack([ring * np.cos(phi), ring * np.sin(phi), z])
+    rock = Mesh("rock", read_mesh_vertices(root / "configs" / "scenes" / "meshes" / "rock.stl"), lamp.center)
+    hull = rock.hull_vertices
+    box = Box("box", 0.5 * (hull.min(axis=0) + hull.max(axis=0)), np.eye(3), 0.5 * (hull.max(axis=0) - hull.min(axis=0)))
+    one = replace(base.potential, weights=np.ones(len(base.robot.links)))
+    scenes = {"points_10000": Points("cloud", shell, 0.003), "sphere_1": lamp, "mesh_500": rock, "box_1": box}
+    return {name: replace(base, name=name, obstacles=(ob,), potential=one) for name, ob in scenes.items()}
+
+
+def fit_seconds(repeat: int = 5) -> list[float] | None:
+    """Wall time [s] of building the xArm7 with one capsule fitted per link from its collision meshes."""
+    try:
+        from geoavoid.robots import example_robot_data_dir
+
+        urdf = example_robot_data_dir() / "xarm_description" / "urdf" / "xarm7.urdf"
+    except ModelError:
+        return None
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        Robot.from_urdf(urdf, [], "link_eef", collision_capsules=True, fit=1)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def run_geometry(steps: int, warmup: int) -> dict | None:
+    """The geometry rows: cloud over sphere and mesh over box (interleaved rounds, fused GP and QP), fit time."""
+    cases = geometry_cases(ROOT)
+    if cases is None:
+        return None
+    scaled = scaling_rounds(cases, steps, warmup)
+    fit = fit_seconds()
+    out = {"cases": {name: {"pairs": cases[name].pairs.n_pairs, **scaled[name]} for name in cases},
+           "xarm7_fit_s": stats(fit) if fit else None}  # fmt: skip
+    ratios = {}
+    for top, bottom in (("points_10000", "sphere_1"), ("mesh_500", "box_1")):
+        for short, label in (("gp", "gradient_projection"), ("qp", "qp_rows_daqp")):
+            ratios[f"{top}_over_{bottom}_{short}"] = scaled[top][label]["median_us"] / scaled[bottom][label]["median_us"]
+    out["ratios"] = ratios
+    return out
+
+
+def geometry_markdown(g: dict | None) -> list[str]:
+    """The geometry tables."""
+    if not g:
+        return []
+    lines = ["## Geometry: a 10,000-point cloud, a 500-vertex mesh (Panda, fused steps)", "",
+             "| scene | pairs | gradient projection median | QP rows daqp median |", "|---|---:|---:|---:|"]  # fmt: skip
+    lines += [f"| {n} | {v['pairs']} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |"
+              for n, v in g["cases"].items()]  # fmt: skip
+    if g["xarm7_fit_s"]:
+        lines += ["", f"Fitting the xArm7's capsules to its collision meshes (building the robot): median "
+                      f"{g['xarm7_fit_s']['median_us'] / 1e6:.2f} s over 5 builds."]  # fmt: skip
+    return [*lines, ""]
 
 
 def pinocchio_floor(scenario: Scenario, steps: int, read_outputs: bool = True) -> list[float]:
@@ -648,6 +729,7 @@ def run(quick: bool, quiet: bool = False) -> dict:
         walls = [simulate(paper, c).wall_time for _ in range(3 if quick else 5)]
         out["paper_run_wall_ms"][c.name] = 1e3 * float(np.median(walls))
 
+    out["geometry"] = run_geometry(steps // 2, warmup)
     phase("whole body next")
     try:
         out["wholebody"] = wholebody.run(ROOT, steps, warmup)
@@ -689,6 +771,8 @@ def run(quick: bool, quiet: bool = False) -> dict:
     }
     if out.get("wholebody"):
         out["ratios"].update(wholebody_ratios(out))
+    if out.get("geometry"):
+        out["ratios"].update(out["geometry"]["ratios"])
     return out
 
 
@@ -826,7 +910,7 @@ def markdown(r: dict) -> str:
             )
     lines += ["", "## Paper Section III run (401 steps), wall time", "", "| controller | ms |", "|---|---:|"]
     lines += [f"| {k} | {v:.1f} |" for k, v in r["paper_run_wall_ms"].items()]
-    lines += [""] + wholebody_markdown(r)
+    lines += [""] + geometry_markdown(r.get("geometry")) + wholebody_markdown(r)
     lines += ["## Ratios", "", "| ratio | value |", "|---|---:|"]
     lines += [f"| {k} | {'n/a' if v is None else f'{v:.2f}'} |" for k, v in r["ratios"].items()]
     return "\n".join(lines) + "\n"
@@ -838,8 +922,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="1,000 steps per figure (under a minute)")
     parser.add_argument("--out", default="results/benchmark")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--only", choices=["wholebody"], help="run one part alone (written as <out>/wholebody.*)")
+    parser.add_argument("--only", choices=["wholebody", "geometry"],
+                        help="run one part alone (written as <out>/wholebody.* or <out>/geometry_benchmark.*)")  # fmt: skip
     args = parser.parse_args(argv)
+    if args.only == "geometry":
+        steps = 1000 if args.quick else 2000
+        geo = run_geometry(steps // 2, 200)
+        if geo is None:
+            print("the geometry part needs the robots extra: pip install '.[robots]'", file=sys.stderr)
+            return 2
+        geo = {"machine": machine(), "versions": versions(), **geo}
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "geometry_benchmark.json").write_text(json.dumps(geo, indent=2) + "\n")
+        text = "\n".join(["# geoavoid geometry benchmark", "",
+                          f"Written by `python experiments/benchmark.py --only geometry{' --quick' * args.quick}"
+                          f" --out {args.out}`: {steps // 2} closed-loop steps per scene and controller, in 8 "
+                          "interleaved rounds after a warm-up; per-step times in microseconds.", "",
+                          f"- machine: {geo['machine']}",
+                          "- versions: " + ", ".join(f"{k} {v}" for k, v in geo["versions"].items()), "",
+                          *geometry_markdown(geo), "| ratio | value |", "|---|---:|",
+                          *[f"| {k} | {v:.2f} |" for k, v in geo["ratios"].items()]]) + "\n"  # fmt: skip
+        (out / "geometry_benchmark.md").write_text(text)
+        print(text)
+        return 0
     if args.only == "wholebody":
         result = run_wholebody(args.quick)
         out = Path(args.out)
