@@ -8,6 +8,7 @@ hull of the same vertices, and numpy's distance to every point of a cloud.
 
 from __future__ import annotations
 
+import json
 import struct
 
 import numpy as np
@@ -224,3 +225,42 @@ def test_bad_point_files_are_one_line(tmp_path):
     (tmp_path / "bad.ply").write_text("hello")
     with pytest.raises(ModelError, match="cannot read points .*bad.ply"):
         read_points(tmp_path / "bad.ply")
+
+
+def test_mesh_and_cloud_are_drawn_on_the_page_and_in_the_figure(paper_scenario, tmp_path):
+    """scene.html holds the rock as a mesh of its hull and the moving cloud as markers that move in the frames;
+    scene.png shows them (it differs from the same figure without them)."""
+    from dataclasses import replace
+
+    import matplotlib.image as mpimg
+    from conftest import assert_drawn
+    from test_view import _figure
+
+    from geoavoid import MinimumNorm, simulate
+    from geoavoid.report import plot_scene
+    from geoavoid.view import MAX_CLOUD_POINTS, scene_page
+
+    sphere = paper_scenario.obstacles[0]
+    pts = np.random.default_rng(0).normal(size=(3000, 3)) * 0.03 + sphere.center
+    cloud = Points("cloud", pts, 0.004, ConstantVelocity(np.array([0.0, 0.0, -0.2])))
+    rock = Mesh("rock", read_mesh_vertices(ROCK), [-0.45, 0.3, 0.1])
+    links = len(paper_scenario.robot.links)
+    scenario = replace(paper_scenario, obstacles=(cloud, rock), duration=0.2,
+                       potential=replace(paper_scenario.potential, weights=np.ones(2 * links)))  # fmt: skip
+    result = simulate(scenario, MinimumNorm("mn"))
+    figure = _figure(scene_page(scenario, [result], max_frames=5))
+    traces = {t.get("name"): t for t in figure["data"]}
+    assert traces["rock"]["type"] == "mesh3d" and len(traces["rock"]["x"]) == len(rock.hull_vertices)
+    assert traces["cloud"]["type"] == "scatter3d" and len(traces["cloud"]["x"]) == MAX_CLOUD_POINTS
+    html = figure["html"]
+    after = html[html.index("Plotly.addFrames(") :]
+    frames = json.JSONDecoder().raw_decode(after[after.index("[") :])[0]
+    index = [t.get("name") for t in figure["data"]].index("cloud")
+    moved = [f["data"][f["traces"].index(index)]["z"] for f in frames]  # the cloud's trace in the first and last
+    np.testing.assert_allclose(np.array(moved[-1]) - np.array(moved[0]), -0.2 * 0.2 * 1e3, atol=0.11)  # [mm]
+    with_obstacles = plot_scene(scenario, [result], tmp_path / "with.png")
+    assert_drawn(with_obstacles)
+    bare = replace(scenario, obstacles=(), potential=replace(scenario.potential, weights=np.ones(0)))
+    without = plot_scene(bare, [simulate(bare, MinimumNorm("mn"))], tmp_path / "without.png")
+    a, b = mpimg.imread(str(with_obstacles))[..., :3], mpimg.imread(str(without))[..., :3]
+    assert a.shape == b.shape and np.mean(np.abs(a - b).sum(axis=2) > 0.1) > 0.005

@@ -35,10 +35,12 @@ _LAZY = {
     "GradientProjection": ".controllers.gradient_projection",
     "KinematicState": ".robot",
     "LinkSpec": ".robot",
+    "Mesh": ".geometry",
     "MinimumNorm": ".controllers.minimum_norm",
     "ModelError": ".exceptions",
     "NoSolutionFound": ".exceptions",
     "Plane": ".geometry",
+    "Points": ".geometry",
     "Proximity": ".geometry",
     "QPController": ".controllers.qp",
     "QPSettings": ".controllers.qp",
@@ -69,7 +71,7 @@ if TYPE_CHECKING:  # the names as type checkers and editors see them
     from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
     from .fused import FusedResult, FusedStep
     from .fused_stack import FusedStackResult, FusedStackStep
-    from .geometry import Box, Capsule, Cylinder, Plane, Proximity, Sphere
+    from .geometry import Box, Capsule, Cylinder, Mesh, Plane, Points, Proximity, Sphere
     from .output import write_run
     from .potential import QuadraticPotential
     from .robot import DHRow, KinematicState, LinkSpec, Robot
@@ -113,10 +115,12 @@ __all__ = [
     "GradientProjection",
     "KinematicState",
     "LinkSpec",
+    "Mesh",
     "MinimumNorm",
     "ModelError",
     "NoSolutionFound",
     "Plane",
+    "Points",
     "Proximity",
     "QPController",
     "QPSettings",

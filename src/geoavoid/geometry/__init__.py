@@ -8,13 +8,16 @@ from .distance import (
     capsule_box,
     capsule_capsule,
     capsule_cylinder,
+    capsule_obstacle,
     capsule_plane,
     capsule_sphere,
     closest_segment_parameter,
     segment_segment_distance,
 )
+from .mesh import Mesh
 from .motion import ConstantVelocity, Motion, Oscillation, Static, Waypoints
 from .plane import Plane
+from .points import Points
 from .registry import KINDS
 from .shapes import Obstacle
 from .sphere import Sphere
@@ -25,10 +28,12 @@ __all__ = [
     "Capsule",
     "ConstantVelocity",
     "Cylinder",
+    "Mesh",
     "Motion",
     "Obstacle",
     "Oscillation",
     "Plane",
+    "Points",
     "Proximity",
     "Sphere",
     "Static",
@@ -36,6 +41,7 @@ __all__ = [
     "capsule_box",
     "capsule_capsule",
     "capsule_cylinder",
+    "capsule_obstacle",
     "capsule_plane",
     "capsule_sphere",
     "closest_segment_parameter",
