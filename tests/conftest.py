@@ -45,6 +45,14 @@ def paper_robot(paper_scenario):
     return paper_scenario.robot
 
 
+def portable(data: dict) -> dict:
+    """A shipped config's YAML data with its obstacles' relative ``file`` paths made absolute (to copy it elsewhere)."""
+    for ob in data.get("obstacles", []):
+        if "file" in ob and not Path(ob["file"]).is_absolute():
+            ob["file"] = str(CONFIGS / ob["file"])
+    return data
+
+
 def assert_drawn(path, min_px=200, min_ink=0.01):
     """A PNG that shows something: at least ``min_px`` pixels each way and ``min_ink`` of them not background.
 

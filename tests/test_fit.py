@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import CONFIGS
+from conftest import CONFIGS, portable
 from ruamel.yaml import YAML
 
 from geoavoid.cli import main
@@ -135,7 +135,7 @@ def test_a_mesh_only_urdf_without_fit_is_one_line(tmp_path, capsys):
 def test_links_prints_a_block_that_gives_the_same_capsules(tmp_path, capsys):
     assert main(["links", str(CONFIGS / "xarm7_meshes.yaml")]) == 0
     block = capsys.readouterr().out
-    data = YAML(typ="safe", pure=True).load((CONFIGS / "xarm7_meshes.yaml").read_text())
+    data = portable(YAML(typ="safe", pure=True).load((CONFIGS / "xarm7_meshes.yaml").read_text()))
     data["robot"]["links"] = YAML(typ="safe", pure=True).load(block)["links"]
     buffer = io.StringIO()
     YAML(typ="safe", pure=True).dump(data, buffer)

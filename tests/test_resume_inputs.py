@@ -9,7 +9,7 @@ import shutil
 import pandas as pd
 import pytest
 import yaml
-from conftest import CONFIGS
+from conftest import CONFIGS, portable
 
 import geoavoid.comparison as comparison_module
 from geoavoid.cli import main
@@ -69,7 +69,7 @@ def test_compare_interrupted_after_its_state_was_rewritten_serves_no_row_of_the_
 @pytest.mark.slow
 def test_compare_after_the_srdf_changed_runs_the_rows_again(tmp_path, capsys):
     """Before, the digest covered the configs and the URDF, not the SRDF."""
-    scenario = yaml.safe_load((CONFIGS / "xarm7_meshes.yaml").read_text())
+    scenario = portable(yaml.safe_load((CONFIGS / "xarm7_meshes.yaml").read_text()))
     srdf = tmp_path / "xarm7.srdf"
     shutil.copy(resolve_urdf(scenario["robot"]["srdf"], CONFIGS / "xarm7_meshes.yaml"), srdf)
     scenario["robot"]["srdf"] = str(srdf)
@@ -95,12 +95,13 @@ def test_input_files_name_the_srdf_and_the_meshes_a_fit_reads():
     path = CONFIGS / "xarm7_meshes.yaml"
     files = input_files(load_config(path), path)
     assert files[0] == path and files[1].name == "xarm7.urdf" and files[2].name == "xarm7.srdf"
-    meshes = files[3:]
+    assert files[3] == CONFIGS / "scenes" / "meshes" / "rock.stl"  # the mesh obstacle's file
+    meshes = files[4:]
     assert len(meshes) >= 8 and all(f.suffix.lower() in (".stl", ".dae", ".obj") and f.is_file() for f in meshes)
     cfg = load_config(path)
     unfitted = cfg.robot.model_copy(update={"links": [cfg.robot.links[0].model_copy(update={"fit": None})]})
     cfg = cfg.model_copy(update={"robot": unfitted})  # capsules, cylinders and spheres only: no mesh is read
-    assert input_files(cfg, path) == files[:3]
+    assert input_files(cfg, path) == files[:4]
 
 
 @pytest.fixture()
