@@ -53,6 +53,20 @@ def portable(data: dict) -> dict:
     return data
 
 
+def page_commands(html: str) -> tuple[list[dict], dict | None]:
+    """The meshcat commands a ``scene.html`` holds (decoded from its msgpack base64), and its animation command."""
+    import base64
+    import re
+
+    import umsgpack
+
+    block = html[html.index("function geoavoidRun") :]
+    listed = block[block.index("[") : block.index("].forEach(geoavoidRun)")]
+    commands = [umsgpack.unpackb(base64.b64decode(c)) for c in re.findall(r'"([A-Za-z0-9+/=]+)"', listed)]
+    animation = re.search(r'var geoavoidAnimation = "([A-Za-z0-9+/=]*)"', html).group(1)
+    return commands, (umsgpack.unpackb(base64.b64decode(animation)) if animation else None)
+
+
 def assert_drawn(path, min_px=200, min_ink=0.01):
     """A PNG that shows something: at least ``min_px`` pixels each way and ``min_ink`` of them not background.
 

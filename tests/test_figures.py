@@ -80,9 +80,13 @@ def test_the_scene_draws_the_closest_obstacles_only_and_says_so(crowded):
     assert len(drawn) == MAX_DRAWN_OBSTACLES and 0 in drawn  # the near sphere among them
     from geoavoid.view import scene_page
 
+    from conftest import page_commands
+
     page = scene_page(scenario, results, max_frames=5)
     assert f"the {MAX_DRAWN_OBSTACLES} closest of 301 obstacles drawn" in page
-    assert page.count('"far') <= 2 * MAX_DRAWN_OBSTACLES * len(results)  # names of drawn obstacles only
+    drawn_paths = [c["path"] for c in page_commands(page)[0] if c["type"] == "set_object" and "/obstacles/" in c["path"]]
+    names = {path.split("/")[3] for path in drawn_paths}
+    assert names == {scenario.obstacles[o].name for o in drawn}  # the drawn obstacles only
 
 
 def test_far_obstacle_warnings_collapse_into_a_count(crowded):

@@ -8,7 +8,6 @@ hull of the same vertices, and numpy's distance to every point of a cloud.
 
 from __future__ import annotations
 
-import json
 import struct
 
 import numpy as np
@@ -228,17 +227,17 @@ def test_bad_point_files_are_one_line(tmp_path):
 
 
 def test_mesh_and_cloud_are_drawn_on_the_page_and_in_the_figure(paper_scenario, tmp_path):
-    """scene.html holds the rock as a mesh of its hull and the moving cloud as markers that move in the frames;
+    """scene.html holds the rock as a mesh of its hull and the moving cloud as points that move in the animation;
     scene.png shows them (it differs from the same figure without them)."""
     from dataclasses import replace
 
     import matplotlib.image as mpimg
-    from conftest import assert_drawn
-    from test_view import _figure
+    from conftest import assert_drawn, page_commands
 
     from geoavoid import MinimumNorm, simulate
     from geoavoid.report import plot_scene
-    from geoavoid.view import MAX_CLOUD_POINTS, scene_page
+    from geoavoid.scene3d import KIND_COLORS, MAX_CLOUD_POINTS
+    from geoavoid.view import scene_page
 
     sphere = paper_scenario.obstacles[0]
     pts = np.random.default_rng(0).normal(size=(3000, 3)) * 0.03 + sphere.center
@@ -248,16 +247,16 @@ def test_mesh_and_cloud_are_drawn_on_the_page_and_in_the_figure(paper_scenario, 
     scenario = replace(paper_scenario, obstacles=(cloud, rock), duration=0.2,
                        potential=replace(paper_scenario.potential, weights=np.ones(2 * links)))  # fmt: skip
     result = simulate(scenario, MinimumNorm("mn"))
-    figure = _figure(scene_page(scenario, [result], max_frames=5))
-    traces = {t.get("name"): t for t in figure["data"]}
-    assert traces["rock"]["type"] == "mesh3d" and len(traces["rock"]["x"]) == len(rock.hull_vertices)
-    assert traces["cloud"]["type"] == "scatter3d" and len(traces["cloud"]["x"]) == MAX_CLOUD_POINTS
-    html = figure["html"]
-    after = html[html.index("Plotly.addFrames(") :]
-    frames = json.JSONDecoder().raw_decode(after[after.index("[") :])[0]
-    index = [t.get("name") for t in figure["data"]].index("cloud")
-    moved = [f["data"][f["traces"].index(index)]["z"] for f in frames]  # the cloud's trace in the first and last
-    np.testing.assert_allclose(np.array(moved[-1]) - np.array(moved[0]), -0.2 * 0.2 * 1e3, atol=0.11)  # [mm]
+    commands, animation = page_commands(scene_page(scenario, [result], max_frames=5))
+    objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+    mesh = objects["/obstacles/mesh/rock"]
+    vertices = np.frombuffer(mesh["geometries"][0]["data"]["attributes"]["position"]["array"].data, np.float32)
+    assert len(vertices) == 3 * len(rock.hull_vertices) and mesh["materials"][0]["color"] == KIND_COLORS["mesh"]
+    points = objects["/obstacles/points/cloud"]
+    assert points["object"]["type"] == "Points"
+    assert len(points["geometries"][0]["data"]["attributes"]["position"]["array"].data) == 3 * 4 * MAX_CLOUD_POINTS
+    keys = next(a for a in animation["animations"] if a["path"] == "/obstacles/points/cloud")["clip"]["tracks"][0]["keys"]
+    np.testing.assert_allclose(np.array(keys[-1]["value"]) - keys[0]["value"], [0, 0, -0.2 * 0.2], atol=1e-5)
     with_obstacles = plot_scene(scenario, [result], tmp_path / "with.png")
     assert_drawn(with_obstacles)
     bare = replace(scenario, obstacles=(), potential=replace(scenario.potential, weights=np.ones(0)))

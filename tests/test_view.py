@@ -10,26 +10,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CONFIGS
+from conftest import CONFIGS, page_commands
 
 from geoavoid import GradientProjection, MinimumNorm, simulate
 from geoavoid.cli import main
-from geoavoid.view import LINK_COLOR, frame_indices, scene_page
+from geoavoid.scene3d import CAPSULE_COLOR, KIND_COLORS, frame_indices
+from geoavoid.view import scene_page
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium here (CI installs Debian's chromium)")
 BROWSER_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
-
-
-def _figure(html: str) -> dict:
-    """The figure JSON plotly wrote into the page."""
-    start = html.index("Plotly.newPlot(")
-    text = html[start:]
-    data = json.JSONDecoder().raw_decode(text[text.index("[") :])[0]
-    rest = text[text.index("[") :]
-    _, end = json.JSONDecoder().raw_decode(rest)
-    layout = json.JSONDecoder().raw_decode(rest[end:].lstrip(", "))[0]
-    return {"data": data, "layout": layout, "html": html}
 
 
 def test_frames_are_subsampled_and_the_page_says_so():
@@ -38,7 +28,14 @@ def test_frames_are_subsampled_and_the_page_says_so():
     assert len(idx) <= 500 and idx[0] == 0 and idx[-1] == 10_000 and np.all(np.diff(idx) > 0)
 
 
+def _objects(commands):
+    return {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+
+
 def test_the_page_has_every_controller_obstacle_and_link(tmp_path):
+    """Each controller is a group of its link capsules (D-H: no visual meshes) and closest-pair segments, the
+    obstacle is drawn once in its kind's colour and moves in the animation, the camera is never animated, and
+    the title says how the run was subsampled."""
     path = CONFIGS / "moving_sphere.yaml"
     from geoavoid.config import build_scenario, load_config
 
@@ -48,15 +45,24 @@ def test_the_page_has_every_controller_obstacle_and_link(tmp_path):
     scenario = replace(scenario, duration=0.5)
     results = [simulate(scenario, MinimumNorm("mn")), simulate(scenario, GradientProjection("gp", 1.0))]
     html = scene_page(scenario, results, max_frames=20)
-    assert "<script" in html and "https://cdn" not in html.split("Plotly.newPlot")[0][-2000:]  # plotly.js inside
-    figure = _figure(html)
-    names = [trace.get("name", "") for trace in figure["data"]]
-    assert names.count("upper_arm") == 2 and names.count("forearm") == 2 and names.count("ball") == 2
-    assert all(trace["color"] == LINK_COLOR for trace in figure["data"] if trace.get("name") in ("upper_arm", "forearm"))
-    assert "20 frames of 101 samples (subsampled" in figure["layout"]["title"]["text"]
-    assert re.search(r'"frames":\s*\[', html) or "addFrames" in html
-    # the witness segment of the closest pair: its gap in its name
-    assert any(re.match(r"(upper_arm|forearm)-ball: gap -?\d+\.\d mm", n) for n in names)
+    assert "https://" not in html.split("<script>")[0] and "MeshCat.Viewer" in html  # the viewer inside, offline
+    commands, animation = page_commands(html)
+    objects = _objects(commands)
+    for controller in ("mn", "gp"):
+        for link in ("upper_arm", "forearm"):
+            assert f"/run/{controller}/capsules/{link}/body" in objects
+        assert f"/run/{controller}/closest/contact" in objects
+    ball = objects["/obstacles/sphere/ball"]
+    assert ball["materials"][0]["color"] == KIND_COLORS["sphere"]
+    assert objects["/run/mn/capsules/upper_arm/body"]["materials"][0]["color"] == CAPSULE_COLOR
+    clips = {a["path"] for a in animation["animations"]}
+    assert "/obstacles/sphere/ball" in clips and "/run/gp/capsules/forearm/end" in clips
+    assert not [p for p in clips if p.startswith("/Cameras")]
+    keys = next(a for a in animation["animations"] if a["path"] == "/obstacles/sphere/ball")["clip"]["tracks"][0]["keys"]
+    assert len(keys) == 20 and keys[0]["value"] != keys[-1]["value"]  # 20 frames, and the ball moves
+    hidden = [c for c in commands if c["type"] == "set_property" and c["property"] == "visible"]
+    assert {c["path"]: c["value"] for c in hidden} == {"/run/gp": False}  # the second controller starts hidden
+    assert "20 frames of 101 samples (subsampled" in html
 
 
 @pytest.fixture(scope="module")
@@ -81,20 +87,52 @@ def test_view_refreshes_the_page_from_the_saved_time_series(paper_page, capsys):
     assert "expected the output folder of geoavoid run (summary.json), compare or sweep" in capsys.readouterr().err
 
 
+def _shot(page: Path, out: Path, moment: str = "") -> np.ndarray:
+    from matplotlib.image import imread
+
+    subprocess.run([CHROMIUM, *BROWSER_FLAGS, "--window-size=1400,700", "--virtual-time-budget=8000",
+                    f"--screenshot={out}", page.resolve().as_uri() + moment], check=True, capture_output=True,
+                   timeout=120)  # fmt: skip
+    return (imread(out)[..., :3] * 255).round().astype(int)
+
+
+def _capsule_pixels(pixels: np.ndarray) -> int:
+    robot = np.array([(CAPSULE_COLOR >> s) & 0xFF for s in (16, 8, 0)])
+    return int((np.abs(pixels - robot).max(axis=-1) <= 60).sum())  # the link colour, shaded by the lighting
+
+
 @needs_chromium
 @pytest.mark.slow
 def test_headless_chromium_shows_the_robot(paper_page, tmp_path):
-    from matplotlib.image import imread
-
-    shot = tmp_path / "shot.png"
-    subprocess.run([CHROMIUM, *BROWSER_FLAGS, "--window-size=1400,700", "--virtual-time-budget=8000",
-                    f"--screenshot={shot}", paper_page.resolve().as_uri()], check=True, capture_output=True,
-                   timeout=120)  # fmt: skip
-    pixels = (imread(shot)[..., :3] * 255).round().astype(int)
+    """The paper run's page shows its capsules; the same page with no run in it (an empty scene) does not."""
+    pixels = _shot(paper_page, tmp_path / "shot.png")
     assert pixels.std() > 10  # not a blank page
-    robot = np.array([int(LINK_COLOR[i : i + 2], 16) for i in (1, 3, 5)])
-    near = np.abs(pixels - robot).max(axis=-1) <= 40  # the link colour, shaded by the WebGL lighting
-    assert near.sum() > 2000, near.sum()
+    assert _capsule_pixels(pixels) > 2000, _capsule_pixels(pixels)
+    from geoavoid.config import load_scenario
+
+    empty = tmp_path / "empty.html"
+    empty.write_text(scene_page(load_scenario(CONFIGS / "paper_simulation.yaml"), []))
+    assert _capsule_pixels(_shot(empty, tmp_path / "empty.png")) < 200  # the check fails on an empty scene
+
+
+@needs_chromium
+@pytest.mark.slow
+def test_the_camera_is_the_same_at_the_first_and_the_last_frame(paper_page, tmp_path):
+    """The page read at t = 0 and at the end (#t=...): the robot moved, the camera did not."""
+    def camera(moment: str) -> tuple[list[float], str]:
+        done = subprocess.run([CHROMIUM, *BROWSER_FLAGS, "--virtual-time-budget=8000", "--dump-dom",
+                               paper_page.resolve().as_uri() + moment], capture_output=True, text=True,
+                              timeout=120, check=True)  # fmt: skip
+        found = re.search(r'data-camera="([^"]+)"', done.stdout)
+        clock = re.search(r'id="geoavoid-clock">([^<]+)<', done.stdout)
+        return [float(v) for v in found.group(1).split(",")], clock.group(1)
+
+    first, at_first = camera("#t=0")
+    last, at_last = camera("#t=2")
+    assert at_first == "t = 0.00 s" and at_last == "t = 2.00 s"  # the page did seek
+    assert first == last
+    shots = _shot(paper_page, tmp_path / "a.png", "#t=0"), _shot(paper_page, tmp_path / "b.png", "#t=2")
+    assert np.mean(np.abs(shots[0] - shots[1]).sum(axis=-1) > 30) > 0.001  # the robot did move
 
 
 @needs_chromium
@@ -136,7 +174,7 @@ def test_view_draws_one_row_of_a_compare_folder_and_of_a_sweep_folder(tmp_path, 
     assert main(["view", str(tmp_path / "c"), "--row", "short/qp", "--no-open"]) == 0
     page = tmp_path / "c" / "scene_short__qp__daqp__default.html"
     text = page.read_text()
-    assert "geoavoid-scene" in text and "frames" in text and "upper_arm" in text
+    assert "geoavoid-scene" in text and "/run/qp_daqp/capsules/upper_arm/body" in _objects(page_commands(text)[0])
     assert "scene_short__qp__daqp__default.html" in json.loads((tmp_path / "c" / "manifest.json").read_text())["files"]
     assert main(["view", str(tmp_path / "c"), "--row", "short/mn", "--no-open"]) == 2
     assert "no row is 'short/mn'" in capsys.readouterr().err
@@ -162,7 +200,8 @@ def test_the_page_options_choose_frames_and_panels_and_a_wrong_name_ends_before_
                  "--html-controllers", "gradient_projection"]) == 0  # fmt: skip
     page = (out / "scene.html").read_text()
     assert "40 frames of 401 samples (subsampled: about one sample in 10)" in page
-    assert '"text":"gradient_projection"' in page and '"text":"minimum_norm"' not in page
+    groups = {p.split("/")[2] for p in _objects(page_commands(page)[0]) if p.startswith("/run/")}
+    assert groups == {"gradient_projection"} and "shown: gradient_projection" in page
     assert main(["view", str(out), "--no-open", "--html-frames", "400"]) == 0  # barely subsampled: said plainly
     assert "400 frames of 401 samples (subsampled: 1 sample left out)" in (out / "scene.html").read_text()
     capsys.readouterr()
@@ -170,22 +209,3 @@ def test_the_page_options_choose_frames_and_panels_and_a_wrong_name_ends_before_
                  "--html-controllers", "gp"]) == 2  # fmt: skip
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no controller 'gp' in this run" in err and not (tmp_path / "x").exists()
-
-
-def test_capsule_mesh_vertices_lie_on_the_capsule_and_cover_it():
-    """Every vertex of the drawn capsule is at distance r from its segment; the poles are at the ends, and the
-    mesh reaches around the whole axis (checked from the vertices alone, not from the template)."""
-    from geoavoid.view import capsule_mesh
-
-    rng = np.random.default_rng(3)
-    for n in (8, 12):
-        for _ in range(50):
-            a, b = rng.normal(size=3), rng.normal(size=3)
-            r = float(rng.uniform(0.01, 0.2))
-            pts, tris = capsule_mesh(a, b, r, n)
-            u = b - a
-            t = np.clip((pts - a) @ u / (u @ u), 0, 1)
-            np.testing.assert_allclose(np.linalg.norm(pts - (a + t[:, None] * u), axis=1), r, rtol=1e-12)
-            axis = u / np.linalg.norm(u)
-            assert np.isclose(((pts - a) @ axis).min(), -r) and np.isclose(((pts - b) @ axis).max(), r)
-            assert tris.min() == 0 and tris.max() == len(pts) - 1 and len(tris) == 2 * n * (len(pts) // n - 1)

@@ -314,6 +314,8 @@ class Robot:
         self.links = tuple(self._with_offset_frames(link) for link in links)
         self.data = model.createData()
         self.skipped_geometries = tuple(skipped_geometries)
+        #: The URDF the robot was read from (:meth:`from_urdf`; None for D-H), for its visual meshes on the 3-D page.
+        self.urdf_path: Path | None = None
         #: How many collision geometries of each kind a URDF's collision model had (``from_urdf``).
         self.collision_kinds: dict[str, int] = {}
         self.ee_frame_id = 0 if end_effector is None else self._frame_id(end_effector)
@@ -720,6 +722,7 @@ class Robot:
             links = [*from_urdf, *links]
         robot = cls(model, links, end_effector, skipped_geometries=skipped)
         robot.collision_kinds = kinds
+        robot.urdf_path = Path(path).resolve()
         made = ("capsule", "cylinder", "sphere", "fitted")
         if geometry is not None and skipped and not any(k in kinds for k in made):
             logger.warning("%s: the collision model has no capsule, cylinder or sphere; %d geometries skipped "

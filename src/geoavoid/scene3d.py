@@ -1,0 +1,576 @@
+r"""The 3-D page of a run, ``scene.html``: the robot as it looks, played back in meshcat's three.js viewer, offline.
+
+The page is meshcat's viewer (``meshcat`` ships its built three.js client,
+``main.min.js``) and the scene as meshcat drawing commands, msgpack-encoded
+inside the page: no server, no network. What it holds:
+
+* **the robot as it looks**: the URDF's visual meshes (through Pinocchio's
+  visual GeometryModel, each mesh stored once, its pose per frame), under
+  ``<controller>/robot``; the collision capsules under
+  ``<controller>/capsules``, shown for a robot without visual meshes (D-H)
+  and a toggle otherwise (meshcat's *Scene* panel: every object by name,
+  with a visibility box);
+* every obstacle under ``obstacles/<kind>/<name>``, coloured by kind (the
+  legend), a moving one moving; a point cloud as points;
+* each task's target (a small sphere at its desired position at the end) and
+  its desired path, and each controller's path of that frame;
+* the closest pair's segment between its witness points, drawn on top of the
+  bodies (no depth test), red in contact, orange within 10 mm, green beyond;
+* one camera that frames the whole run, set once (the animation moves
+  bodies, never the camera).
+
+Each controller is a group; all but the first start hidden (toggle them in
+the *Scene* panel). Poses are sampled at no more than ``max_frames`` frames
+(the *Animations* panel plays them in real time), and the page says how many.
+A visual mesh above :data:`MAX_MESH_VERTICES` vertices is simplified for the
+page by vertex clustering (its vertices merged on a grid, the cell grown
+until it fits), so that a page stays at a few MB. Lengths in [m].
+"""
+
+from __future__ import annotations
+
+import base64
+import html as html_lib
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .results import SimulationResult
+from .scenario import Scenario
+
+#: At most this many frames per page (``--html-frames``).
+MAX_FRAMES = 500
+#: At most this many points of a cloud are drawn.
+MAX_CLOUD_POINTS = 2000
+#: A visual mesh with more vertices is clustered down to about this many.
+MAX_MESH_VERTICES = 3000
+#: Colours (0xRRGGBB) of the page: the robot's visual meshes when the URDF gives none, capsules, obstacle kinds.
+ROBOT_COLOR = 0xB8C4D0
+CAPSULE_COLOR = 0x1F77B4
+KIND_COLORS = {"sphere": 0xD62728, "cylinder": 0x9467BD, "capsule": 0x8C564B, "box": 0xE377C2, "plane": 0x7F7F7F,
+               "mesh": 0xFF7F0E, "points": 0x17BECF}  # fmt: skip
+TARGET_COLOR = 0x2CA02C
+PATH_COLORS = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0x9467BD, 0x8C564B, 0xE377C2)
+GAP_COLORS = {"contact": 0xD62728, "within_10mm": 0xFF7F0E, "clear": 0x2CA02C}
+
+
+def frame_indices(n_samples: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
+    """At most ``max_frames`` sample indices, evenly spread, first and last included."""
+    if n_samples <= max_frames:
+        return np.arange(n_samples)
+    return np.unique(np.linspace(0, n_samples - 1, max_frames).round().astype(int))
+
+
+def clustered(vertices: np.ndarray, faces: np.ndarray,
+              target: int = MAX_MESH_VERTICES) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The mesh with its vertices merged on a grid (vertex clustering) to at most about ``target`` vertices.
+
+    Each vertex moves to the mean of its grid cell; triangles whose corners
+    fall in fewer than three cells are dropped. The cell starts at 1/200 of
+    the mesh's size and grows by 1.3 until the count fits.
+    """
+    V = np.asarray(vertices, dtype=float)
+    F = np.asarray(faces, dtype=np.int64)
+    if len(V) <= target:
+        return V, F
+    lo = V.min(axis=0)
+    cell = float(np.max(V.max(axis=0) - lo)) / 200.0 or 1e-3
+    while True:
+        keys = np.floor((V - lo) / cell).astype(np.int64)
+        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+        inverse = inverse.ravel()
+        if len(counts) <= target:
+            break
+        cell *= 1.3
+    merged = np.zeros((len(counts), 3))
+    np.add.at(merged, inverse, V)
+    merged /= counts[:, None]
+    G = inverse[F]
+    keep = (G[:, 0] != G[:, 1]) & (G[:, 1] != G[:, 2]) & (G[:, 0] != G[:, 2])
+    return merged, G[keep]
+
+
+def _quaternion(R: np.ndarray) -> list[float]:
+    """Three.js's (x, y, z, w) of a rotation matrix."""
+    q = pin.Quaternion(np.asarray(R, dtype=float))
+    return [float(q.x), float(q.y), float(q.z), float(q.w)]
+
+
+def _y_to(u: np.ndarray) -> np.ndarray:
+    """A rotation taking three.js's cylinder axis (y) to the unit vector ``u``."""
+    y = np.array([0.0, 1.0, 0.0])
+    v = np.cross(y, u)
+    s, c = float(np.linalg.norm(v)), float(y @ u)
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / s
+    angle = np.arctan2(s, c)
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def _element(name: str) -> str:
+    """``name`` as one element of a meshcat path (a compare row's ``qp/daqp/default`` becomes ``qp_daqp_default``)."""
+    return name.replace("/", "_")
+
+
+def _rounded(values: Sequence[float]) -> list[float]:
+    """Poses on the page to 10 um (and 1e-5 for quaternions): small pages, and the same page from the saved CSVs."""
+    return [round(float(v), 5) + 0.0 for v in values]  # + 0.0: no negative zero
+
+
+def _meshcat() -> None:
+    """Import meshcat once, without the deprecation warning its (unused here) zmq server module prints."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat  # noqa: F401
+
+
+class _Scene:
+    """Meshcat commands (lowered dicts) and the animation being recorded."""
+
+    def __init__(self) -> None:
+        _meshcat()
+        import meshcat.animation as animation
+
+        self.commands: list[dict] = []
+        self.animation = animation.Animation(default_framerate=30)
+        #: (source, destination) paths of objects the page copies (sharing their geometry) before the animation.
+        self.clones: list[tuple[str, str]] = []
+
+    def _named(self, *elements: object) -> None:
+        """Deterministic uuids (meshcat draws them from the clock): the same run gives the same page."""
+        for element in elements:
+            element.uuid = f"geoavoid-{len(self.commands)}-{type(element).__name__}"  # type: ignore[attr-defined]
+
+    def add(self, path: str, geometry: object, material: object) -> None:
+        import meshcat.commands as mc
+        from meshcat.path import Path as MeshcatPath
+
+        command = mc.SetObject(geometry, material, MeshcatPath(tuple(path.split("/"))))
+        self._named(geometry, material, command.object)
+        self.commands.append(command.lower())
+
+    def add_object(self, path: str, obj: object) -> None:
+        import meshcat.commands as mc
+        from meshcat.path import Path as MeshcatPath
+
+        self._named(obj, obj.geometry, obj.material)  # type: ignore[attr-defined]
+        self.commands.append(mc.SetObject(obj, path=MeshcatPath(tuple(path.split("/")))).lower())
+
+    def pose(self, path: str, position: Sequence[float], quaternion: Sequence[float] | None = None,
+             scale: Sequence[float] | None = None) -> None:  # fmt: skip
+        """The pose at the start (set directly, so that the page shows it before playing)."""
+        from meshcat.path import Path as MeshcatPath
+
+        p = MeshcatPath(tuple(path.split("/"))).lower()
+        self.commands.append({"type": "set_property", "path": p, "property": "position", "value": _rounded(position)})
+        if quaternion is not None:
+            self.commands.append({"type": "set_property", "path": p, "property": "quaternion",
+                                  "value": _rounded(quaternion)})  # fmt: skip
+        if scale is not None:
+            self.commands.append({"type": "set_property", "path": p, "property": "scale", "value": _rounded(scale)})
+
+    def key(self, path: str, frame: int, position: Sequence[float], quaternion: Sequence[float] | None = None,
+            scale: Sequence[float] | None = None) -> None:  # fmt: skip
+        from meshcat.path import Path as MeshcatPath
+
+        clip_of = self.animation.clips
+        mp = MeshcatPath(tuple(path.split("/")))
+        if mp not in clip_of:
+            import meshcat.animation as animation
+
+            clip_of[mp] = animation.AnimationClip(fps=self.animation.default_framerate)
+        clip = clip_of[mp]
+        clip.set_property(frame, "position", "vector3", _rounded(position))
+        if quaternion is not None:
+            clip.set_property(frame, "quaternion", "quaternion", _rounded(quaternion))
+        if scale is not None:
+            clip.set_property(frame, "scale", "vector3", _rounded(scale))
+
+    def visible(self, path: str, value: bool) -> None:
+        from meshcat.path import Path as MeshcatPath
+
+        self.commands.append({"type": "set_property", "path": MeshcatPath(tuple(path.split("/"))).lower(),
+                              "property": "visible", "value": bool(value)})  # fmt: skip
+
+    def encoded(self) -> tuple[list[str], str]:
+        """Every command, and the animation ("" without one), msgpack-encoded in base64."""
+        import umsgpack
+
+        def code(command: dict) -> str:
+            return base64.b64encode(umsgpack.packb(command)).decode("ascii")
+
+        animation = ""
+        if self.animation.clips:
+            animation = code({"type": "set_animation", "animations": self.animation.lower(),
+                              "options": {"play": False, "repetitions": 1}, "path": ""})  # fmt: skip
+        return [code(c) for c in self.commands], animation
+
+
+def _material(color: int, opacity: float = 1.0, **extra: object) -> object:
+    import meshcat.geometry as g
+
+    return g.MeshLambertMaterial(color=color, opacity=opacity, transparent=opacity < 1.0, **extra)
+
+
+def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray, int]]:
+    """The robot's visual meshes: (name, parent frame id in ``robot.model``, vertices [m], faces, placement, color).
+
+    Read through Pinocchio's visual GeometryModel of the URDF the robot came
+    from (none for a D-H robot or a URDF without visual meshes), scaled, and
+    clustered to :data:`MAX_MESH_VERTICES`.
+    """
+    urdf = getattr(robot, "urdf_path", None)
+    if urdf is None:
+        return []
+    from .files import c_stderr_captured
+
+    above = [str(p) for p in (Path(urdf).resolve().parent, *Path(urdf).resolve().parents)]
+    try:
+        with c_stderr_captured():
+            full = pin.buildModelFromUrdf(str(urdf))
+            geometry = pin.buildGeomFromUrdf(full, str(urdf), pin.VISUAL, package_dirs=above)
+    except (ValueError, RuntimeError):
+        return []  # the page falls back to the capsules (said on the page)
+    model = robot.model  # type: ignore[attr-defined]
+    out = []
+    for obj in geometry.geometryObjects:
+        frame_name = full.frames[obj.parentFrame].name
+        if not model.existFrame(frame_name):
+            continue
+        shape = obj.geometry
+        if not hasattr(shape, "vertices"):
+            continue  # a primitive visual element: the capsules show the link
+        V = np.asarray(shape.vertices(), dtype=float).reshape(-1, 3)
+        F = np.array([[shape.tri_indices(i)[k] for k in range(3)] for i in range(shape.num_tris)], dtype=np.int64)
+        V, F = clustered(V, F)
+        r, gr, b, _ = (float(c) for c in obj.meshColor)
+        color = ROBOT_COLOR if (r, gr, b) == (0.9, 0.9, 0.9) else int(r * 255) << 16 | int(gr * 255) << 8 | int(b * 255)
+        M = obj.placement.homogeneous
+        out.append((_element(obj.name), model.getFrameId(frame_name), V, F.reshape(-1, 3), M, color))
+    return out
+
+
+def _obstacle_objects(scene: _Scene, scenario: Scenario, drawn: Sequence[int]) -> list[tuple[int, str]]:
+    """The obstacles ``drawn``, each once (moving ones are keyed later); returns (index, path) of the moving ones."""
+    import meshcat.geometry as g
+
+    from .geometry.mesh import triangles
+    from .geometry.points import cloud
+
+    pairs, moving = scenario.pairs, []
+    params = pairs.base_params
+    for o in drawn:
+        ob = scenario.obstacles[o]
+        path = f"obstacles/{ob.kind}/{ob.name}"
+        color, prm = KIND_COLORS.get(ob.kind, 0x7F7F7F), params[o]
+        mat = _material(color, 0.45)
+        if ob.kind == "sphere":
+            scene.add(path, g.Sphere(float(prm[3])), mat)
+            scene.pose(path, prm[0:3])
+        elif ob.kind in ("cylinder", "capsule"):
+            a, b, r = prm[0:3], prm[3:6], float(prm[6])
+            length = float(np.linalg.norm(b - a))
+            scene.add(f"{path}/body", g.Cylinder(length, r), mat)
+            scene.pose(f"{path}/body", 0.5 * (a + b), _quaternion(_y_to((b - a) / length)))
+            if ob.kind == "capsule":
+                scene.add(f"{path}/start", g.Sphere(r), mat)
+                scene.add(f"{path}/end", g.Sphere(r), mat)
+                scene.pose(f"{path}/start", a)
+                scene.pose(f"{path}/end", b)
+            scene.pose(path, [0.0, 0.0, 0.0])
+        elif ob.kind == "box":
+            scene.add(path, g.Box(list(2.0 * prm[12:15])), mat)
+            scene.pose(path, prm[0:3], _quaternion(prm[3:12].reshape(3, 3)))
+        elif ob.kind == "plane":
+            n = prm[3:6] / np.linalg.norm(prm[3:6])
+            scene.add(path, g.Box([1.6, 0.002, 1.6]), _material(color, 0.25))
+            scene.pose(path, prm[0:3], _quaternion(_y_to(n)))
+        elif ob.kind == "mesh":
+            world, tris = triangles(prm, pairs.shape_data)
+            local = world - prm[0:3]
+            scene.add(path, g.TriangularMeshGeometry(local, tris), mat)
+            scene.pose(path, prm[0:3])
+        elif ob.kind == "points":
+            pts = cloud(prm, pairs.shape_data)
+            if len(pts) > MAX_CLOUD_POINTS:
+                pts = pts[np.linspace(0, len(pts) - 1, MAX_CLOUD_POINTS).astype(int)]
+            local = (pts - prm[0:3]).T.astype(np.float32)
+            size = max(2.0 * float(prm[3]), 0.004)
+            scene.add_object(path, g.Points(g.PointsGeometry(local), g.PointsMaterial(size=size, color=color)))
+            scene.pose(path, prm[0:3])
+        else:
+            raise ValueError(f"the scene page cannot draw obstacle kind {ob.kind!r}")
+        if o in pairs.moving:
+            moving.append((o, path))
+    return moving
+
+
+def _frame_positions(robot: object, q: np.ndarray, frame: str) -> np.ndarray:
+    """The positions [m] of ``frame`` at the configurations ``q`` (k, nq)."""
+    model = robot.model  # type: ignore[attr-defined]
+    data = model.createData()
+    fid = model.getFrameId(frame)
+    out = np.empty((len(q), 3))
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, qk)
+        out[k] = data.oMf[fid].translation
+    return out
+
+
+def _tracked_frames(scenario: Scenario) -> list[tuple[str, str, object]]:
+    """(task name, frame, desired-position function of (t, start)) of each task with a desired point."""
+    out = []
+    if scenario.stack is not None:
+        for task in scenario.stack.tasks:
+            trajectory = getattr(task, "trajectory", None)
+            frame = getattr(task, "frame", None)
+            if trajectory is not None and isinstance(frame, str):
+                out.append((task.name, frame, trajectory.position))
+    elif scenario.task is not None and scenario.robot.end_effector:
+        task = scenario.task
+        R0 = np.eye(3)
+        out.append(("task", scenario.robot.end_effector, lambda t, p0: task.desired_pose(t, p0, R0)[0]))
+    return out
+
+
+def _bounds(points: list[np.ndarray]) -> tuple[np.ndarray, float]:
+    """The centre [m] and radius [m] of the box around every point given."""
+    allp = np.vstack([p.reshape(-1, 3) for p in points if len(p)])
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    return 0.5 * (lo + hi), max(float(np.linalg.norm(hi - lo)) / 2.0, 0.2)
+
+
+def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_frames: int = MAX_FRAMES) -> str:
+    """The HTML of the page (meshcat's viewer and the scene inside: it opens offline)."""
+    _meshcat()
+    import meshcat.geometry as g
+
+    results = [r for r in results if len(r.t)]
+    robot, pairs = scenario.robot, scenario.pairs
+    scene = _Scene()
+    n_samples = max((len(r.t) for r in results), default=0)
+    indices = frame_indices(n_samples, max_frames)
+    fps = 1.0 / scenario.dt
+    scene.animation.default_framerate = fps
+    visuals = visual_meshes(robot)
+    from .results import closest_obstacles
+
+    drawn = closest_obstacles(pairs.obstacle_index, results) if results else list(range(len(scenario.obstacles)))
+    moving = _obstacle_objects(scene, scenario, drawn)
+    extents: list[np.ndarray] = [pairs.base_params[o, 0:3][None] for o in drawn
+                                 if scenario.obstacles[o].kind in ("sphere", "box", "mesh")]  # fmt: skip
+    tracked = _tracked_frames(scenario)
+    for c, res in enumerate(results):
+        group = f"run/{_element(res.controller)}"
+        q = np.asarray(res.q)
+        kq = np.minimum(indices, len(res.t) - 1)
+        # the robot's visual meshes, each once, its pose per frame
+        model = robot.model
+        data = model.createData()
+        for name, _, V, F, _, color in visuals:
+            if c == 0:
+                scene.add(f"{group}/robot/{name}", g.TriangularMeshGeometry(V, F), _material(color))
+            else:  # stored once: the page clones the first controller's mesh (sharing its geometry)
+                scene.clones.append((f"run/{_element(results[0].controller)}/robot/{name}", f"{group}/robot/{name}"))
+        for name, link in zip(robot.link_names, robot.links, strict=True):
+            mat = _material(CAPSULE_COLOR, 0.5 if visuals else 0.85)
+            scene.add(f"{group}/capsules/{name}/body", g.Cylinder(1.0, link.radius), mat)
+            scene.add(f"{group}/capsules/{name}/start", g.Sphere(link.radius), mat)
+            scene.add(f"{group}/capsules/{name}/end", g.Sphere(link.radius), mat)
+        for state, color in GAP_COLORS.items():
+            scene.add(f"{group}/closest/{state}", g.Cylinder(1.0, 0.003), _material(color, 1.0, depthTest=False))
+        for k_frame, k in zip(indices, kq, strict=True):
+            qk = q[k]
+            t = float(res.t[k])
+            pin.framesForwardKinematics(model, data, qk)
+            for name, fid, _, _, M, _ in visuals:
+                world = data.oMf[fid].homogeneous @ M
+                args = (world[:3, 3], _quaternion(world[:3, :3]))
+                scene.key(f"{group}/robot/{name}", int(k_frame), *args)
+                if k_frame == indices[0]:
+                    scene.pose(f"{group}/robot/{name}", *args)
+            kin = robot.kinematics(qk)
+            extents.append(kin.points)
+            for name, a, b in zip(robot.link_names, kin.segment_start, kin.segment_end, strict=True):
+                length = float(np.linalg.norm(b - a))
+                quat = _quaternion(_y_to((b - a) / length)) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
+                parts = (("body", 0.5 * (a + b), quat, [1.0, max(length, 1e-9), 1.0]), ("start", a, None, None),
+                         ("end", b, None, None))  # fmt: skip
+                for part, pos, quat_p, scale in parts:
+                    scene.key(f"{group}/capsules/{name}/{part}", int(k_frame), pos, quat_p, scale)
+                    if k_frame == indices[0]:
+                        scene.pose(f"{group}/capsules/{name}/{part}", pos, quat_p, scale)
+            if pairs.n_pairs:
+                prox = pairs.evaluate(kin, t)
+                j = int(np.argmin(prox.gap))
+                a, b = prox.gap_proximity.point_link[j], prox.gap_proximity.point_obstacle[j]
+                gap = float(prox.gap[j])
+                state = "contact" if gap < 0 else ("within_10mm" if gap < 0.01 else "clear")
+                length = float(np.linalg.norm(b - a))
+                quat = _quaternion(_y_to((b - a) / length)) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
+                for s in GAP_COLORS:
+                    size = [1.0, max(length, 1e-6), 1.0] if s == state else [0.0, 0.0, 0.0]
+                    scene.key(f"{group}/closest/{s}", int(k_frame), 0.5 * (a + b), quat, size)
+                    if k_frame == indices[0]:
+                        scene.pose(f"{group}/closest/{s}", 0.5 * (a + b), quat, size)
+        if visuals:
+            scene.visible(f"{group}/capsules", False)
+        # each tracked frame's path in this run, and (once) its desired path and target
+        for i, (task_name, frame, desired) in enumerate(tracked):
+            path = _frame_positions(robot, q[kq], frame)
+            color = PATH_COLORS[i % len(PATH_COLORS)]
+            scene.add_object(f"{group}/paths/{task_name}",
+                             g.Line(g.PointsGeometry(np.round(path, 5).T.astype(np.float32)),
+                                    g.LineBasicMaterial(color=color)))  # fmt: skip
+            if c == 0:
+                p0 = _frame_positions(robot, q[:1], frame)[0]
+                want = np.array([desired(float(res.t[k]), p0) for k in kq])
+                line = g.PointsGeometry(np.round(want, 5).T.astype(np.float32))
+                scene.add_object(f"targets/{task_name}/path", g.Line(line, g.LineBasicMaterial(color=TARGET_COLOR)))
+                scene.add(f"targets/{task_name}/end", g.Sphere(0.012), _material(TARGET_COLOR))
+                scene.pose(f"targets/{task_name}/end", want[-1])
+                extents.append(want)
+        if c > 0:
+            scene.visible(group, False)
+    if results:
+        for o, path in moving:
+            for k_frame, k in zip(indices, np.minimum(indices, len(results[0].t) - 1), strict=True):
+                params, _ = pairs.params_at(float(results[0].t[k]))
+                offset = params[o, 0:3] - pairs.base_params[o, 0:3]
+                start = pairs.base_params[o, 0:3] if scenario.obstacles[o].kind not in ("cylinder", "capsule") else 0
+                scene.key(path, int(k_frame), np.asarray(start) + offset)
+    centre, radius = _bounds(extents) if extents else (np.zeros(3), 1.0)
+    duration = float(results[0].t[indices[-1]] - results[0].t[0]) if results else 0.0
+    note = ""
+    if len(drawn) < len(scenario.obstacles):
+        note = f"; the {len(drawn)} closest of {len(scenario.obstacles)} obstacles drawn"
+    return _html(scenario, results, scene, indices, n_samples, bool(visuals), _camera(centre, radius), duration, note)
+
+
+def _camera(centre: np.ndarray, radius: float) -> tuple[list[float], list[float]]:
+    """Eye and target of the one camera, in three.js's y-up world: 3 radii from the run's centre, front right above."""
+    direction = np.array([1.0, -0.8, 0.55])
+    eye = centre + 3.0 * radius * direction / np.linalg.norm(direction)
+    to_three = (lambda p: _rounded([p[0], p[2], -p[1]]))  # noqa: E731 - z-up (x, y, z) -> (x, z, -y)
+    return to_three(eye), to_three(centre)
+
+
+def _legend(scenario: Scenario, results: Sequence[SimulationResult], visuals: bool) -> str:
+    kinds = sorted({ob.kind for ob in scenario.obstacles})
+    rows = [(f"#{KIND_COLORS.get(k, 0x7F7F7F):06x}", f"{k}: " + ", ".join(
+        ob.name for ob in scenario.obstacles if ob.kind == k)[:80]) for k in kinds]  # fmt: skip
+    rows.append((f"#{CAPSULE_COLOR:06x}", "link capsules" + (" (hidden: toggle run/&lt;controller&gt;/capsules)"
+                                                              if visuals else "")))  # fmt: skip
+    rows += [(f"#{TARGET_COLOR:06x}", "targets and desired paths")]
+    rows += [(f"#{c:06x}", f"closest pair: {s.replace('_', ' ')}") for s, c in GAP_COLORS.items()]
+    items = "".join(f'<div><span style="background:{c}"></span>{html_lib.escape(t) if "&lt;" not in t else t}</div>'
+                    for c, t in rows)  # fmt: skip
+    return items
+
+
+def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: _Scene, indices: np.ndarray,
+          n_samples: int, visuals: bool, camera: tuple[list[float], list[float]], duration: float,
+          obstacles_note: str) -> str:  # fmt: skip
+    import meshcat
+
+    js = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
+    subsampled = len(indices) < n_samples
+    ratio = n_samples / max(len(indices), 1)
+    left = n_samples - len(indices)
+    how = f"about one sample in {ratio:.0f}" if ratio >= 2 else f"{left} sample{'s' * (left != 1)} left out"
+    note = f"{len(indices)} frames of {n_samples} samples (subsampled: {how})" if subsampled else ""
+    note = note or f"all {n_samples} samples"
+    names = [r.controller for r in results]
+    shown = f"shown: {names[0]}" + (f"; hidden: {', '.join(names[1:])} (toggle run/&lt;name&gt; in the Scene panel)"
+                                     if len(names) > 1 else "") if names else "no samples"  # fmt: skip
+    encoded, animation = scene.encoded()
+    commands = ",\n".join(f'"{c}"' for c in encoded)
+    import json
+
+    clones = json.dumps(scene.clones)
+    eye, target = camera
+    title = html_lib.escape(f"{scenario.name}: {note}{obstacles_note}")
+    robot_note = "the robot as its URDF draws it" if visuals else "the robot's link capsules"
+    return f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>{html_lib.escape(scenario.name)} - geoavoid</title>
+<style>
+body {{margin: 0; font: 12px sans-serif;}} #geoavoid-scene {{width: 100vw; height: 100vh; overflow: hidden;}}
+#geoavoid-legend {{position: absolute; left: 8px; bottom: 44px; background: rgba(255,255,255,0.85); padding: 6px 8px;
+  border-radius: 4px; max-width: 40vw;}}
+#geoavoid-legend span {{display: inline-block; width: 11px; height: 11px; margin-right: 6px; vertical-align: middle;}}
+#geoavoid-player {{position: absolute; left: 8px; right: 260px; bottom: 8px; background: rgba(255,255,255,0.85);
+  padding: 4px 8px; border-radius: 4px; display: flex; gap: 8px; align-items: center;}}
+#geoavoid-time {{flex: 1;}}
+</style></head>
+<body><div id="geoavoid-scene"></div>
+<div id="geoavoid-legend"><b>{title}</b><div>{robot_note}; {shown}</div>{_legend(scenario, results, visuals)}</div>
+<div id="geoavoid-player"><button id="geoavoid-play">play</button>
+<input id="geoavoid-time" type="range" min="0" max="{duration:.6f}" step="{scenario.dt:.6f}" value="0">
+<span id="geoavoid-clock">t = 0.00 s</span></div>
+<script>{js}</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("geoavoid-scene"));
+function geoavoidRun(text) {{
+  var raw = atob(text), bytes = new Uint8Array(raw.length);
+  for (var j = 0; j < raw.length; j++) bytes[j] = raw.charCodeAt(j);
+  viewer.handle_command_bytearray(bytes);
+}}
+[
+{commands}
+].forEach(geoavoidRun);
+function geoavoidPath(p) {{ return p.split("/").filter(function (x) {{ return x.length > 0; }}); }}
+{clones}.forEach(function (pair) {{
+  var source = viewer.scene_tree.find(geoavoidPath(pair[0]).concat(["<object>"])).object;
+  viewer.set_object(geoavoidPath(pair[1]), source.clone());
+}});
+var geoavoidAnimation = "{animation}";
+if (geoavoidAnimation) geoavoidRun(geoavoidAnimation);
+viewer.set_property(["Background"], "top_color", [0.97, 0.97, 0.98]);
+viewer.set_property(["Background"], "bottom_color", [0.80, 0.82, 0.85]);
+// one camera for the whole run, set once: the animation moves bodies, never it
+viewer.camera.position.set({eye[0]}, {eye[1]}, {eye[2]});
+viewer.controls.target.set({target[0]}, {target[1]}, {target[2]});
+viewer.controls.update();
+var animator = viewer.animator, slider = document.getElementById("geoavoid-time");
+var clock = document.getElementById("geoavoid-clock"), button = document.getElementById("geoavoid-play");
+// every action running but paused: seek() then poses the bodies at any time
+animator.actions.forEach(function (a) {{ a.play(); a.paused = true; }});
+function geoavoidPlaying(on) {{
+  animator.actions.forEach(function (a) {{ a.paused = !on; }});
+  animator.playing = on;
+  if (on) animator.clock.start(); else animator.clock.stop();
+  button.textContent = on ? "pause" : "play";
+}}
+function geoavoidShow(t) {{
+  t = Math.max(0, Math.min(Number(t), {duration:.6f}));
+  animator.actions.forEach(function (a) {{ a.time = t; }});
+  animator.mixer.update(0);
+  viewer.set_dirty();
+  slider.value = t;
+  clock.textContent = "t = " + t.toFixed(2) + " s";
+  viewer.controls.update();  // the camera after the bodies moved, for a reader of the page (and its test)
+  document.getElementById("geoavoid-scene").dataset.camera = viewer.camera.position.toArray().join(",");
+}}
+slider.addEventListener("input", function () {{ geoavoidPlaying(false); geoavoidShow(slider.value); }});
+button.addEventListener("click", function () {{
+  if (animator.playing) {{ geoavoidPlaying(false); return; }}
+  if (Number(slider.value) >= {duration:.6f}) geoavoidShow(0);
+  geoavoidPlaying(true);
+}});
+animator.update = function () {{  // the viewer's loop: advance while playing, stop at the end (no jump back)
+  if (!animator.playing) return;
+  var t = Number(slider.value) + animator.clock.getDelta() * animator.mixer.timeScale;
+  if (t >= {duration:.6f}) {{ t = {duration:.6f}; geoavoidPlaying(false); }}
+  geoavoidShow(t);
+}};
+// #t=<seconds> in the address shows that moment
+var geoavoidHash = /t=([0-9.]+)/.exec(location.hash);
+geoavoidShow(geoavoidHash ? Math.min(parseFloat(geoavoidHash[1]), {duration:.6f}) : 0);
+viewer.set_dirty();
+</script></body></html>
+"""
