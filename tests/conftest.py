@@ -67,6 +67,14 @@ def page_commands(html: str) -> tuple[list[dict], dict | None]:
     return commands, (umsgpack.unpackb(base64.b64decode(animation)) if animation else None)
 
 
+def track(animation: dict, path: str, name: str = "position") -> np.ndarray:
+    """The values (frames, k) of one property of one animated path of a page's animation."""
+    clip = next(a for a in animation["animations"] if a["path"] == path)["clip"]
+    found = next(t for t in clip["tracks"] if t["name"] == f".{name}")
+    values = np.frombuffer(found["values"].data, np.float32)
+    return values.reshape(len(np.frombuffer(found["times"].data, np.float32)), -1)
+
+
 def assert_drawn(path, min_px=200, min_ink=0.01):
     """A PNG that shows something: at least ``min_px`` pixels each way and ``min_ink`` of them not background.
 

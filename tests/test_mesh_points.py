@@ -232,7 +232,7 @@ def test_mesh_and_cloud_are_drawn_on_the_page_and_in_the_figure(paper_scenario, 
     from dataclasses import replace
 
     import matplotlib.image as mpimg
-    from conftest import assert_drawn, page_commands
+    from conftest import assert_drawn, page_commands, track
 
     from geoavoid import MinimumNorm, simulate
     from geoavoid.report import plot_scene
@@ -255,8 +255,8 @@ def test_mesh_and_cloud_are_drawn_on_the_page_and_in_the_figure(paper_scenario, 
     points = objects["/obstacles/points/cloud"]
     assert points["object"]["type"] == "Points"
     assert len(points["geometries"][0]["data"]["attributes"]["position"]["array"].data) == 3 * 4 * MAX_CLOUD_POINTS
-    keys = next(a for a in animation["animations"] if a["path"] == "/obstacles/points/cloud")["clip"]["tracks"][0]["keys"]
-    np.testing.assert_allclose(np.array(keys[-1]["value"]) - keys[0]["value"], [0, 0, -0.2 * 0.2], atol=1e-5)
+    moved = track(animation, "/obstacles/points/cloud")
+    np.testing.assert_allclose(moved[-1] - moved[0], [0, 0, -0.2 * 0.2], atol=1e-5)
     with_obstacles = plot_scene(scenario, [result], tmp_path / "with.png")
     assert_drawn(with_obstacles)
     bare = replace(scenario, obstacles=(), potential=replace(scenario.potential, weights=np.ones(0)))

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CONFIGS, page_commands
+from conftest import CONFIGS, page_commands, track
 
 from geoavoid import GradientProjection, MinimumNorm, simulate
 from geoavoid.cli import main
@@ -58,8 +58,8 @@ def test_the_page_has_every_controller_obstacle_and_link(tmp_path):
     clips = {a["path"] for a in animation["animations"]}
     assert "/obstacles/sphere/ball" in clips and "/run/gp/capsules/forearm/end" in clips
     assert not [p for p in clips if p.startswith("/Cameras")]
-    keys = next(a for a in animation["animations"] if a["path"] == "/obstacles/sphere/ball")["clip"]["tracks"][0]["keys"]
-    assert len(keys) == 20 and keys[0]["value"] != keys[-1]["value"]  # 20 frames, and the ball moves
+    ball_path = track(animation, "/obstacles/sphere/ball")
+    assert ball_path.shape == (20, 3) and np.linalg.norm(ball_path[-1] - ball_path[0]) > 0.01  # 20 frames; it moves
     hidden = [c for c in commands if c["type"] == "set_property" and c["property"] == "visible"]
     assert {c["path"]: c["value"] for c in hidden} == {"/run/gp": False}  # the second controller starts hidden
     assert "20 frames of 101 samples (subsampled" in html
@@ -73,7 +73,7 @@ def paper_page(tmp_path_factory):
 
 
 def test_run_writes_the_page_and_no_html_skips_it(paper_page, tmp_path):
-    assert paper_page.is_file() and paper_page.stat().st_size > 1_000_000  # plotly.js is inside
+    assert paper_page.is_file() and paper_page.stat().st_size > 800_000  # meshcat's viewer (main.min.js) is inside
     assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path), "--quiet", "--no-html"]) == 0
     assert not (tmp_path / "scene.html").exists() and (tmp_path / "scene.png").exists()
 

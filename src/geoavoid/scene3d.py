@@ -134,10 +134,11 @@ class _Scene:
 
     def __init__(self) -> None:
         _meshcat()
-        import meshcat.animation as animation
-
         self.commands: list[dict] = []
-        self.animation = animation.Animation(default_framerate=30)
+        #: The animation: the frame numbers (sample indices), and per path the values of each property per frame.
+        self.frames: list[int] = []
+        self.fps = 30.0
+        self.tracks: dict[str, dict[str, list[list[float]]]] = {}
         #: (source, destination) paths of objects the page copies (sharing their geometry) before the animation.
         self.clones: list[tuple[str, str]] = []
 
@@ -174,22 +175,13 @@ class _Scene:
         if scale is not None:
             self.commands.append({"type": "set_property", "path": p, "property": "scale", "value": _rounded(scale)})
 
-    def key(self, path: str, frame: int, position: Sequence[float], quaternion: Sequence[float] | None = None,
+    def key(self, path: str, position: Sequence[float], quaternion: Sequence[float] | None = None,
             scale: Sequence[float] | None = None) -> None:  # fmt: skip
-        from meshcat.path import Path as MeshcatPath
-
-        clip_of = self.animation.clips
-        mp = MeshcatPath(tuple(path.split("/")))
-        if mp not in clip_of:
-            import meshcat.animation as animation
-
-            clip_of[mp] = animation.AnimationClip(fps=self.animation.default_framerate)
-        clip = clip_of[mp]
-        clip.set_property(frame, "position", "vector3", _rounded(position))
-        if quaternion is not None:
-            clip.set_property(frame, "quaternion", "quaternion", _rounded(quaternion))
-        if scale is not None:
-            clip.set_property(frame, "scale", "vector3", _rounded(scale))
+        """The pose of ``path`` at the next frame of :attr:`frames` (each animated path is keyed at every frame)."""
+        track = self.tracks.setdefault(path, {})
+        for name, value in (("position", position), ("quaternion", quaternion), ("scale", scale)):
+            if value is not None:
+                track.setdefault(name, []).append(_rounded(value))
 
     def visible(self, path: str, value: bool) -> None:
         from meshcat.path import Path as MeshcatPath
@@ -201,12 +193,26 @@ class _Scene:
         """Every command, and the animation ("" without one), msgpack-encoded in base64."""
         import umsgpack
 
-        def code(command: dict) -> str:
-            return base64.b64encode(umsgpack.packb(command)).decode("ascii")
+        def code(command: dict) -> str:  # floats as float32 (poses to 1e-7 of their size): half the bytes
+            return base64.b64encode(umsgpack.packb(command, force_float_precision="single")).decode("ascii")
+
+        from meshcat.geometry import threejs_type
+
+        def pack_numpy_array(x: np.ndarray) -> object:  # a bare typed array (meshcat's msgpack extension)
+            return umsgpack.Ext(threejs_type(x.dtype)[1], np.ascontiguousarray(x).tobytes())
 
         animation = ""
-        if self.animation.clips:
-            animation = code({"type": "set_animation", "animations": self.animation.lower(),
+        if self.tracks:  # three.js keyframe tracks with flat times and values (float32 arrays: 4 bytes a number)
+            times = pack_numpy_array(np.asarray(self.frames, dtype=np.float32))
+            kinds = {"position": "vector3", "quaternion": "quaternion", "scale": "vector3"}
+            clips = []
+            for path, track in self.tracks.items():
+                assert all(len(v) == len(self.frames) for v in track.values()), path
+                tracks = [{"name": f".{name}", "type": kinds[name], "times": times,
+                           "values": pack_numpy_array(np.asarray(values, dtype=np.float32).ravel())}
+                          for name, values in track.items()]  # fmt: skip
+                clips.append({"path": "/" + path, "clip": {"fps": self.fps, "name": "default", "tracks": tracks}})
+            animation = code({"type": "set_animation", "animations": clips,
                               "options": {"play": False, "repetitions": 1}, "path": ""})  # fmt: skip
         return [code(c) for c in self.commands], animation
 
@@ -356,7 +362,6 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
     n_samples = max((len(r.t) for r in results), default=0)
     indices = frame_indices(n_samples, max_frames)
     fps = 1.0 / scenario.dt
-    scene.animation.default_framerate = fps
     visuals = visual_meshes(robot)
     from .results import closest_obstacles
 
@@ -365,46 +370,78 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
     extents: list[np.ndarray] = [pairs.base_params[o, 0:3][None] for o in drawn
                                  if scenario.obstacles[o].kind in ("sphere", "box", "mesh")]  # fmt: skip
     tracked = _tracked_frames(scenario)
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, np.asarray(scenario.q0))
+    # What rides on each joint: the visual meshes, and the capsules whose two ends move with that joint, at fixed
+    # placements in its frame; the page animates one pose per joint, and the capsules spanning two joints apiece.
+    joint_of = {fid: model.frames[fid].parentJoint for fid in range(model.nframes)}
+    ends = [(robot.frame_id(lk.frame_start), robot.frame_id(lk.frame_end)) for lk in robot.links]
+    rigid = [joint_of[i] == joint_of[j] for i, j in ends]
+    carried = sorted({joint_of[fid] for _, fid, *_ in visuals}
+                     | {joint_of[i] for (i, _), r in zip(ends, rigid, strict=True) if r})  # fmt: skip
+    carried = [j for j in carried if j > 0]  # the universe does not move
+    kin0 = robot.kinematics(np.asarray(scenario.q0))
+    local_ends = {}  # a rigid capsule's ends in its joint's frame [m]
+    for n, (i, _) in enumerate(ends):
+        if rigid[n]:
+            inverse = data.oMi[joint_of[i]].inverse() if joint_of[i] > 0 else pin.SE3.Identity()
+            local_ends[n] = inverse.act(kin0.segment_start[n]), inverse.act(kin0.segment_end[n])
+    scene.fps = fps
+    scene.frames = [int(k) for k in indices]
     for c, res in enumerate(results):
         group = f"run/{_element(res.controller)}"
         q = np.asarray(res.q)
         kq = np.minimum(indices, len(res.t) - 1)
-        # the robot's visual meshes, each once, its pose per frame
-        model = robot.model
-        data = model.createData()
-        for name, _, V, F, _, color in visuals:
+
+        def node(joint: int, group: str = group) -> str:
+            return f"{group}/joints/{_element(model.names[joint])}" if joint > 0 else f"{group}/joints/world"
+
+        for name, fid, V, F, M, color in visuals:  # each mesh at its fixed placement in its joint's frame
+            path = f"{node(joint_of[fid])}/{name}"
             if c == 0:
-                scene.add(f"{group}/robot/{name}", g.TriangularMeshGeometry(V, F), _material(color))
+                scene.add(path, g.TriangularMeshGeometry(V, F), _material(color))
             else:  # stored once: the page clones the first controller's mesh (sharing its geometry)
-                scene.clones.append((f"run/{_element(results[0].controller)}/robot/{name}", f"{group}/robot/{name}"))
-        for name, link in zip(robot.link_names, robot.links, strict=True):
+                first = f"run/{_element(results[0].controller)}/joints/{path.split('/joints/', 1)[1]}"
+                scene.clones.append((first, path))
+            local = model.frames[fid].placement.homogeneous @ M
+            scene.pose(path, local[:3, 3], _quaternion(local[:3, :3]))
+        floating = []
+        for n, (name, link) in enumerate(zip(robot.link_names, robot.links, strict=True)):
             mat = _material(CAPSULE_COLOR, 0.5 if visuals else 0.85)
-            scene.add(f"{group}/capsules/{name}/body", g.Cylinder(1.0, link.radius), mat)
-            scene.add(f"{group}/capsules/{name}/start", g.Sphere(link.radius), mat)
-            scene.add(f"{group}/capsules/{name}/end", g.Sphere(link.radius), mat)
+            joint = joint_of[ends[n][0]]
+            if rigid[n]:  # fixed in its joint's frame: placed once
+                a, b = local_ends[n]
+                base = f"{node(joint)}/capsule_{name}"
+            else:
+                a, b = kin0.segment_start[n], kin0.segment_end[n]
+                base = f"{group}/capsules/{name}"
+                floating.append(n)
+            scene.add(f"{base}/body", g.Cylinder(1.0, link.radius), mat)
+            scene.add(f"{base}/start", g.Sphere(link.radius), mat)
+            scene.add(f"{base}/end", g.Sphere(link.radius), mat)
+            for part, pos, quat_p, scale in _capsule_parts(a, b):
+                scene.pose(f"{base}/{part}", pos, quat_p, scale)
+            if visuals:
+                scene.visible(base, False)
         for state, color in GAP_COLORS.items():
             scene.add(f"{group}/closest/{state}", g.Cylinder(1.0, 0.003), _material(color, 1.0, depthTest=False))
-        for k_frame, k in zip(indices, kq, strict=True):
+        for i_frame, k in enumerate(kq):
             qk = q[k]
             t = float(res.t[k])
-            pin.framesForwardKinematics(model, data, qk)
-            for name, fid, _, _, M, _ in visuals:
-                world = data.oMf[fid].homogeneous @ M
-                args = (world[:3, 3], _quaternion(world[:3, :3]))
-                scene.key(f"{group}/robot/{name}", int(k_frame), *args)
-                if k_frame == indices[0]:
-                    scene.pose(f"{group}/robot/{name}", *args)
+            pin.forwardKinematics(model, data, qk)
+            for joint in carried:
+                M = data.oMi[joint]
+                scene.key(node(joint), M.translation, _quaternion(M.rotation))
+                if i_frame == 0:
+                    scene.pose(node(joint), M.translation, _quaternion(M.rotation))
             kin = robot.kinematics(qk)
             extents.append(kin.points)
-            for name, a, b in zip(robot.link_names, kin.segment_start, kin.segment_end, strict=True):
-                length = float(np.linalg.norm(b - a))
-                quat = _quaternion(_y_to((b - a) / length)) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
-                parts = (("body", 0.5 * (a + b), quat, [1.0, max(length, 1e-9), 1.0]), ("start", a, None, None),
-                         ("end", b, None, None))  # fmt: skip
-                for part, pos, quat_p, scale in parts:
-                    scene.key(f"{group}/capsules/{name}/{part}", int(k_frame), pos, quat_p, scale)
-                    if k_frame == indices[0]:
-                        scene.pose(f"{group}/capsules/{name}/{part}", pos, quat_p, scale)
+            for n in floating:
+                for part, pos, quat_p, scale in _capsule_parts(kin.segment_start[n], kin.segment_end[n]):
+                    scene.key(f"{group}/capsules/{robot.link_names[n]}/{part}", pos, quat_p, scale)
+                    if i_frame == 0:
+                        scene.pose(f"{group}/capsules/{robot.link_names[n]}/{part}", pos, quat_p, scale)
             if pairs.n_pairs:
                 prox = pairs.evaluate(kin, t)
                 j = int(np.argmin(prox.gap))
@@ -413,12 +450,12 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
                 state = "contact" if gap < 0 else ("within_10mm" if gap < 0.01 else "clear")
                 length = float(np.linalg.norm(b - a))
                 quat = _quaternion(_y_to((b - a) / length)) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
-                for s in GAP_COLORS:
-                    size = [1.0, max(length, 1e-6), 1.0] if s == state else [0.0, 0.0, 0.0]
-                    scene.key(f"{group}/closest/{s}", int(k_frame), 0.5 * (a + b), quat, size)
-                    if k_frame == indices[0]:
-                        scene.pose(f"{group}/closest/{s}", 0.5 * (a + b), quat, size)
-        if visuals:
+                for s_name in GAP_COLORS:
+                    size = [1.0, max(length, 1e-6), 1.0] if s_name == state else [0.0, 0.0, 0.0]
+                    scene.key(f"{group}/closest/{s_name}", 0.5 * (a + b), quat, size)
+                    if i_frame == 0:
+                        scene.pose(f"{group}/closest/{s_name}", 0.5 * (a + b), quat, size)
+        if visuals and floating:
             scene.visible(f"{group}/capsules", False)
         # each tracked frame's path in this run, and (once) its desired path and target
         for i, (task_name, frame, desired) in enumerate(tracked):
@@ -439,17 +476,25 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
             scene.visible(group, False)
     if results:
         for o, path in moving:
-            for k_frame, k in zip(indices, np.minimum(indices, len(results[0].t) - 1), strict=True):
+            for k in np.minimum(indices, len(results[0].t) - 1):
                 params, _ = pairs.params_at(float(results[0].t[k]))
                 offset = params[o, 0:3] - pairs.base_params[o, 0:3]
                 start = pairs.base_params[o, 0:3] if scenario.obstacles[o].kind not in ("cylinder", "capsule") else 0
-                scene.key(path, int(k_frame), np.asarray(start) + offset)
+                scene.key(path, np.asarray(start) + offset)
     centre, radius = _bounds(extents) if extents else (np.zeros(3), 1.0)
     duration = float(results[0].t[indices[-1]] - results[0].t[0]) if results else 0.0
     note = ""
     if len(drawn) < len(scenario.obstacles):
         note = f"; the {len(drawn)} closest of {len(scenario.obstacles)} obstacles drawn"
     return _html(scenario, results, scene, indices, n_samples, bool(visuals), _camera(centre, radius), duration, note)
+
+
+def _capsule_parts(a: np.ndarray, b: np.ndarray) -> list[tuple[str, np.ndarray, list | None, list | None]]:
+    """The poses of a capsule's three parts from its ends: the cylinder (y along a-b, scaled), the two caps."""
+    length = float(np.linalg.norm(b - a))
+    quat = _quaternion(_y_to((b - a) / length)) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
+    body = ("body", 0.5 * (a + b), quat, [1.0, max(length, 1e-9), 1.0])
+    return [body, ("start", a, None, None), ("end", b, None, None)]
 
 
 def _camera(centre: np.ndarray, radius: float) -> tuple[list[float], list[float]]:
@@ -529,7 +574,16 @@ function geoavoidPath(p) {{ return p.split("/").filter(function (x) {{ return x.
   viewer.set_object(geoavoidPath(pair[1]), source.clone());
 }});
 var geoavoidAnimation = "{animation}";
-if (geoavoidAnimation) geoavoidRun(geoavoidAnimation);
+if (geoavoidAnimation) {{  // every track shares one array of times: each gets its copy (three.js scales them in place)
+  var handle = viewer.handle_command, decoded = null;
+  viewer.handle_command = function (command) {{ decoded = command; }};
+  geoavoidRun(geoavoidAnimation);
+  viewer.handle_command = handle;
+  decoded.animations.forEach(function (a) {{
+    a.clip.tracks.forEach(function (track) {{ track.times = Float32Array.from(track.times); }});
+  }});
+  viewer.handle_command(decoded);
+}}
 viewer.set_property(["Background"], "top_color", [0.97, 0.97, 0.98]);
 viewer.set_property(["Background"], "bottom_color", [0.80, 0.82, 0.85]);
 // one camera for the whole run, set once: the animation moves bodies, never it
