@@ -209,3 +209,41 @@ def test_the_page_options_choose_frames_and_panels_and_a_wrong_name_ends_before_
                  "--html-controllers", "gp"]) == 2  # fmt: skip
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no controller 'gp' in this run" in err and not (tmp_path / "x").exists()
+
+
+def test_visual_meshes_are_where_pinocchio_places_them(tmp_path):
+    """The Panda's visual meshes on the page at t = 0 (their joint's pose times their fixed placement in it) are
+    where Pinocchio's own reduced visual model puts them (pin.buildReducedModel with the geometry, the fingers
+    locked), to 1e-5 m and 1e-5 in the rotation: the fingers included, whose frames the reduction moves."""
+    from dataclasses import replace
+
+    import pinocchio as pin
+
+    from geoavoid.config import load_scenario
+    from geoavoid.robots import example_robot_data_dir
+
+    scenario = replace(load_scenario(CONFIGS / "panda_obstacles.yaml"), duration=0.02)
+    commands, _ = page_commands(scene_page(scenario, [simulate(scenario, MinimumNorm("mn"))]))
+    props = {(c["path"], c["property"]): c["value"] for c in commands if c["type"] == "set_property"}
+
+    def pose(path):
+        q = props[(path, "quaternion")]
+        return pin.SE3(pin.Quaternion(q[3], q[0], q[1], q[2]).matrix(), np.array(props[(path, "position")]))
+
+    urdf = example_robot_data_dir() / "panda_description" / "urdf" / "panda.urdf"
+    full = pin.buildModelFromUrdf(str(urdf))
+    visual = pin.buildGeomFromUrdf(full, str(urdf), pin.VISUAL, package_dirs=[str(p) for p in urdf.parents])
+    locked = [full.getJointId(n) for n in ("panda_finger_joint1", "panda_finger_joint2")]
+    model, visual = pin.buildReducedModel(full, visual, locked, pin.neutral(full))
+    data, gdata = model.createData(), visual.createData()
+    pin.forwardKinematics(model, data, scenario.q0)
+    pin.updateGeometryPlacements(model, data, visual, gdata)
+    checked = 0
+    for obj, oMg in zip(visual.geometryObjects, gdata.oMg, strict=True):
+        joint = model.names[obj.parentJoint] if obj.parentJoint else "world"  # the universe does not move
+        at = pose(f"/run/mn/joints/{joint}") if obj.parentJoint else pin.SE3.Identity()
+        ours = at * pose(f"/run/mn/joints/{joint}/{obj.name}")
+        np.testing.assert_allclose(ours.translation, oMg.translation, atol=1e-5, err_msg=obj.name)
+        np.testing.assert_allclose(ours.rotation, oMg.rotation, atol=1e-5, err_msg=obj.name)
+        checked += 1
+    assert checked == 11  # link0 to link7, the hand and both fingers

@@ -226,6 +226,9 @@ def _material(color: int, opacity: float = 1.0, **extra: object) -> object:
 def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray, int]]:
     """The robot's visual meshes: (name, parent frame id in ``robot.model``, vertices [m], faces, placement, color).
 
+    The placement (4 x 4) is the mesh's in its parent frame (Pinocchio gives
+    it in the parent joint's frame, which a reduced model may change).
+
     Read through Pinocchio's visual GeometryModel of the URDF the robot came
     from (none for a D-H robot or a URDF without visual meshes), scaled, and
     clustered to :data:`MAX_MESH_VERTICES`.
@@ -256,7 +259,7 @@ def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray,
         V, F = clustered(V, F)
         r, gr, b, _ = (float(c) for c in obj.meshColor)
         color = ROBOT_COLOR if (r, gr, b) == (0.9, 0.9, 0.9) else int(r * 255) << 16 | int(gr * 255) << 8 | int(b * 255)
-        M = obj.placement.homogeneous
+        M = (full.frames[obj.parentFrame].placement.inverse() * obj.placement).homogeneous  # frame -> mesh
         out.append((_element(obj.name), model.getFrameId(frame_name), V, F.reshape(-1, 3), M, color))
     return out
 
