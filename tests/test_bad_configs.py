@@ -26,14 +26,14 @@ def _expectation(path: Path) -> tuple[str, str]:
 
 def test_every_file_states_its_expectation_and_the_readme_counts_them():
     """Each file opens with its two expectation lines (a file without them would pass unchecked), and the number
-    the README's reliability section gives is the corpus's."""
+    docs/reliability.md gives is the corpus's."""
     import re
 
     for path in FILES:
         head = path.read_bytes().decode("utf-8", errors="replace").splitlines()[:2]
         assert len(head) == 2 and head[0].startswith("# expect key:") and head[1].startswith("# expect message:"), path
         assert head[1].removeprefix("# expect message:").strip(), f"{path}: an empty expected message matches anything"
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    readme = (Path(__file__).parents[1] / "docs" / "reliability.md").read_text()
     stated = re.search(r"`tests/data/bad_configs/` holds (\d+) such files", readme)
     assert stated and int(stated.group(1)) == len(FILES)
 

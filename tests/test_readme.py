@@ -9,14 +9,19 @@ from conftest import ROOT
 from geoavoid.cli import main
 
 
+def _documentation() -> str:
+    """The README and every page of docs/ it sends a reader to, one after the other."""
+    return "\n".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
+
+
 def test_readme_python_examples_run(monkeypatch, capsys):
-    """Every python block of the README runs and prints what its comments say: the QP step's status and active
+    """Every python block of the README and docs/ runs and prints what its comments say: the QP step's status and active
     rows, the run folder's files, a solver back end registered (the registry restored after)."""
     from geoavoid import solvers
 
     monkeypatch.chdir(ROOT)
     monkeypatch.setattr(solvers, "REGISTRY", dict(solvers.REGISTRY))  # the example's back end stays in this test
-    text = (ROOT / "README.md").read_text()
+    text = _documentation()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     outputs = []
     for block in blocks:
@@ -40,12 +45,12 @@ def test_readme_table_is_what_the_paper_run_prints(tmp_path, capsys):
 
 
 def test_readme_yaml_blocks_are_valid_configs(tmp_path):
-    """Every complete config the README shows (a block with robot, task, potential and controllers) loads."""
+    """Every complete config the README and docs/ show (a block with robot, task, potential and controllers) loads."""
     import yaml
 
     from geoavoid.config import load_config
 
-    text = (ROOT / "README.md").read_text()
+    text = _documentation()
     checked = 0
     paper = (ROOT / "configs" / "paper_simulation.yaml").read_text()
     for block in re.findall(r"```yaml\n(.*?)```", text, flags=re.S):
