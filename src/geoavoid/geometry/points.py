@@ -33,7 +33,7 @@ from pydantic import model_validator
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import Positive, Vec3
-from .base import ObstacleConfigBase, check_positive, packed
+from .base import ObstacleConfigBase, any_perpendicular, check_positive, packed
 from .motion import Motion, Static
 
 POINT_SLOTS = (0,)
@@ -289,11 +289,7 @@ def pair(a, b, r0, prm, data):  # noqa: ANN001, ANN201 - compiled
     if dist > 1e-15:
         nx, ny, nz = dx / dist, dy / dist, dz / dist
     else:  # the point on the axis: any normal of the link
-        ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-        tx, ty = (1.0, 0.0) if abs(ux) < 0.9 else (0.0, 1.0)
-        nx, ny, nz = -uz * ty, uz * tx, ux * ty - uy * tx
-        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx, ny, nz = (nx / norm, ny / norm, nz / norm) if norm > 1e-12 else (0.0, 0.0, 1.0)
+        nx, ny, nz = any_perpendicular(b[0] - a[0], b[1] - a[1], b[2] - a[2])
     return t, 0.0, dist - r - r0, px - r * nx, py - r * ny, pz - r * nz, nx, ny, nz, dist, t, nx, ny, nz
 
 
