@@ -263,3 +263,26 @@ def test_mesh_and_cloud_are_drawn_on_the_page_and_in_the_figure(paper_scenario, 
     without = plot_scene(bare, [simulate(bare, MinimumNorm("mn"))], tmp_path / "without.png")
     a, b = mpimg.imread(str(with_obstacles))[..., :3], mpimg.imread(str(without))[..., :3]
     assert a.shape == b.shape and np.mean(np.abs(a - b).sum(axis=2) > 0.1) > 0.005
+
+
+def test_a_cloud_and_a_mesh_run_resolve_their_files_and_verify(tmp_path):
+    """The run folder's config.resolved.yaml names the cloud's file by its absolute path, so that geoavoid verify
+    (coal's Convex for the mesh, brute force for the cloud) works from the folder alone."""
+    import yaml
+
+    from geoavoid.cli import main
+
+    data = yaml.safe_load((CONFIGS / "panda_point_cloud.yaml").read_text())
+    data["simulation"]["duration"] = 0.05
+    data["obstacles"].append({"type": "mesh", "name": "rock", "file": str(ROCK), "position": [0.3, -0.3, 0.4]})
+    data["controllers"] = data["controllers"][1:2]
+    folder = tmp_path / "cfg"
+    folder.mkdir()
+    (folder / "scenes").symlink_to(CONFIGS / "scenes")  # the config's relative file, beside it
+    config = folder / "cloud.yaml"
+    config.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    assert main(["run", str(config), "--out", str(out), "--quiet", "--no-html"]) == 0
+    resolved = yaml.safe_load((out / "config.resolved.yaml").read_text())
+    assert resolved["obstacles"][0]["file"] == str((folder / "scenes" / "clouds" / "shelf.npy").resolve())
+    assert main(["verify", str(out)]) == 0

@@ -786,6 +786,9 @@ def resolved_config(cfg: ExperimentConfig, path: str | Path) -> dict[str, Any]:
         robot["srdf"] = absolute(robot["srdf"])
     for entry in data.get("obstacles_from", []):
         entry["urdf"] = absolute(entry["urdf"])
+    for obstacle in data.get("obstacles", []):
+        if obstacle.get("file"):  # a mesh's or a cloud's file
+            obstacle["file"] = absolute(obstacle["file"])
     return data
 
 
