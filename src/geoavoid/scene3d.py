@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import base64
 import html as html_lib
+import string
 from collections.abc import Sequence
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
@@ -544,90 +546,23 @@ def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: _Scene
     eye, target = camera
     title = html_lib.escape(f"{scenario.name}: {note}{obstacles_note}")
     robot_note = "the robot as its URDF draws it" if visuals else "the robot's link capsules"
-    return f"""<!DOCTYPE html>
-<html><head><meta charset="utf-8"><title>{html_lib.escape(scenario.name)} - geoavoid</title>
-<style>
-body {{margin: 0; font: 12px sans-serif;}} #geoavoid-scene {{width: 100vw; height: 100vh; overflow: hidden;}}
-#geoavoid-legend {{position: absolute; left: 8px; bottom: 44px; background: rgba(255,255,255,0.85); padding: 6px 8px;
-  border-radius: 4px; max-width: 40vw;}}
-#geoavoid-legend span {{display: inline-block; width: 11px; height: 11px; margin-right: 6px; vertical-align: middle;}}
-#geoavoid-player {{position: absolute; left: 8px; right: 260px; bottom: 8px; background: rgba(255,255,255,0.85);
-  padding: 4px 8px; border-radius: 4px; display: flex; gap: 8px; align-items: center;}}
-#geoavoid-time {{flex: 1;}}
-</style></head>
-<body><div id="geoavoid-scene"></div>
-<div id="geoavoid-legend"><b>{title}</b><div>{robot_note}; {shown}</div>{_legend(scenario, results, visuals)}</div>
-<div id="geoavoid-player"><button id="geoavoid-play">play</button>
-<input id="geoavoid-time" type="range" min="0" max="{duration:.6f}" step="{scenario.dt:.6f}" value="0">
-<span id="geoavoid-clock">t = 0.00 s</span></div>
-<script>{js}</script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("geoavoid-scene"));
-function geoavoidRun(text) {{
-  var raw = atob(text), bytes = new Uint8Array(raw.length);
-  for (var j = 0; j < raw.length; j++) bytes[j] = raw.charCodeAt(j);
-  viewer.handle_command_bytearray(bytes);
-}}
-[
-{commands}
-].forEach(geoavoidRun);
-function geoavoidPath(p) {{ return p.split("/").filter(function (x) {{ return x.length > 0; }}); }}
-{clones}.forEach(function (pair) {{
-  var source = viewer.scene_tree.find(geoavoidPath(pair[0]).concat(["<object>"])).object;
-  viewer.set_object(geoavoidPath(pair[1]), source.clone());
-}});
-var geoavoidAnimation = "{animation}";
-if (geoavoidAnimation) {{  // every track shares one array of times: each gets its copy (three.js scales them in place)
-  var handle = viewer.handle_command, decoded = null;
-  viewer.handle_command = function (command) {{ decoded = command; }};
-  geoavoidRun(geoavoidAnimation);
-  viewer.handle_command = handle;
-  decoded.animations.forEach(function (a) {{
-    a.clip.tracks.forEach(function (track) {{ track.times = Float32Array.from(track.times); }});
-  }});
-  viewer.handle_command(decoded);
-}}
-viewer.set_property(["Background"], "top_color", [0.97, 0.97, 0.98]);
-viewer.set_property(["Background"], "bottom_color", [0.80, 0.82, 0.85]);
-// one camera for the whole run, set once: the animation moves bodies, never it
-viewer.camera.position.set({eye[0]}, {eye[1]}, {eye[2]});
-viewer.controls.target.set({target[0]}, {target[1]}, {target[2]});
-viewer.controls.update();
-var animator = viewer.animator, slider = document.getElementById("geoavoid-time");
-var clock = document.getElementById("geoavoid-clock"), button = document.getElementById("geoavoid-play");
-// every action running but paused: seek() then poses the bodies at any time
-animator.actions.forEach(function (a) {{ a.play(); a.paused = true; }});
-function geoavoidPlaying(on) {{
-  animator.actions.forEach(function (a) {{ a.paused = !on; }});
-  animator.playing = on;
-  if (on) animator.clock.start(); else animator.clock.stop();
-  button.textContent = on ? "pause" : "play";
-}}
-function geoavoidShow(t) {{
-  t = Math.max(0, Math.min(Number(t), {duration:.6f}));
-  animator.actions.forEach(function (a) {{ a.time = t; }});
-  animator.mixer.update(0);
-  viewer.set_dirty();
-  slider.value = t;
-  clock.textContent = "t = " + t.toFixed(2) + " s";
-  viewer.controls.update();  // the camera after the bodies moved, for a reader of the page (and its test)
-  document.getElementById("geoavoid-scene").dataset.camera = viewer.camera.position.toArray().join(",");
-}}
-slider.addEventListener("input", function () {{ geoavoidPlaying(false); geoavoidShow(slider.value); }});
-button.addEventListener("click", function () {{
-  if (animator.playing) {{ geoavoidPlaying(false); return; }}
-  if (Number(slider.value) >= {duration:.6f}) geoavoidShow(0);
-  geoavoidPlaying(true);
-}});
-animator.update = function () {{  // the viewer's loop: advance while playing, stop at the end (no jump back)
-  if (!animator.playing) return;
-  var t = Number(slider.value) + animator.clock.getDelta() * animator.mixer.timeScale;
-  if (t >= {duration:.6f}) {{ t = {duration:.6f}; geoavoidPlaying(false); }}
-  geoavoidShow(t);
-}};
-// #t=<seconds> in the address shows that moment
-var geoavoidHash = /t=([0-9.]+)/.exec(location.hash);
-geoavoidShow(geoavoidHash ? Math.min(parseFloat(geoavoidHash[1]), {duration:.6f}) : 0);
-viewer.set_dirty();
-</script></body></html>
-"""
+    return string.Template((files("geoavoid") / "data" / "scene_page.html").read_text()).substitute(
+        name=html_lib.escape(scenario.name),
+        title=title,
+        robot_note=robot_note,
+        shown=shown,
+        legend=_legend(scenario, results, visuals),
+        duration=f"{duration:.6f}",
+        dt=f"{scenario.dt:.6f}",
+        viewer_js=js,
+        commands=commands,
+        clones=clones,
+        animation=animation,
+        eye0=eye[0],
+        eye1=eye[1],
+        eye2=eye[2],
+        target0=target[0],
+        target1=target[1],
+        target2=target[2],
+    )
+
