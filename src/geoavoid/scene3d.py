@@ -117,7 +117,7 @@ def _element(name: str) -> str:
     return name.replace("/", "_")
 
 
-def _rounded(values: Sequence[float]) -> list[float]:
+def _rounded(values: Sequence[float] | np.ndarray) -> list[float]:
     """Poses on the page to 10 um (and 1e-5 for quaternions): small pages, and the same page from the saved CSVs."""
     return [round(float(v), 5) + 0.0 for v in values]  # + 0.0: no negative zero
 
@@ -164,7 +164,7 @@ class _Scene:
         self._named(obj, obj.geometry, obj.material)  # type: ignore[attr-defined]
         self.commands.append(mc.SetObject(obj, path=MeshcatPath(tuple(path.split("/")))).lower())
 
-    def pose(self, path: str, position: Sequence[float], quaternion: Sequence[float] | None = None,
+    def pose(self, path: str, position: Sequence[float] | np.ndarray, quaternion: Sequence[float] | None = None,
              scale: Sequence[float] | None = None) -> None:  # fmt: skip
         """The pose at the start (set directly, so that the page shows it before playing)."""
         from meshcat.path import Path as MeshcatPath
@@ -177,7 +177,7 @@ class _Scene:
         if scale is not None:
             self.commands.append({"type": "set_property", "path": p, "property": "scale", "value": _rounded(scale)})
 
-    def key(self, path: str, position: Sequence[float], quaternion: Sequence[float] | None = None,
+    def key(self, path: str, position: Sequence[float] | np.ndarray, quaternion: Sequence[float] | None = None,
             scale: Sequence[float] | None = None) -> None:  # fmt: skip
         """The pose of ``path`` at the next frame of :attr:`frames` (each animated path is keyed at every frame)."""
         track = self.tracks.setdefault(path, {})
@@ -464,10 +464,10 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
             scene.visible(f"{group}/capsules", False)
         # each tracked frame's path in this run, and (once) its desired path and target
         for i, (task_name, frame, desired) in enumerate(tracked):
-            path = _frame_positions(robot, q[kq], frame)
+            trace = _frame_positions(robot, q[kq], frame)
             color = PATH_COLORS[i % len(PATH_COLORS)]
             scene.add_object(f"{group}/paths/{task_name}",
-                             g.Line(g.PointsGeometry(np.round(path, 5).T.astype(np.float32)),
+                             g.Line(g.PointsGeometry(np.round(trace, 5).T.astype(np.float32)),
                                     g.LineBasicMaterial(color=color)))  # fmt: skip
             if c == 0:
                 p0 = _frame_positions(robot, q[:1], frame)[0]
