@@ -131,8 +131,8 @@ def test_the_camera_is_the_same_at_the_first_and_the_last_frame(paper_page, tmp_
     last, at_last = camera("#t=2")
     assert at_first == "t = 0.00 s" and at_last == "t = 2.00 s"  # the page did seek
     assert first == last
-    shots = _shot(paper_page, tmp_path / "a.png", "#t=0"), _shot(paper_page, tmp_path / "b.png", "#t=2")
-    assert np.mean(np.abs(shots[0] - shots[1]).sum(axis=-1) > 30) > 0.001  # the robot did move
+    forearm = track(page_commands(paper_page.read_text())[1], "/run/minimum_norm/capsules/forearm/end")
+    assert np.linalg.norm(forearm[-1] - forearm[0]) > 0.05  # while the robot moved [m]
 
 
 @needs_chromium

@@ -49,9 +49,16 @@ class Proximity(NamedTuple):
 
 @njit
 def _pair_batch(kind, a, b, r0, prm, data, out):  # noqa: ANN001, ANN202 - compiled
-    """:func:`pair_distance` for every row, into ``out`` (N, 14)."""
+    """:func:`pair_distance` for every row, into ``out`` (N, 14).
+
+    Points and packed rows go in as tuples, as the pair model passes them: the
+    shape routines are then compiled for one signature, not two.
+    """
     for k in range(a.shape[0]):
-        row = pair_distance(kind, a[k], b[k], r0[k], prm[k], data)
+        q = prm[k]
+        row = pair_distance(kind, (a[k, 0], a[k, 1], a[k, 2]), (b[k, 0], b[k, 1], b[k, 2]), r0[k],
+                            (q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7], q[8], q[9], q[10], q[11], q[12], q[13],
+                             q[14], q[15]), data)  # fmt: skip
         for i in range(14):
             out[k, i] = row[i]
 
