@@ -916,6 +916,18 @@ def markdown(r: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def write_part(out: Path, stem: str, title: str, result: dict, lead: list[str], body: list[str]) -> None:
+    """One part run alone (``--only``): ``out/<stem>.json`` and ``out/<stem>.md`` (printed too), its ratios last."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{stem}.json").write_text(json.dumps(result, indent=2) + "\n")
+    text = "\n".join([f"# {title}", "", *lead, f"- machine: {result['machine']}",
+                      "- versions: " + ", ".join(f"{k} {v}" for k, v in result["versions"].items()), "", *body,
+                      "| ratio | value |", "|---|---:|",
+                      *[f"| {k} | {v:.2f} |" for k, v in result["ratios"].items() if v is not None]]) + "\n"  # fmt: skip
+    (out / f"{stem}.md").write_text(text)
+    print(text)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line of the benchmark."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -931,32 +943,15 @@ def main(argv: list[str] | None = None) -> int:
         if geo is None:
             print("the geometry part needs the robots extra: pip install '.[robots]'", file=sys.stderr)
             return 2
+        lead = [f"Written by `python experiments/benchmark.py --only geometry{' --quick' * args.quick} --out "
+                f"{args.out}`: {steps // 2} closed-loop steps per scene and controller, in 8 interleaved rounds "
+                "after a warm-up; per-step times in microseconds.", ""]  # fmt: skip
         geo = {"machine": machine(), "versions": versions(), **geo}
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "geometry_benchmark.json").write_text(json.dumps(geo, indent=2) + "\n")
-        text = "\n".join(["# geoavoid geometry benchmark", "",
-                          f"Written by `python experiments/benchmark.py --only geometry{' --quick' * args.quick}"
-                          f" --out {args.out}`: {steps // 2} closed-loop steps per scene and controller, in 8 "
-                          "interleaved rounds after a warm-up; per-step times in microseconds.", "",
-                          f"- machine: {geo['machine']}",
-                          "- versions: " + ", ".join(f"{k} {v}" for k, v in geo["versions"].items()), "",
-                          *geometry_markdown(geo), "| ratio | value |", "|---|---:|",
-                          *[f"| {k} | {v:.2f} |" for k, v in geo["ratios"].items()]]) + "\n"  # fmt: skip
-        (out / "geometry_benchmark.md").write_text(text)
-        print(text)
+        write_part(Path(args.out), "geometry_benchmark", "geoavoid geometry benchmark", geo, lead, geometry_markdown(geo))
         return 0
     if args.only == "wholebody":
         result = run_wholebody(args.quick)
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "wholebody.json").write_text(json.dumps(result, indent=2) + "\n")
-        text = "\n".join(["# geoavoid whole-body benchmark", "", f"- machine: {result['machine']}",
-                          "- versions: " + ", ".join(f"{k} {v}" for k, v in result["versions"].items()), "",
-                          *wholebody_markdown(result), "| ratio | value |", "|---|---:|",
-                          *[f"| {k} | {v:.2f} |" for k, v in result["ratios"].items() if v is not None]]) + "\n"  # fmt: skip
-        (out / "wholebody.md").write_text(text)
-        print(text)
+        write_part(Path(args.out), "wholebody", "geoavoid whole-body benchmark", result, [], wholebody_markdown(result))
         return 0
     result = run(args.quick, args.quiet)
     out = Path(args.out)
