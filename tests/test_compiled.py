@@ -50,3 +50,39 @@ def test_the_compiled_clock_is_perf_counters_clock():
     now = clock_seconds(clock)
     after = time.perf_counter()
     assert before - 1e-6 <= now <= after + 1e-6
+
+
+TIER_PROBE = """
+import numba
+import numpy as np
+from geoavoid.geometry import box, cylinder, mesh, points, registry
+
+@numba.njit
+def gap_of(data):
+    prm = (0.5, 0.5, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # a sphere
+    return registry.pair_distance(0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 0.1, prm, data)[2]
+
+long_ones = (cylinder.pair, box.pair, mesh.pair, points.pair)
+for kinds in ((0, None, None, None, None, None, None), (0, 0, None, None, None, None, None)):
+    print(round(gap_of((np.zeros(1), kinds)), 12), [len(f.signatures) for f in long_ones])
+"""
+
+
+def test_the_pair_dispatch_compiles_only_the_kinds_of_the_scene():
+    """Compile tiers: numba types the routines of the kinds in ShapeData's type only.
+
+    In a fresh process: a compiled caller of the dispatch with the sphere alone
+    types none of the cylinder, box, mesh and cloud routines; with the cylinder
+    added it types the cylinder's and no other. Both gaps are
+    0.5 - 0.2 - 0.1 = 0.2 m. The tiers: a sphere scene compiles the sphere,
+    capsule and plane; a mesh brings every kind in.
+    """
+    import subprocess
+    import sys
+
+    from geoavoid.geometry.registry import compiled_kinds
+
+    out = subprocess.run([sys.executable, "-c", TIER_PROBE], capture_output=True, text=True, check=True).stdout
+    assert out.splitlines() == ["0.2 [0, 0, 0, 0]", "0.2 [1, 0, 0, 0]"]
+    assert compiled_kinds(["sphere"]) == (0, None, 0, None, 0, None, None)
+    assert compiled_kinds(["sphere", "mesh"]) == (0,) * 7

@@ -89,8 +89,8 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     ``body_params`` (O + S, 16) holds B's packed row of every pair (the
     obstacles, then one capsule row per self pair, written here from the link
     points; the self pairs come last in ``table``) and ``body_velocity`` (O + S, 3) [m/s] their velocities (zero for
-    links); ``shape_data`` is the scene's flat shape data (meshes' hulls,
-    clouds' trees; see :mod:`geoavoid.geometry.registry`). Writes ``gap``,
+    links); ``shape_data`` is the scene's :data:`~geoavoid.geometry.registry.ShapeData` (meshes' hulls,
+    clouds' trees, and the kinds compiled in). Writes ``gap``,
     ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv) [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m],
     normal) and ``ff`` (P,) [m/s]; ``radius`` (P, 2) holds (r_A, r_B) [m].
     Everything but the distances is written only for pairs with
@@ -127,21 +127,14 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     todo = np.empty(n_pairs if cull else 0, dtype=np.int64)  # with the broad phase: the pairs left exact
     n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo) if cull \
         else n_pairs  # fmt: skip
-    near = np.empty(n_todo, dtype=np.int64)
-    n_near = 0
-    for k in range(n_todo):  # every exact distance; the loop stays small
+    for k in range(n_todo):  # every exact distance; gradients and rates for the near pairs only
         p = todo[k] if cull else k
-        g, c = _pair(p, P, table, radius, q, shape_data)[2:10:7]
+        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q, shape_data)
         gap[p], centre[p] = g, c
         if g <= cutoff:
-            near[n_near] = p
-            n_near += 1
+            _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity,
+                       grad, centre_grad, witness, ff)  # fmt: skip
     counts[0] = n_todo
-    for n in range(n_near):  # the near pairs again (the same call, the same numbers), with all the rest
-        p = near[n]
-        t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q, shape_data)
-        _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity,
-                   grad, centre_grad, witness, ff)  # fmt: skip
 
 
 @njit
@@ -156,11 +149,18 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
     n_env = n_pairs - n_self
     n_obs = body_bound.shape[1] - n_self
     step = max(n_obs, 1)
-    firsts = np.concatenate((np.arange(0, n_env, step), np.arange(n_env, n_pairs)))  # a row of every link
+    n_first = (n_env + step - 1) // step
+    firsts = np.empty(n_first + n_self, dtype=np.int64)  # a row of every link (plain loops: they compile fast)
+    for f in range(n_first):
+        firsts[f] = f * step
+    for f in range(n_self):
+        firsts[n_first + f] = n_env + f
     n_links = 0
     for p in firsts:
         n_links = max(n_links, pair_links[p, 0] + 1, pair_links[p, 1] + 1)
-    links = np.full((n_links, 4), np.nan)
+    links = np.empty((n_links, 4))
+    for n in range(n_links):
+        links[n, 3] = np.nan
     for p in firsts:  # each link's ball (centre, half length + radius)
         for side in range(2):
             n = pair_links[p, side]
@@ -417,7 +417,7 @@ class PairModel:
         self.link_index = np.array(link_a, dtype=np.int64)
         self.other_link = np.array(link_b, dtype=np.int64)
         self.obstacle_index = np.array(obstacle, dtype=np.int64)
-        self.shape_data, rows_of = shape_data(self.obstacles)
+        self.shape_data, rows_of = shape_data(self.obstacles, ("capsule",) if self.self_pairs else ())
         self.base_params = np.array(rows_of, dtype=float).reshape(-1, PARAM_WIDTH)
         n_obs, n_self = len(self.obstacles), len(self.self_pairs)
         self.body_params = np.zeros((n_obs + n_self, PARAM_WIDTH))

@@ -300,7 +300,7 @@ def _draw_obstacles(ax, scenario: Scenario, t: float, color: str, only: Sequence
     """The obstacles (all, or those of ``only``) at time ``t`` [s], each with its kind's drawing (the registry's)."""
     params, _ = scenario.pairs.params_at(t)
     for o in range(len(scenario.obstacles)) if only is None else only:
-        registry.shape(scenario.obstacles[o].kind).draw(ax, params[o], color, data=scenario.pairs.shape_data)
+        registry.shape(scenario.obstacles[o].kind).draw(ax, params[o], color, data=scenario.pairs.shape_data[0])
 
 
 def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:

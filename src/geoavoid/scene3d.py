@@ -302,12 +302,12 @@ def _obstacle_objects(scene: _Scene, scenario: Scenario, drawn: Sequence[int]) -
             scene.add(path, g.Box([1.6, 0.002, 1.6]), _material(color, 0.25))
             scene.pose(path, prm[0:3], _quaternion(_y_to(n)))
         elif ob.kind == "mesh":
-            world, tris = triangles(prm, pairs.shape_data)
+            world, tris = triangles(prm, pairs.shape_data[0])
             local = world - prm[0:3]
             scene.add(path, g.TriangularMeshGeometry(local, tris), mat)
             scene.pose(path, prm[0:3])
         elif ob.kind == "points":
-            pts = cloud(prm, pairs.shape_data)
+            pts = cloud(prm, pairs.shape_data[0])
             if len(pts) > MAX_CLOUD_POINTS:
                 pts = pts[np.linspace(0, len(pts) - 1, MAX_CLOUD_POINTS).astype(int)]
             local = (pts - prm[0:3]).T.astype(np.float32)

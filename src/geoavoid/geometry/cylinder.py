@@ -31,6 +31,7 @@ from .base import ObstacleConfigBase, any_perpendicular, check_point, check_posi
 from .capsule import segment_segment_pair
 from .motion import Motion, Static
 
+TIER = 1  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
 POINT_SLOTS = (0, 3)
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 

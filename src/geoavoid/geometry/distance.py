@@ -24,7 +24,7 @@ import numpy as np
 from .._compiled import njit
 from .base import PARAM_WIDTH
 from .capsule import segment_segment_pair
-from .registry import code, pair_distance, shape_data
+from .registry import code, compiled_kinds, pair_distance, shape_data
 
 
 class Proximity(NamedTuple):
@@ -71,7 +71,8 @@ def pair_batch(kind: str, a: np.ndarray, b: np.ndarray, r0: np.ndarray, params: 
                data: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     """The uniform pair tuples (N, 14) of capsules (a, b, r0) against packed shapes ``params`` (N, <=16) of ``kind``.
 
-    ``data`` is the shape data the rows point into (meshes, clouds; see :func:`~.registry.shape_data`).
+    ``data`` is the flat shape data the rows point into (meshes, clouds; the values of
+    :func:`~.registry.shape_data`). The batch compiles the routines of ``kind``'s tier only.
     """
     a2, b2 = np.atleast_2d(np.asarray(a, dtype=float)), np.atleast_2d(np.asarray(b, dtype=float))
     params = np.atleast_2d(np.asarray(params, dtype=float))
@@ -79,7 +80,8 @@ def pair_batch(kind: str, a: np.ndarray, b: np.ndarray, r0: np.ndarray, params: 
     prm = np.zeros((n, PARAM_WIDTH))
     prm[:, : params.shape[1]] = params
     out = np.empty((n, 14))
-    data = np.zeros(1) if data is None else np.ascontiguousarray(data, dtype=float)
+    values = np.zeros(1) if data is None else np.ascontiguousarray(data, dtype=float)
+    data = (values, compiled_kinds([kind]))
     _pair_batch(code(kind), _rows(n, a2, 3), _rows(n, b2, 3), _rows(n, r0, 1)[:, 0].copy(), prm, data, out)
     return out
 
@@ -153,7 +155,7 @@ def capsule_plane(a: np.ndarray, b: np.ndarray, r0: np.ndarray, point: np.ndarra
 def capsule_obstacle(a: np.ndarray, b: np.ndarray, r0: np.ndarray | float, obstacle: object) -> Proximity:
     """Capsules (a, b, r0) against one obstacle of any registered kind (a mesh's hull, a cloud, ...) at its start."""
     data, rows = shape_data([obstacle])
-    out = pair_batch(obstacle.kind, a, b, r0, rows[0], data)  # type: ignore[attr-defined]
+    out = pair_batch(obstacle.kind, a, b, r0, rows[0], data[0])  # type: ignore[attr-defined]
     return _proximity(a, b, r0, out)
 
 

@@ -27,6 +27,7 @@ from ..schema import Vec3
 from .base import ObstacleConfigBase, check_point, packed
 from .motion import Motion, Static
 
+TIER = 0  # compiled into every kernel (registry: compile tiers)
 POINT_SLOTS = (0,)
 
 

@@ -27,23 +27,36 @@ and normal (for the cylinder, the distance between the axis segments; for
 every other shape the same t and n as the gap).
 
 The small routines (sphere, capsule, plane) are inlined into the callers
-(``njit_inline``); the long ones (box, cylinder) are called, so that each is
-compiled once.
+(``njit_inline``); the long ones (box, cylinder, mesh, points) are called, so
+that each is compiled once.
+
+**Compile tiers.** A module's ``TIER`` says which kernels compile its routine:
+tier 0 (sphere, capsule, plane: short, inlined) every kernel, tier 1
+(cylinder, box, mesh, points: the long ones) the kernels of scenes with a
+tier-1 shape. The scene's :data:`ShapeData` carries the kinds its kernels
+include as the *type* of a tuple (``0`` included, ``None`` left out), so
+numba compiles :func:`pair_distance` without the branches of the kinds left
+out: the kernels of the paper's sphere scene compile in about half the time
+(no GJK, no ball tree, no Brent search). Tiers, not one variant per set of
+kinds, keep the number of compiled variants of each kernel at two (each
+variant compiles once and is cached).
 
 Adding a shape: one module with those parts, one line in :data:`SHAPES`, and
-one line in :func:`pair_distance` (numba cannot call through a table of
+one line in :func:`_dispatch` (numba cannot call through a table of
 functions without an experimental feature, so the dispatch is spelled out).
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
-from .._compiled import njit_inline
+from .._compiled import HAVE_NUMBA
 from ..exceptions import ModelError
 from . import box, capsule, cylinder, mesh, plane, points, sphere
 
@@ -73,12 +86,28 @@ def code(kind: str) -> int:
     return KINDS.index(kind)
 
 
-def shape_data(obstacles: Sequence) -> tuple[np.ndarray, list[np.ndarray]]:
-    """The scene's flat shape data and each obstacle's packed row pointing into it.
+#: The scene's shape data as every compiled pair routine receives it: ``(values, kinds)``, ``values`` the flat
+#: array meshes and clouds point into (at least one float), ``kinds`` one entry per registered kind, ``0`` where
+#: the scene's kernels include the kind's routine and ``None`` where they leave it out (its type, not its value,
+#: decides what numba compiles). A plain tuple: numba types a named tuple on every call from Python, about
+#: 1.8 us against 0.2 us (measured).
+ShapeData = tuple[np.ndarray, tuple]
+
+
+def compiled_kinds(kinds: Sequence[str]) -> tuple:
+    """The kinds of a :data:`ShapeData` for a scene of ``kinds``: every kind of a tier up to the largest of theirs."""
+    tier = max((shape(k).TIER for k in kinds), default=0)
+    return tuple(0 if m.TIER <= tier else None for m in SHAPES)
+
+
+def shape_data(obstacles: Sequence, kinds: Sequence[str] = ()) -> tuple[ShapeData, list[np.ndarray]]:
+    """The scene's :data:`ShapeData` and each obstacle's packed row pointing into its values.
 
     A kind with a ``DATA_SLOT`` (a mesh, a cloud) appends its obstacle's
     ``data()`` and gets its start as ``params(offset)``; the array holds at
-    least one float, so that its type is the same for every scene.
+    least one float, so that its type is the same for every scene. The
+    kernels include the obstacles' kinds and ``kinds`` (the pairs' other
+    kinds: ``capsule`` for self pairs).
     """
     parts, rows, size = [np.zeros(1)], [], 1
     for ob in obstacles:
@@ -89,25 +118,62 @@ def shape_data(obstacles: Sequence) -> tuple[np.ndarray, list[np.ndarray]]:
         rows.append(ob.params(size))
         parts.append(block)
         size += len(block)
-    return np.concatenate(parts), rows
+    used = [ob.kind for ob in obstacles] + list(kinds)
+    return (np.concatenate(parts), compiled_kinds(used)), rows
 
 
-@njit_inline
+@functools.cache
+def _dispatch(included: tuple[bool, ...]) -> Callable[..., Any]:
+    """The pair dispatch over the kinds ``included`` (one flag per registered kind).
+
+    The flags are closure constants: numba removes the branches of the kinds
+    left out before it types them, so their routines are not compiled.
+    """
+    sphere_in, cylinder_in, capsule_in, box_in, plane_in, mesh_in, points_in = included
+
+    def dispatch(kind, a, b, r0, prm, data):  # noqa: ANN001, ANN202 - compiled
+        if sphere_in:
+            if kind == 0:
+                return sphere.pair(a, b, r0, prm)
+        if cylinder_in:
+            if kind == 1:
+                return cylinder.pair(a, b, r0, prm)
+        if capsule_in:
+            if kind == 2:
+                return capsule.pair(a, b, r0, prm)
+        if box_in:
+            if kind == 3:
+                return box.pair(a, b, r0, prm)
+        if plane_in:
+            if kind == 4:
+                return plane.pair(a, b, r0, prm)
+        if mesh_in:
+            if kind == 5:
+                return mesh.pair(a, b, r0, prm, data[0])
+        if points_in:
+            if kind == 6:
+                return points.pair(a, b, r0, prm, data[0])
+        nan = math.nan  # not reached: kinds are checked where pairs are built
+        return nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan
+
+    return dispatch
+
+
 def pair_distance(kind, a, b, r0, prm, data):  # noqa: ANN001, ANN201 - compiled
-    """The uniform pair tuple of capsule (a, b, r0) against the shape ``prm`` of code ``kind`` (data: ``data``)."""
-    if kind == 0:
-        return sphere.pair(a, b, r0, prm)
-    if kind == 1:
-        return cylinder.pair(a, b, r0, prm)
-    if kind == 2:
-        return capsule.pair(a, b, r0, prm)
-    if kind == 3:
-        return box.pair(a, b, r0, prm)
-    if kind == 4:
-        return plane.pair(a, b, r0, prm)
-    if kind == 5:
-        return mesh.pair(a, b, r0, prm, data)
-    if kind == 6:
-        return points.pair(a, b, r0, prm, data)
-    nan = math.nan  # not reached: kinds are checked where pairs are built
-    return nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan
+    """The uniform pair tuple of capsule (a, b, r0) against the shape ``prm`` of code ``kind``.
+
+    ``data`` is the scene's :data:`ShapeData`; a kind it leaves out gives NaN
+    (pairs are built only for the scene's kinds).
+    """
+    return _dispatch(tuple(k is not None for k in data[1]))(kind, a, b, r0, prm, data)
+
+
+if HAVE_NUMBA:
+    from numba import types
+    from numba.extending import overload
+
+    @overload(pair_distance, inline="always")
+    def _pair_distance_compiled(kind, a, b, r0, prm, data):  # noqa: ANN001, ANN202 - numba typing
+        """In compiled code: :func:`_dispatch` for the kinds of ``data``'s type."""
+        kinds = data.types[1].types
+        return _dispatch(tuple(not isinstance(t, types.NoneType) for t in kinds))

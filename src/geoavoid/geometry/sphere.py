@@ -24,6 +24,7 @@ from ..schema import Positive, Vec3
 from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
 from .motion import Motion, Static
 
+TIER = 0  # compiled into every kernel (registry: compile tiers)
 POINT_SLOTS = (0,)
 
 
