@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import base64
 import html as html_lib
+import math
 import string
 from collections.abc import Sequence
 from importlib.resources import files
@@ -100,16 +101,17 @@ def _quaternion(R: np.ndarray) -> list[float]:
     return [float(q.x), float(q.y), float(q.z), float(q.w)]
 
 
-def _y_to(u: np.ndarray) -> np.ndarray:
-    """A rotation taking three.js's cylinder axis (y) to the unit vector ``u``."""
-    y = np.array([0.0, 1.0, 0.0])
-    v = np.cross(y, u)
-    s, c = float(np.linalg.norm(v)), float(y @ u)
-    if s < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / s
-    angle = np.arctan2(s, c)
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+def _y_quaternion(u: np.ndarray) -> list[float]:
+    """Three.js's (x, y, z, w) of the shortest rotation taking its cylinder axis y to the unit vector ``u``.
+
+    ``q = (y x u, 1 + y . u) / |.| = (u_z, 0, -u_x, 1 + u_y) / |.|``; half a turn about x where u = -y.
+    """
+    ux, uy, uz = float(u[0]), float(u[1]), float(u[2])
+    w = 1.0 + uy
+    if w < 1e-12:
+        return [1.0, 0.0, 0.0, 0.0]
+    norm = math.sqrt(uz * uz + ux * ux + w * w)
+    return [uz / norm, 0.0, -ux / norm, w / norm]
 
 
 def _element(name: str) -> str:
@@ -257,7 +259,8 @@ def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray,
         if not hasattr(shape, "vertices"):
             continue  # a primitive visual element: the capsules show the link
         V = np.asarray(shape.vertices(), dtype=float).reshape(-1, 3)
-        F = np.array([[shape.tri_indices(i)[k] for k in range(3)] for i in range(shape.num_tris)], dtype=np.int64)
+        triangles = [shape.tri_indices(i) for i in range(shape.num_tris)]  # one call per triangle: coal has no array
+        F = np.array([(tri[0], tri[1], tri[2]) for tri in triangles], dtype=np.int64)
         V, F = clustered(V, F)
         r, gr, b, _ = (float(c) for c in obj.meshColor)
         color = ROBOT_COLOR if (r, gr, b) == (0.9, 0.9, 0.9) else int(r * 255) << 16 | int(gr * 255) << 8 | int(b * 255)
@@ -287,7 +290,7 @@ def _obstacle_objects(scene: _Scene, scenario: Scenario, drawn: Sequence[int]) -
             a, b, r = prm[0:3], prm[3:6], float(prm[6])
             length = float(np.linalg.norm(b - a))
             scene.add(f"{path}/body", g.Cylinder(length, r), mat)
-            scene.pose(f"{path}/body", 0.5 * (a + b), _quaternion(_y_to((b - a) / length)))
+            scene.pose(f"{path}/body", 0.5 * (a + b), _y_quaternion((b - a) / length))
             if ob.kind == "capsule":
                 scene.add(f"{path}/start", g.Sphere(r), mat)
                 scene.add(f"{path}/end", g.Sphere(r), mat)
@@ -300,7 +303,7 @@ def _obstacle_objects(scene: _Scene, scenario: Scenario, drawn: Sequence[int]) -
         elif ob.kind == "plane":
             n = prm[3:6] / np.linalg.norm(prm[3:6])
             scene.add(path, g.Box([1.6, 0.002, 1.6]), _material(color, 0.25))
-            scene.pose(path, prm[0:3], _quaternion(_y_to(n)))
+            scene.pose(path, prm[0:3], _y_quaternion(n))
         elif ob.kind == "mesh":
             world, tris = triangles(prm, pairs.shape_data[0])
             local = world - prm[0:3]
@@ -454,7 +457,7 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
                 gap = float(prox.gap[j])
                 state = "contact" if gap < 0 else ("within_10mm" if gap < 0.01 else "clear")
                 length = float(np.linalg.norm(b - a))
-                quat = _quaternion(_y_to((b - a) / length)) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
+                quat = _y_quaternion((b - a) / length) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
                 for s_name in GAP_COLORS:
                     size = [1.0, max(length, 1e-6), 1.0] if s_name == state else [0.0, 0.0, 0.0]
                     scene.key(f"{group}/closest/{s_name}", 0.5 * (a + b), quat, size)
@@ -497,7 +500,7 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
 def _capsule_parts(a: np.ndarray, b: np.ndarray) -> list[tuple[str, np.ndarray, list | None, list | None]]:
     """The poses of a capsule's three parts from its ends: the cylinder (y along a-b, scaled), the two caps."""
     length = float(np.linalg.norm(b - a))
-    quat = _quaternion(_y_to((b - a) / length)) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
+    quat = _y_quaternion((b - a) / length) if length > 1e-12 else [0.0, 0.0, 0.0, 1.0]
     body = ("body", 0.5 * (a + b), quat, [1.0, max(length, 1e-9), 1.0])
     return [body, ("start", a, None, None), ("end", b, None, None)]
 
