@@ -26,8 +26,8 @@ def handed_back(monkeypatch):
     times: list[float] = []
     original = FusedStep.step
 
-    def counting(self, q, t):
-        out = original(self, q, t)
+    def counting(self, q, t, **kwargs):
+        out = original(self, q, t, **kwargs)
         if out is None:
             times.append(t)
         return out

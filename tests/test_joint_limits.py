@@ -11,6 +11,7 @@ from conftest import CONFIGS
 from geoavoid import GradientProjection, MinimumNorm, QPController, QPSettings, simulate
 from geoavoid.config import load_scenario
 from geoavoid.controllers.qp import acceleration_bounds
+from geoavoid.step_paths import HANDED_BACK
 from geoavoid.exceptions import ConfigError, ModelError
 
 
@@ -78,6 +79,14 @@ def test_the_qp_keeps_every_joint_within_its_acceleration_limit(paper_scenario, 
     assert np.abs(run.qddot).max() <= 5.0 * (1 + 1e-9)
     assert run.summary()["max_joint_acceleration_ratio"] <= 1 + 1e-9
     assert "fallback" not in set(run.status)
+    if fast:  # the fused QP has the acceleration box: the plain path's trajectory, compiled but where the policy runs
+        plain = simulate(replace(paper_scenario, robot=robot), QPController("qp", QPSettings(solver="daqp", k=1.0)),
+                         fast=False)  # fmt: skip
+        np.testing.assert_allclose(run.q, plain.q, rtol=0, atol=1e-10)
+        assert list(run.status) == list(plain.status)
+        handed = np.array([bool(r) for r in run.python_reason])
+        assert np.array_equal(handed, run.status != "ok")  # from rest the hard task cannot be met: relaxed
+        assert 0 < handed.sum() < 20 and set(run.python_reason[handed]) == {HANDED_BACK[1]}
     # without the limit the same run's command jumps at the start
     free = simulate(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
     assert np.abs(free.qddot).max() > 5.0

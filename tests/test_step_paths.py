@@ -75,4 +75,19 @@ def test_a_stack_and_an_acceleration_box_are_answered_by_the_same_function():
     damper = next(c for c in build_controllers(load_config(CONFIGS / "panda_moving_spheres.yaml"))
                   if c.name == "qp_damper")  # fmt: skip
     plan = capabilities(moving, damper)
-    assert not plan.compiled and "acceleration limits; the fused cascade has no acceleration box" in plan.reason
+    assert plan.compiled and plan.reason == ""  # the compiled cascade has the acceleration box
+
+
+def test_the_compiled_cascade_with_acceleration_limits_is_the_python_cascade():
+    """Franka's acceleration limits on the moving-spheres stack: every sample compiled, the Python path's trajectory."""
+    moving = load_scenario(CONFIGS / "panda_moving_spheres.yaml")
+    assert np.any(moving.robot.qddot_max < 1e6)
+    damper = next(c for c in build_controllers(load_config(CONFIGS / "panda_moving_spheres.yaml"))
+                  if c.name == "qp_damper")  # fmt: skip
+    fast, plain = simulate(moving, damper), simulate(moving, damper, fast=False)
+    assert fast.summary()["step_path"] == {"compiled_samples": len(fast.t), "python_samples": 0, "python_reasons": {}}
+    assert len(fast.t) == len(plain.t) and set(fast.status) == set(plain.status) == {"ok"}
+    np.testing.assert_allclose(fast.q, plain.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(fast.qdot, plain.qdot, rtol=0, atol=1e-8)
+    ratio = np.abs(fast.qddot) / moving.robot.qddot_max
+    assert 0.99 < ratio.max() <= 1 + 1e-8  # the box binds, and holds to daqp's tolerance (measured: 1 + 1.3e-9)

@@ -32,8 +32,8 @@ from ._compiled import njit
 from .collision import evaluate_pairs
 from .controllers.base import Controller, FusedPlan
 from .controllers.linalg import damped_solve, sigma_min_of
-from .controllers.qp import compiled_box_and_weights
-from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
+from .controllers.qp import compiled_box_and_weights, set_previous_command
+from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
 from .potential import potential_sum
 from .scenario import Scenario
 from .step_paths import HANDED_BACK, capabilities
@@ -82,9 +82,10 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
                ff, active, Hq, f, A, bupper, blower, sense):  # fmt: skip  # pragma: no cover - compiled
     """Distances, eq. 16 and the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task) in daqp's buffers.
 
-    Simple bounds first when ``limits`` is (q_min, q_max, qdot_max) (3, nv)
-    (a (0, nv) array: no box), then the distance rows, then the task equality
-    (sense 5). ``rows`` is :meth:`~geoavoid.controllers.rows.DistanceRows.packed`.
+    Simple bounds first when ``limits`` is the box's (3 or 5, nv)
+    (:func:`~geoavoid.controllers.rows.joint_box`; a (0, nv) array: no box),
+    then the distance rows, then the task equality (sense 5). ``rows`` is
+    :meth:`~geoavoid.controllers.rows.DistanceRows.packed`.
     Returns (H, sigma_min, m constraints, ms simple bounds, number of distance rows).
     """
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
@@ -94,9 +95,9 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
             Hq[i, j] = 0.0
         Hq[i, i] = W[i]
         f[i] = k * g[i]
-    ms = nv if limits.shape[0] == 3 else 0
+    ms = nv if limits.shape[0] else 0
     if ms:
-        velocity_box(q, limits, rows[4], blower[:ms], bupper[:ms])
+        joint_box(q, limits, rows[4], blower[:ms], bupper[:ms])
     r = fill_distance_rows(rows, gap, grad, ff, A, bupper[ms:], active)
     r = merge_repeated_rows(A, bupper[ms:], r)  # as the plain path and the cascade: repeated rows make daqp fail
     for i in range(ms + r):
@@ -203,7 +204,8 @@ class FusedStep:
             self._qp_arrays = (self.qp.H, self.qp.f, self.qp.A, self.qp.bupper, self.qp.blower, self.qp.sense)
             self._row_names: dict[bytes, tuple[str, ...]] = {}
 
-    def step(self, q: np.ndarray, t: float, xdot: np.ndarray | None = None) -> FusedResult | None:
+    def step(self, q: np.ndarray, t: float, xdot: np.ndarray | None = None,
+             qdot_previous: np.ndarray | None = None) -> FusedResult | None:  # fmt: skip
         """The step at ``q``, time ``t`` [s]; None when the plain path must take it.
 
         Args:
@@ -211,6 +213,9 @@ class FusedStep:
             t: Time [s], for the task's twist and pose and the obstacles' poses.
             xdot: The task twist to command [m/s, rad/s] instead of the
                 scenario task's; the result's ``error`` is then None.
+            qdot_previous: The previous sample's command [rad/s] (None: at
+                rest), for the QP's acceleration box where the robot has
+                acceleration limits.
 
         A velocity that would not be finite is handed back too: the plain path
         records it as ``nonfinite`` and holds still.
@@ -230,6 +235,7 @@ class FusedStep:
             error = task.pose_error(t, p_ee, R_ee, self.p0, self.R0)
             xdot = task.command(t, error)
         if self.plan.kind == "qp":
+            set_previous_command(self.limits, qdot_previous)
             return self._qp(q, P, JP, J, xdot, error, p_ee, R_ee)
         start = time.perf_counter()
         qdot, H, sigma_min, code = _solve_kernel(

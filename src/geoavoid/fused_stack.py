@@ -36,8 +36,8 @@ from .controllers.base import ControlContext, Controller, FusedPlan
 from .controllers.cascade import cascade_on_daqp
 from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
-from .controllers.qp import compiled_box_and_weights
-from .controllers.rows import fill_distance_rows, merge_repeated_rows, velocity_box
+from .controllers.qp import compiled_box_and_weights, set_previous_command
+from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
 from .fused import _all_finite, _distances_and_potential
 from .potential import PotentialValue
 from .robot import KinematicState
@@ -109,8 +109,9 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
                     clock):  # fmt: skip  # pragma: no cover - compiled
     """Distances, eq. 16, the box and the distance rows, the QP cascade on daqp's C entry point, and the report.
 
-    ``qp_scene`` is (w (nv,), rows packed, limits (3, nv) or (0, nv), dt,
-    eps_prox (level QPs, final QP)). Returns (qdot, H, sigma_min, residual,
+    ``qp_scene`` is (w (nv,), rows packed, limits (3 or 5, nv; see
+    :func:`~geoavoid.controllers.rows.joint_box`) or (0, nv), dt, eps_prox
+    (level QPs, final QP)). Returns (qdot, H, sigma_min, residual,
     linear, angular, met, code, distance rows, solve times per QP [s],
     iterations): code 0 ok, 1 a QP that daqp did not solve.
     """
@@ -119,9 +120,9 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
     nv = J.shape[1]
     r = merge_repeated_rows(G, h, fill_distance_rows(rows, gap, grad, ff, G, h, active))
     lb, ub = np.empty(0), np.empty(0)
-    if limits.shape[0] == 3:
+    if limits.shape[0]:
         lb, ub = np.empty(nv), np.empty(nv)
-        velocity_box(q_box, limits, dt, lb, ub)
+        joint_box(q_box, limits, dt, lb, ub)
     qdot, code, times, iterations = cascade_on_daqp(J, x, level_rows, row_weight, row_hard, w, k * g, G[:r], h[:r],
                                                     lb, ub, qp, eps_prox, clock)  # fmt: skip
     a, b = level_rows[0], level_rows[1]
@@ -231,8 +232,11 @@ class FusedStackStep:
             stack=stack.evaluate(robot, q, t), q_box=robot.box_coordinates(q), qddot_max=robot.qddot_max,
         )  # fmt: skip
 
-    def step(self, q: np.ndarray, t: float) -> FusedStackResult | None:
+    def step(self, q: np.ndarray, t: float, qdot_previous: np.ndarray | None = None) -> FusedStackResult | None:
         """The step at ``q``, time ``t`` [s]; None when the plain path must take it.
+
+        ``qdot_previous`` is the previous sample's command [rad/s] (None: at
+        rest), for the QPs' acceleration box where the robot has acceleration limits.
 
         The plain path takes a step whose velocity is not finite, and a QP of
         the cascade that daqp does not solve (its failure policy applies there).
@@ -242,6 +246,7 @@ class FusedStackStep:
         P, JP, _, _, _ = scenario.robot.kinematic_arrays(q, self._kinematics, end_effector=False)
         stack.fill(scenario.robot, q, t)
         if self.plan is not None and self.plan.kind == "qp":
+            set_previous_command(self._qp_scene[2], qdot_previous)
             return self._cascade(q, P, JP)
         start = time.perf_counter()
         qdot, H, sigma, residual, linear, angular, met, code = _stack_kernel(

@@ -158,8 +158,9 @@ def simulate(
     stopped = ""
     for k in range(n + 1):
         t = k * scenario.dt
-        step = fused.step(q, t) if fused is not None else None
-        stacked = fused_stack.step(q, t) if fused_stack is not None else None
+        previous = log.qdot[k - 1] if k and accelerations else None  # the previous command (the robot starts at rest)
+        step = fused.step(q, t, qdot_previous=previous) if fused is not None else None
+        stacked = fused_stack.step(q, t, qdot_previous=previous) if fused_stack is not None else None
         result: StepResult | FusedResult | FusedStackResult
         if stacked is not None:  # the fused stack step: finite, with the fields of a StepResult
             result = stacked
@@ -175,8 +176,8 @@ def simulate(
                 ctx, error = context(q, t, k), None
             else:
                 ctx, error = evaluate(scenario, q, t, k, p0, R0)
-            if k and accelerations:  # the command of the previous sample (the robot starts at rest)
-                ctx = replace(ctx, qdot_previous=log.qdot[k - 1])
+            if previous is not None:
+                ctx = replace(ctx, qdot_previous=previous)
             try:
                 result = controller.step(ctx)
             except NoSolutionFound as err:

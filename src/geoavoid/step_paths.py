@@ -14,7 +14,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, NamedTuple
 
 from ._compiled import HAVE_NUMBA, monotonic_clock
-from .controllers.qp import has_acceleration_limits
 
 if TYPE_CHECKING:
     from .controllers.base import Controller
@@ -58,9 +57,6 @@ def _why_not(scenario: Scenario, controller: Controller, stack: bool) -> str:
     plan = controller.fused_plan(stack=True) if stack else controller.fused_plan()
     if isinstance(plan, str):
         return plan
-    what = "the fused cascade" if stack else "the fused QP"
-    if plan.kind == "qp" and has_acceleration_limits(scenario.robot.qddot_max):
-        return f"the robot has acceleration limits; {what} has no acceleration box (the plain path runs it)"
     if stack and plan.kind == "qp" and monotonic_clock() is None:
         return "this platform's C library has no clock_gettime to time the cascade's solves from compiled code"
     return ""

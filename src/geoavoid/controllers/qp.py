@@ -52,7 +52,7 @@ from .base import ControlContext, Controller, FusedPlan, StepResult
 from .cascade import StageQP, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
-from .rows import UNBOUNDED, DistanceRows, fill_distance_rows, merge_rows_into, velocity_box
+from .rows import UNBOUNDED, DistanceRows, acceleration_box, fill_distance_rows, merge_rows_into, velocity_box
 from .safety import into_box, least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
 
 __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings", "build_qp", "velocity_bounds"]
@@ -165,13 +165,8 @@ def acceleration_bounds(
     position part can only be approached.
     """
     prev = np.zeros_like(lb) if qdot_previous is None else np.asarray(qdot_previous, dtype=float)
-    step = np.minimum(qddot_max, UNBOUNDED) * dt
-    lo_a, hi_a = prev - step, prev + step
-    lo, hi = np.maximum(lb, lo_a), np.minimum(ub, hi_a)
-    empty = lo > hi
-    if np.any(empty):
-        nearest = np.where(hi_a < lb, hi_a, lo_a)
-        lo, hi = np.where(empty, nearest, lo), np.where(empty, nearest, hi)
+    lo, hi = np.array(lb, dtype=float), np.array(ub, dtype=float)
+    acceleration_box(prev, np.asarray(qddot_max, dtype=float), dt, lo, hi)
     return lo, hi
 
 
@@ -234,11 +229,13 @@ def unlimited(q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray) -> boo
 
 
 def compiled_box_and_weights(settings: QPSettings, robot, name: str) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
-    """What the fused steps' QPs read: W's diagonal (nv,) and the box's limits (3, nv), or (0, nv) without a box.
+    """What the fused steps' QPs read: W's diagonal (nv,) and the box's limits (3 or 5, nv), or (0, nv) without a box.
 
     The limits are (q_min, q_max, qdot_max) in the box's coordinates, with the
     speed limits of :meth:`QPSettings.speed_limits`, as the plain path's
-    :func:`joint_velocity_bounds` reads them.
+    :func:`joint_velocity_bounds` reads them; with acceleration limits also
+    qddot_max and the previous command, which the step writes in
+    (:func:`set_previous_command`) before each QP (:func:`~.rows.joint_box`).
 
     Raises:
         ModelError: If the weight vector does not have one entry per joint.
@@ -248,9 +245,17 @@ def compiled_box_and_weights(settings: QPSettings, robot, name: str) -> tuple[np
     if W.ndim and W.shape != (nv,):
         raise ModelError(f"{name}: QP weight has {W.size} values for {nv} joints")
     qdot_max = settings.speed_limits(robot.qdot_max)
-    box = settings.joint_limits and not unlimited(robot.box_lower, robot.box_upper, qdot_max)
-    limits = np.vstack([robot.box_lower, robot.box_upper, qdot_max]) if box else np.zeros((0, nv))
+    accelerations = settings.joint_limits and has_acceleration_limits(robot.qddot_max)
+    box = accelerations or (settings.joint_limits and not unlimited(robot.box_lower, robot.box_upper, qdot_max))
+    rows = [robot.box_lower, robot.box_upper, qdot_max] + ([robot.qddot_max, np.zeros(nv)] if accelerations else [])
+    limits = np.vstack(rows) if box else np.zeros((0, nv))
     return np.broadcast_to(W, (nv,)).copy(), limits
+
+
+def set_previous_command(limits: np.ndarray, qdot_previous: np.ndarray | None) -> None:
+    """Write the previous command [rad/s] (None: at rest) into the limits of :func:`compiled_box_and_weights`."""
+    if limits.shape[0] == 5:
+        limits[4] = 0.0 if qdot_previous is None else qdot_previous
 
 
 def build_qp(

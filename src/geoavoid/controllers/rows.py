@@ -98,6 +98,36 @@ def velocity_box(q, limits, dt, lb, ub):  # noqa: ANN001, ANN201 - compiled
 
 
 @njit
+def acceleration_box(qdot_previous, qddot_max, dt, lb, ub):  # noqa: ANN001, ANN201 - compiled
+    r"""Intersect ``[lb, ub]`` (nv,) [rad/s] in place with :math:`|\dot q - \dot q_{prev}| \le \ddot q_{max} \Delta t`.
+
+    Where the two intervals do not meet (a joint outside its position limits
+    that must turn faster than it can accelerate), the joint gets the end of
+    its acceleration interval nearest the box: the acceleration limit is the
+    robot's, the box's position part can only be approached.
+    """
+    for i in range(lb.shape[0]):
+        step = min(qddot_max[i], UNBOUNDED) * dt
+        lo_a, hi_a = qdot_previous[i] - step, qdot_previous[i] + step
+        lo, hi = max(lb[i], lo_a), min(ub[i], hi_a)
+        if lo > hi:
+            lo = hi = hi_a if hi_a < lb[i] else lo_a
+        lb[i], ub[i] = lo, hi
+
+
+@njit
+def joint_box(q, limits, dt, lb, ub):  # noqa: ANN001, ANN201 - compiled
+    """The QP's box in ``lb``, ``ub`` (nv,) [rad/s]: :func:`velocity_box`, then :func:`acceleration_box`.
+
+    ``limits`` is (q_min, q_max, qdot_max) (3, nv), or with acceleration
+    limits (q_min, q_max, qdot_max, qddot_max, previous command) (5, nv).
+    """
+    velocity_box(q, limits, dt, lb, ub)
+    if limits.shape[0] == 5:
+        acceleration_box(limits[4], limits[3], dt, lb, ub)
+
+
+@njit
 def fill_distance_rows(rows, gap, grad, ff, G, h, active):  # noqa: ANN001, ANN201 - compiled
     """Write the rows :math:`G \\dot q \\le h` of the pairs inside the influence distance; return their number.
 
