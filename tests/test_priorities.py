@@ -170,52 +170,80 @@ def _random_stack(rng, nv):
     return J, x, level_rows, row_weight, row_hard.astype(np.bool_)
 
 
-def test_compiled_cascade_equals_solve_cascade_on_daqp():
-    """cascade_on_daqp (the fused steps') and solve_cascade with daqp.solve: the same QPs, the same answers.
+@pytest.mark.parametrize("policy", ["none", "relax"])
+def test_compiled_cascade_equals_solve_cascade_on_daqp(policy):
+    """cascade_on_daqp (the fused steps') and solve_cascade with daqp.solve: the same QPs, policy and answers.
 
-    Random stacks with hard, soft and mixed levels, distance rows, with and
-    without a box; where daqp fails a QP, the compiled one says so (status 1)
-    and solve_cascade, which has the failure policy, skipped or failed there too.
+    Random stacks with hard, soft and mixed levels, distance rows (some that
+    cannot all hold), with and without a box; both drivers walk the same
+    state, so they agree to the last bit on the command, on which levels were
+    skipped, on relaxing (``relax``: hard rows made soft once) and on daqp's
+    second attempt with the retry's eps_prox, and fail on the same stacks.
     """
     from geoavoid import daqp_c
     from geoavoid._compiled import monotonic_clock
-    from geoavoid.controllers.cascade import cascade_on_daqp
-    from geoavoid.solvers import LEVEL_EPS_PROX
-    from geoavoid.solvers import solve_daqp_layout
+    from geoavoid.controllers.cascade import RETRIED, cascade_on_daqp
+    from geoavoid.solvers import LEVEL_EPS_PROX, solve_daqp_layout
+    from geoavoid.solvers.daqp import LEVEL_EPS_PROX_RETRY
     from geoavoid.tasks.stack import Level
 
     if daqp_c.library() is None:
         pytest.skip("installed daqp is not in geoavoid.daqp_c.VERIFIED")
     rng = np.random.default_rng(12)
     nv = 7
-    solved = failed = 0
-    for trial in range(150):
+    rho = 1e3 if policy == "relax" else None
+    seen = {"solved": 0, "failed": 0, "skipped": 0, "relaxed": 0, "retried": 0}
+    for trial in range(200):
         J, x, level_rows, row_weight, row_hard = _random_stack(rng, nv)
-        G = rng.normal(size=(int(rng.integers(0, 4)), nv))
-        h = rng.uniform(-0.05, 0.3, len(G))
+        if trial % 7 == 0 and len(level_rows) > 2:  # a non-finite command in the last level: daqp cannot solve it
+            last = slice(level_rows[-2], level_rows[-1])
+            row_hard[last] = False
+            x[level_rows[-2]] = np.nan
+        G = rng.normal(size=(int(rng.integers(0, 5)), nv))
+        h = rng.uniform(-0.3, 0.3, len(G))
         box = trial % 3 != 0
-        lb, ub = (-rng.uniform(0.3, 2.0, nv), rng.uniform(0.3, 2.0, nv)) if box else (np.zeros(0), np.zeros(0))
+        lb, ub = (-rng.uniform(0.1, 2.0, nv), rng.uniform(0.1, 2.0, nv)) if box else (np.zeros(0), np.zeros(0))
         w, linear = rng.uniform(0.5, 2.0, nv), rng.normal(size=nv) * 0.2
+        priorities = np.arange(1, len(level_rows), dtype=np.int64) * 2  # not 1..L: the records name the priority
         qp = daqp_c.DenseQP(nv, nv + len(h) + len(x))
-        qdot, status, times, _ = cascade_on_daqp(J, x, level_rows, row_weight, row_hard, w, linear, G, h, lb, ub,
-                                                 qp.handle, np.array([LEVEL_EPS_PROX, qp.default_eps_prox]),
-                                                 monotonic_clock())  # fmt: skip
-        levels = [Level(i + 1, (i,), row_weight[a:b, None] * J[a:b], row_weight[a:b] * x[a:b], row_hard[a:b])
-                  for i, (a, b) in enumerate(zip(level_rows[:-1], level_rows[1:], strict=True))]  # fmt: skip
-        reference = solve_cascade(
-            levels, np.diag(w), linear, G, h, lb if box else None, ub if box else None,
-            lambda stage, level: solve_daqp_layout(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense,
-                                                   {"eps_prox": LEVEL_EPS_PROX} if level else {}),
+        eps_prox = np.array([LEVEL_EPS_PROX, qp.default_eps_prox, LEVEL_EPS_PROX_RETRY])
+        qdot, status, times, _, relaxed, events = cascade_on_daqp(
+            J, x, level_rows, row_weight, row_hard, priorities, w, linear, G, h, lb, ub, qp.handle, eps_prox,
+            np.nan if rho is None else rho, monotonic_clock(),
         )  # fmt: skip
+        levels = [Level(int(priorities[i]), (i,), row_weight[a:b, None] * J[a:b], row_weight[a:b] * x[a:b],
+                        row_hard[a:b]) for i, (a, b) in enumerate(zip(level_rows[:-1], level_rows[1:], strict=True))]  # fmt: skip
+        retried = []
+
+        def solve_one(stage, level, retried=retried):  # the daqp back end's two attempts, as QPController's
+            first = solve_daqp_layout(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense,
+                                      {"eps_prox": LEVEL_EPS_PROX} if level else {})  # fmt: skip
+            if first.found or not level:
+                return first
+            second = solve_daqp_layout(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense,
+                                       {"eps_prox": LEVEL_EPS_PROX_RETRY})  # fmt: skip
+            if second.found:
+                retried.append(level)
+            return second
+
+        reference = solve_cascade(levels, np.diag(w), linear, G, h, lb if box else None, ub if box else None,
+                                  solve_one, rho)  # fmt: skip
+        assert [int(p) for kind, p, _ in events if kind == RETRIED] == retried
+        assert [int(p) for kind, p, _ in events if kind != RETRIED] == list(reference.skipped)
+        assert relaxed == reference.relaxed
+        assert len(times) == len(reference.level_solve_times) and np.all(times > 0)
         if status == 0:
-            assert reference.qdot is not None and not reference.skipped
+            assert reference.qdot is not None
             assert np.abs(qdot - reference.qdot).max() == 0.0
-            assert len(times) == len(reference.level_solve_times) and np.all(times > 0)
-            solved += 1
+            seen["solved"] += 1
         else:
-            assert reference.qdot is None or reference.skipped
-            failed += 1
-    assert solved > 100 and failed > 0  # both branches met
+            assert reference.qdot is None
+            seen["failed"] += 1
+        seen["skipped"] += bool(reference.skipped)
+        seen["relaxed"] += bool(relaxed)
+        seen["retried"] += bool(retried)
+    assert seen["solved"] > 100 and seen["failed"] > 0 and seen["skipped"] > 0, seen  # every branch met
+    assert (seen["relaxed"] > 0) == (policy == "relax"), seen  # daqp's second attempt: on the Panda's run
 
 
 @pytest.mark.parametrize("method,mu,epsilon", [(0, 0.0, 0.0), (1, 0.05, 0.0), (2, 0.05, 0.05), (2, 0.3, 0.8)])

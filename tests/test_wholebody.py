@@ -265,13 +265,13 @@ def test_fused_stack_step_and_compiled_context_equal_the_plain_path(tmp_path):
 
 
 @pytest.mark.parametrize("config", ["talos_bimanual", "tiago_base_and_arm", "panda_moving_obstacles"])
-def test_fused_cascade_takes_the_steps_daqp_solves_and_hands_back_the_others(config, monkeypatch):
-    """The fused cascade equals the plain cascade on the compiled context; a step daqp does not solve goes back.
+def test_fused_cascade_takes_every_step_with_its_policy(config, monkeypatch):
+    """The fused cascade equals the plain cascade on the compiled context, policy included; it hands nothing back.
 
-    Same inputs, same routines, same C solver: the same trajectory to the last
-    bit. The Panda has a sample whose level-2 QP daqp does not solve at first:
-    the plain path takes it, solves it again with LEVEL_EPS_PROX_RETRY and says
-    so in the sample's reason; the fused kernel takes every other.
+    Same inputs, same routines, same C solver, the same cascade state: the same
+    trajectory to the last bit, with the same status and reason in every
+    sample. The Panda has a sample whose level-2 QP daqp does not solve at
+    first: both paths solve it again with LEVEL_EPS_PROX_RETRY and say so.
     """
     from geoavoid.fused_stack import FusedStackStep
 
@@ -286,15 +286,12 @@ def test_fused_cascade_takes_the_steps_daqp_solves_and_hands_back_the_others(con
     assert np.abs(fast.q - plain.q).max() == 0.0
     assert list(fast.status) == list(plain.status) and list(fast.reason) == list(plain.reason)
     assert list(fast.active_pairs) == list(plain.active_pairs)
-    fused = FusedStackStep(scenario, controller)
-    scenario.stack.start(scenario.robot, scenario.q0)
-    handed_back = [k for k in range(len(fast.t)) if fused.step(fast.q[k], float(fast.t[k])) is None]
-    assert handed_back == [k for k, (status, why) in enumerate(zip(plain.status, plain.reason, strict=True))
-                           if status != "ok" or why]  # fmt: skip
+    assert list(fast.iterations) == list(plain.iterations)
+    assert fast.summary()["step_path"]["python_samples"] == 0
     if config == "panda_moving_obstacles":
-        assert len(handed_back) == 1 and plain.status[handed_back[0]] == "ok"
-        assert "the QP of level 2: infeasible" in plain.reason[handed_back[0]]
-        assert plain.reason[handed_back[0]].endswith("solved again with eps_prox = 1e-05")
+        retried = [k for k, why in enumerate(fast.reason) if why]
+        assert len(retried) == 1 and fast.status[retried[0]] == "ok"
+        assert fast.reason[retried[0]] == "the QP of level 2: infeasible (daqp exit flag -1); solved again with eps_prox = 1e-05"
 
 
 def test_compare_writes_the_task_figures_of_a_stack(tmp_path):

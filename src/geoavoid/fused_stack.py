@@ -13,9 +13,13 @@ and every task's residual, error norms and level met. Only the Pinocchio
 calls, each task's rows (:meth:`~geoavoid.tasks.Task.fill`), the obstacle
 poses and the integration stay in Python.
 
-A step the kernel does not finish as the plain path would (a QP that daqp
-does not solve, a non-finite velocity) is handed back: the plain path takes
-it and applies the controller's failure policy. Any other QP (another
+The cascade's failure policy runs in the kernel too (daqp's second attempt
+at a level QP with a larger ``eps_prox``, relaxing hard rows, skipping a level:
+the state of :mod:`geoavoid.controllers.cascade_state`, the one the plain path
+walks). A step the kernel does not finish (a cascade that fails under that
+policy, a non-finite velocity) is handed back: the plain path takes it and
+applies the rest of the controller's ``on_failure`` (least violation, gradient
+projection, stop). Any other QP (another
 solver, solver settings, a warm start) runs on :meth:`FusedStackStep.context`:
 the :class:`~geoavoid.controllers.base.ControlContext` of
 :func:`~geoavoid.simulation.evaluate` from the same compiled kinematics,
@@ -33,7 +37,7 @@ from . import daqp_c
 from ._compiled import HAVE_NUMBA, monotonic_clock, njit
 from .collision import PairDistances
 from .controllers.base import ControlContext, Controller, FusedPlan
-from .controllers.cascade import cascade_on_daqp
+from .controllers.cascade import RETRIED, cascade_on_daqp, retried_message, stage_name
 from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
 from .controllers.qp import compiled_box_and_weights, set_previous_command
@@ -42,7 +46,7 @@ from .fused import _all_finite, _distances_and_potential
 from .potential import PotentialValue
 from .robot import KinematicState
 from .scenario import Scenario
-from .solvers.daqp import LEVEL_EPS_PROX
+from .solvers.daqp import exit_message, level_settings
 from .step_paths import HANDED_BACK, capabilities
 from .tasks.stack import MET_ABS, MET_REL
 
@@ -111,20 +115,24 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
 
     ``qp_scene`` is (w (nv,), rows packed, limits (3 or 5, nv; see
     :func:`~geoavoid.controllers.rows.joint_box`) or (0, nv), dt, eps_prox
-    (level QPs, final QP)). Returns (qdot, H, sigma_min, residual,
+    (level QPs, final QP, a level QP's second attempt), the relax weight
+    (NaN: none), the levels' priorities). Returns (qdot, H, sigma_min, residual,
     linear, angular, met, code, distance rows, solve times per QP [s],
-    iterations): code 0 ok, 1 a QP that daqp did not solve.
+    iterations, relaxed, events): code 0 ok (levels may be skipped), 1 a QP
+    that daqp did not solve under the policy (the plain path's least-violation
+    and later actions go on).
     """
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
-    w, rows, limits, dt, eps_prox = qp_scene
+    w, rows, limits, dt, eps_prox, rho, priorities = qp_scene
     nv = J.shape[1]
     r = merge_repeated_rows(G, h, fill_distance_rows(rows, gap, grad, ff, G, h, active))
     lb, ub = np.empty(0), np.empty(0)
     if limits.shape[0]:
         lb, ub = np.empty(nv), np.empty(nv)
         joint_box(q_box, limits, dt, lb, ub)
-    qdot, code, times, iterations = cascade_on_daqp(J, x, level_rows, row_weight, row_hard, w, k * g, G[:r], h[:r],
-                                                    lb, ub, qp, eps_prox, clock)  # fmt: skip
+    qdot, code, times, iterations, relaxed, events = cascade_on_daqp(
+        J, x, level_rows, row_weight, row_hard, priorities, w, k * g, G[:r], h[:r], lb, ub, qp, eps_prox, rho, clock
+    )
     a, b = level_rows[0], level_rows[1]
     sigma = 0.0
     if b - a <= nv:  # as the plain path: level 1's weighted rows
@@ -136,7 +144,7 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
     residual, linear, angular, met = _task_report(J, x, error, qdot, level_rows, task_rows, row_linear)
     if code == 0 and not _all_finite(qdot):
         code = 3
-    return qdot, H, sigma, residual, linear, angular, met, code, r, times, iterations
+    return qdot, H, sigma, residual, linear, angular, met, code, r, times, iterations, relaxed, events
 
 
 class FusedStackResult(NamedTuple):
@@ -203,8 +211,12 @@ class FusedStackStep:
         """The QP's box, rows and daqp buffers, as the plain path builds them (``QPController._step_stack``)."""
         robot, nv = self.scenario.robot, self.scenario.robot.nv
         w, limits = compiled_box_and_weights(s, robot, self.controller.name)
-        self._qp_scene = (w, s.rows.packed(self.scenario.dt), limits, float(self.scenario.dt),
-                          np.array([LEVEL_EPS_PROX, np.nan]))  # fmt: skip
+        level, retry = level_settings(s.solver_settings)  # the fused plan has daqp's defaults: no settings
+        self._retry = {k: v for k, v in (retry or {}).items() if level.get(k) != v}
+        eps_prox = [level["eps_prox"], np.nan, retry["eps_prox"] if retry else np.nan]
+        rho = s.rho if "relax" in s.on_failure else np.nan
+        self._qp_scene = (w, s.rows.packed(self.scenario.dt), limits, float(self.scenario.dt), np.array(eps_prox),
+                          float(rho), np.array(self.stack.priorities, dtype=np.int64))  # fmt: skip
         self._rows = (np.zeros(n_pairs, dtype=np.bool_), np.empty((n_pairs, nv)), np.empty(n_pairs))
         self._qp: daqp_c.DenseQP | None = None  # sized on the first step (the stack's rows are known after start)
         self._clock = monotonic_clock()
@@ -272,7 +284,7 @@ class FusedStackStep:
             self._qp_scene[4][1] = self._qp.default_eps_prox  # the final QP: daqp's defaults, as on the plain path
         active, G, h = self._rows
         start = time.perf_counter()
-        qdot, H, sigma, residual, linear, angular, met, code, _, times, iterations = _cascade_kernel(
+        qdot, H, sigma, residual, linear, angular, met, code, _, times, iterations, relaxed, events = _cascade_kernel(
             P, JP, self.scene, *self._threshold, stack.J, stack.command, stack.error, stack.level_rows,
             stack.task_rows, stack.row_weight, stack.row_linear, stack.row_hard, self.plan.k, self._qp_scene,
             robot.box_coordinates(q), self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff,
@@ -284,10 +296,16 @@ class FusedStackStep:
             return None
         solve_time = float(times.sum())
         back = self._to_config_order
+        retried = [retried_message(int(p), exit_message(int(flag)), self._retry) for kind, p, flag in events
+                   if kind == RETRIED]  # fmt: skip
+        skipped = "; ".join(f"{stage_name(int(p))}: {exit_message(int(flag))}" for kind, p, flag in events
+                            if kind != RETRIED)  # fmt: skip
+        status = "relaxed" if relaxed else ("level_skipped" if skipped else "ok")
         return FusedStackResult(
             qdot, self.gap.copy(), self.centre.copy(), H, sigma, residual[back], linear[back], angular[back], met,
-            solve_time, build_time=elapsed - solve_time, iterations=int(iterations),
-            active_rows=self._active_names(active), level_solve_times=tuple(times.tolist()),
+            solve_time, status=status, build_time=elapsed - solve_time, iterations=int(iterations),
+            active_rows=self._active_names(active), fallback="relax" if relaxed else "",
+            reason="; ".join(m for m in (*retried, skipped) if m), level_solve_times=tuple(times.tolist()),
         )  # fmt: skip
 
     def _active_names(self, active: np.ndarray) -> tuple[str, ...]:

@@ -31,11 +31,13 @@ after the first solve, with no new hard rows, costs only its own level: the
 step keeps the solution of the levels above (``skipped``; the controller's
 status ``level_skipped``, with the solver's reason).
 
-Each QP is built by one compiled routine (:func:`build_stage`) in daqp's own
-layout (:class:`StageQP`: simple bounds, then two-sided rows and equalities),
-and the null-space update is another (:func:`advance`); the solver backend
-either hands the stage to daqp as it is or rewrites it as a
-``qpsolvers.Problem`` for any other solver (:func:`to_problem`).
+Both drivers below walk one compiled state (:mod:`.cascade_state`, which
+holds the policy: relax, skip, fail): :func:`solve_cascade` hands each stage to
+any back end from Python, :func:`cascade_on_daqp` to daqp's C entry point from
+compiled code. Each QP is built by one compiled routine
+(:func:`~.cascade_state.build_stage`) in daqp's own layout (:class:`StageQP`:
+simple bounds, then two-sided rows and equalities); the back end either takes
+it as it is or as a ``qpsolvers.Problem`` (:func:`to_problem`).
 """
 
 from __future__ import annotations
@@ -46,18 +48,39 @@ from typing import NamedTuple
 import numpy as np
 import qpsolvers
 
-from .._compiled import clock_seconds, njit, njit_inline
+from .._compiled import clock_seconds, njit
 from ..daqp_c import solve_in_place
 from ..solvers import SolveOutcome
+from .cascade_state import (
+    AGAIN,
+    DONE,
+    FAILED,
+    MARGIN,
+    PRIORITY_FIELD,
+    RANK_TOLERANCE,
+    REGULARIZATION,
+    RELAXED_FIELD,
+    SKIPPED,
+    accept,
+    advance,
+    build_stage,
+    new_state,
+    next_stage,
+    null_space_basis,
+    outcome,
+    stage_priority,
+    stage_qp,
+)  # fmt: skip
 from .rows import UNBOUNDED
 
-#: :math:`\epsilon` of the level QPs, relative to the largest diagonal entry of the level's cost.
-REGULARIZATION = 1e-9
-#: Slack [m/s, rad/s] added to every row and bound after the first solve: z = 0 sits on
-#: several of them at once, a degenerate vertex that active-set solvers (quadprog) refuse.
-MARGIN = 1e-10
-#: Relative singular-value tolerance of the null-space bases.
-RANK_TOLERANCE = 1e-9
+__all__ = [
+    "MARGIN", "RANK_TOLERANCE", "REGULARIZATION", "CascadeResult", "StageQP", "advance", "build_stage",
+    "cascade_on_daqp", "null_space_basis", "retried_message", "solve_cascade", "stage_name", "to_problem",
+]  # fmt: skip
+
+#: What :func:`cascade_on_daqp` records (its ``events``): a level QP solved at daqp's second attempt (with the
+#: retry's ``eps_prox``; the first attempt's exit flag), and a level skipped (the last attempt's exit flag).
+RETRIED, SKIPPED_EVENT = 1, 2
 
 
 class CascadeResult(NamedTuple):
@@ -84,81 +107,6 @@ class CascadeResult(NamedTuple):
     skipped: tuple[int, ...] = ()
 
 
-def null_space_basis(M: np.ndarray, tolerance: float = RANK_TOLERANCE) -> np.ndarray:
-    """Orthonormal basis (n, n - rank) of the null space of M (m, n) (pivoted QR, :func:`_null_space_basis`)."""
-    return _null_space_basis(np.ascontiguousarray(M, dtype=float), tolerance)
-
-
-@njit
-def _null_space_basis(M, tolerance):  # noqa: ANN001, ANN202 - compiled
-    """Householder QR of M^T with column pivoting (rank revealing): the last n - rank columns of Q.
-
-    A row of M is dependent when its pivot is below ``tolerance`` times the
-    largest (and 1). Small dense loops: LAPACK's SVD costs about 20 us per call
-    on these 12 x 18 matrices here, this about 2.
-    """  # pragma: no cover - compiled
-    m, n = M.shape
-    if m == 0:
-        return np.eye(n)
-    A = np.ascontiguousarray(M.T).copy()  # (n, m): its columns are the rows of M
-    Q = np.eye(n)
-    norms = np.empty(m)
-    for j in range(m):
-        acc = 0.0
-        for i in range(n):
-            acc += A[i, j] * A[i, j]
-        norms[j] = acc
-    rank = 0
-    top = -1.0
-    v = np.empty(n)
-    for k in range(min(m, n)):
-        p = k  # the column of largest remaining norm
-        for j in range(k + 1, m):
-            if norms[j] > norms[p]:
-                p = j
-        if p != k:
-            for i in range(n):
-                A[i, k], A[i, p] = A[i, p], A[i, k]
-            norms[k], norms[p] = norms[p], norms[k]
-        alpha = 0.0
-        for i in range(k, n):
-            alpha += A[i, k] * A[i, k]
-        alpha = np.sqrt(alpha)
-        if top < 0.0:
-            top = max(alpha, 1.0)
-        if alpha <= tolerance * top:
-            break
-        rank += 1
-        sign = 1.0 if A[k, k] >= 0.0 else -1.0
-        for i in range(n):
-            v[i] = A[i, k] if i >= k else 0.0
-        v[k] += sign * alpha
-        vv = 0.0
-        for i in range(k, n):
-            vv += v[i] * v[i]
-        if vv == 0.0:
-            continue
-        for j in range(k, m):  # A <- (I - 2 v v^T / vv) A
-            d = 0.0
-            for i in range(k, n):
-                d += v[i] * A[i, j]
-            d *= 2.0 / vv
-            for i in range(k, n):
-                A[i, j] -= d * v[i]
-        for r in range(n):  # Q <- Q (I - 2 v v^T / vv)
-            d = 0.0
-            for i in range(k, n):
-                d += Q[r, i] * v[i]
-            d *= 2.0 / vv
-            for i in range(k, n):
-                Q[r, i] -= d * v[i]
-        for j in range(k + 1, m):  # the remaining norms, below row k
-            acc = 0.0
-            for i in range(k + 1, n):
-                acc += A[i, j] * A[i, j]
-            norms[j] = acc
-    return np.ascontiguousarray(Q[:, rank:])
-
 
 class StageQP(NamedTuple):
     """One QP of the cascade in daqp's layout, in z (n variables).
@@ -178,97 +126,6 @@ class StageQP(NamedTuple):
     ms: int
 
 
-@njit_inline
-def _vanishes(row, tolerance):  # noqa: ANN001, ANN202 - compiled
-    """Whether every entry of ``row`` is within ``tolerance`` of 0 (a row the levels above fixed)."""
-    for value in row:
-        if abs(value) > tolerance:
-            return False
-    return True
-
-
-@njit
-def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, identity, regularization, margin,
-                tolerance):  # fmt: skip  # noqa: ANN001, ANN201 - compiled
-    """The QP of one stage (module docstring), in z; returns (H, f, A, bupper, blower, sense, ms).
-
-    ``A_s, b_s``: soft rows of the cost (the level's, or relaxed hard rows in
-    the final QP); ``A_e, b_e``: equalities; ``final``: the cost is
-    :math:`\\tfrac12 q^T W q + linear^T q` (W = diag(w)) plus the soft rows;
-    ``lb, ub`` of length 0: no box. After the first solve (not ``identity``)
-    the rows and bounds are relaxed to keep z = 0 feasible (plus ``margin``)
-    and rows that vanish in z are dropped.
-    """  # pragma: no cover - compiled
-    nv, r = N.shape
-    AN = A_s @ N
-    H = AN.T @ AN
-    f = AN.T @ (A_s @ x0 - b_s)
-    if final:
-        for i in range(r):
-            for j in range(r):
-                acc = 0.0
-                for v in range(nv):
-                    acc += N[v, i] * w[v] * N[v, j]
-                H[i, j] += acc
-            acc = 0.0
-            for v in range(nv):
-                acc += N[v, i] * (w[v] * x0[v] + linear[v])
-            f[i] += acc
-    else:
-        top = 1.0
-        for i in range(r):
-            top = max(top, H[i, i])
-        for i in range(r):
-            H[i, i] += regularization * top
-    has_box = len(lb) == nv
-    n_box = nv if has_box else 0
-    rows = np.empty((n_box + G.shape[0] + A_e.shape[0], r))
-    bu = np.empty(rows.shape[0])
-    bl = np.empty(rows.shape[0])
-    sense = np.zeros(rows.shape[0], dtype=np.int32)
-    m = 0
-    ms = 0
-    if has_box and identity:  # simple bounds on z = qdot
-        for v in range(nv):
-            bu[m], bl[m] = ub[v], lb[v]
-            m += 1
-        ms = nv
-    elif has_box:
-        for v in range(nv):
-            if _vanishes(N[v], tolerance):
-                continue
-            rows[m - ms] = N[v]
-            hi = ub[v] - x0[v]
-            lo = lb[v] - x0[v]
-            bu[m] = max(hi, 0.0) + margin if ub[v] < UNBOUNDED else 1e30
-            bl[m] = min(lo, 0.0) - margin if lb[v] > -UNBOUNDED else -1e30
-            m += 1
-    GN = G @ N
-    Gx = G @ x0
-    for p in range(G.shape[0]):
-        if not identity and _vanishes(GN[p], tolerance):
-            continue
-        rows[m - ms] = GN[p]
-        bu[m] = h[p] - Gx[p] if identity else max(h[p] - Gx[p], 0.0) + margin
-        bl[m] = -1e30
-        m += 1
-    EN = A_e @ N
-    Ex = A_e @ x0
-    for e in range(A_e.shape[0]):
-        rows[m - ms] = EN[e]
-        bu[m] = b_e[e] - Ex[e]
-        bl[m] = bu[m]
-        sense[m] = 5
-        m += 1
-    return H, f, np.ascontiguousarray(rows[: m - ms]), bu[:m].copy(), bl[:m].copy(), sense[:m].copy(), ms
-
-
-@njit
-def advance(x0, N, z, fixed, tolerance):  # noqa: ANN001, ANN201 - compiled
-    """:math:`x_0 + N z` and N times a basis of the null space of ``fixed`` N (the rows this stage fixed)."""
-    x = x0 + N @ z
-    return x, np.ascontiguousarray(N @ _null_space_basis(np.ascontiguousarray(fixed @ N), tolerance))
-
 
 def to_problem(stage: StageQP) -> qpsolvers.Problem:
     """The stage as a ``qpsolvers.Problem``: bounds, one-sided rows for each finite side, equalities."""
@@ -287,6 +144,29 @@ def to_problem(stage: StageQP) -> qpsolvers.Problem:
     return qpsolvers.Problem(stage.H, stage.f, G, h, A_eq, b_eq, lb, ub)
 
 
+
+
+def stage_name(priority: int) -> str:
+    """How a record names a stage: ``the QP of level <priority>``, or ``the final QP`` (priority 0)."""
+    return f"the QP of level {priority}" if priority else "the final QP"
+
+
+def retried_message(priority: int, message: str, changed: dict) -> str:
+    """How a record says that a level QP was solved at a second attempt with other ``changed`` settings."""
+    text = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in changed.items())
+    return f"{stage_name(priority)}: {message}; solved again with {text}"
+
+
+def _packed(levels, nv: int):  # noqa: ANN001, ANN202 - Sequence[geoavoid.tasks.Level]
+    """The levels as the state reads them: (J, x, level_rows, row_weight = 1, row_hard, priorities)."""
+    J = np.ascontiguousarray(np.vstack([lv.J for lv in levels])) if levels else np.zeros((0, nv))
+    x = np.ascontiguousarray(np.concatenate([lv.xdot for lv in levels])) if levels else np.zeros(0)
+    hard = np.concatenate([lv.hard for lv in levels]).astype(np.bool_) if levels else np.zeros(0, dtype=np.bool_)
+    level_rows = np.concatenate([[0], np.cumsum([len(lv.xdot) for lv in levels])]).astype(np.int64)
+    priorities = np.array([lv.priority for lv in levels], dtype=np.int64)
+    return J, x, level_rows, np.ones(len(x)), hard, priorities
+
+
 def solve_cascade(
     levels,  # noqa: ANN001 - Sequence[geoavoid.tasks.Level]
     W: np.ndarray,
@@ -298,7 +178,7 @@ def solve_cascade(
     solve: Callable[[StageQP, int], SolveOutcome],
     relax_weight: float | None = None,
 ) -> CascadeResult:
-    """Solve the cascade of the module docstring.
+    """Solve the cascade of the module docstring, each stage by ``solve`` (the Python driver of the state).
 
     Args:
         levels: The stack's levels, highest first.
@@ -323,167 +203,111 @@ def solve_cascade(
     no_box = np.zeros(0)
     lb_c = no_box if lb is None else np.ascontiguousarray(lb, dtype=float)
     ub_c = no_box if ub is None else np.ascontiguousarray(ub, dtype=float)
-    x0 = np.zeros(nv)
-    N = np.eye(nv)
-    identity = True
-    none_rows = np.zeros((0, nv))
-    pending_A: list[np.ndarray] = []
-    pending_b: list[np.ndarray] = []
+    J, x, level_rows, row_weight, row_hard, priorities = _packed(levels, nv)
+    state = new_state(nv, len(x), len(levels))
+    rho = np.nan if relax_weight is None else float(relax_weight)
     times: list[float] = []
     iterations = 0
-    relaxed = False
-    skipped: list[int] = []
     messages: list[str] = []
-    stages = []
-    for lv in levels:
-        if lv.hard.any():
-            stages.append((lv.priority, lv.J[~lv.hard], lv.xdot[~lv.hard], lv.J[lv.hard], lv.xdot[lv.hard]))
-        else:  # no hard row: no copies
-            stages.append((lv.priority, lv.J, lv.xdot, none_rows, np.zeros(0)))
-    stages.append((0, None, None, none_rows, np.zeros(0)))  # the final QP
-    for priority, A_s, b_s, A_h, b_h in stages:
-        if len(b_h):
-            pending_A.append(A_h)
-            pending_b.append(b_h)
-        if A_s is not None and not len(b_s):
-            continue  # hard rows only: they go on to the next QP
-        final = A_s is None
-        A_eq = np.ascontiguousarray(np.vstack(pending_A)) if pending_A else none_rows
-        b_eq = np.concatenate(pending_b) if pending_b else np.zeros(0)
-        A_cost = none_rows if final else np.ascontiguousarray(A_s)
-        b_cost = np.zeros(0) if final else np.ascontiguousarray(b_s)
-        for attempt in (0, 1):
-            stage = StageQP(*build_stage(A_cost, b_cost, A_eq, b_eq, final, w, linear, G, h, lb_c, ub_c, x0, N,
-                                         identity, REGULARIZATION, MARGIN, RANK_TOLERANCE))  # fmt: skip
-            outcome = solve(stage, priority)
-            times.append(outcome.solve_time)
-            if outcome.iterations >= 0 and iterations >= 0:
-                iterations += outcome.iterations
-            else:
-                iterations = -1
-            if outcome.found:
-                break
-            if attempt == 0 and relax_weight is not None and len(b_eq):
-                scale = np.sqrt(relax_weight)
-                A_cost = np.ascontiguousarray(np.vstack([A_cost, scale * A_eq]))
-                b_cost = np.concatenate([b_cost, scale * b_eq])
-                A_eq, b_eq = none_rows, np.zeros(0)
-                relaxed = True
-                continue
-            if not identity and not len(b_eq):  # z = 0 is feasible: keep the levels above, skip this one
-                break
-            return CascadeResult(None, tuple(times), iterations, priority, outcome.message, relaxed)
-        if not outcome.found:
-            skipped.append(priority)
-            messages.append(f"{'the final QP' if final else f'the QP of level {priority}'}: {outcome.message}")
-            if final:
-                break
-            z = np.zeros(N.shape[1])
-        else:
-            z = np.ascontiguousarray(outcome.x[: N.shape[1]])
-        if final:
-            x0 = x0 + N @ z
+    while next_stage(state, J, x, level_rows, row_weight, row_hard, priorities):
+        priority = stage_priority(state)
+        action = AGAIN
+        while action == AGAIN:
+            stage = StageQP(*stage_qp(state, w, linear, G, h, lb_c, ub_c))
+            result = solve(stage, priority)
+            times.append(result.solve_time)
+            iterations = iterations + result.iterations if result.iterations >= 0 and iterations >= 0 else -1
+            z = np.ascontiguousarray(result.x[: stage.H.shape[0]]) if result.found else np.zeros(0)
+            action = accept(state, result.found, z, rho)
+        if action == FAILED:
+            return CascadeResult(None, tuple(times), iterations, priority, result.message, outcome(state)[1])
+        if action == SKIPPED:
+            messages.append(f"{stage_name(priority)}: {result.message}")
+        if action == DONE:
             break
-        x0, N = advance(x0, N, z, np.ascontiguousarray(np.vstack([A_eq, A_cost])), RANK_TOLERANCE)
-        identity = False
-        pending_A.clear()
-        pending_b.clear()
-        if N.shape[1] == 0:
-            break  # nothing left to move: the later levels and the potential cannot act
-    return CascadeResult(x0, tuple(times), iterations, None, "; ".join(messages), relaxed, tuple(skipped))
+    qdot, relaxed, skipped = outcome(state)
+    return CascadeResult(qdot, tuple(times), iterations, None, "; ".join(messages), relaxed, skipped)
 
 
 @njit
-def _level_rows(J, x, row_weight, row_hard, a, b, hard):  # noqa: ANN001, ANN202 - compiled
-    """The weighted rows ``a:b`` of the stack that are hard (``hard``) or soft: (rows (k, nv), values (k,))."""
-    k = 0
-    for i in range(a, b):
-        if row_hard[i] == hard:
-            k += 1
-    A = np.empty((k, J.shape[1]))
-    v = np.empty(k)
-    k = 0
-    for i in range(a, b):
-        if row_hard[i] == hard:
-            w = row_weight[i]
-            for j in range(J.shape[1]):
-                A[k, j] = w * J[i, j]
-            v[k] = w * x[i]
-            k += 1
-    return A, v
+def _write_stage(qp, Hs, fs, As, bus, bls, senses):  # noqa: ANN001, ANN202 - compiled
+    """Copy one stage into daqp's buffers (``qp`` is :attr:`geoavoid.daqp_c.DenseQP.handle`)."""
+    H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf = qp[4], qp[5], qp[6], qp[7], qp[8], qp[9]
+    n = len(fs)
+    for i in range(n):
+        f_buf[i] = fs[i]
+        for j in range(n):
+            H_buf[i * n + j] = Hs[i, j]
+    for i in range(As.shape[0]):
+        for j in range(n):
+            A_buf[i * n + j] = As[i, j]
+    for i in range(len(bus)):
+        bu_buf[i], bl_buf[i], sense_buf[i] = bus[i], bls[i], senses[i]
 
 
 @njit
-def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, w, linear, G, h, lb, ub, qp, eps_prox, clock):  # noqa: ANN001, ANN201
-    r"""The cascade of :func:`solve_cascade`, compiled, each QP solved by daqp's C entry point.
+def _found(exitflag, x):  # noqa: ANN001, ANN202 - compiled
+    """Whether daqp solved (exit flag 1 or 2) to a finite x."""
+    return exitflag > 0 and np.all(np.isfinite(x))
 
-    The same stages in the same order, from the same routines
-    (:func:`build_stage`, :func:`advance`), on the stack's buffers: rows
-    ``level_rows[i]:level_rows[i+1]`` of J (M, nv) and x (M,) are level i,
-    scaled by ``row_weight``, ``row_hard`` marks the hard rows. ``qp`` is
-    :attr:`geoavoid.daqp_c.DenseQP.handle` (buffers of nv variables and at
-    least nv + len(h) + M constraints); ``eps_prox`` is daqp's for the level
-    QPs and for the final QP; ``clock``: :func:`~geoavoid._compiled.monotonic_clock`.
-    There is no failure policy: a QP that daqp does not solve ends the
-    cascade with status 1 (the caller hands the step to :func:`solve_cascade`).
+
+@njit
+def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linear, G, h, lb, ub, qp, eps_prox,
+                    relax_weight, clock):  # fmt: skip  # noqa: ANN001, ANN201
+    r"""The cascade of :func:`solve_cascade`, compiled, each QP solved by daqp's C entry point (the compiled driver).
+
+    The same state and policy (:mod:`.cascade_state`) on the stack's buffers:
+    rows ``level_rows[i]:level_rows[i+1]`` of J (M, nv) and x (M,) are level i
+    (priority ``priorities[i]``), scaled by ``row_weight``, ``row_hard`` marks
+    the hard rows. ``qp`` is :attr:`geoavoid.daqp_c.DenseQP.handle` (buffers of
+    nv variables and at least nv + len(h) + M constraints); ``eps_prox`` is
+    daqp's (level QPs, final QP, a level QP's second attempt; NaN: none), as
+    the daqp back end's :func:`~geoavoid.solvers.daqp.level_settings` gives
+    them; ``relax_weight`` as in :func:`solve_cascade` (NaN: none); ``clock``:
+    :func:`~geoavoid._compiled.monotonic_clock`.
 
     Returns:
-        ``(qdot (nv,), status, solve times [s] per QP solved, iterations summed)``.
+        ``(qdot (nv,), status, solve times [s] per QP attempt, iterations
+        summed, relaxed, events (k, 3))``: status 0 solved (levels may be
+        skipped), 1 a QP failed (the caller's ``on_failure`` goes on); each
+        event is (``RETRIED`` or ``SKIPPED_EVENT``, priority, daqp's exit flag).
     """  # pragma: no cover - compiled
     nv = J.shape[1]
-    x0 = np.zeros(nv)
-    N = np.eye(nv)
-    identity = True
     n_levels = len(level_rows) - 1
-    times = np.empty(n_levels + 1)
+    state = new_state(nv, len(x), n_levels)
+    times = np.empty(2 * (n_levels + 1))
+    events = np.zeros((2 * (n_levels + 1), 3), dtype=np.int64)
     solved = 0
+    n_events = 0
     iterations = 0
-    A_eq = np.zeros((0, nv))
-    b_eq = np.zeros(0)
-    H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf, x_buf = qp[4], qp[5], qp[6], qp[7], qp[8], qp[9], qp[10]
-    for level in range(n_levels + 1):
-        final = level == n_levels
-        if final:
-            A_cost, b_cost = np.zeros((0, nv)), np.zeros(0)
-        else:
-            a, b = level_rows[level], level_rows[level + 1]
-            A_hard, b_hard = _level_rows(J, x, row_weight, row_hard, a, b, True)
-            if len(b_hard):
-                A_eq = np.vstack((A_eq, A_hard))
-                b_eq = np.concatenate((b_eq, b_hard))
-            A_cost, b_cost = _level_rows(J, x, row_weight, row_hard, a, b, False)
-            if not len(b_cost):
-                continue  # hard rows only: they go on to the next QP
-        Hs, fs, As, bus, bls, senses, ms = build_stage(
-            A_cost, b_cost, A_eq, b_eq, final, w, linear, G, h, lb, ub, x0, N, identity, REGULARIZATION, MARGIN,
-            RANK_TOLERANCE,
-        )  # fmt: skip
-        n = N.shape[1]
-        m = len(bus)
-        for i in range(n):
-            f_buf[i] = fs[i]
-            for j in range(n):
-                H_buf[i * n + j] = Hs[i, j]
-        for i in range(m - ms):
-            for j in range(n):
-                A_buf[i * n + j] = As[i, j]
-        for i in range(m):
-            bu_buf[i], bl_buf[i], sense_buf[i] = bus[i], bls[i], senses[i]
-        start = clock_seconds(clock)
-        exitflag, it = solve_in_place(qp, n, m, ms, eps_prox[0] if not final else eps_prox[1])
-        times[solved] = clock_seconds(clock) - start
-        solved += 1
-        iterations += it
-        z = x_buf[:n].copy()
-        if exitflag <= 0 or not np.all(np.isfinite(z)):
-            return x0, 1, times[:solved], iterations
-        if final:
-            x0 = x0 + N @ z
+    x_buf = qp[10]
+    while next_stage(state, J, x, level_rows, row_weight, row_hard, priorities):
+        priority = state[0][PRIORITY_FIELD]
+        action = AGAIN
+        while action == AGAIN:
+            Hs, fs, As, bus, bls, senses, ms = stage_qp(state, w, linear, G, h, lb, ub)
+            n, m = len(fs), len(bus)
+            _write_stage(qp, Hs, fs, As, bus, bls, senses)
+            start = clock_seconds(clock)
+            exitflag, it = solve_in_place(qp, n, m, ms, eps_prox[0] if priority else eps_prox[1])
+            iterations += it
+            if priority and not _found(exitflag, x_buf[:n]) and eps_prox[2] == eps_prox[2]:
+                first = exitflag
+                _write_stage(qp, Hs, fs, As, bus, bls, senses)  # daqp may have changed its buffers
+                exitflag, it = solve_in_place(qp, n, m, ms, eps_prox[2])
+                iterations += it
+                if _found(exitflag, x_buf[:n]):
+                    events[n_events, 0], events[n_events, 1], events[n_events, 2] = RETRIED, priority, first
+                    n_events += 1
+            times[solved] = clock_seconds(clock) - start
+            solved += 1
+            found = _found(exitflag, x_buf[:n])
+            action = accept(state, found, x_buf[:n].copy() if found else np.zeros(0), relax_weight)
+        if action == FAILED:
+            return state[1].copy(), 1, times[:solved], iterations, state[0][RELAXED_FIELD] == 1, events[:n_events]
+        if action == SKIPPED:
+            events[n_events, 0], events[n_events, 1], events[n_events, 2] = SKIPPED_EVENT, priority, exitflag
+            n_events += 1
+        if action == DONE:
             break
-        x0, N = advance(x0, N, z, np.ascontiguousarray(np.vstack((A_eq, A_cost))), RANK_TOLERANCE)
-        identity = False
-        A_eq = np.zeros((0, nv))
-        b_eq = np.zeros(0)
-        if N.shape[1] == 0:
-            break  # nothing left to move: the later levels and the potential cannot act
-    return x0, 0, times[:solved], iterations
+    return state[1].copy(), 0, times[:solved], iterations, state[0][RELAXED_FIELD] == 1, events[:n_events]

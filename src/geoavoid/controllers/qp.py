@@ -49,7 +49,7 @@ import qpsolvers
 from ..exceptions import ModelError, NoSolutionFound
 from ..solvers import REGISTRY, SolveOutcome, backend, check_solver, solve
 from .base import ControlContext, Controller, FusedPlan, StepResult
-from .cascade import StageQP, solve_cascade, to_problem
+from .cascade import StageQP, retried_message, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
 from .rows import UNBOUNDED, DistanceRows, acceleration_box, fill_distance_rows, merge_rows_into, velocity_box
@@ -413,9 +413,8 @@ class QPController(Controller):
                 return outcome
             second = solve_stage(stage, retry)
             if second.found:  # said in the record: the first attempt's reason, and the second's setting
-                changed = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
-                                    for k, v in retry.items() if level_settings.get(k) != v)  # fmt: skip
-                retried.append(f"the QP of level {priority}: {outcome.message}; solved again with {changed}")
+                changed = {k: v for k, v in retry.items() if level_settings.get(k) != v}
+                retried.append(retried_message(priority, outcome.message, changed))
             it = outcome.iterations + second.iterations if min(outcome.iterations, second.iterations) >= 0 else -1
             return replace(second, solve_time=outcome.solve_time + second.solve_time, iterations=it)
 

@@ -36,6 +36,11 @@ _DAQP_EXIT = {
 }
 
 
+def exit_message(exitflag: int) -> str:
+    """What a record says of a QP daqp did not solve: the exit flag's meaning and the flag (1 or 2: a non-finite x)."""
+    return f"{_DAQP_EXIT.get(exitflag, 'failed')} (daqp exit flag {exitflag})"
+
+
 def _solve_daqp_native(
     problem: qpsolvers.Problem, settings: dict[str, Any], initvals: np.ndarray | None
 ) -> SolveOutcome:
@@ -88,7 +93,7 @@ def solve_daqp_layout(
         x if found else None,
         elapsed,
         iterations,
-        "solved" if found else f"{_DAQP_EXIT.get(exitflag, 'failed')} (daqp exit flag {exitflag})",
+        "solved" if found else exit_message(exitflag),
     )
 
 
