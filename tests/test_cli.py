@@ -207,7 +207,8 @@ def test_figures_group_pairs_by_obstacle_and_need_no_obstacle(tmp_path, recwarn)
     path.write_text(yaml.safe_dump(config))
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out)]) == 0
-    assert (out / "distances.png").is_file() and (out / "scene.png").is_file()
+    assert_drawn(out / "distances.png")
+    assert_drawn(out / "scene.png")
     assert not (out / "fig5.png").exists()
     assert not [w for w in recwarn.list if issubclass(w.category, UserWarning)], [str(w.message) for w in recwarn.list]
 

@@ -31,14 +31,15 @@ def base():
     return load_scenario(CONFIGS / "paper_simulation.yaml")
 
 
-def _finite(result):
+def _finite(result, scenario):
+    """Every recorded value finite; every sample of ``scenario`` there, once, on the grid t_k = k dt."""
     for name in ("q", "qdot", "gap", "centre", "H", "ee_position_error", "ee_orientation_error", "sigma_min", "slack_norm"):
         assert np.all(np.isfinite(getattr(result, name))), name
     summary = result.summary()
-    # Every sample on the grid t_k = k dt, none missing (a run cut short or a skipped sample fails here), and
-    # every sample counted once in the statuses.
-    np.testing.assert_allclose(result.t, np.arange(summary["samples"]) * result.dt, atol=1e-12)
-    assert not result.stopped and sum(summary["status_counts"].values()) == len(result.status)
+    # The expected count comes from the scenario, not from the result: a run cut short or a sample skipped fails.
+    n = scenario.n_steps + 1
+    assert not result.stopped and summary["samples"] == n and sum(summary["status_counts"].values()) == n
+    np.testing.assert_allclose(result.t, np.arange(n) * scenario.dt, atol=1e-12)
     return summary
 
 
@@ -62,12 +63,12 @@ def test_start_in_penetration_pushes_out(base, tmp_path, capsys):
     scenario = _with_obstacles(base, [Sphere("sphere", ends[0] + [0.0, 0.0, 0.05], 0.1)])
     assert scenario.pairs.evaluate(scenario.robot.kinematics(scenario.q0)).gap.min() < 0
     gp = simulate(scenario, GradientProjection("gp", 1.0))
-    summary = _finite(gp)
+    summary = _finite(gp, scenario)
     pair = summary["pairs"]["upper_arm-sphere"]
     assert pair["penetrates"] and pair["first_penetration_t"] == 0.0
     assert pair["gap_m"]["final"] > pair["gap_m"]["initial"] + 0.05
     qp = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.01, 0.1))))
-    summary = _finite(qp)
+    summary = _finite(qp, scenario)
     assert sum(summary["status_counts"].values()) == scenario.n_steps + 1  # 2 s / 5 ms + 1: every sample ran
     assert qp.gap[-1].min() > qp.gap[0].min()
     # the CLI says it in one line
@@ -89,8 +90,9 @@ def test_start_outside_the_joint_limits_returns_at_top_speed(base):
     try:
         robot.q_max[2] = 2.5
         robot.qdot_max[:] = 1.0
-        result = simulate(replace(base, duration=1.0), QPController("qp", QPSettings(solver="daqp", k=1.0)))
-        _finite(result)
+        scenario = replace(base, duration=1.0)
+        result = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
+        _finite(result, scenario)
         over = result.q[:, 2] - 2.5
         first_inside = np.flatnonzero(over <= 1e-9)[0]
         assert np.allclose(result.qdot[: first_inside - 1, 2], -1.0, atol=1e-6)  # back at top speed
@@ -109,7 +111,7 @@ def test_stretched_arm_singularity(base):
     plain = simulate(scenario, MinimumNorm("mn"))
     damped = simulate(scenario, MinimumNorm("mn", ADAPTIVE))
     for result in (plain, damped):
-        _finite(result)
+        _finite(result, scenario)
         assert result.sigma_min[0] < 1e-12  # recorded
     assert damped.qdot_norm.max() < 1.0
     assert plain.qdot_norm.max() > 10 * damped.qdot_norm.max()
@@ -123,8 +125,9 @@ def test_wrist_alignment_loses_the_redundancy_not_the_rank(base):
     q0[5] = 0.0
     kin = base.robot.kinematics(q0)
     np.testing.assert_allclose(kin.J[:, 4], kin.J[:, 6], atol=1e-12)
-    result = simulate(replace(base, q0=q0, duration=0.05), MinimumNorm("mn"))
-    _finite(result)
+    scenario = replace(base, q0=q0, duration=0.05)
+    result = simulate(scenario, MinimumNorm("mn"))
+    _finite(result, scenario)
     np.testing.assert_allclose(result.qdot[0, 4], result.qdot[0, 6], atol=1e-12)
     assert result.sigma_min[0] > 0.05
 
@@ -136,7 +139,7 @@ def test_task_that_cannot_be_met(base):
     task = replace(base.task, velocity=np.array([0.5, 0, 0, 0, 0, 0]))
     scenario = replace(base, task=task)
     damped = simulate(scenario, MinimumNorm("mn", ADAPTIVE))
-    _finite(damped)
+    _finite(damped, scenario)
     assert damped.ee_position_error.max() > 0.1 and damped.qdot_norm.max() < 10
     robot = base.robot
     v_max = robot.qdot_max.copy()
@@ -145,7 +148,7 @@ def test_task_that_cannot_be_met(base):
         qp = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
     finally:
         robot.qdot_max[:] = v_max
-    summary = _finite(qp)
+    summary = _finite(qp, scenario)
     assert summary["status_counts"].get("relaxed", 0) > 0
     assert np.all(np.abs(qp.qdot) <= 2.0 + 1e-9)
 
@@ -155,7 +158,7 @@ def test_obstacle_that_swallows_a_whole_link(base):
     scenario = _with_obstacles(base, [Sphere("room", [0.0, 0.0, 0.0], 1.0)])
     for controller in (MinimumNorm("mn"), GradientProjection("gp", 1.0)):
         result = simulate(scenario, controller)
-        summary = _finite(result)
+        summary = _finite(result, scenario)
         assert np.all(result.gap < 0)
         assert all(p["penetrates"] and p["first_penetration_t"] == 0.0 for p in summary["pairs"].values())
 
@@ -169,7 +172,7 @@ def test_zero_length_link(base):
     np.testing.assert_allclose(kin.segment_start[2], kin.segment_end[2], atol=1e-15)
     scenario = _with_obstacles(base, base.obstacles, robot=wrist_robot)
     result = simulate(scenario, GradientProjection("gp", 1.0))
-    _finite(result)
+    _finite(result, scenario)
     centre = base.obstacles[0].center
     expected = np.linalg.norm(centre - kin.segment_start[2]) - 0.1 - 0.03
     assert result.gap[0, 2] == pytest.approx(expected, abs=1e-12)
@@ -189,9 +192,9 @@ def test_two_obstacles_pinching_one_link(base):
     gaps0 = scenario.pairs.evaluate(scenario.robot.kinematics(base.q0)).gap
     np.testing.assert_allclose(gaps0[2:], 0.015, atol=1e-9)
     gp = simulate(scenario, GradientProjection("gp", 1.0))
-    _finite(gp)
+    _finite(gp, scenario)
     qp = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.005, 0.05))))
-    summary = _finite(qp)
+    summary = _finite(qp, scenario)
     ok = qp.status == "ok"
     assert np.all(qp.gap[ok] > 0.005 - 2e-4)
     assert summary["status_counts"].get("ok", 0) + summary["status_counts"].get("relaxed", 0) + summary["status_counts"].get("fallback", 0) == scenario.n_steps + 1
@@ -211,7 +214,7 @@ def test_segment_parallel_to_a_cylinder_axis(base):
     gap0 = scenario.pairs.evaluate(scenario.robot.kinematics(base.q0)).gap[1]
     assert gap0 == pytest.approx(0.02, abs=1e-9)
     result = simulate(scenario, GradientProjection("gp", 1.0))
-    _finite(result)
+    _finite(result, scenario)
     assert result.gap[:, 1].min() > 0 and result.gap[-1, 1] > gap0
 
 
@@ -222,7 +225,7 @@ def test_sphere_centre_on_a_link_axis(base):
     starts, ends = _start_points(base)
     scenario = _with_obstacles(base, [Sphere("ball", 0.5 * (starts[1] + ends[1]), 0.05)])
     result = simulate(scenario, GradientProjection("gp", 1.0))
-    _finite(result)
+    _finite(result, scenario)
     assert result.gap[0, 1] == pytest.approx(-0.09, abs=1e-12)
     assert result.gap[-1, 1] > result.gap[0, 1]
 
@@ -247,14 +250,14 @@ def test_infeasible_qp_with_hard_rows(base):
         robot.qdot_max[:] = 0.05
         settings = QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.05, 0.2))
         result = simulate(scenario, QPController("qp", settings))
-        summary = _finite(result)
+        summary = _finite(result, scenario)
         assert summary["fallback_counts"].get("least_violation", 0) > 0
         assert "gradient_projection" not in summary["fallback_counts"]
         assert summary["status_counts"].get("least_violation", 0) == summary["fallback_counts"]["least_violation"]
         assert summary["row_violations"]["samples"] == summary["fallback_counts"]["least_violation"]
         assert np.abs(result.qdot).max() <= 0.05 + 1e-12
         old = simulate(scenario, QPController("qp", replace(settings, on_failure=("relax", "gradient_projection"))))
-        summary = _finite(old)
+        summary = _finite(old, scenario)
         assert summary["fallback_counts"].get("gradient_projection", 0) > 0
         assert summary["status_counts"].get("fallback", 0) == summary["fallback_counts"]["gradient_projection"]
         assert np.abs(old.qdot).max() <= 0.05 + 1e-12
@@ -275,7 +278,7 @@ def test_solver_that_raises(base, monkeypatch):
     monkeypatch.setattr(solvers_module.qpsolvers, "solve_problem", boom)
     scenario = replace(base, duration=0.05)
     result = simulate(scenario, QPController("qp", QPSettings(solver="quadprog", k=1.0)))
-    summary = _finite(result)
+    summary = _finite(result, scenario)
     assert summary["status_counts"] == {"fallback": 11}
     np.testing.assert_allclose(result.qdot, simulate(scenario, GradientProjection("gp", 1.0)).qdot, atol=1e-12)
     stopped = simulate(scenario, QPController("qp", QPSettings(solver="quadprog", k=1.0, on_failure=("stop",))))
@@ -294,7 +297,7 @@ def test_overflowing_gain_holds_still_and_says_so(base, fast, caplog):
     """A potential gain so large that the command overflows: never integrated, recorded as 'nonfinite'."""
     scenario = replace(base, duration=0.02, potential=replace(base.potential, kp=1e308))
     result = simulate(scenario, GradientProjection("gp", 1.0), fast=fast)
-    summary = _finite(result)
+    summary = _finite(result, scenario)
     assert summary["status_counts"] == {"nonfinite": 5}
     assert np.all(result.q == scenario.q0) and np.all(result.qdot == 0.0)
     assert "non-finite joint velocity; holding still" in caplog.text

@@ -305,15 +305,20 @@ def test_compare_writes_the_task_figures_of_a_stack(tmp_path):
     path = _write(tmp_path, comparison, "compare.yaml")
     assert main(["compare", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
     assert_drawn(tmp_path / "out" / "tasks_talos_bimanual.png")  # the config's name
-    assert (tmp_path / "out" / "distances_talos_bimanual.png").is_file()
-    # A stack's rows say in how many samples each level was met; the report shows that, not one task's error.
+    assert_drawn(tmp_path / "out" / "distances_talos_bimanual.png")
+    # A stack's rows say in how many samples each level was met (the runs' own level_met, counted here); the
+    # report shows that, not one task's error.
     import csv
 
     with open(tmp_path / "out" / "results.csv", newline="") as f:
         rows = list(csv.DictReader(f))
+    assert len(rows) == len(comparison["controllers"])
+    scenario = build_scenario(load_config(tmp_path / "talos.yaml"), tmp_path / "talos.yaml")
+    by_name = {c.name: c for c in build_controllers(load_config(tmp_path / "talos.yaml"), tmp_path / "talos.yaml",
+                                                    scenario.robot.nv)}  # fmt: skip
     for row in rows:
-        counts = [int(k) for k in row["levels_met"].split()]
-        assert len(counts) == 2 and all(0 <= k <= int(row["samples"]) for k in counts), row
+        run = simulate(scenario, by_name[row["controller"]])
+        assert [int(k) for k in row["levels_met"].split()] == run.level_met.sum(axis=0).tolist(), row
     report = (tmp_path / "out" / "report.md").read_text()
     assert "levels met (samples, level 1 first)" in report and "max ee err" not in report
 
