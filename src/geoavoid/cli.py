@@ -400,10 +400,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_interrupt(signum: int, frame: Any) -> None:
+    """SIGINT: note it, then interrupt as Python does (a library may turn the KeyboardInterrupt into its own error)."""
+    _INTERRUPTED.append(signum)
+    raise KeyboardInterrupt
+
+
+_INTERRUPTED: list[int] = []
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``geoavoid`` command."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    _INTERRUPTED.clear()
+    import signal
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, _on_interrupt) if main_thread else None
+    try:
+        return _command(args)
+    except Exception:
+        # An interrupt that a library raised again as its own error (pydantic-core building a schema during the
+        # imports turns it into a SchemaError): still one line and 130.
+        if _INTERRUPTED:
+            print("interrupted: files already written are complete; run the same command again to resume",
+                  file=sys.stderr)  # fmt: skip
+            return 130
+        raise
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _command(args: argparse.Namespace) -> int:
+    """The command of ``args``, its errors as one line and an exit status."""
     try:
         out = getattr(args, "out", None)
         if out is not None and args.command != "acm" and _is_file(Path(out)):
