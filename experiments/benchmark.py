@@ -629,11 +629,23 @@ def wholebody_ratios(out: dict) -> dict:
         ratios["wholebody_gp_over_calls_only_floor"] = (
             wb["modes"]["gradient_projection"]["median_us"] / wb["floor_calls_only"]["median_us"]
         )
+    every = out.get("every_self_pair")
+    if every:
+        ratios["talos_all_self_pairs_over_17_gp"] = every["ratio"]["gradient_projection"]
+        ratios["talos_all_self_pairs_over_17_qp"] = every["ratio"]["qp_cascade"]
     scaling = out.get("self_collision_scaling")
     if scaling:
         ratios["self_pairs_50_over_1_gp"] = scaling["ratio_50_over_1"]["gradient_projection"]
         ratios["self_pairs_50_over_1_qp"] = scaling["ratio_50_over_1"]["qp_rows_daqp"]
     return ratios
+
+
+def _every_self_pair(steps: int) -> dict:
+    """The shipped Talos config against every non-adjacent self pair of 17 capsules (:func:`wholebody.every_self_pair`)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        return wholebody.every_self_pair(ROOT, Path(tmp), steps)
 
 
 def run_wholebody(quick: bool) -> dict:
@@ -642,6 +654,7 @@ def run_wholebody(quick: bool) -> dict:
     out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": 200, "quick": quick}
     out["wholebody"] = wholebody.run(ROOT, steps, 200)
     out["self_collision_scaling"] = wholebody.self_collision_scaling(ROOT, steps)
+    out["every_self_pair"] = _every_self_pair(steps)
     out["ratios"] = wholebody_ratios(out)
     return out
 
@@ -734,6 +747,7 @@ def run(quick: bool, quiet: bool = False) -> dict:
     try:
         out["wholebody"] = wholebody.run(ROOT, steps, warmup)
         out["self_collision_scaling"] = wholebody.self_collision_scaling(ROOT, steps)
+        out["every_self_pair"] = _every_self_pair(steps)
     except ModelError:  # the robots extra is optional
         out["wholebody"] = None
     phase("done")
@@ -815,6 +829,20 @@ def wholebody_markdown(r: dict) -> list[str]:
         for n in ("1", "50"):
             lines.append(f"| {n} | {sc['gradient_projection'][n]['median_us']:.1f} | "
                          f"{sc['qp_rows_daqp'][n]['median_us']:.1f} |")  # fmt: skip
+        lines.append("")
+    every = r.get("every_self_pair")
+    if every:
+        lines += ["## Every self pair: configs/talos_bimanual.yaml against itself with every pair", "",
+                  f"The config as shipped (8 capsules, {every['shipped']['self_pairs']} self pairs after talos.srdf) "
+                  f"and with nine more capsules (shoulders, pelvis, wrists, thighs, shins) and every non-adjacent "
+                  f"pair of its {every['every']['links']} capsules clear at the start ({every['every']['self_pairs']} "
+                  f"of {every['non_adjacent_pairs']}, no SRDF); each step as `simulate` takes it (fused, every step "
+                  "compiled), rounds interleaved.", "",
+                  "| config | self pairs | gradient projection median | QP cascade median |", "|---|---:|---:|---:|"]  # fmt: skip
+        for case in ("shipped", "every"):
+            e = every[case]
+            lines.append(f"| {case} | {e['self_pairs']} | {e['gradient_projection']['median_us']:.1f} | "
+                         f"{e['qp_cascade']['median_us']:.1f} |")  # fmt: skip
         lines.append("")
     return lines
 

@@ -26,19 +26,25 @@ Used by ``experiments/benchmark.py`` (``--only wholebody`` runs this part alone)
   cylinder) in one ``SelfCollisionBarrier``, and the joint velocity limits.
 * self-collision scaling: the fused step (one end-effector task) on Talos with
   one self pair against 50.
+* every self pair: ``configs/talos_bimanual.yaml`` as shipped (17 self pairs
+  after its SRDF) against the same config with nine more capsules (shoulders,
+  pelvis, wrists, thighs, shins) and every non-adjacent pair of its 17
+  capsules that is clear at the start, no SRDF: gradient projection and the
+  QP cascade, interleaved.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
 
-from geoavoid import GradientProjection, QPController, QPSettings, evaluate
+from geoavoid import GradientProjection, QPController, QPSettings, evaluate, simulate
 from geoavoid.collision import self_collision_pairs
-from geoavoid.config import build_controllers, build_scenario, load_config
+from geoavoid.config import build_controllers, build_scenario, load_config, read_yaml
 from geoavoid.controllers.rows import DistanceRows
 from geoavoid.fused import FusedStep
 from geoavoid.fused_stack import FusedStackStep
@@ -278,6 +284,64 @@ def self_collision_scaling(root, steps: int, rounds: int = 8) -> dict | None:
         out.setdefault(m, {})[str(n)] = _stats(times)
     out["ratio_50_over_1"] = {m: out[m]["50"]["median_us"] / out[m]["1"]["median_us"]
                               for m in ("gradient_projection", "qp_rows_daqp")}  # fmt: skip
+    return out
+
+
+#: The capsules the every-pair case adds to the Talos config's eight (legs locked, so theirs move with the base).
+EXTRA_CAPSULES = [
+    {"name": "left_shoulder", "start": "arm_left_1_joint", "end": "arm_left_2_joint", "radius": 0.07},
+    {"name": "right_shoulder", "start": "arm_right_1_joint", "end": "arm_right_2_joint", "radius": 0.07},
+    {"name": "pelvis", "start": {"frame": "base_link", "offset": [0, 0.08, 0]},
+     "end": {"frame": "base_link", "offset": [0, -0.08, 0]}, "radius": 0.12},
+    {"name": "left_wrist", "start": "arm_left_6_joint", "end": "arm_left_7_joint", "radius": 0.04},
+    {"name": "right_wrist", "start": "arm_right_6_joint", "end": "arm_right_7_joint", "radius": 0.04},
+    {"name": "left_thigh", "start": "leg_left_3_joint", "end": "leg_left_4_joint", "radius": 0.08},
+    {"name": "left_shin", "start": "leg_left_4_joint", "end": "leg_left_5_joint", "radius": 0.07},
+    {"name": "right_thigh", "start": "leg_right_3_joint", "end": "leg_right_4_joint", "radius": 0.08},
+    {"name": "right_shin", "start": "leg_right_4_joint", "end": "leg_right_5_joint", "radius": 0.07},
+]  # fmt: skip
+
+
+def every_self_pair(root, tmp, steps: int, rounds: int = 8) -> dict:
+    """The shipped Talos config against itself with every non-adjacent self pair of 17 capsules clear at the start.
+
+    ``tmp`` is a folder for the modified config. Returns the pair counts, the
+    step times of gradient projection and the QP cascade (fused, as
+    ``simulate`` takes them) in both, and their ratios (every pair over shipped).
+    """
+    path = root / "configs" / "talos_bimanual.yaml"
+    data = json.loads(json.dumps(read_yaml(path)))  # plain dicts and lists
+    data["robot"].pop("srdf")
+    data["robot"]["links"] = list(data["robot"]["links"]) + EXTRA_CAPSULES
+    data["robot"]["self_collision"] = {"pairs": "auto", "exclude_adjacent": True}
+    every = tmp / "talos_every_self_pair.yaml"
+    every.write_text(json.dumps(data))  # JSON is YAML
+    probe = build_scenario(load_config(every), every)
+    gap = probe.pairs.evaluate(probe.robot.kinematics(probe.q0)).gap[-len(probe.self_pairs):]
+    data["robot"]["self_collision"] = {"pairs": [list(p) for p, g in zip(probe.self_pairs, gap, strict=True) if g > 0.02]}
+    every.write_text(json.dumps(data))
+    scenario = build_scenario(load_config(every), every)
+    for controller in build_controllers(load_config(every), every, scenario.robot.nv):  # every step compiled
+        run = simulate(replace(scenario, duration=1.0), controller)
+        if run.summary()["step_path"]["python_samples"]:
+            raise RuntimeError(f"{controller.name}: steps on the Python path: {run.summary()['step_path']}")
+    cases = {"shipped": talos(root), "every": (build_scenario(load_config(every), every), None)}
+    cases["every"] = (cases["every"][0], build_controllers(load_config(every), every, cases["every"][0].robot.nv))
+    modes = ("gradient_projection", "qp_cascade")
+    states = {(c, m): {"q": cases[c][0].q0.copy(), "k": 0} for c in cases for m in modes}
+    controllers = {(c, m): next(x for x in cases[c][1] if x.name == m) for c in cases for m in modes}
+    times: dict = {key: [] for key in states}
+    per_round = max(steps // rounds, 1)
+    for key in states:
+        _steps(cases[key[0]][0], controllers[key], 100, states[key])  # compiled and warm
+    for _ in range(rounds):
+        for key in states:
+            times[key] += _steps(cases[key[0]][0], controllers[key], per_round, states[key])[0]
+    out: dict = {"non_adjacent_pairs": len(probe.self_pairs)}
+    out.update({c: {"self_pairs": len(cases[c][0].self_pairs), "pairs": cases[c][0].pairs.n_pairs,
+                     "links": len(cases[c][0].robot.links),
+                     **{m: _stats(times[(c, m)]) for m in modes}} for c in cases})  # fmt: skip
+    out["ratio"] = {m: out["every"][m]["median_us"] / out["shipped"][m]["median_us"] for m in modes}
     return out
 
 

@@ -172,17 +172,17 @@ def test_bad_comparison_config(tmp_path, capsys):
 
 def test_compare_times_every_solver_on_the_same_path(small_config, tmp_path, monkeypatch):
     """The comparison never takes the fused path (its direct C call would favour daqp by its binding)."""
-    import geoavoid.simulation as simulation_module
+    import geoavoid.engine as engine_module
 
     fused = []
-    real = simulation_module.FusedStep
+    real = engine_module.FusedStep
 
     class Spy(real):  # type: ignore[misc, valid-type]
         def __init__(self, *args, **kwargs):
             fused.append(args[1].name)
             super().__init__(*args, **kwargs)
 
-    monkeypatch.setattr(simulation_module, "FusedStep", Spy)
+    monkeypatch.setattr(engine_module, "FusedStep", Spy)
     assert main(["compare", str(small_config), "--out", str(tmp_path / "out")]) == 0
     assert fused == []
 

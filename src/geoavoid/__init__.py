@@ -27,8 +27,6 @@ _LAZY = {
     "Damping": ".controllers.linalg",
     "DistanceRows": ".controllers.qp",
     "EndEffectorVelocityTask": ".task",
-    "FusedResult": ".fused",
-    "FusedStackResult": ".fused_stack",
     "FusedStackStep": ".fused_stack",
     "FusedStep": ".fused",
     "GeoavoidError": ".exceptions",
@@ -49,6 +47,8 @@ _LAZY = {
     "Scenario": ".scenario",
     "SolverError": ".exceptions",
     "Sphere": ".geometry",
+    "Step": ".engine",
+    "StepRecord": ".record",
     "StepResult": ".controllers.base",
     "build_controllers": ".config",
     "capabilities": ".step_paths",
@@ -68,12 +68,14 @@ if TYPE_CHECKING:  # the names as type checkers and editors see them
     from .controllers.linalg import Damping
     from .controllers.minimum_norm import MinimumNorm
     from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
+    from .engine import Step
     from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
-    from .fused import FusedResult, FusedStep
-    from .fused_stack import FusedStackResult, FusedStackStep
+    from .fused import FusedStep
+    from .fused_stack import FusedStackStep
     from .geometry import Box, Capsule, Cylinder, Mesh, Plane, Points, Proximity, Sphere
     from .output import write_run
     from .potential import QuadraticPotential
+    from .record import StepRecord
     from .robot import DHRow, KinematicState, LinkSpec, Robot
     from .scenario import Scenario
     from .simulation import evaluate, simulate
@@ -107,8 +109,6 @@ __all__ = [
     "Damping",
     "DistanceRows",
     "EndEffectorVelocityTask",
-    "FusedResult",
-    "FusedStackResult",
     "FusedStackStep",
     "FusedStep",
     "GeoavoidError",
@@ -129,6 +129,8 @@ __all__ = [
     "Scenario",
     "SolverError",
     "Sphere",
+    "Step",
+    "StepRecord",
     "StepResult",
     "__version__",
     "build_controllers",

@@ -23,7 +23,6 @@ documented there.
 from __future__ import annotations
 
 import time
-from typing import NamedTuple
 
 import numpy as np
 
@@ -35,6 +34,7 @@ from .controllers.linalg import damped_solve, sigma_min_of
 from .controllers.qp import compiled_box_and_weights, set_previous_command
 from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
 from .potential import potential_sum
+from .record import StepRecord
 from .scenario import Scenario
 from .step_paths import HANDED_BACK, capabilities
 
@@ -113,33 +113,6 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     return H, sigma_min_of(J), ms + r + J.shape[0], ms, r
 
 
-class FusedResult(NamedTuple):
-    """What one fused step measured and commanded (as the plain path records it).
-
-    ``qdot`` is always finite (a step that would not be is handed back).
-    ``error`` is None in open loop (no feedback): the command does not need it,
-    so the record computes it afterwards from ``ee_position`` and ``ee_rotation``.
-    """
-
-    qdot: np.ndarray
-    gap: np.ndarray
-    centre: np.ndarray
-    H: float
-    error: np.ndarray | None
-    ee_position: np.ndarray
-    ee_rotation: np.ndarray
-    sigma_min: float
-    status: str
-    build_time: float
-    solve_time: float
-    iterations: int
-    active_rows: tuple[str, ...]
-    slack_norm: float = 0.0  # the fused QP has a hard task
-    fallback: str = ""  # a step that needs a fallback is handed back
-    reason: str = ""
-    violated_rows: tuple[tuple[str, float], ...] = ()  # a solved QP meets every row
-
-
 class FusedStep:
     """One closed-loop step of an eligible (scenario, controller), fused.
 
@@ -205,8 +178,12 @@ class FusedStep:
             self._row_names: dict[bytes, tuple[str, ...]] = {}
 
     def step(self, q: np.ndarray, t: float, xdot: np.ndarray | None = None,
-             qdot_previous: np.ndarray | None = None) -> FusedResult | None:  # fmt: skip
-        """The step at ``q``, time ``t`` [s]; None when the plain path must take it.
+             qdot_previous: np.ndarray | None = None) -> StepRecord | None:  # fmt: skip
+        """The step's :class:`~geoavoid.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.
+
+        Its ``error`` is None in open loop (no feedback): the command does not
+        need it, so the record computes it afterwards from ``ee_position`` and
+        ``ee_rotation``.
 
         Args:
             q: Configuration [rad].
@@ -246,11 +223,10 @@ class FusedStep:
             self.handed_back = HANDED_BACK[int(code)]
             return None
         solve_time = time.perf_counter() - start
-        return FusedResult(
-            qdot, self.gap.copy(), self.centre.copy(), H, error, p_ee, R_ee, sigma_min, "ok", 0.0, solve_time, -1, ()
-        )
+        return StepRecord(qdot, self.gap.copy(), self.centre.copy(), H, sigma_min, solve_time=solve_time, error=error,
+                          ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
 
-    def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee) -> FusedResult | None:
+    def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee) -> StepRecord | None:
         """The QP of :func:`~geoavoid.controllers.qp.build_qp`, hard task, solved by daqp's C entry point."""
         start = time.perf_counter()
         H, sigma_min, m, ms, n_rows = _qp_kernel(
@@ -265,10 +241,9 @@ class FusedStep:
         if exitflag <= 0 or not _all_finite(x):  # the plain controller takes the step and applies its failure policy
             self.handed_back = HANDED_BACK[1 if exitflag <= 0 else 3]
             return None
-        return FusedResult(
-            x, self.gap.copy(), self.centre.copy(), H, error, p_ee, R_ee, sigma_min, "ok", build, solve_time,
-            iterations, self._active_names(n_rows),
-        )  # fmt: skip
+        return StepRecord(x, self.gap.copy(), self.centre.copy(), H, sigma_min, build_time=build, solve_time=solve_time,
+                          iterations=iterations, active_rows=self._active_names(n_rows), error=error,
+                          ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
 
     def _active_names(self, n_rows: int) -> tuple[str, ...]:
         """Names of the pairs with a distance row this step (the same few sets recur: cached)."""

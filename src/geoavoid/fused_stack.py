@@ -29,7 +29,6 @@ distances and potential, faster.
 from __future__ import annotations
 
 import time
-from typing import NamedTuple
 
 import numpy as np
 
@@ -44,6 +43,7 @@ from .controllers.qp import compiled_box_and_weights, set_previous_command
 from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
 from .fused import _all_finite, _distances_and_potential
 from .potential import PotentialValue
+from .record import StepRecord
 from .robot import KinematicState
 from .scenario import Scenario
 from .solvers.daqp import exit_message, level_settings
@@ -147,30 +147,6 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
     return qdot, H, sigma, residual, linear, angular, met, code, r, times, iterations, relaxed, events
 
 
-class FusedStackResult(NamedTuple):
-    """One fused stack step, as the plain path records it; per-task arrays in the stack's task order."""
-
-    qdot: np.ndarray
-    gap: np.ndarray
-    centre: np.ndarray
-    H: float
-    sigma_min: float
-    residual: np.ndarray
-    linear_error: np.ndarray
-    angular_error: np.ndarray
-    level_met: np.ndarray
-    solve_time: float
-    status: str = "ok"
-    build_time: float = 0.0
-    iterations: int = -1
-    active_rows: tuple[str, ...] = ()
-    slack_norm: float = 0.0
-    fallback: str = ""
-    reason: str = ""
-    level_solve_times: tuple[float, ...] = ()
-    violated_rows: tuple[tuple[str, float], ...] = ()  # a solved QP meets every row
-
-
 class FusedStackStep:
     """One closed-loop step of a task stack (min-norm, gradient projection or the QP cascade on daqp), fused.
 
@@ -244,10 +220,10 @@ class FusedStackStep:
             stack=stack.evaluate(robot, q, t), q_box=robot.box_coordinates(q), qddot_max=robot.qddot_max,
         )  # fmt: skip
 
-    def step(self, q: np.ndarray, t: float, qdot_previous: np.ndarray | None = None) -> FusedStackResult | None:
-        """The step at ``q``, time ``t`` [s]; None when the plain path must take it.
+    def step(self, q: np.ndarray, t: float, qdot_previous: np.ndarray | None = None) -> StepRecord | None:
+        """The step's :class:`~geoavoid.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.
 
-        ``qdot_previous`` is the previous sample's command [rad/s] (None: at
+        Per-task values in the config's task order. ``qdot_previous`` is the previous sample's command [rad/s] (None: at
         rest), for the QPs' acceleration box where the robot has acceleration limits.
 
         The plain path takes a step whose velocity is not finite, and a QP of
@@ -271,10 +247,11 @@ class FusedStackStep:
             self.handed_back = HANDED_BACK[int(code)]
             return None
         back = self._to_config_order
-        return FusedStackResult(qdot, self.gap.copy(), self.centre.copy(), H, sigma, residual[back], linear[back],
-                                angular[back], met, solve_time)  # fmt: skip
+        return StepRecord(qdot, self.gap.copy(), self.centre.copy(), H, sigma, solve_time=solve_time,
+                          linear_error=linear[back], angular_error=angular[back], residual=residual[back],
+                          level_met=met)  # fmt: skip
 
-    def _cascade(self, q: np.ndarray, P: np.ndarray, JP: np.ndarray) -> FusedStackResult | None:
+    def _cascade(self, q: np.ndarray, P: np.ndarray, JP: np.ndarray) -> StepRecord | None:
         """The QP cascade of the step, in :func:`_cascade_kernel`."""
         assert self.plan is not None
         stack, robot = self.stack, self.scenario.robot
@@ -301,11 +278,11 @@ class FusedStackStep:
         skipped = "; ".join(f"{stage_name(int(p))}: {exit_message(int(flag))}" for kind, p, flag in events
                             if kind != RETRIED)  # fmt: skip
         status = "relaxed" if relaxed else ("level_skipped" if skipped else "ok")
-        return FusedStackResult(
-            qdot, self.gap.copy(), self.centre.copy(), H, sigma, residual[back], linear[back], angular[back], met,
-            solve_time, status=status, build_time=elapsed - solve_time, iterations=int(iterations),
-            active_rows=self._active_names(active), fallback="relax" if relaxed else "",
+        return StepRecord(
+            qdot, self.gap.copy(), self.centre.copy(), H, sigma, status, elapsed - solve_time, solve_time,
+            int(iterations), self._active_names(active), fallback="relax" if relaxed else "",
             reason="; ".join(m for m in (*retried, skipped) if m), level_solve_times=tuple(times.tolist()),
+            linear_error=linear[back], angular_error=angular[back], residual=residual[back], level_met=met,
         )  # fmt: skip
 
     def _active_names(self, active: np.ndarray) -> tuple[str, ...]:

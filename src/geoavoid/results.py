@@ -15,16 +15,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .controllers.base import ControlContext, StepResult
-
 #: A joint limit at or beyond this is "none" [rad/s, rad/s^2] (the box's ``UNBOUNDED``).
 LIMITED_BELOW = 1e6
 #: A joint is over its limit when its ratio to it exceeds 1 by more than this (the solvers' tolerance).
 LIMIT_TOLERANCE = 1e-6
 
 if TYPE_CHECKING:
-    from .fused import FusedResult
-    from .fused_stack import FusedStackResult
+    from .record import StepRecord
 
 
 @dataclass(frozen=True)
@@ -486,77 +483,46 @@ class StepLog:
         self.exact_pairs = np.full(n, P, dtype=np.int64)
         self._deferred: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
-    def record(self, k: int, t: float, ctx: ControlContext, error: np.ndarray | None, result: StepResult) -> None:
-        """Store sample ``k`` from the context of the step."""
-        if ctx.stack is None:
-            self.record_values(k, t, ctx.q, ctx.pairs.gap, ctx.pairs.centre, ctx.potential.H, error, result)
-            return
-        self.record_values(k, t, ctx.q, ctx.pairs.gap, ctx.pairs.centre, ctx.potential.H, np.zeros(6), result)
-        self.record_stack(k, ctx.stack, result.qdot)
+    def record(self, k: int, t: float, q: np.ndarray, rec: StepRecord) -> None:
+        """Store sample ``k`` at time ``t`` [s] and configuration ``q`` [rad], whichever path took its step.
 
-    def record_values(
-        self,
-        k: int,
-        t: float,
-        q: np.ndarray,
-        gap: np.ndarray,
-        centre: np.ndarray,
-        H: float,
-        error: np.ndarray | None,
-        result: StepResult | FusedResult | FusedStackResult,
-        ee_pose: tuple[np.ndarray, np.ndarray] | None = None,
-    ) -> None:
-        """Store sample ``k`` from its values.
-
-        With ``error`` None, ``ee_pose`` (position [m], rotation) is kept and the
-        pose error is computed by :meth:`fill_errors` after the run.
+        A record without an error and without task values keeps the
+        end-effector pose, whose error :meth:`fill_errors` computes after the run.
         """
         self.t[k] = t
         self.q[k] = q
-        self.qdot[k] = result.qdot
-        self.gap[k] = gap
-        self.centre[k] = centre
-        self.H[k] = H
-        if error is None:
-            assert ee_pose is not None
-            self._deferred.append((k, t, ee_pose[0], ee_pose[1]))
+        self.qdot[k] = rec.qdot
+        self.gap[k] = rec.gap
+        self.centre[k] = rec.centre
+        self.H[k] = rec.H
+        if rec.linear_error is not None:  # a task stack: its first task's errors are the ee columns
+            self.task_linear_error[k] = rec.linear_error
+            self.task_angular_error[k] = rec.angular_error
+            self.task_residual[k] = rec.residual
+            self.level_met[k] = rec.level_met
+            self.ee_position_error[k] = rec.linear_error[0]
+            self.ee_orientation_error[k] = rec.angular_error[0]
+        elif rec.error is None:
+            assert rec.ee_position is not None and rec.ee_rotation is not None
+            self._deferred.append((k, t, rec.ee_position, rec.ee_rotation))
         else:
-            self.ee_position_error[k] = np.linalg.norm(error[:3])
-            self.ee_orientation_error[k] = np.linalg.norm(error[3:])
-        self.sigma_min[k] = result.sigma_min
-        self.status[k] = result.status
-        self.fallback[k] = result.fallback
-        self.build_time[k] = result.build_time
-        self.solve_time[k] = result.solve_time
-        self.iterations[k] = result.iterations
-        self.active_rows[k] = len(result.active_rows)
-        self.active_pairs[k] = ";".join(result.active_rows)
-        self.slack_norm[k] = result.slack_norm
-        self.reason[k] = result.reason
-        violated = result.violated_rows
+            self.ee_position_error[k] = np.linalg.norm(rec.error[:3])
+            self.ee_orientation_error[k] = np.linalg.norm(rec.error[3:])
+        self.sigma_min[k] = rec.sigma_min
+        self.status[k] = rec.status
+        self.fallback[k] = rec.fallback
+        self.build_time[k] = rec.build_time
+        self.solve_time[k] = rec.solve_time
+        self.iterations[k] = rec.iterations
+        self.active_rows[k] = len(rec.active_rows)
+        self.active_pairs[k] = ";".join(rec.active_rows)
+        self.slack_norm[k] = rec.slack_norm
+        self.reason[k] = rec.reason
+        self.python_reason[k] = rec.python_reason
+        violated = rec.violated_rows
         if violated:
             self.violated_rows[k] = ";".join(f"{pair}:{amount:.6g}" for pair, amount in violated)
             self.worst_row_violation[k] = violated[0][1]
-
-    def record_stack(self, k: int, stack, qdot: np.ndarray) -> None:  # noqa: ANN001 - a StackValue
-        """Store sample ``k``'s per-task errors, residuals and levels met (the first task's errors: the ee errors)."""
-        for j, value in enumerate(stack.values):
-            self.task_linear_error[k, j] = value.linear_error
-            self.task_angular_error[k, j] = value.angular_error
-        self.task_residual[k] = stack.residuals(qdot)
-        self.level_met[k] = stack.met(qdot)
-        self.ee_position_error[k] = self.task_linear_error[k, 0]
-        self.ee_orientation_error[k] = self.task_angular_error[k, 0]
-
-    def record_task_values(self, k: int, linear: np.ndarray, angular: np.ndarray, residual: np.ndarray,
-                           met: np.ndarray) -> None:  # fmt: skip
-        """Store sample ``k``'s per-task values as the fused stack step computed them (tasks in config order)."""
-        self.task_linear_error[k] = linear
-        self.task_angular_error[k] = angular
-        self.task_residual[k] = residual
-        self.level_met[k] = met
-        self.ee_position_error[k] = linear[0]
-        self.ee_orientation_error[k] = angular[0]
 
     def fill_errors(self, pose_error) -> None:
         """Compute the deferred pose errors with ``pose_error(t, p, R) -> (6,)``."""
