@@ -86,7 +86,7 @@ def _steps(scenario: Scenario, controller, n: int, state: dict, plain: bool = Fa
         result = fused.step(state["q"], t) if fused is not None and fused.fused else None
         if result is None:
             ctx = (
-                fused.context(state["q"], t, state["k"]) if fused is not None else evaluate(scenario, state["q"], t)[0]
+                fused.context(state["q"], t, state["k"])[0] if fused is not None else evaluate(scenario, state["q"], t)[0]
             )
             result = controller.step(ctx)
         state["q"] = pin.integrate(robot.model, state["q"], result.qdot * scenario.dt)

@@ -5,8 +5,10 @@ plan (:class:`~geoavoid.fused.FusedStep` for ``task:``,
 :class:`~geoavoid.fused_stack.FusedStackStep` for a task stack); a plan that
 does not run compiled, or a step the kernel hands back (with its reason),
 runs on the Python path: the :class:`~geoavoid.controllers.base.ControlContext`
-(:func:`evaluate`, or the stack step's compiled context) and the controller's
-``step``. Either way the sample is one :class:`~geoavoid.record.StepRecord`,
+from the same compiled routines called one at a time
+(:meth:`~geoavoid.fused.CompiledScene.context`; :func:`evaluate`, which reads
+every frame's Jacobian from Pinocchio, with ``fast=False``) and the
+controller's ``step``. Either way the sample is one :class:`~geoavoid.record.StepRecord`,
 with ``python_reason`` saying why the Python path took it.
 """
 
@@ -22,7 +24,7 @@ import pinocchio as pin
 from ._compiled import HAVE_NUMBA
 from .controllers.base import ControlContext, Controller
 from .exceptions import NoSolutionFound
-from .fused import FusedStep
+from .fused import CompiledScene, FusedStep
 from .fused_stack import FusedStackStep
 from .record import StepRecord, from_result
 from .scenario import Scenario
@@ -95,7 +97,7 @@ class Step:
         #: Why the Python path takes the steps the plan does not run compiled.
         self.python_reason = "fast=False: the Python path throughout" if self.plan is None else self.plan.reason
         self._fused: FusedStep | FusedStackStep | None = None
-        self._context = None  # a stack's Python path: the compiled context (same values as evaluate)
+        self._context = None  # the Python path of a fast plan: the compiled context (evaluate's values)
         self.p0 = self.R0 = None
 
     def start(self, q0: np.ndarray) -> None:
@@ -107,9 +109,14 @@ class Step:
         self.p0, self.R0 = kin0.ee_position.copy(), kin0.ee_rotation.copy()
         if self.plan is None:
             return
-        if scenario.stack is None:
-            self._fused = FusedStep(scenario, self.controller, self.p0, self.R0) if self.plan.compiled else None
-        elif HAVE_NUMBA:
+        if not HAVE_NUMBA:
+            return
+        if scenario.stack is None and self.plan.compiled:
+            self._fused = FusedStep(scenario, self.controller, self.p0, self.R0)
+            self._context = self._fused.context
+        elif scenario.stack is None:
+            self._context = CompiledScene(scenario, self.controller, self.p0, self.R0).context
+        else:
             stack_step = FusedStackStep(scenario, self.controller)
             self._context = stack_step.context
             self._fused = stack_step if stack_step.fused else None
@@ -159,8 +166,8 @@ class Step:
 
     def _python_context(self, q, t, k, qdot_previous):  # noqa: ANN001, ANN202
         """The Python path's context (with the previous command, where the step reads it) and the pose error."""
-        if self._context is not None:
-            ctx, error = self._context(q, t, k), None
+        if self._context is not None:  # the compiled routines one at a time: the values of the compiled step
+            ctx, error = self._context(q, t, k)
         else:
             ctx, error = evaluate(self.scenario, q, t, k, self.p0, self.R0)
         return (ctx if qdot_previous is None else replace(ctx, qdot_previous=qdot_previous)), error

@@ -5,7 +5,7 @@ controller's ``step`` do by composing the *same* compiled routines in one
 numba call: the pair distances and two-sided gradients
 (:func:`~geoavoid.collision.evaluate_pairs`, every registered shape and the
 self pairs), eq. 16 (:func:`~geoavoid.potential.potential_sum`), and either
-the damped solve (:func:`~geoavoid.controllers.linalg.damped_solve`) or the
+eq. 17 by one damped solve (:func:`~geoavoid.controllers.linalg.gradient_projection_solve`) or the
 QP's box and rows (:func:`~geoavoid.controllers.rows.velocity_box`,
 :func:`~geoavoid.controllers.rows.fill_distance_rows`), written straight into
 daqp's own buffers (:class:`~geoavoid.daqp_c.DenseQP`) before daqp's C solver
@@ -28,13 +28,14 @@ import numpy as np
 
 from . import daqp_c
 from ._compiled import njit
-from .collision import evaluate_pairs
-from .controllers.base import Controller, FusedPlan
-from .controllers.linalg import damped_solve, sigma_min_of
+from .collision import PairDistances, evaluate_pairs
+from .controllers.base import ControlContext, Controller, FusedPlan
+from .controllers.linalg import gradient_projection_solve, sigma_min_of
 from .controllers.qp import compiled_box_and_weights, set_previous_command
 from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
-from .potential import potential_sum
+from .potential import PotentialValue, potential_sum
 from .record import StepRecord
+from .robot import KinematicState
 from .scenario import Scenario
 from .step_paths import HANDED_BACK, capabilities
 
@@ -68,10 +69,9 @@ def _solve_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centr
     sigma_min, code): code 0 ok, 2 rank deficient, 3 a non-finite velocity.
     """  # pragma: no cover - compiled
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
-    x, sigma_min, _, ok = damped_solve(J, xdot + k * (J @ g), int(damping[0]), damping[1], damping[2])
+    qdot, sigma_min, _, ok = gradient_projection_solve(J, xdot, g, k, int(damping[0]), damping[1], damping[2])
     if not ok:
         return np.empty(0), H, sigma_min, 2
-    qdot = x - k * g
     if not _all_finite(qdot):
         return np.empty(0), H, sigma_min, 3
     return qdot, H, sigma_min, 0
@@ -113,7 +113,72 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     return H, sigma_min_of(J), ms + r + J.shape[0], ms, r
 
 
-class FusedStep:
+class CompiledScene:
+    """The scene as the compiled routines take it, their buffers, and a step's context from them.
+
+    The base of both fused steps, and the Python path of a compiled plan: its
+    :meth:`context` calls the same routines one at a time (the point
+    Jacobians from the joint Jacobians, the pairs, eq. 16), so a step the
+    kernel hands back is taken on the same values. Gradients and rates are
+    computed only within lambda (the potential) and within the controller's
+    influence distance (QP rows), the only ones read; there are no witness
+    points (:func:`~geoavoid.simulation.evaluate` gives them).
+    """
+
+    def __init__(self, scenario: Scenario, controller: Controller, p0: np.ndarray | None = None,
+                 R0: np.ndarray | None = None) -> None:  # fmt: skip
+        robot, pairs, potential = scenario.robot, scenario.pairs, scenario.potential
+        self.scenario = scenario
+        cutoff = potential.threshold
+        settings = getattr(controller, "settings", None)
+        if settings is not None and settings.rows.form != "none":
+            cutoff = max(cutoff, settings.rows.influence_distance)
+        #: The scene as the kernels take it: the pair model's packed arrays (its
+        #: obstacle buffers are refreshed in place each step), w_i kp, H_i and the gradient cutoff [m].
+        self.scene = (
+            pairs.table, pairs.radius, pairs.body_params, pairs.shape_data, pairs.body_velocity,
+            potential.scaled_weights,
+            np.empty(pairs.n_pairs), float(cutoff), *pairs.culling(),
+        )  # fmt: skip
+        self._threshold = (potential.threshold, potential.threshold_on == "centre")  # lam, on the centre
+        n_points = len(robot.point_frame_ids)
+        self._kinematics = (np.empty((n_points, 3)), np.empty((n_points, 3, robot.nv)))  # filled every step
+        self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff = pairs.buffers(robot.nv)
+        if scenario.task is not None and (p0 is None or R0 is None):  # its desired pose starts at the pose at q0
+            kin0 = robot.kinematics(scenario.q0)
+            p0, R0 = kin0.ee_position, kin0.ee_rotation
+        self.p0, self.R0 = p0, R0
+
+    def context(self, q: np.ndarray, t: float, step: int, xdot: np.ndarray | None = None,
+                ) -> tuple[ControlContext, np.ndarray | None]:  # fmt: skip
+        """The :class:`~geoavoid.controllers.base.ControlContext` at ``q``, time ``t`` [s], and the pose error.
+
+        As :func:`~geoavoid.simulation.evaluate` gives them, from the compiled
+        routines: ``xdot`` [m/s, rad/s] instead of the task's command; for a
+        task stack the error is None and the context holds every task's.
+        """
+        scenario, robot = self.scenario, self.scenario.robot
+        scenario.pairs.obstacle_state(t)
+        P, JP, J, p_ee, R_ee = robot.kinematic_arrays(q, self._kinematics)
+        H, g = _distances_and_potential(P, JP, self.scene, *self._threshold, self.gap, self.centre, self.grad,
+                                        self.centre_grad, self.witness, self.ff)  # fmt: skip
+        per_pair = self.scene[6]
+        kin = KinematicState(q, p_ee, R_ee, J, P, JP, robot.link_start_index, robot.link_end_index)
+        pairs = PairDistances(self.gap, self.grad, self.centre, self.centre_grad, None, self.ff)  # type: ignore[arg-type]
+        common = {"step": step, "t": t, "dt": scenario.dt, "q": q, "kin": kin, "pairs": pairs,
+                  "potential": PotentialValue(float(H), g, per_pair, per_pair > 0), "q_min": robot.box_lower,
+                  "q_max": robot.box_upper, "qdot_max": robot.qdot_max, "pair_names": scenario.pairs.names,
+                  "q_box": robot.box_coordinates(q), "qddot_max": robot.qddot_max}  # fmt: skip
+        if scenario.stack is not None:
+            return ControlContext(xdot=np.zeros(0), stack=scenario.stack.evaluate(robot, q, t), **common), None
+        task = scenario.task
+        assert task is not None
+        error = task.pose_error(t, p_ee, R_ee, self.p0, self.R0)
+        xdot = task.command(t, error) if xdot is None else np.asarray(xdot, dtype=float)
+        return ControlContext(xdot=xdot, **common), error
+
+
+class FusedStep(CompiledScene):
     """One closed-loop step of an eligible (scenario, controller), fused.
 
     Args:
@@ -139,32 +204,12 @@ class FusedStep:
             raise ValueError(f"{controller.name}: the fused step does not apply on {scenario.name}: {reason}")
         plan = controller.fused_plan()
         assert isinstance(plan, FusedPlan)
+        super().__init__(scenario, controller, p0, R0)
         robot, pairs = scenario.robot, scenario.pairs
-        if p0 is None or R0 is None:
-            kin0 = robot.kinematics(scenario.q0)
-            p0, R0 = kin0.ee_position, kin0.ee_rotation
-        self.scenario, self.controller, self.plan = scenario, controller, plan
+        self.controller, self.plan = controller, plan
         self.handed_back = ""  # why the last step returned None
-        potential = scenario.potential
         n_pairs, nv = pairs.n_pairs, robot.nv
-        # The gradients are read only within lambda (the potential) and within the
-        # influence distance (QP rows): far pairs get their distance, not their gradient.
-        cutoff = potential.threshold
-        if plan.kind == "qp" and plan.settings.rows.form != "none":
-            cutoff = max(cutoff, plan.settings.rows.influence_distance)
-        #: The scene as the kernels take it: the pair model's packed arrays (its
-        #: obstacle buffers are refreshed in place each step), w_i kp, H_i and the gradient cutoff [m].
-        self.scene = (
-            pairs.table, pairs.radius, pairs.body_params, pairs.shape_data, pairs.body_velocity,
-            potential.scaled_weights,
-            np.empty(n_pairs), float(cutoff), *pairs.culling(),
-        )  # fmt: skip
-        self._threshold = (potential.threshold, potential.threshold_on == "centre")  # lam, on the centre
-        self.p0, self.R0 = p0, R0
         self.names = pairs.names
-        n_points = len(robot.point_frame_ids)
-        self._kinematics = (np.empty((n_points, 3)), np.empty((n_points, 3, nv)))  # filled every step
-        self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff = pairs.buffers(nv)
         self.k = plan.k
         self.damping = plan.damping.packed()
         if plan.kind == "qp":

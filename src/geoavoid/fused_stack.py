@@ -34,17 +34,14 @@ import numpy as np
 
 from . import daqp_c
 from ._compiled import HAVE_NUMBA, monotonic_clock, njit
-from .collision import PairDistances
-from .controllers.base import ControlContext, Controller, FusedPlan
+from .controllers.base import Controller, FusedPlan
 from .controllers.cascade import RETRIED, cascade_on_daqp, retried_message, stage_name
 from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
 from .controllers.qp import compiled_box_and_weights, set_previous_command
 from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
-from .fused import _all_finite, _distances_and_potential
-from .potential import PotentialValue
+from .fused import CompiledScene, _all_finite, _distances_and_potential
 from .record import StepRecord
-from .robot import KinematicState
 from .scenario import Scenario
 from .solvers.daqp import exit_message, level_settings
 from .step_paths import HANDED_BACK, capabilities
@@ -147,7 +144,7 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
     return qdot, H, sigma, residual, linear, angular, met, code, r, times, iterations, relaxed, events
 
 
-class FusedStackStep:
+class FusedStackStep(CompiledScene):
     """One closed-loop step of a task stack (min-norm, gradient projection or the QP cascade on daqp), fused.
 
     Raises:
@@ -163,19 +160,9 @@ class FusedStackStep:
         plan = controller.fused_plan(stack=True)
         self.fused = capabilities(scenario, controller).compiled  # step() applies; else only context()
         self.handed_back = ""  # why the last step returned None
-        robot, pairs, potential = scenario.robot, scenario.pairs, scenario.potential
-        self.scenario, self.stack, self.controller = scenario, scenario.stack, controller
-        cutoff = potential.threshold  # gradients only where they are read (see geoavoid.fused)
-        settings = getattr(controller, "settings", None)
-        if settings is not None and settings.rows.form != "none":
-            cutoff = max(cutoff, settings.rows.influence_distance)
-        self.scene = (pairs.table, pairs.radius, pairs.body_params, pairs.shape_data, pairs.body_velocity,
-                      potential.scaled_weights,
-                      np.empty(pairs.n_pairs), float(cutoff), *pairs.culling())  # fmt: skip
-        self._threshold = (potential.threshold, potential.threshold_on == "centre")
-        n_points = len(robot.point_frame_ids)
-        self._kinematics = (np.empty((n_points, 3)), np.empty((n_points, 3, robot.nv)))
-        self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff = pairs.buffers(robot.nv)
+        super().__init__(scenario, controller)
+        pairs = scenario.pairs
+        self.stack, self.controller = scenario.stack, controller
         self.k = plan.k if isinstance(plan, FusedPlan) else 0.0
         self.damping = plan.damping.packed() if isinstance(plan, FusedPlan) else np.zeros(3)
         self._to_config_order = np.argsort(np.array(self.stack.order))
@@ -197,28 +184,6 @@ class FusedStackStep:
         self._qp: daqp_c.DenseQP | None = None  # sized on the first step (the stack's rows are known after start)
         self._clock = monotonic_clock()
         self._row_names: dict[bytes, tuple[str, ...]] = {}
-
-    def context(self, q: np.ndarray, t: float, step: int) -> ControlContext:
-        """The :class:`~geoavoid.controllers.base.ControlContext` at ``q``, time ``t`` [s], from the compiled routines.
-
-        The same values as :func:`~geoavoid.simulation.evaluate` (gradients and
-        rates only for the pairs within the potential's threshold or the QP's
-        influence distance, the only ones read; no witness points).
-        """
-        scenario, stack, robot = self.scenario, self.stack, self.scenario.robot
-        scenario.pairs.obstacle_state(t)
-        P, JP, J, p_ee, R_ee = robot.kinematic_arrays(q, self._kinematics)
-        H, g = _distances_and_potential(P, JP, self.scene, *self._threshold, self.gap, self.centre, self.grad,
-                                        self.centre_grad, self.witness, self.ff)  # fmt: skip
-        per_pair = self.scene[6]
-        kin = KinematicState(q, p_ee, R_ee, J, P, JP, robot.link_start_index, robot.link_end_index)
-        pairs = PairDistances(self.gap, self.grad, self.centre, self.centre_grad, None, self.ff)  # type: ignore[arg-type]
-        potential = PotentialValue(float(H), g, per_pair, per_pair > 0)
-        return ControlContext(
-            step=step, t=t, dt=scenario.dt, q=q, kin=kin, pairs=pairs, potential=potential, xdot=np.zeros(0),
-            q_min=robot.box_lower, q_max=robot.box_upper, qdot_max=robot.qdot_max, pair_names=scenario.pairs.names,
-            stack=stack.evaluate(robot, q, t), q_box=robot.box_coordinates(q), qddot_max=robot.qddot_max,
-        )  # fmt: skip
 
     def step(self, q: np.ndarray, t: float, qdot_previous: np.ndarray | None = None) -> StepRecord | None:
         """The step's :class:`~geoavoid.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.

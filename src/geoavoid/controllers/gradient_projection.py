@@ -18,7 +18,7 @@ import numpy as np
 
 from ..exceptions import ModelError
 from .base import ControlContext, Controller, FusedPlan, StepResult, scale_into_speed_limits
-from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
+from .linalg import METHOD_CODE, Damping, apply_damped_pseudoinverse, damped_pseudoinverse, gradient_projection_solve
 from .null_space import recursive_null_space
 
 
@@ -62,8 +62,15 @@ class GradientProjection(Controller):
             return StepResult(stacked.qdot, sigma_min=stacked.sigma_min, solve_time=time.perf_counter() - start)
         J = ctx.kin.J
         grad = ctx.potential.gradient  # [1/rad]
-        if self.fast:
-            # J# xdot - k (I - J# J) g = J# (xdot + k J g) - k g
+        if self.fast and J.shape[0] <= J.shape[1]:  # the fused step's routine: J# (xdot + k J g) - k g
+            d = self.damping
+            qdot, sigma_min, _, ok = gradient_projection_solve(
+                np.ascontiguousarray(J), np.ascontiguousarray(ctx.xdot, dtype=float), np.ascontiguousarray(grad),
+                self.k, METHOD_CODE[d.method], d.mu, d.epsilon,
+            )  # fmt: skip
+            if ok:
+                return StepResult(qdot, sigma_min=float(sigma_min), solve_time=time.perf_counter() - start)
+        if self.fast:  # rank deficient without damping: the SVD drops the singular directions
             solved = apply_damped_pseudoinverse(J, ctx.xdot + self.k * (J @ grad), self.damping)
             qdot = solved.x - self.k * grad  # [rad/s]
             return StepResult(qdot, sigma_min=solved.sigma_min, solve_time=time.perf_counter() - start)

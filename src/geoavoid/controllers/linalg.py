@@ -166,6 +166,20 @@ def damped_solve(J, v, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
     return J.T @ y, sigma_min, mu2, True
 
 
+@njit
+def gradient_projection_solve(J, xdot, g, k, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
+    r"""Eq. 17 with one solve: :math:`J^\#(\dot x + k J g) - k g = J^\# \dot x - k (I - J^\# J) g` [rad/s].
+
+    The one routine of the fused step and of the plain path's gradient
+    projection (k = 0: min-norm). Returns ``(qdot, sigma_min, mu^2, ok)`` as
+    :func:`damped_solve`; without ``ok`` the caller takes the SVD.
+    """
+    x, sigma_min, mu2, ok = damped_solve(J, xdot + k * (J @ g), method, mu, epsilon)
+    if not ok:
+        return x, sigma_min, mu2, False
+    return x - k * g, sigma_min, mu2, True
+
+
 class DampedSolve(NamedTuple):
     """:math:`J^\\# v` for a wide J, and the smallest singular value of J."""
 
