@@ -127,33 +127,30 @@ def test_fused_kernel_is_used_where_it_applies(paper_scenario):
 def test_fused_and_plain_agree_on_variants(paper_scenario, variant, handed_back):
     scenario = paper_scenario
     robot = scenario.robot
-    saved = robot.qdot_max.copy(), robot.q_min.copy(), robot.q_max.copy()
     if variant == "centre_threshold":
         scenario = replace(scenario, potential=replace(scenario.potential, threshold_on="centre", threshold=0.4))
     elif variant == "feedback_and_moving_target":
         task = replace(scenario.task, feedback_gain=10.0, amplitude=np.array([0.03, 0.0, 0.02]), frequency=0.5)
         scenario = replace(scenario, task=task)
     elif variant == "speed_limits":
-        robot.qdot_max[:] = 0.3  # the QP's box binds
+        scenario = replace(scenario, robot=robot.with_limits(velocity=np.full(7, 0.3)))  # the QP's box binds
     else:  # joint 2 within 0.04 rad of its start: the position part of the box binds (332 of 401 steps)
-        robot.qdot_max[:] = 2.0
-        robot.q_min[1], robot.q_max[1] = scenario.q0[1] - 0.04, scenario.q0[1] + 0.04
+        lower, upper = robot.q_min.copy(), robot.q_max.copy()
+        lower[1], upper[1] = scenario.q0[1] - 0.04, scenario.q0[1] + 0.04
+        scenario = replace(scenario, robot=robot.with_limits(lower, upper, np.full(7, 2.0)))
     # With a joint at its limit the task leaves no room for a distance row: no rows there.
     rows = DistanceRows() if variant == "position_limits" else ROWS
-    try:
-        for make in (
-            lambda fast: GradientProjection("gp", 1.0, Damping("adaptive", 0.05, 0.2), fast=fast),
-            lambda fast: QPController("qp", QPSettings(solver="daqp", k=0.01, rows=rows, fast=fast)),
-        ):
-            a = simulate(scenario, make(True), fast=True)
-            b = simulate(scenario, make(False), fast=False)
-            assert handed_back == []
-            assert np.abs(a.q - b.q).max() < 1e-10
-            assert np.abs(a.H - b.H).max() < 1e-10
-            assert np.abs(a.ee_position_error - b.ee_position_error).max() < 1e-10
-            assert list(a.status) == list(b.status) and list(a.active_pairs) == list(b.active_pairs)
-    finally:
-        robot.qdot_max[:], robot.q_min[:], robot.q_max[:] = saved
+    for make in (
+        lambda fast: GradientProjection("gp", 1.0, Damping("adaptive", 0.05, 0.2), fast=fast),
+        lambda fast: QPController("qp", QPSettings(solver="daqp", k=0.01, rows=rows, fast=fast)),
+    ):
+        a = simulate(scenario, make(True), fast=True)
+        b = simulate(scenario, make(False), fast=False)
+        assert handed_back == []
+        assert np.abs(a.q - b.q).max() < 1e-10
+        assert np.abs(a.H - b.H).max() < 1e-10
+        assert np.abs(a.ee_position_error - b.ee_position_error).max() < 1e-10
+        assert list(a.status) == list(b.status) and list(a.active_pairs) == list(b.active_pairs)
 
 
 @pytest.mark.parametrize("name", ["cylinder_vertical", "cylinder_tilted", "panda_obstacles"])

@@ -85,22 +85,17 @@ def test_start_outside_the_joint_limits_returns_at_top_speed(base):
     """q3 starts 0.33 rad above its upper limit: the QP's box brings it back at the
     speed limit (1 rad/s), the task gives way through the slack, and q3 then stays inside.
     """
-    robot = base.robot
-    q_max, v_max = robot.q_max.copy(), robot.qdot_max.copy()
-    try:
-        robot.q_max[2] = 2.5
-        robot.qdot_max[:] = 1.0
-        scenario = replace(base, duration=1.0)
-        result = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
-        _finite(result, scenario)
-        over = result.q[:, 2] - 2.5
-        first_inside = np.flatnonzero(over <= 1e-9)[0]
-        assert np.allclose(result.qdot[: first_inside - 1, 2], -1.0, atol=1e-6)  # back at top speed
-        assert -1.0 - 1e-9 <= result.qdot[first_inside - 1, 2] < 0  # the last step lands on the limit
-        assert np.all(over[first_inside:] <= 1e-9)  # and stays inside
-        assert set(result.status[:first_inside]) <= {"ok", "relaxed"}
-    finally:
-        robot.q_max[:], robot.qdot_max[:] = q_max, v_max
+    upper = base.robot.q_max.copy()
+    upper[2] = 2.5
+    scenario = replace(base, duration=1.0, robot=base.robot.with_limits(upper=upper, velocity=np.full(7, 1.0)))
+    result = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
+    _finite(result, scenario)
+    over = result.q[:, 2] - 2.5
+    first_inside = np.flatnonzero(over <= 1e-9)[0]
+    assert np.allclose(result.qdot[: first_inside - 1, 2], -1.0, atol=1e-6)  # back at top speed
+    assert -1.0 - 1e-9 <= result.qdot[first_inside - 1, 2] < 0  # the last step lands on the limit
+    assert np.all(over[first_inside:] <= 1e-9)  # and stays inside
+    assert set(result.status[:first_inside]) <= {"ok", "relaxed"}
 
 
 def test_stretched_arm_singularity(base):
@@ -141,13 +136,8 @@ def test_task_that_cannot_be_met(base):
     damped = simulate(scenario, MinimumNorm("mn", ADAPTIVE))
     _finite(damped, scenario)
     assert damped.ee_position_error.max() > 0.1 and damped.qdot_norm.max() < 10
-    robot = base.robot
-    v_max = robot.qdot_max.copy()
-    try:
-        robot.qdot_max[:] = 2.0
-        qp = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
-    finally:
-        robot.qdot_max[:] = v_max
+    scenario = replace(scenario, robot=base.robot.with_limits(velocity=np.full(7, 2.0)))
+    qp = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
     summary = _finite(qp, scenario)
     assert summary["status_counts"].get("relaxed", 0) > 0
     assert np.all(np.abs(qp.qdot) <= 2.0 + 1e-9)
@@ -244,29 +234,25 @@ def test_infeasible_qp_with_hard_rows(base):
     out of the policy, the gradient-projection fallback fires instead, brought into the box.
     """
     scenario = _infeasible_rows(base)
+    scenario = replace(scenario, robot=scenario.robot.with_limits(velocity=np.full(7, 0.05)))
     robot = scenario.robot
-    v_max = robot.qdot_max.copy()
-    try:
-        robot.qdot_max[:] = 0.05
-        settings = QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.05, 0.2))
-        result = simulate(scenario, QPController("qp", settings))
-        summary = _finite(result, scenario)
-        assert summary["fallback_counts"].get("least_violation", 0) > 0
-        assert "gradient_projection" not in summary["fallback_counts"]
-        assert summary["status_counts"].get("least_violation", 0) == summary["fallback_counts"]["least_violation"]
-        assert summary["row_violations"]["samples"] == summary["fallback_counts"]["least_violation"]
-        assert np.abs(result.qdot).max() <= 0.05 + 1e-12
-        old = simulate(scenario, QPController("qp", replace(settings, on_failure=("relax", "gradient_projection"))))
-        summary = _finite(old, scenario)
-        assert summary["fallback_counts"].get("gradient_projection", 0) > 0
-        assert summary["status_counts"].get("fallback", 0) == summary["fallback_counts"]["gradient_projection"]
-        assert np.abs(old.qdot).max() <= 0.05 + 1e-12
-        with pytest.raises(NoSolutionFound, match=r"step 0: .*active distance rows: .*forearm-ball"):
-            kin = robot.kinematics(scenario.q0)
-            ctx, _ = evaluate(scenario, scenario.q0, 0.0, 0, kin.ee_position, kin.ee_rotation)
-            QPController("qp", replace(settings, on_failure=("relax", "stop"))).step(ctx)
-    finally:
-        robot.qdot_max[:] = v_max
+    settings = QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.05, 0.2))
+    result = simulate(scenario, QPController("qp", settings))
+    summary = _finite(result, scenario)
+    assert summary["fallback_counts"].get("least_violation", 0) > 0
+    assert "gradient_projection" not in summary["fallback_counts"]
+    assert summary["status_counts"].get("least_violation", 0) == summary["fallback_counts"]["least_violation"]
+    assert summary["row_violations"]["samples"] == summary["fallback_counts"]["least_violation"]
+    assert np.abs(result.qdot).max() <= 0.05 + 1e-12
+    old = simulate(scenario, QPController("qp", replace(settings, on_failure=("relax", "gradient_projection"))))
+    summary = _finite(old, scenario)
+    assert summary["fallback_counts"].get("gradient_projection", 0) > 0
+    assert summary["status_counts"].get("fallback", 0) == summary["fallback_counts"]["gradient_projection"]
+    assert np.abs(old.qdot).max() <= 0.05 + 1e-12
+    with pytest.raises(NoSolutionFound, match=r"step 0: .*active distance rows: .*forearm-ball"):
+        kin = robot.kinematics(scenario.q0)
+        ctx, _ = evaluate(scenario, scenario.q0, 0.0, 0, kin.ee_position, kin.ee_rotation)
+        QPController("qp", replace(settings, on_failure=("relax", "stop"))).step(ctx)
 
 
 def test_solver_that_raises(base, monkeypatch):

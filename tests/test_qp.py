@@ -110,37 +110,32 @@ def test_hard_rows_keep_the_safe_distance_and_meet_the_task(name, rows):
 
 def _infeasible_scenario():
     scenario = _scenario("paper_simulation")
-    robot = scenario.robot
-    robot.qdot_max[:] = 0.05  # [rad/s]; the task needs about 0.25
-    return scenario
+    return replace(scenario, robot=scenario.robot.with_limits(velocity=np.full(7, 0.05)))  # the task needs about 0.25
 
 
 def test_policy_relax_then_fallback(paper_scenario):
     scenario = _infeasible_scenario()
-    try:
-        relaxed = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
-        assert set(relaxed.status) == {"relaxed"}
-        assert np.all(relaxed.slack_norm > 0) and np.all(np.isfinite(relaxed.qdot))
-        assert np.all(np.abs(relaxed.qdot) <= 0.05 + 1e-9)  # the box holds, the task gives
-        summary = relaxed.summary()
-        assert summary["status_counts"] == {"relaxed": 401} and summary["fallback_counts"] == {"relax": 401}
-        # why: daqp's own status, per sample, in the summary and the note
-        assert summary["failure_reasons"] == {"infeasible (daqp exit flag -1)": 401}
-        assert set(relaxed.reason) == {"infeasible (daqp exit flag -1)"}
-        assert "most frequent failure of the first solve: infeasible (daqp exit flag -1) (401 samples)" in relaxed.notes()
-        assert "the relaxed task gave way by up to" in relaxed.notes()
-        assert summary["iterations"]["samples_not_reported"] == 0 and summary["iterations"]["max"] >= 1
-        fallback = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("gradient_projection",))))
-        assert set(fallback.fallback) == {"gradient_projection"} and set(fallback.status) == {"fallback"}
-        assert np.all(np.isfinite(fallback.qdot))
-        stopped = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))))
-        assert stopped.stopped.startswith("step 0: QP has no solution") and len(stopped.t) == 0
-        with pytest.raises(NoSolutionFound, match=r"step 0: QP has no solution .*active distance rows: none"):
-            kin = scenario.robot.kinematics(scenario.q0)
-            ctx, _ = evaluate(scenario, scenario.q0, 0.0, 0, kin.ee_position, kin.ee_rotation)
-            QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))).step(ctx)
-    finally:
-        scenario.robot.qdot_max[:] = 1e10
+    relaxed = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
+    assert set(relaxed.status) == {"relaxed"}
+    assert np.all(relaxed.slack_norm > 0) and np.all(np.isfinite(relaxed.qdot))
+    assert np.all(np.abs(relaxed.qdot) <= 0.05 + 1e-9)  # the box holds, the task gives
+    summary = relaxed.summary()
+    assert summary["status_counts"] == {"relaxed": 401} and summary["fallback_counts"] == {"relax": 401}
+    # why: daqp's own status, per sample, in the summary and the note
+    assert summary["failure_reasons"] == {"infeasible (daqp exit flag -1)": 401}
+    assert set(relaxed.reason) == {"infeasible (daqp exit flag -1)"}
+    assert "most frequent failure of the first solve: infeasible (daqp exit flag -1) (401 samples)" in relaxed.notes()
+    assert "the relaxed task gave way by up to" in relaxed.notes()
+    assert summary["iterations"]["samples_not_reported"] == 0 and summary["iterations"]["max"] >= 1
+    fallback = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("gradient_projection",))))
+    assert set(fallback.fallback) == {"gradient_projection"} and set(fallback.status) == {"fallback"}
+    assert np.all(np.isfinite(fallback.qdot))
+    stopped = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))))
+    assert stopped.stopped.startswith("step 0: QP has no solution") and len(stopped.t) == 0
+    with pytest.raises(NoSolutionFound, match=r"step 0: QP has no solution .*active distance rows: none"):
+        kin = scenario.robot.kinematics(scenario.q0)
+        ctx, _ = evaluate(scenario, scenario.q0, 0.0, 0, kin.ee_position, kin.ee_rotation)
+        QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))).step(ctx)
 
 
 def test_stop_policy_from_the_cli(tmp_path, capsys):

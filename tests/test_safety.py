@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 from dataclasses import replace
 
 import numpy as np
@@ -62,8 +61,7 @@ def test_scale_into_box_keeps_the_direction_and_the_box():
 def infeasible(paper_scenario):
     """The paper scene with the sphere over the elbow (gap < 0 at q0), on a copy of the robot limited to 1 rad/s
     per joint: the linearized row asks for more than the box allows, so rows and box have no common solution."""
-    base = copy.deepcopy(paper_scenario)
-    base.robot.qdot_max[:] = 1.0
+    base = replace(paper_scenario, robot=paper_scenario.robot.with_limits(velocity=np.full(7, 1.0)))
     kin = base.robot.kinematics(base.q0)
     sphere = Sphere("sphere", kin.segment_end[0] + [0.0, 0.0, 0.05], 0.1)
     weights = np.ones(len(base.robot.links))
@@ -93,12 +91,25 @@ def test_infeasible_rows_are_never_dropped_single_task(infeasible, fast):
     assert "distance rows not met in" in run.notes() and "upper_arm-sphere by up to" in run.notes()
 
 
-def test_infeasible_single_task_fused_and_plain_paths_agree(infeasible):
-    """The fused step hands an infeasible QP to the one policy: the same trajectory on both paths."""
+def test_infeasible_single_task_fused_and_plain_paths_agree(infeasible, monkeypatch):
+    """The fused step hands an infeasible QP to the one policy: the same trajectory as the Python path on the same
+    routines, bit for bit, and the same statuses as the plain path (fast=False), whose kinematics come from
+    Pinocchio frame by frame: its last-bit differences move the least-violation commands by up to about 1e-6 rad/s
+    (daqp's tolerance on those degenerate QPs; measured 6e-7), and the trajectory with them."""
+    from geoavoid.fused import FusedStep
+
     qp = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS))
     fused, plain = simulate(infeasible, qp, fast=True), simulate(infeasible, qp, fast=False)
+    assert (fused.python_reason != "").any() and (fused.python_reason == "").any()  # some steps handed back
+    with monkeypatch.context() as patch:
+        patch.setattr(FusedStep, "step", lambda self, q, t, **kw: setattr(self, "handed_back", "refused"))
+        python = simulate(infeasible, qp)
+    assert set(python.python_reason) == {"refused"}
+    np.testing.assert_array_equal(fused.qdot, python.qdot)
+    np.testing.assert_array_equal(fused.status, python.status)
     np.testing.assert_array_equal(fused.status, plain.status)
-    np.testing.assert_allclose(fused.qdot, plain.qdot, atol=1e-10)
+    assert fused.status[0] == "least_violation"  # from the first sample
+    np.testing.assert_allclose(fused.qdot, plain.qdot, atol=1e-5)  # within daqp's tolerance of those QPs
 
 
 def test_old_policy_still_available_and_now_keeps_the_box(infeasible):

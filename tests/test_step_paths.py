@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 from dataclasses import replace
 
 import numpy as np
@@ -41,8 +40,7 @@ def test_a_python_run_says_why_in_every_sample(paper_scenario):
 def test_each_step_handed_back_is_counted_with_its_reason(paper_scenario):
     """The sphere over the elbow on a robot limited to 1 rad/s: rows and box have no common solution in the first
     samples, daqp's C entry reports it, and those steps (only those) take the failure policy on the Python path."""
-    base = copy.deepcopy(paper_scenario)
-    base.robot.qdot_max[:] = 1.0
+    base = replace(paper_scenario, robot=paper_scenario.robot.with_limits(velocity=np.full(7, 1.0)))
     kin = base.robot.kinematics(base.q0)
     sphere = Sphere("sphere", kin.segment_end[0] + [0.0, 0.0, 0.05], 0.1)
     scenario = Scenario(base.name, base.robot, (sphere,), base.q0, base.task,

@@ -349,6 +349,7 @@ class Robot:
         self.qdot_max = np.minimum(np.asarray(model.velocityLimit, dtype=float), _UNLIMITED)
         #: Joint acceleration limits (nv,) [rad/s^2]; ``_UNLIMITED``: none (URDF has no such field).
         self.qddot_max = np.full(model.nv, _UNLIMITED)
+        self._freeze_limits()  # other limits: with_limits, a copy (a scenario's robot is shared)
         # The box works in the velocity space: one coordinate per nv. Joints with
         # nq == nv == 1 have position limits there; the planar and free-flyer
         # bases (and other multi-dof joints) have speed limits only.
@@ -470,7 +471,13 @@ class Robot:
         if len(bad):
             i = int(bad[0])
             raise ModelError(f"joint limits: joint {i + 1} has lower {robot.q_min[i]:g} above upper {robot.q_max[i]:g}")
+        robot._freeze_limits()
         return robot
+
+    def _freeze_limits(self) -> None:
+        """Make the limit arrays read-only: a robot's limits change only through :meth:`with_limits`."""
+        for limits in (self.q_min, self.q_max, self.qdot_max, self.qddot_max):
+            limits.setflags(write=False)
 
     @property
     def link_support(self) -> np.ndarray:

@@ -97,7 +97,7 @@ def soak_base(threshold: float | None = None, kp: float | None = None) -> Scenar
 
     path = Path(__file__).parent / "data" / "paper_simulation.yaml"  # a copy of configs/ (a test keeps them equal)
     base = build_scenario(load_config(path), path)
-    base.robot.qdot_max[:] = SPEED_LIMIT
+    base = replace(base, robot=base.robot.with_limits(velocity=np.full(base.robot.nv, SPEED_LIMIT)))
     if threshold is not None or kp is not None:
         base = replace(base, potential=replace(
             base.potential, threshold=threshold or base.potential.threshold, kp=kp or base.potential.kp
