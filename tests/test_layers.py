@@ -97,3 +97,26 @@ def test_the_layers_hold():
                              if not t.startswith("geoavoid.geometry") and t not in BELOW_GEOMETRY)  # fmt: skip
     assert out_of_geometry == [], out_of_geometry
     assert all("geoavoid.cli" not in graph[m] for m in graph if m not in ("geoavoid.__main__",))
+
+
+def test_a_run_without_a_qp_loads_neither_qpsolvers_nor_scipy_sparse():
+    """The paper run (min-norm and gradient projection) in a fresh interpreter: qpsolvers and SciPy's sparse
+    module (about 0.5 s of imports) are never loaded; a QP controller loads them."""
+    import subprocess
+    import sys
+
+    from conftest import CONFIGS
+
+    probe = (
+        "import sys\n"
+        "from geoavoid import build_controllers, load_config, load_scenario, simulate\n"
+        f"path = {str(CONFIGS / 'paper_simulation.yaml')!r}\n"
+        "scenario = load_scenario(path)\n"
+        "for c in build_controllers(load_config(path), path, scenario.robot.nv): simulate(scenario, c)\n"
+        "print(sorted(m for m in ('qpsolvers.solve_problem', 'scipy.sparse._base') if m in sys.modules))\n"
+        "from geoavoid import QPController, QPSettings\n"
+        "simulate(scenario, QPController('qp', QPSettings(solver='osqp', k=1.0)))\n"
+        "print(sorted(m for m in ('qpsolvers.solve_problem', 'scipy.sparse._base') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.splitlines() == ["[]", "['qpsolvers.solve_problem', 'scipy.sparse._base']"], out

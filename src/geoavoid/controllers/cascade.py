@@ -46,9 +46,9 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
-import qpsolvers
 
 from .._compiled import clock_seconds, njit
+from .._imports import qpsolvers  # loaded on first use
 from ..daqp_c import solve_in_place
 from ..solvers import SolveOutcome
 from .cascade_state import (

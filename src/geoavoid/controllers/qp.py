@@ -44,8 +44,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
-import qpsolvers
 
+from .._imports import qpsolvers  # loaded on first use
 from ..exceptions import ModelError, NoSolutionFound
 from ..solvers import REGISTRY, SolveOutcome, backend, check_solver, solve
 from .base import ControlContext, Controller, FusedPlan, StepResult

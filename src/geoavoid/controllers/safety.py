@@ -33,8 +33,8 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
-import qpsolvers
 
+from .._imports import qpsolvers  # loaded on first use
 from ..solvers import SolveOutcome
 from .rows import UNBOUNDED
 

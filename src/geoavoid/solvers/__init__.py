@@ -17,8 +17,8 @@ import functools
 from typing import Any
 
 import numpy as np
-import qpsolvers
 
+from .._imports import qpsolvers  # loaded on first use
 from ..exceptions import SolverError
 from . import daqp, generic, osqp
 from .base import Backend, SolveOutcome

@@ -11,8 +11,8 @@ import time
 from typing import Any
 
 import numpy as np
-import qpsolvers
 
+from .._imports import qpsolvers  # loaded on first use
 from .base import Backend, SolveOutcome
 from .generic import types_of
 

@@ -12,19 +12,21 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import qpsolvers
-import scipy.sparse as sp
 
+from .._imports import qpsolvers  # loaded on first use
+from .._imports import sparse as sp
 from .base import Backend, SolveOutcome
 
+
 #: Solvers that only take sparse matrices (given dense ones, qpsolvers converts and warns).
-_SPARSE_ONLY = tuple(s for s in qpsolvers.sparse_solvers if s not in qpsolvers.dense_solvers)
+def _sparse_only() -> tuple[str, ...]:
+    return tuple(s for s in qpsolvers.sparse_solvers if s not in qpsolvers.dense_solvers)
 
 
 def solve_generic(problem: qpsolvers.Problem, solver: str, settings: dict[str, Any] | None = None,
                   initvals: np.ndarray | None = None) -> SolveOutcome:  # fmt: skip
     """``qpsolvers.solve_problem`` with ``solver``; never raises for a failed solve."""
-    if solver in _SPARSE_ONLY:
+    if solver in _sparse_only():
         problem = qpsolvers.Problem(
             sp.csc_matrix(problem.P),
             problem.q,

@@ -7,9 +7,9 @@ import warnings
 from typing import Any
 
 import numpy as np
-import qpsolvers
-import scipy.sparse as sp
 
+from .._imports import qpsolvers  # loaded on first use
+from .._imports import sparse as sp
 from .base import Backend, SolveOutcome
 from .generic import attributes, types_of
 
