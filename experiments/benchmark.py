@@ -144,7 +144,7 @@ def closed_loop(scenario: Scenario, controller, steps: int, warmup: int, breakdo
                 b = time.perf_counter()
                 pairs = scenario.pairs.evaluate(kin)
                 c = time.perf_counter()
-                scenario.potential.evaluate(pairs)
+                scenario.potential.evaluate(pairs, scenario.pair_weights)
                 d = time.perf_counter()
                 for part, value in (("kinematics", b - a), ("distances", c - b), ("potential", d - c)):
                     parts.setdefault(part, []).append(value)

@@ -31,7 +31,7 @@ def test_all_shapes_scene_has_every_kind_and_a_self_pair(all_shapes):
     assert scenario.pairs.names[-1] == "base_post-forearm"
     assert scenario.pairs.n_pairs == 3 * 6 + 1
     # weights: the link's for an environment pair, the product for a self pair (1.0 x 0.8)
-    assert scenario.potential.weights[-1] == pytest.approx(0.8)
+    assert scenario.pair_weights[-1] == pytest.approx(0.8)
 
 
 def test_two_sided_gradients_against_finite_differences(all_shapes):
@@ -207,9 +207,16 @@ def test_invalid_rows_damping_and_potential_built_in_code():
         QPController("qp", QPSettings(k=0.0))
 
 
-def test_a_weight_vector_of_the_wrong_length_never_reaches_a_kernel(paper_scenario):
+def test_link_weights_spread_over_any_pairs_and_a_wrong_vector_never_reaches_a_kernel(paper_scenario):
+    """The config's weights are per link (upper arm 1.0, forearm 0.8): another obstacle gets its pairs' weights
+    without a word; a per-pair vector of the wrong length is refused."""
+    more = replace(paper_scenario, obstacles=(*paper_scenario.obstacles, Sphere("s2", [0, 0, 1], 0.1)))
+    assert more.pairs.names == ("upper_arm-sphere", "upper_arm-s2", "forearm-sphere", "forearm-s2")
+    np.testing.assert_array_equal(more.pair_weights, [1.0, 1.0, 0.8, 0.8])
     with pytest.raises(ModelError, match="2 weights for 4 pairs"):
-        replace(paper_scenario, obstacles=(*paper_scenario.obstacles, Sphere("s2", [0, 0, 1], 0.1)))
+        replace(more, potential=replace(more.potential, weights=np.ones(2)))
+    with pytest.raises(ModelError, match=r"link_weights: \['elbow'\] are not links of the robot"):
+        replace(more, potential=replace(more.potential, link_weights={"elbow": 2.0}))
     ctx, _ = evaluate(paper_scenario, paper_scenario.q0)
     bad = replace(paper_scenario.potential, weights=np.ones(3))
     with pytest.raises(ModelError, match="3 weights for 2 pairs"):

@@ -1014,27 +1014,24 @@ def _link_weights(cfg: ExperimentConfig, robot: Robot) -> dict[str, float]:
     return {name: own.get(name, urdf[0] if urdf else 1.0) for name in robot.link_names}
 
 
-def pair_weights(
-    cfg: ExperimentConfig, robot: Robot, obstacles: int, self_pairs: tuple[tuple[str, str], ...], path: str | Path
-):
-    """One weight per pair (eq. 17b): the link's for an environment pair, the product of both links' for a self pair.
+def potential_weights(
+    cfg: ExperimentConfig, robot: Robot, self_pairs: tuple[tuple[str, str], ...], path: str | Path
+) -> tuple[dict[str, float], dict[tuple[str, str], float]]:
+    """The potential's weights (eq. 17b) by link, and the self pairs' own (``robot.self_collision.weights``).
 
-    ``robot.self_collision.weights`` gives a self pair its own weight instead.
+    The scenario spreads them over its pairs: a link's weight for its pairs
+    with obstacles, the product of both links' for a self pair without its own.
     """
-    link_weight = _link_weights(cfg, robot)
-    weights = [link_weight[name] for name in robot.link_names for _ in range(obstacles)]
-    own: dict[frozenset[str], float] = {}
+    own: dict[tuple[str, str], float] = {}
     sc = cfg.robot.self_collision
     for j, pw in enumerate(sc.weights if sc is not None else []):
-        key = frozenset(pw.links)
-        if key not in {frozenset(p) for p in self_pairs}:
+        if frozenset(pw.links) not in {frozenset(p) for p in self_pairs}:
             raise ConfigError(
                 str(path), f"robot.self_collision.weights[{j}].links",
                 f"{pw.links} is not a self pair; self pairs: {[list(p) for p in self_pairs]}",
             )  # fmt: skip
-        own[key] = pw.weight
-    weights += [own.get(frozenset((a, b)), link_weight[a] * link_weight[b]) for a, b in self_pairs]
-    return np.array(weights, dtype=float)
+        own[(pw.links[0], pw.links[1])] = pw.weight
+    return _link_weights(cfg, robot), own
 
 
 def _trajectory(tc: Any, scale: float) -> Trajectory:
@@ -1122,12 +1119,13 @@ def build_scenario(cfg: ExperimentConfig, path: str | Path) -> Scenario:
     else:
         stack = build_stack(cfg, path)
     pc = cfg.potential
-    weights = pair_weights(cfg, robot, len(obstacles), self_pairs, path)
+    link_weights, self_pair_weights = potential_weights(cfg, robot, self_pairs, path)
     potential = QuadraticPotential(
         kp=pc.kp / scale**2,  # [length^-2] -> [m^-2]
         threshold=pc.threshold * scale,
         threshold_on=pc.threshold_on,
-        weights=weights,
+        link_weights=link_weights,
+        self_pair_weights=self_pair_weights,
     )
     try:
         scenario = Scenario(

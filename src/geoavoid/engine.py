@@ -61,7 +61,7 @@ def evaluate(
     robot = scenario.robot
     kin = robot.kinematics(q)
     pairs = scenario.pairs.evaluate(kin, t)  # the obstacles at time t
-    potential = scenario.potential.evaluate(pairs)
+    potential = scenario.potential.evaluate(pairs, scenario.pair_weights)
     common = {"step": step, "t": t, "dt": scenario.dt, "q": q, "kin": kin, "pairs": pairs, "potential": potential,
               "q_min": robot.box_lower, "q_max": robot.box_upper, "qdot_max": robot.qdot_max,
               "pair_names": scenario.pairs.names, "q_box": robot.box_coordinates(q),

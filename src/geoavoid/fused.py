@@ -137,7 +137,7 @@ class CompiledScene:
         #: obstacle buffers are refreshed in place each step), w_i kp, H_i and the gradient cutoff [m].
         self.scene = (
             pairs.table, pairs.radius, pairs.body_params, pairs.shape_data, pairs.body_velocity,
-            potential.scaled_weights,
+            scenario.scaled_weights,
             np.empty(pairs.n_pairs), float(cutoff), *pairs.culling(),
         )  # fmt: skip
         self._threshold = (potential.threshold, potential.threshold_on == "centre")  # lam, on the centre

@@ -16,6 +16,7 @@ gap (eq. 16 as written) or the centre distance. Units: :math:`k_p` in
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -46,19 +47,33 @@ class PotentialValue(NamedTuple):
 
 @dataclass(frozen=True)
 class QuadraticPotential:
-    """Eq. 16 summed over pairs with per-pair weights.
+    """Eq. 16 summed over pairs, each pair with its weight :math:`w_i`.
+
+    The weights are given per link (the pairs' vector is derived by the
+    :class:`~geoavoid.scenario.Scenario` for whatever obstacles and self
+    pairs it has) or, for full control, per pair in the scenario's pair order.
 
     Attributes:
         kp: Proportional factor :math:`k_p` [m^-2].
         threshold: :math:`\\lambda` [m].
         threshold_on: ``"gap"`` or ``"centre"``.
-        weights: Weight of each pair, shape (P,).
+        weights: Weight of each pair, shape (P,), in the scenario's pair order
+            (links x obstacles, link-major, then the self pairs); given, they
+            win over the link weights; None: derived from ``link_weights`` and
+            ``self_pair_weights``.
+        link_weights: ``{link: w}``; a link not named has weight 1. A link's
+            pairs with obstacles get its weight, a self pair the product of
+            its two links' weights.
+        self_pair_weights: ``{(link_a, link_b): w}``: a self pair's own weight
+            instead of that product.
     """
 
     kp: float
     threshold: float
-    threshold_on: ThresholdOn
-    weights: np.ndarray
+    threshold_on: ThresholdOn = "gap"
+    weights: np.ndarray | None = None
+    link_weights: Mapping[str, float] | None = None
+    self_pair_weights: Mapping[tuple[str, str], float] | None = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.kp) and self.kp > 0):
@@ -67,15 +82,47 @@ class QuadraticPotential:
             raise ModelError(f"potential threshold (lambda) must be a finite number > 0 [m]; got {self.threshold!r}")
         if self.threshold_on not in ("gap", "centre"):
             raise ModelError(f"potential threshold_on must be 'gap' or 'centre'; got {self.threshold_on!r}")
+        for what, given in (("link_weights", self.link_weights), ("self_pair_weights", self.self_pair_weights)):
+            values = np.array(list((given or {}).values()), dtype=float)
+            if not (np.all(np.isfinite(values)) and np.all(values >= 0)):
+                raise ModelError(f"potential {what} must be finite numbers >= 0; got {dict(given or {})}")
+        if self.weights is None:
+            return
         w = np.ascontiguousarray(self.weights, dtype=float).reshape(-1)
         if not (np.all(np.isfinite(w)) and np.all(w >= 0)):
             raise ModelError("potential weights must be finite numbers >= 0")
         object.__setattr__(self, "weights", w)
 
-    @property
-    def scaled_weights(self) -> np.ndarray:
-        """:math:`w_i k_p` [m^-2] per pair, as :func:`potential_sum` takes them."""
-        return np.ascontiguousarray(self.weights * self.kp)
+    def pair_weights(self, link_names: Sequence[str], n_obstacles: int,
+                     self_pairs: Sequence[tuple[str, str]]) -> np.ndarray:  # fmt: skip
+        """The weight of each pair (P,): ``weights`` as given, or derived from the link weights (eq. 17b).
+
+        Pairs in the scenario's order: each link with each of the ``n_obstacles``
+        obstacles (link-major), then ``self_pairs``.
+
+        Raises:
+            ModelError: If the weights are given per pair and there is not one
+                per pair, or a link or self pair named in the weights is not one.
+        """
+        n_pairs = len(link_names) * n_obstacles + len(self_pairs)
+        if self.weights is not None:
+            if len(self.weights) != n_pairs:
+                raise ModelError(f"the potential has {len(self.weights)} weights for {n_pairs} pairs; expected one "
+                                 "per pair (or give them per link: link_weights)")  # fmt: skip
+            return self.weights
+        link = dict(self.link_weights or {})
+        unknown = sorted(set(link) - set(link_names))
+        if unknown:
+            raise ModelError(f"potential link_weights: {unknown} are not links of the robot; links: {list(link_names)}")
+        own = {frozenset(pair): float(w) for pair, w in (self.self_pair_weights or {}).items()}
+        missing = [sorted(pair) for pair in own if pair not in {frozenset(p) for p in self_pairs}]
+        if missing:
+            raise ModelError(f"potential self_pair_weights: {missing} are not self pairs; self pairs: "
+                             f"{[list(p) for p in self_pairs]}")  # fmt: skip
+        w = {name: float(link.get(name, 1.0)) for name in link_names}
+        weights = [w[name] for name in link_names for _ in range(n_obstacles)]
+        weights += [own.get(frozenset((a, b)), w[a] * w[b]) for a, b in self_pairs]
+        return np.array(weights, dtype=float)
 
     def distances(self, pairs: PairDistances) -> tuple[np.ndarray, np.ndarray]:
         """The distance the criterion reads, and its gradient, per pair."""
@@ -83,17 +130,22 @@ class QuadraticPotential:
             return pairs.gap, pairs.gap_gradient
         return pairs.centre, pairs.centre_gradient
 
-    def evaluate(self, pairs: PairDistances) -> PotentialValue:
+    def evaluate(self, pairs: PairDistances, weights: np.ndarray | None = None) -> PotentialValue:
         """H and its gradient from the pair distances (:func:`potential_sum`).
+
+        ``weights``: each pair's (the scenario's ``pair_weights``); default the ones given per pair.
 
         Raises:
             ModelError: If there is not one weight per pair.
         """
         d, grad_d = self.distances(pairs)
-        if len(self.weights) != len(d):
-            raise ModelError(f"the potential has {len(self.weights)} weights for {len(d)} pairs; expected one per pair")
+        w = self.weights if weights is None else weights
+        if w is None or len(w) != len(d):
+            got = "no weights per pair" if w is None else f"{len(w)} weights"
+            raise ModelError(f"the potential has {got} for {len(d)} pairs; expected one per pair (a scenario derives "
+                             "them from the link weights: evaluate(pairs, scenario.pair_weights))")  # fmt: skip
         per_pair = np.empty(len(d))
-        H, gradient = potential_sum(d, grad_d, self.scaled_weights, self.threshold, per_pair)
+        H, gradient = potential_sum(d, grad_d, np.ascontiguousarray(w * self.kp), self.threshold, per_pair)
         return PotentialValue(H, gradient, per_pair, d <= self.threshold)
 
 

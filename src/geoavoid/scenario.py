@@ -36,9 +36,13 @@ class Scenario:
             lower bound of their gap is recorded); inf (the default) computes
             every pair exactly.
         pairs: The collision pairs (links x obstacles, then the self pairs), derived.
+        pair_weights: Each pair's weight in eq. 16 (P,), derived: the
+            potential's per-pair weights, or its link weights spread over the pairs
+            (:meth:`~geoavoid.potential.QuadraticPotential.pair_weights`).
 
     Raises:
-        ModelError: If the potential does not have one weight per pair, dt or
+        ModelError: If the potential's per-pair weights are not one per pair (or
+            its link weights name a link or self pair the scenario does not have), dt or
             the duration is not > 0, or q0 has the wrong size.
     """
 
@@ -54,6 +58,7 @@ class Scenario:
     stack: TaskStack | None = None
     broad_phase_margin: float = math.inf
     pairs: PairModel = field(init=False)
+    pair_weights: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if (self.task is None) == (self.stack is None):
@@ -68,11 +73,11 @@ class Scenario:
                              f"{self.broad_phase_margin!r}")  # fmt: skip
         pairs.margin = float(self.broad_phase_margin)
         object.__setattr__(self, "pairs", pairs)
-        if len(self.potential.weights) != pairs.n_pairs:
-            raise ModelError(
-                f"scenario {self.name!r}: the potential has {len(self.potential.weights)} weights for "
-                f"{pairs.n_pairs} pairs; expected one per pair, in the order {list(pairs.names)}"
-            )
+        try:
+            weights = self.potential.pair_weights(self.robot.link_names, len(self.obstacles), self.self_pairs)
+        except ModelError as err:
+            raise ModelError(f"scenario {self.name!r}: {err}; the pairs: {list(pairs.names)}") from None
+        object.__setattr__(self, "pair_weights", weights)
         for what, value in (("dt", self.dt), ("duration", self.duration)):
             if not (np.isfinite(value) and value > 0):
                 raise ModelError(f"scenario {self.name!r}: {what} must be a finite number > 0 [s]; got {value!r}")
@@ -80,6 +85,11 @@ class Scenario:
             raise ModelError(
                 f"scenario {self.name!r}: q0 must have {self.robot.nq} values; got shape {np.shape(self.q0)}"
             )
+
+    @property
+    def scaled_weights(self) -> np.ndarray:
+        """:math:`w_i k_p` [m^-2] per pair, as :func:`~geoavoid.potential.potential_sum` takes them."""
+        return np.ascontiguousarray(self.pair_weights * self.potential.kp)
 
     @property
     def n_steps(self) -> int:
