@@ -237,7 +237,10 @@ def test_compiled_cascade_equals_solve_cascade_on_daqp(policy):
             assert np.abs(qdot - reference.qdot).max() == 0.0
             seen["solved"] += 1
         else:
-            assert reference.qdot is None
+            assert reference.qdot is None and reference.failed_stage is not None
+            stage = reference.failed_stage  # the failing stage, as it was sent: daqp fails on it again
+            assert not solve_daqp_layout(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense,
+                                         {"eps_prox": LEVEL_EPS_PROX_RETRY} if reference.failed else {}).found
             seen["failed"] += 1
         seen["skipped"] += bool(reference.skipped)
         seen["relaxed"] += bool(relaxed)

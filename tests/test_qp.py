@@ -18,7 +18,7 @@ from geoavoid.exceptions import NoSolutionFound, SolverError
 from geoavoid.geometry import Cylinder, Sphere
 from geoavoid.scenario import Scenario
 from geoavoid.simulation import evaluate, simulate
-from geoavoid.solvers import check_solver, installed_solvers
+from geoavoid.solvers import check_solver, installed_solvers, solve
 
 EXACT = {"quadprog": {}, "daqp": {}}
 # Iterative solvers with tight settings, and the agreement they reach [rad/s].
@@ -132,10 +132,16 @@ def test_policy_relax_then_fallback(paper_scenario):
     assert np.all(np.isfinite(fallback.qdot))
     stopped = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))))
     assert stopped.stopped.startswith("step 0: QP has no solution") and len(stopped.t) == 0
-    with pytest.raises(NoSolutionFound, match=r"step 0: QP has no solution .*active distance rows: none"):
-        kin = scenario.robot.kinematics(scenario.q0)
-        ctx, _ = evaluate(scenario, scenario.q0, 0.0, 0, kin.ee_position, kin.ee_rotation)
+    kin = scenario.robot.kinematics(scenario.q0)
+    ctx, _ = evaluate(scenario, scenario.q0, 0.0, 0, kin.ee_position, kin.ee_rotation)
+    with pytest.raises(NoSolutionFound, match=r"step 0: QP has no solution .*active distance rows: none") as caught:
         QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))).step(ctx)
+    # The error carries the QP for investigation: the task equality and the 0.05 rad/s box, which cannot meet.
+    problem = caught.value.problem
+    np.testing.assert_array_equal(problem.A, ctx.kin.J)
+    np.testing.assert_array_equal(problem.b, ctx.xdot)
+    assert np.all(problem.ub <= 0.05) and np.all(problem.lb >= -0.05)
+    assert solve(problem, "daqp").found is False  # the same QP, solved again: infeasible
 
 
 def test_stop_policy_from_the_cli(tmp_path, capsys):

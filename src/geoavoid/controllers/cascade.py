@@ -83,31 +83,6 @@ __all__ = [
 RETRIED, SKIPPED_EVENT = 1, 2
 
 
-class CascadeResult(NamedTuple):
-    """Outcome of one cascade.
-
-    Attributes:
-        qdot: Joint velocity [rad/s], None when a QP failed.
-        level_solve_times: Solve time [s] of each QP solved.
-        iterations: Solver iterations summed over the QPs (-1 when not reported).
-        failed: Priority of the level whose QP failed (0: the final QP), None on success.
-        message: The solver's status of the failure ("" on success).
-        relaxed: Whether hard rows were made soft (weight ``rho``) to get here.
-        skipped: Priorities of the levels whose QP failed after a first solve
-            (0: the final QP); the step keeps the solution of the levels above
-            them (z = 0, feasible by construction), so the step still succeeds.
-    """
-
-    qdot: np.ndarray | None
-    level_solve_times: tuple[float, ...]
-    iterations: int
-    failed: int | None
-    message: str
-    relaxed: bool
-    skipped: tuple[int, ...] = ()
-
-
-
 class StageQP(NamedTuple):
     """One QP of the cascade in daqp's layout, in z (n variables).
 
@@ -124,6 +99,32 @@ class StageQP(NamedTuple):
     blower: np.ndarray
     sense: np.ndarray
     ms: int
+
+
+class CascadeResult(NamedTuple):
+    """Outcome of one cascade.
+
+    Attributes:
+        qdot: Joint velocity [rad/s], None when a QP failed.
+        level_solve_times: Solve time [s] of each QP solved.
+        iterations: Solver iterations summed over the QPs (-1 when not reported).
+        failed: Priority of the level whose QP failed (0: the final QP), None on success.
+        message: The solver's status of the failure ("" on success).
+        relaxed: Whether hard rows were made soft (weight ``rho``) to get here.
+        skipped: Priorities of the levels whose QP failed after a first solve
+            (0: the final QP); the step keeps the solution of the levels above
+            them (z = 0, feasible by construction), so the step still succeeds.
+        failed_stage: The stage QP that failed (its last attempt), None on success.
+    """
+
+    qdot: np.ndarray | None
+    level_solve_times: tuple[float, ...]
+    iterations: int
+    failed: int | None
+    message: str
+    relaxed: bool
+    skipped: tuple[int, ...] = ()
+    failed_stage: StageQP | None = None
 
 
 
@@ -220,7 +221,8 @@ def solve_cascade(
             z = np.ascontiguousarray(result.x[: stage.H.shape[0]]) if result.found else np.zeros(0)
             action = accept(state, result.found, z, rho)
         if action == FAILED:
-            return CascadeResult(None, tuple(times), iterations, priority, result.message, outcome(state)[1])
+            return CascadeResult(None, tuple(times), iterations, priority, result.message, outcome(state)[1],
+                                 failed_stage=stage)  # fmt: skip
         if action == SKIPPED:
             messages.append(f"{stage_name(priority)}: {result.message}")
         if action == DONE:

@@ -458,7 +458,7 @@ class QPController(Controller):
                     return self._in_box(ctx, G, h, row_pairs, build_time + cascade_time - solve_time, solve_time,
                                         iterations, row_names, reason, times)  # fmt: skip
             else:
-                raise NoSolutionFound(ctx.step, reason, row_names)
+                raise NoSolutionFound(ctx.step, reason, row_names, result.failed_stage)
         solve_time = float(sum(times))
         return StepResult(
             qdot,
@@ -535,9 +535,9 @@ class QPController(Controller):
                     return self._in_box(ctx, G, h, qp.row_pairs, build_time, solve_time, iterations, qp.row_names,
                                         first_reason)  # fmt: skip
                 elif action == "stop":
-                    raise NoSolutionFound(ctx.step, reason, qp.row_names)
+                    raise NoSolutionFound(ctx.step, reason, qp.row_names, qp.problem)
             else:
-                raise NoSolutionFound(ctx.step, reason, qp.row_names)
+                raise NoSolutionFound(ctx.step, reason, qp.row_names, qp.problem)
         assert outcome.x is not None
         x = outcome.x
         self._previous = x
