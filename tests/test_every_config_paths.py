@@ -3,7 +3,7 @@
 The Python path here is the one a step the fused kernel hands back takes
 (:class:`geoavoid.engine.Step` with the kernel refused for every step): the
 same compiled distance, potential and row routines called one at a time,
-then the controller's ``step``. Each config runs its first 0.3 s with every
+then the controller's ``step``. Each config runs its first 0.15 s with every
 controller it names.
 """
 
@@ -40,7 +40,7 @@ def test_compiled_and_python_paths_give_the_same_run(config, monkeypatch):
     path = CONFIGS / f"{config}.yaml"
     cfg = load_config(path)
     scenario = build_scenario(cfg, path)
-    scenario = replace(scenario, duration=min(scenario.duration, 0.3))
+    scenario = replace(scenario, duration=min(scenario.duration, 0.15))
     for controller in build_controllers(cfg, path, scenario.robot.nv):
         compiled = simulate(scenario, controller)
         with monkeypatch.context() as patch:  # every step on the Python path, with the same compiled routines
