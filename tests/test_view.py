@@ -247,3 +247,38 @@ def test_visual_meshes_are_where_pinocchio_places_them(tmp_path):
         np.testing.assert_allclose(ours.rotation, oMg.rotation, atol=1e-5, err_msg=obj.name)
         checked += 1
     assert checked == 11  # link0 to link7, the hand and both fingers
+
+
+@pytest.mark.parametrize("config", ["all_shapes", "panda_point_cloud", "xarm7_meshes"])
+def test_every_shape_draws_its_page_parts_where_it_is(config):
+    """Each registered shape's page_parts (what scene.html draws) lies within the shape's bounding ball, which the
+    broad phase and the distances use: the page draws the shape where it is, at its size (a plane is unbounded)."""
+    from geoavoid.config import load_scenario
+    from geoavoid.geometry import registry
+
+    scenario = load_scenario(CONFIGS / f"{config}.yaml")
+    pairs = scenario.pairs
+    kinds = set()
+    for o, ob in enumerate(scenario.obstacles):
+        prm = pairs.base_params[o]
+        parts = registry.shape(ob.kind).page_parts(prm, pairs.shape_data[0])
+        assert parts and {p.kind for p in parts} <= {"sphere", "cylinder", "box", "mesh", "points"}, ob.kind
+        kinds.add(ob.kind)
+        if ob.kind == "plane":
+            continue
+        *centre, radius = registry.shape(ob.kind).bounding_sphere(prm)
+        for part in parts:
+            at = prm[0:3] + part.position
+            if part.kind in ("mesh", "points"):
+                extent = np.linalg.norm(prm[0:3] + part.size[0] - centre, axis=1).max()
+            elif part.kind == "sphere":
+                extent = np.linalg.norm(at - centre) + part.size[0]
+            elif part.kind == "cylinder":  # half its length along its axis and its radius across
+                extent = np.linalg.norm(at - centre) + np.hypot(0.5 * part.size[0], part.size[1])
+            else:  # a box: its half diagonal
+                extent = np.linalg.norm(at - centre) + 0.5 * np.linalg.norm(part.size)
+            assert extent <= radius * (1 + 1e-9) + 1e-12, (ob.name, part.name, extent, radius)
+            assert extent >= 0.5 * radius, (ob.name, part.name, extent, radius)  # and not drawn far too small
+    expected = {"all_shapes": {"sphere", "cylinder", "capsule", "box", "plane"}, "panda_point_cloud": {"points"},
+                "xarm7_meshes": {"mesh"}}[config]  # fmt: skip
+    assert expected <= kinds, kinds  # every registered kind among the three configs

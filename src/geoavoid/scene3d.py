@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import base64
 import html as html_lib
-import math
 import string
 from collections.abc import Sequence
 from importlib.resources import files
@@ -40,6 +39,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .geometry import registry
+from .geometry.base import PagePart, rotation_quaternion, y_to
 from .results import SimulationResult
 from .scenario import Scenario
 
@@ -97,21 +98,12 @@ def clustered(vertices: np.ndarray, faces: np.ndarray,
 
 def _quaternion(R: np.ndarray) -> list[float]:
     """Three.js's (x, y, z, w) of a rotation matrix."""
-    q = pin.Quaternion(np.asarray(R, dtype=float))
-    return [float(q.x), float(q.y), float(q.z), float(q.w)]
+    return list(rotation_quaternion(R))
 
 
 def _y_quaternion(u: np.ndarray) -> list[float]:
-    """Three.js's (x, y, z, w) of the shortest rotation taking its cylinder axis y to the unit vector ``u``.
-
-    ``q = (y x u, 1 + y . u) / |.| = (u_z, 0, -u_x, 1 + u_y) / |.|``; half a turn about x where u = -y.
-    """
-    ux, uy, uz = float(u[0]), float(u[1]), float(u[2])
-    w = 1.0 + uy
-    if w < 1e-12:
-        return [1.0, 0.0, 0.0, 0.0]
-    norm = math.sqrt(uz * uz + ux * ux + w * w)
-    return [uz / norm, 0.0, -ux / norm, w / norm]
+    """Three.js's (x, y, z, w) of the shortest rotation taking its cylinder axis y to the unit vector ``u``."""
+    return list(y_to(u))
 
 
 def _element(name: str) -> str:
@@ -269,56 +261,46 @@ def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray,
     return out
 
 
-def _obstacle_objects(scene: _Scene, scenario: Scenario, drawn: Sequence[int]) -> list[tuple[int, str]]:
-    """The obstacles ``drawn``, each once (moving ones are keyed later); returns (index, path) of the moving ones."""
+def _add_part(scene: _Scene, path: str, part: PagePart, color: int) -> None:
+    """One :class:`~geoavoid.geometry.base.PagePart` as meshcat geometry at ``path``."""
     import meshcat.geometry as g
 
-    from .geometry.mesh import triangles
-    from .geometry.points import cloud
+    mat = _material(color, part.opacity)
+    if part.kind == "sphere":
+        scene.add(path, g.Sphere(part.size[0]), mat)
+    elif part.kind == "cylinder":
+        scene.add(path, g.Cylinder(part.size[0], part.size[1]), mat)
+    elif part.kind == "box":
+        scene.add(path, g.Box(list(part.size)), mat)
+    elif part.kind == "mesh":
+        scene.add(path, g.TriangularMeshGeometry(part.size[0], part.size[1]), mat)
+    elif part.kind == "points":
+        pts = part.size[0]
+        if len(pts) > MAX_CLOUD_POINTS:
+            pts = pts[np.linspace(0, len(pts) - 1, MAX_CLOUD_POINTS).astype(int)]
+        material = g.PointsMaterial(size=part.size[1], color=color)
+        scene.add_object(path, g.Points(g.PointsGeometry(np.asarray(pts, dtype=np.float32).T), material))
+    else:
+        raise ValueError(f"the scene page cannot draw a part of kind {part.kind!r} ({path})")
 
+
+def _obstacle_objects(scene: _Scene, scenario: Scenario, drawn: Sequence[int]) -> list[tuple[int, str]]:
+    """The obstacles ``drawn``, each once (moving ones are keyed later); returns (index, path) of the moving ones."""
     pairs, moving = scenario.pairs, []
     params = pairs.base_params
     for o in drawn:
         ob = scenario.obstacles[o]
         path = f"obstacles/{ob.kind}/{ob.name}"
         color, prm = KIND_COLORS.get(ob.kind, 0x7F7F7F), params[o]
-        mat = _material(color, 0.45)
-        if ob.kind == "sphere":
-            scene.add(path, g.Sphere(float(prm[3])), mat)
-            scene.pose(path, prm[0:3])
-        elif ob.kind in ("cylinder", "capsule"):
-            a, b, r = prm[0:3], prm[3:6], float(prm[6])
-            length = float(np.linalg.norm(b - a))
-            scene.add(f"{path}/body", g.Cylinder(length, r), mat)
-            scene.pose(f"{path}/body", 0.5 * (a + b), _y_quaternion((b - a) / length))
-            if ob.kind == "capsule":
-                scene.add(f"{path}/start", g.Sphere(r), mat)
-                scene.add(f"{path}/end", g.Sphere(r), mat)
-                scene.pose(f"{path}/start", a)
-                scene.pose(f"{path}/end", b)
-            scene.pose(path, [0.0, 0.0, 0.0])
-        elif ob.kind == "box":
-            scene.add(path, g.Box(list(2.0 * prm[12:15])), mat)
-            scene.pose(path, prm[0:3], _quaternion(prm[3:12].reshape(3, 3)))
-        elif ob.kind == "plane":
-            n = prm[3:6] / np.linalg.norm(prm[3:6])
-            scene.add(path, g.Box([1.6, 0.002, 1.6]), _material(color, 0.25))
-            scene.pose(path, prm[0:3], _y_quaternion(n))
-        elif ob.kind == "mesh":
-            world, tris = triangles(prm, pairs.shape_data[0])
-            local = world - prm[0:3]
-            scene.add(path, g.TriangularMeshGeometry(local, tris), mat)
-            scene.pose(path, prm[0:3])
-        elif ob.kind == "points":
-            pts = cloud(prm, pairs.shape_data[0])
-            if len(pts) > MAX_CLOUD_POINTS:
-                pts = pts[np.linspace(0, len(pts) - 1, MAX_CLOUD_POINTS).astype(int)]
-            local = (pts - prm[0:3]).T.astype(np.float32)
-            size = max(2.0 * float(prm[3]), 0.004)
-            scene.add_object(path, g.Points(g.PointsGeometry(local), g.PointsMaterial(size=size, color=color)))
-            scene.pose(path, prm[0:3])
+        parts = registry.shape(ob.kind).page_parts(prm, pairs.shape_data[0])  # each shape says how it looks
+        if len(parts) == 1 and not parts[0].name:  # one part: the shape's own node
+            _add_part(scene, path, parts[0], color)
+            scene.pose(path, prm[0:3] + parts[0].position, parts[0].quaternion)
         else:
-            raise ValueError(f"the scene page cannot draw obstacle kind {ob.kind!r}")
+            for part in parts:
+                _add_part(scene, f"{path}/{part.name}", part, color)
+                scene.pose(f"{path}/{part.name}", part.position, part.quaternion)
+            scene.pose(path, prm[0:3])
         if o in pairs.moving:
             moving.append((o, path))
     return moving
@@ -486,9 +468,7 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
         for o, path in moving:
             for k in np.minimum(indices, len(results[0].t) - 1):
                 params, _ = pairs.params_at(float(results[0].t[k]))
-                offset = params[o, 0:3] - pairs.base_params[o, 0:3]
-                start = pairs.base_params[o, 0:3] if scenario.obstacles[o].kind not in ("cylinder", "capsule") else 0
-                scene.key(path, np.asarray(start) + offset)
+                scene.key(path, params[o, 0:3])  # the anchor moves; the parts sit relative to it
     centre, radius = _bounds(extents) if extents else (np.zeros(3), 1.0)
     duration = float(results[0].t[indices[-1]] - results[0].t[0]) if results else 0.0
     note = ""

@@ -9,6 +9,7 @@ Lengths in [m].
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -88,3 +89,51 @@ def draw_tube(ax, base: np.ndarray, top: np.ndarray, radius: float, color: str =
         + radius * (np.cos(theta)[None] * e1[:, None, None] + np.sin(theta)[None] * e2[:, None, None])
     ) * 1e3
     ax.plot_surface(pts[0], pts[1], pts[2], color=color, alpha=0.25, linewidth=0)
+
+
+class PagePart(NamedTuple):
+    """One drawable part of a shape on the 3-D page (``scene.html``), placed relative to the shape's anchor.
+
+    The anchor is the first point of the shape's packed params (a sphere's
+    centre, a cylinder's or capsule's first end, a box's centre, a plane's
+    point, a mesh's or cloud's position); a moving obstacle moves its anchor.
+
+    Attributes:
+        name: The part's name under the shape ("" for a shape of one part).
+        kind: ``"sphere"`` (size: radius), ``"cylinder"`` (size: length, radius;
+            along its local y axis), ``"box"`` (size: the three side lengths),
+            ``"mesh"`` (size: vertices (V, 3) relative to the anchor, faces (F, 3)),
+            ``"points"`` (size: points (N, 3) relative to the anchor, point size [m]).
+        size: As ``kind`` says [m].
+        position: Where the part sits relative to the anchor [m], (3,).
+        quaternion: Its rotation (x, y, z, w), or None.
+        opacity: 0 to 1.
+    """
+
+    name: str
+    kind: str
+    size: tuple
+    position: np.ndarray
+    quaternion: tuple[float, float, float, float] | None = None
+    opacity: float = 0.45
+
+
+def y_to(u: np.ndarray) -> tuple[float, float, float, float]:
+    """The (x, y, z, w) quaternion of the shortest rotation taking the y axis to the unit vector ``u``.
+
+    ``q = (y x u, 1 + y . u) / |.| = (u_z, 0, -u_x, 1 + u_y) / |.|``; half a turn about x where u = -y.
+    """
+    ux, uy, uz = float(u[0]), float(u[1]), float(u[2])
+    w = 1.0 + uy
+    if w < 1e-12:
+        return (1.0, 0.0, 0.0, 0.0)
+    norm = math.sqrt(uz * uz + ux * ux + w * w)
+    return (uz / norm, 0.0, -ux / norm, w / norm)
+
+
+def rotation_quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    """The (x, y, z, w) quaternion of a rotation matrix (Pinocchio's)."""
+    import pinocchio as pin
+
+    q = pin.Quaternion(np.asarray(R, dtype=float))
+    return (float(q.x), float(q.y), float(q.z), float(q.w))

@@ -34,7 +34,7 @@ from pydantic import Field
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import AngleVec3, Positive, Vec3
-from .base import ObstacleConfigBase, check_point, packed
+from .base import ObstacleConfigBase, PagePart, check_point, packed, rotation_quaternion
 from .motion import Motion, Static
 
 TIER = 1  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
@@ -207,6 +207,13 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = 
     faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]
     ax.add_collection3d(Poly3DCollection([world[f] for f in faces], facecolor=color, alpha=0.2, edgecolor=color))
     ax.auto_scale_xyz(world[:, 0], world[:, 1], world[:, 2], had_data=True)
+
+
+
+def page_parts(prm: np.ndarray, data: np.ndarray | None = None) -> list[PagePart]:  # noqa: ARG001
+    """The box on the 3-D page: at its centre, rotated by its frame."""
+    return [PagePart("", "box", tuple(float(v) for v in 2.0 * prm[12:15]), np.zeros(3),
+                     rotation_quaternion(prm[3:12].reshape(3, 3)))]  # fmt: skip
 
 
 #: The registry reads these two names of every shape module.

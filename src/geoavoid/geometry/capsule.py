@@ -25,7 +25,7 @@ import numpy as np
 
 from .._compiled import njit_inline
 from ..schema import Positive, Vec3
-from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, draw_tube, packed
+from .base import ObstacleConfigBase, PagePart, any_perpendicular, check_point, check_positive, draw_tube, packed, y_to
 from .motion import Motion, Static
 
 TIER = 0  # compiled into every kernel (registry: compile tiers)
@@ -131,6 +131,15 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = 
         draw_tube(ax, c, e, r, color)
     for end in (c, e):
         draw_ball(ax, np.concatenate([end, [r]]), color)
+
+
+
+def page_parts(prm: np.ndarray, data: np.ndarray | None = None) -> list[PagePart]:  # noqa: ARG001
+    """The capsule on the 3-D page: a cylinder between its ends (the first is the anchor) and a ball on each."""
+    axis = np.asarray(prm[3:6], dtype=float) - prm[0:3]
+    length, r = float(np.linalg.norm(axis)), float(prm[6])
+    return [PagePart("body", "cylinder", (length, r), 0.5 * axis, y_to(axis / length)),
+            PagePart("start", "sphere", (r,), np.zeros(3)), PagePart("end", "sphere", (r,), axis)]  # fmt: skip
 
 
 #: The registry reads these two names of every shape module.

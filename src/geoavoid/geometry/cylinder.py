@@ -27,7 +27,7 @@ import numpy as np
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import Positive, Vec3
-from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, draw_tube, packed
+from .base import ObstacleConfigBase, PagePart, any_perpendicular, check_point, check_positive, draw_tube, packed, y_to
 from .capsule import segment_segment_pair
 from .motion import Motion, Static
 
@@ -317,6 +317,14 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
 def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = None) -> None:  # noqa: ANN001, ARG001
     """The cylinder ``prm`` on a 3-D matplotlib axis, in [mm]."""
     draw_tube(ax, prm[0:3], prm[3:6], prm[6], color)
+
+
+
+def page_parts(prm: np.ndarray, data: np.ndarray | None = None) -> list[PagePart]:  # noqa: ARG001
+    """The cylinder on the 3-D page: its body from the base (the anchor) to the top."""
+    axis = np.asarray(prm[3:6], dtype=float) - prm[0:3]
+    length = float(np.linalg.norm(axis))
+    return [PagePart("body", "cylinder", (length, float(prm[6])), 0.5 * axis, y_to(axis / length))]
 
 
 #: The registry reads these two names of every shape module.

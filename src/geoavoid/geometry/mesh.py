@@ -31,7 +31,7 @@ from pydantic import Field
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import AngleVec3, Positive, Vec3
-from .base import ObstacleConfigBase, check_point, packed
+from .base import ObstacleConfigBase, PagePart, check_point, packed
 from .convex import polytope_data, segment_polytope
 from .motion import Motion, Static
 
@@ -182,6 +182,13 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = 
     world = world * 1e3
     ax.add_collection3d(Poly3DCollection(world[tris], facecolor=color, alpha=0.2, edgecolor=color, linewidth=0.2))
     ax.auto_scale_xyz(world[:, 0], world[:, 1], world[:, 2], had_data=True)
+
+
+
+def page_parts(prm: np.ndarray, data: np.ndarray | None = None) -> list[PagePart]:
+    """The mesh on the 3-D page: its hull's triangles (:func:`triangles`), relative to its position."""
+    world, tris = triangles(prm, data)
+    return [PagePart("", "mesh", (world - prm[0:3], tris), np.zeros(3))]
 
 
 #: The registry reads these two names of every shape module.

@@ -24,7 +24,7 @@ from pydantic import field_validator
 from .._compiled import njit_inline
 from ..exceptions import ModelError
 from ..schema import Vec3
-from .base import ObstacleConfigBase, check_point, packed
+from .base import ObstacleConfigBase, PagePart, check_point, packed, y_to
 from .motion import Motion, Static
 
 TIER = 0  # compiled into every kernel (registry: compile tiers)
@@ -96,6 +96,13 @@ def draw(ax, prm: np.ndarray, color: str = "tab:brown", data: np.ndarray | None 
     s, r = np.mgrid[-1:1:2j, -1:1:2j] * half_size
     pts = (p[:, None, None] + s[None] * e1[:, None, None] + r[None] * e2[:, None, None]) * 1e3
     ax.plot_surface(pts[0], pts[1], pts[2], color=color, alpha=0.2, linewidth=0)
+
+
+
+def page_parts(prm: np.ndarray, data: np.ndarray | None = None) -> list[PagePart]:  # noqa: ARG001
+    """The plane on the 3-D page: a thin 1.6 m square through its point, faint."""
+    n = np.asarray(prm[3:6], dtype=float)
+    return [PagePart("", "box", (1.6, 0.002, 1.6), np.zeros(3), y_to(n / np.linalg.norm(n)), opacity=0.25)]
 
 
 #: The registry reads these two names of every shape module.

@@ -33,7 +33,7 @@ from pydantic import model_validator
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import Positive, Vec3
-from .base import ObstacleConfigBase, any_perpendicular, check_positive, packed
+from .base import ObstacleConfigBase, PagePart, any_perpendicular, check_positive, packed
 from .motion import Motion, Static
 
 TIER = 1  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
@@ -310,6 +310,12 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = 
     pts = pts * 1e3
     ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=1.0, color=color, alpha=0.5, depthshade=False)
     ax.auto_scale_xyz(pts[:, 0], pts[:, 1], pts[:, 2], had_data=True)
+
+
+
+def page_parts(prm: np.ndarray, data: np.ndarray | None = None) -> list[PagePart]:
+    """The cloud on the 3-D page: its points relative to its position, drawn at least 4 mm wide."""
+    return [PagePart("", "points", (cloud(prm, data) - prm[0:3], max(2.0 * float(prm[3]), 0.004)), np.zeros(3))]
 
 
 #: The registry reads these two names of every shape module.

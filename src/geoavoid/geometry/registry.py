@@ -4,7 +4,9 @@ Every shape module (:mod:`.sphere`, :mod:`.cylinder`, :mod:`.capsule`,
 :mod:`.box`, :mod:`.plane`, :mod:`.mesh`, :mod:`.points`) has the same parts: an obstacle dataclass with a
 ``params()`` packed row (``OBSTACLE``), a config model with
 ``build(scale, motion)`` (``CONFIG``), ``POINT_SLOTS``, a compiled
-``pair(a, b, r0, prm)``, a ``draw(ax, prm, color, data)`` and a ``bounding_sphere(prm)``
+``pair(a, b, r0, prm)``, a ``draw(ax, prm, color, data)`` (``scene.png``), a
+``page_parts(prm, data)`` (``scene.html``: its parts as
+:class:`~geoavoid.geometry.base.PagePart`, relative to its anchor) and a ``bounding_sphere(prm)``
 (a ball holding the shape, for the broad phase of :mod:`geoavoid.collision`).
 A shape of variable size (a mesh's hull, a cloud's tree) also has a
 ``DATA_SLOT``: its obstacle's ``data()`` is appended to the scene's one flat

@@ -21,7 +21,7 @@ import numpy as np
 
 from .._compiled import njit_inline
 from ..schema import Positive, Vec3
-from .base import ObstacleConfigBase, any_perpendicular, check_point, check_positive, packed
+from .base import ObstacleConfigBase, PagePart, any_perpendicular, check_point, check_positive, packed
 from .motion import Motion, Static
 
 TIER = 0  # compiled into every kernel (registry: compile tiers)
@@ -84,6 +84,12 @@ def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = 
     c, r = prm[:3] * 1e3, prm[3] * 1e3
     x, y, z = c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v), c[2] + r * np.cos(v)
     ax.plot_surface(x, y, z, color=color, alpha=0.25, linewidth=0)
+
+
+
+def page_parts(prm: np.ndarray, data: np.ndarray | None = None) -> list[PagePart]:  # noqa: ARG001
+    """The sphere on the 3-D page: one ball at its centre."""
+    return [PagePart("", "sphere", (float(prm[3]),), np.zeros(3))]
 
 
 #: The registry reads these two names of every shape module.
