@@ -48,3 +48,23 @@ def test_quiet_run_prints_no_progress(tmp_path, capsys):
     # Nothing on stderr but, on a cold numba cache, the one compile note (no bar, no per-controller line).
     lines = [line for line in err.splitlines() if not line.startswith("compiling kernels (first run")]
     assert lines == [], err
+
+
+def test_the_compile_note_comes_before_the_first_compile(tmp_path, capsys, monkeypatch):
+    """On a cold numba cache the note is on stderr before anything compiles: the load warnings' pair evaluation is
+    the first compiled call of a run (it compiled about 12 s without a word before the note moved up)."""
+    import geoavoid._compiled as compiled
+    import geoavoid.config as config
+
+    monkeypatch.setattr(compiled, "cache_is_cold", lambda root=None: True)
+    seen: list[str] = []
+    real = config.load_warnings
+
+    def warnings(*args, **kwargs):
+        seen.append(capsys.readouterr().err)  # what stderr had said when the first compiled call was made
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(config, "load_warnings", warnings)
+    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path), "--quiet", "--no-html"]) == 0
+    assert len(seen) == 1 and seen[0].startswith("compiling kernels (first run"), seen
+    assert "compiling kernels" not in capsys.readouterr().err  # said once

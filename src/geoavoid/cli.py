@@ -26,6 +26,7 @@ logger = logging.getLogger(__name__)
 def run(config: str, out: str | None, quiet: bool = False, html: bool = True, verify: bool = False,
         html_frames: int | None = None, html_controllers: list[str] | None = None) -> int:  # fmt: skip
     """``geoavoid run``: every controller of the config on its scenario."""
+    from ._compiled import cache_is_cold
     from .config import build_controllers, build_scenario, load_config, load_warnings
     from .files import folder_lock
     from .view import select_controllers
@@ -35,6 +36,9 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
     controllers = build_controllers(cfg, config, scenario.robot.nv)
     if html:  # a page option that names no controller of the config ends here, before any simulation
         select_controllers([c.name for c in controllers], html_controllers)
+    if cache_is_cold():  # said before the warnings: their pair evaluation is the first to compile
+        print("compiling kernels (first run: about 30 s on two cores, more for task stacks; cached for later runs)...",
+              file=sys.stderr, flush=True)  # fmt: skip
     for line in load_warnings(cfg, scenario, config):
         print(f"warning: {line}", file=sys.stderr)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
@@ -46,15 +50,11 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
 def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config: str, quiet: bool, html: bool,
               verify: bool, page: dict[str, Any] | None = None) -> int:  # fmt: skip
     """The simulations of ``geoavoid run`` and their files, in the locked ``out_dir``."""
-    from ._compiled import cache_is_cold
     from .output import write_run
     from .progress import Progress
     from .report import summary_table
     from .simulation import simulate
 
-    if cache_is_cold():
-        print("compiling kernels (first run: about 30 s on two cores, more for task stacks; cached for later runs)...",
-              file=sys.stderr, flush=True)  # fmt: skip
     results = []
     for controller in controllers:
         results.append(simulate(scenario, controller, Progress(controller.name, quiet=quiet)))
