@@ -69,20 +69,41 @@ def test_readme_yaml_blocks_are_valid_configs(tmp_path):
     assert checked >= 2
 
 
-def test_every_config_key_is_in_the_configuration_reference():
-    """docs/configuration.md names every key of every config model."""
-    from geoavoid import config as c
-    from geoavoid.comparison import ComparisonConfig
-    from geoavoid.geometry import motion, registry
-    from geoavoid.sweep import Axis, GeneratorConfig, RandomRange, SweepConfig
+def _models_under(*roots: type) -> list[type]:
+    """Every pydantic model reachable from ``roots`` through field annotations (unions, lists, dicts, Annotated)."""
+    import typing
 
-    models = (c.ExperimentConfig, c.RobotConfig, c.DHConfig, c.URDFConfig, c.LinkConfig, c.LinkEndConfig,
-              c.URDFCollisionLinksConfig, c.SimulationConfig, c.TargetConfig, c.FrameTaskConfig, c.PositionTaskConfig,
-              c.OrientationTaskConfig, c.PostureTaskConfig, c.CentreOfMassTaskConfig, c.JointLimits,
-              c.SelfCollisionConfig, c.SelfPairConfig, *registry.CONFIG_MODELS, motion.MotionConfig,
-              motion.OscillationMotionConfig, c.TaskConfig, c.OscillationConfig, c.PotentialConfig,
-              c.MinimumNormConfig, c.GradientProjectionConfig, c.DampingConfig, c.QPConfig, c.DistanceRowsConfig,
-              ComparisonConfig, SweepConfig, Axis, RandomRange, GeneratorConfig)
+    from pydantic import BaseModel
+
+    found: list[type] = []
+
+    def annotation(ann: object) -> None:
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            model(ann)
+        for arg in typing.get_args(ann):
+            annotation(arg)
+
+    def model(m: type) -> None:
+        if m in found:
+            return
+        found.append(m)
+        for f in m.model_fields.values():
+            annotation(f.annotation)
+
+    for root in roots:
+        model(root)
+    return found
+
+
+def test_every_config_key_is_in_the_configuration_reference():
+    """docs/configuration.md names every key of every config model, found from the root configs through the schema
+    (every registered shape, task kind and controller mode included)."""
+    from geoavoid.comparison import ComparisonConfig
+    from geoavoid.config import ExperimentConfig
+    from geoavoid.sweep import SweepConfig
+
+    models = _models_under(ExperimentConfig, ComparisonConfig, SweepConfig)
+    assert len(models) >= 35, [m.__name__ for m in models]  # the walk reaches into the unions
     text = (ROOT / "docs" / "configuration.md").read_text()
     missing = [f"{m.__name__}.{name}" for m in models for name in m.model_fields
                if not re.search(rf"[`.{{]{name}[`.:]", text)]

@@ -43,11 +43,6 @@ from .config import (
     LENGTH_SCALE,
     ControllerConfig,
     ExperimentConfig,
-    Name,
-    Positive,
-    QPConfig,
-    SettingValue,
-    _Model,
     build_controller,
     build_controllers,
     build_scenario,
@@ -55,9 +50,11 @@ from .config import (
     read_yaml,
     validate,
 )
+from .controllers.qp import QPConfig, SettingValue
 from .exceptions import ConfigError, GeoavoidError, SolverError
 from .results import SimulationResult
 from .scenario import Scenario
+from .schema import Name, Positive, StrictModel
 from .simulation import simulate
 from .solvers import check_settings, check_solver, installed_solvers
 
@@ -95,7 +92,7 @@ COLUMNS = (
 )
 
 
-class ComparisonConfig(_Model):
+class ComparisonConfig(StrictModel):
     """A ``geoavoid compare`` config."""
 
     name: Name | None = None

@@ -48,6 +48,9 @@ def parse_angle(value: Any) -> Any:
     return value
 
 
+#: The file's unit of length -> [m]: ``units: mm`` scales every length by 1e-3.
+LENGTH_SCALE = {"m": 1.0, "mm": 1e-3}
+
 Angle = Annotated[float, BeforeValidator(parse_angle)]
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]

@@ -13,12 +13,21 @@ H. (The paper writes :math:`+k` with :math:`v = \nabla H`, which needs
 from __future__ import annotations
 
 import time
+from typing import Literal
 
 import numpy as np
 
 from ..exceptions import ModelError
+from ..schema import Name, Positive, StrictModel
 from .base import ControlContext, Controller, FusedPlan, StepResult, scale_into_speed_limits
-from .linalg import METHOD_CODE, Damping, apply_damped_pseudoinverse, damped_pseudoinverse, gradient_projection_solve
+from .linalg import (
+    METHOD_CODE,
+    Damping,
+    DampingConfig,
+    apply_damped_pseudoinverse,
+    damped_pseudoinverse,
+    gradient_projection_solve,
+)
 from .null_space import recursive_null_space
 
 
@@ -78,3 +87,20 @@ class GradientProjection(Controller):
         null_step = grad - pinv.J_pinv @ (J @ grad)  # (I - J# J) grad H
         qdot = pinv.J_pinv @ ctx.xdot - self.k * null_step  # [rad/s]
         return StepResult(qdot, sigma_min=pinv.sigma_min, solve_time=time.perf_counter() - start)
+
+
+class GradientProjectionConfig(StrictModel):
+    """Eq. 17 with ``k`` > 0 [rad^2/s]."""
+
+    mode: Literal["gradient_projection"]
+    name: Name
+    k: Positive
+    damping: DampingConfig = DampingConfig()
+    speed_scaling: bool = False  # scale the command into the joint speed limits, direction kept
+
+    def build(self, units: str = "m", solver: str | None = None) -> GradientProjection:
+        """The controller (k needs no scale, no solver)."""
+        return GradientProjection(self.name, self.k, self.damping.build(), speed_scaling=self.speed_scaling)
+
+
+CONFIG = GradientProjectionConfig

@@ -21,9 +21,11 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 import numpy as np
+from pydantic import model_validator
 
 from .._compiled import njit
 from ..exceptions import ModelError
+from ..schema import NonNegative, StrictModel
 
 DampingMethod = Literal["none", "constant", "adaptive"]
 #: Integer codes of the damping methods in compiled code.
@@ -218,3 +220,23 @@ def damped_pseudoinverse(J: np.ndarray, damping: Damping) -> PseudoInverse:
         cutoff = 1e-12 * max(1.0, float(sigma[0]) if len(sigma) else 1.0)
         inv = np.where(sigma > cutoff, 1.0 / np.where(sigma > cutoff, sigma, 1.0), 0.0)
     return PseudoInverse((Vt.T * inv) @ U.T, sigma_min, float(np.sqrt(mu2)))
+
+
+class DampingConfig(StrictModel):
+    """Damped least squares: ``none``, ``constant`` (mu) or ``adaptive`` (mu, epsilon)."""
+
+    method: DampingMethod = "none"
+    mu: NonNegative = 0.0
+    epsilon: NonNegative = 0.0
+
+    @model_validator(mode="after")
+    def _complete(self) -> DampingConfig:
+        if self.method == "constant" and self.mu <= 0:
+            raise ValueError("method 'constant' needs mu > 0")
+        if self.method == "adaptive" and (self.mu <= 0 or self.epsilon <= 0):
+            raise ValueError("method 'adaptive' needs mu > 0 and epsilon > 0")
+        return self
+
+    def build(self) -> Damping:
+        """The :class:`Damping` of this block."""
+        return Damping(self.method, self.mu, self.epsilon)

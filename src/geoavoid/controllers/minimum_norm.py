@@ -8,9 +8,11 @@ A task stack takes the recursive null-space scheme of :mod:`.null_space` with k 
 from __future__ import annotations
 
 import time
+from typing import Literal
 
+from ..schema import Name, StrictModel
 from .base import ControlContext, Controller, FusedPlan, StepResult, scale_into_speed_limits
-from .linalg import Damping, apply_damped_pseudoinverse, damped_pseudoinverse
+from .linalg import Damping, DampingConfig, apply_damped_pseudoinverse, damped_pseudoinverse
 from .null_space import recursive_null_space
 
 
@@ -51,3 +53,19 @@ class MinimumNorm(Controller):
         pinv = damped_pseudoinverse(ctx.kin.J, self.damping)
         qdot = pinv.J_pinv @ ctx.xdot  # [rad/s]
         return StepResult(qdot, sigma_min=pinv.sigma_min, solve_time=time.perf_counter() - start)
+
+
+class MinimumNormConfig(StrictModel):
+    """:math:`\\dot q = J^\\# \\dot x`."""
+
+    mode: Literal["minimum_norm"]
+    name: Name
+    damping: DampingConfig = DampingConfig()
+    speed_scaling: bool = False  # scale the command into the joint speed limits, direction kept
+
+    def build(self, units: str = "m", solver: str | None = None) -> MinimumNorm:
+        """The controller (no lengths to scale, no solver)."""
+        return MinimumNorm(self.name, self.damping.build(), speed_scaling=self.speed_scaling)
+
+
+CONFIG = MinimumNormConfig

@@ -40,79 +40,35 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field, replace
-from typing import Any, Literal, NamedTuple
+from dataclasses import replace
+from typing import Annotated, Any, Literal, NamedTuple, Union
 
 import numpy as np
+from pydantic import BeforeValidator, Field
 
 from .._imports import qpsolvers  # loaded on first use
 from ..exceptions import ModelError, NoSolutionFound
+from ..schema import Name, NonNegative, Positive, StrictModel
 from ..solvers import REGISTRY, SolveOutcome, backend, check_solver, solve
 from .base import ControlContext, Controller, FusedPlan, StepResult
 from .cascade import StageQP, retried_message, solve_cascade, to_problem
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
-from .rows import UNBOUNDED, DistanceRows, acceleration_box, fill_distance_rows, merge_rows_into, velocity_box
+from .qp_settings import FailureAction, QPSettings
+from .rows import (
+    UNBOUNDED,
+    DistanceRows,
+    DistanceRowsConfig,
+    acceleration_box,
+    fill_distance_rows,
+    merge_rows_into,
+    velocity_box,
+)
 from .safety import into_box, least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
 
 __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings", "build_qp", "velocity_bounds"]
 
-FailureAction = Literal["relax", "least_violation", "gradient_projection", "stop"]
 
-
-
-@dataclass(frozen=True)
-class QPSettings:
-    """Settings of the QP controller.
-
-    Attributes:
-        solver: qpsolvers name of the solver.
-        solver_settings: Keyword settings of that solver.
-        k: Gain on :math:`\\nabla H` in the cost [rad^2/s], > 0.
-        weight: Diagonal of W, shape (nv,) or scalar.
-        task: ``"hard"`` or ``"relaxed"`` (slack with weight ``rho``).
-        rho: Slack weight :math:`\\rho`.
-        rows: The distance inequalities.
-        joint_limits: Send the joint position and velocity limits as box bounds.
-        on_failure: Fallback actions, in order.
-        warm_start: Pass the previous step's solution as the initial guess;
-            None (default) means on for every solver but the active-set ones
-            (daqp, quadprog), which these small QPs only slow down (daqp: 5.2
-            against 3.8 us per call, measured).
-        fast: Native solver call where available (daqp), a persistent OSQP
-            (setup once, ``update`` after), and no SVD for the recorded singular
-            value; False is the plain path through ``qpsolvers.solve_problem``.
-        default_speed_limit: Speed limit [rad/s] of the joints that have none,
-            applied in the box when distance rows are on (0: none). Hard rows
-            on unlimited joints let a step ask for 1,000 rad/s and more, where a
-            first-order row no longer predicts the next gap.
-    """
-
-    solver: str = "daqp"
-    solver_settings: dict[str, Any] = field(default_factory=dict)
-    k: float = 1.0
-    weight: float | tuple[float, ...] = 1.0
-    task: Literal["hard", "relaxed"] = "hard"
-    rho: float = 1e6
-    rows: DistanceRows = DistanceRows()
-    joint_limits: bool = True
-    on_failure: tuple[FailureAction, ...] = ("relax", "least_violation", "gradient_projection")
-    warm_start: bool | None = None
-    fast: bool = True
-    default_speed_limit: float = 10.0
-
-    def speed_limits(self, qdot_max: np.ndarray) -> np.ndarray:
-        """The joint speed limits [rad/s] of the box: ``qdot_max``, with :attr:`default_speed_limit` where unlimited."""
-        if self.rows.form == "none" or not self.default_speed_limit > 0:
-            return qdot_max
-        return np.where(qdot_max >= UNBOUNDED, self.default_speed_limit, qdot_max)
-
-    @property
-    def use_warm_start(self) -> bool:
-        """Whether the previous solution is passed to the solver."""
-        if self.warm_start is None:
-            return backend(self.solver).warm_start_by_default
-        return self.warm_start
 
 
 class QPProblem(NamedTuple):
@@ -563,3 +519,61 @@ class QPController(Controller):
         if self.settings.fast:
             return float(sigma_min_of(np.ascontiguousarray(J)))
         return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+
+SettingValue = Union[bool, int, float, str]
+
+
+def _flat_settings(value: Any) -> Any:
+    """A controller's ``solver_settings`` are flat: ``{eps_abs: 1e-9, ...}`` for its own solver."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if isinstance(item, (dict, list)):
+                raise ValueError(
+                    f"settings of one controller are flat, {{name: value}} for its solver; {key!r} holds a "
+                    f"{type(item).__name__} (per-solver profiles belong to a comparison config)"
+                )
+    return value
+
+
+class QPConfig(StrictModel):
+    """The QP step (docs/design.md, section 5)."""
+
+    mode: Literal["qp"]
+    name: Name
+    solver: Annotated[str, Field(min_length=1)] = "daqp"
+    solver_settings: Annotated[dict[str, SettingValue], BeforeValidator(_flat_settings)] = {}
+    k: Positive
+    weight: Union[Positive, list[Positive]] = 1.0
+    task: Literal["hard", "relaxed"] = "hard"
+    slack_weight: Positive = 1e6
+    distance_rows: DistanceRowsConfig = DistanceRowsConfig()
+    joint_limits: bool = True
+    on_failure: Annotated[
+        list[FailureAction], Field(min_length=1)
+    ] = ["relax", "least_violation", "gradient_projection"]
+    warm_start: bool | None = None  # None: on, except for the active-set solvers daqp and quadprog
+    default_speed_limit: NonNegative = 10.0  # [rad/s] for joints without a speed limit, when distance rows are on
+
+    def settings(self, units: str, solver: str | None = None) -> QPSettings:
+        """The SI :class:`QPSettings` of this block (``solver`` overrides its solver)."""
+        return QPSettings(
+            solver=solver or self.solver,
+            solver_settings=dict(self.solver_settings),
+            k=self.k,
+            weight=tuple(self.weight) if isinstance(self.weight, list) else self.weight,
+            task=self.task,
+            rho=self.slack_weight,
+            rows=self.distance_rows.si(units),
+            joint_limits=self.joint_limits,
+            on_failure=tuple(self.on_failure),
+            warm_start=self.warm_start,
+            default_speed_limit=self.default_speed_limit,
+        )
+
+    def build(self, units: str = "m", solver: str | None = None) -> QPController:
+        """The QP controller of this block, in SI units (``solver`` overrides its solver)."""
+        return QPController(self.name, self.settings(units, solver))
+
+
+CONFIG = QPConfig

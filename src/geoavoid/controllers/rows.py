@@ -31,9 +31,11 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from pydantic import model_validator
 
 from .._compiled import njit
 from ..exceptions import ModelError
+from ..schema import LENGTH_SCALE, NonNegative, Positive, StrictModel
 
 RowForm = Literal["none", "linearized", "damper", "cbf"]
 #: Integer codes of the row forms in compiled code.
@@ -195,3 +197,32 @@ def merge_rows_into(G, h, r, origin):  # noqa: ANN001, ANN201 - compiled
         origin[kept] = i
         kept += 1
     return kept
+
+
+class DistanceRowsConfig(StrictModel):
+    """Distance inequalities of the QP; lengths in the config's units, ``xi`` in [length/s], ``gamma`` in [1/s].
+
+    ``influence_distance`` and ``xi`` left out are 0.1 m and 0.05 m/s whatever
+    the units (:class:`DistanceRows`'s defaults).
+    """
+
+    form: RowForm = "none"
+    safe_distance: NonNegative = 0.0
+    influence_distance: Positive | None = None
+    xi: Positive | None = None
+    gamma: Positive = 1.0
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DistanceRowsConfig:
+        given = self.influence_distance
+        if self.form != "none" and given is not None and given <= self.safe_distance:
+            raise ValueError("expected influence_distance > safe_distance")
+        return self
+
+    def si(self, units: str) -> DistanceRows:
+        """The rows in SI units (the defaults where a value is left out); ModelError if d_in <= d_s then."""
+        scale = LENGTH_SCALE[units]
+        default = DistanceRows()
+        influence = default.influence_distance if self.influence_distance is None else self.influence_distance * scale
+        xi = default.xi if self.xi is None else self.xi * scale
+        return DistanceRows(self.form, self.safe_distance * scale, influence, xi, self.gamma)

@@ -7,13 +7,16 @@ with :math:`c_d(t) = c_0 + v t + a \sin(2\pi f t)` or a fixed target [m].
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 import pinocchio as pin
+from pydantic import Field
 
 from ..exceptions import ModelError
+from ..schema import Vec3
 from .base import Task, Trajectory
+from .schema import Linear, OscillationConfig, TargetConfig, TaskConfigBase, trajectory
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -42,3 +45,20 @@ class CentreOfMassTask(Task):
         J = pin.jacobianCenterOfMass(robot.model, robot.data, q)  # also sets data.com[0]
         error = self.trajectory.position(t, self._c0) - robot.data.com[0]
         return error, J.copy(), self.trajectory.linear_velocity(t)
+
+
+class CentreOfMassTaskConfig(TaskConfigBase):
+    """The centre of mass: ``velocity`` [length/s] or ``target.position``; needs a model with inertias."""
+
+    kind: Literal["centre_of_mass"]
+    velocity: Vec3 = [0.0] * 3
+    oscillation: OscillationConfig | None = None
+    target: TargetConfig | None = None
+    components: Annotated[list[Linear], Field(min_length=1)] | None = None
+
+    def build(self, scale: float, default_frame: str | None) -> CentreOfMassTask:
+        """The SI centre-of-mass task."""
+        return CentreOfMassTask(self.name, trajectory(self, scale), **self.options())
+
+
+CONFIG = CentreOfMassTaskConfig

@@ -15,13 +15,16 @@ The angular error is :math:`\log(R_d R^T)` [rad], whose rate is
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 import pinocchio as pin
+from pydantic import Field
 
 from ..exceptions import ModelError
+from ..schema import Name, Vec6
 from .base import Task, Trajectory
+from .schema import OscillationConfig, Spatial, TargetConfig, TaskConfigBase, frame_of, trajectory
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -113,3 +116,23 @@ class FrameTask(Task):
         feedforward[:3] = self.trajectory.linear_velocity(t)
         feedforward[3:] = 0.0 if self.target_rotation is not None else self.angular_velocity
         return error, self._jacobian(robot), feedforward
+
+
+class FrameTaskConfig(TaskConfigBase):
+    """6-D pose of ``frame`` (default ``robot.end_effector``): ``velocity`` [length/s, rad/s] or a target."""
+
+    kind: Literal["frame"]
+    frame: Name | None = None
+    velocity: Vec6 = [0.0] * 6
+    oscillation: OscillationConfig | None = None
+    target: TargetConfig | None = None
+    components: Annotated[list[Spatial], Field(min_length=1)] | None = None
+
+    def build(self, scale: float, default_frame: str | None) -> FrameTask:
+        """The SI frame task (the angular part of ``velocity`` is [rad/s] whatever the units)."""
+        rotation = None if self.target is None else self.target.rotation()
+        frame = frame_of(self, default_frame)
+        return FrameTask(self.name, frame, trajectory(self, scale), self.velocity[3:], rotation, **self.options())
+
+
+CONFIG = FrameTaskConfig

@@ -9,13 +9,16 @@ with :math:`q^* \ominus q` Pinocchio's ``difference`` (in the tangent space,
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 import pinocchio as pin
+from pydantic import Field
 
 from ..exceptions import ModelError
+from ..schema import Angle, Name, NonNegative
 from .base import Task
+from .schema import TaskConfigBase
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -96,3 +99,19 @@ class PostureTask(Task):
         J = np.zeros((len(self._rows), robot.nv))
         J[np.arange(len(self._rows)), self._rows] = 1.0
         return error, J, np.zeros(len(self._rows))
+
+
+class PostureTaskConfig(TaskConfigBase):
+    """Joints (default all) held at their initial values or driven to ``target`` {joint: value [rad]}."""
+
+    kind: Literal["posture"]
+    joints: Annotated[list[Name], Field(min_length=1)] | None = None
+    target: dict[str, Angle] | None = None
+    feedback_gain: NonNegative = 1.0
+
+    def build(self, scale: float, default_frame: str | None) -> PostureTask:
+        """The posture task (joint values need no scale)."""
+        return PostureTask(self.name, self.joints, self.target, **self.options())
+
+
+CONFIG = PostureTaskConfig
