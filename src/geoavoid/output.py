@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import hashlib
 import platform
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -45,8 +46,6 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             continue
     return out
-
-
 
 
 def link_records(robot: Any) -> list[dict[str, Any]]:
@@ -90,12 +89,91 @@ def run_summary(
     return summary
 
 
-#: The file a run folder is complete with: written last, it lists every file of the run.
-#: The names geoavoid writes into a run folder; those a new run does not write are removed (nothing else is).
-RUN_FILES = ("timeseries_*.csv", "summary.json", "distances.png", "gap_matrix.png", "scene.png", "tasks.png",
-             "fig5.png", "scene.html", "verify.json", "config.yaml", "config.resolved.yaml")  # fmt: skip
 #: The run's config as given, and resolved (every default filled, paths absolute): the folder stands alone.
 CONFIG_COPY, CONFIG_RESOLVED = "config.yaml", "config.resolved.yaml"
+
+
+@dataclass(frozen=True)
+class Run:
+    """What a run folder is written from: the scenario, each controller's result and the output options."""
+
+    scenario: Scenario
+    results: Sequence[SimulationResult]
+    config: str | Path | None = None
+    paper_figure: bool = False
+    html: bool = False
+    html_frames: int | None = None
+    html_controllers: Sequence[str] | None = None
+
+
+@dataclass(frozen=True)
+class OutputFile:
+    """One entry of the manifest: a file name (``*``: one per controller), its writer and when it is written.
+
+    ``write(run, folder)`` writes the file(s) and returns their paths;
+    ``when(run)`` says whether this run writes it.
+    """
+
+    name: str
+    write: Callable[[Run, Path], list[Path]]
+    when: Callable[[Run], bool] = lambda run: True
+
+
+def _config_copy(run: Run, out: Path) -> list[Path]:
+    assert run.config is not None
+    return [write_text(out / CONFIG_COPY, Path(run.config).read_text(encoding="utf-8"))]
+
+
+def _config_resolved(run: Run, out: Path) -> list[Path]:
+    import io
+
+    from ruamel.yaml import YAML
+
+    from .config import load_config, resolved_config
+
+    assert run.config is not None
+    buffer = io.StringIO()
+    YAML(typ="safe", pure=True).dump(resolved_config(load_config(run.config), run.config), buffer)
+    return [write_text(out / CONFIG_RESOLVED, f"# {run.config}, every default filled, paths absolute\n"
+                       + buffer.getvalue())]  # fmt: skip
+
+
+def _series(run: Run, out: Path) -> list[Path]:
+    return [write_text(out / f"timeseries_{res.controller}.csv", res.timeseries_csv()) for res in run.results]
+
+
+def _summary(run: Run, out: Path) -> list[Path]:
+    return [write_json(out / "summary.json", run_summary(run.scenario, run.results, run.config))]
+
+
+def _figure(plot: Callable[..., Path], name: str) -> Callable[[Run, Path], list[Path]]:
+    """The writer of a figure ``plot(scenario, results, path)`` of :mod:`geoavoid.report`."""
+    return lambda run, out: [plot(run.scenario, run.results, out / name)]
+
+
+def _page(run: Run, out: Path) -> list[Path]:
+    from .view import MAX_FRAMES, write_scene_html
+
+    return [write_scene_html(out / "scene.html", run.scenario, run.results, run.html_frames or MAX_FRAMES,
+                             run.html_controllers)]  # fmt: skip
+
+
+#: The manifest of a run folder, in the order the files are written; ``geoavoid run`` walks it.
+OUTPUTS: tuple[OutputFile, ...] = (
+    OutputFile(CONFIG_COPY, _config_copy, lambda run: run.config is not None),
+    OutputFile(CONFIG_RESOLVED, _config_resolved, lambda run: run.config is not None),
+    OutputFile("timeseries_*.csv", _series),
+    OutputFile("summary.json", _summary),
+    OutputFile("distances.png", _figure(plot_distances, "distances.png")),
+    OutputFile("gap_matrix.png", _figure(plot_distance_matrix, "gap_matrix.png")),
+    OutputFile("tasks.png", _figure(plot_tasks, "tasks.png"), lambda run: run.scenario.stack is not None),
+    OutputFile("fig5.png", _figure(plot_fig5, "fig5.png"), lambda run: run.paper_figure),
+    OutputFile("scene.png", _figure(plot_scene, "scene.png")),
+    OutputFile("scene.html", _page, lambda run: run.html),
+)
+#: The names geoavoid writes into a run folder (the manifest's, and ``geoavoid verify``'s ``verify.json``);
+#: those a new run does not write are removed (nothing else is).
+RUN_FILES = (*(o.name for o in OUTPUTS), "verify.json")
 
 
 def write_run(
@@ -110,46 +188,21 @@ def write_run(
 ) -> Path:
     """Write what ``geoavoid run`` writes for ``results`` into ``out_dir`` (created if needed) and return it.
 
-    ``config.yaml`` and ``config.resolved.yaml`` (with ``config``),
-    ``timeseries_<controller>.csv``, ``summary.json``, ``distances.png``,
-    ``gap_matrix.png``, ``scene.png``, ``tasks.png`` for a task stack, ``fig5.png`` with
-    ``paper_figure``, ``scene.html`` with ``html`` (at most ``html_frames``
-    frames, the panels of ``html_controllers``), and last ``manifest.json``.
-    The old manifest goes first, so that a folder is complete exactly when it
-    has a manifest (readers check it: :func:`~geoavoid.folders.read_manifest`); the files of an
-    older run that this one does not write (the series of a controller no
-    longer in the config, an old ``verify.json``) are removed.
+    Every file of :data:`OUTPUTS` whose condition holds: ``config.yaml`` and
+    ``config.resolved.yaml`` (with ``config``), ``timeseries_<controller>.csv``,
+    ``summary.json``, ``distances.png``, ``gap_matrix.png``, ``tasks.png`` for a
+    task stack, ``fig5.png`` with ``paper_figure``, ``scene.png``, ``scene.html``
+    with ``html`` (at most ``html_frames`` frames, the panels of
+    ``html_controllers``); and last ``manifest.json``. The old manifest goes
+    first, so that a folder is complete exactly when it has a manifest (readers
+    check it: :func:`~geoavoid.folders.read_manifest`); the files of an older
+    run that this one does not write (the series of a controller no longer in
+    the config, an old ``verify.json``) are removed.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     begin_folder(out)
-    written: list[Path] = []
-    if config is not None:  # the folder stands alone: view and verify read these, from anywhere
-        import io
-
-        from ruamel.yaml import YAML
-
-        from .config import load_config, resolved_config
-
-        written.append(write_text(out / CONFIG_COPY, Path(config).read_text(encoding="utf-8")))
-        buffer = io.StringIO()
-        YAML(typ="safe", pure=True).dump(resolved_config(load_config(config), config), buffer)
-        written.append(write_text(out / CONFIG_RESOLVED, f"# {config}, every default filled, paths absolute\n"
-                                  + buffer.getvalue()))  # fmt: skip
-    for res in results:
-        written.append(write_text(out / f"timeseries_{res.controller}.csv", res.timeseries_csv()))
-    written.append(write_json(out / "summary.json", run_summary(scenario, results, config)))
-    written.append(plot_distances(scenario, results, out / "distances.png"))
-    written.append(plot_distance_matrix(scenario, results, out / "gap_matrix.png"))
-    if scenario.stack is not None:
-        written.append(plot_tasks(scenario, results, out / "tasks.png"))
-    if paper_figure:
-        written.append(plot_fig5(scenario, results, out / "fig5.png"))
-    written.append(plot_scene(scenario, results, out / "scene.png"))
-    if html:
-        from .view import MAX_FRAMES, write_scene_html
-
-        written.append(write_scene_html(out / "scene.html", scenario, results, html_frames or MAX_FRAMES,
-                                        html_controllers))  # fmt: skip
+    run = Run(scenario, results, config, paper_figure, html, html_frames, html_controllers)
+    written = [path for entry in OUTPUTS if entry.when(run) for path in entry.write(run, out)]
     finish_folder(out, written, RUN_FILES)
     return out
