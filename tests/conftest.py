@@ -1,8 +1,11 @@
-"""Shared fixtures: the paper's robot and scenario, built once per session."""
+"""Shared fixtures: the paper's robot and scenario, and one paper run of the CLI, built once per session."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -43,6 +46,27 @@ def paper_experiment_scenario():
 def paper_robot(paper_scenario):
     """The 7-DOF robot of Table 1 with r0 = 40 mm links."""
     return paper_scenario.robot
+
+
+class CliRun(NamedTuple):
+    """A finished ``geoavoid run``: its results folder and what it printed on stdout."""
+
+    folder: Path
+    stdout: str
+
+
+@pytest.fixture(scope="session")
+def paper_cli_run(tmp_path_factory) -> CliRun:
+    """``geoavoid run configs/paper_simulation.yaml`` with the default outputs, once for the CLI, README and view
+    tests (a test that changes the folder puts it back)."""
+    from geoavoid.cli import main
+
+    out = tmp_path_factory.mktemp("paper_run")
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out)])
+    assert code == 0, printed.getvalue()
+    return CliRun(out, printed.getvalue())
 
 
 def portable(data: dict) -> dict:

@@ -17,11 +17,9 @@ from geoavoid.exceptions import ConfigError
 PAPER = CONFIGS / "paper_simulation.yaml"
 
 
-@pytest.fixture(scope="module")
-def paper_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    assert main(["run", str(PAPER), "--out", str(out)]) == 0
-    return out
+@pytest.fixture
+def paper_run(paper_cli_run):
+    return paper_cli_run.folder
 
 
 def test_run_writes_every_output(paper_run):

@@ -6,7 +6,6 @@ import re
 
 from conftest import ROOT
 
-from geoavoid.cli import main
 
 
 def _documentation() -> str:
@@ -34,14 +33,13 @@ def test_readme_python_examples_run(monkeypatch, capsys):
     assert "my_quadprog" in solvers.REGISTRY and "my_quadprog" in solvers.installed_solvers()
 
 
-def test_readme_table_is_what_the_paper_run_prints(tmp_path, capsys):
+def test_readme_table_is_what_the_paper_run_prints(paper_cli_run):
     """The table under "What the paper run gives" is, line for line, what `geoavoid run` prints."""
     text = (ROOT / "README.md").read_text()
     section = text[text.index("## What the paper run gives") :]
     block = re.search(r"```\n(controller .*?)```", section, flags=re.S).group(1).strip().splitlines()
-    assert main(["run", str(ROOT / "configs" / "paper_simulation.yaml"), "--out", str(tmp_path)]) == 0
-    printed = capsys.readouterr().out.splitlines()
-    assert printed[: len(block)] == block
+    printed = paper_cli_run.stdout.splitlines()
+    assert len(block) >= 3 and printed[: len(block)] == block
 
 
 def test_readme_yaml_blocks_are_valid_configs(tmp_path):

@@ -65,11 +65,9 @@ def test_the_page_has_every_controller_obstacle_and_link(tmp_path):
     assert "20 frames of 101 samples (subsampled" in html
 
 
-@pytest.fixture(scope="module")
-def paper_page(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper")
-    assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet"]) == 0
-    return out / "scene.html"
+@pytest.fixture
+def paper_page(paper_cli_run):
+    return paper_cli_run.folder / "scene.html"
 
 
 def test_run_writes_the_page_and_no_html_skips_it(paper_page, tmp_path):
