@@ -10,9 +10,13 @@ from __future__ import annotations
 import ast
 import math
 import operator
+from collections.abc import Callable
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic_core import PydanticCustomError
+
+from .exceptions import ModelError
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
 
@@ -65,3 +69,20 @@ class StrictModel(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
 PositiveInt = Annotated[int, Field(gt=0)]
+
+
+#: The pydantic error type of a constructor's rule (:func:`constructor_rules`).
+CONSTRUCTOR_RULE = "constructor_rule"
+
+
+def constructor_rules(build: Callable[[], Any]) -> None:
+    """Run a constructor for its own rules: one source of each rule, reported by pydantic at the block's key.
+
+    Its :class:`~geoavoid.exceptions.ModelError` becomes a pydantic error of
+    type :data:`CONSTRUCTOR_RULE` with the same message (a config error then
+    names the block, and the message what was expected and what it got).
+    """
+    try:
+        build()
+    except ModelError as err:
+        raise PydanticCustomError(CONSTRUCTOR_RULE, "{message}", {"message": str(err)}) from None

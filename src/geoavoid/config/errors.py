@@ -13,6 +13,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel
 
 from ..exceptions import ConfigError
+from ..schema import CONSTRUCTOR_RULE
 
 
 def _unwrap(annotation: Any) -> Any:
@@ -89,6 +90,10 @@ def format_error(error: Any, model: type[BaseModel]) -> tuple[str, str]:
     path = "".join(shown)
     if kind == "missing":
         return path, "required key is missing"
+    if kind == CONSTRUCTOR_RULE:  # the constructor's own message, which says what it got; its block is the key
+        message = str(error["msg"])
+        last = str(loc[-1]) if loc else ""
+        return path, message.removeprefix(f"{last}: ")
     if kind in ("union_tag_invalid", "union_tag_not_found"):
         ctx = error.get("ctx", {})
         tag = str(ctx.get("discriminator", "")).strip("'")

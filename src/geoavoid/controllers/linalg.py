@@ -25,7 +25,7 @@ from pydantic import model_validator
 
 from .._compiled import njit
 from ..exceptions import ModelError
-from ..schema import NonNegative, StrictModel
+from ..schema import NonNegative, StrictModel, constructor_rules
 
 DampingMethod = Literal["none", "constant", "adaptive"]
 #: Integer codes of the damping methods in compiled code.
@@ -53,9 +53,10 @@ class Damping:
             if not (np.isfinite(value) and value >= 0):
                 raise ModelError(f"damping {what} must be a finite number >= 0; got {value!r}")
         if self.method == "constant" and not self.mu > 0:
-            raise ModelError("damping method 'constant' needs mu > 0")
+            raise ModelError(f"damping: method 'constant' needs mu > 0; got mu = {self.mu:g}")
         if self.method == "adaptive" and not (self.mu > 0 and self.epsilon > 0):
-            raise ModelError("damping method 'adaptive' needs mu > 0 and epsilon > 0")
+            raise ModelError(f"damping: method 'adaptive' needs mu > 0 and epsilon > 0; got mu = {self.mu:g}, "
+                             f"epsilon = {self.epsilon:g}")
 
     def packed(self) -> np.ndarray:
         """``[method code, mu, epsilon]`` as :func:`damped_solve` takes it."""
@@ -230,11 +231,8 @@ class DampingConfig(StrictModel):
     epsilon: NonNegative = 0.0
 
     @model_validator(mode="after")
-    def _complete(self) -> DampingConfig:
-        if self.method == "constant" and self.mu <= 0:
-            raise ValueError("method 'constant' needs mu > 0")
-        if self.method == "adaptive" and (self.mu <= 0 or self.epsilon <= 0):
-            raise ValueError("method 'adaptive' needs mu > 0 and epsilon > 0")
+    def _rules(self) -> DampingConfig:
+        constructor_rules(self.build)  # Damping's rules: mu for constant, mu and epsilon for adaptive
         return self
 
     def build(self) -> Damping:

@@ -35,7 +35,7 @@ from pydantic import model_validator
 
 from .._compiled import njit
 from ..exceptions import ModelError
-from ..schema import LENGTH_SCALE, NonNegative, Positive, StrictModel
+from ..schema import LENGTH_SCALE, NonNegative, Positive, StrictModel, constructor_rules
 
 RowForm = Literal["none", "linearized", "damper", "cbf"]
 #: Integer codes of the row forms in compiled code.
@@ -213,10 +213,9 @@ class DistanceRowsConfig(StrictModel):
     gamma: Positive = 1.0
 
     @model_validator(mode="after")
-    def _ordered(self) -> DistanceRowsConfig:
-        given = self.influence_distance
-        if self.form != "none" and given is not None and given <= self.safe_distance:
-            raise ValueError("expected influence_distance > safe_distance")
+    def _rules(self) -> DistanceRowsConfig:
+        if self.influence_distance is not None:  # DistanceRows' rules, in the file's units (the order is the same)
+            constructor_rules(lambda: DistanceRows(self.form, self.safe_distance, self.influence_distance))
         return self
 
     def si(self, units: str) -> DistanceRows:

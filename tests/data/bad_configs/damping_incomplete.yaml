@@ -1,5 +1,5 @@
 # expect key: controllers[0].damping
-# expect message: method 'adaptive' needs mu > 0 and epsilon > 0
+# expect message: method 'adaptive' needs mu > 0 and epsilon > 0; got mu = 0.1, epsilon = 0
 name: paper_simulation
 description: Section III simulation, sphere obstacle, min-norm (u1/f1) vs gradient projection (u2/f2)
 units: mm

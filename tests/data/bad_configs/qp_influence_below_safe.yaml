@@ -1,5 +1,5 @@
 # expect key: controllers[2].distance_rows
-# expect message: expected influence_distance > safe_distance
+# expect message: expected influence_distance > safe_distance; got 20.0 <= 50.0
 name: paper_simulation
 description: Section III simulation, sphere obstacle, min-norm (u1/f1) vs gradient projection (u2/f2)
 units: mm
