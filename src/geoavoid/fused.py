@@ -31,7 +31,7 @@ from ._compiled import njit
 from .collision import PairDistances, evaluate_pairs
 from .controllers.base import ControlContext, Controller, FusedPlan
 from .controllers.linalg import gradient_projection_solve, sigma_min_of
-from .controllers.qp import compiled_box_and_weights, set_previous_command
+from .controllers.qp_problem import compiled_box_and_weights, set_previous_command
 from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
 from .potential import PotentialValue, potential_sum
 from .record import StepRecord

@@ -38,7 +38,7 @@ from .controllers.base import Controller, FusedPlan
 from .controllers.cascade import RETRIED, cascade_on_daqp, retried_message, stage_name
 from .controllers.linalg import sigma_min_of
 from .controllers.null_space import stacked_null_space
-from .controllers.qp import compiled_box_and_weights, set_previous_command
+from .controllers.qp_problem import compiled_box_and_weights, set_previous_command
 from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
 from .fused import CompiledScene, _all_finite, _distances_and_potential
 from .record import StepRecord

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controllers.base import Controller
-from .controllers.qp import has_acceleration_limits
+from .controllers.qp_problem import has_acceleration_limits
 from .engine import Step, evaluate
 from .exceptions import NoSolutionFound
 from .results import SimulationResult, StepLog

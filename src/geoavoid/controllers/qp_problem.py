@@ -1,0 +1,197 @@
+r"""The QP of one step, built from a control context: cost, task equality, joint box and distance rows.
+
+The problem of :mod:`.qp`'s module docstring, in ``qpsolvers.Problem`` form
+(:func:`build_qp`), and the box and weights the fused steps pack for
+compiled code (:func:`compiled_box_and_weights`). Units: the decision
+variable is :math:`\dot q` [rad/s] (and the task slack [m/s, rad/s]); rows in [m/s].
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import numpy as np
+
+from .._imports import qpsolvers  # loaded on first use
+from ..exceptions import ModelError
+from .base import ControlContext
+from .qp_settings import QPSettings
+from .rows import UNBOUNDED, DistanceRows, acceleration_box, fill_distance_rows, merge_rows_into, velocity_box
+
+
+class QPProblem(NamedTuple):
+    """A step's QP and what its rows mean.
+
+    Attributes:
+        problem: The ``qpsolvers.Problem``.
+        row_names: Names of the pairs inside the influence distance (their rows are sent).
+        nv: Number of joint velocities; ``x[:nv]`` is :math:`\\dot q`.
+        relaxed: Whether ``x[nv:]`` is the task slack.
+        row_pairs: The pair of each inequality row (repeated rows merged).
+    """
+
+    problem: qpsolvers.Problem
+    row_names: tuple[str, ...]
+    nv: int
+    relaxed: bool
+    row_pairs: tuple[str, ...] = ()
+
+
+def joint_velocity_bounds(ctx: ControlContext, qdot_max: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds on the joint velocity [rad/s] at the step ``ctx``.
+
+    The position and speed box of :func:`velocity_bounds`, intersected with the
+    acceleration box :func:`acceleration_bounds` where the joints have
+    acceleration limits (``ctx.qddot_max``).
+    """
+    q = ctx.q if ctx.q_box is None else ctx.q_box
+    lb, ub = velocity_bounds(q, ctx.q_min, ctx.q_max, ctx.qdot_max if qdot_max is None else qdot_max, ctx.dt)
+    if has_acceleration_limits(ctx.qddot_max):
+        assert ctx.qddot_max is not None
+        lb, ub = acceleration_bounds(lb, ub, ctx.qdot_previous, ctx.qddot_max, ctx.dt)
+    return lb, ub
+
+
+def has_acceleration_limits(qddot_max: np.ndarray | None) -> bool:
+    """Whether any joint has an acceleration limit (below ``UNBOUNDED``)."""
+    return qddot_max is not None and bool(np.any(qddot_max < UNBOUNDED))
+
+
+def acceleration_bounds(
+    lb: np.ndarray, ub: np.ndarray, qdot_previous: np.ndarray | None, qddot_max: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""The box ``[lb, ub]`` [rad/s] intersected with :math:`|\dot q - \dot q_{prev}| \le \ddot q_{max} \Delta t`.
+
+    ``qdot_previous`` None: the robot is at rest (zeros). Where the two
+    intervals do not meet (a joint outside its position limits that must turn
+    faster than it can accelerate), the joint gets the end of its acceleration
+    interval nearest the box: the acceleration limit is the robot's, the box's
+    position part can only be approached.
+    """
+    prev = np.zeros_like(lb) if qdot_previous is None else np.asarray(qdot_previous, dtype=float)
+    lo, hi = np.array(lb, dtype=float), np.array(ub, dtype=float)
+    acceleration_box(prev, np.asarray(qddot_max, dtype=float), dt, lo, hi)
+    return lo, hi
+
+
+def velocity_bounds(
+    q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Box bounds on :math:`\dot q` [rad/s] from the speed and position limits.
+
+    .. math:: \mathrm{clip}\Big(\frac{q_{min} - q}{\Delta t}, \pm\dot q_{max}\Big) \le \dot q \le \mathrm{clip}\Big(\frac{q_{max} - q}{\Delta t}, \pm\dot q_{max}\Big)
+
+    The position bounds are clamped into the speed limits, so that outside the
+    position limits the joint heads back at (at most) its top speed;
+    ``lb <= ub`` always holds. Unlimited entries become ``UNBOUNDED``.
+    """
+    limits = np.vstack([q_min, q_max, qdot_max]).astype(float)
+    lb, ub = np.empty(limits.shape[1]), np.empty(limits.shape[1])
+    velocity_box(np.ascontiguousarray(q, dtype=float), limits, dt, lb, ub)
+    return lb, ub
+
+
+def distance_rows(
+    ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], tuple[str, ...]]:
+    r"""Inequalities :math:`G \dot q \le h` [m/s] of the pairs inside the influence distance (see :mod:`.rows`).
+
+    Returns ``(G, h, pairs, row_pairs)``: ``pairs`` names every pair inside the
+    influence distance, ``row_pairs`` the pair of each row (repeated rows are
+    merged, so a row may stand for several pairs; it is named after the first).
+    """
+    nv = ctx.kin.J.shape[1]
+    pairs = ctx.pairs
+    P = len(pairs.gap)
+    G, h, active = np.empty((P, nv)), np.empty(P), np.zeros(P, dtype=np.bool_)
+    r = fill_distance_rows(rows.packed(ctx.dt), pairs.gap, np.ascontiguousarray(pairs.gap_gradient),
+                           pairs.feedforward, G, h, active)  # fmt: skip
+    origin = np.empty(r, dtype=np.int64)
+    kept = merge_rows_into(G, h, r, origin)  # repeated rows (see there) make active-set solvers fail
+    pair_of_row = np.flatnonzero(active)[origin[:kept]]  # each kept row is named after its first pair
+    return G[:kept], h[:kept], tuple(names[i] for i in np.flatnonzero(active)), tuple(names[i] for i in pair_of_row)
+
+
+@functools.lru_cache(maxsize=64)
+def cost_matrix(nv: int, relaxed: bool, weight: float | tuple[float, ...], rho: float) -> np.ndarray:
+    """:math:`\\mathrm{diag}(W, \\rho I)`, built once per settings (read-only)."""
+    n = nv + 6 if relaxed else nv
+    P = np.zeros((n, n))
+    w = np.asarray(weight, dtype=float)
+    if w.ndim and w.shape != (nv,):
+        raise ModelError(f"QP weight has {w.size} values for {nv} joints; expected one per joint or a scalar")
+    P[np.arange(nv), np.arange(nv)] = np.broadcast_to(w, (nv,))
+    if relaxed:
+        P[nv:, nv:] = rho * np.eye(6)
+    P.setflags(write=False)
+    return P
+
+
+def unlimited(q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray) -> bool:
+    """Whether no joint has a position or speed limit (then the QP has no box at all)."""
+    return bool(qdot_max.min() >= UNBOUNDED and q_max.min() >= UNBOUNDED and q_min.max() <= -UNBOUNDED)
+
+
+def compiled_box_and_weights(settings: QPSettings, robot, name: str) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+    """What the fused steps' QPs read: W's diagonal (nv,) and the box's limits (3 or 5, nv), or (0, nv) without a box.
+
+    The limits are (q_min, q_max, qdot_max) in the box's coordinates, with the
+    speed limits of :meth:`QPSettings.speed_limits`, as the plain path's
+    :func:`joint_velocity_bounds` reads them; with acceleration limits also
+    qddot_max and the previous command, which the step writes in
+    (:func:`set_previous_command`) before each QP (:func:`~.rows.joint_box`).
+
+    Raises:
+        ModelError: If the weight vector does not have one entry per joint.
+    """
+    nv = robot.nv
+    W = np.asarray(settings.weight, dtype=float)
+    if W.ndim and W.shape != (nv,):
+        raise ModelError(f"{name}: QP weight has {W.size} values for {nv} joints")
+    qdot_max = settings.speed_limits(robot.qdot_max)
+    accelerations = settings.joint_limits and has_acceleration_limits(robot.qddot_max)
+    box = accelerations or (settings.joint_limits and not unlimited(robot.box_lower, robot.box_upper, qdot_max))
+    rows = [robot.box_lower, robot.box_upper, qdot_max] + ([robot.qddot_max, np.zeros(nv)] if accelerations else [])
+    limits = np.vstack(rows) if box else np.zeros((0, nv))
+    return np.broadcast_to(W, (nv,)).copy(), limits
+
+
+def set_previous_command(limits: np.ndarray, qdot_previous: np.ndarray | None) -> None:
+    """Write the previous command [rad/s] (None: at rest) into the limits of :func:`compiled_box_and_weights`."""
+    if limits.shape[0] == 5:
+        limits[4] = 0.0 if qdot_previous is None else qdot_previous
+
+
+def build_qp(
+    ctx: ControlContext, settings: QPSettings, pair_names: tuple[str, ...], relaxed: bool | None = None
+) -> QPProblem:
+    """Assemble the QP of one step (see the module docstring)."""
+    J = ctx.kin.J
+    nv = J.shape[1]
+    relaxed = settings.task == "relaxed" if relaxed is None else relaxed
+    n = nv + 6 if relaxed else nv
+    P = cost_matrix(nv, relaxed, settings.weight, settings.rho).copy()  # solvers may write to it
+    if relaxed:
+        q = np.zeros(n)
+        q[:nv] = settings.k * ctx.potential.gradient
+        A = np.hstack([J, np.eye(6)])
+    else:
+        q = settings.k * ctx.potential.gradient
+        A = J
+    G_q, h, names, row_pairs = distance_rows(ctx, settings.rows, pair_names)
+    G = None
+    if len(h):
+        G = np.zeros((len(h), n))
+        G[:, :nv] = G_q
+    lb = ub = None
+    qdot_max = settings.speed_limits(ctx.qdot_max)
+    if settings.joint_limits and (not unlimited(ctx.q_min, ctx.q_max, qdot_max) or has_acceleration_limits(ctx.qddot_max)):
+        lb_q, ub_q = joint_velocity_bounds(ctx, qdot_max)
+        if relaxed:
+            lb, ub = np.full(n, -UNBOUNDED), np.full(n, UNBOUNDED)
+            lb[:nv], ub[:nv] = lb_q, ub_q
+        else:
+            lb, ub = lb_q, ub_q
+    problem = qpsolvers.Problem(P, q, G, None if G is None else h, A, ctx.xdot.copy(), lb, ub)
+    return QPProblem(problem, names, nv, relaxed, row_pairs)
