@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Literal, Union
 
 import numpy as np
 from pydantic import BeforeValidator, Field
@@ -63,7 +63,7 @@ from .qp_problem import (
     unlimited,
     velocity_bounds,
 )
-from .qp_settings import FailureAction, QPSettings
+from .qp_settings import FailureAction, QPSettings, SettingValue, flat_settings
 from .rows import UNBOUNDED, DistanceRows, DistanceRowsConfig
 from .safety import into_box, least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
 
@@ -345,28 +345,13 @@ class QPController(Controller):
         return float(np.linalg.svd(J, compute_uv=False)[-1])
 
 
-SettingValue = Union[bool, int, float, str]
-
-
-def _flat_settings(value: Any) -> Any:
-    """A controller's ``solver_settings`` are flat: ``{eps_abs: 1e-9, ...}`` for its own solver."""
-    if isinstance(value, dict):
-        for key, item in value.items():
-            if isinstance(item, (dict, list)):
-                raise ValueError(
-                    f"settings of one controller are flat, {{name: value}} for its solver; {key!r} holds a "
-                    f"{type(item).__name__} (per-solver profiles belong to a comparison config)"
-                )
-    return value
-
-
 class QPConfig(StrictModel):
     """The QP step (docs/design.md, section 5)."""
 
     mode: Literal["qp"]
     name: Name
     solver: Annotated[str, Field(min_length=1)] = "daqp"
-    solver_settings: Annotated[dict[str, SettingValue], BeforeValidator(_flat_settings)] = {}
+    solver_settings: Annotated[dict[str, SettingValue], BeforeValidator(flat_settings)] = {}
     k: Positive
     weight: Union[Positive, list[Positive]] = 1.0
     task: Literal["hard", "relaxed"] = "hard"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, Union
 
 import numpy as np
 
@@ -65,3 +65,18 @@ class QPSettings:
         if self.warm_start is None:
             return backend(self.solver).warm_start_by_default
         return self.warm_start
+
+
+SettingValue = Union[bool, int, float, str]
+
+
+def flat_settings(value: Any) -> Any:
+    """A controller's ``solver_settings`` are flat: ``{eps_abs: 1e-9, ...}`` for its own solver."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if isinstance(item, (dict, list)):
+                raise ValueError(
+                    f"settings of one controller are flat, {{name: value}} for its solver; {key!r} holds a "
+                    f"{type(item).__name__} (per-solver profiles belong to a comparison config)"
+                )
+    return value
