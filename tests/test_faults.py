@@ -3,6 +3,8 @@ a worker count of zero."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 import yaml
 from conftest import CONFIGS
@@ -187,7 +189,9 @@ def test_an_interrupted_run_into_an_older_runs_folder_is_not_read_as_complete(tm
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(output, "plot_scene", interrupted)
+    entries = tuple(replace(e, write=interrupted) if e.name == "scene.png" else e for e in output.OUTPUTS)
+    assert entries != output.OUTPUTS  # the manifest has the 3-D figure, whose writer is interrupted
+    monkeypatch.setattr(output, "OUTPUTS", entries)
     assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet", "--no-html"]) == 130
     capsys.readouterr()
     assert main(["view", str(out), "--no-open"]) == 2
