@@ -71,8 +71,8 @@ from geoavoid.comparison_report import machine
 from geoavoid.exceptions import ModelError
 from geoavoid.fused import FusedStep
 from geoavoid.geometry import Box, Plane, Sphere
+from geoavoid.model import LinkSpec, Robot
 from geoavoid.progress import Progress
-from geoavoid.robot import LinkSpec, Robot
 from geoavoid.scenario import Scenario
 from geoavoid.solvers import installed_solvers, solve
 
@@ -233,7 +233,7 @@ def geometry_cases(root: Path) -> dict[str, Scenario] | None:
 def fit_seconds(repeat: int = 5) -> list[float] | None:
     """Wall time [s] of building the xArm7 with one capsule fitted per link from its collision meshes."""
     try:
-        from geoavoid.robots import example_robot_data_dir
+        from geoavoid.model import example_robot_data_dir
 
         urdf = example_robot_data_dir() / "xarm_description" / "urdf" / "xarm7.urdf"
     except ModelError:
@@ -551,7 +551,7 @@ def self_collision_scenario(base: Scenario) -> Scenario | None:
 
 def talos_scenario(base: Scenario) -> Scenario | None:
     """The 32-DOF Talos (fixed base), capsules on the left arm, one sphere near it."""
-    from geoavoid.robots import example_robot_data_dir
+    from geoavoid.model import example_robot_data_dir
 
     try:
         path = example_robot_data_dir() / "talos_data" / "robots" / "talos_reduced.urdf"

@@ -17,7 +17,7 @@ Used by ``experiments/benchmark.py`` (``--only wholebody`` runs this part alone)
   every capsule end point and task frame, read out frame by frame as
   Pinocchio's Python API gives them; and the same calls without reading
   anything out. (The fused step reads the placements in place,
-  :func:`geoavoid.robot.placements_view`, and derives the point Jacobians
+  :func:`geoavoid.model.placements_view`, and derives the point Jacobians
   from the joint Jacobians, so its own Pinocchio part costs less than either.)
 * Pink (``bench`` extra) on the same problem: a FrameTask per hand (the right
   one position only), a PostureTask on the torso and head joints (cost 0 on
@@ -49,7 +49,7 @@ from geoavoid.controllers.rows import DistanceRows
 from geoavoid.fused import FusedStep
 from geoavoid.fused_stack import FusedStackStep
 from geoavoid.geometry import Box, Cylinder
-from geoavoid.robot import LinkSpec, Robot
+from geoavoid.model import LinkSpec, Robot
 from geoavoid.scenario import Scenario
 from geoavoid.task import EndEffectorVelocityTask
 

@@ -15,7 +15,7 @@ from geoavoid import simulate
 from geoavoid.cli import main
 from geoavoid.config import build_controllers, load_config, load_scenario
 from geoavoid.exceptions import ConfigError
-from geoavoid.robot import Robot
+from geoavoid.model import Robot
 
 MM = 1e-3
 

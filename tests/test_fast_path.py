@@ -161,7 +161,7 @@ def test_fused_and_plain_agree_with_cylinders(name, handed_back):
     """
     from geoavoid.config import build_controllers, build_scenario, load_config
     from geoavoid.exceptions import ModelError
-    from geoavoid.robots import example_robot_data_dir
+    from geoavoid.model import example_robot_data_dir
 
     if name == "panda_obstacles":
         try:
@@ -245,7 +245,7 @@ def test_the_fused_qp_merges_repeated_rows_as_the_plain_path_does(paper_scenario
     from geoavoid import FusedStep, QPController, QPSettings, evaluate
     from geoavoid.controllers.qp_problem import DistanceRows, distance_rows
     from geoavoid.geometry import Sphere
-    from geoavoid.robot import LinkSpec, Robot
+    from geoavoid.model import LinkSpec, Robot
     from geoavoid.scenario import Scenario
 
     base = paper_scenario.robot

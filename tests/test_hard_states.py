@@ -19,7 +19,7 @@ from geoavoid.controllers.linalg import Damping
 from geoavoid.controllers.qp import DistanceRows
 from geoavoid.exceptions import NoSolutionFound
 from geoavoid.geometry import Cylinder, Sphere
-from geoavoid.robot import LinkSpec, Robot
+from geoavoid.model import LinkSpec, Robot
 from geoavoid.scenario import Scenario
 from geoavoid.simulation import evaluate
 

@@ -8,7 +8,7 @@ import pytest
 from conftest import TABLE1
 
 from geoavoid.exceptions import ModelError
-from geoavoid.robot import DHRow, LinkSpec, Robot, dh_model
+from geoavoid.model import DHRow, LinkSpec, Robot, dh_model
 
 
 def _rz(t):
@@ -165,7 +165,7 @@ def test_urdf_errors(tmp_path):
 
 
 def test_panda_from_example_robot_data():
-    from geoavoid.robots import example_robot_data_dir
+    from geoavoid.model import example_robot_data_dir
 
     try:
         root = example_robot_data_dir()
@@ -203,7 +203,7 @@ def test_panda_config_runs_every_controller(tmp_path):
     from conftest import CONFIGS
 
     from geoavoid.config import build_controllers, build_scenario, load_config
-    from geoavoid.robots import example_robot_data_dir
+    from geoavoid.model import example_robot_data_dir
     from geoavoid.simulation import simulate
 
     try:

@@ -8,8 +8,8 @@ import pytest
 from conftest import CONFIGS
 
 from geoavoid.exceptions import ModelError
-from geoavoid.robot import Robot
-from geoavoid.robots import example_robot_data_dir
+from geoavoid.model import Robot
+from geoavoid.model import example_robot_data_dir
 from geoavoid.tasks import (
     Task,
     CentreOfMassTask,
@@ -188,7 +188,7 @@ def test_compiled_pose_tasks_equal_the_python_reference(talos, view, monkeypatch
 
 def test_placements_view_is_data_omf_in_place(talos):
     """Every frame's rotation and translation, after each new configuration, without reading them again."""
-    from geoavoid.robot import placements_view
+    from geoavoid.model import placements_view
 
     robot = talos
     data = robot.model.createData()

@@ -218,7 +218,7 @@ def test_visual_meshes_are_where_pinocchio_places_them(tmp_path):
     import pinocchio as pin
 
     from geoavoid.config import load_scenario
-    from geoavoid.robots import example_robot_data_dir
+    from geoavoid.model import example_robot_data_dir
 
     scenario = replace(load_scenario(CONFIGS / "panda_obstacles.yaml"), duration=0.02)
     commands, _ = page_commands(scene_page(scenario, [simulate(scenario, MinimumNorm("mn"))]))

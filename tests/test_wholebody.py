@@ -17,7 +17,7 @@ from geoavoid.controllers.gradient_projection import GradientProjection
 from geoavoid.controllers.minimum_norm import MinimumNorm
 from geoavoid.controllers.qp import QPController, QPSettings
 from geoavoid.exceptions import ConfigError
-from geoavoid.robots import example_robot_data_dir
+from geoavoid.model import example_robot_data_dir
 
 
 def _write(tmp_path, data, name="c.yaml"):

@@ -73,10 +73,10 @@ if TYPE_CHECKING:  # the names as type checkers and editors see them
     from .fused import FusedStep
     from .fused_stack import FusedStackStep
     from .geometry import Box, Capsule, Cylinder, Mesh, Plane, Points, Proximity, Sphere
+    from .model import DHRow, KinematicState, LinkSpec, Robot
     from .output import write_run
     from .potential import QuadraticPotential
     from .record import StepRecord
-    from .robot import DHRow, KinematicState, LinkSpec, Robot
     from .scenario import Scenario
     from .simulation import evaluate, simulate
     from .step_paths import Capabilities, capabilities

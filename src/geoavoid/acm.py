@@ -1,6 +1,6 @@
 """An allowed-collision matrix for self-collision, computed as MoveIt's setup assistant does, written as SRDF.
 
-Over the bodies the capsule links stand for (:attr:`~geoavoid.robot.LinkSpec.body`),
+Over the bodies the capsule links stand for (:attr:`~geoavoid.model.LinkSpec.body`),
 a pair of bodies is disabled, with MoveIt's reason, when it is
 
 * ``Adjacent``: two of their capsules touch by construction
@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from .collision import PairModel, adjacent_links
-from .robot import Robot
+from .model import Robot
 
 REASONS = ("Adjacent", "Default", "Always", "Never")
 

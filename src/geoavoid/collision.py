@@ -40,7 +40,7 @@ from .geometry.registry import pair_distance, shape_data
 from .geometry.shapes import Obstacle
 
 if TYPE_CHECKING:
-    from .robot import KinematicState, Robot
+    from .model import KinematicState, Robot
 
 #: Columns of :attr:`PairModel.table`.
 KIND, A_START, A_END, B_START, B_END, B_ROW = range(6)
@@ -297,7 +297,7 @@ def self_collision_pairs(
         exclude: Pairs to drop, in either order.
         disabled_bodies: With ``"auto"``, drop the pairs whose links stand for
             two bodies that an SRDF disables (:func:`srdf_disabled_pairs`;
-            a link stands for :attr:`~geoavoid.robot.LinkSpec.body`), or that
+            a link stands for :attr:`~geoavoid.model.LinkSpec.body`), or that
             stand for the same body.
 
     Raises:

@@ -33,9 +33,9 @@ from .controllers.base import ControlContext, Controller, FusedPlan
 from .controllers.linalg import gradient_projection_solve, sigma_min_of
 from .controllers.qp_problem import compiled_box_and_weights, set_previous_command
 from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
+from .model import KinematicState
 from .potential import PotentialValue, potential_sum
 from .record import StepRecord
-from .robot import KinematicState
 from .scenario import Scenario
 from .step_paths import HANDED_BACK, capabilities
 

@@ -82,7 +82,7 @@ class SimulationResult:
             every row is met), shape (N,); see
             :attr:`geoavoid.controllers.base.StepResult.violated_rows`.
         worst_row_violation: The largest of them [m/s] (0 when none), shape (N,).
-        velocity_names: Name of each joint velocity (nv,) (:attr:`geoavoid.robot.Robot.velocity_names`).
+        velocity_names: Name of each joint velocity (nv,) (:attr:`geoavoid.model.Robot.velocity_names`).
         qdot_max: The robot's speed limit of each joint (nv,) [rad/s] (``UNBOUNDED`` or more: none).
         qddot_max: Its acceleration limit of each joint (nv,) [rad/s^2] (``UNBOUNDED`` or more: none).
         dt: The integration period [s] (for the accelerations).

@@ -10,8 +10,8 @@ import numpy as np
 from .collision import PairModel
 from .exceptions import ModelError
 from .geometry.shapes import Obstacle
+from .model import Robot
 from .potential import QuadraticPotential
-from .robot import Robot
 from .task import EndEffectorVelocityTask
 from .tasks import TaskStack
 

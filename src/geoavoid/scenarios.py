@@ -23,7 +23,7 @@ from .controllers.minimum_norm import MinimumNorm
 from .controllers.qp import QPController, QPSettings
 from .controllers.rows import DistanceRows
 from .geometry import Cylinder, Sphere
-from .robot import Robot
+from .model import Robot
 from .scenario import Scenario
 
 DAMPING = Damping("adaptive", 0.05, 0.05)

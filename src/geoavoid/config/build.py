@@ -17,8 +17,8 @@ from ..controllers.qp import QPConfig
 from ..exceptions import ConfigError, GeoavoidError, ModelError, SolverError, UnknownFrame
 from ..geometry.motion import Static
 from ..geometry.shapes import Obstacle
+from ..model import Robot
 from ..potential import QuadraticPotential
-from ..robot import Robot
 from ..scenario import Scenario
 from ..schema import LENGTH_SCALE
 from ..solvers import check_settings, check_solver

@@ -9,7 +9,7 @@ def resolve_urdf(path: str, config_path: str | Path) -> Path:
     """Find a URDF: ``example-robot-data:<relative path>`` or a path relative to the config."""
     prefix = "example-robot-data:"
     if path.startswith(prefix):
-        from ..robots import example_robot_data_dir
+        from ..model import example_robot_data_dir
 
         return example_robot_data_dir() / path[len(prefix) :]
     p = Path(path)

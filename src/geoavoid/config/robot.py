@@ -13,7 +13,7 @@ from pydantic import BeforeValidator, Discriminator, Field, Tag, model_validator
 
 from ..collision import self_collision_pairs, srdf_disabled_pairs
 from ..exceptions import ConfigError, GeoavoidError, ModelError, UnknownFrame
-from ..robot import DHRow, LinkSpec, Robot
+from ..model import DHRow, LinkSpec, Robot
 from ..schema import LENGTH_SCALE, Angle, Name, NonNegative, Positive, StrictModel, Vec3
 from .paths import resolve_urdf
 
@@ -66,7 +66,7 @@ class URDFCollisionLinksConfig(_Model):
     """``{from_urdf_collision: true}``: every capsule, cylinder and sphere collision geometry of the URDF.
 
     Each becomes a link of ``weight`` named after its geometry
-    (:func:`geoavoid.robot.urdf_collision_links`).
+    (:func:`geoavoid.model.urdf_collision_links`).
     """
 
     tag: ClassVar[str] = "from_urdf_collision"

@@ -11,7 +11,7 @@ import pinocchio as pin
 from ..collision import srdf_disabled_pairs, static_pairs
 from ..controllers.gradient_projection import GradientProjectionConfig
 from ..controllers.qp import QPConfig
-from ..robot import Robot
+from ..model import Robot
 from ..scenario import Scenario
 from ..schema import LENGTH_SCALE
 from .build import scene_obstacles

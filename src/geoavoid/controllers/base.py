@@ -12,8 +12,8 @@ from typing import Any, ClassVar, Literal, NamedTuple
 import numpy as np
 
 from ..collision import PairDistances
+from ..model import KinematicState
 from ..potential import PotentialValue
-from ..robot import KinematicState
 from ..tasks import StackValue
 from .linalg import Damping
 
@@ -32,7 +32,7 @@ class ControlContext:
         potential: Value and gradient of the criterion H.
         xdot: Commanded end-effector twist, shape (6,) [m/s, rad/s].
         q_min: Lower joint limits in the box's coordinates, shape (nv,) [rad]
-            (:meth:`~geoavoid.robot.Robot.box_coordinates`; unlimited for base joints).
+            (:meth:`~geoavoid.model.Robot.box_coordinates`; unlimited for base joints).
         q_max: Upper joint limits, likewise, shape (nv,) [rad].
         qdot_max: Joint speed limits, shape (nv,) [rad/s].
         pair_names: ``"<link>-<obstacle>"`` of each pair, in the order of ``pairs``.

@@ -1,7 +1,7 @@
 r"""The task interface: an error, a Jacobian and a commanded velocity at q.
 
 A task of dimension m gives, at the configuration the robot's kinematics were
-last computed for (:meth:`geoavoid.robot.Robot.kinematics`):
+last computed for (:meth:`geoavoid.model.Robot.kinematics`):
 
 * its error :math:`e = x_d(t) - x(q)` (m,), in [m] and [rad];
 * its Jacobian :math:`J` (m, nv) with :math:`\dot x = J \dot q`;
@@ -27,7 +27,7 @@ import numpy as np
 from ..exceptions import ModelError
 
 if TYPE_CHECKING:
-    from ..robot import Robot
+    from ..model import Robot
 
 #: Names of the rows of a 6-D task, linear first (base frame axes).
 SPATIAL = ("x", "y", "z", "rx", "ry", "rz")

@@ -19,7 +19,7 @@ from .base import Task, Trajectory
 from .schema import Linear, OscillationConfig, TargetConfig, TaskConfigBase, trajectory
 
 if TYPE_CHECKING:
-    from ..robot import Robot
+    from ..model import Robot
 
 
 class CentreOfMassTask(Task):

@@ -2,7 +2,7 @@ r"""The pose tasks (frame, position, orientation) and the posture rows of a stac
 
 :meth:`geoavoid.tasks.TaskStack.fill` calls :func:`fill_tasks` once for all
 of them, on Pinocchio's frame placements (read in place,
-:func:`geoavoid.robot.placements_view`); the centre of mass, and a posture
+:func:`geoavoid.model.placements_view`); the centre of mass, and a posture
 task on a joint that is not one-dof (a free-flyer, a planar base, a
 continuous joint), keep their Python ``fill``. The pose formulas are those
 of :mod:`geoavoid.tasks.frame`, with the frame's
@@ -98,7 +98,7 @@ def fill_tasks(Jw, placements, frames, support, params, rows, offsets, posture, 
     """Every pose task's masked rows and every compiled posture row at time ``t`` [s] into the stack buffers.
 
     ``Jw`` (6, nv): Pinocchio's joint Jacobians (``data.J``); ``placements``
-    (F, 12): frame placements (:func:`geoavoid.robot.placements_view`) and
+    (F, 12): frame placements (:func:`geoavoid.model.placements_view`) and
     ``frames`` (T,): each pose task's row there; ``support`` (T, nv): the
     columns that move it; ``params`` (T, WIDTH): :func:`pack_pose`; ``rows``
     (T, 6): the full rows kept (-1 padding); ``offsets`` (T,): the task's

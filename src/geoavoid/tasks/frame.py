@@ -27,7 +27,7 @@ from .base import Task, Trajectory
 from .schema import OscillationConfig, Spatial, TargetConfig, TaskConfigBase, frame_of, trajectory
 
 if TYPE_CHECKING:
-    from ..robot import Robot
+    from ..model import Robot
 
 
 class FrameTask(Task):

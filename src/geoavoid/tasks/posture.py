@@ -21,7 +21,7 @@ from .base import Task
 from .schema import TaskConfigBase
 
 if TYPE_CHECKING:
-    from ..robot import Robot
+    from ..model import Robot
 
 
 class PostureTask(Task):

@@ -20,7 +20,7 @@ from .frame import FrameTask
 from .posture import PostureTask
 
 if TYPE_CHECKING:
-    from ..robot import Robot
+    from ..model import Robot
 
 #: A task's level is met when :math:`|J_t \dot q - \dot x_t| \le` ``MET_ABS + MET_REL`` :math:`|\dot x_t|`.
 MET_ABS = 1e-5

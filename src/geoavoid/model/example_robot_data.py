@@ -1,4 +1,4 @@
-"""Robot models shipped by packages (optional extras)."""
+"""Robot models shipped by packages (optional extras): the URDFs of ``example-robot-data``."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import site
 import sys
 from pathlib import Path
 
-from .exceptions import ModelError
+from ..exceptions import ModelError
 
 _SUBDIR = Path("cmeel.prefix") / "share" / "example-robot-data" / "robots"
 

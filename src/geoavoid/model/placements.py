@@ -1,0 +1,129 @@
+r"""Frame placements read in place and the kinematic state the distance models and controllers read.
+
+Pinocchio computes every placement and Jacobian; this module reads
+``data.oMf`` as one array (:func:`placements_view`), gathers the link points
+(:func:`gather_translations`) and derives their translational Jacobians
+(:func:`point_jacobians`), compiled. Lengths in [m].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .._compiled import njit
+
+
+@njit
+def point_jacobians(J, points, support, out):  # noqa: ANN001, ANN201 - compiled
+    r"""Translational Jacobians of points from the joint Jacobians :math:`J` (6, nv) in the WORLD frame.
+
+    Column c of :math:`J` is a twist at the world origin, so a point p moving
+    with it has :math:`v = v_c + \omega_c \times p`; ``support`` (K, nv) says
+    which columns move each point. Fills ``out`` (K, 3, nv) [m/rad].
+    """  # pragma: no cover - compiled
+    for k in range(points.shape[0]):
+        px, py, pz = points[k, 0], points[k, 1], points[k, 2]
+        for c in range(J.shape[1]):
+            if support[k, c]:
+                wx, wy, wz = J[3, c], J[4, c], J[5, c]
+                out[k, 0, c] = J[0, c] + wy * pz - wz * py
+                out[k, 1, c] = J[1, c] + wz * px - wx * pz
+                out[k, 2, c] = J[2, c] + wx * py - wy * px
+            else:
+                out[k, 0, c] = 0.0
+                out[k, 1, c] = 0.0
+                out[k, 2, c] = 0.0
+
+
+#: Doubles per ``pin.SE3`` in ``data.oMf``: the rotation (column-major, 9), then the translation (3).
+SE3_DOUBLES = 12
+
+
+def placements_view(data: pin.Data) -> np.ndarray | None:
+    """``data.oMf`` as one read-only array (nframes, 12) that shares Pinocchio's memory, or None.
+
+    Each row is a frame's rotation (column-major) and translation
+    (:data:`SE3_DOUBLES`); it follows every ``updateFramePlacements``, so a
+    step reads every placement in compiled code instead of one Python access
+    per frame (about 0.4 us each). ``data.oMf`` is one ``std::vector``, so
+    this holds wherever Pinocchio lays an SE3 out as 12 doubles; the layout
+    is checked here, frame by frame (addresses and values), and None returned
+    where it does not hold: callers then read frame by frame. The view does not
+    keep ``data`` alive: keep a reference to ``data`` beside it.
+    """
+    oMf = data.oMf
+    n = len(oMf)
+    if n == 0:
+        return None
+    first = oMf[0].rotation
+    base = first.ctypes.data
+    step = SE3_DOUBLES * 8
+    view = np.lib.stride_tricks.as_strided(first, shape=(n, SE3_DOUBLES), strides=(step, 8), writeable=False)
+    for i in range(n):
+        rotation, translation = oMf[i].rotation, oMf[i].translation
+        if (rotation.ctypes.data != base + i * step or translation.ctypes.data != base + i * step + 72
+                or rotation.strides != (8, 24) or translation.strides != (8,)):  # fmt: skip
+            return None
+        if not (np.array_equal(view[i, :9], rotation.ravel(order="F")) and np.array_equal(view[i, 9:], translation)):
+            return None
+    return view
+
+
+@njit
+def gather_translations(placements, frames, out):  # noqa: ANN001, ANN201 - compiled
+    """``out[k]`` = the translation [m] of frame ``frames[k]`` in ``placements`` (:func:`placements_view`)."""
+    for k in range(len(frames)):
+        f = frames[k]
+        out[k, 0], out[k, 1], out[k, 2] = placements[f, 9], placements[f, 10], placements[f, 11]
+
+
+@dataclass(frozen=True)
+class KinematicState:
+    r"""Everything the distance models and the controllers read at one configuration.
+
+    Attributes:
+        q: Configuration, shape (nq,) [rad].
+        ee_position: End-effector position in the base frame, shape (3,) [m].
+        ee_rotation: End-effector orientation in the base frame, shape (3, 3).
+        J: Geometric end-effector Jacobian in the base frame, linear rows first,
+            shape (6, nv): :math:`[v; \omega] = J \dot q`.
+        points: Origins of the frames the links run between, shape (K, 3) [m].
+        J_points: Their translational Jacobians, shape (K, 3, nv) [m/rad].
+        start_index: Index in ``points`` of each link's start, shape (L,).
+        end_index: Index in ``points`` of each link's end, shape (L,).
+
+    ``segment_start``, ``segment_end`` (L, 3) and ``J_start``, ``J_end``
+    (L, 3, nv) are the same points and Jacobians per link.
+    """
+
+    q: np.ndarray
+    ee_position: np.ndarray
+    ee_rotation: np.ndarray
+    J: np.ndarray
+    points: np.ndarray
+    J_points: np.ndarray
+    start_index: np.ndarray
+    end_index: np.ndarray
+
+    @property
+    def segment_start(self) -> np.ndarray:
+        """Start point of each link segment, shape (L, 3) [m]."""
+        return self.points[self.start_index]
+
+    @property
+    def segment_end(self) -> np.ndarray:
+        """End point of each link segment, shape (L, 3) [m]."""
+        return self.points[self.end_index]
+
+    @property
+    def J_start(self) -> np.ndarray:
+        """Translational Jacobian of each start point, shape (L, 3, nv) [m/rad]."""
+        return self.J_points[self.start_index]
+
+    @property
+    def J_end(self) -> np.ndarray:
+        """Translational Jacobian of each end point, shape (L, 3, nv) [m/rad]."""
+        return self.J_points[self.end_index]
