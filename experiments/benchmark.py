@@ -66,7 +66,6 @@ from geoavoid import (
     load_scenario,
     simulate,
 )
-from geoavoid.collision import self_collision_pairs
 from geoavoid.comparison_report import machine
 from geoavoid.exceptions import ModelError
 from geoavoid.fused import FusedStep
@@ -74,6 +73,7 @@ from geoavoid.geometry import Box, Plane, Sphere
 from geoavoid.model import LinkSpec, Robot
 from geoavoid.progress import Progress
 from geoavoid.scenario import Scenario
+from geoavoid.self_collision import self_collision_pairs
 from geoavoid.solvers import installed_solvers, solve
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

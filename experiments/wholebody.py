@@ -43,7 +43,6 @@ import numpy as np
 import pinocchio as pin
 
 from geoavoid import GradientProjection, QPController, QPSettings, evaluate, simulate
-from geoavoid.collision import self_collision_pairs
 from geoavoid.config import build_controllers, build_scenario, load_config, read_yaml
 from geoavoid.controllers.rows import DistanceRows
 from geoavoid.fused import FusedStep
@@ -51,6 +50,7 @@ from geoavoid.fused_stack import FusedStackStep
 from geoavoid.geometry import Box, Cylinder
 from geoavoid.model import LinkSpec, Robot
 from geoavoid.scenario import Scenario
+from geoavoid.self_collision import self_collision_pairs
 from geoavoid.task import EndEffectorVelocityTask
 
 

@@ -10,7 +10,7 @@ import pytest
 from conftest import CONFIGS
 
 from geoavoid import DistanceRows, GradientProjection, QPController, QPSettings, evaluate, simulate
-from geoavoid.collision import self_collision_pairs
+from geoavoid.self_collision import self_collision_pairs
 from geoavoid.config import build_controllers, build_scenario, load_config
 from geoavoid.exceptions import ModelError
 from geoavoid.geometry import ConstantVelocity, Oscillation, Sphere, Waypoints

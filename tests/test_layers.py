@@ -4,6 +4,7 @@ the studies, the reports or the command line; geometry imports nothing of the pa
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import geoavoid
@@ -77,10 +78,47 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 #: The studies, reports and command line: what the core (everything else but the package's front door) never imports.
 ABOVE_THE_CORE = {"geoavoid.cli", "geoavoid.__main__", "geoavoid.output", "geoavoid.report", "geoavoid.view",
-                  "geoavoid.verify", "geoavoid.comparison", "geoavoid.comparison_report", "geoavoid.sweep",
-                  "geoavoid.sweep_report"}  # fmt: skip
+                  "geoavoid.verify", "geoavoid.comparison", "geoavoid.comparison_report", "geoavoid.comparison_folder",
+                  "geoavoid.sweep", "geoavoid.sweep_config", "geoavoid.sweep_report", "geoavoid.scene3d",
+                  "geoavoid.meshcat_scene", "geoavoid.visual_meshes", "geoavoid.summary_table"}  # fmt: skip
+#: The step engine: what takes a step and runs the loop (the controllers never import it).
+ENGINE = {"geoavoid.engine", "geoavoid.fused", "geoavoid.fused_stack", "geoavoid.simulation", "geoavoid.step_paths"}
 #: What geometry may import of the package besides itself.
 BELOW_GEOMETRY = {"geoavoid._compiled", "geoavoid.exceptions", "geoavoid.schema", "geoavoid.files", "geoavoid._version"}
+
+
+#: The layers of docs/design.md, lowest first: a module imports its own layer and those below, never one above.
+LAYERS = (
+    ("base", ("_imports", "_version", "exceptions", "files", "_compiled", "schema", "progress", "folders")),
+    ("geometry", ("geometry",)),
+    ("model", ("model",)),
+    ("problem and results", ("collision", "self_collision", "potential", "task", "tasks", "scenario", "results",
+                             "timeseries")),
+    ("solvers", ("solvers", "daqp_c")),
+    ("controllers", ("controllers",)),
+    ("engine", ("record", "engine", "simulation", "fused", "fused_stack", "step_paths", "step_log")),
+    ("config", ("config",)),
+    ("studies and reports", ("comparison", "comparison_report", "comparison_folder", "sweep", "sweep_config",
+                             "sweep_report", "scenarios", "acm", "verify", "output", "view", "report",
+                             "summary_table", "scene3d", "meshcat_scene", "visual_meshes")),
+    ("command line", ("cli", "__main__")),
+)
+
+
+def _layer(module: str) -> int | None:
+    name = module.removeprefix("geoavoid.")
+    for i, (_, members) in enumerate(LAYERS):
+        if any(name == m or name.startswith(m + ".") for m in members):
+            return i
+    return None
+
+
+def test_every_module_is_in_a_layer_and_imports_nothing_above_it():
+    graph = _imports()
+    modules = [m for m in graph if m != "geoavoid"]
+    assert [m for m in modules if _layer(m) is None] == []  # a new module is placed in a layer
+    upward = sorted((m, t) for m in modules for t in graph[m] if t != "geoavoid" and _layer(t) > _layer(m))
+    assert upward == [], upward
 
 
 def test_no_module_imports_another_that_imports_it_back():
@@ -97,6 +135,10 @@ def test_the_layers_hold():
                              if not t.startswith("geoavoid.geometry") and t not in BELOW_GEOMETRY)  # fmt: skip
     assert out_of_geometry == [], out_of_geometry
     assert all("geoavoid.cli" not in graph[m] for m in graph if m not in ("geoavoid.__main__",))
+    controllers = [m for m in graph if m.startswith("geoavoid.controllers")]
+    into_engine = sorted((m, t) for m in controllers for t in graph[m] if t in ENGINE)
+    assert controllers and into_engine == [], into_engine
+    assert ENGINE <= set(graph) and {m for m in ABOVE_THE_CORE if m != "geoavoid.__main__"} <= set(graph)  # names
 
 
 def test_a_run_without_a_qp_loads_neither_qpsolvers_nor_scipy_sparse():
@@ -120,3 +162,13 @@ def test_a_run_without_a_qp_loads_neither_qpsolvers_nor_scipy_sparse():
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
     assert out.splitlines() == ["[]", "['qpsolvers.solve_problem', 'scipy.sparse._base']"], out
+
+
+def test_the_layout_page_names_every_module():
+    """docs/layout.md names every module of the package (a new module is placed and described there)."""
+    from conftest import ROOT
+
+    text = (ROOT / "docs" / "layout.md").read_text()
+    unnamed = sorted(str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
+                     if p.name != "__init__.py" and not re.search(rf"\b{re.escape(p.stem)}(\.py)?\b", text))  # fmt: skip
+    assert unnamed == [], unnamed

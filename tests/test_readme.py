@@ -98,7 +98,7 @@ def test_every_config_key_is_in_the_configuration_reference():
     (every registered shape, task kind and controller mode included)."""
     from geoavoid.comparison import ComparisonConfig
     from geoavoid.config import ExperimentConfig
-    from geoavoid.sweep import SweepConfig
+    from geoavoid.sweep_config import SweepConfig
 
     models = _models_under(ExperimentConfig, ComparisonConfig, SweepConfig)
     assert len(models) >= 35, [m.__name__ for m in models]  # the walk reaches into the unions

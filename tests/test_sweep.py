@@ -9,7 +9,8 @@ from conftest import CONFIGS
 
 from geoavoid.cli import main
 from geoavoid.exceptions import ConfigError
-from geoavoid.sweep import load_sweep, set_key, sweep, variations
+from geoavoid.sweep import sweep
+from geoavoid.sweep_config import load_sweep, set_key, variations
 
 
 @pytest.fixture()

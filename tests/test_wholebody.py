@@ -11,7 +11,7 @@ from conftest import CONFIGS, assert_drawn
 from ruamel.yaml import YAML
 
 from geoavoid import build_controllers, build_scenario, load_config, simulate
-from geoavoid.collision import srdf_disabled_pairs
+from geoavoid.self_collision import srdf_disabled_pairs
 from geoavoid.config import load_warnings
 from geoavoid.controllers.gradient_projection import GradientProjection
 from geoavoid.controllers.minimum_norm import MinimumNorm
@@ -380,7 +380,7 @@ def test_a_stack_scenario_pickles_and_runs_the_same(tmp_path):
 
 def test_the_printed_table_shows_the_closest_pairs_of_a_large_scene(tmp_path):
     """A large scene: each controller's closest pairs; a stack: the levels met, not a task error."""
-    from geoavoid.report import TABLE_CLOSEST, summary_table
+    from geoavoid.summary_table import TABLE_CLOSEST, summary_table
 
     data = _read(CONFIGS / "talos_bimanual.yaml")
     data["simulation"]["duration"] = 0.1

@@ -3,7 +3,7 @@
 The fused steps (:mod:`geoavoid.fused`, :mod:`geoavoid.fused_stack`) return
 a :class:`StepRecord`; the Python path makes one from the controller's
 :class:`~geoavoid.controllers.base.StepResult` and its context
-(:func:`from_result`). :class:`~geoavoid.results.StepLog` records it, whichever
+(:func:`from_result`). :class:`~geoavoid.step_log.StepLog` records it, whichever
 path took the step.
 """
 

@@ -29,7 +29,6 @@ until it fits), so that a page stays at a few MB. Lengths in [m].
 
 from __future__ import annotations
 
-import base64
 import html as html_lib
 import string
 from collections.abc import Sequence
@@ -41,17 +40,16 @@ import pinocchio as pin
 
 from .geometry import registry
 from .geometry.base import PagePart, rotation_quaternion, y_to
+from .meshcat_scene import MeshcatScene, import_meshcat, lambert, rounded
 from .results import SimulationResult
 from .scenario import Scenario
+from .visual_meshes import element_name, visual_meshes
 
 #: At most this many frames per page (``--html-frames``).
 MAX_FRAMES = 500
 #: At most this many points of a cloud are drawn.
 MAX_CLOUD_POINTS = 2000
-#: A visual mesh with more vertices is clustered down to about this many.
-MAX_MESH_VERTICES = 3000
-#: Colours (0xRRGGBB) of the page: the robot's visual meshes when the URDF gives none, capsules, obstacle kinds.
-ROBOT_COLOR = 0xB8C4D0
+#: Colours (0xRRGGBB) of the page: the capsules, the obstacle kinds (the robot's meshes: ROBOT_COLOR).
 CAPSULE_COLOR = 0x1F77B4
 KIND_COLORS = {"sphere": 0xD62728, "cylinder": 0x9467BD, "capsule": 0x8C564B, "box": 0xE377C2, "plane": 0x7F7F7F,
                "mesh": 0xFF7F0E, "points": 0x17BECF}  # fmt: skip
@@ -67,35 +65,6 @@ def frame_indices(n_samples: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
     return np.unique(np.linspace(0, n_samples - 1, max_frames).round().astype(int))
 
 
-def clustered(vertices: np.ndarray, faces: np.ndarray,
-              target: int = MAX_MESH_VERTICES) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """The mesh with its vertices merged on a grid (vertex clustering) to at most about ``target`` vertices.
-
-    Each vertex moves to the mean of its grid cell; triangles whose corners
-    fall in fewer than three cells are dropped. The cell starts at 1/200 of
-    the mesh's size and grows by 1.3 until the count fits.
-    """
-    V = np.asarray(vertices, dtype=float)
-    F = np.asarray(faces, dtype=np.int64)
-    if len(V) <= target:
-        return V, F
-    lo = V.min(axis=0)
-    cell = float(np.max(V.max(axis=0) - lo)) / 200.0 or 1e-3
-    while True:
-        keys = np.floor((V - lo) / cell).astype(np.int64)
-        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-        inverse = inverse.ravel()
-        if len(counts) <= target:
-            break
-        cell *= 1.3
-    merged = np.zeros((len(counts), 3))
-    np.add.at(merged, inverse, V)
-    merged /= counts[:, None]
-    G = inverse[F]
-    keep = (G[:, 0] != G[:, 1]) & (G[:, 1] != G[:, 2]) & (G[:, 0] != G[:, 2])
-    return merged, G[keep]
-
-
 def _quaternion(R: np.ndarray) -> list[float]:
     """Three.js's (x, y, z, w) of a rotation matrix."""
     return list(rotation_quaternion(R))
@@ -106,166 +75,11 @@ def _y_quaternion(u: np.ndarray) -> list[float]:
     return list(y_to(u))
 
 
-def _element(name: str) -> str:
-    """``name`` as one element of a meshcat path (a compare row's ``qp/daqp/default`` becomes ``qp_daqp_default``)."""
-    return name.replace("/", "_")
-
-
-def _rounded(values: Sequence[float] | np.ndarray) -> list[float]:
-    """Poses on the page to 10 um (and 1e-5 for quaternions): small pages, and the same page from the saved CSVs."""
-    return [round(float(v), 5) + 0.0 for v in values]  # + 0.0: no negative zero
-
-
-def _meshcat() -> None:
-    """Import meshcat once, without the deprecation warning its (unused here) zmq server module prints."""
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        import meshcat  # noqa: F401
-
-
-class _Scene:
-    """Meshcat commands (lowered dicts) and the animation being recorded."""
-
-    def __init__(self) -> None:
-        _meshcat()
-        self.commands: list[dict] = []
-        #: The animation: the frame numbers (sample indices), and per path the values of each property per frame.
-        self.frames: list[int] = []
-        self.fps = 30.0
-        self.tracks: dict[str, dict[str, list[list[float]]]] = {}
-        #: (source, destination) paths of objects the page copies (sharing their geometry) before the animation.
-        self.clones: list[tuple[str, str]] = []
-
-    def _named(self, *elements: object) -> None:
-        """Deterministic uuids (meshcat draws them from the clock): the same run gives the same page."""
-        for element in elements:
-            element.uuid = f"geoavoid-{len(self.commands)}-{type(element).__name__}"  # type: ignore[attr-defined]
-
-    def add(self, path: str, geometry: object, material: object) -> None:
-        import meshcat.commands as mc
-        from meshcat.path import Path as MeshcatPath
-
-        command = mc.SetObject(geometry, material, MeshcatPath(tuple(path.split("/"))))
-        self._named(geometry, material, command.object)
-        self.commands.append(command.lower())
-
-    def add_object(self, path: str, obj: object) -> None:
-        import meshcat.commands as mc
-        from meshcat.path import Path as MeshcatPath
-
-        self._named(obj, obj.geometry, obj.material)  # type: ignore[attr-defined]
-        self.commands.append(mc.SetObject(obj, path=MeshcatPath(tuple(path.split("/")))).lower())
-
-    def pose(self, path: str, position: Sequence[float] | np.ndarray, quaternion: Sequence[float] | None = None,
-             scale: Sequence[float] | None = None) -> None:  # fmt: skip
-        """The pose at the start (set directly, so that the page shows it before playing)."""
-        from meshcat.path import Path as MeshcatPath
-
-        p = MeshcatPath(tuple(path.split("/"))).lower()
-        self.commands.append({"type": "set_property", "path": p, "property": "position", "value": _rounded(position)})
-        if quaternion is not None:
-            self.commands.append({"type": "set_property", "path": p, "property": "quaternion",
-                                  "value": _rounded(quaternion)})  # fmt: skip
-        if scale is not None:
-            self.commands.append({"type": "set_property", "path": p, "property": "scale", "value": _rounded(scale)})
-
-    def key(self, path: str, position: Sequence[float] | np.ndarray, quaternion: Sequence[float] | None = None,
-            scale: Sequence[float] | None = None) -> None:  # fmt: skip
-        """The pose of ``path`` at the next frame of :attr:`frames` (each animated path is keyed at every frame)."""
-        track = self.tracks.setdefault(path, {})
-        for name, value in (("position", position), ("quaternion", quaternion), ("scale", scale)):
-            if value is not None:
-                track.setdefault(name, []).append(_rounded(value))
-
-    def visible(self, path: str, value: bool) -> None:
-        from meshcat.path import Path as MeshcatPath
-
-        self.commands.append({"type": "set_property", "path": MeshcatPath(tuple(path.split("/"))).lower(),
-                              "property": "visible", "value": bool(value)})  # fmt: skip
-
-    def encoded(self) -> tuple[list[str], str]:
-        """Every command, and the animation ("" without one), msgpack-encoded in base64."""
-        import umsgpack
-
-        def code(command: dict) -> str:  # floats as float32 (poses to 1e-7 of their size): half the bytes
-            return base64.b64encode(umsgpack.packb(command, force_float_precision="single")).decode("ascii")
-
-        from meshcat.geometry import threejs_type
-
-        def pack_numpy_array(x: np.ndarray) -> object:  # a bare typed array (meshcat's msgpack extension)
-            return umsgpack.Ext(threejs_type(x.dtype)[1], np.ascontiguousarray(x).tobytes())
-
-        animation = ""
-        if self.tracks:  # three.js keyframe tracks with flat times and values (float32 arrays: 4 bytes a number)
-            times = pack_numpy_array(np.asarray(self.frames, dtype=np.float32))
-            kinds = {"position": "vector3", "quaternion": "quaternion", "scale": "vector3"}
-            clips = []
-            for path, track in self.tracks.items():
-                assert all(len(v) == len(self.frames) for v in track.values()), path
-                tracks = [{"name": f".{name}", "type": kinds[name], "times": times,
-                           "values": pack_numpy_array(np.asarray(values, dtype=np.float32).ravel())}
-                          for name, values in track.items()]  # fmt: skip
-                clips.append({"path": "/" + path, "clip": {"fps": self.fps, "name": "default", "tracks": tracks}})
-            animation = code({"type": "set_animation", "animations": clips,
-                              "options": {"play": False, "repetitions": 1}, "path": ""})  # fmt: skip
-        return [code(c) for c in self.commands], animation
-
-
-def _material(color: int, opacity: float = 1.0, **extra: object) -> object:
-    import meshcat.geometry as g
-
-    return g.MeshLambertMaterial(color=color, opacity=opacity, transparent=opacity < 1.0, **extra)
-
-
-def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray, int]]:
-    """The robot's visual meshes: (name, parent frame id in ``robot.model``, vertices [m], faces, placement, color).
-
-    The placement (4 x 4) is the mesh's in its parent frame (Pinocchio gives
-    it in the parent joint's frame, which a reduced model may change).
-
-    Read through Pinocchio's visual GeometryModel of the URDF the robot came
-    from (none for a D-H robot or a URDF without visual meshes), scaled, and
-    clustered to :data:`MAX_MESH_VERTICES`.
-    """
-    urdf = getattr(robot, "urdf_path", None)
-    if urdf is None:
-        return []
-    from .files import c_stderr_captured
-
-    above = [str(p) for p in (Path(urdf).resolve().parent, *Path(urdf).resolve().parents)]
-    try:
-        with c_stderr_captured():
-            full = pin.buildModelFromUrdf(str(urdf))
-            geometry = pin.buildGeomFromUrdf(full, str(urdf), pin.VISUAL, package_dirs=above)
-    except (ValueError, RuntimeError):
-        return []  # the page falls back to the capsules (said on the page)
-    model = robot.model  # type: ignore[attr-defined]
-    out = []
-    for obj in geometry.geometryObjects:
-        frame_name = full.frames[obj.parentFrame].name
-        if not model.existFrame(frame_name):
-            continue
-        shape = obj.geometry
-        if not hasattr(shape, "vertices"):
-            continue  # a primitive visual element: the capsules show the link
-        V = np.asarray(shape.vertices(), dtype=float).reshape(-1, 3)
-        triangles = [shape.tri_indices(i) for i in range(shape.num_tris)]  # one call per triangle: coal has no array
-        F = np.array([(tri[0], tri[1], tri[2]) for tri in triangles], dtype=np.int64)
-        V, F = clustered(V, F)
-        r, gr, b, _ = (float(c) for c in obj.meshColor)
-        color = ROBOT_COLOR if (r, gr, b) == (0.9, 0.9, 0.9) else int(r * 255) << 16 | int(gr * 255) << 8 | int(b * 255)
-        M = (full.frames[obj.parentFrame].placement.inverse() * obj.placement).homogeneous  # frame -> mesh
-        out.append((_element(obj.name), model.getFrameId(frame_name), V, F.reshape(-1, 3), M, color))
-    return out
-
-
-def _add_part(scene: _Scene, path: str, part: PagePart, color: int) -> None:
+def _add_part(scene: MeshcatScene, path: str, part: PagePart, color: int) -> None:
     """One :class:`~geoavoid.geometry.base.PagePart` as meshcat geometry at ``path``."""
     import meshcat.geometry as g
 
-    mat = _material(color, part.opacity)
+    mat = lambert(color, part.opacity)
     if part.kind == "sphere":
         scene.add(path, g.Sphere(part.size[0]), mat)
     elif part.kind == "cylinder":
@@ -284,7 +98,7 @@ def _add_part(scene: _Scene, path: str, part: PagePart, color: int) -> None:
         raise ValueError(f"the scene page cannot draw a part of kind {part.kind!r} ({path})")
 
 
-def _obstacle_objects(scene: _Scene, scenario: Scenario, drawn: Sequence[int]) -> list[tuple[int, str]]:
+def _obstacle_objects(scene: MeshcatScene, scenario: Scenario, drawn: Sequence[int]) -> list[tuple[int, str]]:
     """The obstacles ``drawn``, each once (moving ones are keyed later); returns (index, path) of the moving ones."""
     pairs, moving = scenario.pairs, []
     params = pairs.base_params
@@ -343,12 +157,12 @@ def _bounds(points: list[np.ndarray]) -> tuple[np.ndarray, float]:
 
 def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_frames: int = MAX_FRAMES) -> str:
     """The HTML of the page (meshcat's viewer and the scene inside: it opens offline)."""
-    _meshcat()
+    import_meshcat()
     import meshcat.geometry as g
 
     results = [r for r in results if len(r.t)]
     robot, pairs = scenario.robot, scenario.pairs
-    scene = _Scene()
+    scene = MeshcatScene()
     n_samples = max((len(r.t) for r in results), default=0)
     indices = frame_indices(n_samples, max_frames)
     fps = 1.0 / scenario.dt
@@ -380,25 +194,25 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
     scene.fps = fps
     scene.frames = [int(k) for k in indices]
     for c, res in enumerate(results):
-        group = f"run/{_element(res.controller)}"
+        group = f"run/{element_name(res.controller)}"
         q = np.asarray(res.q)
         kq = np.minimum(indices, len(res.t) - 1)
 
         def node(joint: int, group: str = group) -> str:
-            return f"{group}/joints/{_element(model.names[joint])}" if joint > 0 else f"{group}/joints/world"
+            return f"{group}/joints/{element_name(model.names[joint])}" if joint > 0 else f"{group}/joints/world"
 
         for name, fid, V, F, M, color in visuals:  # each mesh at its fixed placement in its joint's frame
             path = f"{node(joint_of[fid])}/{name}"
             if c == 0:
-                scene.add(path, g.TriangularMeshGeometry(V, F), _material(color))
+                scene.add(path, g.TriangularMeshGeometry(V, F), lambert(color))
             else:  # stored once: the page clones the first controller's mesh (sharing its geometry)
-                first = f"run/{_element(results[0].controller)}/joints/{path.split('/joints/', 1)[1]}"
+                first = f"run/{element_name(results[0].controller)}/joints/{path.split('/joints/', 1)[1]}"
                 scene.clones.append((first, path))
             local = model.frames[fid].placement.homogeneous @ M
             scene.pose(path, local[:3, 3], _quaternion(local[:3, :3]))
         floating = []
         for n, (name, link) in enumerate(zip(robot.link_names, robot.links, strict=True)):
-            mat = _material(CAPSULE_COLOR, 0.5 if visuals else 0.85)
+            mat = lambert(CAPSULE_COLOR, 0.5 if visuals else 0.85)
             joint = joint_of[ends[n][0]]
             if rigid[n]:  # fixed in its joint's frame: placed once
                 a, b = local_ends[n]
@@ -415,7 +229,7 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
             if visuals:
                 scene.visible(base, False)
         for state, color in GAP_COLORS.items():
-            scene.add(f"{group}/closest/{state}", g.Cylinder(1.0, 0.003), _material(color, 1.0, depthTest=False))
+            scene.add(f"{group}/closest/{state}", g.Cylinder(1.0, 0.003), lambert(color, 1.0, depthTest=False))
         for i_frame, k in enumerate(kq):
             qk = q[k]
             t = float(res.t[k])
@@ -459,7 +273,7 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
                 want = np.array([desired(float(res.t[k]), p0) for k in kq])
                 line = g.PointsGeometry(np.round(want, 5).T.astype(np.float32))
                 scene.add_object(f"targets/{task_name}/path", g.Line(line, g.LineBasicMaterial(color=TARGET_COLOR)))
-                scene.add(f"targets/{task_name}/end", g.Sphere(0.012), _material(TARGET_COLOR))
+                scene.add(f"targets/{task_name}/end", g.Sphere(0.012), lambert(TARGET_COLOR))
                 scene.pose(f"targets/{task_name}/end", want[-1])
                 extents.append(want)
         if c > 0:
@@ -489,7 +303,7 @@ def _camera(centre: np.ndarray, radius: float) -> tuple[list[float], list[float]
     """Eye and target of the one camera, in three.js's y-up world: 3 radii from the run's centre, front right above."""
     direction = np.array([1.0, -0.8, 0.55])
     eye = centre + 3.0 * radius * direction / np.linalg.norm(direction)
-    to_three = (lambda p: _rounded([p[0], p[2], -p[1]]))  # noqa: E731 - z-up (x, y, z) -> (x, z, -y)
+    to_three = (lambda p: rounded([p[0], p[2], -p[1]]))  # noqa: E731 - z-up (x, y, z) -> (x, z, -y)
     return to_three(eye), to_three(centre)
 
 
@@ -506,7 +320,7 @@ def _legend(scenario: Scenario, results: Sequence[SimulationResult], visuals: bo
     return items
 
 
-def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: _Scene, indices: np.ndarray,
+def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: MeshcatScene, indices: np.ndarray,
           n_samples: int, visuals: bool, camera: tuple[list[float], list[float]], duration: float,
           obstacles_note: str) -> str:  # fmt: skip
     import meshcat

@@ -20,8 +20,9 @@ from .controllers.base import Controller
 from .controllers.qp_problem import has_acceleration_limits
 from .engine import Step, evaluate
 from .exceptions import NoSolutionFound
-from .results import SimulationResult, StepLog
+from .results import SimulationResult
 from .scenario import Scenario
+from .step_log import StepLog
 
 __all__ = ["evaluate", "simulate"]
 

@@ -1,0 +1,164 @@
+"""The folder of ``geoavoid compare``: resumed rows, each run's series, the table, figures and report.
+
+Files: ``results.csv`` (one row per run), ``state.json`` (the inputs' digest
+per scenario), ``runs/*.npz`` (each run's series, for the figures),
+``distances_<scenario>.png``, ``tasks_<scenario>.png``, ``solve_times.png``
+and ``report.md``, and last the manifest.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+COMPARE_FILES = ("results.csv", "report.md", "state.json", "distances_*.png", "tasks_*.png", "solve_times.png",
+                 "runs/*.npz")  # fmt: skip
+
+
+def series_path(out_dir: Path, key: tuple[str, ...]) -> Path:
+    """Where a row's series is kept: ``runs/<scenario>__<controller>__<solver>__<settings>.npz``."""
+    return out_dir / "runs" / ("__".join(key) + ".npz")
+
+
+def save_series(path: Path, result: Any) -> None:
+    """A run's t, q, gaps, centre distances, solve times (and a stack's task errors), atomically."""
+    import numpy as np
+
+    from .files import atomic_write
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            tasks = {}
+            if result.task_names:  # a task stack: its errors and levels met, for tasks_<scenario>.png
+                tasks = {"task_linear_error": result.task_linear_error, "task_angular_error": result.task_angular_error,
+                         "level_met": result.level_met}  # fmt: skip
+            np.savez(
+                f,
+                t=result.t,
+                q=result.q,
+                centre=result.centre,
+                gap=result.gap,
+                solve_time=result.solve_time,
+                pair_names=np.array(result.pair_names),
+                **tasks,
+            )
+
+    atomic_write(path, write)
+
+
+def load_series(path: Path) -> dict[str, Any] | None:
+    """A saved series, or None when it cannot be read (the row then runs again)."""
+    import numpy as np
+
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = False) -> int:
+    """Run what ``out_dir`` lacks of the matrix, then write the table, figures and report; 0 when done.
+
+    ``out_dir`` is locked by the caller. A row is served from an earlier run only
+    when its inputs' digest is the same and its series is there; what is
+    discarded or resumed is said on stderr.
+    """
+    import numpy as np
+
+    from .comparison import run_matrix
+    from .comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
+    from .files import write_json, write_text
+    from .folders import begin_folder, finish_folder
+    from .output import versions
+    from .progress import Progress
+    from .report import plot_gaps, plot_tasks
+
+    digests = {name: comparison.inputs_digest(name) for name in comparison.scenarios}
+    state_path = out_dir / "state.json"
+    done: dict[tuple[str, str, str, str], dict[str, Any]] = {}
+    stale: dict[str, int] = {}
+    if (out_dir / "results.csv").is_file():
+        try:
+            previous = read_results_csv(out_dir / "results.csv")
+        except (OSError, ValueError):
+            previous = []
+        keys = {run.key for run in comparison.runs}
+        for row in previous:
+            key = (row.get("scenario", ""), row.get("controller", ""), row.get("solver", ""), row.get("settings", ""))
+            if key not in keys:
+                continue
+            if row.get("inputs_sha256") != digests.get(key[0]):  # each row is keyed on its own inputs
+                stale[key[0]] = stale.get(key[0], 0) + 1  # its inputs changed: run it again
+                continue
+            has_series = series_path(out_dir, key).is_file()
+            if row["status"] == "error" or (row["status"] in ("ok", "stopped") and has_series):
+                done[key] = row
+        for name, count in sorted(stale.items()):
+            print(
+                f"discarding {count} rows of {name}: their inputs changed (the comparison config, the scenario "
+                "config, its URDF, SRDF or meshes, or geoavoid's version or code)",
+                file=sys.stderr,
+            )
+        if done:
+            print(
+                f"resuming: {len(done)} of {len(comparison.runs)} rows already in {out_dir / 'results.csv'}",
+                file=sys.stderr,
+            )
+    out_dir.mkdir(parents=True, exist_ok=True)
+    begin_folder(out_dir)  # incomplete until the report is written
+    write_json(state_path, {"config": str(Path(config).resolve()), "inputs_sha256": digests})
+    rows: dict[tuple[str, str, str, str], dict[str, Any]] = dict(done)
+    progress = Progress("compare", unit="runs", quiet=quiet)
+    total = len(comparison.runs)
+
+    def starting(run: Any) -> None:
+        progress.describe(f"{run.scenario} / {run.controller} / {run.solver}" + (
+            f" ({run.settings})" if run.settings not in ("-", "default") else ""))  # fmt: skip
+
+    for i, (run, row, result) in enumerate(run_matrix(comparison, done, on_start=starting)):
+        if result is not None:
+            save_series(series_path(out_dir, run.key), result)
+        rows[run.key] = row
+        ordered = [rows[r.key] for r in comparison.runs if r.key in rows]
+        write_text(out_dir / "results.csv", results_csv(ordered))
+        progress(i + 1, total)
+    ordered = read_results_csv(out_dir / "results.csv")
+    written = [out_dir / "results.csv", state_path]
+    kept = {(r["scenario"], r["controller"], r["solver"], r["settings"]) for r in ordered if r["status"] != "error"}
+    written += [series_path(out_dir, key) for key in kept if series_path(out_dir, key).is_file()]
+    # Figures: the gaps of every controller per scenario (QP from the first solver that finished).
+    solve_times: dict[str, list[np.ndarray]] = {}
+    for scenario_name, scenario in comparison.scenarios.items():
+        series: dict[str, dict[str, Any]] = {}
+        for run in comparison.runs:
+            if run.scenario != scenario_name:
+                continue
+            data = load_series(series_path(out_dir, run.key))
+            if data is None:
+                continue
+            if run.mode == "qp":
+                label = run.solver if run.settings == "default" else f"{run.solver}/{run.settings}"
+                solve_times.setdefault(label, []).append(data["solve_time"])
+            if run.controller not in series:
+                series[run.controller] = data
+        if series:
+            written.append(plot_gaps(
+                f"{scenario_name}: surface gap of each pair, every controller (0 = contact)",
+                scenario.pairs.names, scenario.robot.link_names,
+                {name: (data["t"], data["gap"]) for name, data in series.items()},
+                out_dir / f"distances_{scenario_name}.png",
+            ))  # fmt: skip
+        if scenario.stack is not None and series and all("level_met" in d for d in series.values()):
+            runs = [SimpleNamespace(controller=name, **data) for name, data in series.items()]
+            written.append(plot_tasks(scenario, runs, out_dir / f"tasks_{scenario_name}.png"))  # type: ignore[arg-type]
+    if solve_times:
+        written.append(plot_solve_times({k: np.concatenate(v) for k, v in solve_times.items()},
+                                        out_dir / "solve_times.png"))  # fmt: skip
+    written.append(write_text(out_dir / "report.md", report_markdown(comparison, ordered, versions())))
+    finish_folder(out_dir, written, COMPARE_FILES)
+    failed = [r for r in ordered if r["status"] != "ok"]
+    print(f"{len(ordered)} runs, {len(failed)} not ok; results written to {out_dir}/")
+    return 0
