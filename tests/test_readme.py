@@ -15,17 +15,24 @@ def _documentation() -> str:
 
 def test_readme_python_examples_run(monkeypatch, capsys):
     """Every python block of the README and docs/ runs and prints what its comments say: the QP step's status and active
-    rows, the run folder's files, a solver back end registered (the registry restored after)."""
+    rows, the run folder's files, a solver back end and a row form registered (the registries restored after)."""
     from geoavoid import solvers
+    from geoavoid.controllers.rows import ROW_FORMS
 
     monkeypatch.chdir(ROOT)
     monkeypatch.setattr(solvers, "REGISTRY", dict(solvers.REGISTRY))  # the example's back end stays in this test
+    forms = dict(ROW_FORMS)
     text = _documentation()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     outputs = []
-    for block in blocks:
-        exec(compile(block, "README.md", "exec"), {})
-        outputs.append(capsys.readouterr().out)
+    try:
+        for block in blocks:
+            exec(compile(block, "README.md", "exec"), {})
+            outputs.append(capsys.readouterr().out)
+        assert "exp_barrier" in ROW_FORMS and not ROW_FORMS["exp_barrier"].code >= 0
+    finally:
+        ROW_FORMS.clear()
+        ROW_FORMS.update(forms)  # the example's row form stays in this test
     library = next(out for block, out in zip(blocks, outputs, strict=True) if "FusedStackStep" in block)
     assert re.search(r"\] ok \('upper_arm-sphere', 'forearm-sphere'\)\n", library), library
     folder = next(out for block, out in zip(blocks, outputs, strict=True) if "write_run" in block)

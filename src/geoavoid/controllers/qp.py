@@ -125,6 +125,8 @@ class QPController(Controller):
             return f"{name} has solver_settings {sorted(s.solver_settings)}; the fused QP runs daqp's defaults"
         if s.use_warm_start:
             return f"{name} warm-starts; the fused QP runs cold"
+        if not s.rows.compiled:
+            return f"{name} has the registered row form {s.rows.form!r}, which has no compiled formula"
         if daqp_c.library() is None:
             return "daqp's C entry point is not available (a daqp version whose struct layout was not checked)"
         return FusedPlan("qp", s.k, Damping(), s)

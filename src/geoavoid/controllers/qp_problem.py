@@ -17,7 +17,15 @@ from .._imports import qpsolvers  # loaded on first use
 from ..exceptions import ModelError
 from .base import ControlContext
 from .qp_settings import QPSettings
-from .rows import UNBOUNDED, DistanceRows, acceleration_box, fill_distance_rows, merge_rows_into, velocity_box
+from .rows import (
+    ROW_FORMS,
+    UNBOUNDED,
+    DistanceRows,
+    acceleration_box,
+    fill_distance_rows,
+    merge_rows_into,
+    velocity_box,
+)
 
 
 class QPProblem(NamedTuple):
@@ -105,8 +113,14 @@ def distance_rows(
     pairs = ctx.pairs
     P = len(pairs.gap)
     G, h, active = np.empty((P, nv)), np.empty(P), np.zeros(P, dtype=np.bool_)
-    r = fill_distance_rows(rows.packed(ctx.dt), pairs.gap, np.ascontiguousarray(pairs.gap_gradient),
-                           pairs.feedforward, G, h, active)  # fmt: skip
+    if rows.compiled:
+        r = fill_distance_rows(rows.packed(ctx.dt), pairs.gap, np.ascontiguousarray(pairs.gap_gradient),
+                               pairs.feedforward, G, h, active)  # fmt: skip
+    else:  # a registered form: its Python bound, the same rows otherwise
+        active[:] = pairs.gap < rows.influence_distance
+        r = int(active.sum())
+        G[:r] = -pairs.gap_gradient[active]
+        h[:r] = ROW_FORMS[rows.form].bound(pairs.gap[active], rows, ctx.dt) + pairs.feedforward[active]
     origin = np.empty(r, dtype=np.int64)
     kept = merge_rows_into(G, h, r, origin)  # repeated rows (see there) make active-set solvers fail
     pair_of_row = np.flatnonzero(active)[origin[:kept]]  # each kept row is named after its first pair

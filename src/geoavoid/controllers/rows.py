@@ -27,19 +27,57 @@ so :math:`G = -\nabla d` and :math:`h = n \cdot v_B + \{(d - d_s)/\Delta t,\
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from pydantic import model_validator
+from pydantic import field_validator, model_validator
 
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import LENGTH_SCALE, NonNegative, Positive, StrictModel, constructor_rules
 
-RowForm = Literal["none", "linearized", "damper", "cbf"]
-#: Integer codes of the row forms in compiled code.
-FORM_CODE = {"none": 0, "linearized": 1, "damper": 2, "cbf": 3}
+RowForm = str  # a name of ROW_FORMS: "none", "linearized", "damper", "cbf", or a registered one
+
+
+@dataclass(frozen=True)
+class RowFormSpec:
+    r"""A distance-row form: the bound :math:`h_0(d)` [m/s] of :math:`-\nabla d \cdot \dot q \le h_0(d) + n \cdot v_B`.
+
+    ``bound(gap, rows, dt)`` takes the gaps (r,) [m] of the pairs inside the
+    influence distance, the :class:`DistanceRows` (its ``safe_distance``,
+    ``influence_distance``, ``xi``, ``gamma``) and the period [s]; ``code`` is
+    the form's branch in :func:`fill_distance_rows` (the compiled formula), -1
+    for a form registered with a Python ``bound`` only: the QP then runs it on
+    the Python path (the step's plan says so).
+    """
+
+    name: str
+    bound: Callable[[np.ndarray, DistanceRows, float], np.ndarray]
+    code: int = -1
+    gain: Literal["xi", "gamma"] | None = None  # the gain the compiled formula reads (packed into the row)
+
+
+#: The row forms by name; the first four are compiled (their ``code`` is their branch in :func:`fill_distance_rows`).
+ROW_FORMS: dict[str, RowFormSpec] = {
+    "none": RowFormSpec("none", lambda gap, rows, dt: np.full(len(gap), np.inf), 0),
+    "linearized": RowFormSpec("linearized", lambda gap, rows, dt: (gap - rows.safe_distance) / dt, 1),
+    "damper": RowFormSpec("damper", lambda gap, rows, dt: rows.xi * (gap - rows.safe_distance)
+                          / (rows.influence_distance - rows.safe_distance), 2, "xi"),  # fmt: skip
+    "cbf": RowFormSpec("cbf", lambda gap, rows, dt: rows.gamma * (gap - rows.safe_distance), 3, "gamma"),
+}
+
+
+def register_row_form(spec: RowFormSpec) -> None:
+    """Add a row form (runs on the Python path); a config's ``distance_rows.form`` then takes its name.
+
+    Raises:
+        ModelError: For a name already taken.
+    """
+    if spec.name in ROW_FORMS:
+        raise ModelError(f"row form {spec.name!r} is already registered")
+    ROW_FORMS[spec.name] = RowFormSpec(spec.name, spec.bound, -1, spec.gain)
 
 #: Joint bounds at or beyond this are "unlimited" [rad, rad/s]; sent as this value.
 UNBOUNDED = 1e6
@@ -50,7 +88,7 @@ class DistanceRows:
     """Distance inequalities of the QP.
 
     Attributes:
-        form: ``"none"``, ``"linearized"``, ``"damper"`` or ``"cbf"``.
+        form: ``"none"``, ``"linearized"``, ``"damper"``, ``"cbf"`` or a registered form (:data:`ROW_FORMS`).
         safe_distance: :math:`d_s` [m], >= 0.
         influence_distance: :math:`d_{in}` [m], > :math:`d_s`; pairs with a larger gap send no row.
         xi: Damper gain :math:`\\xi` [m/s], > 0.
@@ -68,8 +106,8 @@ class DistanceRows:
     gamma: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.form not in FORM_CODE:
-            raise ModelError(f"distance_rows form must be one of {list(FORM_CODE)}; got {self.form!r}")
+        if self.form not in ROW_FORMS:
+            raise ModelError(f"distance_rows: unknown row form {self.form!r}; expected one of {list(ROW_FORMS)}")
         if not (math.isfinite(self.safe_distance) and self.safe_distance >= 0):
             raise ModelError(f"distance_rows safe_distance must be a finite number >= 0; got {self.safe_distance!r}")
         for what in ("influence_distance", "xi", "gamma"):
@@ -82,10 +120,16 @@ class DistanceRows:
                 f"<= {self.safe_distance!r}"
             )
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the form has a compiled formula (:func:`fill_distance_rows`)."""
+        return ROW_FORMS[self.form].code >= 0
+
     def packed(self, dt: float) -> np.ndarray:
         """``[form code, d_s, d_in, gain, dt]`` as :func:`fill_distance_rows` takes it (gain xi or gamma)."""
-        gain = self.gamma if self.form == "cbf" else self.xi
-        return np.array([FORM_CODE[self.form], self.safe_distance, self.influence_distance, gain, dt], dtype=float)
+        spec = ROW_FORMS[self.form]
+        gain = self.gamma if spec.gain == "gamma" else self.xi
+        return np.array([spec.code, self.safe_distance, self.influence_distance, gain, dt], dtype=float)
 
 
 @njit
@@ -211,6 +255,13 @@ class DistanceRowsConfig(StrictModel):
     influence_distance: Positive | None = None
     xi: Positive | None = None
     gamma: Positive = 1.0
+
+    @field_validator("form")
+    @classmethod
+    def _registered(cls, form: str) -> str:
+        if form not in ROW_FORMS:
+            raise ValueError(f"expected a row form, one of {list(ROW_FORMS)}")
+        return form
 
     @model_validator(mode="after")
     def _rules(self) -> DistanceRowsConfig:

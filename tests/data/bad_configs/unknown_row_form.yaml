@@ -1,5 +1,5 @@
 # expect key: controllers[1].distance_rows.form
-# expect message: input should be 'none', 'linearized', 'damper' or 'cbf'
+# expect message: expected a row form, one of ['none', 'linearized', 'damper', 'cbf']; got 'barrier'
 name: paper_simulation
 description: Section III simulation, sphere obstacle, min-norm (u1/f1) vs gradient projection (u2/f2)
 units: mm
