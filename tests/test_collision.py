@@ -195,7 +195,7 @@ def test_invalid_rows_damping_and_potential_built_in_code():
 
     with pytest.raises(ModelError, match="influence_distance > safe_distance"):
         DistanceRows("damper", 0.1, 0.05)
-    with pytest.raises(ModelError, match="form must be one of"):
+    with pytest.raises(ModelError, match=r"unknown row form 'barrier'; expected one of \['none', 'linearized', "):
         DistanceRows("barrier")
     with pytest.raises(ModelError, match="gamma must be a finite number > 0"):
         DistanceRows("cbf", 0.0, 0.1, gamma=-1.0)
