@@ -67,6 +67,7 @@ def test_timeseries_csv_columns(paper_run):
     assert float(last["centre_upper_arm-sphere"]) == pytest.approx(0.10068, abs=5e-5)
 
 
+@pytest.mark.slow
 def test_default_output_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     config = yaml.safe_load(PAPER.read_text())
@@ -165,6 +166,7 @@ def test_missing_file(capsys, tmp_path):
     assert capsys.readouterr().err == f"error: {tmp_path / 'nope.yaml'}: file not found\n"
 
 
+@pytest.mark.slow
 def test_console_script_exit_status_and_no_traceback(tmp_path):
     config = tmp_path / "bad.yaml"
     data = _paper_dict()
@@ -189,6 +191,7 @@ def test_numbers_are_read_as_yaml_1_2_reads_them(tmp_path):
     assert isinstance(cfg.controllers[-1].solver_settings["eps_abs"], float)
 
 
+@pytest.mark.slow
 def test_figures_group_pairs_by_obstacle_and_need_no_obstacle(tmp_path, recwarn):
     """Panels per obstacle and one for the self pairs; a scene without obstacles draws without a warning;
     fig5.png only where the config asks for it.
@@ -220,6 +223,7 @@ def _warnings_of(tmp_path, capsys, data, name="w.yaml"):
     return [f"warning: {line}" for line in load_warnings(cfg, build_scenario(cfg, path), path)]
 
 
+@pytest.mark.slow
 def test_plausibility_warnings(tmp_path, capsys):
     """One line each, naming the file and the key; the run continues."""
     data = _paper_dict()

@@ -10,10 +10,10 @@ import pytest
 from conftest import CONFIGS
 
 from geoavoid import DistanceRows, GradientProjection, QPController, QPSettings, evaluate, simulate
-from geoavoid.self_collision import self_collision_pairs
 from geoavoid.config import build_controllers, build_scenario, load_config
 from geoavoid.exceptions import ModelError
 from geoavoid.geometry import ConstantVelocity, Oscillation, Sphere, Waypoints
+from geoavoid.self_collision import self_collision_pairs
 
 
 @pytest.fixture(scope="module")

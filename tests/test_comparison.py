@@ -89,6 +89,7 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_compare_writes_csv_report_and_figures(small_config, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["compare", str(small_config), "--out", str(out)]) == 0
@@ -111,6 +112,7 @@ def test_compare_writes_csv_report_and_figures(small_config, tmp_path, capsys):
     assert _rows(out / "results.csv") == rows
 
 
+@pytest.mark.slow
 def test_resume_never_serves_rows_whose_scenario_changed(small_config, tmp_path, capsys):
     """Editing a scenario file discards its rows (and says so); the rerun reflects the edit."""
     out = tmp_path / "out"
@@ -197,6 +199,7 @@ def test_a_solver_setting_that_the_solver_does_not_take_is_a_config_error(small_
     assert not (small_config.parent / "out").exists()  # nothing ran, nothing was written
 
 
+@pytest.mark.slow
 def test_resume_never_serves_rows_of_other_geoavoid_code(small_config, tmp_path, capsys, monkeypatch):
     """The same version with other code (a new checkout) discards every row: the results may differ."""
     from geoavoid import _version

@@ -68,6 +68,7 @@ for kinds in ((0, None, None, None, None, None, None), (0, 0, None, None, None, 
 """
 
 
+@pytest.mark.slow
 def test_the_pair_dispatch_compiles_only_the_kinds_of_the_scene():
     """Compile tiers: numba types the routines of the kinds in ShapeData's type only.
 

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import pytest
-
 import copy
 import tempfile
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 from conftest import CONFIGS
 from hypothesis import HealthCheck, event, given, settings

@@ -7,8 +7,8 @@ import pinocchio as pin
 import pytest
 
 from geoavoid import DistanceRows, QPController, QPSettings, daqp_c, simulate
-from geoavoid.step_paths import capabilities
 from geoavoid.fused import FusedStep
+from geoavoid.step_paths import capabilities
 
 daqp = pytest.importorskip("daqp")
 needs_c = pytest.mark.skipif(daqp_c.library() is None, reason="installed daqp is not in geoavoid.daqp_c.VERIFIED")

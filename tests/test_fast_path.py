@@ -84,6 +84,7 @@ def test_fused_step_takes_a_centre_on_the_axis(paper_scenario):
     np.testing.assert_allclose(fused.qdot, gp.step(ctx).qdot, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fixture", ["paper_scenario", "paper_experiment_scenario"])
 def test_persistent_osqp_agrees_with_osqp_through_qpsolvers(request, fixture):
     """The persistent OSQP (setup once per shape, update after) solves the same QPs."""
@@ -153,6 +154,7 @@ def test_fused_and_plain_agree_on_variants(paper_scenario, variant, handed_back)
         assert list(a.status) == list(b.status) and list(a.active_pairs) == list(b.active_pairs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["cylinder_vertical", "cylinder_tilted", "panda_obstacles"])
 def test_fused_and_plain_agree_with_cylinders(name, handed_back):
     """Capsule-cylinder pairs in the kernel (Brent's method compiled from the plain path's source), every

@@ -77,6 +77,7 @@ def test_sigint_during_the_imports_is_one_line_and_130(tmp_path):
     assert "Traceback" not in err and err.count("\n") == 1 and err.startswith("interrupted"), err
 
 
+@pytest.mark.slow
 def test_a_second_writer_of_a_folder_is_refused_naming_the_holder(tmp_path, capsys):
     from geoavoid.files import folder_lock
 
@@ -178,6 +179,7 @@ def test_a_rerun_removes_the_older_runs_files_it_does_not_write(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == sorted(files + ["manifest.json"])
 
 
+@pytest.mark.slow
 def test_an_interrupted_run_into_an_older_runs_folder_is_not_read_as_complete(tmp_path, monkeypatch, capsys):
     """The new series written, then an interrupt before the figures: no manifest, so view refuses in one line
     (before: it rendered the mix of new series and the old summary without a word)."""
@@ -227,6 +229,7 @@ def test_a_stack_runs_csv_holds_no_nan(tmp_path):
         assert "nan" not in text.lower()
 
 
+@pytest.mark.slow
 def test_a_results_folder_stands_alone(tmp_path, monkeypatch, capsys):
     """The run's config and its resolved form travel with the folder: view and verify work after the folder moved
     and from another directory, with the scenario as it ran (the config edited since changes nothing)."""
@@ -268,6 +271,7 @@ def test_a_scheduler_without_workers_is_one_line(tmp_path, capsys, monkeypatch):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_sweep_of_ten_million_points_is_refused_at_once(tmp_path, capsys):
     """A 10^7-point grid: refused in one line naming the bound, before any variation is built (before: 300 s and
     3 GB, nothing said); max_variations raises the bound."""

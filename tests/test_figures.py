@@ -78,9 +78,9 @@ def test_the_scene_draws_the_closest_obstacles_only_and_says_so(crowded):
     _, scenario, results = crowded
     drawn = closest_obstacles(scenario.pairs.obstacle_index, results)
     assert len(drawn) == MAX_DRAWN_OBSTACLES and 0 in drawn  # the near sphere among them
-    from geoavoid.view import scene_page
-
     from conftest import page_commands
+
+    from geoavoid.view import scene_page
 
     page = scene_page(scenario, results, max_frames=5)
     assert f"the {MAX_DRAWN_OBSTACLES} closest of 301 obstacles drawn" in page

@@ -132,6 +132,7 @@ def test_a_mesh_only_urdf_without_fit_is_one_line(tmp_path, capsys):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_links_prints_a_block_that_gives_the_same_capsules(tmp_path, capsys):
     assert main(["links", str(CONFIGS / "xarm7_meshes.yaml")]) == 0
     block = capsys.readouterr().out

@@ -95,6 +95,7 @@ def _random_cylinders(rng, n):
     return base, top, rng.uniform(0.05, 0.5, n)
 
 
+@pytest.mark.slow
 def test_capsule_sphere_against_coal():
     rng = np.random.default_rng(10)
     n = 10_000
@@ -169,6 +170,7 @@ def test_sphere_centre_on_link_axis_and_zero_length_link():
     assert np.all(np.isfinite(prox.point_link)) and np.all(np.isfinite(prox.point_obstacle))
 
 
+@pytest.mark.slow
 def test_cylinder_against_brute_force_sampling():
     rng = np.random.default_rng(16)
     n = 300

@@ -55,6 +55,7 @@ def _start_points(scenario):
     return kin.segment_start, kin.segment_end
 
 
+@pytest.mark.slow
 def test_start_in_penetration_pushes_out(base, tmp_path, capsys):
     """Start with the elbow inside a sphere: gradient projection drives the gap up;
     the penetration is flagged from t = 0; the QP with hard rows relaxes or falls back.

@@ -11,8 +11,8 @@ from conftest import CONFIGS
 from geoavoid import GradientProjection, MinimumNorm, QPController, QPSettings, simulate
 from geoavoid.config import load_scenario
 from geoavoid.controllers.qp_problem import acceleration_bounds
-from geoavoid.step_paths import HANDED_BACK
 from geoavoid.exceptions import ConfigError, ModelError
+from geoavoid.step_paths import HANDED_BACK
 
 
 def test_with_limits_copies_and_checks(paper_robot):

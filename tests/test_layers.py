@@ -7,6 +7,8 @@ import ast
 import re
 from pathlib import Path
 
+import pytest
+
 import geoavoid
 
 PACKAGE = Path(geoavoid.__file__).parent
@@ -141,6 +143,7 @@ def test_the_layers_hold():
     assert ENGINE <= set(graph) and {m for m in ABOVE_THE_CORE if m != "geoavoid.__main__"} <= set(graph)  # names
 
 
+@pytest.mark.slow
 def test_a_run_without_a_qp_loads_neither_qpsolvers_nor_scipy_sparse():
     """The paper run (min-norm and gradient projection) in a fresh interpreter: qpsolvers and SciPy's sparse
     module (about 0.5 s of imports) are never loaded; a QP controller loads them."""

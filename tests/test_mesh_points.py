@@ -114,6 +114,7 @@ def test_a_mesh_file_round_trips_and_bad_meshes_are_one_line(tmp_path):
         read_mesh_vertices(tmp_path / "junk.stl")
 
 
+@pytest.mark.slow
 def test_cloud_nearest_point_is_the_brute_force_minimum():
     """2,000 capsules against the shelf's 10,000 points: the tree's gap equals numpy's minimum over every point
     to 1e-12 m, also after the cloud moved (the segment goes into the cloud's frame)."""
@@ -265,6 +266,7 @@ def test_mesh_and_cloud_are_drawn_on_the_page_and_in_the_figure(paper_scenario, 
     assert a.shape == b.shape and np.mean(np.abs(a - b).sum(axis=2) > 0.1) > 0.005
 
 
+@pytest.mark.slow
 def test_a_cloud_and_a_mesh_run_resolve_their_files_and_verify(tmp_path):
     """The run folder's config.resolved.yaml names the cloud's file by its absolute path, so that geoavoid verify
     (coal's Convex for the mesh, brute force for the cloud) works from the folder alone."""

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import pytest
-
 import io
 
+import pytest
 from conftest import CONFIGS
 
 from geoavoid.cli import main
@@ -50,6 +49,7 @@ def test_quiet_run_prints_no_progress(tmp_path, capsys):
     assert lines == [], err
 
 
+@pytest.mark.slow
 def test_the_compile_note_comes_before_the_first_compile(tmp_path, capsys, monkeypatch):
     """On a cold numba cache the note is on stderr before anything compiles: the load warnings' pair evaluation is
     the first compiled call of a run (it compiled about 12 s without a word before the note moved up)."""

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import re
 
+import pytest
 from conftest import ROOT
-
 
 
 def _documentation() -> str:
@@ -13,6 +13,7 @@ def _documentation() -> str:
     return "\n".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
 
 
+@pytest.mark.slow
 def test_readme_python_examples_run(monkeypatch, capsys):
     """Every python block of the README and docs/ runs and prints what its comments say: the QP step's status and active
     rows, the run folder's files, a solver back end and a row form registered (the registries restored after)."""

@@ -212,6 +212,7 @@ def test_a_sigint_right_after_the_state_was_rewritten_resumes_to_rows_of_the_new
     assert _samples(out) == [4001, 4001]
 
 
+@pytest.mark.slow
 def test_the_same_config_named_from_elsewhere_resumes(tmp_path, monkeypatch, capsys):
     """The digest reads absolute paths: `compare small.yaml` then `compare ./sub/../small.yaml` resumes every row
     (before, the path as typed entered the digest, so the second discarded them all)."""

@@ -67,6 +67,7 @@ def _gaps(obstacles, a, b, r0):
     return out
 
 
+@pytest.mark.slow
 def test_the_shipped_config_reads_the_scene_and_runs(tmp_path):
     path = CONFIGS / "panda_table_scene.yaml"
     scenario = load_scenario(path)

@@ -57,6 +57,7 @@ def test_capsule_box_against_coal():
     _compare(ours, theirs)
 
 
+@pytest.mark.slow
 def test_capsule_plane_against_coal():
     rng = np.random.default_rng(42)
     a, b, r0 = _random_segments(rng, N)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from conftest import CONFIGS
 
 from geoavoid import capabilities, simulate
@@ -76,6 +77,7 @@ def test_a_stack_and_an_acceleration_box_are_answered_by_the_same_function():
     assert plan.compiled and plan.reason == ""  # the compiled cascade has the acceleration box
 
 
+@pytest.mark.slow
 def test_the_compiled_cascade_with_acceleration_limits_is_the_python_cascade():
     """Franka's acceleration limits on the moving-spheres stack: every sample compiled, the Python path's trajectory."""
     moving = load_scenario(CONFIGS / "panda_moving_spheres.yaml")

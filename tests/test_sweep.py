@@ -105,6 +105,7 @@ def test_sweep_command(small_sweep, tmp_path, capsys):
     assert "50 variations, 100 rows in 8 batches; results written to" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_the_soak_as_a_sweep_gives_the_soaks_counts(tmp_path):
     """configs/sweeps/soak.yaml's generator draws the soak's scenarios: same collision-free counts per mode."""
     import importlib.util
@@ -147,6 +148,7 @@ def test_a_sweep_resumed_on_other_geoavoid_code_runs_every_batch_again(small_swe
     assert other["resumed_batches"] == 0 and other["rows"] == first["rows"]
 
 
+@pytest.mark.slow
 def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path):
     """The family generator: each sphere's start within the jitter, its speed in range, its direction within the
     cone of its base direction, the same draws for the same seed; the sweep runs it and measures each run with
@@ -185,6 +187,7 @@ def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path
         load_sweep(tmp_path / "nobase.yaml")
 
 
+@pytest.mark.slow
 def test_an_interrupted_final_write_leaves_no_results_file_and_no_temporary(small_sweep, tmp_path, monkeypatch):
     """SIGINT (KeyboardInterrupt) while results.parquet is written: no valid-looking empty file under the final name
     (before: a complete-looking parquet of 0 rows in 3 of 4 tries), no temporary file left; a rerun completes.
@@ -207,6 +210,7 @@ def test_an_interrupted_final_write_leaves_no_results_file_and_no_temporary(smal
     assert len(pd.read_parquet(tmp_path / "out" / "results.parquet")) == 100
 
 
+@pytest.mark.slow
 def test_axis_values_keep_their_types(small_sweep, tmp_path):
     """A float axis is a float column (before: the string '1e-05', so df[df[axis] == 1e-5] was empty), with the base
     config's length unit beside it.
@@ -259,6 +263,7 @@ def test_the_family_redraws_exactly_the_scenes_no_controller_can_pass():
     assert unavoidable_contact(centre + [0, 0, 0.3], np.zeros(3), 0.05, 1.0, fixed) is None
 
 
+@pytest.mark.slow
 def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path, monkeypatch):
     """kp over four decades: the rate figure's x axis is logarithmic, every axis names its unit in the base's
     length unit, and a heat map whose field is constant (the peak speed of a 20 ms run does not depend on kp or

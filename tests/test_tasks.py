@@ -8,15 +8,14 @@ import pytest
 from conftest import CONFIGS
 
 from geoavoid.exceptions import ModelError
-from geoavoid.model import Robot
-from geoavoid.model import example_robot_data_dir
+from geoavoid.model import Robot, example_robot_data_dir
 from geoavoid.tasks import (
-    Task,
     CentreOfMassTask,
     FrameTask,
     OrientationTask,
     PositionTask,
     PostureTask,
+    Task,
     TaskStack,
     Trajectory,
 )

@@ -36,6 +36,7 @@ def test_coal_agrees_with_the_recorded_gaps_at_the_samples(tmp_path, config):
         assert v["penetrates"] == (recorded < 0 or v["min_gap_m"] < 0)
 
 
+@pytest.mark.slow
 def test_run_verify_writes_verify_json_and_the_joint_peaks_match_the_commands(tmp_path, capsys):
     _run(CONFIGS / "paper_simulation.yaml", tmp_path, "--verify")
     out = capsys.readouterr().out

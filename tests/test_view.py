@@ -70,6 +70,7 @@ def paper_page(paper_cli_run):
     return paper_cli_run.folder / "scene.html"
 
 
+@pytest.mark.slow
 def test_run_writes_the_page_and_no_html_skips_it(paper_page, tmp_path):
     assert paper_page.is_file() and paper_page.stat().st_size > 800_000  # meshcat's viewer (main.min.js) is inside
     assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path), "--quiet", "--no-html"]) == 0
@@ -189,6 +190,7 @@ def test_view_draws_one_row_of_a_compare_folder_and_of_a_sweep_folder(tmp_path, 
     assert "geoavoid-scene" in (tmp_path / "s" / "scene_1_gradient_projection.html").read_text()
 
 
+@pytest.mark.slow
 def test_the_page_options_choose_frames_and_panels_and_a_wrong_name_ends_before_the_run(tmp_path, capsys):
     """--html-frames and --html-controllers set what goes in scene.html (and so its size); a controller the
     config does not have is one line, before any simulation, with nothing written."""
@@ -209,6 +211,7 @@ def test_the_page_options_choose_frames_and_panels_and_a_wrong_name_ends_before_
     assert err.count("\n") == 1 and "no controller 'gp' in this run" in err and not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_visual_meshes_are_where_pinocchio_places_them(tmp_path):
     """The Panda's visual meshes on the page at t = 0 (their joint's pose times their fixed placement in it) are
     where Pinocchio's own reduced visual model puts them (pin.buildReducedModel with the geometry, the fingers

@@ -11,13 +11,13 @@ from conftest import CONFIGS, assert_drawn
 from ruamel.yaml import YAML
 
 from geoavoid import build_controllers, build_scenario, load_config, simulate
-from geoavoid.self_collision import srdf_disabled_pairs
 from geoavoid.config import load_warnings
 from geoavoid.controllers.gradient_projection import GradientProjection
 from geoavoid.controllers.minimum_norm import MinimumNorm
 from geoavoid.controllers.qp import QPController, QPSettings
 from geoavoid.exceptions import ConfigError
 from geoavoid.model import example_robot_data_dir
+from geoavoid.self_collision import srdf_disabled_pairs
 
 
 def _write(tmp_path, data, name="c.yaml"):
@@ -294,6 +294,7 @@ def test_fused_cascade_takes_every_step_with_its_policy(config, monkeypatch):
         assert fast.reason[retried[0]] == "the QP of level 2: infeasible (daqp exit flag -1); solved again with eps_prox = 1e-05"
 
 
+@pytest.mark.slow
 def test_compare_writes_the_task_figures_of_a_stack(tmp_path):
     from geoavoid.cli import main
 
