@@ -22,6 +22,7 @@ from .exceptions import ConfigError, GeoavoidError
 
 logger = logging.getLogger(__name__)
 
+
 def run(config: str, out: str | None, quiet: bool = False, html: bool = True, verify: bool = False,
         html_frames: int | None = None, html_controllers: list[str] | None = None) -> int:  # fmt: skip
     """``geoavoid run``: every controller of the config on its scenario."""
@@ -72,7 +73,6 @@ def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config:
     return 1 if stopped else 0
 
 
-#: What ``geoavoid compare`` writes; those of an older comparison that this one does not write are removed.
 def compare(config: str, out: str | None, quiet: bool = False) -> int:
     """``geoavoid compare``: the matrix of a comparison config, resumable."""
     from .comparison import prepare

@@ -13,6 +13,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+#: What ``geoavoid compare`` writes; those of an older comparison that this one does not write are removed.
 COMPARE_FILES = ("results.csv", "report.md", "state.json", "distances_*.png", "tasks_*.png", "solve_times.png",
                  "runs/*.npz")  # fmt: skip
 

@@ -115,7 +115,8 @@ def self_collision_pairs(
             (a, b)
             for n, a in enumerate(names)
             for b in names[n + 1 :]
-            if not (exclude_adjacent and adjacent_links(robot, a, b)) and not disabled(a, b)
+            if not (exclude_adjacent and adjacent_links(robot, a, b))
+            and not disabled(a, b)
             and not robot.rigidly_attached(index[a], index[b])  # static: no joint changes their gap
         ]
     else:

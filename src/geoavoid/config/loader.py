@@ -43,8 +43,9 @@ def read_yaml(path: str | Path) -> Any:
     try:
         data = _yaml().load(text)
     except RecursionError as err:
-        raise ConfigError(str(path), "", f"nested deeper than the YAML reader follows (at most {MAX_DEPTH} "
-                          "levels)") from err
+        raise ConfigError(
+            str(path), "", f"nested deeper than the YAML reader follows (at most {MAX_DEPTH} levels)"
+        ) from err
     except DuplicateKeyError as err:
         mark = err.problem_mark
         key = str(err.problem).split('"')[1] if '"' in str(err.problem) else "?"

@@ -115,8 +115,10 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
                    f"cylinders or spheres (meshes, boxes; fit: capsule fits capsules to them): {shown}")  # fmt: skip
     if kinds.get("fitted"):
         read = ", ".join(f"{n} {k} geometries" for k, n in sorted(kinds.items()) if k != "fitted")
-        out.append(f"{path}: robot.links: from_urdf_collision read {read}; {kinds['fitted']} capsules fitted to the "
-                   "meshes and boxes, every vertex inside (geoavoid links CONFIG prints them as a links: block)")
+        out.append(
+            f"{path}: robot.links: from_urdf_collision read {read}; {kinds['fitted']} capsules fitted to the "
+            "meshes and boxes, every vertex inside (geoavoid links CONFIG prints them as a links: block)"
+        )
     kin = robot.kinematics(scenario.q0)
     lengths = np.linalg.norm(kin.segment_end - kin.segment_start, axis=1)
     if cfg.units == "mm" and len(lengths) and lengths.max() < 1e-3:

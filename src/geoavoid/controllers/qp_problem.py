@@ -200,7 +200,9 @@ def build_qp(
         G[:, :nv] = G_q
     lb = ub = None
     qdot_max = settings.speed_limits(ctx.qdot_max)
-    if settings.joint_limits and (not unlimited(ctx.q_min, ctx.q_max, qdot_max) or has_acceleration_limits(ctx.qddot_max)):
+    if settings.joint_limits and (
+        not unlimited(ctx.q_min, ctx.q_max, qdot_max) or has_acceleration_limits(ctx.qddot_max)
+    ):
         lb_q, ub_q = joint_velocity_bounds(ctx, qdot_max)
         if relaxed:
             lb, ub = np.full(n, -UNBOUNDED), np.full(n, UNBOUNDED)

@@ -22,4 +22,3 @@ TASKS: tuple[ModuleType, ...] = (frame, position, orientation, posture, centre_o
 def config_models() -> tuple[type, ...]:
     """Each registered kind's config model (the members of the ``tasks:`` union)."""
     return tuple(m.CONFIG for m in TASKS)
-
