@@ -72,6 +72,17 @@ def test_task_jacobian_matches_finite_differences(talos, index):
         assert np.abs(fd + value.jacobian @ v).max() < 1e-6 * max(1.0, np.abs(fd).max())
 
 
+def test_every_registered_task_kind_has_a_finite_difference_case():
+    """A kind registered in geoavoid.tasks.registry is checked against finite differences above: it needs a case in
+    _tasks() (this fails until it has one)."""
+    import typing
+
+    from geoavoid.tasks.registry import TASKS
+
+    registered = {typing.get_args(m.CONFIG.model_fields["kind"].annotation)[0] for m in TASKS}
+    assert registered == {t.kind for t in _tasks()}, registered
+
+
 def test_linear_rows_are_exact_away_from_zero_error(talos):
     """Position and CoM errors are differences of points: their Jacobian holds at any error."""
     rng = np.random.default_rng(7)

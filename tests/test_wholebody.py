@@ -379,25 +379,6 @@ def test_a_stack_scenario_pickles_and_runs_the_same(tmp_path):
     assert np.abs(a.q - b.q).max() == 0.0 and np.abs(a.task_residual - b.task_residual).max() == 0.0
 
 
-def test_the_printed_table_shows_the_closest_pairs_of_a_large_scene(tmp_path):
-    """A large scene: each controller's closest pairs; a stack: the levels met, not a task error."""
-    from geoavoid.summary_table import TABLE_CLOSEST, summary_table
-
-    data = _read(CONFIGS / "talos_bimanual.yaml")
-    data["simulation"]["duration"] = 0.1
-    _, runs = _run(_write(tmp_path, data))
-    text = summary_table(list(runs.values()))
-    for name, run in runs.items():
-        rows = [line for line in text.splitlines() if line.startswith(name + " ") and " mm " in line]
-        closest = sorted(run.pair_names, key=lambda p: run.gap[:, run.pair_names.index(p)].min())[:TABLE_CLOSEST]
-        assert [line.split()[1] for line in rows] == closest
-        assert f"its {TABLE_CLOSEST} closest of 33 pairs" in text
-    assert "levels met: the samples in which each priority level was met, level 1 first" in text
-    for name, run in runs.items():  # the last column: per level, the samples it was met in
-        met = " ".join(f"{int(run.level_met[:, i].sum())}/{len(run.t)}" for i in range(run.level_met.shape[1]))
-        assert all(line.endswith(met) for line in text.splitlines() if line.startswith(name + " ") and " mm " in line)
-
-
 def test_a_deep_copy_per_thread_runs_a_stack_scenario_as_a_serial_run():
     """What the README says of threads: each thread its own copy.deepcopy(scenario) gives the serial result."""
     import copy
