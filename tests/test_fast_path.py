@@ -267,3 +267,25 @@ def test_the_fused_qp_merges_repeated_rows_as_the_plain_path_does(paper_scenario
     fused = FusedStep(scenario, qp).step(scenario.q0, 0.0, xdot=ctx.xdot)
     assert fused is not None and fused.active_rows == pairs
     np.testing.assert_allclose(fused.qdot, qp.step(ctx).qdot, atol=1e-9)
+
+
+def test_the_fused_qp_relaxes_compiled_as_the_python_path_does(paper_scenario, monkeypatch):
+    """Linearized rows 60 mm out and 1 rad/s speed limits make the hard QP infeasible in some samples. Where the QP
+    with the task slack solves, the fused step takes on_failure's relax compiled (status relaxed, the first solve's
+    daqp exit as the reason); where it does not, the Python path takes the rest of the policy. Bit for bit the run
+    of the Python path (every step handed back), statuses, reasons, iterations and slack included."""
+    from geoavoid.controllers.qp import DistanceRows, QPController, QPSettings
+    from geoavoid.fused import FusedStep
+
+    controller = QPController("qp", QPSettings(k=1.0, rows=DistanceRows("linearized", 0.06, 0.12),
+                                               default_speed_limit=1.0))  # fmt: skip
+    compiled = simulate(paper_scenario, controller)
+    with monkeypatch.context() as patch:  # every step on the Python path, with the same compiled routines
+        patch.setattr(FusedStep, "step", lambda self, q, t, **kw: setattr(self, "handed_back", "refused") or None)
+        python = simulate(paper_scenario, controller)
+    relaxed = compiled.status == "relaxed"
+    assert relaxed.sum() >= 1 and set(compiled.python_reason[relaxed]) == {""}  # relax ran compiled
+    assert set(compiled.reason[relaxed]) <= {"infeasible (daqp exit flag -1)"}, set(compiled.reason[relaxed])
+    assert np.abs(compiled.q - python.q).max() == 0.0
+    for column in ("status", "fallback", "reason", "iterations", "slack_norm", "active_pairs"):
+        assert list(getattr(compiled, column)) == list(getattr(python, column)), column

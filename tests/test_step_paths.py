@@ -40,7 +40,8 @@ def test_a_python_run_says_why_in_every_sample(paper_scenario):
 
 def test_each_step_handed_back_is_counted_with_its_reason(paper_scenario):
     """The sphere over the elbow on a robot limited to 1 rad/s: rows and box have no common solution in the first
-    samples, daqp's C entry reports it, and those steps (only those) take the failure policy on the Python path."""
+    samples, daqp's C entry reports it (relaxing the task does not help), and those steps (only those) take the rest
+    of the failure policy on the Python path."""
     base = replace(paper_scenario, robot=paper_scenario.robot.with_limits(velocity=np.full(7, 1.0)))
     kin = base.robot.kinematics(base.q0)
     sphere = Sphere("sphere", kin.segment_end[0] + [0.0, 0.0, 0.05], 0.1)
@@ -52,7 +53,8 @@ def test_each_step_handed_back_is_counted_with_its_reason(paper_scenario):
     handed = run.python_reason != ""
     assert handed.any() and not handed.all()
     assert set(run.python_reason[handed]) == {HANDED_BACK[1]}
-    assert np.array_equal(handed, run.status != "ok")  # the policy ran on exactly those (least violation, relax)
+    # the rest of the policy ran on exactly those (least violation); relax runs compiled
+    assert np.array_equal(handed, ~np.isin(run.status, ["ok", "relaxed"]))
     assert (run.status == "least_violation").sum() > 10
     path = run.summary()["step_path"]
     assert path["python_samples"] == int(handed.sum()) and path["compiled_samples"] == int((~handed).sum())

@@ -13,11 +13,13 @@ is called through ctypes. Only the Pinocchio calls, the task twist, the
 obstacle poses and that call stay in Python.
 
 Which controllers it runs is the controller's answer
-(:meth:`~geoavoid.controllers.base.Controller.fused_plan`). A step the kernel
-cannot take as the plain path would (a rank-deficient J without damping, a QP
-that daqp does not solve at the first attempt, a non-finite velocity) is
-handed back to the plain path, so failure policies behave exactly as
-documented there.
+(:meth:`~geoavoid.controllers.base.Controller.fused_plan`). A QP that daqp
+does not solve is solved again with the task slack when ``on_failure`` starts
+with ``relax`` (:func:`relaxed_qp`, the plain path's relaxed QP in daqp's
+layout), compiled. A step the kernel cannot take as the plain path would (a
+rank-deficient J without damping, a QP that neither attempt solves, a
+non-finite velocity) is handed back to the plain path, so the rest of the
+failure policy behaves exactly as documented there.
 """
 
 from __future__ import annotations
@@ -32,11 +34,12 @@ from .collision import PairDistances, evaluate_pairs
 from .controllers.base import ControlContext, Controller, FusedPlan
 from .controllers.linalg import gradient_projection_solve, sigma_min_of
 from .controllers.qp_problem import compiled_box_and_weights, set_previous_command
-from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
+from .controllers.rows import UNBOUNDED, fill_distance_rows, joint_box, merge_repeated_rows
 from .model import KinematicState
 from .potential import PotentialValue, potential_sum
 from .record import StepRecord
 from .scenario import Scenario
+from .solvers.daqp import exit_message
 from .step_paths import HANDED_BACK, capabilities
 
 
@@ -111,6 +114,46 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
         blower[ms + r + i] = xdot[i]
         sense[ms + r + i] = 5
     return H, sigma_min_of(J), ms + r + J.shape[0], ms, r
+
+
+@njit
+def relaxed_qp(J, xdot, rho, m, ms, r, Hq, f, A, bupper, blower, sense, Hr, fr, Ar, bur, blr, sr):  # noqa: ANN001, ANN201
+    """The relaxed QP of :func:`~geoavoid.controllers.qp_problem.build_qp` from the hard one in daqp's buffers.
+
+    x = (qdot, s) (nv + 6): cost diag(W, rho I) with f = (k g, 0); the box of
+    qdot, and +-``UNBOUNDED`` on s; the same ``r`` distance rows (zero on s);
+    the task ``J qdot + s = xdot`` (sense 5). The layout is the one
+    :func:`~geoavoid.solvers.daqp` gives ``daqp.solve`` from the plain path's
+    problem, lower bounds of equalities included, so both solve the same QP.
+    Returns (m, ms) of the relaxed QP.
+    """  # pragma: no cover - compiled
+    nv = J.shape[1]
+    n = nv + 6
+    for i in range(n):
+        fr[i] = f[i] if i < nv else 0.0
+        for j in range(n):
+            Hr[i, j] = 0.0
+    for i in range(nv):
+        for j in range(nv):
+            Hr[i, j] = Hq[i, j]
+    for i in range(6):
+        Hr[nv + i, nv + i] = rho
+    ms_r = n if ms else 0
+    for i in range(ms):
+        bur[i], blr[i], sr[i] = bupper[i], blower[i], 0
+    for i in range(ms, ms_r):
+        bur[i], blr[i], sr[i] = UNBOUNDED, -UNBOUNDED, 0
+    for i in range(r):
+        for v in range(n):
+            Ar[i, v] = A[i, v] if v < nv else 0.0
+        bur[ms_r + i], blr[ms_r + i], sr[ms_r + i] = bupper[ms + i], -1e30, 0
+    for i in range(6):
+        for v in range(nv):
+            Ar[r + i, v] = J[i, v]
+        for j in range(6):
+            Ar[r + i, nv + j] = 1.0 if i == j else 0.0
+        bur[ms_r + r + i], blr[ms_r + r + i], sr[ms_r + r + i] = xdot[i], -1e30, 5
+    return ms_r + r + 6, ms_r
 
 
 class CompiledScene:
@@ -221,6 +264,9 @@ class FusedStep(CompiledScene):
             self.qp = daqp_c.DenseQP(nv, nv + n_pairs + 6)
             self._qp_arrays = (self.qp.H, self.qp.f, self.qp.A, self.qp.bupper, self.qp.blower, self.qp.sense)
             self._row_names: dict[bytes, tuple[str, ...]] = {}
+            # on_failure's first action relax: the QP again with the task slack, compiled too (relaxed_qp)
+            self.relaxed = None if s.on_failure[0] != "relax" else daqp_c.DenseQP(nv + 6, nv + 6 + n_pairs + 6)
+            self.rho = s.rho
 
     def step(self, q: np.ndarray, t: float, xdot: np.ndarray | None = None,
              qdot_previous: np.ndarray | None = None) -> StepRecord | None:  # fmt: skip
@@ -283,7 +329,24 @@ class FusedStep(CompiledScene):
         exitflag, iterations = self.qp.solve(m, ms)
         solve_time = time.perf_counter() - start
         x = self.qp.x.copy()
-        if exitflag <= 0 or not _all_finite(x):  # the plain controller takes the step and applies its failure policy
+        found = exitflag > 0 and _all_finite(x)
+        if not found and self.relaxed is not None:  # on_failure's relax, as the plain path takes it
+            start = time.perf_counter()
+            r = self.relaxed
+            m_r, ms_r = relaxed_qp(J, xdot, self.rho, m, ms, n_rows, *self._qp_arrays, r.H, r.f, r.A, r.bupper,
+                                   r.blower, r.sense)  # fmt: skip
+            build += time.perf_counter() - start
+            start = time.perf_counter()
+            exit_r, iterations_r = r.solve(m_r, ms_r)
+            solve_time += time.perf_counter() - start
+            x_r = r.x.copy()
+            if exit_r > 0 and _all_finite(x_r):
+                nv = J.shape[1]
+                return StepRecord(x_r[:nv], self.gap.copy(), self.centre.copy(), H, sigma_min, "relaxed", build,
+                                  solve_time, iterations_r, self._active_names(n_rows),
+                                  float(np.linalg.norm(x_r[nv:])), "relax", exit_message(exitflag), error=error,
+                                  ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
+        if not found:  # the plain controller takes the step and applies the rest of its failure policy
             self.handed_back = HANDED_BACK[1 if exitflag <= 0 else 3]
             return None
         return StepRecord(x, self.gap.copy(), self.centre.copy(), H, sigma_min, build_time=build, solve_time=solve_time,
