@@ -12,7 +12,6 @@ from geoavoid import GradientProjection, MinimumNorm, QPController, QPSettings, 
 from geoavoid.config import load_scenario
 from geoavoid.controllers.qp_problem import acceleration_bounds
 from geoavoid.exceptions import ConfigError, ModelError
-from geoavoid.step_paths import HANDED_BACK
 
 
 def test_with_limits_copies_and_checks(paper_robot):
@@ -85,8 +84,8 @@ def test_the_qp_keeps_every_joint_within_its_acceleration_limit(paper_scenario, 
         np.testing.assert_allclose(run.q, plain.q, rtol=0, atol=1e-10)
         assert list(run.status) == list(plain.status)
         handed = np.array([bool(r) for r in run.python_reason])
-        assert np.array_equal(handed, run.status != "ok")  # from rest the hard task cannot be met: relaxed
-        assert 0 < handed.sum() < 20 and set(run.python_reason[handed]) == {HANDED_BACK[1]}
+        # from rest the hard task cannot be met: relaxed, and the fused QP relaxes compiled (none handed back)
+        assert 0 < (run.status == "relaxed").sum() < 20 and not handed.any()
     # without the limit the same run's command jumps at the start
     free = simulate(paper_scenario, QPController("qp", QPSettings(solver="daqp", k=1.0)))
     assert np.abs(free.qddot).max() > 5.0
