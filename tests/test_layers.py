@@ -101,7 +101,7 @@ LAYERS = (
     ("engine", ("record", "engine", "simulation", "fused", "fused_stack", "step_paths", "step_log")),
     ("config", ("config",)),
     ("studies and reports", ("comparison", "comparison_report", "comparison_folder", "sweep", "sweep_config",
-                             "sweep_report", "scenarios", "acm", "verify", "output", "view", "report",
+                             "sweep_report", "scenario_families", "acm", "verify", "output", "view", "report",
                              "summary_table", "scene3d", "meshcat_scene", "visual_meshes")),
     ("command line", ("cli", "__main__")),
 )

@@ -156,7 +156,7 @@ def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path
     """
     import numpy as np
 
-    from geoavoid.scenarios import moving_spheres_family
+    from geoavoid.scenario_families import moving_spheres_family
 
     base = yaml.safe_load((CONFIGS / "panda_moving_spheres.yaml").read_text())
     family = moving_spheres_family(base, 40, 3, 0.15, (0.1, 0.3), 30.0).runs
@@ -232,7 +232,7 @@ def test_the_family_redraws_exactly_the_scenes_no_controller_can_pass():
 
     from geoavoid.acm import random_configurations
     from geoavoid.config import build_scenario, load_config
-    from geoavoid.scenarios import fixed_points, moving_spheres_family, unavoidable_contact
+    from geoavoid.scenario_families import fixed_points, moving_spheres_family, unavoidable_contact
 
     path = CONFIGS / "panda_moving_spheres.yaml"
     scenario = build_scenario(load_config(path), path)

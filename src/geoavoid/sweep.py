@@ -55,8 +55,8 @@ def _numbers(row: dict[str, Any]) -> dict[str, Any]:
 def run_generated(
     generator: GeneratorConfig, runs: Sequence[tuple[int, dict[str, Any]]], influence: float
 ) -> list[dict]:
-    """Every soak mode on the generated scenarios of the batch (see :mod:`geoavoid.scenarios`)."""
-    from .scenarios import controllers, soak_base, soak_scenario
+    """Every soak mode on the generated scenarios of the batch (see :mod:`geoavoid.scenario_families`)."""
+    from .scenario_families import controllers, soak_base, soak_scenario
 
     base = soak_base(generator.threshold, generator.kp)
     rows = []

@@ -22,7 +22,7 @@ from .exceptions import ConfigError
 from .schema import Name, PositiveInt, StrictModel
 
 if TYPE_CHECKING:
-    from .scenarios import Family
+    from .scenario_families import Family
 
 
 _INDEX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+|\*)\])?$")
@@ -61,15 +61,15 @@ class Axis(StrictModel):
 class GeneratorConfig(StrictModel):
     """Generated scenarios.
 
-    ``soak``: the soak's random scenarios (:mod:`geoavoid.scenarios`),
+    ``soak``: the soak's random scenarios (:mod:`geoavoid.scenario_families`),
     scenario i of ``seed``, every soak mode (no ``base``).
     ``moving_spheres``: a seeded family of the ``base`` config's scene
-    (:func:`geoavoid.scenarios.moving_spheres_family`): each sphere with a
+    (:func:`geoavoid.scenario_families.moving_spheres_family`): each sphere with a
     ``motion.velocity`` gets its centre moved by up to ``jitter`` per axis,
     a speed in ``speed`` and a direction within ``cone_deg`` of its base
     direction; the base's controllers run on each. With ``avoidable_only``
     (the default), a draw in which a sphere certainly touches a link that no
-    joint moves (:func:`geoavoid.scenarios.unavoidable_contact`) is drawn
+    joint moves (:func:`geoavoid.scenario_families.unavoidable_contact`) is drawn
     again, and the report lists it.
     """
 
@@ -256,7 +256,7 @@ def with_values(base: dict, values: dict[str, Any]) -> dict:
 def family(cfg: SweepConfig, path: str | Path, base_path: Path, base: dict) -> Family:
     """The scenes of a ``moving_spheres`` generator (and the draws it rejected as unavoidable); deterministic."""
     from .config import LENGTH_SCALE, ExperimentConfig
-    from .scenarios import fixed_points, moving_spheres_family
+    from .scenario_families import fixed_points, moving_spheres_family
 
     g = cfg.generator
     assert g is not None and g.kind == "moving_spheres"
