@@ -1,11 +1,11 @@
 """A run's time series as CSV: ``timeseries_<controller>.csv``, one row per sample ``t_k = k dt``.
 
-Columns: ``t`` [s], ``q1..`` [rad or m], per pair ``centre_<pair>`` and
-``gap_<pair>`` [m], ``H``, the end-effector errors [m, rad] (a stack's first
-task), ``qdot_norm`` [rad/s], the solver's status, times [s], iterations and
-rows, the failure and Python-path reasons, the broad phase's exact pair count
-(with a margin), each moving obstacle's position [m], each task's errors and
-residual, and each level's met flag.
+:data:`COLUMNS` declares every column once: its name (a family, one column
+per pair, joint, moving obstacle, task or level, has ``{}`` for the item),
+its unit, its type and where its values come from in a
+:class:`~geoavoid.results.SimulationResult`. The CSV writer walks it, and
+:func:`column_units` gives a run's columns with their units; a cell that does
+not apply (NaN: a task without linear rows) is empty.
 """
 
 from __future__ import annotations
@@ -13,86 +13,133 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 
-def timeseries_csv(res: Any) -> str:
-    """The time series of a run (a :class:`~geoavoid.results.SimulationResult`) as CSV text, one row per sample.
-
-    A cell that does not apply (NaN) is empty.
-    """
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    header = ["t"] + [f"q{i + 1}" for i in range(res.q.shape[1])]
-    for name in res.pair_names:
-        header += [f"centre_{name}", f"gap_{name}"]
-    header += [
-        "H",
-        "ee_position_error",
-        "ee_orientation_error",
-        "qdot_norm",
-        "sigma_min",
-        "status",
-        "fallback",
-        "build_time",
-        "solve_time",
-        "iterations",
-        "active_rows",
-        "active_pairs",
-        "slack_norm",
-        "failure_reason",
-        "worst_row_violation",
-        "violated_rows",
-        "python_path",
-    ]
-    culling = math.isfinite(res.broad_phase_margin) and res.exact_pairs is not None
-    if culling:
-        header.append("exact_pairs")
-    for name in res.moving_obstacles:
-        header += [f"{name}_x", f"{name}_y", f"{name}_z"]
-    for name in res.task_names:
-        header += [f"task_{name}_linear_error", f"task_{name}_angular_error", f"task_{name}_residual"]
-    header += [f"level_{p}_met" for p in res.level_priorities]
-    writer.writerow(header)
-    qdot_norm = res.qdot_norm
-    for k in range(len(res.t)):
-        row: list[Any] = [f"{res.t[k]:.6f}"] + [f"{v:.12g}" for v in res.q[k]]
-        for j in range(len(res.pair_names)):
-            row += [f"{res.centre[k, j]:.12g}", f"{res.gap[k, j]:.12g}"]
-        row += [
-            f"{res.H[k]:.12g}",
-            _cell(res.ee_position_error[k]),  # a stack's first task; empty where it has no such rows
-            _cell(res.ee_orientation_error[k]),
-            f"{qdot_norm[k]:.12g}",
-            f"{res.sigma_min[k]:.12g}",
-            str(res.status[k]),
-            str(res.fallback[k]),
-            f"{res.build_time[k]:.3g}",
-            f"{res.solve_time[k]:.3g}",
-            int(res.iterations[k]),
-            int(res.active_rows[k]),
-            str(res.active_pairs[k]),
-            f"{res.slack_norm[k]:.12g}",
-            str(res.reason[k]),
-            f"{res.worst_row_violation[k]:.12g}" if res.worst_row_violation is not None else "0",
-            str(res.violated_rows[k]) if res.violated_rows is not None else "",
-            str(res.python_reason[k]) if res.python_reason is not None else "",
-        ]
-        if culling:
-            row.append(int(res.exact_pairs[k]))
-        if res.obstacle_position is not None:
-            row += [f"{v:.12g}" for v in res.obstacle_position[k].ravel()]
-        for j in range(len(res.task_names)):  # a task without linear (or angular) rows: an empty cell
-            row += [_cell(res.task_linear_error[k, j]), _cell(res.task_angular_error[k, j]),
-                    _cell(res.task_residual[k, j])]  # fmt: skip
-        if res.level_met is not None:
-            row += [str(bool(v)).lower() for v in res.level_met[k]]
-        writer.writerow(row)
-    return buffer.getvalue()
+def _g(value: Any) -> str:
+    return f"{value:.12g}"
 
 
 def _cell(value: float) -> str:
     """A CSV cell: the number, or empty where it does not apply (NaN)."""
     return "" if np.isnan(value) else f"{value:.12g}"
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column: ``name`` [``unit``] of ``dtype`` (float, int, str, bool); ``value(res)`` (N,), or (N, items).
+
+    ``fmt`` writes one cell; ``when(res)`` says whether a run has the column.
+    """
+
+    name: str
+    unit: str
+    dtype: str
+    value: Callable[[Any], Any]
+    fmt: Callable[[Any], str] = _g
+    when: Callable[[Any], bool] = lambda res: True
+
+
+@dataclass(frozen=True)
+class Family:
+    """Columns repeated per item (each item's columns side by side): ``items(res)`` names them."""
+
+    items: Callable[[Any], Sequence[str]]
+    columns: tuple[Column, ...]
+
+
+def _culled(res: Any) -> bool:
+    return math.isfinite(res.broad_phase_margin) and res.exact_pairs is not None
+
+
+def _or(attr: str, default: Any) -> Callable[[Any], Any]:
+    """The result's ``attr``, or ``default`` per sample where the result has none (an older record)."""
+    return lambda res: getattr(res, attr) if getattr(res, attr) is not None else np.full(len(res.t), default, object)
+
+
+def _axis(i: int) -> Callable[[Any], Any]:
+    return lambda res: res.obstacle_position[:, :, i]
+
+
+#: Every column of ``timeseries_<controller>.csv``, in order.
+COLUMNS: tuple[Column | Family, ...] = (
+    Column("t", "s", "float", lambda res: res.t, lambda v: f"{v:.6f}"),
+    Family(lambda res: [str(i + 1) for i in range(res.q.shape[1])],
+           (Column("q{}", "rad or m", "float", lambda res: res.q),)),
+    Family(lambda res: res.pair_names, (Column("centre_{}", "m", "float", lambda res: res.centre),
+                                        Column("gap_{}", "m", "float", lambda res: res.gap))),
+    Column("H", "", "float", lambda res: res.H),
+    Column("ee_position_error", "m", "float", lambda res: res.ee_position_error, _cell),  # a stack's first task
+    Column("ee_orientation_error", "rad", "float", lambda res: res.ee_orientation_error, _cell),
+    Column("qdot_norm", "rad/s", "float", lambda res: res.qdot_norm),
+    Column("sigma_min", "", "float", lambda res: res.sigma_min),
+    Column("status", "", "str", lambda res: res.status, str),
+    Column("fallback", "", "str", lambda res: res.fallback, str),
+    Column("build_time", "s", "float", lambda res: res.build_time, lambda v: f"{v:.3g}"),
+    Column("solve_time", "s", "float", lambda res: res.solve_time, lambda v: f"{v:.3g}"),
+    Column("iterations", "", "int", lambda res: res.iterations, lambda v: str(int(v))),
+    Column("active_rows", "", "int", lambda res: res.active_rows, lambda v: str(int(v))),
+    Column("active_pairs", "", "str", lambda res: res.active_pairs, str),
+    Column("slack_norm", "m/s", "float", lambda res: res.slack_norm),
+    Column("failure_reason", "", "str", lambda res: res.reason, str),
+    Column("worst_row_violation", "m/s", "float", _or("worst_row_violation", 0.0)),
+    Column("violated_rows", "", "str", _or("violated_rows", ""), str),
+    Column("python_path", "", "str", _or("python_reason", ""), str),
+    Column("exact_pairs", "", "int", lambda res: res.exact_pairs, lambda v: str(int(v)), _culled),
+    Family(lambda res: res.moving_obstacles if res.obstacle_position is not None else (),
+           (Column("{}_x", "m", "float", _axis(0)), Column("{}_y", "m", "float", _axis(1)),
+            Column("{}_z", "m", "float", _axis(2)))),
+    Family(lambda res: res.task_names, (
+        Column("task_{}_linear_error", "m", "float", lambda res: res.task_linear_error, _cell),
+        Column("task_{}_angular_error", "rad", "float", lambda res: res.task_angular_error, _cell),
+        Column("task_{}_residual", "m/s or rad/s", "float", lambda res: res.task_residual, _cell))),
+    Family(lambda res: [str(p) for p in res.level_priorities] if res.level_met is not None else (),
+           (Column("level_{}_met", "", "bool", lambda res: res.level_met, lambda v: str(bool(v)).lower()),)),
+)  # fmt: skip
+
+
+def _cells(res: Any) -> tuple[list[str], list[list[str]]]:
+    """The header and, per column, its cells, walking :data:`COLUMNS`."""
+    header: list[str] = []
+    columns: list[list[str]] = []
+    for entry in COLUMNS:
+        if isinstance(entry, Column):
+            if entry.when(res):
+                header.append(entry.name)
+                columns.append([entry.fmt(v) for v in entry.value(res)])
+            continue
+        items = list(entry.items(res))
+        values = [np.asarray(c.value(res)) if items else None for c in entry.columns]
+        for j, item in enumerate(items):
+            for c, v in zip(entry.columns, values, strict=True):
+                header.append(c.name.format(item))
+                columns.append([c.fmt(x) for x in v[:, j]])
+    return header, columns
+
+
+def timeseries_csv(res: Any) -> str:
+    """The time series of a run (a :class:`~geoavoid.results.SimulationResult`) as CSV text, one row per sample."""
+    header, columns = _cells(res)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(zip(*columns, strict=True) if columns and len(res.t) else [])
+    return buffer.getvalue()
+
+
+def column_units(res: Any) -> dict[str, str]:
+    """Each column of a run's CSV with its unit, in order (what a reader needs besides the header)."""
+    out: dict[str, str] = {}
+    for entry in COLUMNS:
+        if isinstance(entry, Column):
+            if entry.when(res):
+                out[entry.name] = entry.unit
+            continue
+        for item in entry.items(res):
+            for c in entry.columns:
+                out[c.name.format(item)] = c.unit
+    return out
