@@ -31,7 +31,14 @@ from .build import (
     scene_obstacles,
 )
 from .loader import input_files, load_config, read_yaml, resolved_config, validate
-from .models import ControllerConfig, ExperimentConfig, ObstacleConfig, TaskEntryConfig
+from .models import (
+    ControllerConfig,
+    ExperimentConfig,
+    ObstacleConfig,
+    TaskEntryConfig,
+    rebuild_unions,
+    register_task_kind,
+)
 from .paths import resolve_urdf
 from .robot import build_robot, build_self_pairs, potential_weights
 from .warnings import PAIRS_LISTED, arm_reach, load_warnings
@@ -60,6 +67,8 @@ __all__ = [
     "parse_angle",
     "potential_weights",
     "read_yaml",
+    "rebuild_unions",
+    "register_task_kind",
     "resolve_urdf",
     "resolved_config",
     "scene_obstacles",

@@ -8,6 +8,7 @@ its module holds, with its ``build()``.
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import Annotated, Literal, Union
 
 from pydantic import Field, model_validator
@@ -136,3 +137,25 @@ class ExperimentConfig(_Model):
         if clash:
             raise ValueError(f"obstacles: names must differ from link names (pairs are named <a>-<b>); both: {clash}")
         return self
+
+
+def rebuild_unions() -> None:
+    """Rebuild the root config's ``tasks:`` union from the task registry (after a kind was registered at run time)."""
+    global TaskEntryConfig
+    TaskEntryConfig = Annotated[Union[tasks.config_models()], Field(discriminator="kind")]  # type: ignore[valid-type]
+    field = ExperimentConfig.model_fields["tasks"]
+    field.annotation = Annotated[list[TaskEntryConfig], Field(min_length=1)] | None  # type: ignore[assignment]
+    ExperimentConfig.model_rebuild(force=True)
+
+
+def register_task_kind(module: ModuleType) -> None:
+    """Register a task kind from its module (a Task class and its ``CONFIG`` with ``kind:`` and ``build``).
+
+    Run configs then take ``kind: <name>`` in ``tasks:``; a stack evaluates the
+    task through its Python ``fill`` (the compiled fill knows the built-in kinds).
+
+    Raises:
+        ModelError: For a module without ``CONFIG`` or a kind already registered.
+    """
+    tasks.register(module)
+    rebuild_unions()
