@@ -35,7 +35,6 @@ from .models import (
     ControllerConfig,
     ExperimentConfig,
     ObstacleConfig,
-    TaskEntryConfig,
     rebuild_unions,
     register_task_kind,
 )
@@ -49,7 +48,6 @@ __all__ = [
     "ControllerConfig",
     "ExperimentConfig",
     "ObstacleConfig",
-    "TaskEntryConfig",
     "arm_reach",
     "broad_phase_margin",
     "build_controller",

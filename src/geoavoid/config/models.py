@@ -24,7 +24,14 @@ from .robot import LinkConfig, RobotConfig
 _Model = StrictModel
 
 ObstacleConfig = Annotated[Union[shapes.CONFIG_MODELS], Field(discriminator="type")]  # type: ignore[valid-type]
-TaskEntryConfig = Annotated[Union[tasks.config_models()], Field(discriminator="kind")]  # type: ignore[valid-type]
+
+
+def _task_union() -> object:
+    """The ``tasks:`` entry: one of the registered kinds' models, by ``kind``."""
+    return Annotated[Union[tasks.config_models()], Field(discriminator="kind")]  # type: ignore[valid-type]
+
+
+TaskEntryConfig = _task_union()
 ControllerConfig = Annotated[Union[controllers.config_models()], Field(discriminator="mode")]  # type: ignore[valid-type]
 
 
@@ -141,10 +148,8 @@ class ExperimentConfig(_Model):
 
 def rebuild_unions() -> None:
     """Rebuild the root config's ``tasks:`` union from the task registry (after a kind was registered at run time)."""
-    global TaskEntryConfig
-    TaskEntryConfig = Annotated[Union[tasks.config_models()], Field(discriminator="kind")]  # type: ignore[valid-type]
     field = ExperimentConfig.model_fields["tasks"]
-    field.annotation = Annotated[list[TaskEntryConfig], Field(min_length=1)] | None  # type: ignore[assignment]
+    field.annotation = Annotated[list[_task_union()], Field(min_length=1)] | None  # type: ignore[assignment,misc]
     ExperimentConfig.model_rebuild(force=True)
 
 
