@@ -120,3 +120,36 @@ def test_the_run_records_the_counts_and_verify_agrees(tmp_path, capsys):
     for name, v in verified["controllers"].items():
         assert v["max_disagreement_separated_m"] < 1e-9, name
         assert sum(p.get("lower_bound_samples", 0) for p in v["pairs"].values()) > 0
+
+
+def test_a_link_is_bounded_by_its_capsule_so_a_sphere_beside_a_long_link_is_culled_at_its_exact_gap(tmp_path):
+    """The bound of a link against an obstacle is its capsule against the obstacle's ball: for a sphere (its own
+    ball) the recorded bound is the exact gap, and the pairs left exact are those within the margin and no more; a
+    bound from the link's ball (around the segment's middle, half its length plus r0) reaches far beside a long link.
+    """
+    rng = np.random.default_rng(7)
+    data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    for i in range(300):
+        c = [round(float(v), 1) for v in rng.uniform([-800, -800, -500], [800, 800, 900])]
+        data["obstacles"].append({"type": "sphere", "name": f"s{i}", "center": c, "radius": float(rng.uniform(10, 80))})
+    data["broad_phase"] = {"margin": "auto"}
+    path = tmp_path / "spheres.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    culled = load_scenario(path)
+    exact = replace(culled, broad_phase_margin=np.inf)
+    margin, robot = culled.pairs.margin, culled.robot
+    beside = 0
+    for k in range(20):
+        kin = robot.kinematics(robot.home + rng.uniform(-1.0, 1.0, robot.nq))
+        a, b = exact.pairs.evaluate(kin), culled.pairs.evaluate(kin)
+        np.testing.assert_allclose(b.gap, a.gap, rtol=0, atol=1e-12)  # culled or not, a sphere's gap is exact
+        assert int(culled.pairs.exact_count[0]) == int((a.gap <= margin).sum())
+        # the link balls' bound: |m_link - c| - (L/2 + r0) - R; beside a long link it is far below the capsule's
+        P = kin.points
+        for n, link in enumerate(robot.links):
+            s, e = P[robot.link_start_index[n]], P[robot.link_end_index[n]]
+            ball = np.linalg.norm(culled.pairs.body_bound[:3, :].T - 0.5 * (s + e), axis=1) - \
+                (0.5 * np.linalg.norm(e - s) + link.radius) - culled.pairs.body_bound[3]  # fmt: skip
+            gaps = a.gap[n * len(culled.obstacles):(n + 1) * len(culled.obstacles)]
+            beside += int(((ball <= margin) & (gaps > margin)).sum())
+    assert beside > 20  # pairs the balls' bound would have computed exactly, and the capsule bound culls

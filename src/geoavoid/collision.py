@@ -100,14 +100,16 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     array views there would cost a reference count each (about 40 ns per
     pair, measured).
 
-    The broad phase: with a finite ``margin`` [m], a pair whose bounding balls
+    The broad phase: with a finite ``margin`` [m], a pair whose bounds
     (``pair_links`` (P, 2): A's link and B's, -1 for an obstacle, whose ball
-    is its column of ``body_bound`` (4, O + S): centre [m], radius [m]; a link's
-    ball is around its segment's middle, half its length plus its radius) are
+    is its column of ``body_bound`` (4, O + S): centre [m], radius [m]) are
     more than ``margin`` apart is *culled*: its exact distance is not
-    computed, ``gap`` holds the lower bound ``|m_A - m_B| - R_A - R_B`` and
-    ``centre`` that bound plus the radii (both below the true values, both
-    above ``margin``). Every pair within ``margin`` is exact, so with
+    computed and ``gap`` holds a lower bound, ``centre`` that bound plus
+    r_A (both below the true values, both above ``margin``). A link against
+    an obstacle: A's capsule against B's ball, the bound
+    ``dist(segment_A, m_B) - r_A - R_B``; a self pair: the two links' balls
+    (around each segment's middle, half its length plus its radius), the
+    bound ``|m_A - m_B| - R_A - R_B``. Every pair within ``margin`` is exact, so with
     ``margin`` at least the largest distance a step reads, nothing a step
     reads changes. ``counts[0]``: the pairs computed exactly. With an
     infinite margin every distance is exact.
@@ -141,8 +143,9 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
     """The broad phase of :func:`evaluate_pairs`: bounds for the culled pairs, the others' indices in ``todo``.
 
     The environment pairs are link-major (pair ``n O + o`` is link n against
-    obstacle o), so each link's ball meets the obstacles' balls in one tight
-    loop; the self pairs follow, one by one. Returns how many pairs are left.
+    obstacle o), so each link's capsule meets the obstacles' balls in one tight
+    loop (the segment-to-centre distance, branch-free); the self pairs follow,
+    one by one, ball against ball. Returns how many pairs are left.
     """
     n_pairs = table.shape[0]
     n_env = n_pairs - n_self
@@ -174,14 +177,19 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
     bx, by, bz, rb = body_bound[0], body_bound[1], body_bound[2], body_bound[3]
     culled = np.empty(n_obs, dtype=np.bool_)
     for first in range(0, n_env, step):
-        n = pair_links[first, 0]
-        mx, my, mz, ra, r0 = links[n, 0], links[n, 1], links[n, 2], links[n, 3], radius[first, 0]
+        i, j, r0 = table[first, 1], table[first, 2], radius[first, 0]
+        ax, ay, az = P[i, 0], P[i, 1], P[i, 2]
+        ux, uy, uz = P[j, 0] - ax, P[j, 1] - ay, P[j, 2] - az  # the link's segment a + s u, s in [0, 1]
+        uu = ux * ux + uy * uy + uz * uz
+        inv = 1.0 / uu if uu > 0.0 else 0.0
         for o in range(n_obs):  # branch-free, so that it vectorizes
-            dx, dy, dz = bx[o] - mx, by[o] - my, bz[o] - mz
-            d2 = dx * dx + dy * dy + dz * dz
-            reach = ra + rb[o] + margin
-            culled[o] = d2 > reach * reach  # the balls more than margin apart (an infinite ball never is)
-            bound = np.sqrt(d2) - ra - rb[o]
+            wx, wy, wz = bx[o] - ax, by[o] - ay, bz[o] - az
+            s = min(max((wx * ux + wy * uy + wz * uz) * inv, 0.0), 1.0)
+            dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
+            d2 = dx * dx + dy * dy + dz * dz  # the squared distance from the segment to the ball's centre
+            reach = r0 + rb[o] + margin
+            culled[o] = d2 > reach * reach  # more than margin from the capsule (an infinite ball never is)
+            bound = np.sqrt(d2) - r0 - rb[o]
             gap[first + o] = bound
             centre[first + o] = bound + r0
         for o in range(n_obs):

@@ -31,8 +31,8 @@ class Scenario:
         duration: Simulated time [s].
         self_pairs: Link pairs ``(a, b)`` checked for self-collision.
         stack: The task stack (``tasks:``), or None with ``task``.
-        broad_phase_margin: Pairs whose bounding balls are farther apart than
-            this [m] are culled (:func:`~geoavoid.collision.evaluate_pairs`: a
+        broad_phase_margin: Pairs whose bounds (a link's capsule against an
+            obstacle's bounding ball) are farther apart than this [m] are culled (:func:`~geoavoid.collision.evaluate_pairs`: a
             lower bound of their gap is recorded); inf (the default) computes
             every pair exactly.
         pairs: The collision pairs (links x obstacles, then the self pairs), derived.

@@ -13,7 +13,15 @@ if TYPE_CHECKING:
 
 
 class StepLog:
-    """Preallocated arrays filled one sample at a time by the simulation loop."""
+    """Preallocated arrays filled one sample at a time by the simulation loop.
+
+    The per-pair arrays (``gap``, ``centre``: samples x pairs) are written
+    through at allocation (NaN until a sample is recorded), so the memory's
+    first-touch page faults fall here, before the timed loop, and not on the
+    samples: among 10,000 spheres the two are 2 x 64 MB, and faulting them in
+    one row at a time cost about 400 us per sample on the 2-core machine, more
+    than the step itself.
+    """
 
     def __init__(
         self, n: int, nq: int, nv: int, pair_names: tuple[str, ...], task_names: tuple[str, ...] = (),
@@ -30,8 +38,8 @@ class StepLog:
         self.t = np.zeros(n)
         self.q = np.zeros((n, nq))
         self.qdot = np.zeros((n, nv))
-        self.gap = np.zeros((n, P))
-        self.centre = np.zeros((n, P))
+        self.gap = np.full((n, P), np.nan)  # written through: see the class docstring
+        self.centre = np.full((n, P), np.nan)
         self.H = np.zeros(n)
         self.ee_position_error = np.zeros(n)
         self.ee_orientation_error = np.zeros(n)

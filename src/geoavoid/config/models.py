@@ -79,7 +79,8 @@ class ObstaclesFromConfig(_Model):
 class BroadPhaseConfig(_Model):
     """Cull far pairs: ``margin`` [length], or ``auto``, the largest distance a step reads.
 
-    A pair whose bounding balls are farther apart than the margin records a
+    A pair whose bounds (a link's capsule against an obstacle's bounding ball;
+    two links' balls) are farther apart than the margin records a
     lower bound of its gap instead of the exact value; every pair within it
     is exact. The margin must be at least lambda and every controller's
     ``influence_distance``, so that nothing a step reads changes.
