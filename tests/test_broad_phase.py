@@ -139,7 +139,7 @@ def test_a_link_is_bounded_by_its_capsule_so_a_sphere_beside_a_long_link_is_cull
     exact = replace(culled, broad_phase_margin=np.inf)
     margin, robot = culled.pairs.margin, culled.robot
     beside = 0
-    for k in range(20):
+    for _ in range(20):
         kin = robot.kinematics(robot.home + rng.uniform(-1.0, 1.0, robot.nq))
         a, b = exact.pairs.evaluate(kin), culled.pairs.evaluate(kin)
         np.testing.assert_allclose(b.gap, a.gap, rtol=0, atol=1e-12)  # culled or not, a sphere's gap is exact

@@ -32,9 +32,10 @@ class Scenario:
         self_pairs: Link pairs ``(a, b)`` checked for self-collision.
         stack: The task stack (``tasks:``), or None with ``task``.
         broad_phase_margin: Pairs whose bounds (a link's capsule against an
-            obstacle's bounding ball) are farther apart than this [m] are culled (:func:`~geoavoid.collision.evaluate_pairs`: a
-            lower bound of their gap is recorded); inf (the default) computes
-            every pair exactly.
+            obstacle's bounding ball) are farther apart than this [m] are
+            culled (:func:`~geoavoid.collision.evaluate_pairs`: a lower bound
+            of their gap is recorded); inf (the default) computes every pair
+            exactly.
         pairs: The collision pairs (links x obstacles, then the self pairs), derived.
         pair_weights: Each pair's weight in eq. 16 (P,), derived: the
             potential's per-pair weights, or its link weights spread over the pairs
