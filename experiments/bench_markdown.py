@@ -142,9 +142,11 @@ def markdown(r: dict) -> str:
     ]
     for n, v in r["scaling_obstacles"].items():
         lines.append(f"| {n} | {v['gradient_projection']['median_us']:.1f} | {v['qp_rows_daqp']['median_us']:.1f} |")
-    for n, v in r.get("scaling_obstacles_broad_phase", {}).items():
-        lines.append(f"| {n}, broad phase | {v['gradient_projection']['median_us']:.1f} | "
-                     f"{v['qp_rows_daqp']['median_us']:.1f} |")  # fmt: skip
+    for key, label in (("scaling_obstacles_broad_phase", "broad phase"),
+                       ("scaling_far_obstacles_broad_phase", "broad phase, all far at the start")):  # fmt: skip
+        for n, v in r.get(key, {}).items():
+            lines.append(f"| {n}, {label} | {v['gradient_projection']['median_us']:.1f} | "
+                         f"{v['qp_rows_daqp']['median_us']:.1f} |")  # fmt: skip
     if r.get("shape_scenes"):
         lines += [
             "",

@@ -79,8 +79,15 @@ def fit_seconds(repeat: int = 5) -> list[float] | None:
     return times
 
 
-def with_many_spheres(scenario: Scenario, n: int, rng: np.random.Generator, margin: float) -> Scenario:
-    """As :func:`with_spheres`, the candidates checked in one batch (10,000 spheres in seconds), broad phase on."""
+def with_many_spheres(
+    scenario: Scenario, n: int, rng: np.random.Generator, margin: float, clear: float = ROWS.influence_distance
+) -> Scenario:
+    """As :func:`with_spheres`, the candidates checked in one batch (10,000 spheres in seconds), broad phase on.
+
+    Each added sphere is more than ``clear`` [m] from the links at the start:
+    the rows' influence distance by default (some are within lambda, where the
+    potential reads them), or the margin for a scene of far spheres only.
+    """
     kin = scenario.robot.kinematics(scenario.q0)
     spheres = [scenario.obstacles[0]]
     links = len(scenario.robot.links)
@@ -91,7 +98,7 @@ def with_many_spheres(scenario: Scenario, n: int, rng: np.random.Generator, marg
         batch = tuple(Sphere(f"c{i}", c, r) for i, (c, r) in enumerate(zip(centres, radii, strict=True)))
         trial = Scenario("trial", scenario.robot, batch, scenario.q0, scenario.task,
                          replace(scenario.potential, weights=np.ones(links * n)), scenario.dt, 1.0)  # fmt: skip
-        far = trial.pairs.evaluate(kin).gap.reshape(links, n).min(axis=0) > ROWS.influence_distance
+        far = trial.pairs.evaluate(kin).gap.reshape(links, n).min(axis=0) > clear
         for c, r in zip(centres[far], radii[far], strict=True):
             if len(spheres) < n:
                 spheres.append(Sphere(f"s{len(spheres)}", c, float(r)))

@@ -233,6 +233,8 @@ def run(quick: bool, quiet: bool = False) -> dict:
     margin = max(paper.potential.threshold, ROWS.influence_distance)
     for n in (1000, 10000):
         cases[f"spheres_{n}_broad_phase"] = with_many_spheres(paper, n, np.random.default_rng(n), margin)
+        # every added sphere beyond the margin at the start: what far pairs cost
+        cases[f"far_spheres_{n}_broad_phase"] = with_many_spheres(paper, n, np.random.default_rng(n), margin, margin)
     cases["boxes_10_floor"] = with_boxes_and_floor(paper, 10, rng)
     cases["all_shapes"] = load_scenario(ROOT / "configs" / "all_shapes.yaml")
     self_scene = self_collision_scenario(paper)
@@ -249,6 +251,9 @@ def run(quick: bool, quiet: bool = False) -> dict:
     scaled = scaling_rounds(cases, steps // 2, warmup)
     out["scaling_obstacles"] = {str(n): scaled[f"spheres_{n}"] for n in (1, 10, 100, 1000)}
     out["scaling_obstacles_broad_phase"] = {str(n): scaled[f"spheres_{n}_broad_phase"] for n in (1000, 10000)}
+    out["scaling_far_obstacles_broad_phase"] = {
+        str(n): scaled[f"far_spheres_{n}_broad_phase"] for n in (1000, 10000)
+    }
     out["shape_scenes"] = {
         name: {"pairs": cases[name].pairs.n_pairs, "self_pairs": len(cases[name].self_pairs), **scaled[name]}
         for name in ("boxes_10_floor", "all_shapes", "panda_self_collision")
@@ -291,6 +296,9 @@ def run(quick: bool, quiet: bool = False) -> dict:
         / scaling["1"]["qp_rows_daqp"]["median_us"],
         **{f"obstacles_{n}_over_1_{short}_broad_phase": out["scaling_obstacles_broad_phase"][n][label]["median_us"]
            / scaling["1"][label]["median_us"]
+           for n in ("1000", "10000") for short, label in (("gp", "gradient_projection"), ("qp", "qp_rows_daqp"))},
+        **{f"far_obstacles_{n}_over_1_{short}_broad_phase":
+           out["scaling_far_obstacles_broad_phase"][n][label]["median_us"] / scaling["1"][label]["median_us"]
            for n in ("1000", "10000") for short, label in (("gp", "gradient_projection"), ("qp", "qp_rows_daqp"))},
         "gradient_projection_over_calls_only_floor": gp
         / (out["floor"]["pinocchio_calls_only"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]),
