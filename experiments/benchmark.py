@@ -56,9 +56,9 @@ from geoavoid import (
     load_scenario,
     simulate,
 )
-from geoavoid.comparison_report import machine
 from geoavoid.exceptions import ModelError
 from geoavoid.progress import Progress
+from geoavoid.reports.comparison_report import machine
 from geoavoid.scenario import Scenario
 from geoavoid.solvers import installed_solvers
 

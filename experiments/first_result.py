@@ -46,7 +46,7 @@ def run_configs() -> dict[str, dict]:
     """Simulations and outputs of every shipped run config, as ``geoavoid run`` writes them."""
     from geoavoid.config import build_controllers, build_scenario, load_config
     from geoavoid.exceptions import GeoavoidError
-    from geoavoid.output import write_run
+    from geoavoid.reports.output import write_run
     from geoavoid.simulation import simulate
 
     out: dict[str, dict] = {}

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from geoavoid.cli import main as geoavoid
-from geoavoid.comparison_report import machine
+from geoavoid.reports.comparison_report import machine
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPARISONS = {"solver_comparison", "wholebody_comparison"}

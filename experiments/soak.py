@@ -1,6 +1,6 @@
 """Randomised soak: many seeded scenarios, every mode; counts collisions, fallbacks, NaN, crashes.
 
-The scenarios are those of ``geoavoid.scenario_families`` (``geoavoid sweep
+The scenarios are those of ``geoavoid.studies.scenario_families`` (``geoavoid sweep
 configs/sweeps/soak.yaml`` runs the same ones on Dask): each draws a random posture of the Table 1 robot (avoiding the
 stretched singularity; joint speeds limited to 3 rad/s, which the QP modes
 respect), 1-3 random spheres and cylinders placed near the links (clear of
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from geoavoid import simulate
-from geoavoid.scenario_families import SPEED_LIMIT, controllers, random_scenario, soak_base, soak_scenario  # noqa: F401
+from geoavoid.studies.scenario_families import SPEED_LIMIT, controllers, random_scenario, soak_base, soak_scenario  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 def soak(

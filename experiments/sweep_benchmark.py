@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from geoavoid.sweep import sweep
+from geoavoid.studies.sweep import sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "sweeps" / "paper_gains.yaml"

@@ -10,9 +10,9 @@ import pytest
 from conftest import CONFIGS
 from ruamel.yaml import YAML
 
-from geoavoid.acm import allowed_collisions, random_configurations
 from geoavoid.cli import main
 from geoavoid.config import build_scenario, load_config, load_warnings
+from geoavoid.studies.acm import allowed_collisions, random_configurations
 
 
 def _talos_without_srdf(tmp_path):

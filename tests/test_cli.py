@@ -196,7 +196,7 @@ def test_figures_group_pairs_by_obstacle_and_need_no_obstacle(tmp_path, recwarn)
     """Panels per obstacle and one for the self pairs; a scene without obstacles draws without a warning;
     fig5.png only where the config asks for it.
     """
-    from geoavoid.report import _panels
+    from geoavoid.reports.figures import _panels
 
     groups = _panels(["a-ball", "b-ball", "a-wall", "a-b"], ["a", "b"])
     assert groups == {"ball": [0, 1], "wall": [2], "self-collision": [3]}

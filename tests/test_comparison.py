@@ -9,12 +9,12 @@ import pytest
 import yaml
 from conftest import CONFIGS, assert_drawn
 
-import geoavoid.comparison as comparison_module
+import geoavoid.studies.comparison as comparison_module
 from geoavoid.cli import main
-from geoavoid.comparison import COLUMNS, execute, prepare
-from geoavoid.comparison_report import shifted_geometric_mean, solver_ranking
 from geoavoid.config import build_controller
+from geoavoid.reports.comparison_report import shifted_geometric_mean, solver_ranking
 from geoavoid.simulation import simulate
+from geoavoid.studies.comparison import COLUMNS, execute, prepare
 
 
 @pytest.fixture(scope="module")

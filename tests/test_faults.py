@@ -142,7 +142,7 @@ def test_a_full_disk_is_one_line_and_leaves_no_complete_looking_summary(tmpfs, c
 def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
     import time
 
-    import geoavoid.sweep as sweep_module
+    import geoavoid.studies.sweep as sweep_module
 
     monkeypatch.setattr(sweep_module, "SCHEDULER_TIMEOUT", 1.0)
     out = tmp_path / "out"
@@ -183,7 +183,7 @@ def test_a_rerun_removes_the_older_runs_files_it_does_not_write(tmp_path):
 def test_an_interrupted_run_into_an_older_runs_folder_is_not_read_as_complete(tmp_path, monkeypatch, capsys):
     """The new series written, then an interrupt before the figures: no manifest, so view refuses in one line
     (before: it rendered the mix of new series and the old summary without a word)."""
-    import geoavoid.output as output
+    import geoavoid.reports.output as output
 
     out = tmp_path / "out"
     assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(out), "--quiet", "--no-html"]) == 0
@@ -259,7 +259,7 @@ def test_a_results_folder_stands_alone(tmp_path, monkeypatch, capsys):
 def test_a_scheduler_without_workers_is_one_line(tmp_path, capsys, monkeypatch):
     from distributed import LocalCluster
 
-    import geoavoid.sweep as sweep_module
+    import geoavoid.studies.sweep as sweep_module
 
     monkeypatch.setattr(sweep_module, "WORKER_TIMEOUT", 1.0)
     with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:

@@ -7,7 +7,7 @@ import pytest
 import yaml
 from conftest import CONFIGS
 
-import geoavoid.report as report
+import geoavoid.reports.figures as report
 from geoavoid import load_scenario, simulate
 from geoavoid.config import build_controllers, load_config, load_warnings
 from geoavoid.results import MAX_DRAWN_OBSTACLES, closest_obstacles
@@ -80,7 +80,7 @@ def test_the_scene_draws_the_closest_obstacles_only_and_says_so(crowded):
     assert len(drawn) == MAX_DRAWN_OBSTACLES and 0 in drawn  # the near sphere among them
     from conftest import page_commands
 
-    from geoavoid.view import scene_page
+    from geoavoid.reports.view import scene_page
 
     page = scene_page(scenario, results, max_frames=5)
     assert f"the {MAX_DRAWN_OBSTACLES} closest of 301 obstacles drawn" in page

@@ -8,7 +8,7 @@ import pytest
 import yaml
 from conftest import CONFIGS
 
-import geoavoid.comparison as comparison_module
+import geoavoid.studies.comparison as comparison_module
 from geoavoid.cli import main
 from geoavoid.files import atomic_write, write_json, write_text
 

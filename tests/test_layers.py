@@ -79,10 +79,9 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 
 #: The studies, reports and command line: what the core (everything else but the package's front door) never imports.
-ABOVE_THE_CORE = {"geoavoid.cli", "geoavoid.__main__", "geoavoid.output", "geoavoid.report", "geoavoid.view",
-                  "geoavoid.verify", "geoavoid.comparison", "geoavoid.comparison_report", "geoavoid.comparison_folder",
-                  "geoavoid.sweep", "geoavoid.sweep_config", "geoavoid.sweep_report", "geoavoid.scene3d",
-                  "geoavoid.meshcat_scene", "geoavoid.visual_meshes", "geoavoid.summary_table"}  # fmt: skip
+ABOVE_THE_CORE = {"geoavoid.cli", "geoavoid.__main__"} | {
+    _module(p) for folder in ("studies", "reports") for p in (PACKAGE / folder).rglob("*.py")
+}
 #: The step engine: what takes a step and runs the loop (the controllers never import it).
 ENGINE = {"geoavoid.engine", "geoavoid.fused", "geoavoid.fused_stack", "geoavoid.simulation", "geoavoid.step_paths"}
 #: What geometry may import of the package besides itself.
@@ -100,9 +99,7 @@ LAYERS = (
     ("controllers", ("controllers",)),
     ("engine", ("record", "engine", "simulation", "fused", "fused_stack", "step_paths", "step_log")),
     ("config", ("config",)),
-    ("studies and reports", ("comparison", "comparison_report", "comparison_folder", "sweep", "sweep_config",
-                             "sweep_report", "scenario_families", "acm", "verify", "output", "view", "report",
-                             "summary_table", "scene3d", "meshcat_scene", "visual_meshes")),
+    ("studies and reports", ("studies", "reports")),
     ("command line", ("cli", "__main__")),
 )
 
@@ -141,6 +138,7 @@ def test_the_layers_hold():
     into_engine = sorted((m, t) for m in controllers for t in graph[m] if t in ENGINE)
     assert controllers and into_engine == [], into_engine
     assert ENGINE <= set(graph) and {m for m in ABOVE_THE_CORE if m != "geoavoid.__main__"} <= set(graph)  # names
+    assert len(ABOVE_THE_CORE) > 10  # the two folders were found
 
 
 @pytest.mark.slow

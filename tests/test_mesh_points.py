@@ -20,7 +20,7 @@ from geoavoid.geometry.distance import capsule_obstacle
 from geoavoid.geometry.mesh import Mesh, read_mesh_vertices
 from geoavoid.geometry.motion import ConstantVelocity
 from geoavoid.geometry.points import Points, read_points
-from geoavoid.verify import capsule, cloud_gap
+from geoavoid.studies.verify import capsule, cloud_gap
 
 ROCK = CONFIGS / "scenes" / "meshes" / "rock.stl"
 SHELF = CONFIGS / "scenes" / "clouds" / "shelf.npy"
@@ -135,7 +135,7 @@ def test_cloud_nearest_point_is_the_brute_force_minimum():
 def test_a_moving_cloud_and_mesh_in_the_pair_model_match_their_references(paper_robot):
     """The pair model at t = 2 s moves a cloud's tree and a mesh's hull with their motions: gaps equal the brute
     force and coal's at the moved poses."""
-    from geoavoid.verify import coal_gap, obstacle_shape
+    from geoavoid.studies.verify import coal_gap, obstacle_shape
 
     robot = paper_robot
     pts = np.random.default_rng(0).uniform(-0.1, 0.1, size=(3000, 3)) + [-0.25, 0.35, 0.05]
@@ -236,9 +236,9 @@ def test_mesh_and_cloud_are_drawn_on_the_page_and_in_the_figure(paper_scenario, 
     from conftest import assert_drawn, page_commands, track
 
     from geoavoid import MinimumNorm, simulate
-    from geoavoid.report import plot_scene
-    from geoavoid.scene3d import KIND_COLORS, MAX_CLOUD_POINTS
-    from geoavoid.view import scene_page
+    from geoavoid.reports.figures import plot_scene
+    from geoavoid.reports.scene_page import KIND_COLORS, MAX_CLOUD_POINTS
+    from geoavoid.reports.view import scene_page
 
     sphere = paper_scenario.obstacles[0]
     pts = np.random.default_rng(0).normal(size=(3000, 3)) * 0.03 + sphere.center

@@ -10,7 +10,7 @@ from conftest import CONFIGS, assert_drawn
 
 from geoavoid.config import build_scenario, load_config
 from geoavoid.folders import read_manifest
-from geoavoid.output import OUTPUTS, RUN_FILES, Run
+from geoavoid.reports.output import OUTPUTS, RUN_FILES, Run
 
 
 def _csv(path: Path) -> None:

@@ -104,9 +104,9 @@ def _models_under(*roots: type) -> list[type]:
 def test_every_config_key_is_in_the_configuration_reference():
     """docs/configuration.md names every key of every config model, found from the root configs through the schema
     (every registered shape, task kind and controller mode included)."""
-    from geoavoid.comparison import ComparisonConfig
     from geoavoid.config import ExperimentConfig
-    from geoavoid.sweep_config import SweepConfig
+    from geoavoid.studies.comparison import ComparisonConfig
+    from geoavoid.studies.sweep_config import SweepConfig
 
     models = _models_under(ExperimentConfig, ComparisonConfig, SweepConfig)
     assert len(models) >= 35, [m.__name__ for m in models]  # the walk reaches into the unions

@@ -11,10 +11,10 @@ import pytest
 import yaml
 from conftest import CONFIGS, portable
 
-import geoavoid.comparison as comparison_module
+import geoavoid.studies.comparison as comparison_module
 from geoavoid.cli import main
 from geoavoid.config import input_files, load_config, resolve_urdf
-from geoavoid.sweep import sweep
+from geoavoid.studies.sweep import sweep
 
 
 def _short_paper(tmp_path, duration=0.1):

@@ -13,7 +13,7 @@ from geoavoid.cli import main
 from geoavoid.config import input_files, load_config, load_scenario, load_warnings, resolved_config
 from geoavoid.exceptions import ConfigError
 from geoavoid.geometry.scene_urdf import obstacles_from_urdf
-from geoavoid.verify import capsule, coal_gap
+from geoavoid.studies.verify import capsule, coal_gap
 
 TABLE = CONFIGS / "scenes" / "table.urdf"
 

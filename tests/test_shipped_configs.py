@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 from conftest import CONFIGS
 
-from geoavoid.comparison import load_comparison
 from geoavoid.config import load_scenario
+from geoavoid.studies.comparison import load_comparison
 
 SHIPPED = sorted(CONFIGS.glob("*.yaml"))
 COMPARISONS = {"solver_comparison.yaml", "wholebody_comparison.yaml"}

@@ -1,4 +1,4 @@
-"""The table ``geoavoid run`` prints (geoavoid.summary_table): the closest pairs of a large scene, a stack's levels."""
+"""The table ``geoavoid run`` prints (geoavoid.reports.summary_table): the closest pairs of a large scene, a stack's levels."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def _run(path):
 
 def test_the_printed_table_shows_the_closest_pairs_of_a_large_scene(tmp_path):
     """A large scene: each controller's closest pairs; a stack: the levels met, not a task error."""
-    from geoavoid.summary_table import TABLE_CLOSEST, summary_table
+    from geoavoid.reports.summary_table import TABLE_CLOSEST, summary_table
 
     yaml = YAML(typ="safe", pure=True)
     data = yaml.load((CONFIGS / "talos_bimanual.yaml").read_text())

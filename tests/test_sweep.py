@@ -9,8 +9,8 @@ from conftest import CONFIGS
 
 from geoavoid.cli import main
 from geoavoid.exceptions import ConfigError
-from geoavoid.sweep import sweep
-from geoavoid.sweep_config import load_sweep, set_key, variations
+from geoavoid.studies.sweep import sweep
+from geoavoid.studies.sweep_config import load_sweep, set_key, variations
 
 
 @pytest.fixture()
@@ -156,7 +156,7 @@ def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path
     """
     import numpy as np
 
-    from geoavoid.scenario_families import moving_spheres_family
+    from geoavoid.studies.scenario_families import moving_spheres_family
 
     base = yaml.safe_load((CONFIGS / "panda_moving_spheres.yaml").read_text())
     family = moving_spheres_family(base, 40, 3, 0.15, (0.1, 0.3), 30.0).runs
@@ -230,9 +230,9 @@ def test_the_family_redraws_exactly_the_scenes_no_controller_can_pass():
     """
     import numpy as np
 
-    from geoavoid.acm import random_configurations
     from geoavoid.config import build_scenario, load_config
-    from geoavoid.scenario_families import fixed_points, moving_spheres_family, unavoidable_contact
+    from geoavoid.studies.acm import random_configurations
+    from geoavoid.studies.scenario_families import fixed_points, moving_spheres_family, unavoidable_contact
 
     path = CONFIGS / "panda_moving_spheres.yaml"
     scenario = build_scenario(load_config(path), path)
@@ -270,8 +270,8 @@ def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path, monkeyp
     lambda here) says so instead of spreading a colour bar over rounding noise."""
     import numpy as np
 
-    import geoavoid.sweep_report as report
-    from geoavoid.sweep_report import axis_label, colour_range, log_spaced
+    import geoavoid.reports.sweep_report as report
+    from geoavoid.reports.sweep_report import axis_label, colour_range, log_spaced
 
     assert log_spaced([1e-5, 1e-4, 1e-3]) and not log_spaced(list(range(1, 11))) and not log_spaced([0.1, 0.2, 0.3])
     rng = np.random.default_rng(0)

@@ -13,7 +13,7 @@ from ruamel.yaml import YAML
 from geoavoid import load_scenario, simulate
 from geoavoid.cli import main
 from geoavoid.config import build_controllers, load_config
-from geoavoid.verify import verify_run
+from geoavoid.studies.verify import verify_run
 
 
 def _run(config, out, *extra):

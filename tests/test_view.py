@@ -14,8 +14,8 @@ from conftest import CONFIGS, page_commands, track
 
 from geoavoid import GradientProjection, MinimumNorm, simulate
 from geoavoid.cli import main
-from geoavoid.scene3d import CAPSULE_COLOR, KIND_COLORS, frame_indices
-from geoavoid.view import scene_page
+from geoavoid.reports.scene_page import CAPSULE_COLOR, KIND_COLORS, frame_indices
+from geoavoid.reports.view import scene_page
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium here (CI installs Debian's chromium)")

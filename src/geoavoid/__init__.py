@@ -58,7 +58,7 @@ _LAZY = {
     "load_config": ".config",
     "load_scenario": ".config",
     "simulate": ".simulation",
-    "write_run": ".output",
+    "write_run": ".reports.output",
 }
 
 if TYPE_CHECKING:  # the names as type checkers and editors see them
@@ -74,9 +74,9 @@ if TYPE_CHECKING:  # the names as type checkers and editors see them
     from .fused_stack import FusedStackStep
     from .geometry import Box, Capsule, Cylinder, Mesh, Plane, Points, Proximity, Sphere
     from .model import DHRow, KinematicState, LinkSpec, Robot
-    from .output import write_run
     from .potential import QuadraticPotential
     from .record import StepRecord
+    from .reports.output import write_run
     from .scenario import Scenario
     from .simulation import evaluate, simulate
     from .step_paths import Capabilities, capabilities

@@ -29,7 +29,7 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
     from ._compiled import cache_is_cold
     from .config import build_controllers, build_scenario, load_config, load_warnings
     from .files import folder_lock
-    from .view import select_controllers
+    from .reports.view import select_controllers
 
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
@@ -50,10 +50,10 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
 def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config: str, quiet: bool, html: bool,
               verify: bool, page: dict[str, Any] | None = None) -> int:  # fmt: skip
     """The simulations of ``geoavoid run`` and their files, in the locked ``out_dir``."""
-    from .output import write_run
     from .progress import Progress
+    from .reports.output import write_run
+    from .reports.summary_table import summary_table
     from .simulation import simulate
-    from .summary_table import summary_table
 
     results = []
     for controller in controllers:
@@ -75,9 +75,9 @@ def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config:
 
 def compare(config: str, out: str | None, quiet: bool = False) -> int:
     """``geoavoid compare``: the matrix of a comparison config, resumable."""
-    from .comparison import prepare
-    from .comparison_folder import write_comparison
     from .files import folder_lock
+    from .studies.comparison import prepare
+    from .studies.comparison_folder import write_comparison
 
     comparison = prepare(config)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
@@ -96,14 +96,14 @@ def view(out_dir: str, open_browser: bool = True, row: str | None = None, frames
     (a sweep keeps metrics, not trajectories), ``scene_<run>_<controller>.html``.
     """
     from .folders import add_to_manifest
-    from .view import MAX_FRAMES, load_compare_row, load_run, write_scene_html
+    from .reports.view import MAX_FRAMES, load_compare_row, load_run, write_scene_html
 
     folder = Path(out_dir)
     if (folder / "summary.json").is_file():
         scenario, results, warnings = load_run(folder)
         name = "scene.html"
     elif (folder / "results.parquet").is_file() or (folder / "rows").is_dir():
-        from .sweep import load_sweep_row
+        from .studies.sweep import load_sweep_row
 
         scenario, results, warnings, name = load_sweep_row(folder, row)
     else:
@@ -128,7 +128,7 @@ def view(out_dir: str, open_browser: bool = True, row: str | None = None, frames
 
 def verify_command(results: str) -> int:
     """``geoavoid verify``: the run's trajectories replayed and every pair measured with coal (``verify.json``)."""
-    from .verify import verify_run, verify_table
+    from .studies.verify import verify_run, verify_table
 
     report = verify_run(results)
     for line in report["warnings"]:
@@ -148,8 +148,8 @@ def verify_command(results: str) -> int:
 
 def acm_command(config: str, samples: int, seed: int, out: str | None) -> int:
     """``geoavoid acm``: the allowed-collision matrix of the config's robot, written as SRDF."""
-    from .acm import acm_summary, allowed_collisions, srdf_text, write_srdf
     from .config import build_scenario, load_config
+    from .studies.acm import acm_summary, allowed_collisions, srdf_text, write_srdf
 
     if samples < 1:
         raise ConfigError(f"--samples {samples}", "", "expected at least 1 random configuration")
@@ -167,7 +167,7 @@ def acm_command(config: str, samples: int, seed: int, out: str | None) -> int:
 def links_command(config: str) -> int:
     """``geoavoid links``: the config's capsule links (those fitted to meshes included) as a ``links:`` block."""
     from .config import build_scenario, load_config
-    from .output import links_block
+    from .reports.output import links_block
 
     cfg = load_config(config)
     scenario = build_scenario(cfg, config)
@@ -178,7 +178,7 @@ def links_command(config: str) -> int:
 def sweep_command(config: str, out: str | None, scheduler: str | None, workers: int | None, quiet: bool) -> int:
     """``geoavoid sweep``: every variation of a sweep config on Dask; resumable."""
     from .progress import Progress
-    from .sweep import sweep
+    from .studies.sweep import sweep
 
     out_dir = Path(out) if out else Path("results") / Path(config).stem
     summary = sweep(config, out_dir, scheduler, workers, progress=Progress("sweep", unit="batches", quiet=quiet))

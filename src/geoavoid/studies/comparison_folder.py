@@ -27,7 +27,7 @@ def save_series(path: Path, result: Any) -> None:
     """A run's t, q, gaps, centre distances, solve times (and a stack's task errors), atomically."""
     import numpy as np
 
-    from .files import atomic_write
+    from ..files import atomic_write
 
     def write(tmp: str) -> None:
         with open(tmp, "wb") as f:
@@ -69,13 +69,13 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
     """
     import numpy as np
 
+    from ..files import write_json, write_text
+    from ..folders import begin_folder, finish_folder
+    from ..progress import Progress
+    from ..reports.comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
+    from ..reports.figures import plot_gaps, plot_tasks
+    from ..reports.output import versions
     from .comparison import run_matrix
-    from .comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
-    from .files import write_json, write_text
-    from .folders import begin_folder, finish_folder
-    from .output import versions
-    from .progress import Progress
-    from .report import plot_gaps, plot_tasks
 
     digests = {name: comparison.inputs_digest(name) for name in comparison.scenarios}
     state_path = out_dir / "state.json"

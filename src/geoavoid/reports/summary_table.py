@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .results import SimulationResult
+from ..results import SimulationResult
 
 #: With more pairs than this, the table shows each controller's closest ones only.
 TABLE_PAIRS = 12

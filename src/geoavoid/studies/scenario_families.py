@@ -17,14 +17,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .controllers.gradient_projection import GradientProjection
-from .controllers.linalg import Damping
-from .controllers.minimum_norm import MinimumNorm
-from .controllers.qp import QPController, QPSettings
-from .controllers.rows import DistanceRows
-from .geometry import Cylinder, Sphere
-from .model import Robot
-from .scenario import Scenario
+from ..controllers.gradient_projection import GradientProjection
+from ..controllers.linalg import Damping
+from ..controllers.minimum_norm import MinimumNorm
+from ..controllers.qp import QPController, QPSettings
+from ..controllers.rows import DistanceRows
+from ..geometry import Cylinder, Sphere
+from ..model import Robot
+from ..scenario import Scenario
 
 DAMPING = Damping("adaptive", 0.05, 0.05)
 #: Joint speed limit [rad/s] given to the Table 1 robot, which has none: without
@@ -93,9 +93,9 @@ def random_scenario(base: Scenario, rng: np.random.Generator, duration: float, i
 
 def soak_base(threshold: float | None = None, kp: float | None = None) -> Scenario:
     """The paper's Section III scenario with the soak's speed limit (and lambda [m] or kp [m^-2] replaced)."""
-    from .config import build_scenario, load_config
+    from ..config import build_scenario, load_config
 
-    path = Path(__file__).parent / "data" / "paper_simulation.yaml"  # a copy of configs/ (a test keeps them equal)
+    path = Path(__file__).parents[1] / "data" / "paper_simulation.yaml"  # a copy of configs/ (a test keeps them equal)
     base = build_scenario(load_config(path), path)
     base = replace(base, robot=base.robot.with_limits(velocity=np.full(base.robot.nv, SPEED_LIMIT)))
     if threshold is not None or kp is not None:
@@ -112,7 +112,7 @@ def soak_scenario(base: Scenario, seed: int, index: int, duration: float) -> Sce
 
 def _cone(axis: np.ndarray, half_angle: float, rng: np.random.Generator) -> np.ndarray:
     """A unit vector uniform on the spherical cap of ``half_angle`` [rad] around ``axis``."""
-    from .geometry.base import perpendicular_basis
+    from ..geometry.base import perpendicular_basis
 
     z = axis / np.linalg.norm(axis)
     x, y = perpendicular_basis(z)

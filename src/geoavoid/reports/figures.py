@@ -11,10 +11,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .files import atomic_write  # noqa: E402
-from .geometry import registry  # noqa: E402
-from .results import SimulationResult  # noqa: E402
-from .scenario import Scenario  # noqa: E402
+from ..files import atomic_write  # noqa: E402
+from ..geometry import registry  # noqa: E402
+from ..results import SimulationResult  # noqa: E402
+from ..scenario import Scenario  # noqa: E402
 
 #: Line styles of the pairs of one panel: ten that can be told apart, each named in the panel's legend.
 _STYLES = [("-", None), ("--", None), ("-.", None), (":", None), ("-", "o"), ("-", "s"), ("-", "^"), ("--", "o"),
@@ -309,8 +309,8 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
     Obstacles are drawn where they are at t = 0 (red); moving ones also where
     they are at the end (orange).
     """
-    from .geometry import capsule
-    from .results import closest_obstacles
+    from ..geometry import capsule
+    from ..results import closest_obstacles
 
     n = max(len(results), 1)
     fig = plt.figure(figsize=(5 * n, 5.4))

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .files import atomic_write, write_text  # noqa: E402
+from ..files import atomic_write, write_text  # noqa: E402
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -134,7 +134,7 @@ def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] 
     if verified:
         disagreement = ok["verified_disagreement_m"].astype(float).max()
         lines += ["", f"Contacts and gaps as coal measures them on the replayed trajectories, between samples too "
-                      f"(geoavoid.verify); coal and the recorded gaps agree to {disagreement:.1e} m at the samples."]
+                      f"(`geoavoid verify`); coal and the recorded gaps agree to {disagreement:.1e} m at the samples."]
     if tolerance is not None:
         lines += ["", f"Success: no contact in the run and the first task's final error within "
                       f"{tolerance * 1e3:g} mm."]

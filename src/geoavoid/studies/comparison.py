@@ -39,7 +39,7 @@ from typing import Annotated, Any, Literal, Union
 import numpy as np
 from pydantic import Field
 
-from .config import (
+from ..config import (
     LENGTH_SCALE,
     ControllerConfig,
     ExperimentConfig,
@@ -50,13 +50,13 @@ from .config import (
     read_yaml,
     validate,
 )
-from .controllers.qp import QPConfig, SettingValue
-from .exceptions import ConfigError, GeoavoidError, SolverError
-from .results import SimulationResult
-from .scenario import Scenario
-from .schema import Name, Positive, StrictModel
-from .simulation import simulate
-from .solvers import check_settings, check_solver, installed_solvers
+from ..controllers.qp import QPConfig, SettingValue
+from ..exceptions import ConfigError, GeoavoidError, SolverError
+from ..results import SimulationResult
+from ..scenario import Scenario
+from ..schema import Name, Positive, StrictModel
+from ..simulation import simulate
+from ..solvers import check_settings, check_solver, installed_solvers
 
 logger = logging.getLogger(__name__)
 
@@ -158,7 +158,7 @@ class Comparison:
         ``inputs_sha256``; a resume checks it row by row.
         """
         if scenario not in self._digests:
-            from ._version import inputs_digest
+            from .._version import inputs_digest
 
             self._digests[scenario] = inputs_digest((Path(self.path), *self.inputs.get(scenario, ())))
         return self._digests[scenario]

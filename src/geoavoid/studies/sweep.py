@@ -32,13 +32,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._version import inputs_digest
+from .._version import inputs_digest
+from ..config import build_controllers, build_scenario, read_yaml, validate
+from ..exceptions import ConfigError, GeoavoidError
+from ..files import atomic_write, folder_lock, write_json, write_text
+from ..folders import begin_folder, finish_folder
+from ..simulation import simulate
 from .comparison import metrics
-from .config import build_controllers, build_scenario, read_yaml, validate
-from .exceptions import ConfigError, GeoavoidError
-from .files import atomic_write, folder_lock, write_json, write_text
-from .folders import begin_folder, finish_folder
-from .simulation import simulate
 from .sweep_config import GeneratorConfig, SweepConfig, family, load_sweep, with_values
 
 if TYPE_CHECKING:
@@ -55,7 +55,7 @@ def _numbers(row: dict[str, Any]) -> dict[str, Any]:
 def run_generated(
     generator: GeneratorConfig, runs: Sequence[tuple[int, dict[str, Any]]], influence: float
 ) -> list[dict]:
-    """Every soak mode on the generated scenarios of the batch (see :mod:`geoavoid.scenario_families`)."""
+    """Every soak mode on the generated scenarios of the batch (see :mod:`geoavoid.studies.scenario_families`)."""
     from .scenario_families import controllers, soak_base, soak_scenario
 
     base = soak_base(generator.threshold, generator.kp)
@@ -99,7 +99,7 @@ def replay(path: str | Path, index: int, controller: str) -> tuple[Any, Any, str
     Raises:
         ConfigError: For a soak sweep, an index or a controller the sweep does not have.
     """
-    from .config import ExperimentConfig
+    from ..config import ExperimentConfig
 
     cfg, base_path, base, runs = load_sweep(path)
     if base_path is None:
@@ -120,10 +120,10 @@ def run_batch(base: dict, base_path: str, verify: bool, runs: Sequence[tuple[int
     """Every controller on every variation of the batch; a run that raises is a row with its error.
 
     Runs on a Dask worker (or in-process): a pure function of its arguments.
-    With ``verify``, each run is also measured with coal (:func:`geoavoid.verify.verify_trajectory`):
+    With ``verify``, each run is also measured with coal (:func:`geoavoid.studies.verify.verify_trajectory`):
     ``verified_min_gap_m`` (between samples too), ``verified_penetrates``, ``verified_disagreement_m``.
     """
-    from .config import ExperimentConfig
+    from ..config import ExperimentConfig
 
     rows = []
     for index, values in runs:
@@ -163,7 +163,7 @@ def _digest(path: str | Path, base_path: Path | None) -> str:
     """
     files: list[Path] = [Path(path)]
     if base_path is not None:
-        from .config import ExperimentConfig, input_files
+        from ..config import ExperimentConfig, input_files
 
         files += input_files(validate(ExperimentConfig, read_yaml(base_path), base_path), base_path)
     return inputs_digest(files)
@@ -340,7 +340,7 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     table = pd.concat(frames, ignore_index=True).sort_values(["run", "controller"], kind="stable")
     atomic_write(out_dir / "results.parquet", lambda tmp: table.to_parquet(tmp, index=False))
     written = [out_dir / "results.parquet", write_text(out_dir / "results.csv", table.to_csv(index=False)), state_path]
-    from .sweep_report import write_report
+    from ..reports.sweep_report import write_report
 
     rejected = []
     if cfg.generator is not None and cfg.generator.kind == "moving_spheres" and base_path is not None:
@@ -359,7 +359,7 @@ def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Any, list, lis
     gap is compared with the table's; a difference, or inputs changed since
     the sweep, is a warning.
     """
-    from .folders import choose_row, read_study_state
+    from ..folders import choose_row, read_study_state
 
     require_sweep_extra()
     import pandas as pd

@@ -17,9 +17,9 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from .config import build_scenario, read_yaml, validate
-from .exceptions import ConfigError
-from .schema import Name, PositiveInt, StrictModel
+from ..config import build_scenario, read_yaml, validate
+from ..exceptions import ConfigError
+from ..schema import Name, PositiveInt, StrictModel
 
 if TYPE_CHECKING:
     from .scenario_families import Family
@@ -61,15 +61,15 @@ class Axis(StrictModel):
 class GeneratorConfig(StrictModel):
     """Generated scenarios.
 
-    ``soak``: the soak's random scenarios (:mod:`geoavoid.scenario_families`),
+    ``soak``: the soak's random scenarios (:mod:`geoavoid.studies.scenario_families`),
     scenario i of ``seed``, every soak mode (no ``base``).
     ``moving_spheres``: a seeded family of the ``base`` config's scene
-    (:func:`geoavoid.scenario_families.moving_spheres_family`): each sphere with a
+    (:func:`geoavoid.studies.scenario_families.moving_spheres_family`): each sphere with a
     ``motion.velocity`` gets its centre moved by up to ``jitter`` per axis,
     a speed in ``speed`` and a direction within ``cone_deg`` of its base
     direction; the base's controllers run on each. With ``avoidable_only``
     (the default), a draw in which a sphere certainly touches a link that no
-    joint moves (:func:`geoavoid.scenario_families.unavoidable_contact`) is drawn
+    joint moves (:func:`geoavoid.studies.scenario_families.unavoidable_contact`) is drawn
     again, and the report lists it.
     """
 
@@ -106,7 +106,7 @@ class SweepConfig(StrictModel):
     max_variations: PositiveInt = 100_000  # a larger sweep is refused before anything is built (raise it to run one)
     influence_distance: Annotated[float, Field(gt=0)] = 0.1  # [m], for samples_inside_influence
 
-    verify: bool = False  # measure every run with coal, between samples too (geoavoid.verify): verified_* columns
+    verify: bool = False  # measure every run with coal, between samples too (studies.verify): verified_* columns
     target_tolerance: Annotated[float, Field(gt=0)] | None = None  # [m]: success = no contact, final ee error <= this
 
     @model_validator(mode="after")
@@ -204,7 +204,7 @@ def load_sweep(path: str | Path) -> tuple[SweepConfig, Path | None, dict, list[d
         ConfigError: Naming the sweep file's key (an axis that does not exist
             in the base, a value the base cannot take) before anything runs.
     """
-    from .config import ExperimentConfig
+    from ..config import ExperimentConfig
 
     data = read_yaml(path)
     for key, kind, command in (("robot", "run", "geoavoid run"), ("scenarios", "comparison", "geoavoid compare")):
@@ -255,7 +255,7 @@ def with_values(base: dict, values: dict[str, Any]) -> dict:
 
 def family(cfg: SweepConfig, path: str | Path, base_path: Path, base: dict) -> Family:
     """The scenes of a ``moving_spheres`` generator (and the draws it rejected as unavoidable); deterministic."""
-    from .config import LENGTH_SCALE, ExperimentConfig
+    from ..config import LENGTH_SCALE, ExperimentConfig
     from .scenario_families import fixed_points, moving_spheres_family
 
     g = cfg.generator

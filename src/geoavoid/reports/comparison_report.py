@@ -26,8 +26,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .comparison import COLUMNS, Comparison  # noqa: E402
-from .files import atomic_write  # noqa: E402
+from ..files import atomic_write  # noqa: E402
+from ..studies.comparison import COLUMNS, Comparison  # noqa: E402
 
 SHIFT_US = 10.0
 
@@ -49,7 +49,7 @@ def machine() -> str:
 
 
 def results_csv(rows: Sequence[dict[str, Any]]) -> str:
-    """Rows as CSV text with the columns of :data:`~geoavoid.comparison.COLUMNS`."""
+    """Rows as CSV text with the columns of :data:`~geoavoid.studies.comparison.COLUMNS`."""
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=list(COLUMNS), lineterminator="\n", extrasaction="ignore")
     writer.writeheader()

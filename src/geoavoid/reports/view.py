@@ -1,6 +1,6 @@
 """Writing and re-drawing the 3-D page of a run: ``scene.html`` from a run, compare or sweep folder.
 
-The page itself is :mod:`geoavoid.scene3d`; this module chooses its
+The page itself is :mod:`geoavoid.reports.scene_page`; this module chooses its
 controllers (``--html-controllers``) and reads back the saved trajectories of
 a ``geoavoid run`` folder, one row of a comparison, or one row of a sweep
 (simulated again), for ``geoavoid view``.
@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import write_text
-from .results import SimulationResult
-from .scenario import Scenario
-from .scene3d import MAX_FRAMES, scene_page
+from ..files import write_text
+from ..results import SimulationResult
+from ..scenario import Scenario
+from .scene_page import MAX_FRAMES, scene_page
 
 __all__ = ["MAX_FRAMES", "load_compare_row", "load_run", "scene_page", "select_controllers", "write_scene_html"]
 
@@ -38,7 +38,7 @@ def select_controllers(names: Sequence[str], wanted: Sequence[str] | None) -> li
     Raises:
         ConfigError: At ``--html-controllers`` for a name the run does not have.
     """
-    from .exceptions import ConfigError
+    from ..exceptions import ConfigError
 
     if not wanted:
         return list(names)
@@ -66,9 +66,9 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     import json
     from types import SimpleNamespace
 
-    from .config import build_scenario, load_config
-    from .exceptions import ConfigError
-    from .folders import read_manifest
+    from ..config import build_scenario, load_config
+    from ..exceptions import ConfigError
+    from ..folders import read_manifest
 
     folder = Path(out_dir)
     summary_path = folder / "summary.json"
@@ -109,10 +109,10 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
     """
     from types import SimpleNamespace
 
-    from .comparison import prepare
+    from ..exceptions import ConfigError
+    from ..folders import choose_row, read_study_state
+    from ..studies.comparison import prepare
     from .comparison_report import read_results_csv
-    from .exceptions import ConfigError
-    from .folders import choose_row, read_study_state
 
     folder = Path(out_dir)
     state = read_study_state(folder, "compare")

@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .files import write_json
-from .geometry.base import perpendicular_basis
+from ..files import write_json
+from ..geometry.base import perpendicular_basis
 
 #: Sub-steps are chosen so that no link point moves more than this fraction of the smallest radius between checks.
 MOTION_FRACTION = 0.1
@@ -85,7 +85,7 @@ def obstacle_shape(ob: Any, t: float) -> tuple[Any, Any]:
         return capsule(ob.start + o, ob.end + o, ob.radius)
     if ob.kind == "mesh":
         return _convex(ob), coal.Transform3s(np.eye(3), o)
-    raise ValueError(f"obstacle {ob.name!r}: kind {ob.kind!r} has no coal shape in geoavoid.verify")
+    raise ValueError(f"obstacle {ob.name!r}: kind {ob.kind!r} has no coal shape in geoavoid.studies.verify")
 
 
 _CONVEX: dict[int, tuple[Any, Any]] = {}
@@ -241,8 +241,8 @@ def verify_run(out_dir: str | Path) -> dict[str, Any]:
     Raises:
         ConfigError: If the folder, its summary, its config or a time series cannot be read.
     """
-    from .exceptions import ConfigError
-    from .view import load_run
+    from ..exceptions import ConfigError
+    from ..reports.view import load_run
 
     folder = Path(out_dir)
     scenario, runs, warnings = load_run(folder)
@@ -260,7 +260,7 @@ def verify_run(out_dir: str | Path) -> dict[str, Any]:
         recorded = recorded.reshape(len(rows), -1)
         report["controllers"][run.controller] = verify_trajectory(scenario, run.t, run.q, recorded)
     write_json(folder / "verify.json", report)
-    from .folders import add_to_manifest
+    from ..folders import add_to_manifest
 
     add_to_manifest(folder, "verify.json")
     return report

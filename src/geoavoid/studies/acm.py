@@ -27,9 +27,9 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .collision import PairModel
-from .model import Robot
-from .self_collision import adjacent_links
+from ..collision import PairModel
+from ..model import Robot
+from ..self_collision import adjacent_links
 
 REASONS = ("Adjacent", "Default", "Always", "Never")
 
@@ -118,7 +118,7 @@ def acm_summary(disabled: Sequence[DisabledPair], n_bodies: int) -> str:
 
 def write_srdf(path: str | Path, text: str) -> Path:
     """Write the SRDF text to ``path`` (its folder created) and return it."""
-    from .files import write_text
+    from ..files import write_text
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -38,11 +38,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .geometry import registry
-from .geometry.base import PagePart, rotation_quaternion, y_to
+from ..geometry import registry
+from ..geometry.base import PagePart, rotation_quaternion, y_to
+from ..results import SimulationResult
+from ..scenario import Scenario
 from .meshcat_scene import MeshcatScene, import_meshcat, lambert, rounded
-from .results import SimulationResult
-from .scenario import Scenario
 from .visual_meshes import element_name, visual_meshes
 
 #: At most this many frames per page (``--html-frames``).
@@ -167,7 +167,7 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
     indices = frame_indices(n_samples, max_frames)
     fps = 1.0 / scenario.dt
     visuals = visual_meshes(robot)
-    from .results import closest_obstacles
+    from ..results import closest_obstacles
 
     drawn = closest_obstacles(pairs.obstacle_index, results) if results else list(range(len(scenario.obstacles)))
     moving = _obstacle_objects(scene, scenario, drawn)

@@ -60,7 +60,7 @@ def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray,
     urdf = getattr(robot, "urdf_path", None)
     if urdf is None:
         return []
-    from .files import c_stderr_captured
+    from ..files import c_stderr_captured
 
     above = [str(p) for p in (Path(urdf).resolve().parent, *Path(urdf).resolve().parents)]
     try:

@@ -15,12 +15,12 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from ._version import __version__, source_digest
-from .files import write_json, write_text
-from .folders import begin_folder, finish_folder
-from .report import plot_distance_matrix, plot_distances, plot_fig5, plot_scene, plot_tasks
-from .results import SimulationResult
-from .scenario import Scenario
+from .._version import __version__, source_digest
+from ..files import write_json, write_text
+from ..folders import begin_folder, finish_folder
+from ..results import SimulationResult
+from ..scenario import Scenario
+from .figures import plot_distance_matrix, plot_distances, plot_fig5, plot_scene, plot_tasks
 
 _PACKAGES = (
     "pin",
@@ -129,7 +129,7 @@ def _config_resolved(run: Run, out: Path) -> list[Path]:
 
     from ruamel.yaml import YAML
 
-    from .config import load_config, resolved_config
+    from ..config import load_config, resolved_config
 
     assert run.config is not None
     buffer = io.StringIO()
@@ -147,7 +147,7 @@ def _summary(run: Run, out: Path) -> list[Path]:
 
 
 def _figure(plot: Callable[..., Path], name: str) -> Callable[[Run, Path], list[Path]]:
-    """The writer of a figure ``plot(scenario, results, path)`` of :mod:`geoavoid.report`."""
+    """The writer of a figure ``plot(scenario, results, path)`` of :mod:`geoavoid.reports.figures`."""
     return lambda run, out: [plot(run.scenario, run.results, out / name)]
 
 

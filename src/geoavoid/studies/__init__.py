@@ -1,0 +1,1 @@
+"""Studies of many runs: compare, sweep, the generated scenario families, verify and acm."""
