@@ -139,6 +139,9 @@ def test_the_layers_hold():
     assert controllers and into_engine == [], into_engine
     assert ENGINE <= set(graph) and {m for m in ABOVE_THE_CORE if m != "geoavoid.__main__"} <= set(graph)  # names
     assert len(ABOVE_THE_CORE) > 10  # the two folders were found
+    reports = [m for m in graph if m.startswith("geoavoid.reports")]
+    into_studies = sorted((m, t) for m in reports for t in graph[m] if t.startswith("geoavoid.studies"))
+    assert reports and into_studies == [], into_studies  # the studies write reports; a report never runs a study
 
 
 @pytest.mark.slow

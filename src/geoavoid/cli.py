@@ -96,7 +96,8 @@ def view(out_dir: str, open_browser: bool = True, row: str | None = None, frames
     (a sweep keeps metrics, not trajectories), ``scene_<run>_<controller>.html``.
     """
     from .folders import add_to_manifest
-    from .reports.view import MAX_FRAMES, load_compare_row, load_run, write_scene_html
+    from .reports.view import MAX_FRAMES, load_run, write_scene_html
+    from .studies.comparison_folder import load_compare_row
 
     folder = Path(out_dir)
     if (folder / "summary.json").is_file():

@@ -27,7 +27,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..files import atomic_write  # noqa: E402
-from ..studies.comparison import COLUMNS, Comparison  # noqa: E402
 
 SHIFT_US = 10.0
 
@@ -48,13 +47,13 @@ def machine() -> str:
     return f"{cpu_name()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
-def results_csv(rows: Sequence[dict[str, Any]]) -> str:
-    """Rows as CSV text with the columns of :data:`~geoavoid.studies.comparison.COLUMNS`."""
+def results_csv(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
+    """Rows as CSV text with ``columns`` (:data:`~geoavoid.studies.comparison.COLUMNS`)."""
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(COLUMNS), lineterminator="\n", extrasaction="ignore")
+    writer = csv.DictWriter(buffer, fieldnames=list(columns), lineterminator="\n", extrasaction="ignore")
     writer.writeheader()
     for row in rows:
-        writer.writerow({k: _cell(row.get(k, "")) for k in COLUMNS})
+        writer.writerow({k: _cell(row.get(k, "")) for k in columns})
     return buffer.getvalue()
 
 
@@ -112,8 +111,12 @@ def solver_ranking(rows: Sequence[dict[str, Any]]) -> list[tuple[str, float, flo
     return sorted(ranked, key=lambda t: (not np.isfinite(t[1]), t[1]))
 
 
-def report_markdown(comparison: Comparison, rows: Sequence[dict[str, Any]], versions: dict[str, str]) -> str:
-    """The Markdown report."""
+def report_markdown(comparison: Any, rows: Sequence[dict[str, Any]], versions: dict[str, str]) -> str:
+    """The Markdown report of ``comparison``.
+
+    ``comparison`` is a :class:`~geoavoid.studies.comparison.Comparison` (the
+    reports read the studies' results and never import them).
+    """
     cfg = comparison.config
     sha = hashlib.sha256(Path(comparison.path).read_bytes()).hexdigest()
     lines = [

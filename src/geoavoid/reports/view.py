@@ -2,8 +2,9 @@
 
 The page itself is :mod:`geoavoid.reports.scene_page`; this module chooses its
 controllers (``--html-controllers``) and reads back the saved trajectories of
-a ``geoavoid run`` folder, one row of a comparison, or one row of a sweep
-(simulated again), for ``geoavoid view``.
+a ``geoavoid run`` folder for ``geoavoid view`` (a comparison's row:
+:func:`geoavoid.studies.comparison_folder.load_compare_row`; a sweep's,
+simulated again: :func:`geoavoid.studies.sweep.load_sweep_row`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from ..results import SimulationResult
 from ..scenario import Scenario
 from .scene_page import MAX_FRAMES, scene_page
 
-__all__ = ["MAX_FRAMES", "load_compare_row", "load_run", "scene_page", "select_controllers", "write_scene_html"]
+__all__ = ["MAX_FRAMES", "load_run", "scene_page", "select_controllers", "write_scene_html"]
 
 
 def write_scene_html(path: str | Path, scenario: Scenario, results: Sequence[SimulationResult],
@@ -98,41 +99,3 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
         q = np.array([[float(r[f"q{i + 1}"]) for i in range(scenario.robot.nq)] for r in rows])
         results.append(SimpleNamespace(controller=controller, t=t, q=q))
     return scenario, results, warnings
-
-
-def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, list, list[str], str]:
-    """The scenario, the saved trajectory and warnings of one row of a ``geoavoid compare`` folder, and its page name.
-
-    ``row``: ``scenario/controller[/solver[/settings]]`` (the shortest unique
-    prefix is enough). A row whose inputs changed since the comparison (its
-    ``inputs_sha256``) is drawn with a warning.
-    """
-    from types import SimpleNamespace
-
-    from ..exceptions import ConfigError
-    from ..folders import choose_row, read_study_state
-    from ..studies.comparison import prepare
-    from .comparison_report import read_results_csv
-
-    folder = Path(out_dir)
-    state = read_study_state(folder, "compare")
-    rows = [r for r in read_results_csv(folder / "results.csv") if r["status"] != "error"]
-    keys = {"/".join(k for k in (r["scenario"], r["controller"], r["solver"], r["settings"]) if k not in ("-",)): r
-            for r in rows}  # fmt: skip
-    chosen = keys[choose_row(list(keys), row, folder, "scenario/controller[/solver[/settings]]")]
-    key = (chosen["scenario"], chosen["controller"], chosen["solver"], chosen["settings"])
-    series = folder / "runs" / ("__".join(key) + ".npz")
-    try:
-        with np.load(series) as data:
-            t, q = data["t"], data["q"]
-    except (OSError, ValueError, KeyError):
-        raise ConfigError(str(series), "q", "no saved trajectory (a comparison from before they were kept, or a "
-                          "row that failed): run geoavoid compare again") from None  # fmt: skip
-    comparison = prepare(state["config"])
-    warnings = []
-    if chosen.get("inputs_sha256") != comparison.inputs_digest(key[0]):
-        warnings.append(f"the inputs of {key[0]} changed since the comparison: the page shows the saved trajectory "
-                        "in today's scenario")  # fmt: skip
-    label = "/".join(k for k in key[1:] if k not in ("-", "default"))
-    name = "scene_" + "__".join(k for k in key if k not in ("-",)).replace("/", "_") + ".html"
-    return comparison.scenarios[key[0]], [SimpleNamespace(controller=label, t=t, q=q)], warnings, name

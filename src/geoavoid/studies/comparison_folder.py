@@ -11,7 +11,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from ..scenario import Scenario
 
 #: What ``geoavoid compare`` writes; those of an older comparison that this one does not write are removed.
 COMPARE_FILES = ("results.csv", "report.md", "state.json", "distances_*.png", "tasks_*.png", "solve_times.png",
@@ -75,7 +78,7 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
     from ..reports.comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
     from ..reports.figures import plot_gaps, plot_tasks
     from ..reports.output import versions
-    from .comparison import run_matrix
+    from .comparison import COLUMNS, run_matrix
 
     digests = {name: comparison.inputs_digest(name) for name in comparison.scenarios}
     state_path = out_dir / "state.json"
@@ -124,7 +127,7 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
             save_series(series_path(out_dir, run.key), result)
         rows[run.key] = row
         ordered = [rows[r.key] for r in comparison.runs if r.key in rows]
-        write_text(out_dir / "results.csv", results_csv(ordered))
+        write_text(out_dir / "results.csv", results_csv(ordered, COLUMNS))
         progress(i + 1, total)
     ordered = read_results_csv(out_dir / "results.csv")
     written = [out_dir / "results.csv", state_path]
@@ -163,3 +166,41 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
     failed = [r for r in ordered if r["status"] != "ok"]
     print(f"{len(ordered)} runs, {len(failed)} not ok; results written to {out_dir}/")
     return 0
+
+
+def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, list, list[str], str]:
+    """The scenario, the saved trajectory and warnings of one row of a ``geoavoid compare`` folder, and its page name.
+
+    ``row``: ``scenario/controller[/solver[/settings]]`` (the shortest unique
+    prefix is enough). A row whose inputs changed since the comparison (its
+    ``inputs_sha256``) is drawn with a warning.
+    """
+    import numpy as np
+
+    from ..exceptions import ConfigError
+    from ..folders import choose_row, read_study_state
+    from ..reports.comparison_report import read_results_csv
+    from .comparison import prepare
+
+    folder = Path(out_dir)
+    state = read_study_state(folder, "compare")
+    rows = [r for r in read_results_csv(folder / "results.csv") if r["status"] != "error"]
+    keys = {"/".join(k for k in (r["scenario"], r["controller"], r["solver"], r["settings"]) if k not in ("-",)): r
+            for r in rows}  # fmt: skip
+    chosen = keys[choose_row(list(keys), row, folder, "scenario/controller[/solver[/settings]]")]
+    key = (chosen["scenario"], chosen["controller"], chosen["solver"], chosen["settings"])
+    series = series_path(folder, key)
+    try:
+        with np.load(series) as data:
+            t, q = data["t"], data["q"]
+    except (OSError, ValueError, KeyError):
+        raise ConfigError(str(series), "q", "no saved trajectory (a comparison from before they were kept, or a "
+                          "row that failed): run geoavoid compare again") from None  # fmt: skip
+    comparison = prepare(state["config"])
+    warnings = []
+    if chosen.get("inputs_sha256") != comparison.inputs_digest(key[0]):
+        warnings.append(f"the inputs of {key[0]} changed since the comparison: the page shows the saved trajectory "
+                        "in today's scenario")  # fmt: skip
+    label = "/".join(k for k in key[1:] if k not in ("-", "default"))
+    name = "scene_" + "__".join(k for k in key if k not in ("-",)).replace("/", "_") + ".html"
+    return comparison.scenarios[key[0]], [SimpleNamespace(controller=label, t=t, q=q)], warnings, name
