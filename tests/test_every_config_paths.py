@@ -45,9 +45,7 @@ def test_compiled_and_python_paths_give_the_same_run(config, monkeypatch):
         compiled = simulate(scenario, controller)
         with monkeypatch.context() as patch:  # every step on the Python path, with the same compiled routines
             for kernel in (FusedStep, FusedStackStep):
-                patch.setattr(kernel, "step", lambda self, q, t, **kw: self._refuse())
-                patch.setattr(kernel, "_refuse", lambda self: setattr(self, "handed_back", "refused") or None,
-                              raising=False)  # fmt: skip
+                patch.setattr(kernel, "step", lambda self, q, t, **kw: setattr(self, "handed_back", "refused"))
             python = simulate(scenario, controller)
         name = f"{config}/{controller.name}"
         plan = capabilities(scenario, controller)

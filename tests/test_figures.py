@@ -43,7 +43,7 @@ def test_the_gap_figure_caps_panels_and_curves_and_names_every_style(crowded, mo
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert 1 <= len(panels) <= report.MAX_PANELS
     assert panels[0].get_title().startswith("sphere")  # the body that comes closest first
-    assert "closest of 301 bodies" in fig._suptitle.get_text()
+    assert "closest of 301 bodies" in fig.get_suptitle()
     for ax in panels:
         drawn = [ln for ln in ax.get_lines() if len(ln.get_xdata()) and ln.get_color() != "k"]  # not the 0 line
         assert 1 <= len(drawn) <= report.MAX_CURVES
@@ -62,7 +62,7 @@ def test_the_gap_matrix_shows_the_closest_links_and_bodies(crowded, monkeypatch,
     assert len(images) == len(results)
     values = images[0].get_array()
     assert values.shape == (2, report.MATRIX_SIZE)  # 2 links; the 40 closest of 301 bodies
-    assert "the 40 closest of 301 bodies" in fig._suptitle.get_text()
+    assert "the 40 closest of 301 bodies" in fig.get_suptitle()
     # the cell of the near sphere and the upper arm holds the first controller's smallest gap of that pair [mm]
     ax = next(ax for ax in fig.axes if ax.get_images())
     row = [t.get_text() for t in ax.get_yticklabels()].index("upper_arm")

@@ -90,7 +90,7 @@ def test_mesh_witness_lies_on_the_hull_and_the_gap_is_their_distance():
     b = a + rng.normal(size=(300, 3)) * 0.1
     prox = capsule_obstacle(a, b, 0.02, mesh)
     facets = mesh.hull[3 + 3 * int(mesh.hull[0]) :][: 4 * int(mesh.hull[1])].reshape(-1, 4)
-    centre = mesh.position + mesh._centre
+    centre = mesh.position + mesh.rotation @ mesh.ball_centre
     sep = prox.distance > 0
     assert sep.sum() > 100
     q = prox.point_obstacle[sep] - centre

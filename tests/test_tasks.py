@@ -181,7 +181,7 @@ def test_compiled_pose_tasks_equal_the_python_reference(talos, view, monkeypatch
     ]  # fmt: skip
     stack = TaskStack(tasks)
     stack.start(robot, q0)
-    assert stack._other == [] and len(stack._posture) == 3  # every row compiled
+    assert stack.python_filled == ()  # every row compiled, the postures' too
     for trial in range(20):
         q = _random_q(robot, rng)
         t = rng.uniform(0, 5)

@@ -101,14 +101,20 @@ class Mesh:
 
     @property
     def hull(self) -> np.ndarray:
-        """The flat hull row of :func:`~.convex.polytope_data`, about the ball centre (mesh frame) [m]."""
+        """The flat hull row of :func:`~.convex.polytope_data`, about :attr:`ball_centre` (mesh frame) [m]."""
         return self._hull  # type: ignore[attr-defined,no-any-return]
+
+    @property
+    def ball_centre(self) -> np.ndarray:
+        """The centre of the vertices' bounding box (mesh frame) [m]: the hull row's origin, its ball's centre."""
+        return self._centre  # type: ignore[attr-defined,no-any-return]
 
     @property
     def hull_vertices(self) -> np.ndarray:
         """The hull's vertices in the world at the start [m], shape (h, 3)."""
         nv = int(self.hull[0])
-        return self.hull[3 : 3 + 3 * nv].reshape(-1, 3) @ self.rotation.T + self.position + self.rotation @ self._centre  # type: ignore[attr-defined]  # noqa: E501
+        local = self.hull[3 : 3 + 3 * nv].reshape(-1, 3)
+        return local @ self.rotation.T + self.position + self.rotation @ self.ball_centre
 
     def data(self) -> np.ndarray:
         """The shape data this obstacle adds to the scene (its hull)."""
@@ -118,7 +124,7 @@ class Mesh:
         """The packed row ``[ball centre (world), rotation (row-major), offset, ball radius]``."""
         nv = int(self.hull[0])
         radius = float(np.max(np.linalg.norm(self.hull[3 : 3 + 3 * nv].reshape(-1, 3), axis=1)))
-        centre = self.position + self.rotation @ self._centre  # type: ignore[attr-defined]
+        centre = self.position + self.rotation @ self.ball_centre
         return packed(centre, self.rotation, float(offset), radius)
 
 

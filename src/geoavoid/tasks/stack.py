@@ -199,6 +199,11 @@ class TaskStack:
             self._pose_placements[k, 9:] = placement.translation
         return self._pose_placements, np.arange(len(self._pose_frames))
 
+    @property
+    def python_filled(self) -> tuple[str, ...]:
+        """The tasks whose rows :meth:`fill` computes in Python (after :meth:`start`); the others' are compiled."""
+        return tuple(self.tasks[i].name for i, _, _ in self._other)
+
     def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
         """Every task's rows at ``q`` (kinematics computed there), time ``t`` [s], into the buffers."""
         if self._compiled:
