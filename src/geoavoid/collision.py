@@ -82,7 +82,8 @@ def _point(P, i):  # noqa: ANN001, ANN202 - compiled
 
 @njit
 def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff,  # noqa: ANN001, ANN201 - compiled
-                   gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts):  # fmt: skip
+                   gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts,
+                   exact):  # fmt: skip
     """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
 
     ``body_params`` (O + S, 16) holds B's packed row of every pair (the
@@ -111,7 +112,8 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     (around each segment's middle, half its length plus its radius), the
     bound ``|m_A - m_B| - R_A - R_B``. Every pair within ``margin`` is exact, so with
     ``margin`` at least the largest distance a step reads, nothing a step
-    reads changes. ``counts[0]``: the pairs computed exactly. With an
+    reads changes. ``counts[0]``: the pairs computed exactly, and with the
+    broad phase ``exact[:counts[0]]`` (P,) their indices, ascending. With an
     infinite margin every distance is exact.
     """
     q = body_params
@@ -125,7 +127,7 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
         p -= 1
     n_pairs = table.shape[0]
     cull = margin < np.inf
-    todo = np.empty(n_pairs if cull else 0, dtype=np.int64)  # with the broad phase: the pairs left exact
+    todo = exact  # with the broad phase: the pairs left exact
     n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo) if cull \
         else n_pairs  # fmt: skip
     for k in range(n_todo):  # every exact distance; gradients and rates for the near pairs only
@@ -317,8 +319,9 @@ class PairModel:
         for o in range(n_obs):
             self.body_bound[:, o] = self._bounding[o](self.base_params[o])
         self.margin = np.inf
-        #: How many pairs the last evaluation computed exactly (the others were culled).
+        #: How many pairs the last evaluation computed exactly (the others were culled), and which (ascending).
         self.exact_count = np.zeros(1, dtype=np.int64)
+        self.exact_index = np.zeros(len(self.table), dtype=np.int64)
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
 
     @property
@@ -368,9 +371,9 @@ class PairModel:
         P = self.n_pairs
         return np.zeros(P), np.zeros(P), np.zeros((P, nv)), np.zeros((P, nv)), np.zeros((P, 8)), np.zeros(P)
 
-    def culling(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-        """The broad phase's arguments of :func:`evaluate_pairs`: pair links, bounding balls, margin, counts."""
-        return self.pair_links, self.body_bound, float(self.margin), self.exact_count
+    def culling(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
+        """The broad phase's arguments of :func:`evaluate_pairs`: pair links, bounding balls, margin, counts, exact."""
+        return self.pair_links, self.body_bound, float(self.margin), self.exact_count, self.exact_index
 
     def evaluate(self, kin: KinematicState, t: float = 0.0) -> PairDistances:
         """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s]."""

@@ -36,7 +36,7 @@ from .controllers.linalg import gradient_projection_solve, sigma_min_of
 from .controllers.qp_problem import compiled_box_and_weights, set_previous_command
 from .controllers.rows import UNBOUNDED, fill_distance_rows, joint_box, merge_repeated_rows
 from .model import KinematicState
-from .potential import PotentialValue, potential_sum
+from .potential import PotentialValue, potential_sum, potential_sum_of
 from .record import StepRecord
 from .scenario import Scenario
 from .solvers.daqp import exit_message
@@ -54,13 +54,21 @@ def _all_finite(x):  # pragma: no cover - compiled
 
 @njit
 def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff):  # noqa: D417
-    """Every pair (:func:`~geoavoid.collision.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad])."""
-    table, radius, body_params, shape_data, body_velocity, wk, per_pair, cutoff, pair_links, body_bound, margin, counts = scene  # noqa: E501
-    evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff,
-                   gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts)  # fmt: skip
-    if use_centre:
-        return potential_sum(centre, centre_grad, wk, lam, per_pair)
-    return potential_sum(gap, grad, wk, lam, per_pair)
+    """Every pair (:func:`~geoavoid.collision.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad]).
+
+    With the broad phase and a margin of at least lambda, eq. 16 sums the
+    exact pairs alone (:func:`~geoavoid.potential.potential_sum_of`): a
+    culled pair's gap and centre distance are above the margin, so it adds
+    nothing, and the sum is the full one bit for bit.
+    """
+    (table, radius, body_params, shape_data, body_velocity, wk, per_pair, cutoff, pair_links, body_bound, margin,
+     counts, exact) = scene  # fmt: skip
+    evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff, gap, centre, grad,
+                   centre_grad, witness, ff, pair_links, body_bound, margin, counts, exact)  # fmt: skip
+    d, grad_d = (centre, centre_grad) if use_centre else (gap, grad)
+    if margin < np.inf and margin >= lam:
+        return potential_sum_of(d, grad_d, wk, lam, per_pair, exact[: counts[0]])
+    return potential_sum(d, grad_d, wk, lam, per_pair)
 
 
 @njit

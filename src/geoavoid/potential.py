@@ -169,3 +169,23 @@ def potential_sum(d, grad_d, wk, lam, per_pair):  # noqa: ANN001, ANN201 - compi
         else:
             per_pair[p] = 0.0
     return H, g
+
+
+@njit
+def potential_sum_of(d, grad_d, wk, lam, per_pair, pairs):  # noqa: ANN001, ANN201 - compiled
+    """:func:`potential_sum` over the ascending indices ``pairs`` alone, every other pair beyond lambda [m].
+
+    The same terms in the same order as the full sum, so the same H and
+    gradient bit for bit; ``per_pair`` is zero elsewhere.
+    """
+    H = 0.0
+    g = np.zeros(grad_d.shape[1])
+    per_pair[:] = 0.0
+    for p in pairs:
+        ex = d[p] - lam
+        if ex <= 0.0:
+            per_pair[p] = wk[p] * ex * ex
+            H += per_pair[p]
+            for v in range(g.shape[0]):
+                g[v] += 2.0 * wk[p] * ex * grad_d[p, v]
+    return H, g
