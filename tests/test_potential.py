@@ -118,3 +118,21 @@ def test_damped_pseudoinverse():
     J[:, :] = np.outer(J[:, 0], np.ones(7))  # rank one
     result = damped_pseudoinverse(J, Damping("adaptive", 0.1, 0.05))
     assert result.mu == pytest.approx(0.1) and np.all(np.isfinite(result.J_pinv))
+
+
+def test_the_sum_over_the_exact_pairs_is_the_full_sum_bit_for_bit():
+    """potential_sum_of (the broad phase's pairs left exact) against potential_sum over every pair: the pairs it
+    skips are beyond lambda, so H, its gradient and the per-pair terms are the same to the last bit."""
+    from geoavoid.potential import potential_sum, potential_sum_of
+
+    rng = np.random.default_rng(3)
+    lam, n, nv = 0.25, 5000, 7
+    d = rng.uniform(-0.05, 1.5, n)
+    grad = rng.normal(size=(n, nv))
+    wk = rng.uniform(10.0, 100.0, n)
+    exact = np.flatnonzero((d <= lam) | (rng.uniform(size=n) < 0.1))  # every pair within lambda, and a few beyond
+    full, part = np.empty(n), np.full(n, np.nan)
+    H, g = potential_sum(d, grad, wk, lam, full)
+    H_of, g_of = potential_sum_of(d, grad, wk, lam, part, exact)
+    assert (d <= lam).sum() > 500 and H > 0
+    assert H_of == H and g_of.tobytes() == g.tobytes() and part.tobytes() == full.tobytes()
