@@ -46,6 +46,7 @@ import json
 import platform
 import sys
 from dataclasses import replace
+from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 
@@ -186,7 +187,8 @@ def run(quick: bool, quiet: bool = False) -> dict:
     warmup = 200
     solvers = [s for s in ("daqp", "quadprog", "proxqp", "piqp", "osqp", "clarabel") if s in installed_solvers()]
     paper = load_scenario(ROOT / "configs" / "paper_simulation.yaml")
-    out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": warmup, "quick": quick}
+    out: dict = {"machine": machine(), "versions": versions(), "steps": steps, "warmup": warmup, "quick": quick,
+                 "date": datetime.now(timezone.utc).strftime("%Y-%m-%d")}
     phases = iter(range(1, 9))
     progress = Progress("benchmark", unit="phases", quiet=quiet)
 

@@ -114,3 +114,18 @@ def test_every_config_key_is_in_the_configuration_reference():
     missing = [f"{m.__name__}.{name}" for m in models for name in m.model_fields
                if not re.search(rf"[`.{{]{name}[`.:]", text)]
     assert missing == []
+
+
+def test_the_performance_tables_are_those_of_the_documented_run():
+    """docs/performance.md's marked tables are what experiments/performance_tables.py writes from
+    docs/benchmark.json: no figure there is typed by hand or left from another run."""
+    import importlib.util
+    import json
+
+    spec = importlib.util.spec_from_file_location("performance_tables", ROOT / "experiments" / "performance_tables.py")
+    tables = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tables)
+    page = (ROOT / "docs" / "performance.md").read_text()
+    run = json.loads((ROOT / "docs" / "benchmark.json").read_text())
+    assert page.count("<!-- table:") == len(tables.TABLES) == 3
+    assert tables.fill(page, run, ROOT / "docs" / "benchmark.json") == page
