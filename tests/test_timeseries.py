@@ -65,3 +65,47 @@ def test_the_csv_is_the_schemas_columns_and_reads_back_to_the_result(runs):
         for name in res.moving_obstacles:
             assert {f"{name}_x", f"{name}_y", f"{name}_z"} <= set(column)
     assert any(res.task_names for res in runs) and any(res.moving_obstacles for res in runs)
+
+
+def test_every_column_reads_back_through_the_schema_as_its_type(runs, tmp_path):
+    """read_timeseries parses each column by its declaration: every float column within the CSV's 12 digits of the
+    result, ints, bools and strings exact, an empty cell NaN; an undeclared or absent column and a bad cell raise."""
+    from geoavoid.timeseries import declared, read_timeseries
+
+    for k, res in enumerate(runs):
+        path = tmp_path / f"run{k}.csv"
+        path.write_text(timeseries_csv(res))
+        names = list(column_units(res))
+        back = read_timeseries(path, names)
+        header, cells = _written(res)
+        assert header == names
+        for name, column in zip(header, cells, strict=True):
+            dtype = declared(name).dtype
+            got = back[name]
+            assert len(got) == len(res.t), name
+            if dtype == "float":
+                want = np.array([float(v) if v else np.nan for v in column])
+                assert got.dtype == float and np.array_equal(got, want, equal_nan=True), name
+            elif dtype == "int":
+                assert got.dtype == np.int64 and list(got) == [int(v) for v in column], name
+            elif dtype == "bool":
+                assert got.dtype == bool and list(got) == [v == "true" for v in column], name
+            else:
+                assert list(got) == column, name
+        np.testing.assert_allclose(back["q1"], res.q[:, 0], rtol=1e-11, atol=1e-12)
+        assert list(back["status"]) == [str(s) for s in res.status]
+    assert {declared(n).dtype for res in runs for n in column_units(res)} == {"float", "int", "str", "bool"}
+    with pytest.raises(KeyError):
+        declared("no_such_column")
+    with pytest.raises(KeyError):
+        read_timeseries(tmp_path / "run0.csv", ["gap_no-such-pair"])
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,iterations\n0.0,x\n")
+    with pytest.raises(ValueError):
+        read_timeseries(bad, ["t", "iterations"])
+
+
+def _written(res):
+    """The CSV's header and its cells per column, as the writer wrote them."""
+    rows = list(csv.reader(io.StringIO(timeseries_csv(res))))
+    return rows[0], [list(c) for c in zip(*rows[1:], strict=True)]

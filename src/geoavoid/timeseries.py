@@ -4,8 +4,9 @@
 per pair, joint, moving obstacle, task or level, has ``{}`` for the item),
 its unit, its type and where its values come from in a
 :class:`~geoavoid.results.SimulationResult`. The CSV writer walks it, and
-:func:`column_units` gives a run's columns with their units; a cell that does
-not apply (NaN: a task without linear rows) is empty.
+:func:`column_units` gives a run's columns with their units, and
+:func:`read_timeseries` reads columns back as their declared types; a cell
+that does not apply (NaN: a task without linear rows) is empty.
 """
 
 from __future__ import annotations
@@ -143,3 +144,52 @@ def column_units(res: Any) -> dict[str, str]:
             for c in entry.columns:
                 out[c.name.format(item)] = c.unit
     return out
+
+
+def declared(name: str) -> Column:
+    """The declaration of CSV column ``name`` (``gap_upper_arm-sphere`` is the family column ``gap_{}``).
+
+    Raises:
+        KeyError: If no column of :data:`COLUMNS` has that name.
+    """
+    for entry in COLUMNS:
+        for c in (entry,) if isinstance(entry, Column) else entry.columns:
+            head, _, tail = c.name.partition("{}")
+            if name == c.name or ("{}" in c.name and name.startswith(head) and name.endswith(tail)
+                                  and len(name) > len(head) + len(tail)):  # fmt: skip
+                return c
+    raise KeyError(name)
+
+
+def _parse(cells: list[str], dtype: str) -> np.ndarray:
+    """Cells as an array of ``dtype`` (float: an empty cell is NaN, a cell that does not apply)."""
+    if dtype == "float":
+        return np.array([float(v) if v != "" else np.nan for v in cells], dtype=float)
+    if dtype == "int":
+        return np.array([int(v) for v in cells], dtype=np.int64)
+    if dtype == "bool":
+        if any(v not in ("true", "false") for v in cells):
+            raise ValueError("expected true or false")
+        return np.array([v == "true" for v in cells], dtype=bool)
+    return np.array(cells, dtype=object)
+
+
+def read_timeseries(path: Any, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """Columns ``names`` of a ``timeseries_<controller>.csv``, each an array of its declared type (:data:`COLUMNS`).
+
+    The reader of what :func:`timeseries_csv` writes (``geoavoid view`` and
+    ``geoavoid verify`` read the runs through it).
+
+    Raises:
+        OSError: If the file cannot be read.
+        KeyError: If a column is not declared, or not in the file.
+        ValueError: If a cell is not of its column's type.
+    """
+    types = {name: declared(name).dtype for name in names}
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    header = set(rows[0]) if rows else set()
+    missing = [n for n in names if rows and n not in header]
+    if missing:
+        raise KeyError(f"no column {missing[0]!r}")
+    return {n: _parse([r[n] for r in rows], types[n]) for n in names}

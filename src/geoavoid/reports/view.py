@@ -62,7 +62,6 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     Raises:
         ConfigError: If the folder, its summary or its config cannot be read.
     """
-    import csv
     import hashlib
     import json
     from types import SimpleNamespace
@@ -70,6 +69,7 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     from ..config import build_scenario, load_config
     from ..exceptions import ConfigError
     from ..folders import read_manifest
+    from ..timeseries import read_timeseries
 
     folder = Path(out_dir)
     summary_path = folder / "summary.json"
@@ -92,10 +92,13 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     scenario = build_scenario(load_config(config), config)
     results = []
     read_manifest(folder, [f"timeseries_{controller}.csv" for controller in summary.get("controllers", {})])
+    names = ["t", *(f"q{i + 1}" for i in range(scenario.robot.nq))]
     for controller in summary.get("controllers", {}):
-        with open(folder / f"timeseries_{controller}.csv", newline="") as f:
-            rows = list(csv.DictReader(f))
-        t = np.array([float(r["t"]) for r in rows])
-        q = np.array([[float(r[f"q{i + 1}"]) for i in range(scenario.robot.nq)] for r in rows])
-        results.append(SimpleNamespace(controller=controller, t=t, q=q))
+        path = folder / f"timeseries_{controller}.csv"
+        try:
+            series = read_timeseries(path, names)
+        except (OSError, KeyError, ValueError) as err:
+            raise ConfigError(str(path), "t, q*", f"cannot read the saved trajectory ({err})") from None
+        q = np.column_stack([series[n] for n in names[1:]]) if len(series["t"]) else np.zeros((0, scenario.robot.nq))
+        results.append(SimpleNamespace(controller=controller, t=series["t"], q=q))
     return scenario, results, warnings

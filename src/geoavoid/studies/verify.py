@@ -26,7 +26,6 @@ It writes ``verify.json`` beside the run's files.
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 from typing import Any
@@ -243,6 +242,7 @@ def verify_run(out_dir: str | Path) -> dict[str, Any]:
     """
     from ..exceptions import ConfigError
     from ..reports.view import load_run
+    from ..timeseries import read_timeseries
 
     folder = Path(out_dir)
     scenario, runs, warnings = load_run(folder)
@@ -251,13 +251,12 @@ def verify_run(out_dir: str | Path) -> dict[str, Any]:
                               "controllers": {}}  # fmt: skip
     for run in runs:
         path = folder / f"timeseries_{run.controller}.csv"
+        names = [f"gap_{name}" for name in scenario.pairs.names]
         try:
-            with open(path, newline="") as f:
-                rows = list(csv.DictReader(f))
-            recorded = np.array([[float(r[f"gap_{name}"]) for name in scenario.pairs.names] for r in rows])
+            series = read_timeseries(path, names)
         except (OSError, KeyError, ValueError) as err:
             raise ConfigError(str(path), "gap_*", f"cannot read the recorded gaps ({err})") from err
-        recorded = recorded.reshape(len(rows), -1)
+        recorded = np.column_stack([series[n] for n in names]) if names else np.zeros((len(run.t), 0))
         report["controllers"][run.controller] = verify_trajectory(scenario, run.t, run.q, recorded)
     write_json(folder / "verify.json", report)
     from ..folders import add_to_manifest
