@@ -22,7 +22,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from ._compiled import njit
+from ._compiled import njit, njit_inline
 from .collision import PairDistances
 from .exceptions import ModelError
 
@@ -149,6 +149,21 @@ class QuadraticPotential:
         return PotentialValue(H, gradient, per_pair, d <= self.threshold)
 
 
+@njit_inline
+def _term(p, d, grad_d, wk, lam, per_pair, g):  # noqa: ANN001, ANN202 - compiled
+    r"""Pair p's term :math:`w_p k_p (d_p - \lambda)^2` into ``per_pair[p]``, its gradient into g; returns it.
+
+    A pair beyond lambda (or with a NaN distance) adds nothing and is not written.
+    """
+    ex = d[p] - lam
+    if not ex <= 0.0:
+        return 0.0
+    per_pair[p] = wk[p] * ex * ex
+    for v in range(g.shape[0]):
+        g[v] += 2.0 * wk[p] * ex * grad_d[p, v]
+    return per_pair[p]
+
+
 @njit
 def potential_sum(d, grad_d, wk, lam, per_pair):  # noqa: ANN001, ANN201 - compiled
     r"""Eq. 16 summed over pairs, :math:`H = \sum_{d_i \le \lambda} w_i k_p (d_i - \lambda)^2`, and its gradient.
@@ -159,15 +174,9 @@ def potential_sum(d, grad_d, wk, lam, per_pair):  # noqa: ANN001, ANN201 - compi
     """
     H = 0.0
     g = np.zeros(grad_d.shape[1])
+    per_pair[:] = 0.0
     for p in range(d.shape[0]):
-        ex = d[p] - lam
-        if ex <= 0.0:
-            per_pair[p] = wk[p] * ex * ex
-            H += per_pair[p]
-            for v in range(g.shape[0]):
-                g[v] += 2.0 * wk[p] * ex * grad_d[p, v]
-        else:
-            per_pair[p] = 0.0
+        H += _term(p, d, grad_d, wk, lam, per_pair, g)
     return H, g
 
 
@@ -182,10 +191,5 @@ def potential_sum_of(d, grad_d, wk, lam, per_pair, pairs):  # noqa: ANN001, ANN2
     g = np.zeros(grad_d.shape[1])
     per_pair[:] = 0.0
     for p in pairs:
-        ex = d[p] - lam
-        if ex <= 0.0:
-            per_pair[p] = wk[p] * ex * ex
-            H += per_pair[p]
-            for v in range(g.shape[0]):
-                g[v] += 2.0 * wk[p] * ex * grad_d[p, v]
+        H += _term(p, d, grad_d, wk, lam, per_pair, g)
     return H, g
