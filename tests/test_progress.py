@@ -16,7 +16,8 @@ class _Terminal(io.StringIO):
         return True
 
 
-def test_a_terminal_gets_a_tqdm_bar_with_what_runs_now():
+def test_a_terminal_gets_a_tqdm_bar_with_what_runs_now(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "120")  # a terminal wide enough for the description (not the one running pytest)
     stream = _Terminal()
     progress = Progress("compare", unit="runs", stream=stream)
     for done in range(1, 5):
