@@ -46,8 +46,9 @@ def simulate(
             the same compiled distance, potential and row routines.
 
     The wall time covers the loop alone: a first, untimed step compiles or
-    loads the kernels (``compile_time``), and the ``progress`` callbacks are
-    not counted.
+    loads the kernels (``compile_time``), the log's memory is touched when it
+    is allocated (:class:`~geoavoid.step_log.StepLog`), and the ``progress``
+    callbacks are not counted.
 
     Returns:
         The :class:`~geoavoid.results.SimulationResult` of the run. When the
