@@ -97,7 +97,7 @@ def test_persistent_osqp_agrees_with_osqp_through_qpsolvers(request, fixture):
     a = simulate(scenario, fast)
     b = simulate(scenario, plain)
     assert set(a.status) == {"ok"} and list(a.status) == list(b.status)
-    assert fast._persistent.setups >= 2 and fast._persistent.setups < a.steps // 10  # mostly update()
+    assert fast.solver_setups >= 2 and fast.solver_setups < a.steps // 10 and plain.solver_setups is None  # update()
     assert np.abs(a.q - b.q).max() < 1e-8
 
 

@@ -99,6 +99,15 @@ class QPController(Controller):
         self._previous = None
         self._persistent = self._new_persistent()
 
+    @property
+    def solver_setups(self) -> int | None:
+        """How many times the persistent solver (OSQP) was set up since the last reset; None without one.
+
+        Set up once per problem shape, updated in place otherwise: a count
+        near the number of steps says the QP's shape changes every step.
+        """
+        return None if self._persistent is None else int(self._persistent.setups)
+
     def _new_persistent(self):  # noqa: ANN202 - the back end's own type
         """The back end's solver kept across steps (OSQP), on the fast path; else None."""
         make = backend(self.settings.solver).persistent
