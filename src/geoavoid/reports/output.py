@@ -20,6 +20,7 @@ from ..files import write_json, write_text
 from ..folders import begin_folder, finish_folder
 from ..results import SimulationResult
 from ..scenario import Scenario
+from . import forked
 from .figures import plot_distance_matrix, plot_distances, plot_fig5, plot_scene, plot_tasks
 
 _PACKAGES = (
@@ -111,12 +112,15 @@ class OutputFile:
     """One entry of the manifest: a file name (``*``: one per controller), its writer and when it is written.
 
     ``write(run, folder)`` writes the file(s) and returns their paths;
-    ``when(run)`` says whether this run writes it.
+    ``when(run)`` says whether this run writes it; ``aside``: it may be
+    written in a second process (:mod:`.forked`) while the others are
+    (it reads the run and writes its own file, nothing else).
     """
 
     name: str
     write: Callable[[Run, Path], list[Path]]
     when: Callable[[Run], bool] = lambda run: True
+    aside: bool = False
 
 
 def _config_copy(run: Run, out: Path) -> list[Path]:
@@ -164,11 +168,11 @@ OUTPUTS: tuple[OutputFile, ...] = (
     OutputFile(CONFIG_RESOLVED, _config_resolved, lambda run: run.config is not None),
     OutputFile("timeseries_*.csv", _series),
     OutputFile("summary.json", _summary),
-    OutputFile("distances.png", _figure(plot_distances, "distances.png")),
-    OutputFile("gap_matrix.png", _figure(plot_distance_matrix, "gap_matrix.png")),
-    OutputFile("tasks.png", _figure(plot_tasks, "tasks.png"), lambda run: run.scenario.stack is not None),
-    OutputFile("fig5.png", _figure(plot_fig5, "fig5.png"), lambda run: run.paper_figure),
-    OutputFile("scene.png", _figure(plot_scene, "scene.png")),
+    OutputFile("distances.png", _figure(plot_distances, "distances.png"), aside=True),
+    OutputFile("gap_matrix.png", _figure(plot_distance_matrix, "gap_matrix.png"), aside=True),
+    OutputFile("tasks.png", _figure(plot_tasks, "tasks.png"), lambda run: run.scenario.stack is not None, True),
+    OutputFile("fig5.png", _figure(plot_fig5, "fig5.png"), lambda run: run.paper_figure, True),
+    OutputFile("scene.png", _figure(plot_scene, "scene.png"), aside=True),
     OutputFile("scene.html", _page, lambda run: run.html),
 )
 #: The names geoavoid writes into a run folder (the manifest's, and ``geoavoid verify``'s ``verify.json``);
@@ -197,12 +201,17 @@ def write_run(
     first, so that a folder is complete exactly when it has a manifest (readers
     check it: :func:`~geoavoid.folders.read_manifest`); the files of an older
     run that this one does not write (the series of a controller no longer in
-    the config, an old ``verify.json``) are removed.
+    the config, an old ``verify.json``) are removed. The figures are drawn in
+    a second process while the rest is written, where the platform forks
+    (:mod:`.forked`); the files are the same either way.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     begin_folder(out)
     run = Run(scenario, results, config, paper_figure, html, html_frames, html_controllers)
-    written = [path for entry in OUTPUTS if entry.when(run) for path in entry.write(run, out)]
+    entries = [entry for entry in OUTPUTS if entry.when(run)]
+    figures = forked.start([entry.write for entry in entries if entry.aside], run, out)
+    written = [path for entry in entries if not entry.aside for path in entry.write(run, out)]
+    written += figures.paths()
     finish_folder(out, written, RUN_FILES)
     return out
