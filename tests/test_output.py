@@ -53,48 +53,51 @@ def test_every_manifest_entry_whose_condition_holds_is_written_and_reads_back(pa
     assert {o.name for o in OUTPUTS} <= set(RUN_FILES)  # a new run clears what an older one wrote of each
 
 
-def _paper_results():
-    from geoavoid import build_controllers, simulate
+#: Run in a fresh interpreter (a pytest process has other tests' threads, and a process with threads is not forked):
+#: the paper run's folder written with the figures forked and in one process, then a figure that fails when forked.
+_FORK_PROBE = """
+import sys, pathlib
+from geoavoid import build_controllers, load_config, load_scenario, simulate
+from geoavoid.reports import forked, output
+path, out = sys.argv[1], pathlib.Path(sys.argv[2])
+if not forked.can_fork():
+    print("skip")
+    raise SystemExit
+cfg, scenario = load_config(path), load_scenario(path)
+results = [simulate(scenario, c) for c in build_controllers(cfg, path, scenario.robot.nv)]
+output.write_run(out / "forked", scenario, results, path, paper_figure=True)
+real = forked.can_fork
+forked.can_fork = lambda: False
+output.write_run(out / "here", scenario, results, path, paper_figure=True)
+forked.can_fork = real
+def broken(run, folder):
+    raise ValueError("no room for the legend")
+output.OUTPUTS = tuple(e if e.name != "scene.png" else output.OutputFile(e.name, broken, aside=True)
+                       for e in output.OUTPUTS)
+try:
+    output.write_run(out / "failed", scenario, results, path)
+except RuntimeError as err:
+    print("error:", repr(str(err)))
+"""
 
-    path = CONFIGS / "paper_simulation.yaml"
-    cfg = load_config(path)
-    scenario = build_scenario(cfg, path)
-    return path, scenario, [simulate(scenario, c) for c in build_controllers(cfg, path, scenario.robot.nv)]
 
+@pytest.mark.slow
+def test_figures_drawn_in_a_second_process_are_the_files_drawn_in_one_and_fail_with_their_error(tmp_path):
+    """write_run forks a child for the figures where it can: the same files, byte for byte, as drawn in the parent;
+    a figure that fails there fails the run with its type, message and traceback, and leaves no manifest."""
+    import subprocess
+    import sys
 
-def test_figures_drawn_in_a_second_process_are_the_files_drawn_in_this_one(tmp_path, monkeypatch):
-    """write_run forks a child for the figures where it can: the same files, byte for byte, as drawn in the parent."""
-    from geoavoid.reports import forked
-    from geoavoid.reports.output import write_run
-
-    if not forked.can_fork():
+    out = subprocess.run([sys.executable, "-c", _FORK_PROBE, str(CONFIGS / "paper_simulation.yaml"), str(tmp_path)],
+                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    if out.strip() == "skip":
         pytest.skip("this platform does not fork the figures")
-    path, scenario, results = _paper_results()
-    write_run(tmp_path / "forked", scenario, results, path, paper_figure=True)
-    monkeypatch.setattr(forked, "can_fork", lambda: False)
-    write_run(tmp_path / "here", scenario, results, path, paper_figure=True)
     a, b = (sorted(read_manifest(tmp_path / d)) for d in ("forked", "here"))
     assert a == b and {"distances.png", "gap_matrix.png", "fig5.png", "scene.png"} <= set(a)
     for name in a:
         if name.endswith(".png"):
             assert (tmp_path / "forked" / name).read_bytes() == (tmp_path / "here" / name).read_bytes(), name
-
-
-def test_a_figure_that_fails_in_the_second_process_fails_the_run_with_its_error(tmp_path, monkeypatch):
-    """The child's error comes back with its type, message and traceback, and the folder gets no manifest."""
-    from geoavoid.reports import forked, output
-
-    if not forked.can_fork():
-        pytest.skip("this platform does not fork the figures")
-    path, scenario, results = _paper_results()
-
-    def broken(*args):
-        raise ValueError("no room for the legend")
-
-    entries = tuple(e if e.name != "scene.png" else output.OutputFile(e.name, lambda run, out: broken(), aside=True)
-                    for e in output.OUTPUTS)  # fmt: skip
-    monkeypatch.setattr(output, "OUTPUTS", entries)
-    with pytest.raises(RuntimeError, match="ValueError: no room for the legend") as err:
-        output.write_run(tmp_path / "out", scenario, results, path)
-    assert "Traceback" in str(err.value) and "broken" in str(err.value)
-    assert (tmp_path / "out" / "summary.json").is_file() and not (tmp_path / "out" / "manifest.json").exists()
+    error = out.split("error: ", 1)[1]
+    assert "ValueError: no room for the legend" in error and "Traceback" in error and "broken" in error, out
+    failed = tmp_path / "failed"
+    assert (failed / "summary.json").is_file() and not (failed / "manifest.json").exists()

@@ -69,3 +69,15 @@ def test_the_compile_note_comes_before_the_first_compile(tmp_path, capsys, monke
     assert main(["run", str(CONFIGS / "paper_simulation.yaml"), "--out", str(tmp_path), "--quiet", "--no-html"]) == 0
     assert len(seen) == 1 and seen[0].startswith("compiling kernels (first run"), seen
     assert "compiling kernels" not in capsys.readouterr().err  # said once
+
+
+def test_a_bar_leaves_no_thread_behind():
+    """tqdm's monitor thread is off: a run on a terminal still forks its figures (a process with threads does not)."""
+    import threading
+
+    before = threading.active_count()
+    progress = Progress("gp", stream=_Terminal())
+    for done in range(1, 4):
+        progress(done, 3)
+    assert "tqdm_monitor" not in [t.name for t in threading.enumerate()]
+    assert threading.active_count() == before

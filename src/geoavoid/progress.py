@@ -15,6 +15,16 @@ from typing import Any, TextIO
 from tqdm import tqdm
 
 
+class _Bar(tqdm):
+    """tqdm without its monitor thread.
+
+    The thread outlives the bar, and a process with other threads does not
+    fork the figures (:mod:`~geoavoid.reports.forked`).
+    """
+
+    monitor_interval = 0
+
+
 class Progress:
     """A progress reporter, called as ``progress(done, total)``.
 
@@ -45,7 +55,7 @@ class Progress:
         if self.tty:
             if self._bar is None:
                 width = shutil.get_terminal_size((100, 20)).columns  # 100 where the terminal says 0
-                self._bar = tqdm(total=total, desc=f"{self.label:<24}", unit=self.unit[:-1] or self.unit,
+                self._bar = _Bar(total=total, desc=f"{self.label:<24}", unit=self.unit[:-1] or self.unit,
                                  file=self.stream, leave=True, ncols=width, mininterval=0.2)  # fmt: skip
             self._bar.n = done
             self._bar.refresh() if done == total else self._bar.update(0)
