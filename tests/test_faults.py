@@ -114,7 +114,7 @@ def tmpfs(tmp_path):
     if made.returncode:
         pytest.skip(f"cannot mount a tmpfs here ({made.stderr.decode().strip()})")
     yield mount
-    subprocess.run(["umount", str(mount)], check=False)
+    subprocess.run(["umount", str(mount)], check=True)  # busy: a process of the run still holds a file there
 
 
 def test_a_read_only_out_is_refused_before_the_simulation(tmpfs, capsys):

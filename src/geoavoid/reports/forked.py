@@ -60,6 +60,19 @@ class Pending:
             raise RuntimeError(f"{report['error']}\n{report.get('traceback', '')}".rstrip())
         return [Path(p) for p in report["paths"]]
 
+    def abandon(self) -> None:
+        """Wait for the child without reading its report: the parent failed, and its error is the one to raise.
+
+        (Left running, the child would hold the folder's files open, and an
+        exited child not waited for stays a zombie.)
+        """
+        if self._pid is None:
+            return
+        assert self._pipe is not None
+        os.close(self._pipe)
+        os.waitpid(self._pid, 0)
+        self._pid = None
+
 
 def start(writers: Sequence[Writer], run: Any, out: Path) -> Pending:
     """Start ``writers`` (each ``write(run, out) -> [paths]``) in a forked child where :func:`can_fork`, else later."""

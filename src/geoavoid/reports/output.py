@@ -211,7 +211,11 @@ def write_run(
     run = Run(scenario, results, config, paper_figure, html, html_frames, html_controllers)
     entries = [entry for entry in OUTPUTS if entry.when(run)]
     figures = forked.start([entry.write for entry in entries if entry.aside], run, out)
-    written = [path for entry in entries if not entry.aside for path in entry.write(run, out)]
+    try:
+        written = [path for entry in entries if not entry.aside for path in entry.write(run, out)]
+    except BaseException:
+        figures.abandon()  # the figures' process is waited for; this error is the run's
+        raise
     written += figures.paths()
     finish_folder(out, written, RUN_FILES)
     return out
