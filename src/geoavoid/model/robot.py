@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -23,7 +24,7 @@ from .dh import Convention, DHRow, ThetaReading, dh_model
 from .limits import JointBox, JointLimits
 from .links import LinkSpec
 from .placements import KinematicState, gather_translations, placements_view, point_jacobians
-from .urdf import RootJoint, read_urdf
+from .urdf import read_urdf
 
 _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
@@ -373,22 +374,16 @@ class Robot:
 
     @classmethod
     def from_urdf(
-        cls,
-        path: str | Path,
-        links: Sequence[LinkSpec],
-        end_effector: str | None,
-        locked_joints: Sequence[str] = (),
-        locked_values: Sequence[float] | None = None,
-        root_joint: RootJoint = "fixed",
-        collision_capsules: bool = False,
-        package_dirs: Sequence[str | Path] | None = None,
-        fit: int = 0,
+        cls, path: str | Path, links: Sequence[LinkSpec], end_effector: str | None, *options: Any, **named: Any
     ) -> Robot:
-        """Robot from a URDF file (the arguments of :func:`~.urdf.read_urdf`), ``links`` after its collision capsules.
+        """Robot from a URDF file, ``links`` after its collision capsules.
 
-        ``end_effector``: the frame of the end effector (None: tasks name theirs).
+        ``end_effector``: the frame of the end effector (None: tasks name
+        theirs); ``options`` and ``named``: the arguments of
+        :func:`~.urdf.read_urdf` after ``path`` (locked joints and their
+        values, root joint, collision capsules, package dirs, fit).
         """
-        read = read_urdf(path, locked_joints, locked_values, root_joint, collision_capsules, package_dirs, fit)
+        read = read_urdf(path, *options, **named)
         robot = cls(read.model, [*read.capsules, *links], end_effector, skipped_geometries=read.skipped)
         robot.collision_kinds = read.kinds
         robot.urdf_path = Path(path).resolve()
