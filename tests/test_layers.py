@@ -176,3 +176,21 @@ def test_the_layout_page_names_every_module():
     unnamed = sorted(str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
                      if p.name != "__init__.py" and not re.search(rf"\b{re.escape(p.stem)}(\.py)?\b", text))  # fmt: skip
     assert unnamed == [], unnamed
+
+
+def test_every_public_name_of_the_package_resolves_from_the_module_that_defines_it():
+    """``from geoavoid import X`` for each name of ``__all__`` in a fresh interpreter: the lazy table points at a
+    module that exists and holds the name (a module that moved into a folder is followed)."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import geoavoid\n"
+        "for name in geoavoid.__all__:\n"
+        "    value = getattr(geoavoid, name)\n"
+        "    assert value is not None, name\n"
+        "print(len(geoavoid.__all__))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert int(out.stdout) == len(geoavoid.__all__) > 30
