@@ -18,11 +18,11 @@ from geoavoid import (
     QPSettings,
     load_scenario,
 )
+from geoavoid.collision.self_pairs import self_collision_pairs
 from geoavoid.exceptions import ModelError
 from geoavoid.geometry import Box, Plane, Sphere
 from geoavoid.model import LinkSpec, Robot
 from geoavoid.scenario import Scenario
-from geoavoid.self_collision import self_collision_pairs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 

@@ -15,7 +15,7 @@ from geoavoid import (
     QPSettings,
     evaluate,
 )
-from geoavoid.fused import FusedStep
+from geoavoid.engine.fused import FusedStep
 from geoavoid.scenario import Scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

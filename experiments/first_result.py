@@ -45,9 +45,9 @@ def import_time(module: str, repeats: int) -> float:
 def run_configs() -> dict[str, dict]:
     """Simulations and outputs of every shipped run config, as ``geoavoid run`` writes them."""
     from geoavoid.config import build_controllers, build_scenario, load_config
+    from geoavoid.engine.simulation import simulate
     from geoavoid.exceptions import GeoavoidError
     from geoavoid.reports.output import write_run
-    from geoavoid.simulation import simulate
 
     out: dict[str, dict] = {}
     for path in sorted((ROOT / "configs").glob("*.yaml")):

@@ -7,7 +7,7 @@ Used by ``experiments/benchmark.py`` (``--only wholebody`` runs this part alone)
   pairs): min-norm and gradient projection with the recursive null-space
   scheme, the QP cascade on daqp with every distance row (damper form, every
   pair inside 0.08 m), each closed-loop step as ``simulate`` takes it (the
-  fused stack step of :mod:`geoavoid.fused_stack` in every mode; the cascade's
+  fused stack step of :mod:`geoavoid.engine.fused_stack` in every mode; the cascade's
   QPs go to daqp's C entry point from compiled code), and on the plain path
   (``evaluate`` + the controller, the cascade's QPs through ``daqp.solve``);
   for the cascade the solve time of each of its QPs on both paths and the
@@ -44,14 +44,14 @@ import pinocchio as pin
 from pink_peer import pink_steps_factory  # noqa: E402
 
 from geoavoid import GradientProjection, QPController, QPSettings, evaluate, simulate
+from geoavoid.collision.self_pairs import self_collision_pairs
 from geoavoid.config import build_controllers, build_scenario, load_config, read_yaml
 from geoavoid.controllers.rows import DistanceRows
-from geoavoid.fused import FusedStep
-from geoavoid.fused_stack import FusedStackStep
+from geoavoid.engine.fused import FusedStep
+from geoavoid.engine.fused_stack import FusedStackStep
 from geoavoid.model import LinkSpec, Robot
 from geoavoid.scenario import Scenario
-from geoavoid.self_collision import self_collision_pairs
-from geoavoid.task import EndEffectorVelocityTask
+from geoavoid.tasks.end_effector import EndEffectorVelocityTask
 
 
 def _stats(samples) -> dict:

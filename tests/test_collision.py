@@ -10,10 +10,10 @@ import pytest
 from conftest import CONFIGS
 
 from geoavoid import DistanceRows, GradientProjection, QPController, QPSettings, evaluate, simulate
+from geoavoid.collision.self_pairs import self_collision_pairs
 from geoavoid.config import build_controllers, build_scenario, load_config
 from geoavoid.exceptions import ModelError
 from geoavoid.geometry import ConstantVelocity, Oscillation, Sphere, Waypoints
-from geoavoid.self_collision import self_collision_pairs
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def test_self_collision_pairs_auto_and_explicit(all_shapes):
 
 
 def _hand_backs(monkeypatch):
-    from geoavoid import fused
+    from geoavoid.engine import fused
 
     count = {"n": 0}
     original = fused.FusedStep.step
@@ -228,7 +228,7 @@ def test_the_gradient_cutoff_never_drops_a_pair_inside_it(paper_scenario):
 
     Every distance is the same; every pair with gap <= cutoff has the same gradients, witness and feed-forward.
     """
-    from geoavoid.collision import evaluate_pairs
+    from geoavoid.collision.pairs import evaluate_pairs
     from geoavoid.geometry import Box
 
     rng = np.random.default_rng(51)

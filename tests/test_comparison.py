@@ -12,8 +12,8 @@ from conftest import CONFIGS, assert_drawn
 import geoavoid.studies.comparison as comparison_module
 from geoavoid.cli import main
 from geoavoid.config import build_controller
+from geoavoid.engine.simulation import simulate
 from geoavoid.reports.comparison_report import shifted_geometric_mean, solver_ranking
-from geoavoid.simulation import simulate
 from geoavoid.studies.comparison import COLUMNS, execute, prepare
 
 
@@ -174,7 +174,7 @@ def test_bad_comparison_config(tmp_path, capsys):
 
 def test_compare_times_every_solver_on_the_same_path(small_config, tmp_path, monkeypatch):
     """The comparison never takes the fused path (its direct C call would favour daqp by its binding)."""
-    import geoavoid.engine as engine_module
+    import geoavoid.engine.step as engine_module
 
     fused = []
     real = engine_module.FusedStep

@@ -16,9 +16,9 @@ def test_caches_are_dropped_when_a_compiled_source_changes(tmp_path):
     for name in compiled_sources():
         (root / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(Path(geoavoid.__file__).parent / name, root / name)
-    kernel = root / "__pycache__" / "fused._qp_kernel-1.py311.nbi"
+    kernel = root / "engine" / "__pycache__" / "fused._qp_kernel-1.py311.nbi"
     routine = root / "geometry" / "__pycache__" / "cylinder._brent_scalar-1.py311.1.nbc"
-    other = root / "__pycache__" / "fused.cpython-311.pyc"
+    other = root / "engine" / "__pycache__" / "fused.cpython-311.pyc"
 
     def write_caches():
         for path in (kernel, routine, other):

@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from geoavoid.config import build_controllers, build_scenario, load_config
+from geoavoid.engine.simulation import simulate
 from geoavoid.exceptions import ConfigError
-from geoavoid.simulation import simulate
 
 BASES = [yaml.safe_load((CONFIGS / f"{name}.yaml").read_text()) for name in ("paper_simulation", "cylinder_tilted")]
 BASES.append(copy.deepcopy(BASES[0]))

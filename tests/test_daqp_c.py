@@ -1,4 +1,4 @@
-"""daqp's C entry point on fixed buffers (geoavoid.daqp_c) against daqp.solve, its Python wrapper."""
+"""daqp's C entry point on fixed buffers (geoavoid.solvers.daqp_c) against daqp.solve, its Python wrapper."""
 
 from __future__ import annotations
 
@@ -6,12 +6,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from geoavoid import DistanceRows, QPController, QPSettings, daqp_c, simulate
-from geoavoid.fused import FusedStep
-from geoavoid.step_paths import capabilities
+from geoavoid import DistanceRows, QPController, QPSettings, simulate
+from geoavoid.engine.capabilities import capabilities
+from geoavoid.engine.fused import FusedStep
+from geoavoid.solvers import daqp_c
 
 daqp = pytest.importorskip("daqp")
-needs_c = pytest.mark.skipif(daqp_c.library() is None, reason="installed daqp is not in geoavoid.daqp_c.VERIFIED")
+needs_c = pytest.mark.skipif(daqp_c.library() is None, reason="installed daqp is not in geoavoid.solvers.daqp_c.VERIFIED")
 
 
 def test_installed_daqp_is_one_whose_layout_was_verified():
@@ -22,8 +23,8 @@ def test_installed_daqp_is_one_whose_layout_was_verified():
 
     version = metadata.version("daqp")
     assert daqp_c.library() is not None, (
-        f"daqp {version} is not in geoavoid.daqp_c.VERIFIED {daqp_c.VERIFIED}: compare DAQPProblem (types.h) "
-        "and DAQPResult (api.h) of its sources with geoavoid.daqp_c, then add the version"
+        f"daqp {version} is not in geoavoid.solvers.daqp_c.VERIFIED {daqp_c.VERIFIED}: compare DAQPProblem (types.h) "
+        "and DAQPResult (api.h) of its sources with geoavoid.solvers.daqp_c, then add the version"
     )
 
 
@@ -193,7 +194,7 @@ def test_eps_prox_is_the_setting_daqp_solve_sets(eps_prox):
 def test_library_refuses_defaults_that_do_not_read_back(monkeypatch):
     """A daqp whose settings struct moved (the defaults are elsewhere) is not called through its C entry point."""
     if daqp_c.library() is None:
-        pytest.skip("installed daqp is not in geoavoid.daqp_c.VERIFIED")
+        pytest.skip("installed daqp is not in geoavoid.solvers.daqp_c.VERIFIED")
     monkeypatch.setattr(daqp_c, "_DEFAULTS_AT", {6: 1e30, 7: -1e-6, 8: 42.0})
     daqp_c.library.cache_clear()
     try:

@@ -1,7 +1,7 @@
 """Every shipped run config: the compiled step and the Python path, one stage at a time, give the same run, bit for bit.
 
 The Python path here is the one a step the fused kernel hands back takes
-(:class:`geoavoid.engine.Step` with the kernel refused for every step): the
+(:class:`geoavoid.engine.step.Step` with the kernel refused for every step): the
 same compiled distance, potential and row routines called one at a time,
 then the controller's ``step``. Each config runs its first 0.15 s with every
 controller it names.
@@ -34,8 +34,8 @@ def test_the_list_holds_the_run_configs():
 
 @pytest.mark.parametrize("config", RUN_CONFIGS)
 def test_compiled_and_python_paths_give_the_same_run(config, monkeypatch):
-    from geoavoid.fused import FusedStep
-    from geoavoid.fused_stack import FusedStackStep
+    from geoavoid.engine.fused import FusedStep
+    from geoavoid.engine.fused_stack import FusedStackStep
 
     path = CONFIGS / f"{config}.yaml"
     cfg = load_config(path)

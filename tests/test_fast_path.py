@@ -21,7 +21,7 @@ def handed_back(monkeypatch):
     """The times of the steps the fused kernel hands back to the plain path (a silent fallback
     would otherwise let these tests compare the plain path with itself).
     """
-    from geoavoid.fused import FusedStep
+    from geoavoid.engine.fused import FusedStep
 
     times: list[float] = []
     original = FusedStep.step
@@ -102,7 +102,7 @@ def test_persistent_osqp_agrees_with_osqp_through_qpsolvers(request, fixture):
 
 
 def test_fused_kernel_is_used_where_it_applies(paper_scenario):
-    from geoavoid.step_paths import capabilities
+    from geoavoid.engine.capabilities import capabilities
 
     def eligible(scenario, controller):
         return capabilities(scenario, controller).compiled
@@ -222,7 +222,7 @@ def test_fused_step_refuses_what_it_cannot_run(paper_scenario):
 
 def test_fused_step_says_why_it_does_not_apply(paper_scenario):
     from geoavoid import FusedStep
-    from geoavoid.step_paths import capabilities
+    from geoavoid.engine.capabilities import capabilities
 
     def why_not(scenario, controller):
         return capabilities(scenario, controller).reason
@@ -275,7 +275,7 @@ def test_the_fused_qp_relaxes_compiled_as_the_python_path_does(paper_scenario, m
     daqp exit as the reason); where it does not, the Python path takes the rest of the policy. Bit for bit the run
     of the Python path (every step handed back), statuses, reasons, iterations and slack included."""
     from geoavoid.controllers.qp import DistanceRows, QPController, QPSettings
-    from geoavoid.fused import FusedStep
+    from geoavoid.engine.fused import FusedStep
 
     controller = QPController("qp", QPSettings(k=1.0, rows=DistanceRows("linearized", 0.06, 0.12),
                                                default_speed_limit=1.0))  # fmt: skip

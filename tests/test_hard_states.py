@@ -17,11 +17,11 @@ from geoavoid import GradientProjection, MinimumNorm, QPController, QPSettings, 
 from geoavoid.cli import main
 from geoavoid.controllers.linalg import Damping
 from geoavoid.controllers.qp import DistanceRows
+from geoavoid.engine.simulation import evaluate
 from geoavoid.exceptions import NoSolutionFound
 from geoavoid.geometry import Cylinder, Sphere
 from geoavoid.model import LinkSpec, Robot
 from geoavoid.scenario import Scenario
-from geoavoid.simulation import evaluate
 
 ADAPTIVE = Damping("adaptive", mu=0.05, epsilon=0.05)
 
@@ -289,7 +289,7 @@ def test_overflowing_gain_holds_still_and_says_so(base, fast, caplog):
     assert np.all(result.q == scenario.q0) and np.all(result.qdot == 0.0)
     assert "non-finite joint velocity; holding still" in caplog.text
     if fast:  # the fused step hands such a step back rather than return it
-        from geoavoid.fused import FusedStep
+        from geoavoid.engine.fused import FusedStep
 
         kin = scenario.robot.kinematics(scenario.q0)
         fused = FusedStep(scenario, GradientProjection("gp", 1.0), kin.ee_position, kin.ee_rotation)

@@ -83,7 +83,7 @@ ABOVE_THE_CORE = {"geoavoid.cli", "geoavoid.__main__"} | {
     _module(p) for folder in ("studies", "reports") for p in (PACKAGE / folder).rglob("*.py")
 }
 #: The step engine: what takes a step and runs the loop (the controllers never import it).
-ENGINE = {"geoavoid.engine", "geoavoid.fused", "geoavoid.fused_stack", "geoavoid.simulation", "geoavoid.step_paths"}
+ENGINE = {_module(p) for p in (PACKAGE / "engine").rglob("*.py")}
 #: What geometry may import of the package besides itself.
 BELOW_GEOMETRY = {"geoavoid._compiled", "geoavoid.exceptions", "geoavoid.schema", "geoavoid.files", "geoavoid._version"}
 
@@ -93,11 +93,10 @@ LAYERS = (
     ("base", ("_imports", "_version", "exceptions", "files", "_compiled", "schema", "progress", "folders")),
     ("geometry", ("geometry",)),
     ("model", ("model",)),
-    ("problem and results", ("collision", "self_collision", "potential", "task", "tasks", "scenario", "results",
-                             "timeseries")),
-    ("solvers", ("solvers", "daqp_c")),
+    ("problem and results", ("collision", "tasks", "scenario", "results", "timeseries")),
+    ("solvers", ("solvers",)),
     ("controllers", ("controllers",)),
-    ("engine", ("record", "engine", "simulation", "fused", "fused_stack", "step_paths", "step_log")),
+    ("engine", ("engine",)),
     ("config", ("config",)),
     ("studies and reports", ("studies", "reports")),
     ("command line", ("cli", "__main__")),
@@ -138,7 +137,7 @@ def test_the_layers_hold():
     into_engine = sorted((m, t) for m in controllers for t in graph[m] if t in ENGINE)
     assert controllers and into_engine == [], into_engine
     assert ENGINE <= set(graph) and {m for m in ABOVE_THE_CORE if m != "geoavoid.__main__"} <= set(graph)  # names
-    assert len(ABOVE_THE_CORE) > 10  # the two folders were found
+    assert len(ABOVE_THE_CORE) > 10 and len(ENGINE) > 5  # the folders were found
     reports = [m for m in graph if m.startswith("geoavoid.reports")]
     into_studies = sorted((m, t) for m in reports for t in graph[m] if t.startswith("geoavoid.studies"))
     assert reports and into_studies == [], into_studies  # the studies write reports; a report never runs a study

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import CONFIGS
 
-from geoavoid.collision import PairModel
+from geoavoid.collision.pairs import PairModel
 from geoavoid.exceptions import ModelError
 from geoavoid.geometry.distance import capsule_obstacle
 from geoavoid.geometry.mesh import Mesh, read_mesh_vertices

@@ -7,7 +7,7 @@ import pytest
 from conftest import CONFIGS
 
 from geoavoid.config import build_controllers, load_config
-from geoavoid.simulation import simulate
+from geoavoid.engine.simulation import simulate
 
 MM = 1e-3
 

@@ -6,10 +6,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from geoavoid.collision import PairModel
+from geoavoid.collision.pairs import PairModel
+from geoavoid.collision.potential import QuadraticPotential
 from geoavoid.controllers.linalg import Damping, damped_pseudoinverse
 from geoavoid.geometry import Cylinder, Sphere
-from geoavoid.potential import QuadraticPotential
 
 
 def _scene(robot):
@@ -84,7 +84,7 @@ def test_potential_gradient_matches_finite_differences(paper_robot, threshold_on
 
 
 def test_potential_matches_eq16_by_hand():
-    from geoavoid.collision import PairDistances
+    from geoavoid.collision.pairs import PairDistances
 
     d = np.array([0.1, 0.3, 0.25])
     grad = np.eye(3)
@@ -123,7 +123,7 @@ def test_damped_pseudoinverse():
 def test_the_sum_over_the_exact_pairs_is_the_full_sum_bit_for_bit():
     """potential_sum_of (the broad phase's pairs left exact) against potential_sum over every pair: the pairs it
     skips are beyond lambda, so H, its gradient and the per-pair terms are the same to the last bit."""
-    from geoavoid.potential import potential_sum, potential_sum_of
+    from geoavoid.collision.potential import potential_sum, potential_sum_of
 
     rng = np.random.default_rng(3)
     lam, n, nv = 0.25, 5000, 7

@@ -180,15 +180,14 @@ def test_compiled_cascade_equals_solve_cascade_on_daqp(policy):
     skipped, on relaxing (``relax``: hard rows made soft once) and on daqp's
     second attempt with the retry's eps_prox, and fail on the same stacks.
     """
-    from geoavoid import daqp_c
     from geoavoid._compiled import monotonic_clock
     from geoavoid.controllers.cascade import RETRIED, cascade_on_daqp
-    from geoavoid.solvers import LEVEL_EPS_PROX, solve_daqp_layout
+    from geoavoid.solvers import LEVEL_EPS_PROX, daqp_c, solve_daqp_layout
     from geoavoid.solvers.daqp import LEVEL_EPS_PROX_RETRY
     from geoavoid.tasks.stack import Level
 
     if daqp_c.library() is None:
-        pytest.skip("installed daqp is not in geoavoid.daqp_c.VERIFIED")
+        pytest.skip("installed daqp is not in geoavoid.solvers.daqp_c.VERIFIED")
     rng = np.random.default_rng(12)
     nv = 7
     rho = 1e3 if policy == "relax" else None

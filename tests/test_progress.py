@@ -81,3 +81,23 @@ def test_a_bar_leaves_no_thread_behind():
         progress(done, 3)
     assert "tqdm_monitor" not in [t.name for t in threading.enumerate()]
     assert threading.active_count() == before
+
+
+def test_the_cold_cache_probe_looks_where_numba_caches_the_pair_kernel(tmp_path):
+    """``cache_is_cold`` looks for the index file numba itself names for ``evaluate_pairs`` (a module moved into a
+    folder moved its cache: the probe then said cold on every run and printed the compile note each time)."""
+    numba = pytest.importorskip("numba")
+    from pathlib import Path
+
+    import geoavoid
+    from geoavoid._compiled import cache_is_cold
+    from geoavoid.collision.pairs import evaluate_pairs
+
+    assert isinstance(evaluate_pairs, numba.core.dispatcher.Dispatcher)
+    index = Path(evaluate_pairs._cache._cache_file._index_path)  # numba's own name for the kernel's cache index
+    package = Path(geoavoid.__file__).parent
+    assert cache_is_cold(tmp_path)  # nothing there
+    copy = tmp_path / index.relative_to(package)
+    copy.parent.mkdir(parents=True)
+    copy.write_bytes(b"")
+    assert not cache_is_cold(tmp_path)  # the same file under another root: the probe found it

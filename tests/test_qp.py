@@ -14,10 +14,10 @@ from geoavoid.cli import main
 from geoavoid.config import build_scenario, load_config
 from geoavoid.controllers.gradient_projection import GradientProjection
 from geoavoid.controllers.qp import DistanceRows, QPController, QPSettings, build_qp
+from geoavoid.engine.simulation import evaluate, simulate
 from geoavoid.exceptions import NoSolutionFound, SolverError
 from geoavoid.geometry import Cylinder, Sphere
 from geoavoid.scenario import Scenario
-from geoavoid.simulation import evaluate, simulate
 from geoavoid.solvers import check_solver, installed_solvers, solve
 
 EXACT = {"quadprog": {}, "daqp": {}}

@@ -203,8 +203,8 @@ def test_panda_config_runs_every_controller(tmp_path):
     from conftest import CONFIGS
 
     from geoavoid.config import build_controllers, build_scenario, load_config
+    from geoavoid.engine.simulation import simulate
     from geoavoid.model import example_robot_data_dir
-    from geoavoid.simulation import simulate
 
     try:
         example_robot_data_dir()

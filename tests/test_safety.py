@@ -96,7 +96,7 @@ def test_infeasible_single_task_fused_and_plain_paths_agree(infeasible, monkeypa
     routines, bit for bit, and the same statuses as the plain path (fast=False), whose kinematics come from
     Pinocchio frame by frame: its last-bit differences move the least-violation commands by up to about 1e-6 rad/s
     (daqp's tolerance on those degenerate QPs; measured 6e-7), and the trajectory with them."""
-    from geoavoid.fused import FusedStep
+    from geoavoid.engine.fused import FusedStep
 
     qp = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS))
     fused, plain = simulate(infeasible, qp, fast=True), simulate(infeasible, qp, fast=False)

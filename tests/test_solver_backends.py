@@ -10,9 +10,9 @@ import pytest
 
 from geoavoid import simulate
 from geoavoid.controllers.qp import DistanceRows, QPController, QPSettings
+from geoavoid.engine.capabilities import capabilities
 from geoavoid.solvers import REGISTRY, Backend, backend, check_settings, check_solver, installed_solvers, register
 from geoavoid.solvers.generic import solve_generic
-from geoavoid.step_paths import capabilities
 
 
 def test_each_back_end_declares_itself():

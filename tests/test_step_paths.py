@@ -12,9 +12,9 @@ from geoavoid import capabilities, simulate
 from geoavoid.config import build_controllers, load_config, load_scenario
 from geoavoid.controllers.gradient_projection import GradientProjection
 from geoavoid.controllers.qp import DistanceRows, QPController, QPSettings
+from geoavoid.engine.capabilities import HANDED_BACK
 from geoavoid.geometry import Sphere
 from geoavoid.scenario import Scenario
-from geoavoid.step_paths import HANDED_BACK
 
 
 def test_a_compiled_run_says_every_sample_ran_compiled(paper_scenario):

@@ -11,13 +11,13 @@ from conftest import CONFIGS, assert_drawn
 from ruamel.yaml import YAML
 
 from geoavoid import build_controllers, build_scenario, load_config, simulate
+from geoavoid.collision.self_pairs import srdf_disabled_pairs
 from geoavoid.config import load_warnings
 from geoavoid.controllers.gradient_projection import GradientProjection
 from geoavoid.controllers.minimum_norm import MinimumNorm
 from geoavoid.controllers.qp import QPController, QPSettings
 from geoavoid.exceptions import ConfigError
 from geoavoid.model import example_robot_data_dir
-from geoavoid.self_collision import srdf_disabled_pairs
 
 
 def _write(tmp_path, data, name="c.yaml"):
@@ -247,7 +247,7 @@ def test_point_jacobians_from_joint_jacobians_match_pinocchio(config):
 
 def test_fused_stack_step_and_compiled_context_equal_the_plain_path(tmp_path):
     """Every mode through the fused stack step (the cascade on daqp's C entry point) equals the plain path."""
-    from geoavoid.fused_stack import FusedStackStep
+    from geoavoid.engine.fused_stack import FusedStackStep
 
     path = _talos(tmp_path, _read(CONFIGS / "talos_bimanual.yaml")["tasks"])
     cfg = load_config(path)
@@ -273,7 +273,7 @@ def test_fused_cascade_takes_every_step_with_its_policy(config, monkeypatch):
     sample. The Panda has a sample whose level-2 QP daqp does not solve at
     first: both paths solve it again with LEVEL_EPS_PROX_RETRY and say so.
     """
-    from geoavoid.fused_stack import FusedStackStep
+    from geoavoid.engine.fused_stack import FusedStackStep
 
     path = CONFIGS / f"{config}.yaml"
     cfg = load_config(path)

@@ -17,7 +17,7 @@ from ._version import __version__
 #: nothing and a name loads only the modules it needs (the figures, Dask and pandas only where used).
 _LAZY = {
     "Box": ".geometry",
-    "Capabilities": ".step_paths",
+    "Capabilities": ".engine.capabilities",
     "Capsule": ".geometry",
     "ConfigError": ".exceptions",
     "ControlContext": ".controllers.base",
@@ -26,9 +26,9 @@ _LAZY = {
     "DHRow": ".model",
     "Damping": ".controllers.linalg",
     "DistanceRows": ".controllers.qp",
-    "EndEffectorVelocityTask": ".task",
-    "FusedStackStep": ".fused_stack",
-    "FusedStep": ".fused",
+    "EndEffectorVelocityTask": ".tasks.end_effector",
+    "FusedStackStep": ".engine.fused_stack",
+    "FusedStep": ".engine.fused",
     "GeoavoidError": ".exceptions",
     "GradientProjection": ".controllers.gradient_projection",
     "KinematicState": ".model",
@@ -42,45 +42,45 @@ _LAZY = {
     "Proximity": ".geometry",
     "QPController": ".controllers.qp",
     "QPSettings": ".controllers.qp",
-    "QuadraticPotential": ".potential",
+    "QuadraticPotential": ".collision.potential",
     "Robot": ".model",
     "Scenario": ".scenario",
     "SolverError": ".exceptions",
     "Sphere": ".geometry",
-    "Step": ".engine",
-    "StepRecord": ".record",
+    "Step": ".engine.step",
+    "StepRecord": ".engine.record",
     "StepResult": ".controllers.base",
     "build_controllers": ".config",
-    "capabilities": ".step_paths",
+    "capabilities": ".engine.capabilities",
     "build_qp": ".controllers.qp",
     "build_scenario": ".config",
-    "evaluate": ".simulation",
+    "evaluate": ".engine.step",
     "load_config": ".config",
     "load_scenario": ".config",
-    "simulate": ".simulation",
+    "simulate": ".engine.simulation",
     "write_run": ".reports.output",
 }
 
 if TYPE_CHECKING:  # the names as type checkers and editors see them
+    from .collision.potential import QuadraticPotential
     from .config import build_controllers, build_scenario, load_config, load_scenario
     from .controllers.base import ControlContext, Controller, StepResult
     from .controllers.gradient_projection import GradientProjection
     from .controllers.linalg import Damping
     from .controllers.minimum_norm import MinimumNorm
     from .controllers.qp import DistanceRows, QPController, QPSettings, build_qp
-    from .engine import Step
+    from .engine.capabilities import Capabilities, capabilities
+    from .engine.fused import FusedStep
+    from .engine.fused_stack import FusedStackStep
+    from .engine.record import StepRecord
+    from .engine.simulation import simulate
+    from .engine.step import Step, evaluate
     from .exceptions import ConfigError, GeoavoidError, ModelError, NoSolutionFound, SolverError
-    from .fused import FusedStep
-    from .fused_stack import FusedStackStep
     from .geometry import Box, Capsule, Cylinder, Mesh, Plane, Points, Proximity, Sphere
     from .model import DHRow, KinematicState, LinkSpec, Robot
-    from .potential import QuadraticPotential
-    from .record import StepRecord
     from .reports.output import write_run
     from .scenario import Scenario
-    from .simulation import evaluate, simulate
-    from .step_paths import Capabilities, capabilities
-    from .task import EndEffectorVelocityTask
+    from .tasks.end_effector import EndEffectorVelocityTask
 
 
 def __getattr__(name: str) -> Any:

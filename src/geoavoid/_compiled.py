@@ -57,8 +57,8 @@ def drop_stale_caches(root: Path = Path(__file__).parent) -> bool:
 
 
 def cache_is_cold(root: Path = Path(__file__).parent) -> bool:
-    """Whether the pair kernel has no cache file yet: the next run compiles the kernels (tens of seconds)."""
-    return HAVE_NUMBA and not any((root / "__pycache__").glob("collision.evaluate_pairs-*.nbi"))
+    """Whether ``collision/pairs.py``'s ``evaluate_pairs`` has no cache file yet: the next run compiles (tens of s)."""
+    return HAVE_NUMBA and not any((root / "collision" / "__pycache__").glob("pairs.evaluate_pairs-*.nbi"))
 
 
 try:

@@ -50,10 +50,10 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
 def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config: str, quiet: bool, html: bool,
               verify: bool, page: dict[str, Any] | None = None) -> int:  # fmt: skip
     """The simulations of ``geoavoid run`` and their files, in the locked ``out_dir``."""
+    from .engine.simulation import simulate
     from .progress import Progress
     from .reports.output import write_run
     from .reports.summary_table import summary_table
-    from .simulation import simulate
 
     results = []
     for controller in controllers:

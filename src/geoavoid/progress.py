@@ -3,7 +3,7 @@
 On a terminal a tqdm bar (samples of a simulation, runs of a comparison, with
 what is running now); otherwise no bar and one final line; with ``quiet``
 nothing. The simulation does not count the time spent here (see
-:func:`~geoavoid.simulation.simulate`).
+:func:`~geoavoid.engine.simulation.simulate`).
 """
 
 from __future__ import annotations

@@ -51,7 +51,7 @@ class SimulationResult:
         slack_norm: Norm of the task slack, shape (N,).
         reason: Why the sample's first QP solve failed ("" when it did not), shape (N,).
         python_reason: Why the sample's step ran on the Python path ("" when it
-            ran compiled), shape (N,) (:mod:`geoavoid.step_paths`).
+            ran compiled), shape (N,) (:mod:`geoavoid.engine.capabilities`).
         exact_pairs: How many pairs the sample computed exactly, shape (N,); the
             others were culled by the broad phase and record a lower bound of
             their gap, above ``broad_phase_margin`` [m] (inf: no broad phase).
@@ -379,7 +379,7 @@ def closest_obstacles(
     """The obstacles (indices) whose pairs come closest in any run, at most ``limit``, in their config order.
 
     ``obstacle_index`` is each pair's obstacle (-1 for a self pair), as
-    :attr:`geoavoid.collision.PairModel.obstacle_index`.
+    :attr:`geoavoid.collision.pairs.PairModel.obstacle_index`.
     """
     n = int(obstacle_index.max()) + 1 if len(obstacle_index) else 0
     if n <= limit:

@@ -7,13 +7,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .collision import PairModel
+from .collision.pairs import PairModel
+from .collision.potential import QuadraticPotential
 from .exceptions import ModelError
 from .geometry.shapes import Obstacle
 from .model import Robot
-from .potential import QuadraticPotential
-from .task import EndEffectorVelocityTask
 from .tasks import TaskStack
+from .tasks.end_effector import EndEffectorVelocityTask
 
 
 @dataclass(frozen=True)
@@ -33,13 +33,13 @@ class Scenario:
         stack: The task stack (``tasks:``), or None with ``task``.
         broad_phase_margin: Pairs whose bounds (a link's capsule against an
             obstacle's bounding ball) are farther apart than this [m] are
-            culled (:func:`~geoavoid.collision.evaluate_pairs`: a lower bound
+            culled (:func:`~geoavoid.collision.pairs.evaluate_pairs`: a lower bound
             of their gap is recorded); inf (the default) computes every pair
             exactly.
         pairs: The collision pairs (links x obstacles, then the self pairs), derived.
         pair_weights: Each pair's weight in eq. 16 (P,), derived: the
             potential's per-pair weights, or its link weights spread over the pairs
-            (:meth:`~geoavoid.potential.QuadraticPotential.pair_weights`).
+            (:meth:`~geoavoid.collision.potential.QuadraticPotential.pair_weights`).
 
     Raises:
         ModelError: If the potential's per-pair weights are not one per pair (or
@@ -89,7 +89,7 @@ class Scenario:
 
     @property
     def scaled_weights(self) -> np.ndarray:
-        """:math:`w_i k_p` [m^-2] per pair, as :func:`~geoavoid.potential.potential_sum` takes them."""
+        """:math:`w_i k_p` [m^-2] per pair, as :func:`~geoavoid.collision.potential.potential_sum` takes them."""
         return np.ascontiguousarray(self.pair_weights * self.potential.kp)
 
     @property

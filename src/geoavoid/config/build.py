@@ -12,18 +12,18 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..collision.potential import QuadraticPotential
 from ..controllers.base import Controller
 from ..controllers.qp import QPConfig
 from ..exceptions import ConfigError, GeoavoidError, ModelError, SolverError, UnknownFrame
 from ..geometry.motion import Static
 from ..geometry.shapes import Obstacle
 from ..model import Robot
-from ..potential import QuadraticPotential
 from ..scenario import Scenario
 from ..schema import LENGTH_SCALE
 from ..solvers import check_settings, check_solver
-from ..task import EndEffectorVelocityTask
 from ..tasks import Task, TaskStack
+from ..tasks.end_effector import EndEffectorVelocityTask
 from .loader import load_config
 from .models import ExperimentConfig
 from .paths import resolve_urdf

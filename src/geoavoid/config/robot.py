@@ -11,10 +11,10 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 
 from pydantic import BeforeValidator, Discriminator, Field, Tag, model_validator
 
+from ..collision.self_pairs import self_collision_pairs, srdf_disabled_pairs
 from ..exceptions import ConfigError, GeoavoidError, ModelError, UnknownFrame
 from ..model import DHRow, LinkSpec, Robot
 from ..schema import LENGTH_SCALE, Angle, Name, NonNegative, Positive, StrictModel, Vec3
-from ..self_collision import self_collision_pairs, srdf_disabled_pairs
 from .paths import resolve_urdf
 
 _Model = StrictModel

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ..collision.self_pairs import srdf_disabled_pairs, static_pairs
 from ..controllers.gradient_projection import GradientProjectionConfig
 from ..controllers.qp import QPConfig
 from ..model import Robot
 from ..scenario import Scenario
 from ..schema import LENGTH_SCALE
-from ..self_collision import srdf_disabled_pairs, static_pairs
 from .build import scene_obstacles
 from .models import ExperimentConfig
 from .paths import resolve_urdf
@@ -78,7 +78,7 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
     * a QP's ``task:`` key in a config with a task stack (it applies to the shorthand only);
     * every pair in contact (gap <= 0) or inside a QP's safe distance at q0, with its gap
       (at most ``PAIRS_LISTED`` lines each, then a count);
-    * the static pairs, whose gap no joint can change (:func:`~geoavoid.self_collision.static_pairs`);
+    * the static pairs, whose gap no joint can change (:func:`~geoavoid.collision.self_pairs.static_pairs`);
     * lengths that look like the wrong unit: link radii, safe and influence distances
       above 1 m in a metre file, or below 1 mm in a millimetre file;
     * a task target beyond the arm's reach (:func:`arm_reach`).

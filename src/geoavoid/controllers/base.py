@@ -11,9 +11,9 @@ from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 
-from ..collision import PairDistances
+from ..collision.pairs import PairDistances
+from ..collision.potential import PotentialValue
 from ..model import KinematicState
-from ..potential import PotentialValue
 from ..tasks import StackValue
 from .linalg import Damping
 
@@ -118,7 +118,7 @@ def scale_into_speed_limits(result: StepResult, qdot_max: np.ndarray) -> StepRes
 
 
 class FusedPlan(NamedTuple):
-    """What the fused step (:mod:`geoavoid.fused`) needs to run a controller.
+    """What the fused step (:mod:`geoavoid.engine.fused`) needs to run a controller.
 
     Attributes:
         kind: ``"solve"`` (the damped solve of min-norm and gradient projection)
@@ -152,7 +152,7 @@ class Controller(ABC):
     def fused_plan(self, stack: bool = False) -> FusedPlan | str:
         """How the fused step runs this controller, or the reason it cannot (a sentence).
 
-        ``stack``: the plan for a task stack (:mod:`geoavoid.fused_stack`).
+        ``stack``: the plan for a task stack (:mod:`geoavoid.engine.fused_stack`).
         """
         return f"controller {self.name!r} (mode {self.mode}) has no fused step"
 

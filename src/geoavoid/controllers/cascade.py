@@ -49,8 +49,8 @@ import numpy as np
 
 from .._compiled import clock_seconds, njit
 from .._imports import qpsolvers  # loaded on first use
-from ..daqp_c import solve_in_place
 from ..solvers import SolveOutcome
+from ..solvers.daqp_c import solve_in_place
 from .cascade_state import (
     AGAIN,
     DONE,
@@ -233,7 +233,7 @@ def solve_cascade(
 
 @njit
 def _write_stage(qp, Hs, fs, As, bus, bls, senses):  # noqa: ANN001, ANN202 - compiled
-    """Copy one stage into daqp's buffers (``qp`` is :attr:`geoavoid.daqp_c.DenseQP.handle`)."""
+    """Copy one stage into daqp's buffers (``qp`` is :attr:`geoavoid.solvers.daqp_c.DenseQP.handle`)."""
     H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf = qp[4], qp[5], qp[6], qp[7], qp[8], qp[9]
     n = len(fs)
     for i in range(n):
@@ -261,7 +261,7 @@ def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linea
     The same state and policy (:mod:`.cascade_state`) on the stack's buffers:
     rows ``level_rows[i]:level_rows[i+1]`` of J (M, nv) and x (M,) are level i
     (priority ``priorities[i]``), scaled by ``row_weight``, ``row_hard`` marks
-    the hard rows. ``qp`` is :attr:`geoavoid.daqp_c.DenseQP.handle` (buffers of
+    the hard rows. ``qp`` is :attr:`geoavoid.solvers.daqp_c.DenseQP.handle` (buffers of
     nv variables and at least nv + len(h) + M constraints); ``eps_prox`` is
     daqp's (level QPs, final QP, a level QP's second attempt; NaN: none), as
     the daqp back end's :func:`~geoavoid.solvers.daqp.level_settings` gives

@@ -119,7 +119,7 @@ class QPController(Controller):
         ``stack``: for a task stack's cascade, where the tasks say which rows
         are hard (``task:`` of the settings is not read).
         """
-        from .. import daqp_c
+        from ..solvers import daqp_c
 
         s = self.settings
         name = f"controller {self.name!r}"

@@ -7,14 +7,14 @@ Every shape module (:mod:`.sphere`, :mod:`.cylinder`, :mod:`.capsule`,
 ``pair(a, b, r0, prm)``, a ``draw(ax, prm, color, data)`` (``scene.png``), a
 ``page_parts(prm, data)`` (``scene.html``: its parts as
 :class:`~geoavoid.geometry.base.PagePart`, relative to its anchor) and a ``bounding_sphere(prm)``
-(a ball holding the shape, for the broad phase of :mod:`geoavoid.collision`).
+(a ball holding the shape, for the broad phase of :mod:`geoavoid.collision.pairs`).
 A shape of variable size (a mesh's hull, a cloud's tree) also has a
 ``DATA_SLOT``: its obstacle's ``data()`` is appended to the scene's one flat
 *shape data* array, ``params(offset)`` writes where it starts into that slot,
 and its ``pair(a, b, r0, prm, data)`` reads it there. The config schema, the
 obstacle union and the figures take every module of :data:`SHAPES`. The compiled routine
 is the only implementation of its distance: the numpy API
-(:mod:`.distance`), the pair model (:mod:`geoavoid.collision`) and the fused
+(:mod:`.distance`), the pair model (:mod:`geoavoid.collision.pairs`) and the fused
 step all call it through :func:`pair_distance`.
 
 Every ``pair`` returns the same 14 floats, the **uniform pair tuple**:

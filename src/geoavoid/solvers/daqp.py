@@ -1,6 +1,6 @@
 """The daqp back end: its own ``daqp.solve`` (native and on daqp's layout), its settings, its cascade settings.
 
-The fused steps call daqp's C solver from compiled code (:mod:`geoavoid.daqp_c`): it is the back end with a
+The fused steps call daqp's C solver from compiled code (:mod:`geoavoid.solvers.daqp_c`): it is the back end with a
 compiled entry.
 """
 

@@ -4,7 +4,7 @@ Over the bodies the capsule links stand for (:attr:`~geoavoid.model.LinkSpec.bod
 a pair of bodies is disabled, with MoveIt's reason, when it is
 
 * ``Adjacent``: two of their capsules touch by construction
-  (:func:`~geoavoid.self_collision.adjacent_links`: a shared frame or joint);
+  (:func:`~geoavoid.collision.self_pairs.adjacent_links`: a shared frame or joint);
 * ``Default``: in collision (a capsule gap <= 0) at the config's initial pose;
 * ``Always``: in collision in every random configuration;
 * ``Never``: in collision in none of them.
@@ -27,9 +27,9 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..collision import PairModel
+from ..collision.pairs import PairModel
+from ..collision.self_pairs import adjacent_links
 from ..model import Robot
-from ..self_collision import adjacent_links
 
 REASONS = ("Adjacent", "Default", "Always", "Never")
 

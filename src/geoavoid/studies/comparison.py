@@ -51,11 +51,11 @@ from ..config import (
     validate,
 )
 from ..controllers.qp import QPConfig, SettingValue
+from ..engine.simulation import simulate
 from ..exceptions import ConfigError, GeoavoidError, SolverError
 from ..results import SimulationResult
 from ..scenario import Scenario
 from ..schema import Name, Positive, StrictModel
-from ..simulation import simulate
 from ..solvers import check_settings, check_solver, installed_solvers
 
 logger = logging.getLogger(__name__)

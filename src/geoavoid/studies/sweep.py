@@ -34,10 +34,10 @@ import numpy as np
 
 from .._version import inputs_digest
 from ..config import build_controllers, build_scenario, read_yaml, validate
+from ..engine.simulation import simulate
 from ..exceptions import ConfigError, GeoavoidError
 from ..files import atomic_write, folder_lock, write_json, write_text
 from ..folders import begin_folder, finish_folder
-from ..simulation import simulate
 from .comparison import metrics
 from .sweep_config import GeneratorConfig, SweepConfig, family, load_sweep, with_values
 

@@ -6,7 +6,7 @@ from :class:`~geoavoid.tasks.schema.TaskConfigBase` with ``kind:
 Literal["<name>"]`` and ``build(scale, default_frame)``, plus one entry in
 :data:`TASKS`. The ``tasks:`` key of a run config, the configuration
 reference test and the stack take every registered kind (a kind without a
-compiled fill runs on the Python path, :mod:`geoavoid.step_paths` says why).
+compiled fill runs on the Python path, :mod:`geoavoid.engine.capabilities` says why).
 """
 
 from __future__ import annotations

@@ -12,11 +12,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .exceptions import ModelError
+from ..exceptions import ModelError
 
 if TYPE_CHECKING:
-    from .collision import PairModel
-    from .model import Robot
+    from ..model import Robot
+    from .pairs import PairModel
 
 
 def srdf_disabled_pairs(path: str | Path) -> set[frozenset[str]]:

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .results import SimulationResult
+from ..results import SimulationResult
 
 if TYPE_CHECKING:
     from .record import StepRecord

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .model import KinematicState
+from ..model import KinematicState
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,14 @@
 r"""One closed-loop step, whichever path takes it: :class:`Step` composes the compiled and the Python path.
 
 For each sample :meth:`Step.take` asks the fused kernel of the controller's
-plan (:class:`~geoavoid.fused.FusedStep` for ``task:``,
-:class:`~geoavoid.fused_stack.FusedStackStep` for a task stack); a plan that
+plan (:class:`~geoavoid.engine.fused.FusedStep` for ``task:``,
+:class:`~geoavoid.engine.fused_stack.FusedStackStep` for a task stack); a plan that
 does not run compiled, or a step the kernel hands back (with its reason),
 runs on the Python path: the :class:`~geoavoid.controllers.base.ControlContext`
 from the same compiled routines called one at a time
-(:meth:`~geoavoid.fused.CompiledScene.context`; :func:`evaluate`, which reads
+(:meth:`~geoavoid.engine.fused.CompiledScene.context`; :func:`evaluate`, which reads
 every frame's Jacobian from Pinocchio, with ``fast=False``) and the
-controller's ``step``. Either way the sample is one :class:`~geoavoid.record.StepRecord`,
+controller's ``step``. Either way the sample is one :class:`~geoavoid.engine.record.StepRecord`,
 with ``python_reason`` saying why the Python path took it.
 """
 
@@ -21,14 +21,14 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 
-from ._compiled import HAVE_NUMBA
-from .controllers.base import ControlContext, Controller
-from .exceptions import NoSolutionFound
+from .._compiled import HAVE_NUMBA
+from ..controllers.base import ControlContext, Controller
+from ..exceptions import NoSolutionFound
+from ..scenario import Scenario
+from .capabilities import capabilities
 from .fused import CompiledScene, FusedStep
 from .fused_stack import FusedStackStep
 from .record import StepRecord, from_result
-from .scenario import Scenario
-from .step_paths import capabilities
 
 logger = logging.getLogger(__name__)
 

@@ -16,12 +16,12 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 
-from .controllers.base import Controller
-from .controllers.qp_problem import has_acceleration_limits
-from .engine import Step, evaluate
-from .exceptions import NoSolutionFound
-from .results import SimulationResult
-from .scenario import Scenario
+from ..controllers.base import Controller
+from ..controllers.qp_problem import has_acceleration_limits
+from ..exceptions import NoSolutionFound
+from ..results import SimulationResult
+from ..scenario import Scenario
+from .step import Step, evaluate
 from .step_log import StepLog
 
 __all__ = ["evaluate", "simulate"]
@@ -39,15 +39,15 @@ def simulate(
         scenario: The scenario.
         controller: Any :class:`~geoavoid.controllers.base.Controller`.
         progress: Called as ``progress(samples_done, n_samples)`` after each sample.
-        fast: The fused kernel of :mod:`geoavoid.fused` (of
-            :mod:`geoavoid.fused_stack` for a task stack) where the controller
+        fast: The fused kernel of :mod:`geoavoid.engine.fused` (of
+            :mod:`geoavoid.engine.fused_stack` for a task stack) where the controller
             allows it (controllers have their own ``fast`` flag for their
             linear algebra); False runs the plain path throughout. Both call
             the same compiled distance, potential and row routines.
 
     The wall time covers the loop alone: a first, untimed step compiles or
     loads the kernels (``compile_time``), the log's memory is touched when it
-    is allocated (:class:`~geoavoid.step_log.StepLog`), and the ``progress``
+    is allocated (:class:`~geoavoid.engine.step_log.StepLog`), and the ``progress``
     callbacks are not counted.
 
     Returns:

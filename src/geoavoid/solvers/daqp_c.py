@@ -36,7 +36,7 @@ from importlib import metadata
 
 import numpy as np
 
-from ._compiled import njit
+from .._compiled import njit
 
 logger = logging.getLogger(__name__)
 
@@ -146,7 +146,7 @@ class DenseQP:
     def __init__(self, n: int, max_constraints: int) -> None:
         lib = library()
         if lib is None:
-            raise RuntimeError("daqp's C entry point is not available (see geoavoid.daqp_c.VERIFIED)")
+            raise RuntimeError("daqp's C entry point is not available (see geoavoid.solvers.daqp_c.VERIFIED)")
         self._lib = lib
         self.n, self.max_constraints = n, max_constraints
         m = max_constraints

@@ -1,9 +1,9 @@
 r"""The fused step of a task stack: min-norm, gradient projection and the QP cascade.
 
-:class:`FusedStackStep` does what :func:`~geoavoid.simulation.evaluate` and
+:class:`FusedStackStep` does what :func:`~geoavoid.engine.simulation.evaluate` and
 the controller's ``step`` do for a ``tasks:`` scenario, in one compiled call
 after the Pinocchio calls: the pair distances and gradients and eq. 16 (the
-routines of :mod:`geoavoid.fused`); then either the recursive null-space
+routines of :mod:`geoavoid.engine.fused`); then either the recursive null-space
 scheme (:func:`~geoavoid.controllers.null_space.stacked_null_space`, the
 routine the plain path calls) or, for the QP on daqp, the box, the distance
 rows and the cascade (:func:`~geoavoid.controllers.cascade.cascade_on_daqp`:
@@ -22,7 +22,7 @@ applies the rest of the controller's ``on_failure`` (least violation, gradient
 projection, stop). Any other QP (another
 solver, solver settings, a warm start) runs on :meth:`FusedStackStep.context`:
 the :class:`~geoavoid.controllers.base.ControlContext` of
-:func:`~geoavoid.simulation.evaluate` from the same compiled kinematics,
+:func:`~geoavoid.engine.simulation.evaluate` from the same compiled kinematics,
 distances and potential, faster.
 """
 
@@ -32,20 +32,20 @@ import time
 
 import numpy as np
 
-from . import daqp_c
-from ._compiled import HAVE_NUMBA, monotonic_clock, njit
-from .controllers.base import Controller, FusedPlan
-from .controllers.cascade import RETRIED, cascade_on_daqp, retried_message, stage_name
-from .controllers.linalg import sigma_min_of
-from .controllers.null_space import stacked_null_space
-from .controllers.qp_problem import compiled_box_and_weights, set_previous_command
-from .controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
+from .._compiled import HAVE_NUMBA, monotonic_clock, njit
+from ..controllers.base import Controller, FusedPlan
+from ..controllers.cascade import RETRIED, cascade_on_daqp, retried_message, stage_name
+from ..controllers.linalg import sigma_min_of
+from ..controllers.null_space import stacked_null_space
+from ..controllers.qp_problem import compiled_box_and_weights, set_previous_command
+from ..controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
+from ..scenario import Scenario
+from ..solvers import daqp_c
+from ..solvers.daqp import exit_message, level_settings
+from ..tasks.stack import MET_ABS, MET_REL
+from .capabilities import HANDED_BACK, capabilities
 from .fused import CompiledScene, _all_finite, _distances_and_potential
 from .record import StepRecord
-from .scenario import Scenario
-from .solvers.daqp import exit_message, level_settings
-from .step_paths import HANDED_BACK, capabilities
-from .tasks.stack import MET_ABS, MET_REL
 
 
 @njit
@@ -148,14 +148,14 @@ class FusedStackStep(CompiledScene):
     """One closed-loop step of a task stack (min-norm, gradient projection or the QP cascade on daqp), fused.
 
     Raises:
-        ValueError: With the reason, if it does not apply (:func:`~geoavoid.step_paths.capabilities`).
+        ValueError: With the reason, if it does not apply (:func:`~geoavoid.engine.capabilities.capabilities`).
         ModelError: If a QP weight vector does not have one entry per joint.
     """
 
     def __init__(self, scenario: Scenario, controller: Controller) -> None:
         if not HAVE_NUMBA or scenario.stack is None:
             reason = ("numba is not installed" if not HAVE_NUMBA else "the scenario has the one-task shorthand "
-                      "(task:); geoavoid.fused runs it")  # fmt: skip
+                      "(task:); geoavoid.engine.fused runs it")  # fmt: skip
             raise ValueError(f"{controller.name}: the fused stack step does not apply on {scenario.name}: {reason}")
         plan = controller.fused_plan(stack=True)
         self.fused = capabilities(scenario, controller).compiled  # step() applies; else only context()
@@ -186,7 +186,7 @@ class FusedStackStep(CompiledScene):
         self._row_names: dict[bytes, tuple[str, ...]] = {}
 
     def step(self, q: np.ndarray, t: float, qdot_previous: np.ndarray | None = None) -> StepRecord | None:
-        """The step's :class:`~geoavoid.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.
+        """The step's :class:`~.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.
 
         Per-task values in the config's task order. ``qdot_previous`` is the previous sample's command [rad/s] (None: at
         rest), for the QPs' acceleration box where the robot has acceleration limits.

@@ -30,16 +30,16 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ._compiled import njit, njit_inline
-from .exceptions import ModelError
-from .geometry import registry
-from .geometry.base import PARAM_WIDTH
-from .geometry.distance import Proximity
-from .geometry.registry import pair_distance, shape_data
-from .geometry.shapes import Obstacle
+from .._compiled import njit, njit_inline
+from ..exceptions import ModelError
+from ..geometry import registry
+from ..geometry.base import PARAM_WIDTH
+from ..geometry.distance import Proximity
+from ..geometry.registry import pair_distance, shape_data
+from ..geometry.shapes import Obstacle
 
 if TYPE_CHECKING:
-    from .model import KinematicState, Robot
+    from ..model import KinematicState, Robot
 
 #: Columns of :attr:`PairModel.table`.
 KIND, A_START, A_END, B_START, B_END, B_ROW = range(6)
@@ -262,7 +262,8 @@ class PairModel:
     Args:
         robot: The robot; its links are the A sides.
         obstacles: Obstacles of any registered kind.
-        self_pairs: Link pairs ``(a, b)`` for self-collision (see :func:`geoavoid.self_collision.self_collision_pairs`).
+        self_pairs: Link pairs ``(a, b)`` for self-collision (see
+            :func:`geoavoid.collision.self_pairs.self_collision_pairs`).
 
     Raises:
         ModelError: For an unregistered obstacle kind or an unknown link.

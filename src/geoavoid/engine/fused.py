@@ -1,14 +1,14 @@
 r"""The fused fast path: one closed-loop step in one compiled kernel.
 
-:class:`FusedStep` does what :func:`~geoavoid.simulation.evaluate` and the
+:class:`FusedStep` does what :func:`~geoavoid.engine.simulation.evaluate` and the
 controller's ``step`` do by composing the *same* compiled routines in one
 numba call: the pair distances and two-sided gradients
-(:func:`~geoavoid.collision.evaluate_pairs`, every registered shape and the
-self pairs), eq. 16 (:func:`~geoavoid.potential.potential_sum`), and either
+(:func:`~geoavoid.collision.pairs.evaluate_pairs`, every registered shape and the
+self pairs), eq. 16 (:func:`~geoavoid.collision.potential.potential_sum`), and either
 eq. 17 by one damped solve (:func:`~geoavoid.controllers.linalg.gradient_projection_solve`) or the
 QP's box and rows (:func:`~geoavoid.controllers.rows.velocity_box`,
 :func:`~geoavoid.controllers.rows.fill_distance_rows`), written straight into
-daqp's own buffers (:class:`~geoavoid.daqp_c.DenseQP`) before daqp's C solver
+daqp's own buffers (:class:`~geoavoid.solvers.daqp_c.DenseQP`) before daqp's C solver
 is called through ctypes. Only the Pinocchio calls, the task twist, the
 obstacle poses and that call stay in Python.
 
@@ -28,19 +28,19 @@ import time
 
 import numpy as np
 
-from . import daqp_c
-from ._compiled import njit
-from .collision import PairDistances, evaluate_pairs
-from .controllers.base import ControlContext, Controller, FusedPlan
-from .controllers.linalg import gradient_projection_solve, sigma_min_of
-from .controllers.qp_problem import compiled_box_and_weights, set_previous_command
-from .controllers.rows import UNBOUNDED, fill_distance_rows, joint_box, merge_repeated_rows
-from .model import KinematicState
-from .potential import PotentialValue, potential_sum, potential_sum_of
+from .._compiled import njit
+from ..collision.pairs import PairDistances, evaluate_pairs
+from ..collision.potential import PotentialValue, potential_sum, potential_sum_of
+from ..controllers.base import ControlContext, Controller, FusedPlan
+from ..controllers.linalg import gradient_projection_solve, sigma_min_of
+from ..controllers.qp_problem import compiled_box_and_weights, set_previous_command
+from ..controllers.rows import UNBOUNDED, fill_distance_rows, joint_box, merge_repeated_rows
+from ..model import KinematicState
+from ..scenario import Scenario
+from ..solvers import daqp_c
+from ..solvers.daqp import exit_message
+from .capabilities import HANDED_BACK, capabilities
 from .record import StepRecord
-from .scenario import Scenario
-from .solvers.daqp import exit_message
-from .step_paths import HANDED_BACK, capabilities
 
 
 @njit
@@ -54,10 +54,10 @@ def _all_finite(x):  # pragma: no cover - compiled
 
 @njit
 def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff):  # noqa: D417
-    """Every pair (:func:`~geoavoid.collision.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad]).
+    """Every pair (:func:`~geoavoid.collision.pairs.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad]).
 
     With the broad phase and a margin of at least lambda, eq. 16 sums the
-    exact pairs alone (:func:`~geoavoid.potential.potential_sum_of`): a
+    exact pairs alone (:func:`~geoavoid.collision.potential.potential_sum_of`): a
     culled pair's gap and centre distance are above the margin, so it adds
     nothing, and the sum is the full one bit for bit.
     """
@@ -173,7 +173,7 @@ class CompiledScene:
     kernel hands back is taken on the same values. Gradients and rates are
     computed only within lambda (the potential) and within the controller's
     influence distance (QP rows), the only ones read; there are no witness
-    points (:func:`~geoavoid.simulation.evaluate` gives them).
+    points (:func:`~geoavoid.engine.simulation.evaluate` gives them).
     """
 
     def __init__(self, scenario: Scenario, controller: Controller, p0: np.ndarray | None = None,
@@ -204,7 +204,7 @@ class CompiledScene:
                 ) -> tuple[ControlContext, np.ndarray | None]:  # fmt: skip
         """The :class:`~geoavoid.controllers.base.ControlContext` at ``q``, time ``t`` [s], and the pose error.
 
-        As :func:`~geoavoid.simulation.evaluate` gives them, from the compiled
+        As :func:`~geoavoid.engine.simulation.evaluate` gives them, from the compiled
         routines: ``xdot`` [m/s, rad/s] instead of the task's command; for a
         task stack the error is None and the context holds every task's.
         """
@@ -278,7 +278,7 @@ class FusedStep(CompiledScene):
 
     def step(self, q: np.ndarray, t: float, xdot: np.ndarray | None = None,
              qdot_previous: np.ndarray | None = None) -> StepRecord | None:  # fmt: skip
-        """The step's :class:`~geoavoid.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.
+        """The step's :class:`~.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.
 
         Its ``error`` is None in open loop (no feedback): the command does not
         need it, so the record computes it afterwards from ``ee_position`` and

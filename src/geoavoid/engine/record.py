@@ -1,9 +1,9 @@
 """One sample of a run as every step path gives it: the command, what was measured, what the step did.
 
-The fused steps (:mod:`geoavoid.fused`, :mod:`geoavoid.fused_stack`) return
+The fused steps (:mod:`geoavoid.engine.fused`, :mod:`geoavoid.engine.fused_stack`) return
 a :class:`StepRecord`; the Python path makes one from the controller's
 :class:`~geoavoid.controllers.base.StepResult` and its context
-(:func:`from_result`). :class:`~geoavoid.step_log.StepLog` records it, whichever
+(:func:`from_result`). :class:`~geoavoid.engine.step_log.StepLog` records it, whichever
 path took the step.
 """
 
@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 if TYPE_CHECKING:
-    from .controllers.base import ControlContext, StepResult
+    from ..controllers.base import ControlContext, StepResult
 
 
 class StepRecord(NamedTuple):

@@ -22,9 +22,9 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from ._compiled import njit
-from .collision import PairDistances
-from .exceptions import ModelError
+from .._compiled import njit
+from ..exceptions import ModelError
+from .pairs import PairDistances
 
 ThresholdOn = Literal["gap", "centre"]
 

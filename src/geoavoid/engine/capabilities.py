@@ -1,7 +1,7 @@
 """Whether a (scenario, controller) step runs compiled, and if not, why: one answer for the task and the stack.
 
-The compiled steps (:mod:`geoavoid.fused` for the one-task shorthand,
-:mod:`geoavoid.fused_stack` for a task stack) and the Python path compute
+The compiled steps (:mod:`geoavoid.engine.fused` for the one-task shorthand,
+:mod:`geoavoid.engine.fused_stack` for a task stack) and the Python path compute
 the same step from the same routines. :func:`capabilities` says which runs
 every step of a run; a compiled step may still hand one step back to the
 Python path (a QP daqp does not solve, where the failure policy applies; a
@@ -13,11 +13,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, NamedTuple
 
-from ._compiled import HAVE_NUMBA, monotonic_clock
+from .._compiled import HAVE_NUMBA, monotonic_clock
 
 if TYPE_CHECKING:
-    from .controllers.base import Controller
-    from .scenario import Scenario
+    from ..controllers.base import Controller
+    from ..scenario import Scenario
 
 #: Why a compiled step hands one step back to the Python path (its code -> the reason recorded per sample).
 HANDED_BACK = {
