@@ -36,13 +36,13 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
     controllers = build_controllers(cfg, config, scenario.robot.nv)
     if html:  # a page option that names no controller of the config ends here, before any simulation
         select_controllers([c.name for c in controllers], html_controllers)
-    if cache_is_cold():  # said before the warnings: their pair evaluation is the first to compile
-        print("compiling kernels (first run: about 30 s on two cores, more for task stacks; cached for later runs)...",
-              file=sys.stderr, flush=True)  # fmt: skip
-    for line in load_warnings(cfg, scenario, config):
-        print(f"warning: {line}", file=sys.stderr)
     out_dir = Path(out) if out else Path("results") / Path(config).stem
-    with folder_lock(out_dir, f"run {config}"):  # the folder is writable and ours before any simulation
+    with folder_lock(out_dir, f"run {config}"):  # the folder is writable and ours before any compile or simulation
+        if cache_is_cold():  # said before the warnings: their pair evaluation is the first to compile
+            print("compiling kernels (first run: about 30 s on two cores, more for task stacks; cached for later "
+                  "runs)...", file=sys.stderr, flush=True)  # fmt: skip
+        for line in load_warnings(cfg, scenario, config):
+            print(f"warning: {line}", file=sys.stderr)
         return _run_into(out_dir, cfg, scenario, controllers, config, quiet, html, verify,
                          {"html_frames": html_frames, "html_controllers": html_controllers})  # fmt: skip
 
