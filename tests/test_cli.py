@@ -196,9 +196,9 @@ def test_figures_group_pairs_by_obstacle_and_need_no_obstacle(tmp_path, recwarn)
     """Panels per obstacle and one for the self pairs; a scene without obstacles draws without a warning;
     fig5.png only where the config asks for it.
     """
-    from geoavoid.reports.figures import _panels
+    from geoavoid.reports.figures import panels_by_body
 
-    groups = _panels(["a-ball", "b-ball", "a-wall", "a-b"], ["a", "b"])
+    groups = panels_by_body(["a-ball", "b-ball", "a-wall", "a-b"], ["a", "b"])
     assert groups == {"ball": [0, 1], "wall": [2], "self-collision": [3]}
     config = _paper_dict()
     config["obstacles"] = []

@@ -193,3 +193,16 @@ def test_every_public_name_of_the_package_resolves_from_the_module_that_defines_
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
     assert int(out.stdout) == len(geoavoid.__all__) > 30
+
+
+def test_the_tests_mirror_the_package():
+    """Each folder of ``tests/`` is a folder of the package (its tests), and every package folder with code of its
+    own has one; the top level holds the whole program's tests (command line, paper, faults) and the base's."""
+    from conftest import ROOT
+
+    tests = ROOT / "tests"
+    folders = {p.name for p in tests.iterdir() if p.is_dir() and p.name not in {"data", "__pycache__"}}
+    package = {p.name for p in PACKAGE.iterdir() if p.is_dir() and any(p.glob("*.py"))}
+    assert folders <= package, sorted(folders - package)  # no test folder without its package folder
+    assert package - folders == set(), sorted(package - folders)  # every package folder has its tests' folder
+    assert all(any((tests / f).glob("test_*.py")) for f in folders)

@@ -26,7 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..files import atomic_write  # noqa: E402
+from .figures import save_figure  # noqa: E402
 
 SHIFT_US = 10.0
 
@@ -206,12 +206,6 @@ def report_markdown(comparison: Any, rows: Sequence[dict[str, Any]], versions: d
     return "\n".join(lines)
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
-    out = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
-    return out
-
-
 def plot_solve_times(times: dict[str, np.ndarray], path: Path) -> Path:
     """Distribution of the per-step solve time [us] of each solver (QP runs pooled)."""
     fig, ax = plt.subplots(figsize=(max(5, 1.1 * len(times) + 2), 4.5))
@@ -223,4 +217,4 @@ def plot_solve_times(times: dict[str, np.ndarray], path: Path) -> Path:
     ax.set_title("QP solve time by solver")
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=110)

@@ -29,13 +29,14 @@ MATRIX_SIZE = 40
 MATRIX_SCALE = 0.1
 
 
-def _save(fig: plt.Figure, path: str | Path) -> Path:
-    out = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+def save_figure(fig: plt.Figure, path: str | Path, dpi: int = 120) -> Path:
+    """``fig`` as a PNG at ``path`` (written atomically: a reader never sees half a file), then closed."""
+    out = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
     plt.close(fig)
     return out
 
 
-def _panels(pair_names: Sequence[str], link_names: Sequence[str]) -> dict[str, list[int]]:
+def panels_by_body(pair_names: Sequence[str], link_names: Sequence[str]) -> dict[str, list[int]]:
     """Pairs grouped by their body B: one group per obstacle, one for every self (link-link) pair."""
     groups: dict[str, list[int]] = {}
     for j, name in enumerate(pair_names):
@@ -70,7 +71,7 @@ def plot_gaps(
     the titles say how many are left out (:func:`plot_gap_matrix` shows them
     all). Colour: the controller; line style: the pair, named in the panel's legend.
     """
-    groups = _panels(pair_names, link_names)
+    groups = panels_by_body(pair_names, link_names)
     smallest = _smallest_gaps(series, len(pair_names))
     ranked = sorted(groups, key=lambda body: float(smallest[groups[body]].min()))
     shown = ranked[:MAX_PANELS]
@@ -110,7 +111,7 @@ def plot_gaps(
         if len(shown) < len(groups) else ""  # fmt: skip
     fig.suptitle((title or "surface gap of each pair (0 = contact)") + left_out, fontsize=10)
     fig.tight_layout(rect=(0, 0, 1 - 1.8 / (4.4 * cols + 2.0), 0.95))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_gap_matrix(
@@ -142,7 +143,7 @@ def plot_gap_matrix(
         fig, ax = plt.subplots(figsize=(4, 1.5))
         ax.axis("off")
         ax.text(0.5, 0.5, f"{title}: no pairs in this scene", ha="center", va="center", fontsize=9)
-        return _save(fig, path)
+        return save_figure(fig, path)
     n = max(len(series), 1)
     width = max(3.0, 1.8 + 0.14 * len(cols_shown))
     fig, axes = plt.subplots(1, n, figsize=(width * n + 1.6, max(3.2, 2.4 + 0.14 * len(rows_shown))), squeeze=False,
@@ -173,7 +174,7 @@ def plot_gap_matrix(
         left.append(f"the {len(cols_shown)} closest of {len(bodies)} bodies")
     fig.suptitle(title + (f" ({', '.join(left)})" if left else "") + f"\n< 0: contact; {span:g} mm and more: "
                  "the same green; grey: no such pair", fontsize=9)  # fmt: skip
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path, title: str = "") -> Path:
@@ -255,7 +256,7 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.suptitle(f"{scenario.name}: task errors and the closest pair", fontsize=11)
     fig.tight_layout(rect=(0, 0.06, 1, 0.95))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_fig5(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
@@ -293,7 +294,7 @@ def plot_fig5(scenario: Scenario, results: Sequence[SimulationResult], path: str
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _draw_obstacles(ax, scenario: Scenario, t: float, color: str, only: Sequence[int] | None = None) -> None:
@@ -353,4 +354,4 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
         except AttributeError:  # pragma: no cover - old matplotlib
             pass
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.04, top=0.92, wspace=0.08)  # titles inside the figure
-    return _save(fig, path)
+    return save_figure(fig, path)

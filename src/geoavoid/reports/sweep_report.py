@@ -13,13 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..files import atomic_write, write_text  # noqa: E402
-
-
-def _save(fig: Any, path: Path) -> Path:
-    out = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
-    plt.close(fig)
-    return out
+from ..files import write_text  # noqa: E402
+from .figures import save_figure  # noqa: E402
 
 
 def _axis_columns(table: Any) -> list[str]:
@@ -151,13 +146,13 @@ def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] 
     if len(errors):
         lines += ["", "## Errors", ""]
         lines += [f"- run {r['run']} {r['controller']}: {r['error']}" for _, r in errors.iterrows()]
-    figures = _figures(cfg, ok, out_dir)
+    figures = [save_figure(fig, out_dir / f"{name}.png") for name, fig in draw_figures(cfg, ok)]
     if figures:
         lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     return [write_text(out_dir / "report.md", "\n".join(lines) + "\n"), *figures]
 
 
-def _distribution(ok: Any, out_dir: Path, column: str = "min_gap_m") -> Path:
+def _distribution(ok: Any, column: str = "min_gap_m") -> Any:
     """The minimum gap of every run (``column``), per controller (box and whiskers p1-p99), with the contact line."""
     controllers = list(dict.fromkeys(ok["controller"]))
     data = [ok[ok["controller"] == c][column].astype(float).dropna().to_numpy() * 1e3 for c in controllers]
@@ -170,18 +165,26 @@ def _distribution(ok: Any, out_dir: Path, column: str = "min_gap_m") -> Path:
         ax.set_title("measured by coal on the replayed runs, between samples too", fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
-    return _save(fig, out_dir / "min_gap_by_controller.png")
+    return fig
 
 
-def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
+def draw_figures(cfg: Any, ok: Any) -> list[tuple[str, Any]]:
+    """The report's figures as (file stem, matplotlib Figure), drawn from ``ok`` (the table's rows that ran).
+
+    A generated family: ``min_gap_by_controller`` (each run's minimum gap, coal's
+    where verified). A grid of two or more numeric axes: ``heatmap_min_gap`` and
+    ``heatmap_peak_speed`` over the first two (the worst over the others). Any
+    numeric axis: ``collision_free_rate`` against the first (a log axis when its
+    values are log-spaced).
+    """
     if ok.empty:
         return []
     if getattr(cfg, "generator", None) is not None:  # random scenarios: the distribution is the figure
         column = "verified_min_gap_m" if "verified_min_gap_m" in ok.columns else "min_gap_m"
-        return [_distribution(ok, out_dir, column)]
+        return [("min_gap_by_controller", _distribution(ok, column))]
     axes = _axis_columns(ok)
     numeric = [a for a in axes if all(_scalar(v) is not None for v in ok[a])]
-    out: list[Path] = []
+    out: list[tuple[str, Any]] = []
     if not numeric or ok.empty:
         return out
     controllers = list(dict.fromkeys(ok["controller"]))
@@ -222,7 +225,7 @@ def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
             others = f" (worst over {', '.join(a[5:] for a in numeric[2:])})" if len(numeric) > 2 else ""
             fig.suptitle(f"{label} per controller{others}", fontsize=10)
             fig.tight_layout()
-            out.append(_save(fig, out_dir / f"{name}.png"))
+            out.append((name, fig))
     axis = numeric[0]  # the collision-free rate against the first numeric axis
     fig, ax = plt.subplots(figsize=(6, 4))
     for controller in controllers:
@@ -251,5 +254,5 @@ def _figures(cfg: Any, ok: Any, out_dir: Path) -> list[Path]:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    out.append(_save(fig, out_dir / "collision_free_rate.png"))
+    out.append(("collision_free_rate", fig))
     return out

@@ -10,10 +10,11 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import ROOT
 
 from geoavoid.cli import main
 
-CORPUS = Path(__file__).parent / "data" / "bad_configs"
+CORPUS = ROOT / "tests" / "data" / "bad_configs"
 FILES = sorted(CORPUS.glob("*.yaml"))
 
 
@@ -33,7 +34,7 @@ def test_every_file_states_its_expectation_and_the_readme_counts_them():
         head = path.read_bytes().decode("utf-8", errors="replace").splitlines()[:2]
         assert len(head) == 2 and head[0].startswith("# expect key:") and head[1].startswith("# expect message:"), path
         assert head[1].removeprefix("# expect message:").strip(), f"{path}: an empty expected message matches anything"
-    readme = (Path(__file__).parents[1] / "docs" / "reliability.md").read_text()
+    readme = (ROOT / "docs" / "reliability.md").read_text()
     stated = re.search(r"`tests/data/bad_configs/` holds (\d+) such files", readme)
     assert stated and int(stated.group(1)) == len(FILES)
 

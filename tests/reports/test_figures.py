@@ -32,7 +32,7 @@ def crowded(tmp_path_factory):
 
 def _figure_of(monkeypatch, draw):
     saved = []
-    monkeypatch.setattr(report, "_save", lambda fig, path: saved.append(fig) or path)
+    monkeypatch.setattr(report, "save_figure", lambda fig, path, dpi=120: saved.append(fig) or path)
     draw()
     return saved[0]
 

@@ -264,7 +264,7 @@ def test_the_family_redraws_exactly_the_scenes_no_controller_can_pass():
 
 
 @pytest.mark.slow
-def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path, monkeypatch):
+def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path):
     """kp over four decades: the rate figure's x axis is logarithmic, every axis names its unit in the base's
     length unit, and a heat map whose field is constant (the peak speed of a 20 ms run does not depend on kp or
     lambda here) says so instead of spreading a colour bar over rounding noise."""
@@ -286,20 +286,22 @@ def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path, monkeyp
     (tmp_path / "log.yaml").write_text(yaml.safe_dump({
         "base": "base.yaml", "mode": "grid", "axes": [{"key": "potential.kp", "values": [1e-7, 1e-6, 1e-5, 1e-4]},
                                                       {"key": "potential.threshold", "values": [100, 250]}]}))  # fmt: skip
-    drawn = {}
-    save = report._save
-
-    def keep(fig, path):
-        drawn[path.name] = [(ax.get_xscale(), ax.get_xlabel(), ax.get_ylabel(), ax.get_title()) for ax in fig.axes]
-        return save(fig, path)
-
-    monkeypatch.setattr(report, "_save", keep)
     sweep(tmp_path / "log.yaml", tmp_path / "out", serial=True)
-    scale, xlabel, ylabel, _ = drawn["collision_free_rate.png"][0]
+    table = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    names = {p.stem for p in (tmp_path / "out").glob("*.png")}
+    assert names == {"collision_free_rate", "heatmap_min_gap", "heatmap_peak_speed"}, names  # what the report drew
+
+    def axes_of(figures):
+        return {name: [(ax.get_xscale(), ax.get_xlabel(), ax.get_ylabel(), ax.get_title()) for ax in fig.axes]
+                for name, fig in figures}  # fmt: skip
+
+    drawn = axes_of(report.draw_figures(load_sweep(tmp_path / "log.yaml")[0], table[table["status"] == "ok"]))
+    assert set(drawn) == names
+    scale, xlabel, ylabel, _ = drawn["collision_free_rate"][0]
     assert scale == "log" and xlabel == "potential.kp [mm^-2]" and ylabel == "collision-free rate [-]"
-    heat = drawn["heatmap_min_gap.png"][0]
+    heat = drawn["heatmap_min_gap"][0]
     assert heat[1] == "potential.kp [mm^-2] (log-spaced)" and heat[2] == "potential.threshold [mm]"
-    titles = [t for *_, t in drawn["heatmap_min_gap.png"] if t]
+    titles = [t for *_, t in drawn["heatmap_min_gap"] if t]
     assert any(t.startswith("minimum_norm: constant") for t in titles), titles  # min-norm ignores kp and lambda
     # A field that does not vary: said in the title, the colour bar around its value.
     from types import SimpleNamespace
@@ -307,10 +309,9 @@ def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path, monkeyp
     table = pd.DataFrame([{"run": i, "controller": "gp", "axis:a": float(a), "axis:b": float(b), "units": "m",
                            "min_gap_m": 0.01 * i, "max_qdot_norm_rad_s": 2.5, "penetrates": False}
                           for i, (a, b) in enumerate([(1, 1), (1, 2), (2, 1), (2, 2)])])  # fmt: skip
-    drawn.clear()
-    report._figures(SimpleNamespace(mode="grid", generator=None), table, tmp_path)
-    assert "constant, 2.5 everywhere" in drawn["heatmap_peak_speed.png"][0][3]
-    assert "constant" not in drawn["heatmap_min_gap.png"][0][3]
+    drawn = axes_of(report.draw_figures(SimpleNamespace(mode="grid", generator=None), table))
+    assert "constant, 2.5 everywhere" in drawn["heatmap_peak_speed"][0][3]
+    assert "constant" not in drawn["heatmap_min_gap"][0][3]
 
 
 def test_without_the_sweep_extra_a_sweep_is_one_line_naming_it(tmp_path, capsys, monkeypatch, small_sweep):
