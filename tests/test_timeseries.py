@@ -109,3 +109,38 @@ def _written(res):
     """The CSV's header and its cells per column, as the writer wrote them."""
     rows = list(csv.reader(io.StringIO(timeseries_csv(res))))
     return rows[0], [list(c) for c in zip(*rows[1:], strict=True)]
+
+
+def test_every_cell_is_its_columns_format_of_the_numpy_value(runs):
+    """Each CSV cell is the text its column's ``fmt`` gives the NumPy value, cell by cell (the writer formats whole
+    columns in one pass), here with the gaps and residuals replaced by extremes: random magnitudes from 1e-300 to
+    1e300, negative zero, infinities, subnormals, and NaN where a residual does not apply (an empty cell)."""
+    rng = np.random.default_rng(7)
+    extremes = np.array([0.0, -0.0, np.inf, -np.inf, 1e-320, 123456789012345.0, -2.5e-7])
+    for res in (runs[0], runs[-1]):
+
+        def wild(a, nan=False):
+            out = rng.normal(size=a.shape) * 10.0 ** rng.integers(-300, 300, a.shape)
+            out.flat[: len(extremes)] = extremes[: out.size]
+            if nan:
+                out.flat[len(extremes) : len(extremes) + 5] = np.nan
+            return out
+
+        residual = None if res.task_residual is None else wild(res.task_residual, nan=True)
+        res = replace(res, gap=wild(res.gap), task_residual=residual)
+        rows = list(csv.reader(io.StringIO(timeseries_csv(res))))
+        header, cells = rows[0], list(zip(*rows[1:], strict=True))
+        checked = 0
+        for entry in COLUMNS:
+            if isinstance(entry, Column):
+                if entry.when(res):
+                    assert list(cells[header.index(entry.name)]) == [entry.fmt(v) for v in entry.value(res)]
+                    checked += 1
+                continue
+            for j, item in enumerate(entry.items(res)):
+                for c in entry.columns:
+                    values = np.asarray(c.value(res))[:, j]
+                    assert list(cells[header.index(c.name.format(item))]) == [c.fmt(v) for v in values], c.name
+                    checked += 1
+        assert checked == len(header)
+    assert any("" in column for column in cells)  # the NaN residuals: empty cells

@@ -203,3 +203,32 @@ def test_invalid_new_shapes():
 
     with pytest.raises(ModelError, match="unknown obstacle kind 'torus'"):
         registry.code("torus")
+
+
+@pytest.mark.parametrize("length", [0.3, 0.0])
+def test_a_drawn_capsule_is_its_surface_pole_to_pole(length):
+    """scene.png's capsule: every vertex at the radius from the segment, the poles at -r and L + r along the axis,
+    the equators at both ends (the tube between them), one surface; a zero-length capsule is a ball."""
+    from geoavoid.geometry.base import draw_capsule_surface
+
+    surfaces = []
+
+    class Axis:
+        def plot_surface(self, x, y, z, **_):
+            surfaces.append(np.stack([x, y, z], axis=-1) / 1e3)  # [mm] -> [m]
+
+    rng = np.random.default_rng(3)
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    start, r = rng.normal(size=3), 0.07
+    end = start + length * axis
+    draw_capsule_surface(Axis(), start, end, r, around=16, per_cap=5)
+    assert len(surfaces) == 1 and surfaces[0].shape == (10, 17, 3)  # 16 x 9 quads
+    pts = surfaces[0].reshape(-1, 3)
+    s = np.clip((pts - start) @ axis, 0.0, length)
+    gap = np.linalg.norm(pts - (start + s[:, None] * axis), axis=1)
+    assert np.max(np.abs(gap - r)) < 1e-12
+    along = (pts - start) @ axis if length else (pts - start) @ np.array([0.0, 0.0, 1.0])
+    assert abs(along.min() + r) < 1e-12 and abs(along.max() - (length + r)) < 1e-12
+    rings = (surfaces[0] - start) @ (axis if length else np.array([0.0, 0.0, 1.0]))
+    assert np.allclose(rings[4], 0.0, atol=1e-12) and np.allclose(rings[5], length, atol=1e-12)  # the equators

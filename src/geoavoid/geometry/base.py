@@ -91,6 +91,31 @@ def draw_tube(ax, base: np.ndarray, top: np.ndarray, radius: float, color: str =
     ax.plot_surface(pts[0], pts[1], pts[2], color=color, alpha=0.25, linewidth=0)
 
 
+def draw_capsule_surface(ax, start: np.ndarray, end: np.ndarray, radius: float, color: str = "tab:red",
+                         around: int = 16, per_cap: int = 5) -> None:  # noqa: ANN001  # fmt: skip
+    """The surface of a capsule [m] (two half balls and the tube between) as one 3-D surface, in [mm].
+
+    One surface of ``around`` x (2 ``per_cap`` - 1) quads: a capsule drawn as a
+    tube and two whole balls was three surfaces and about 3.7 times the quads,
+    which made ``scene.png`` the slowest figure of a many-link robot.
+    """
+    length = float(np.linalg.norm(end - start))
+    axis = (end - start) / length if length > 0 else np.array([0.0, 0.0, 1.0])
+    e1 = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    half = np.linspace(0.0, np.pi / 2, per_cap)  # polar angles from a pole to the equator
+    polar = np.concatenate([half, np.pi - half[::-1]])  # the pole behind start ... the pole beyond end
+    centre = np.repeat([0.0, length], per_cap)  # the first cap's rings on start, the second's on end: the tube between
+    along = centre - radius * np.cos(polar)  # [m] along the axis from start
+    ring = radius * np.sin(polar)
+    theta = np.linspace(0.0, 2 * np.pi, around + 1)
+    pts = (start[:, None, None] + along[None, :, None] * axis[:, None, None]
+           + ring[None, :, None] * (np.cos(theta)[None, None] * e1[:, None, None]
+                                    + np.sin(theta)[None, None] * e2[:, None, None])) * 1e3  # fmt: skip
+    ax.plot_surface(pts[0], pts[1], pts[2], color=color, alpha=0.25, linewidth=0)
+
+
 class PagePart(NamedTuple):
     """One drawable part of a shape on the 3-D page (``scene.html``), placed relative to the shape's anchor.
 

@@ -25,7 +25,16 @@ import numpy as np
 
 from .._compiled import njit_inline
 from ..schema import Positive, Vec3
-from .base import ObstacleConfigBase, PagePart, any_perpendicular, check_point, check_positive, draw_tube, packed, y_to
+from .base import (
+    ObstacleConfigBase,
+    PagePart,
+    any_perpendicular,
+    check_point,
+    check_positive,
+    draw_capsule_surface,
+    packed,
+    y_to,
+)
 from .motion import Motion, Static
 
 TIER = 0  # compiled into every kernel (registry: compile tiers)
@@ -123,14 +132,8 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
 
 
 def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = None) -> None:  # noqa: ANN001, ARG001
-    """The capsule ``prm`` (its cylinder and end spheres) on a 3-D matplotlib axis, in [mm]."""
-    from .sphere import draw as draw_ball
-
-    c, e, r = prm[0:3], prm[3:6], prm[6]
-    if np.linalg.norm(e - c) > 0:
-        draw_tube(ax, c, e, r, color)
-    for end in (c, e):
-        draw_ball(ax, np.concatenate([end, [r]]), color)
+    """The capsule ``prm`` (its tube and half balls, one surface) on a 3-D matplotlib axis, in [mm]."""
+    draw_capsule_surface(ax, np.asarray(prm[0:3], dtype=float), np.asarray(prm[3:6], dtype=float), float(prm[6]), color)
 
 
 

@@ -163,7 +163,10 @@ def plot_gap_matrix(
         cmap = plt.get_cmap("RdYlGn").with_extremes(bad="0.85")
         image = ax.imshow(values, cmap=cmap, vmin=-span, vmax=span, aspect="auto")
         ax.set_xticks(range(len(cols_shown)), cols_shown, rotation=90, fontsize=6)
-        ax.set_yticks(range(len(rows_shown)), rows_shown, fontsize=6)
+        if c == 0:  # the same rows in every panel: named once, on the left (a third of the text to lay out at 3)
+            ax.set_yticks(range(len(rows_shown)), rows_shown, fontsize=6)
+        else:
+            ax.set_yticks(range(len(rows_shown)), [""] * len(rows_shown))
         ax.set_title(name, fontsize=9)
     if image is not None:
         fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, extend="max", label="smallest gap [mm]")
