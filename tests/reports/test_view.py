@@ -283,3 +283,29 @@ def test_every_shape_draws_its_page_parts_where_it_is(config):
     expected = {"all_shapes": {"sphere", "cylinder", "capsule", "box", "plane"}, "panda_point_cloud": {"points"},
                 "xarm7_meshes": {"mesh"}}[config]  # fmt: skip
     assert expected <= kinds, kinds  # every registered kind among the three configs
+
+
+def test_a_dense_visual_mesh_is_clustered_to_the_cell_means_of_its_vertices():
+    """``clustered``: at most the target vertex count, each new vertex the mean of the old ones in its grid cell
+    (cells found here independently, by NumPy's row-wise unique), faces that index them and are not degenerate."""
+
+    from geoavoid.reports.visual_meshes import clustered
+
+    rng = np.random.default_rng(11)
+    V = rng.normal(size=(20000, 3)) * [0.1, 0.05, 0.2]
+    F = rng.integers(0, len(V), (30000, 3))
+    merged, faces = clustered(V, F, target=3000)
+    assert 100 < len(merged) <= 3000 and faces.max() < len(merged) and len(faces) > 0
+    assert np.all((faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2]))
+    # Which grid gave that count: the first cell size (1/200 of the extent, times 1.3 each try) that fits.
+    lo, cell = V.min(axis=0), float(np.max(V.max(axis=0) - V.min(axis=0))) / 200.0
+    while len(np.unique(np.floor((V - lo) / cell).astype(np.int64), axis=0)) > 3000:
+        cell *= 1.3
+    rows, inverse = np.unique(np.floor((V - lo) / cell).astype(np.int64), axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    assert len(rows) == len(merged)
+    means = np.array([V[inverse == k].mean(axis=0) for k in range(len(rows))])
+    np.testing.assert_allclose(merged, means, rtol=0, atol=1e-15)
+    expected = inverse[F]
+    keep = (expected[:, 0] != expected[:, 1]) & (expected[:, 1] != expected[:, 2]) & (expected[:, 0] != expected[:, 2])
+    assert np.array_equal(faces, expected[keep])

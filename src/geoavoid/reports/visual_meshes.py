@@ -33,8 +33,10 @@ def clustered(vertices: np.ndarray, faces: np.ndarray,
     lo = V.min(axis=0)
     cell = float(np.max(V.max(axis=0) - lo)) / 200.0 or 1e-3
     while True:
-        keys = np.floor((V - lo) / cell).astype(np.int64)
-        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+        keys = np.floor((V - lo) / cell).astype(np.int64)  # >= 0, at most about 200 per axis
+        m = int(keys.max()) + 1  # one integer per cell, in the cells' lexicographic order: a 1-D unique (rows: 4x)
+        _, inverse, counts = np.unique((keys[:, 0] * m + keys[:, 1]) * m + keys[:, 2], return_inverse=True,
+                                       return_counts=True)  # fmt: skip
         inverse = inverse.ravel()
         if len(counts) <= target:
             break
@@ -79,8 +81,8 @@ def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray,
         if not hasattr(shape, "vertices"):
             continue  # a primitive visual element: the capsules show the link
         V = np.asarray(shape.vertices(), dtype=float).reshape(-1, 3)
-        triangles = [shape.tri_indices(i) for i in range(shape.num_tris)]  # one call per triangle: coal has no array
-        F = np.array([(tri[0], tri[1], tri[2]) for tri in triangles], dtype=np.int64)
+        triangles = map(shape.tri_indices, range(shape.num_tris))  # one call per triangle: coal has no array
+        F = np.array([(tri[0], tri[1], tri[2]) for tri in triangles], dtype=np.int64).reshape(-1, 3)
         V, F = clustered(V, F)
         r, gr, b, _ = (float(c) for c in obj.meshColor)
         color = ROBOT_COLOR if (r, gr, b) == (0.9, 0.9, 0.9) else int(r * 255) << 16 | int(gr * 255) << 8 | int(b * 255)
