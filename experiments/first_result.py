@@ -46,7 +46,7 @@ def run_configs() -> dict[str, dict]:
     """Simulations and outputs of every shipped run config, as ``geoavoid run`` writes them."""
     from geoavoid.config import build_controllers, build_scenario, load_config
     from geoavoid.engine.simulation import simulate
-    from geoavoid.exceptions import GeoavoidError
+    from geoavoid.exceptions import ConfigError, GeoavoidError
     from geoavoid.reports.output import write_run
 
     out: dict[str, dict] = {}
@@ -55,7 +55,9 @@ def run_configs() -> dict[str, dict]:
             cfg = load_config(path)
             scenario = build_scenario(cfg, path)
         except GeoavoidError as err:  # a comparison config, or the robots extra missing
-            out[path.stem] = {"skipped": str(err).splitlines()[0][:160]}
+            what = err.expected if isinstance(err, ConfigError) else str(err).splitlines()[0]
+            short = "a comparison config (geoavoid compare)" if "comparison config" in what else what[:120]
+            out[path.stem] = {"skipped": short}
             continue
         controllers = build_controllers(cfg, path, scenario.robot.nv)
         start = time.perf_counter()

@@ -75,8 +75,10 @@ def broken(run, folder):
 output.OUTPUTS = tuple(e if e.name != "scene.png" else output.OutputFile(e.name, broken, aside=True)
                        for e in output.OUTPUTS)
 import os
-pending = forked.start([lambda r, o, n=n: [o / n] for n in "abc"], None, out)  # dealt to min(3, CPUs) children
-print("processes:", pending.processes, min(3, os.cpu_count()), "".join(p.name for p in pending.paths()))
+default = forked.start([lambda r, o, n=n: [o / n] for n in "abc"], None, out)  # one child per CPU but one
+print("default:", default.processes, max(1, min(3, os.cpu_count() - 1)), "".join(p.name for p in default.paths()))
+pending = forked.start([lambda r, o, n=n: [o / n] for n in "abcde"], None, out, processes=3)  # dealt in turn
+print("processes:", pending.processes, 3, "".join(p.name for p in pending.paths()))
 try:
     output.write_run(out / "failed", scenario, results, path)
 except RuntimeError as err:
@@ -86,9 +88,9 @@ except RuntimeError as err:
 
 @pytest.mark.slow
 def test_figures_drawn_in_a_second_process_are_the_files_drawn_in_one_and_fail_with_their_error(tmp_path):
-    """write_run forks children for the figures where it can (one per CPU at most): the same files, byte for byte, as
-    drawn in the parent; a figure that fails there fails the run with its type, message and traceback, and leaves no
-    manifest."""
+    """write_run forks children for the figures where it can (one per CPU beside the parent's): the same files,
+    byte for byte, as drawn in the parent; a figure that fails there fails the run with its type, message and
+    traceback, and leaves no manifest; writers dealt to several children come back in their order."""
     import subprocess
     import sys
 
@@ -101,8 +103,9 @@ def test_figures_drawn_in_a_second_process_are_the_files_drawn_in_one_and_fail_w
     for name in a:
         if name.endswith(".png"):
             assert (tmp_path / "forked" / name).read_bytes() == (tmp_path / "here" / name).read_bytes(), name
-    processes, cpus, order = out.split("processes: ", 1)[1].split("\n", 1)[0].split()
-    assert int(processes) == int(cpus) >= 2 and order == "abc", out  # one child per CPU, the paths in writer order
+    for label, letters in (("default: ", "abc"), ("processes: ", "abcde")):
+        processes, expected, order = out.split(label, 1)[1].split("\n", 1)[0].split()
+        assert int(processes) == int(expected) >= 1 and order == letters, out  # the paths in the writers' order
     error = out.split("error: ", 1)[1]
     assert "ValueError: no room for the legend" in error and "Traceback" in error and "broken" in error, out
     failed = tmp_path / "failed"

@@ -1,8 +1,8 @@
 """Writing some of a run's files in other processes: the figures are drawn while the parent writes the rest.
 
 On Linux with more than one CPU, :func:`start` forks children that run the
-writers they are given, one child per CPU at most (the writers dealt out in
-turn: each reads the run and writes its own files, nothing else), and each
+writers they are given, one per CPU beside the parent's (the writers dealt out
+in turn: each reads the run and writes its own files, nothing else), and each
 reports the paths it wrote, or the error that stopped it, through a pipe;
 :meth:`Pending.paths` waits for them. A child shares the parent's memory as
 it was at the fork (the run, the loaded modules, the compiled kernels), so
@@ -98,14 +98,19 @@ class Pending:
             child.abandon()
 
 
-def start(writers: Sequence[Writer], run: Any, out: Path) -> Pending:
+def start(writers: Sequence[Writer], run: Any, out: Path, processes: int | None = None) -> Pending:
     """Start ``writers`` (each ``write(run, out) -> [paths]``) in forked children where :func:`can_fork`, else later.
 
-    One child per CPU at most; writer ``i`` runs in child ``i mod children``.
+    ``processes`` children (default: one per CPU but the parent's, at least
+    one; at most one per writer); writer ``i`` runs in child ``i mod
+    children``. On two CPUs that is one child: with a second, ``geoavoid run``
+    of the Talos config took 5.37 s against 4.84 s and the paper's 2.69 s
+    against 2.97 s (medians of 5 interleaved runs), the parent writing the
+    page on the same two cores.
     """
     if not writers or not can_fork():
         return Pending(writers, run, out, [])
-    count = min(len(writers), os.cpu_count() or 1)
+    count = max(1, min(len(writers), processes or (os.cpu_count() or 2) - 1))
     children: list[_Child] = []
     for c in range(count):
         indices = list(range(c, len(writers), count))
