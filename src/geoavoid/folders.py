@@ -8,7 +8,8 @@ interrupt left half-written is never read as complete.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from ._version import __version__, source_digest
@@ -71,6 +72,21 @@ def add_to_manifest(out_dir: str | Path, name: str) -> None:
     data = json.loads(path.read_text())
     data["files"] = sorted(set(data["files"]) | {name})
     write_json(path, data)
+
+
+def say_resumed(unit: str, stale: Mapping[str, int], kept: int, total: int, where: Path, inputs: str) -> None:
+    """What a resumed compare or sweep discards and serves, on stderr (the one wording of both).
+
+    One line per group of ``stale`` (its name, or "" for none) of ``unit``
+    (rows, batches) whose inputs digest changed, ``inputs`` naming what the
+    digest covers; then, when ``kept`` of the ``total`` are served, where from.
+    """
+    for group, count in sorted(stale.items()):
+        of = f" of {group}" if group else ""
+        print(f"discarding {count} {unit}{of}: their inputs changed ({inputs}, or geoavoid's version or code)",
+              file=sys.stderr)  # fmt: skip
+    if kept:
+        print(f"resuming: {kept} of {total} {unit} already in {where}", file=sys.stderr)
 
 
 def read_study_state(folder: Path, kind: str) -> dict:

@@ -120,13 +120,19 @@ def panda_sweep(tmp_path):
     return path
 
 
-def test_a_sweep_after_its_urdf_changed_runs_every_batch_again(panda_sweep, tmp_path):
-    """Before, the digest covered the sweep and base configs only: the batches of the old URDF were served."""
+def test_a_sweep_after_its_urdf_changed_runs_every_batch_again(panda_sweep, tmp_path, capsys):
+    """Before, the digest covered the sweep and base configs only: the batches of the old URDF were served. What is
+    served and what is discarded is said in the words of a compare."""
     first = sweep(panda_sweep, tmp_path / "out", serial=True)
+    assert "resuming" not in capsys.readouterr().err
     assert sweep(panda_sweep, tmp_path / "out", serial=True)["resumed_batches"] == first["batches"] == 2
+    assert f"resuming: 2 of 2 batches already in {tmp_path / 'out' / 'rows'}" in capsys.readouterr().err
     urdf = tmp_path / "panda.urdf"
     urdf.write_text(urdf.read_text() + "\n<!-- edited -->\n")
     assert sweep(panda_sweep, tmp_path / "out", serial=True)["resumed_batches"] == 0
+    err = capsys.readouterr().err
+    assert "discarding 2 batches: their inputs changed (the sweep config, its base config, the base's URDF" in err
+    assert "geoavoid's version or code)" in err and "resuming" not in err
 
 
 def test_batches_without_state_json_are_checked_one_by_one(panda_sweep, tmp_path):

@@ -8,7 +8,6 @@ and ``report.md``, and last the manifest.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
@@ -73,7 +72,7 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
     import numpy as np
 
     from ..files import write_json, write_text
-    from ..folders import begin_folder, finish_folder
+    from ..folders import begin_folder, finish_folder, say_resumed
     from ..progress import Progress
     from ..reports.comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
     from ..reports.figures import plot_gaps, plot_tasks
@@ -100,17 +99,8 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
             has_series = series_path(out_dir, key).is_file()
             if row["status"] == "error" or (row["status"] in ("ok", "stopped") and has_series):
                 done[key] = row
-        for name, count in sorted(stale.items()):
-            print(
-                f"discarding {count} rows of {name}: their inputs changed (the comparison config, the scenario "
-                "config, its URDF, SRDF or meshes, or geoavoid's version or code)",
-                file=sys.stderr,
-            )
-        if done:
-            print(
-                f"resuming: {len(done)} of {len(comparison.runs)} rows already in {out_dir / 'results.csv'}",
-                file=sys.stderr,
-            )
+        say_resumed("rows", stale, len(done), len(comparison.runs), out_dir / "results.csv",
+                    "the comparison config, the scenario config, its URDF, SRDF or meshes")  # fmt: skip
     out_dir.mkdir(parents=True, exist_ok=True)
     begin_folder(out_dir)  # incomplete until the report is written
     write_json(state_path, {"config": str(Path(config).resolve()), "inputs_sha256": digests})

@@ -28,7 +28,7 @@ import logging
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -37,14 +37,10 @@ from ..config import build_controllers, build_scenario, read_yaml, validate
 from ..engine.simulation import simulate
 from ..exceptions import ConfigError, GeoavoidError
 from ..files import atomic_write, folder_lock, write_json, write_text
-from ..folders import begin_folder, finish_folder
+from ..folders import begin_folder, finish_folder, say_resumed
 from .comparison import metrics
 from .sweep_config import GeneratorConfig, SweepConfig, family, load_sweep, with_values
 
-if TYPE_CHECKING:
-    pass
-
-logger = logging.getLogger(__name__)
 
 def _numbers(row: dict[str, Any]) -> dict[str, Any]:
     """The metric columns as numbers: the comparison's "" (no pair, no sample) becomes None (a missing value)."""
@@ -278,12 +274,11 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     stale = [f for f in sorted(rows_dir.glob("batch_*.parquet")) if _batch_digest(f) != digest]
     for f in stale:  # each batch is keyed on its own inputs (a rows/ folder alone is not trusted)
         f.unlink()
-    if stale:
-        logger.warning("discarded %d batches: the sweep config, its base config, the base's URDF, SRDF or meshes, "
-                       "or geoavoid's version or code changed", len(stale))  # fmt: skip
     batches = [list(enumerate(runs))[k : k + cfg.batch_size] for k in range(0, len(runs), cfg.batch_size)]
     todo = [k for k in range(len(batches)) if not (rows_dir / f"batch_{k:05d}.parquet").is_file()]
     done_before = len(batches) - len(todo)
+    say_resumed("batches", {"": len(stale)} if stale else {}, done_before, len(batches), rows_dir,
+                "the sweep config, its base config, the base's URDF, SRDF or meshes")  # fmt: skip
     # The scheduler answers (or the sweep ends in one line) before anything of this sweep is written.
     client, cluster = _client(scheduler, workers, processes) if todo and not serial else (None, None)
     rows_dir.mkdir(parents=True, exist_ok=True)
