@@ -27,7 +27,7 @@ def finish_folder(out_dir: str | Path, written: Sequence[str | Path], patterns: 
     """Complete a results folder: remove what an older run left, then write the manifest, last.
 
     The files matching ``patterns`` that this run did not write are removed; the
-    manifest lists ``written`` (paths relative to the folder, ``runs/a.npz`` included).
+    manifest lists ``written`` (paths relative to the folder, ``runs/a.csv`` included).
     """
     out = Path(out_dir)
     names = {Path(p).resolve().relative_to(out.resolve()).as_posix() for p in written}

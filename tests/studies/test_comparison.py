@@ -199,6 +199,31 @@ def test_a_solver_setting_that_the_solver_does_not_take_is_a_config_error(small_
     assert not (small_config.parent / "out").exists()  # nothing ran, nothing was written
 
 
+
+@pytest.mark.slow
+def test_each_rows_series_is_the_run_csv_through_the_schema(small_config, tmp_path):
+    """A compare keeps each row's time series as geoavoid run writes it (every column declared by the schema, read
+    back as its type): the gp row's file is that row's run, to the CSV's precision; an older compare's
+    ``runs/*.npz`` is removed."""
+    from geoavoid.timeseries import declared, read_timeseries
+
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    (out / "runs" / "short__gp__-__-.npz").write_bytes(b"an older compare's series")
+    assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    series = sorted((out / "runs").iterdir())
+    assert [p.suffix for p in series] == [".csv"] * 4, series
+    for path in series:
+        header = next(csv.reader(path.open()))
+        assert all(declared(name) for name in header)
+        read_timeseries(path, header)  # every cell is of its column's type
+    matrix = prepare(small_config)
+    _, direct = execute(matrix, next(r for r in matrix.runs if r.controller == "gp"))  # the gp row, run again
+    saved = read_timeseries(out / "runs" / "short__gp__-__-.csv", ["t", "q1", f"gap_{direct.pair_names[0]}"])
+    np.testing.assert_allclose(saved["t"], direct.t, atol=5e-7, rtol=0)
+    np.testing.assert_allclose(saved["q1"], direct.q[:, 0], rtol=1e-11, atol=1e-12)
+    np.testing.assert_allclose(saved[f"gap_{direct.pair_names[0]}"], direct.gap[:, 0], rtol=1e-11, atol=1e-12)
+
 @pytest.mark.slow
 def test_resume_never_serves_rows_of_other_geoavoid_code(small_config, tmp_path, capsys, monkeypatch):
     """The same version with other code (a new checkout) discards every row: the results may differ."""

@@ -1,7 +1,7 @@
 """The folder of ``geoavoid compare``: resumed rows, each run's series, the table, figures and report.
 
 Files: ``results.csv`` (one row per run), ``state.json`` (the inputs' digest
-per scenario), ``runs/*.npz`` (each run's series, for the figures),
+per scenario), ``runs/*.csv`` (each run's time series, as ``geoavoid run`` writes it),
 ``distances_<scenario>.png``, ``tasks_<scenario>.png``, ``solve_times.png``
 and ``report.md``, and last the manifest.
 """
@@ -15,51 +15,78 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from ..scenario import Scenario
 
-#: What ``geoavoid compare`` writes; those of an older comparison that this one does not write are removed.
+#: What ``geoavoid compare`` writes; those of an older comparison that this one does not write are removed (the
+#: ``runs/*.npz`` of a compare from before the series were written through the schema among them).
 COMPARE_FILES = ("results.csv", "report.md", "state.json", "distances_*.png", "tasks_*.png", "solve_times.png",
-                 "runs/*.npz")  # fmt: skip
+                 "runs/*.csv", "runs/*.npz")  # fmt: skip
 
 
 def series_path(out_dir: Path, key: tuple[str, ...]) -> Path:
-    """Where a row's series is kept: ``runs/<scenario>__<controller>__<solver>__<settings>.npz``."""
-    return out_dir / "runs" / ("__".join(key) + ".npz")
+    """Where a row's series is kept: ``runs/<scenario>__<controller>__<solver>__<settings>.csv``."""
+    return out_dir / "runs" / ("__".join(key) + ".csv")
 
 
 def save_series(path: Path, result: Any) -> None:
-    """A run's t, q, gaps, centre distances, solve times (and a stack's task errors), atomically."""
+    """A run's time series as ``geoavoid run`` writes it (every column of the schema, ``timeseries.COLUMNS``)."""
+    from ..files import write_text
+
+    write_text(path, result.timeseries_csv())
+
+
+def load_series(path: Path, scenario: Scenario) -> dict[str, Any] | None:
+    """What the compare's figures read of a saved series, or None when it cannot be read (the row then runs again).
+
+    ``t`` [s], ``gap`` (samples, pairs) [m] in ``scenario``'s pair order,
+    ``solve_time`` [s]; for a task stack also ``task_linear_error`` [m],
+    ``task_angular_error`` [rad] (samples, tasks) and ``level_met`` (samples,
+    levels), read through the schema (:func:`~geoavoid.timeseries.read_timeseries`).
+    """
     import numpy as np
 
-    from ..files import atomic_write
+    from ..timeseries import read_timeseries
 
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as f:
-            tasks = {}
-            if result.task_names:  # a task stack: its errors and levels met, for tasks_<scenario>.png
-                tasks = {"task_linear_error": result.task_linear_error, "task_angular_error": result.task_angular_error,
-                         "level_met": result.level_met}  # fmt: skip
-            np.savez(
-                f,
-                t=result.t,
-                q=result.q,
-                centre=result.centre,
-                gap=result.gap,
-                solve_time=result.solve_time,
-                pair_names=np.array(result.pair_names),
-                **tasks,
-            )
-
-    atomic_write(path, write)
-
-
-def load_series(path: Path) -> dict[str, Any] | None:
-    """A saved series, or None when it cannot be read (the row then runs again)."""
-    import numpy as np
-
+    pairs = list(scenario.pairs.names)
+    stack = scenario.stack
+    tasks = [task.name for task in stack.tasks] if stack is not None else []
+    levels = [str(p) for p in stack.priorities] if stack is not None else []
+    names = ["t", "solve_time", *(f"gap_{p}" for p in pairs)]
+    names += [f"task_{n}_{kind}_error" for kind in ("linear", "angular") for n in tasks]
+    names += [f"level_{p}_met" for p in levels]
     try:
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
-    except (OSError, ValueError, KeyError):
+        cols = read_timeseries(path, names)
+    except (OSError, KeyError, ValueError):
         return None
+    n = len(cols["t"])
+
+    def stacked(columns: list[str], dtype: type = float) -> np.ndarray:
+        return np.column_stack([cols[c] for c in columns]) if columns else np.zeros((n, 0), dtype=dtype)
+
+    data = {"t": cols["t"], "solve_time": cols["solve_time"], "gap": stacked([f"gap_{p}" for p in pairs])}
+    if stack is not None:  # a task stack: its errors and levels met, for tasks_<scenario>.png
+        data["task_linear_error"] = stacked([f"task_{t}_linear_error" for t in tasks])
+        data["task_angular_error"] = stacked([f"task_{t}_angular_error" for t in tasks])
+        data["level_met"] = stacked([f"level_{p}_met" for p in levels], bool)
+    return data
+
+
+def saved_trajectory(path: Path) -> tuple[Any, Any]:
+    """A saved series' ``t`` [s] and ``q`` (samples, nq) [rad or m], every ``q<i>`` column of the file.
+
+    Raises:
+        OSError, KeyError, ValueError: If the file or a column cannot be read.
+    """
+    import csv
+
+    import numpy as np
+
+    from ..timeseries import read_timeseries
+
+    with open(path, newline="") as f:
+        header = next(csv.reader(f), [])
+    q_names = sorted((h for h in header if h[:1] == "q" and h[1:].isdigit()), key=lambda h: int(h[1:]))
+    cols = read_timeseries(path, ["t", *q_names])
+    q = np.column_stack([cols[h] for h in q_names]) if q_names else np.zeros((len(cols["t"]), 0))
+    return cols["t"], q
 
 
 def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = False) -> int:
@@ -130,7 +157,7 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
         for run in comparison.runs:
             if run.scenario != scenario_name:
                 continue
-            data = load_series(series_path(out_dir, run.key))
+            data = load_series(series_path(out_dir, run.key), scenario)
             if data is None:
                 continue
             if run.mode == "qp":
@@ -165,8 +192,6 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
     prefix is enough). A row whose inputs changed since the comparison (its
     ``inputs_sha256``) is drawn with a warning.
     """
-    import numpy as np
-
     from ..exceptions import ConfigError
     from ..folders import choose_row, read_study_state
     from ..reports.comparison_report import read_results_csv
@@ -181,8 +206,7 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
     key = (chosen["scenario"], chosen["controller"], chosen["solver"], chosen["settings"])
     series = series_path(folder, key)
     try:
-        with np.load(series) as data:
-            t, q = data["t"], data["q"]
+        t, q = saved_trajectory(series)
     except (OSError, ValueError, KeyError):
         raise ConfigError(str(series), "q", "no saved trajectory (a comparison from before they were kept, or a "
                           "row that failed): run geoavoid compare again") from None  # fmt: skip
