@@ -210,3 +210,15 @@ def read_timeseries(path: Any, names: Sequence[str]) -> dict[str, np.ndarray]:
     if missing:
         raise KeyError(f"no column {missing[0]!r}")
     return {n: _parse([r[n] for r in rows], types[n]) for n in names}
+
+
+def read_trajectory(path: Any, nq: int) -> tuple[np.ndarray, np.ndarray]:
+    """A saved series' ``t`` [s] and ``q`` (samples, ``nq``) [rad or m], through :func:`read_timeseries`.
+
+    Raises:
+        OSError, KeyError, ValueError: As :func:`read_timeseries`.
+    """
+    names = ["t", *(f"q{i + 1}" for i in range(nq))]
+    series = read_timeseries(path, names)
+    q = np.column_stack([series[n] for n in names[1:]]) if len(series["t"]) and nq else np.zeros((len(series["t"]), nq))
+    return series["t"], q

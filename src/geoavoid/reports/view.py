@@ -12,8 +12,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from ..files import write_text
 from ..results import SimulationResult
 from ..scenario import Scenario
@@ -69,7 +67,7 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     from ..config import build_scenario, load_config
     from ..exceptions import ConfigError
     from ..folders import read_manifest
-    from ..timeseries import read_timeseries
+    from ..timeseries import read_trajectory
 
     folder = Path(out_dir)
     summary_path = folder / "summary.json"
@@ -92,13 +90,11 @@ def load_run(out_dir: str | Path) -> tuple[Scenario, list, list[str]]:
     scenario = build_scenario(load_config(config), config)
     results = []
     read_manifest(folder, [f"timeseries_{controller}.csv" for controller in summary.get("controllers", {})])
-    names = ["t", *(f"q{i + 1}" for i in range(scenario.robot.nq))]
     for controller in summary.get("controllers", {}):
         path = folder / f"timeseries_{controller}.csv"
         try:
-            series = read_timeseries(path, names)
+            t, q = read_trajectory(path, scenario.robot.nq)
         except (OSError, KeyError, ValueError) as err:
             raise ConfigError(str(path), "t, q*", f"cannot read the saved trajectory ({err})") from None
-        q = np.column_stack([series[n] for n in names[1:]]) if len(series["t"]) else np.zeros((0, scenario.robot.nq))
-        results.append(SimpleNamespace(controller=controller, t=series["t"], q=q))
+        results.append(SimpleNamespace(controller=controller, t=t, q=q))
     return scenario, results, warnings

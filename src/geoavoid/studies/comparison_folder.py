@@ -69,26 +69,6 @@ def load_series(path: Path, scenario: Scenario) -> dict[str, Any] | None:
     return data
 
 
-def saved_trajectory(path: Path) -> tuple[Any, Any]:
-    """A saved series' ``t`` [s] and ``q`` (samples, nq) [rad or m], every ``q<i>`` column of the file.
-
-    Raises:
-        OSError, KeyError, ValueError: If the file or a column cannot be read.
-    """
-    import csv
-
-    import numpy as np
-
-    from ..timeseries import read_timeseries
-
-    with open(path, newline="") as f:
-        header = next(csv.reader(f), [])
-    q_names = sorted((h for h in header if h[:1] == "q" and h[1:].isdigit()), key=lambda h: int(h[1:]))
-    cols = read_timeseries(path, ["t", *q_names])
-    q = np.column_stack([cols[h] for h in q_names]) if q_names else np.zeros((len(cols["t"]), 0))
-    return cols["t"], q
-
-
 def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = False) -> int:
     """Run what ``out_dir`` lacks of the matrix, then write the table, figures and report; 0 when done.
 
@@ -195,6 +175,7 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
     from ..exceptions import ConfigError
     from ..folders import choose_row, read_study_state
     from ..reports.comparison_report import read_results_csv
+    from ..timeseries import read_trajectory
     from .comparison import prepare
 
     folder = Path(out_dir)
@@ -205,16 +186,17 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
     chosen = keys[choose_row(list(keys), row, folder, "scenario/controller[/solver[/settings]]")]
     key = (chosen["scenario"], chosen["controller"], chosen["solver"], chosen["settings"])
     series = series_path(folder, key)
+    comparison = prepare(state["config"])
+    scenario = comparison.scenarios[key[0]]
     try:
-        t, q = saved_trajectory(series)
+        t, q = read_trajectory(series, scenario.robot.nq)
     except (OSError, ValueError, KeyError):
         raise ConfigError(str(series), "q", "no saved trajectory (a comparison from before they were kept, or a "
                           "row that failed): run geoavoid compare again") from None  # fmt: skip
-    comparison = prepare(state["config"])
     warnings = []
     if chosen.get("inputs_sha256") != comparison.inputs_digest(key[0]):
         warnings.append(f"the inputs of {key[0]} changed since the comparison: the page shows the saved trajectory "
                         "in today's scenario")  # fmt: skip
     label = "/".join(k for k in key[1:] if k not in ("-", "default"))
     name = "scene_" + "__".join(k for k in key if k not in ("-",)).replace("/", "_") + ".html"
-    return comparison.scenarios[key[0]], [SimpleNamespace(controller=label, t=t, q=q)], warnings, name
+    return scenario, [SimpleNamespace(controller=label, t=t, q=q)], warnings, name
