@@ -16,12 +16,11 @@ from geoavoid import (
     QPController,
     QPSettings,
     build_qp,
-    daqp_c,
     evaluate,
     simulate,
 )
 from geoavoid.scenario import Scenario
-from geoavoid.solvers import solve
+from geoavoid.solvers import daqp_c, solve
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import wholebody  # noqa: E402 - experiments/wholebody.py, beside this file

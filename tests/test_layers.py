@@ -206,3 +206,32 @@ def test_the_tests_mirror_the_package():
     assert folders <= package, sorted(folders - package)  # no test folder without its package folder
     assert package - folders == set(), sorted(package - folders)  # every package folder has its tests' folder
     assert all(any((tests / f).glob("test_*.py")) for f in folders)
+
+
+def test_every_geoavoid_import_of_the_experiments_resolves():
+    """Each ``from geoavoid... import name`` in ``experiments/`` names something that is there (a move of a module
+    into a folder broke ``from geoavoid import daqp_c`` in the benchmark, which no test imported)."""
+    import ast
+    import importlib
+
+    from conftest import ROOT
+
+    missing = []
+    for path in sorted((ROOT / "experiments").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("geoavoid"):
+                module = importlib.import_module(node.module)
+                for alias in node.names:
+                    if not hasattr(module, alias.name):
+                        try:
+                            importlib.import_module(f"{node.module}.{alias.name}")
+                        except ModuleNotFoundError:
+                            missing.append(f"{path.name}: from {node.module} import {alias.name}")
+            elif isinstance(node, ast.Import):
+                for alias in node.names:
+                    if alias.name.startswith("geoavoid"):
+                        try:
+                            importlib.import_module(alias.name)
+                        except ModuleNotFoundError:
+                            missing.append(f"{path.name}: import {alias.name}")
+    assert missing == [], missing
