@@ -20,7 +20,7 @@ from geoavoid import (
     simulate,
 )
 from geoavoid.scenario import Scenario
-from geoavoid.solvers import daqp_c, solve
+from geoavoid.solvers import daqp_c, solve, to_problem
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import wholebody  # noqa: E402 - experiments/wholebody.py, beside this file
@@ -57,35 +57,21 @@ def linear_solve_floor(steps: int) -> list[float]:
 
 
 def captured_problems(scenario: Scenario, settings: QPSettings, n: int):
-    """The QPs of ``n`` states of a QP run, as qpsolvers problems."""
+    """The QPs of ``n`` states of a QP run, in the one QP layout (daqp's)."""
     result = simulate(replace(scenario, duration=scenario.dt * n), QPController("qp", settings))
     problems = []
     kin0 = scenario.robot.kinematics(scenario.q0)
     for k, q in enumerate(result.q):
         ctx, _ = evaluate(scenario, q, k * scenario.dt, k, kin0.ee_position, kin0.ee_rotation)
-        problems.append(build_qp(ctx, settings, scenario.pairs.names).problem)
+        problems.append(build_qp(ctx, settings, scenario.pairs.names).layout)
     return problems
-
-
-def _daqp_layout(pr):
-    """A qpsolvers problem in daqp's layout: simple bounds first (when it has a box), then inequalities, equalities."""
-    n = pr.P.shape[0]
-    ms = 0 if pr.lb is None and pr.ub is None else n
-    rows = [M for M in (pr.G, pr.A) if M is not None]
-    A = np.vstack(rows) if rows else np.zeros((0, n))
-    m_ineq = 0 if pr.G is None else len(pr.h)
-    bupper = np.concatenate([pr.ub if ms else [], pr.h if m_ineq else [], pr.b])
-    blower = np.concatenate([pr.lb if ms else [], np.full(m_ineq, -1e30), pr.b])
-    sense = np.zeros(len(bupper), dtype=np.int32)
-    sense[ms + m_ineq :] = 5  # equality
-    return np.ascontiguousarray(pr.P), np.ascontiguousarray(pr.q), np.ascontiguousarray(A), bupper, blower, sense, ms
 
 
 def native_daqp(problems, steps: int) -> list[float]:
     """daqp.solve alone on the same QPs (box, inequalities one-sided, equality rows as sense 5)."""
     import daqp
 
-    prepared = [_daqp_layout(pr)[:6] for pr in problems]
+    prepared = [lay[:6] for lay in problems]
     times = []
     for i in range(steps):
         H, f, A, bu, bl, sense = prepared[i % len(prepared)]
@@ -105,8 +91,8 @@ def daqp_c_call(problems, steps: int) -> list[float] | None:
     """
     if daqp_c.library() is None:
         return None
-    layouts = [_daqp_layout(pr) for pr in problems]
-    n = problems[0].P.shape[0]
+    layouts = problems
+    n = problems[0].H.shape[0]
     qp = daqp_c.DenseQP(n, max(len(lay[3]) for lay in layouts))
     times = []
     for i in range(steps):
@@ -123,19 +109,22 @@ def daqp_c_call(problems, steps: int) -> list[float] | None:
 
 
 def generic_overhead(problems, solver: str, steps: int) -> dict:
-    """geoavoid.solvers.solve against qpsolvers.solve_problem alone on the same QPs."""
+    """geoavoid.solvers.solve against qpsolvers.solve_problem alone on the same QPs.
+
+    Ours is timed on the layout, its conversion included; qpsolvers' on the problems converted before.
+    """
     ours, theirs = [], []
     import warnings
 
+    converted = [to_problem(lay) for lay in problems]
     for i in range(steps):
-        pr = problems[i % len(problems)]
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            qpsolvers.solve_problem(pr, solver=solver)
+            qpsolvers.solve_problem(converted[i % len(problems)], solver=solver)
         theirs.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        solve(pr, solver)
+        solve(problems[i % len(problems)], solver)
         ours.append(time.perf_counter() - t0)
     a, b = stats(ours), stats(theirs)
     return {"geoavoid_solve": a, "qpsolvers_solve_problem": b, "ratio_median": a["median_us"] / b["median_us"]}

@@ -52,16 +52,16 @@ class NoSolutionFound(SolverError):
         step: Index of the step.
         reason: Solver status or message.
         rows: Names of the distance rows that were active.
-        problem: The QP that failed, for investigation: the single-task QP as a
-            ``qpsolvers.Problem``, or the cascade's failing stage as a
-            :class:`~geoavoid.controllers.cascade.StageQP` (daqp's layout); None
-            when not known.
+        layout: The QP that failed, for investigation, in the one QP layout
+            (:class:`~geoavoid.solvers.layout.QPLayout`; ``to_problem`` makes it a
+            ``qpsolvers.Problem``): the single-task QP, or the cascade's failing
+            stage; None when not known.
     """
 
-    def __init__(self, step: int, reason: str, rows: tuple[str, ...] = (), problem: object | None = None) -> None:
+    def __init__(self, step: int, reason: str, rows: tuple[str, ...] = (), layout: object | None = None) -> None:
         self.step = step
         self.reason = reason
         self.rows = rows
-        self.problem = problem
+        self.layout = layout
         active = ", ".join(rows) if rows else "none"
         super().__init__(f"step {step}: QP has no solution ({reason}); active distance rows: {active}")

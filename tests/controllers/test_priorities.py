@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from geoavoid.controllers.cascade import null_space_basis, solve_cascade, to_problem
+from geoavoid.controllers.cascade import null_space_basis, solve_cascade
 from geoavoid.controllers.linalg import Damping
 from geoavoid.controllers.null_space import recursive_null_space
 from geoavoid.solvers import solve
@@ -105,7 +105,7 @@ def test_cascade_matches_brute_force_lexicographic_solution(solver):
         lb, ub = -rng.uniform(0.2, 1.0, n), rng.uniform(0.2, 1.0, n)
         expected, costs = _brute_force(levels, W, c, lb, ub)
         result = solve_cascade(levels, W, c, np.zeros((0, n)), np.zeros(0), lb, ub,
-                               lambda p, level: solve(to_problem(p), solver, {"eps_prox": 1e-8} if level and solver == "daqp" else {}))  # fmt: skip
+                               lambda p, level: solve(p, solver, {"eps_prox": 1e-8} if level and solver == "daqp" else {}))  # fmt: skip
         assert result.qdot is not None, result.message
         x = result.qdot
         got = [float(np.sum((lv.J @ x - lv.xdot) ** 2)) for lv in levels] + [float(0.5 * x @ W @ x + c @ x)]
@@ -124,7 +124,7 @@ def test_cascade_hard_level_is_an_equality_and_rows_hold():
     G, h = rng.normal(size=(2, n)), np.array([0.1, 0.2])
     lb, ub = -np.ones(n), np.ones(n)
     levels = [_level(1, J1, x1, hard=True), _level(2, J2, x2)]
-    result = solve_cascade(levels, np.eye(n), np.zeros(n), G, h, lb, ub, lambda p, level: solve(to_problem(p), "daqp"))
+    result = solve_cascade(levels, np.eye(n), np.zeros(n), G, h, lb, ub, lambda p, level: solve(p, "daqp"))
     x = result.qdot
     assert x is not None and np.abs(J1 @ x - x1).max() < 1e-9
     assert np.all(G @ x <= h + 1e-9) and np.all(x >= lb - 1e-9) and np.all(x <= ub + 1e-9)
@@ -137,7 +137,7 @@ def test_one_hard_level_without_rows_is_gradient_projection():
         J, x, g = rng.normal(size=(6, 7)), rng.normal(size=6), rng.normal(size=7)
         k = 0.3
         result = solve_cascade([_level(1, J, x, hard=True)], np.eye(7), k * g, np.zeros((0, 7)), np.zeros(0),
-                               None, None, lambda p, level: solve(to_problem(p), "daqp"))  # fmt: skip
+                               None, None, lambda p, level: solve(p, "daqp"))  # fmt: skip
         Jp = np.linalg.pinv(J)
         assert len(result.level_solve_times) == 1  # one QP, as the single-task QP
         assert np.abs(result.qdot - (Jp @ x - k * (np.eye(7) - Jp @ J) @ g)).max() < 1e-8

@@ -19,6 +19,7 @@ from geoavoid.exceptions import NoSolutionFound, SolverError
 from geoavoid.geometry import Cylinder, Sphere
 from geoavoid.scenario import Scenario
 from geoavoid.solvers import check_solver, installed_solvers, solve
+from geoavoid.solvers.layout import UNBOUNDED, bounds, equalities, inequalities, to_problem
 
 EXACT = {"quadprog": {}, "daqp": {}}
 # Iterative solvers with tight settings, and the agreement they reach [rad/s].
@@ -137,11 +138,14 @@ def test_policy_relax_then_fallback(paper_scenario):
     with pytest.raises(NoSolutionFound, match=r"step 0: QP has no solution .*active distance rows: none") as caught:
         QPController("qp", QPSettings(solver="daqp", k=1.0, on_failure=("stop",))).step(ctx)
     # The error carries the QP for investigation: the task equality and the 0.05 rad/s box, which cannot meet.
-    problem = caught.value.problem
-    np.testing.assert_array_equal(problem.A, ctx.kin.J)
-    np.testing.assert_array_equal(problem.b, ctx.xdot)
-    assert np.all(problem.ub <= 0.05) and np.all(problem.lb >= -0.05)
-    assert solve(problem, "daqp").found is False  # the same QP, solved again: infeasible
+    layout = caught.value.layout
+    A_eq, b_eq = equalities(layout)
+    np.testing.assert_array_equal(A_eq, ctx.kin.J)
+    np.testing.assert_array_equal(b_eq, ctx.xdot)
+    lb, ub = bounds(layout)
+    assert np.all(ub <= 0.05) and np.all(lb >= -0.05)
+    assert solve(layout, "daqp").found is False  # the same QP, solved again: infeasible
+    assert solve(layout, "quadprog").found is False  # and converted for another solver
 
 
 def test_stop_policy_from_the_cli(tmp_path, capsys):
@@ -163,17 +167,24 @@ def test_rows_in_the_problem(paper_scenario):
     qp = build_qp(ctx, settings, paper_scenario.pairs.names)
     # gaps at the start: 28.0 mm (upper arm), 37.7 mm (forearm): only the first is inside 35 mm
     assert qp.row_names == ("upper_arm-sphere",)
-    np.testing.assert_allclose(qp.problem.G, -ctx.pairs.gap_gradient[:1])
-    np.testing.assert_allclose(qp.problem.h, (ctx.pairs.gap[:1] - 0.01) / ctx.dt)
+    G, lower, h = inequalities(qp.layout)
+    np.testing.assert_allclose(G, -ctx.pairs.gap_gradient[:1])
+    np.testing.assert_allclose(h, (ctx.pairs.gap[:1] - 0.01) / ctx.dt)
+    assert np.all(lower <= -UNBOUNDED)  # one-sided
     # the D-H robot has no limits: with distance rows its joints get the stated default speed limit ...
-    np.testing.assert_array_equal(qp.problem.ub, np.full(7, 10.0))
-    np.testing.assert_array_equal(qp.problem.lb, np.full(7, -10.0))
+    np.testing.assert_array_equal(bounds(qp.layout)[1], np.full(7, 10.0))
+    np.testing.assert_array_equal(bounds(qp.layout)[0], np.full(7, -10.0))
     # ... and without it (or without rows) no box at all: no inf rows
     bare = build_qp(ctx, replace(settings, default_speed_limit=0.0), paper_scenario.pairs.names)
-    assert bare.problem.lb is None and bare.problem.ub is None
+    assert bounds(bare.layout) is None
     no_rows = build_qp(ctx, replace(settings, rows=DistanceRows()), paper_scenario.pairs.names)
-    assert no_rows.problem.lb is None
-    assert np.all(np.isfinite(qp.problem.P)) and np.all(np.isfinite(qp.problem.h))
+    assert bounds(no_rows.layout) is None
+    assert np.all(np.isfinite(qp.layout.H)) and np.all(np.isfinite(h))
+    problem = to_problem(qp.layout)  # what every back end but daqp is given
+    np.testing.assert_array_equal(problem.G, G)
+    np.testing.assert_array_equal(problem.h, h)
+    np.testing.assert_array_equal(problem.A, ctx.kin.J)
+    np.testing.assert_array_equal(problem.lb, np.full(7, -10.0))
 
 
 def test_unknown_solver():

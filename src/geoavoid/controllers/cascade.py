@@ -35,9 +35,9 @@ Both drivers below walk one compiled state (:mod:`.cascade_state`, which
 holds the policy: relax, skip, fail): :func:`solve_cascade` hands each stage to
 any back end from Python, :func:`cascade_on_daqp` to daqp's C entry point from
 compiled code. Each QP is built by one compiled routine
-(:func:`~.cascade_state.build_stage`) in daqp's own layout (:class:`StageQP`:
-simple bounds, then two-sided rows and equalities); the back end either takes
-it as it is or as a ``qpsolvers.Problem`` (:func:`to_problem`).
+(:func:`~.cascade_state.build_stage`) in the one QP layout, daqp's own
+(:class:`~geoavoid.solvers.layout.QPLayout`: simple bounds, then two-sided
+rows and equalities), which every back end takes.
 """
 
 from __future__ import annotations
@@ -48,9 +48,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .._compiled import clock_seconds, njit
-from .._imports import qpsolvers  # loaded on first use
 from ..solvers import SolveOutcome
 from ..solvers.daqp_c import solve_in_place
+from ..solvers.layout import QPLayout
 from .cascade_state import (
     AGAIN,
     DONE,
@@ -71,34 +71,15 @@ from .cascade_state import (
     stage_priority,
     stage_qp,
 )  # fmt: skip
-from .rows import UNBOUNDED
 
 __all__ = [
-    "MARGIN", "RANK_TOLERANCE", "REGULARIZATION", "CascadeResult", "StageQP", "advance", "build_stage",
-    "cascade_on_daqp", "null_space_basis", "retried_message", "solve_cascade", "stage_name", "to_problem",
+    "MARGIN", "RANK_TOLERANCE", "REGULARIZATION", "CascadeResult", "advance", "build_stage",
+    "cascade_on_daqp", "null_space_basis", "retried_message", "solve_cascade", "stage_name",
 ]  # fmt: skip
 
 #: What :func:`cascade_on_daqp` records (its ``events``): a level QP solved at daqp's second attempt (with the
 #: retry's ``eps_prox``; the first attempt's exit flag), and a level skipped (the last attempt's exit flag).
 RETRIED, SKIPPED_EVENT = 1, 2
-
-
-class StageQP(NamedTuple):
-    """One QP of the cascade in daqp's layout, in z (n variables).
-
-    :math:`\\min \\tfrac12 z^T H z + f^T z` s.t. ``blower[:ms] <= z[:ms] <=
-    bupper[:ms]`` (simple bounds), and for each row i of A,
-    ``blower[ms+i] <= A_i z <= bupper[ms+i]`` (``sense`` 0) or
-    ``A_i z = bupper[ms+i]`` (``sense`` 5). Bounds beyond ``UNBOUNDED`` mean none.
-    """
-
-    H: np.ndarray
-    f: np.ndarray
-    A: np.ndarray
-    bupper: np.ndarray
-    blower: np.ndarray
-    sense: np.ndarray
-    ms: int
 
 
 class CascadeResult(NamedTuple):
@@ -124,26 +105,7 @@ class CascadeResult(NamedTuple):
     message: str
     relaxed: bool
     skipped: tuple[int, ...] = ()
-    failed_stage: StageQP | None = None
-
-
-
-def to_problem(stage: StageQP) -> qpsolvers.Problem:
-    """The stage as a ``qpsolvers.Problem``: bounds, one-sided rows for each finite side, equalities."""
-    ms = stage.ms
-    lb = stage.blower[:ms] if ms else None
-    ub = stage.bupper[:ms] if ms else None
-    A, bu, bl, sense = stage.A, stage.bupper[ms:], stage.blower[ms:], stage.sense[ms:]
-    ineq = sense == 0
-    upper = ineq & (bu < UNBOUNDED)
-    lower = ineq & (bl > -UNBOUNDED)
-    G = np.vstack([A[upper], -A[lower]]) if (upper.any() or lower.any()) else None
-    h = np.concatenate([bu[upper], -bl[lower]]) if G is not None else None
-    eq = sense == 5
-    A_eq = A[eq] if eq.any() else None
-    b_eq = bu[eq] if eq.any() else None
-    return qpsolvers.Problem(stage.H, stage.f, G, h, A_eq, b_eq, lb, ub)
-
+    failed_stage: QPLayout | None = None
 
 
 
@@ -176,7 +138,7 @@ def solve_cascade(
     h: np.ndarray,
     lb: np.ndarray | None,
     ub: np.ndarray | None,
-    solve: Callable[[StageQP, int], SolveOutcome],
+    solve: Callable[[QPLayout, int], SolveOutcome],
     relax_weight: float | None = None,
 ) -> CascadeResult:
     """Solve the cascade of the module docstring, each stage by ``solve`` (the Python driver of the state).
@@ -189,7 +151,7 @@ def solve_cascade(
         h: Their bounds (r,) [m/s].
         lb: Lower joint box (nv,) [rad/s], or None.
         ub: Upper joint box (nv,) [rad/s], or None.
-        solve: Solves a :class:`StageQP`; its second argument is the priority
+        solve: Solves a :class:`QPLayout`; its second argument is the priority
             of the stage's level, 0 for the final QP (a level's QP is positive
             semi-definite up to ``REGULARIZATION``: a solver may want its own
             proximal option there).
@@ -214,7 +176,7 @@ def solve_cascade(
         priority = stage_priority(state)
         action = AGAIN
         while action == AGAIN:
-            stage = StageQP(*stage_qp(state, w, linear, G, h, lb_c, ub_c))
+            stage = QPLayout(*stage_qp(state, w, linear, G, h, lb_c, ub_c))
             result = solve(stage, priority)
             times.append(result.solve_time)
             iterations = iterations + result.iterations if result.iterations >= 0 and iterations >= 0 else -1

@@ -45,12 +45,12 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import BeforeValidator, Field
 
-from .._imports import qpsolvers  # loaded on first use
 from ..exceptions import ModelError, NoSolutionFound
 from ..schema import Name, NonNegative, Positive, StrictModel
 from ..solvers import REGISTRY, SolveOutcome, backend, check_solver, solve
+from ..solvers.layout import QPLayout, inequalities, with_row_upper
 from .base import ControlContext, Controller, FusedPlan, StepResult
-from .cascade import StageQP, retried_message, solve_cascade, to_problem
+from .cascade import retried_message, solve_cascade
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
 from .qp_problem import (
@@ -142,12 +142,12 @@ class QPController(Controller):
 
     def _solve(self, qp: QPProblem):
         initvals = None
-        if self.settings.use_warm_start and self._previous is not None and len(self._previous) == qp.problem.P.shape[0]:
+        if self.settings.use_warm_start and self._previous is not None and len(self._previous) == qp.layout.f.shape[0]:
             initvals = self._previous
         if self._persistent is not None:
-            return self._persistent.solve(qp.problem, initvals)
+            return self._persistent.solve(qp.layout, initvals)
         return solve(
-            qp.problem, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast
+            qp.layout, self.settings.solver, self.settings.solver_settings, initvals, native=self.settings.fast
         )
 
     def _box(self, ctx: ControlContext) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -159,7 +159,7 @@ class QPController(Controller):
             return joint_velocity_bounds(ctx, qdot_max)
         return None, None
 
-    def _solve_once(self, problem: qpsolvers.Problem) -> SolveOutcome:
+    def _solve_once(self, problem: QPLayout) -> SolveOutcome:
         """One cold solve with the controller's solver and settings (the safety level's QPs)."""
         return solve(problem, self.settings.solver, self.settings.solver_settings, None, native=self.settings.fast)
 
@@ -193,12 +193,10 @@ class QPController(Controller):
         level_settings, retry = solver.level_settings(s.solver_settings)  # daqp: eps_prox for semi-definite levels
         retried: list[str] = []
 
-        def solve_stage(stage: StageQP, settings: dict):
-            if s.fast and solver.layout_solve is not None:  # the stage is in daqp's layout already
-                return solver.layout_solve(stage.H, stage.f, stage.A, stage.bupper, stage.blower, stage.sense, settings)
-            return solve(to_problem(stage), s.solver, settings, None, native=s.fast)
+        def solve_stage(stage: QPLayout, settings: dict):
+            return solve(stage, s.solver, settings, None, native=s.fast)
 
-        def solve_one(stage: StageQP, priority: int):
+        def solve_one(stage: QPLayout, priority: int):
             outcome = solve_stage(stage, level_settings if priority else s.solver_settings)
             if outcome.found or not (priority and retry is not None):
                 return outcome
@@ -279,8 +277,8 @@ class QPController(Controller):
         first_reason = ""
         violations: tuple[tuple[str, float], ...] = ()
         nv = qp.nv
-        G = np.zeros((0, nv)) if qp.problem.G is None else qp.problem.G[:, :nv]
-        h = np.zeros(0) if qp.problem.h is None else qp.problem.h
+        G_x, _, h = inequalities(qp.layout)  # the distance rows
+        G = G_x[:, :nv]
         if not outcome.found:
             reason = first_reason = outcome.message
             for action in self.settings.on_failure:
@@ -303,10 +301,8 @@ class QPController(Controller):
                         continue
                     # The tasks in what remains: the relaxed QP with the rows moved out by their violations.
                     relaxed = qp if qp.relaxed else build_qp(ctx, self.settings, names, relaxed=True)
-                    P_, c_, G_, h_, A_, b_, lb_, ub_ = relaxed.problem.unpack()
-                    assert h_ is not None  # the rows are there: the least-violation QP was built from them
-                    second = self._solve_once(qpsolvers.Problem(P_, c_, G_, relaxed_bounds(h_, lv.slack), A_, b_,
-                                                                lb_, ub_))  # fmt: skip
+                    h_ = inequalities(relaxed.layout)[2]
+                    second = self._solve_once(with_row_upper(relaxed.layout, relaxed_bounds(h_, lv.slack)))
                     solve_time += second.solve_time
                     if second.found and second.x is not None:
                         x = second.x
@@ -326,9 +322,9 @@ class QPController(Controller):
                     return self._in_box(ctx, G, h, qp.row_pairs, build_time, solve_time, iterations, qp.row_names,
                                         first_reason)  # fmt: skip
                 elif action == "stop":
-                    raise NoSolutionFound(ctx.step, reason, qp.row_names, qp.problem)
+                    raise NoSolutionFound(ctx.step, reason, qp.row_names, qp.layout)
             else:
-                raise NoSolutionFound(ctx.step, reason, qp.row_names, qp.problem)
+                raise NoSolutionFound(ctx.step, reason, qp.row_names, qp.layout)
         assert outcome.x is not None
         x = outcome.x
         self._previous = x

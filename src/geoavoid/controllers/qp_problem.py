@@ -1,7 +1,7 @@
 r"""The QP of one step, built from a control context: cost, task equality, joint box and distance rows.
 
-The problem of :mod:`.qp`'s module docstring, in ``qpsolvers.Problem`` form
-(:func:`build_qp`), and the box and weights the fused steps pack for
+The problem of :mod:`.qp`'s module docstring, in the one QP layout
+(:class:`~geoavoid.solvers.layout.QPLayout`, :func:`build_qp`), and the box and weights the fused steps pack for
 compiled code (:func:`compiled_box_and_weights`). Units: the decision
 variable is :math:`\dot q` [rad/s] (and the task slack [m/s, rad/s]); rows in [m/s].
 """
@@ -13,8 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._imports import qpsolvers  # loaded on first use
 from ..exceptions import ModelError
+from ..solvers.layout import QPLayout, qp_layout
 from .base import ControlContext
 from .qp_settings import QPSettings
 from .rows import (
@@ -32,14 +32,14 @@ class QPProblem(NamedTuple):
     """A step's QP and what its rows mean.
 
     Attributes:
-        problem: The ``qpsolvers.Problem``.
+        layout: The QP: the joint box, the distance rows, then the task equality.
         row_names: Names of the pairs inside the influence distance (their rows are sent).
         nv: Number of joint velocities; ``x[:nv]`` is :math:`\\dot q`.
         relaxed: Whether ``x[nv:]`` is the task slack.
         row_pairs: The pair of each inequality row (repeated rows merged).
     """
 
-    problem: qpsolvers.Problem
+    layout: QPLayout
     row_names: tuple[str, ...]
     nv: int
     relaxed: bool
@@ -185,7 +185,7 @@ def build_qp(
     nv = J.shape[1]
     relaxed = settings.task == "relaxed" if relaxed is None else relaxed
     n = nv + 6 if relaxed else nv
-    P = cost_matrix(nv, relaxed, settings.weight, settings.rho).copy()  # solvers may write to it
+    P = cost_matrix(nv, relaxed, settings.weight, settings.rho)
     if relaxed:
         q = np.zeros(n)
         q[:nv] = settings.k * ctx.potential.gradient
@@ -194,11 +194,9 @@ def build_qp(
         q = settings.k * ctx.potential.gradient
         A = J
     G_q, h, names, row_pairs = distance_rows(ctx, settings.rows, pair_names)
-    G = None
-    if len(h):
-        G = np.zeros((len(h), n))
-        G[:, :nv] = G_q
-    lb = ub = None
+    G = np.zeros((len(h), n))
+    G[:, :nv] = G_q
+    box = None
     qdot_max = settings.speed_limits(ctx.qdot_max)
     if settings.joint_limits and (
         not unlimited(ctx.q_min, ctx.q_max, qdot_max) or has_acceleration_limits(ctx.qddot_max)
@@ -207,7 +205,8 @@ def build_qp(
         if relaxed:
             lb, ub = np.full(n, -UNBOUNDED), np.full(n, UNBOUNDED)
             lb[:nv], ub[:nv] = lb_q, ub_q
+            box = (lb, ub)
         else:
-            lb, ub = lb_q, ub_q
-    problem = qpsolvers.Problem(P, q, G, None if G is None else h, A, ctx.xdot.copy(), lb, ub)
-    return QPProblem(problem, names, nv, relaxed, row_pairs)
+            box = (lb_q, ub_q)
+    layout = qp_layout(P, q, box, (G, None, h), (A, ctx.xdot))
+    return QPProblem(layout, names, nv, relaxed, row_pairs)

@@ -37,6 +37,7 @@ from pydantic import field_validator, model_validator
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import LENGTH_SCALE, NonNegative, Positive, StrictModel, constructor_rules
+from ..solvers.layout import UNBOUNDED
 
 RowForm = str  # a name of ROW_FORMS: "none", "linearized", "damper", "cbf", or a registered one
 
@@ -79,8 +80,6 @@ def register_row_form(spec: RowFormSpec) -> None:
         raise ModelError(f"row form {spec.name!r} is already registered")
     ROW_FORMS[spec.name] = RowFormSpec(spec.name, spec.bound, -1, spec.gain)
 
-#: Joint bounds at or beyond this are "unlimited" [rad, rad/s]; sent as this value.
-UNBOUNDED = 1e6
 
 
 @dataclass(frozen=True)

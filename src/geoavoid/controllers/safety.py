@@ -34,8 +34,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._imports import qpsolvers  # loaded on first use
 from ..solvers import SolveOutcome
+from ..solvers.layout import QPLayout, qp_layout
 from .rows import UNBOUNDED
 
 #: :math:`\epsilon` of the least-violation QP: weight of :math:`|\dot q|^2` [(m/s)^2 / (rad/s)^2].
@@ -63,8 +63,8 @@ class LeastViolation(NamedTuple):
 
 def least_violation_problem(
     G: np.ndarray, h: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None, weights: np.ndarray | None = None
-) -> qpsolvers.Problem:
-    """The least-violation QP of the module docstring in :math:`x = (\\dot q, s)`, as a ``qpsolvers.Problem``."""
+) -> QPLayout:
+    """The least-violation QP of the module docstring in :math:`x = (\\dot q, s)`."""
     r, nv = G.shape
     w = np.ones(r) if weights is None else np.asarray(weights, dtype=float)
     P = np.diag(np.concatenate([np.full(nv, SPEED_WEIGHT), w]))
@@ -72,7 +72,7 @@ def least_violation_problem(
     G_x = np.hstack([G, -np.eye(r)])
     lower = np.concatenate([np.full(nv, -UNBOUNDED) if lb is None else lb, np.zeros(r)])
     upper = np.concatenate([np.full(nv, UNBOUNDED) if ub is None else ub, np.full(r, UNBOUNDED)])
-    return qpsolvers.Problem(P, c, G_x, np.asarray(h, dtype=float).copy(), None, None, lower, upper)
+    return qp_layout(P, c, (lower, upper), (G_x, None, h))
 
 
 def least_violation(
@@ -80,7 +80,7 @@ def least_violation(
     h: np.ndarray,
     lb: np.ndarray | None,
     ub: np.ndarray | None,
-    solve: Callable[[qpsolvers.Problem], SolveOutcome],
+    solve: Callable[[QPLayout], SolveOutcome],
     weights: np.ndarray | None = None,
 ) -> LeastViolation:
     """Solve the least-violation QP with ``solve``; the slacks are recomputed from the command.

@@ -6,7 +6,9 @@ Every solver qpsolvers wraps is reachable by its qpsolvers name (``osqp``,
 what the controllers ask of a solver: its settings and their types, whether
 it warm-starts by default, whether the fused steps can call it from compiled
 code, its own API (daqp's ``solve``), a persistent solver (OSQP), the
-settings of a cascade's level QPs. Adding one: a module with its
+settings of a cascade's level QPs. Every back end takes a QP in the one layout
+of :mod:`.layout`; :func:`~.layout.to_problem` is the only conversion to a
+``qpsolvers.Problem``. Adding one: a module with its
 ``Backend``, and one line in :data:`REGISTRY` (or :func:`register`).
 """
 
@@ -23,11 +25,12 @@ from ..exceptions import SolverError
 from . import daqp, generic, osqp
 from .base import Backend, SolveOutcome
 from .daqp import LEVEL_EPS_PROX, LEVEL_EPS_PROX_RETRY, solve_daqp_layout
+from .layout import QPLayout, qp_layout, to_problem
 from .osqp import PersistentOSQP
 
-__all__ = ["LEVEL_EPS_PROX", "LEVEL_EPS_PROX_RETRY", "REGISTRY", "Backend", "PersistentOSQP", "SolveOutcome",
-           "backend", "check_settings", "check_solver", "installed_solvers", "register", "setting_types", "solve",
-           "solve_daqp_layout"]  # fmt: skip
+__all__ = ["LEVEL_EPS_PROX", "LEVEL_EPS_PROX_RETRY", "REGISTRY", "Backend", "PersistentOSQP", "QPLayout",
+           "SolveOutcome", "backend", "check_settings", "check_solver", "installed_solvers", "qp_layout", "register",
+           "setting_types", "solve", "solve_daqp_layout", "to_problem"]  # fmt: skip
 
 #: The back ends by qpsolvers name; any other installed solver gets :func:`.generic.unknown`.
 REGISTRY: dict[str, Backend] = {b.name: b for b in (daqp.BACKEND, osqp.BACKEND, generic.PROXQP, generic.PIQP,
@@ -102,16 +105,16 @@ def check_settings(solver: str, settings: dict[str, Any]) -> list[tuple[str, str
 
 
 def solve(
-    problem: qpsolvers.Problem,
+    layout: QPLayout,
     solver: str,
     settings: dict[str, Any] | None = None,
     initvals: np.ndarray | None = None,
     native: bool = True,
 ) -> SolveOutcome:
-    """Solve ``problem`` with ``solver``; never raises for a failed solve.
+    """Solve the QP ``layout`` with ``solver``; never raises for a failed solve.
 
     Args:
-        problem: The QP.
+        layout: The QP, in the one layout (:mod:`.layout`).
         solver: qpsolvers name of the solver (checked by :func:`check_solver`).
         settings: Keyword settings passed to the solver.
         initvals: Warm-start guess of the primal solution.
@@ -124,5 +127,5 @@ def solve(
     """
     b = backend(solver)
     if native and b.native_solve is not None:
-        return b.native_solve(problem, settings or {}, initvals)
-    return generic.solve_generic(problem, solver, settings, initvals)
+        return b.native_solve(layout, settings or {}, initvals)
+    return generic.solve_generic(layout, solver, settings, initvals)

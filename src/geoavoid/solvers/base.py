@@ -29,11 +29,9 @@ class SolveOutcome:
 
 
 
-#: ``native_solve(problem, settings, initvals)``: the back end's own call on a ``qpsolvers.Problem``.
+#: ``native_solve(layout, settings, initvals)``: the back end's own call on a QP in the one layout
+#: (:class:`~.layout.QPLayout`).
 NativeSolve = Callable[[Any, dict[str, Any], "np.ndarray | None"], SolveOutcome]
-#: ``layout_solve(H, f, A, bupper, blower, sense, settings)``: a QP already in daqp's layout (simple bounds
-#: first, then rows; sense 5: an equality), as the cascade builds its stages.
-LayoutSolve = Callable[..., SolveOutcome]
 
 
 @dataclass(frozen=True)
@@ -47,10 +45,8 @@ class Backend:
         warm_start_by_default: Whether the previous solution is passed by
             default (active-set solvers that start cold are faster cold).
         compiled_entry: Whether the fused steps can call it from compiled code.
-        native_solve: Its own API on a ``qpsolvers.Problem`` (None: through
-            ``qpsolvers.solve_problem``).
-        layout_solve: Its own API on a QP in daqp's layout (None: the layout is
-            converted to a ``qpsolvers.Problem``).
+        native_solve: Its own API on a QP in the one layout (None: the layout is
+            converted by :func:`~.layout.to_problem` and solved by ``qpsolvers.solve_problem``).
         persistent: ``persistent(settings)``: a solver object kept across steps
             (set up once per problem shape, then updated), or None.
         level_settings: ``level_settings(settings)``: the settings for the
@@ -65,7 +61,6 @@ class Backend:
     warm_start_by_default: bool = True
     compiled_entry: bool = False
     native_solve: NativeSolve | None = None
-    layout_solve: LayoutSolve | None = None
     persistent: Callable[[dict[str, Any]], Any] | None = None
     level_settings: Callable[[dict[str, Any]], tuple[dict[str, Any], dict[str, Any] | None]] = (
         lambda settings: (dict(settings), None)

@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from .._imports import qpsolvers  # loaded on first use
 from .base import Backend, SolveOutcome
 from .generic import types_of
+from .layout import QPLayout
 
 #: daqp's ``eps_prox`` on the level QPs of a cascade (unless solver_settings set it): without it
 #: daqp reports some of these semi-definite QPs infeasible (measured on panda_moving_obstacles.yaml).
@@ -41,32 +41,6 @@ def exit_message(exitflag: int) -> str:
     return f"{_DAQP_EXIT.get(exitflag, 'failed')} (daqp exit flag {exitflag})"
 
 
-def _solve_daqp_native(
-    problem: qpsolvers.Problem, settings: dict[str, Any], initvals: np.ndarray | None
-) -> SolveOutcome:
-    """daqp.solve called directly, with qpsolvers' layout: box, then inequalities, then equalities."""
-    P, f, G, h, A, b, lb, ub = problem.unpack()
-    n = f.size
-    ms = 0 if lb is None and ub is None else n
-    mineq = 0 if G is None else G.shape[0]
-    meq = 0 if A is None else A.shape[0]
-    bupper = np.empty(ms + mineq + meq)
-    blower = np.full(ms + mineq + meq, -1e30)
-    if ms:
-        bupper[:ms] = ub if ub is not None else 1e30
-        if lb is not None:
-            blower[:ms] = lb
-    if mineq:
-        bupper[ms : ms + mineq] = h
-    if meq:
-        bupper[ms + mineq :] = b
-    rows = [M for M in (G, A) if M is not None]
-    A_total = np.vstack(rows) if len(rows) > 1 else (rows[0] if rows else np.zeros((0, n)))
-    sense = np.zeros(ms + mineq + meq, dtype=np.int32)
-    sense[ms + mineq :] = 5  # equality
-    return solve_daqp_layout(P, f, A_total, bupper, blower, sense, settings, initvals)
-
-
 def solve_daqp_layout(
     H: np.ndarray,
     f: np.ndarray,
@@ -77,7 +51,7 @@ def solve_daqp_layout(
     settings: dict[str, Any] | None = None,
     initvals: np.ndarray | None = None,
 ) -> SolveOutcome:
-    """``daqp.solve`` on a QP already in daqp's layout (simple bounds first, then rows; sense 5: equality)."""
+    """``daqp.solve`` on the fields of a :class:`~.layout.QPLayout` (bounds first, then rows; sense 5: equality)."""
     import daqp
 
     start = time.perf_counter()
@@ -116,9 +90,10 @@ def level_settings(settings: dict[str, Any]) -> tuple[dict[str, Any], dict[str, 
     return level, retry
 
 
-def _native(problem: qpsolvers.Problem, settings: dict[str, Any], initvals: np.ndarray | None) -> SolveOutcome:
-    return _solve_daqp_native(problem, settings, initvals)
+def _native(layout: QPLayout, settings: dict[str, Any], initvals: np.ndarray | None) -> SolveOutcome:
+    """The layout handed to daqp's ``solve`` as it is (it is daqp's own)."""
+    return solve_daqp_layout(*layout[:6], settings, initvals)
 
 
 BACKEND = Backend("daqp", types_of(_settings), warm_start_by_default=False, compiled_entry=True,
-                  native_solve=_native, layout_solve=solve_daqp_layout, level_settings=level_settings)  # fmt: skip
+                  native_solve=_native, level_settings=level_settings)  # fmt: skip

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 
 from .._imports import qpsolvers  # loaded on first use
-from .._imports import sparse as sp
 from .base import Backend, SolveOutcome
+from .layout import QPLayout, to_problem
 
 
 #: Solvers that only take sparse matrices (given dense ones, qpsolvers converts and warns).
@@ -23,20 +23,13 @@ def _sparse_only() -> tuple[str, ...]:
     return tuple(s for s in qpsolvers.sparse_solvers if s not in qpsolvers.dense_solvers)
 
 
-def solve_generic(problem: qpsolvers.Problem, solver: str, settings: dict[str, Any] | None = None,
+def solve_generic(layout: QPLayout, solver: str, settings: dict[str, Any] | None = None,
                   initvals: np.ndarray | None = None) -> SolveOutcome:  # fmt: skip
-    """``qpsolvers.solve_problem`` with ``solver``; never raises for a failed solve."""
-    if solver in _sparse_only():
-        problem = qpsolvers.Problem(
-            sp.csc_matrix(problem.P),
-            problem.q,
-            None if problem.G is None else sp.csc_matrix(problem.G),
-            problem.h,
-            None if problem.A is None else sp.csc_matrix(problem.A),
-            problem.b,
-            problem.lb,
-            problem.ub,
-        )
+    """``qpsolvers.solve_problem`` with ``solver`` on the layout; never raises for a failed solve.
+
+    The layout goes through :func:`~.layout.to_problem`, with CSC matrices for a solver that takes only those.
+    """
+    problem = to_problem(layout, sparse=solver in _sparse_only())
     start = time.perf_counter()
     try:
         with warnings.catch_warnings():

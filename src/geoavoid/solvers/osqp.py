@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from .._imports import qpsolvers  # loaded on first use
 from .._imports import sparse as sp
 from .base import Backend, SolveOutcome
 from .generic import attributes, types_of
+from .layout import QPLayout, to_problem
 
 
 def _dense_csc(M: np.ndarray) -> sp.csc_matrix:
@@ -51,11 +51,11 @@ class PersistentOSQP:
         self._shape: tuple[int, int] | None = None
         self.setups = 0
 
-    def solve(self, problem: qpsolvers.Problem, initvals: np.ndarray | None = None) -> SolveOutcome:
-        """Solve ``problem``; never raises for a failed solve."""
+    def solve(self, layout: QPLayout, initvals: np.ndarray | None = None) -> SolveOutcome:
+        """Solve the QP ``layout``; never raises for a failed solve."""
         import osqp
 
-        P, q, G, h, A, b, lb, ub = problem.unpack()
+        P, q, G, h, A, b, lb, ub = to_problem(layout).unpack()
         n = q.size
         blocks, lower, upper = [], [], []
         if G is not None and h is not None:
