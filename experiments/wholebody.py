@@ -46,9 +46,9 @@ from pink_peer import pink_steps_factory  # noqa: E402
 from geoavoid import GradientProjection, QPController, QPSettings, evaluate, simulate
 from geoavoid.collision.self_pairs import self_collision_pairs
 from geoavoid.config import build_controllers, build_scenario, load_config, read_yaml
-from geoavoid.controllers.rows import DistanceRows
 from geoavoid.engine.fused import FusedStep
 from geoavoid.engine.fused_stack import FusedStackStep
+from geoavoid.limits.distance_rows import DistanceRows
 from geoavoid.model import LinkSpec, Robot
 from geoavoid.scenario import Scenario
 from geoavoid.tasks.end_effector import EndEffectorVelocityTask

@@ -95,6 +95,7 @@ LAYERS = (
     ("model", ("model",)),
     ("problem and results", ("collision", "tasks", "scenario", "results", "timeseries")),
     ("solvers", ("solvers",)),
+    ("limits and objectives", ("limits", "objectives")),
     ("controllers", ("controllers",)),
     ("engine", ("engine",)),
     ("config", ("config",)),

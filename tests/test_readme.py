@@ -18,7 +18,7 @@ def test_readme_python_examples_run(monkeypatch, capsys):
     """Every python block of the README and docs/ runs and prints what its comments say: the QP step's status and active
     rows, the run folder's files, a solver back end and a row form registered (the registries restored after)."""
     from geoavoid import solvers
-    from geoavoid.controllers.rows import ROW_FORMS
+    from geoavoid.limits.distance_rows import ROW_FORMS
 
     monkeypatch.chdir(ROOT)
     monkeypatch.setattr(solvers, "REGISTRY", dict(solvers.REGISTRY))  # the example's back end stays in this test

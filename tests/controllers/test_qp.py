@@ -202,22 +202,6 @@ def test_unknown_solver_in_config(tmp_path, capsys):
     assert err.startswith(f"error: {config}: controllers[2].solver: QP solver 'cplex' is not installed; installed: [")
 
 
-def test_repeated_distance_rows_are_merged_keeping_the_smaller_bound():
-    """Rows equal to an earlier one (within SAME_ROW) go, the earlier keeps min(h); the others stay in order."""
-    from geoavoid.controllers.rows import SAME_ROW, merge_repeated_rows
-
-    rng = np.random.default_rng(3)
-    base = rng.normal(size=(3, 5))
-    G = np.vstack([base[0], base[1], base[0] + 0.5 * SAME_ROW, base[2], base[1] + 10 * SAME_ROW, base[1]])
-    h = np.array([0.3, 0.2, 0.1, 0.4, 0.5, 0.05])
-    G_in = G.copy()
-    r = merge_repeated_rows(G, h, 6)
-    assert r == 4  # row 2 repeats row 0 and row 5 row 1; row 4 is 1e-11 away: a row of its own
-    np.testing.assert_array_equal(G[:r], G_in[[0, 1, 3, 4]])
-    np.testing.assert_array_equal(h[:r], [0.1, 0.05, 0.4, 0.5])
-    assert merge_repeated_rows(G, h, 0) == 0
-
-
 @pytest.mark.parametrize("units,scale", [("mm", 1e-3), ("m", 1.0)])
 def test_distance_row_defaults_are_the_same_length_in_either_unit(tmp_path, capsys, units, scale):
     """Left out, influence_distance is 0.1 m and xi 0.05 m/s, in a metre file as in a millimetre one (100 m before)."""

@@ -245,7 +245,8 @@ def test_the_fused_qp_merges_repeated_rows_as_the_plain_path_does(paper_scenario
     both pairs give the same distance row. The fused QP merges it as the plain path does (before, it sent both: a
     degenerate set, which daqp may call infeasible) and takes the plain path's step."""
     from geoavoid import FusedStep, QPController, QPSettings, evaluate
-    from geoavoid.controllers.qp_problem import DistanceRows, distance_rows
+    from geoavoid.controllers.qp_problem import distance_rows
+    from geoavoid.limits.distance_rows import DistanceRows
     from geoavoid.geometry import Sphere
     from geoavoid.model import LinkSpec, Robot
     from geoavoid.scenario import Scenario

@@ -10,7 +10,7 @@ from conftest import CONFIGS
 
 from geoavoid import GradientProjection, MinimumNorm, QPController, QPSettings, simulate
 from geoavoid.config import load_scenario
-from geoavoid.controllers.qp_problem import acceleration_bounds
+from geoavoid.limits.joint_box import acceleration_bounds
 from geoavoid.exceptions import ConfigError, ModelError
 
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._compiled import njit, njit_inline
-from .rows import UNBOUNDED
+from ..solvers.layout import UNBOUNDED
 
 #: :math:`\epsilon` of the level QPs, relative to the largest diagonal entry of the level's cost.
 REGULARIZATION = 1e-9

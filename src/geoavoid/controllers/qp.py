@@ -46,25 +46,18 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from ..exceptions import ModelError, NoSolutionFound
+from ..limits.distance_rows import DistanceRows, DistanceRowsConfig
+from ..limits.joint_box import has_acceleration_limits, unlimited, velocity_bounds
+from ..objectives import cost_matrix
 from ..schema import Name, NonNegative, Positive, StrictModel
 from ..solvers import REGISTRY, SolveOutcome, backend, check_solver, solve
-from ..solvers.layout import QPLayout, inequalities, with_row_upper
+from ..solvers.layout import UNBOUNDED, QPLayout, inequalities, with_row_upper
 from .base import ControlContext, Controller, FusedPlan, StepResult
 from .cascade import retried_message, solve_cascade
 from .gradient_projection import GradientProjection
 from .linalg import Damping, sigma_min_of
-from .qp_problem import (
-    QPProblem,
-    build_qp,
-    cost_matrix,
-    distance_rows,
-    has_acceleration_limits,
-    joint_velocity_bounds,
-    unlimited,
-    velocity_bounds,
-)
+from .qp_problem import QPProblem, build_qp, distance_rows, joint_velocity_bounds
 from .qp_settings import FailureAction, QPSettings, SettingValue, flat_settings
-from .rows import UNBOUNDED, DistanceRows, DistanceRowsConfig
 from .safety import into_box, least_violation, relaxed_bounds, row_violations, scale_into_box, violated_rows
 
 __all__ = ["UNBOUNDED", "DistanceRows", "QPController", "QPProblem", "QPSettings", "build_qp", "velocity_bounds"]

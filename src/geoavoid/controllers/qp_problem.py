@@ -2,30 +2,24 @@ r"""The QP of one step, built from a control context: cost, task equality, joint
 
 The problem of :mod:`.qp`'s module docstring, in the one QP layout
 (:class:`~geoavoid.solvers.layout.QPLayout`, :func:`build_qp`), and the box and weights the fused steps pack for
-compiled code (:func:`compiled_box_and_weights`). Units: the decision
+compiled code (:func:`compiled_box_and_weights`): the limits of :mod:`geoavoid.limits` and the cost of
+:mod:`geoavoid.objectives` for the step at hand. Units: the decision
 variable is :math:`\dot q` [rad/s] (and the task slack [m/s, rad/s]); rows in [m/s].
 """
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import numpy as np
 
 from ..exceptions import ModelError
-from ..solvers.layout import QPLayout, qp_layout
+from ..limits.distance_rows import ROW_FORMS, DistanceRows, fill_distance_rows, merge_rows_into
+from ..limits.joint_box import acceleration_bounds, has_acceleration_limits, unlimited, velocity_bounds
+from ..objectives import cost_matrix, potential_cost
+from ..solvers.layout import UNBOUNDED, QPLayout, qp_layout
 from .base import ControlContext
 from .qp_settings import QPSettings
-from .rows import (
-    ROW_FORMS,
-    UNBOUNDED,
-    DistanceRows,
-    acceleration_box,
-    fill_distance_rows,
-    merge_rows_into,
-    velocity_box,
-)
 
 
 class QPProblem(NamedTuple):
@@ -61,45 +55,6 @@ def joint_velocity_bounds(ctx: ControlContext, qdot_max: np.ndarray | None = Non
     return lb, ub
 
 
-def has_acceleration_limits(qddot_max: np.ndarray | None) -> bool:
-    """Whether any joint has an acceleration limit (below ``UNBOUNDED``)."""
-    return qddot_max is not None and bool(np.any(qddot_max < UNBOUNDED))
-
-
-def acceleration_bounds(
-    lb: np.ndarray, ub: np.ndarray, qdot_previous: np.ndarray | None, qddot_max: np.ndarray, dt: float
-) -> tuple[np.ndarray, np.ndarray]:
-    r"""The box ``[lb, ub]`` [rad/s] intersected with :math:`|\dot q - \dot q_{prev}| \le \ddot q_{max} \Delta t`.
-
-    ``qdot_previous`` None: the robot is at rest (zeros). Where the two
-    intervals do not meet (a joint outside its position limits that must turn
-    faster than it can accelerate), the joint gets the end of its acceleration
-    interval nearest the box: the acceleration limit is the robot's, the box's
-    position part can only be approached.
-    """
-    prev = np.zeros_like(lb) if qdot_previous is None else np.asarray(qdot_previous, dtype=float)
-    lo, hi = np.array(lb, dtype=float), np.array(ub, dtype=float)
-    acceleration_box(prev, np.asarray(qddot_max, dtype=float), dt, lo, hi)
-    return lo, hi
-
-
-def velocity_bounds(
-    q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray, dt: float
-) -> tuple[np.ndarray, np.ndarray]:
-    r"""Box bounds on :math:`\dot q` [rad/s] from the speed and position limits.
-
-    .. math:: \mathrm{clip}\Big(\frac{q_{min} - q}{\Delta t}, \pm\dot q_{max}\Big) \le \dot q \le \mathrm{clip}\Big(\frac{q_{max} - q}{\Delta t}, \pm\dot q_{max}\Big)
-
-    The position bounds are clamped into the speed limits, so that outside the
-    position limits the joint heads back at (at most) its top speed;
-    ``lb <= ub`` always holds. Unlimited entries become ``UNBOUNDED``.
-    """
-    limits = np.vstack([q_min, q_max, qdot_max]).astype(float)
-    lb, ub = np.empty(limits.shape[1]), np.empty(limits.shape[1])
-    velocity_box(np.ascontiguousarray(q, dtype=float), limits, dt, lb, ub)
-    return lb, ub
-
-
 def distance_rows(
     ctx: ControlContext, rows: DistanceRows, names: tuple[str, ...]
 ) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], tuple[str, ...]]:
@@ -127,26 +82,6 @@ def distance_rows(
     return G[:kept], h[:kept], tuple(names[i] for i in np.flatnonzero(active)), tuple(names[i] for i in pair_of_row)
 
 
-@functools.lru_cache(maxsize=64)
-def cost_matrix(nv: int, relaxed: bool, weight: float | tuple[float, ...], rho: float) -> np.ndarray:
-    """:math:`\\mathrm{diag}(W, \\rho I)`, built once per settings (read-only)."""
-    n = nv + 6 if relaxed else nv
-    P = np.zeros((n, n))
-    w = np.asarray(weight, dtype=float)
-    if w.ndim and w.shape != (nv,):
-        raise ModelError(f"QP weight has {w.size} values for {nv} joints; expected one per joint or a scalar")
-    P[np.arange(nv), np.arange(nv)] = np.broadcast_to(w, (nv,))
-    if relaxed:
-        P[nv:, nv:] = rho * np.eye(6)
-    P.setflags(write=False)
-    return P
-
-
-def unlimited(q_min: np.ndarray, q_max: np.ndarray, qdot_max: np.ndarray) -> bool:
-    """Whether no joint has a position or speed limit (then the QP has no box at all)."""
-    return bool(qdot_max.min() >= UNBOUNDED and q_max.min() >= UNBOUNDED and q_min.max() <= -UNBOUNDED)
-
-
 def compiled_box_and_weights(settings: QPSettings, robot, name: str) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
     """What the fused steps' QPs read: W's diagonal (nv,) and the box's limits (3 or 5, nv), or (0, nv) without a box.
 
@@ -171,12 +106,6 @@ def compiled_box_and_weights(settings: QPSettings, robot, name: str) -> tuple[np
     return np.broadcast_to(W, (nv,)).copy(), limits
 
 
-def set_previous_command(limits: np.ndarray, qdot_previous: np.ndarray | None) -> None:
-    """Write the previous command [rad/s] (None: at rest) into the limits of :func:`compiled_box_and_weights`."""
-    if limits.shape[0] == 5:
-        limits[4] = 0.0 if qdot_previous is None else qdot_previous
-
-
 def build_qp(
     ctx: ControlContext, settings: QPSettings, pair_names: tuple[str, ...], relaxed: bool | None = None
 ) -> QPProblem:
@@ -186,13 +115,8 @@ def build_qp(
     relaxed = settings.task == "relaxed" if relaxed is None else relaxed
     n = nv + 6 if relaxed else nv
     P = cost_matrix(nv, relaxed, settings.weight, settings.rho)
-    if relaxed:
-        q = np.zeros(n)
-        q[:nv] = settings.k * ctx.potential.gradient
-        A = np.hstack([J, np.eye(6)])
-    else:
-        q = settings.k * ctx.potential.gradient
-        A = J
+    q = potential_cost(settings.k, ctx.potential.gradient, n)
+    A = np.hstack([J, np.eye(6)]) if relaxed else J
     G_q, h, names, row_pairs = distance_rows(ctx, settings.rows, pair_names)
     G = np.zeros((len(h), n))
     G[:, :nv] = G_q

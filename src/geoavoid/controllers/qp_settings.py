@@ -7,8 +7,9 @@ from typing import Any, Literal, Union
 
 import numpy as np
 
+from ..limits.distance_rows import DistanceRows
 from ..solvers import backend
-from .rows import UNBOUNDED, DistanceRows
+from ..solvers.layout import UNBOUNDED
 
 FailureAction = Literal["relax", "least_violation", "gradient_projection", "stop"]
 

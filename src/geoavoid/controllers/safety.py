@@ -35,8 +35,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..solvers import SolveOutcome
-from ..solvers.layout import QPLayout, qp_layout
-from .rows import UNBOUNDED
+from ..solvers.layout import UNBOUNDED, QPLayout, qp_layout
 
 #: :math:`\epsilon` of the least-violation QP: weight of :math:`|\dot q|^2` [(m/s)^2 / (rad/s)^2].
 SPEED_WEIGHT = 1e-6

@@ -6,8 +6,8 @@ numba call: the pair distances and two-sided gradients
 (:func:`~geoavoid.collision.pairs.evaluate_pairs`, every registered shape and the
 self pairs), eq. 16 (:func:`~geoavoid.collision.potential.potential_sum`), and either
 eq. 17 by one damped solve (:func:`~geoavoid.controllers.linalg.gradient_projection_solve`) or the
-QP's box and rows (:func:`~geoavoid.controllers.rows.velocity_box`,
-:func:`~geoavoid.controllers.rows.fill_distance_rows`), written straight into
+QP's box and rows (:func:`~geoavoid.limits.joint_box.velocity_box`,
+:func:`~geoavoid.limits.distance_rows.fill_distance_rows`), written straight into
 daqp's own buffers (:class:`~geoavoid.solvers.daqp_c.DenseQP`) before daqp's C solver
 is called through ctypes. Only the Pinocchio calls, the task twist, the
 obstacle poses and that call stay in Python.
@@ -33,12 +33,14 @@ from ..collision.pairs import PairDistances, evaluate_pairs
 from ..collision.potential import PotentialValue, potential_sum, potential_sum_of
 from ..controllers.base import ControlContext, Controller, FusedPlan
 from ..controllers.linalg import gradient_projection_solve, sigma_min_of
-from ..controllers.qp_problem import compiled_box_and_weights, set_previous_command
-from ..controllers.rows import UNBOUNDED, fill_distance_rows, joint_box, merge_repeated_rows
+from ..controllers.qp_problem import compiled_box_and_weights
+from ..limits.distance_rows import fill_distance_rows, merge_repeated_rows
+from ..limits.joint_box import joint_box, set_previous_command
 from ..model import KinematicState
 from ..scenario import Scenario
 from ..solvers import daqp_c
 from ..solvers.daqp import exit_message
+from ..solvers.layout import UNBOUNDED
 from .capabilities import HANDED_BACK, capabilities
 from .record import StepRecord
 
@@ -94,9 +96,9 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     """Distances, eq. 16 and the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task) in daqp's buffers.
 
     Simple bounds first when ``limits`` is the box's (3 or 5, nv)
-    (:func:`~geoavoid.controllers.rows.joint_box`; a (0, nv) array: no box),
+    (:func:`~geoavoid.limits.joint_box.joint_box`; a (0, nv) array: no box),
     then the distance rows, then the task equality (sense 5). ``rows`` is
-    :meth:`~geoavoid.controllers.rows.DistanceRows.packed`.
+    :meth:`~geoavoid.limits.distance_rows.DistanceRows.packed`.
     Returns (H, sigma_min, m constraints, ms simple bounds, number of distance rows).
     """
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)

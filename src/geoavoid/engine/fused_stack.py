@@ -37,8 +37,9 @@ from ..controllers.base import Controller, FusedPlan
 from ..controllers.cascade import RETRIED, cascade_on_daqp, retried_message, stage_name
 from ..controllers.linalg import sigma_min_of
 from ..controllers.null_space import stacked_null_space
-from ..controllers.qp_problem import compiled_box_and_weights, set_previous_command
-from ..controllers.rows import fill_distance_rows, joint_box, merge_repeated_rows
+from ..controllers.qp_problem import compiled_box_and_weights
+from ..limits.distance_rows import fill_distance_rows, merge_repeated_rows
+from ..limits.joint_box import joint_box, set_previous_command
 from ..scenario import Scenario
 from ..solvers import daqp_c
 from ..solvers.daqp import exit_message, level_settings
@@ -111,7 +112,7 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
     """Distances, eq. 16, the box and the distance rows, the QP cascade on daqp's C entry point, and the report.
 
     ``qp_scene`` is (w (nv,), rows packed, limits (3 or 5, nv; see
-    :func:`~geoavoid.controllers.rows.joint_box`) or (0, nv), dt, eps_prox
+    :func:`~geoavoid.limits.joint_box.joint_box`) or (0, nv), dt, eps_prox
     (level QPs, final QP, a level QP's second attempt), the relax weight
     (NaN: none), the levels' priorities). Returns (qdot, H, sigma_min, residual,
     linear, angular, met, code, distance rows, solve times per QP [s],

@@ -17,8 +17,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..controllers.base import Controller
-from ..controllers.qp_problem import has_acceleration_limits
 from ..exceptions import NoSolutionFound
+from ..limits.joint_box import has_acceleration_limits
 from ..results import SimulationResult
 from ..scenario import Scenario
 from .step import Step, evaluate

@@ -21,8 +21,8 @@ from ..controllers.gradient_projection import GradientProjection
 from ..controllers.linalg import Damping
 from ..controllers.minimum_norm import MinimumNorm
 from ..controllers.qp import QPController, QPSettings
-from ..controllers.rows import DistanceRows
 from ..geometry import Cylinder, Sphere
+from ..limits.distance_rows import DistanceRows
 from ..model import Robot
 from ..scenario import Scenario
 

@@ -10,7 +10,7 @@ from conftest import CONFIGS
 from geoavoid import simulate
 from geoavoid.config import build_controllers, load_config
 from geoavoid.controllers.qp import DistanceRows, QPController, QPSettings
-from geoavoid.controllers.rows import ROW_FORMS, RowFormSpec, register_row_form
+from geoavoid.limits.distance_rows import ROW_FORMS, RowFormSpec, register_row_form
 from geoavoid.exceptions import ConfigError, ModelError
 
 
@@ -30,7 +30,7 @@ def test_the_built_in_forms_are_compiled_and_a_name_is_taken_once(doubled_cbf):
 
 
 def test_each_built_in_bound_is_its_defining_inequality():
-    """The Python bound of each compiled form is the formula of controllers/rows.py: linearized (d - d_s)/dt,
+    """The Python bound of each compiled form is the formula of limits/distance_rows.py: linearized (d - d_s)/dt,
     damper xi (d - d_s)/(d_in - d_s), cbf gamma (d - d_s)."""
     gap = np.array([0.02, 0.05, 0.09])
     rows = DistanceRows("cbf", safe_distance=0.01, influence_distance=0.1, xi=0.05, gamma=3.0)

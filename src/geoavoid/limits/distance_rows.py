@@ -1,15 +1,6 @@
-r"""The QP's inequalities: the joint box and the distance rows (one implementation each, compiled).
+r"""The QP's distance rows: one per pair inside the influence distance, one compiled formula per form.
 
-**Joint box** [rad/s], from the speed and position limits:
-
-.. math:: \mathrm{clip}\Big(\frac{q_{min} - q}{\Delta t}, \pm\dot q_{max}\Big) \le \dot q
-          \le \mathrm{clip}\Big(\frac{q_{max} - q}{\Delta t}, \pm\dot q_{max}\Big)
-
-The position bounds are clamped into the speed limits, so that outside the
-position limits a joint heads back at (at most) its top speed; lb <= ub.
-
-**Distance rows**, one per pair whose gap is below the influence distance
-:math:`d_{in}`, written :math:`G \dot q \le h` in [m/s], with
+Rows are written :math:`G \dot q \le h` in [m/s], with
 :math:`\dot d = \nabla d \cdot \dot q + n \cdot v_B` (the last term, the
 feed-forward of a moving obstacle, as in NEO, Haviland and Corke 2021):
 
@@ -21,7 +12,9 @@ feed-forward of a moving obstacle, as in NEO, Haviland and Corke 2021):
   the damper with :math:`\gamma = \xi / (d_{in} - d_s)`.
 
 so :math:`G = -\nabla d` and :math:`h = n \cdot v_B + \{(d - d_s)/\Delta t,\
-\xi (d - d_s)/(d_{in} - d_s),\ \gamma (d - d_s)\}`.
+\xi (d - d_s)/(d_{in} - d_s),\ \gamma (d - d_s)\}`. The forms are a registry
+(:data:`ROW_FORMS`, :func:`register_row_form`); a registered form gives its
+bound in Python.
 """
 
 from __future__ import annotations
@@ -37,7 +30,6 @@ from pydantic import field_validator, model_validator
 from .._compiled import njit
 from ..exceptions import ModelError
 from ..schema import LENGTH_SCALE, NonNegative, Positive, StrictModel, constructor_rules
-from ..solvers.layout import UNBOUNDED
 
 RowForm = str  # a name of ROW_FORMS: "none", "linearized", "damper", "cbf", or a registered one
 
@@ -129,47 +121,6 @@ class DistanceRows:
         spec = ROW_FORMS[self.form]
         gain = self.gamma if spec.gain == "gamma" else self.xi
         return np.array([spec.code, self.safe_distance, self.influence_distance, gain, dt], dtype=float)
-
-
-@njit
-def velocity_box(q, limits, dt, lb, ub):  # noqa: ANN001, ANN201 - compiled
-    """Write the joint box into ``lb``, ``ub`` (nv,) [rad/s]; ``limits`` is (q_min, q_max, qdot_max) (3, nv)."""
-    for i in range(limits.shape[1]):
-        v = min(limits[2, i], UNBOUNDED)
-        lower = min(max((limits[0, i] - q[i]) / dt, -v), v)
-        upper = min(max((limits[1, i] - q[i]) / dt, -v), v)
-        lb[i] = min(lower, upper)
-        ub[i] = upper
-
-
-@njit
-def acceleration_box(qdot_previous, qddot_max, dt, lb, ub):  # noqa: ANN001, ANN201 - compiled
-    r"""Intersect ``[lb, ub]`` (nv,) [rad/s] in place with :math:`|\dot q - \dot q_{prev}| \le \ddot q_{max} \Delta t`.
-
-    Where the two intervals do not meet (a joint outside its position limits
-    that must turn faster than it can accelerate), the joint gets the end of
-    its acceleration interval nearest the box: the acceleration limit is the
-    robot's, the box's position part can only be approached.
-    """
-    for i in range(lb.shape[0]):
-        step = min(qddot_max[i], UNBOUNDED) * dt
-        lo_a, hi_a = qdot_previous[i] - step, qdot_previous[i] + step
-        lo, hi = max(lb[i], lo_a), min(ub[i], hi_a)
-        if lo > hi:
-            lo = hi = hi_a if hi_a < lb[i] else lo_a
-        lb[i], ub[i] = lo, hi
-
-
-@njit
-def joint_box(q, limits, dt, lb, ub):  # noqa: ANN001, ANN201 - compiled
-    """The QP's box in ``lb``, ``ub`` (nv,) [rad/s]: :func:`velocity_box`, then :func:`acceleration_box`.
-
-    ``limits`` is (q_min, q_max, qdot_max) (3, nv), or with acceleration
-    limits (q_min, q_max, qdot_max, qddot_max, previous command) (5, nv).
-    """
-    velocity_box(q, limits, dt, lb, ub)
-    if limits.shape[0] == 5:
-        acceleration_box(limits[4], limits[3], dt, lb, ub)
 
 
 @njit
