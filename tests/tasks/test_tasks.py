@@ -246,3 +246,42 @@ def test_a_stack_runs_summary_names_its_first_tasks_errors_for_that_task():
     paper = replace(load_scenario(CONFIGS / "paper_simulation.yaml"), duration=0.05)
     shorthand = simulate(paper, build_controllers(load_config(CONFIGS / "paper_simulation.yaml"))[0]).summary()
     assert "max_ee_position_error_m" in shorthand and "first_task" not in shorthand
+
+
+def test_a_posture_reports_prismatic_joints_and_base_translations_in_metres_apart_from_its_angles():
+    """Tiago's torso lift is prismatic, its base planar: their rows are the posture's linear rows [m], the
+    others its angular rows [rad]; each norm is over its own rows (one norm of both mixed metres and radians)."""
+    from geoavoid import load_scenario
+
+    scenario = load_scenario(CONFIGS / "tiago_base_and_arm.yaml")
+    robot = scenario.robot
+    model = robot.model
+    task = PostureTask("posture", ["torso_lift_joint", "head_1_joint"])
+    task.start(robot, scenario.q0)
+    np.testing.assert_array_equal(task.linear_mask, [True, False])
+    q = scenario.q0.copy()
+    q[model.joints[model.getJointId("torso_lift_joint")].idx_q] += 0.03  # [m]
+    q[model.joints[model.getJointId("head_1_joint")].idx_q] += 0.2  # [rad]
+    robot.kinematics(q)
+    value = task.value(robot, q, 0.0)
+    assert value.linear_error == pytest.approx(0.03, abs=1e-12)
+    assert value.angular_error == pytest.approx(0.2, abs=1e-12)
+    base = [model.names[j] for j in range(1, model.njoints) if model.joints[j].shortname() == "JointModelPlanar"]
+    assert base  # Tiago's mobile base
+    whole = PostureTask("all")
+    whole.start(robot, scenario.q0)
+    planar = model.joints[model.getJointId(base[0])]
+    np.testing.assert_array_equal(whole.linear_mask[planar.idx_v : planar.idx_v + 3], [True, True, False])
+    prismatic = {model.joints[j].idx_v for j in range(1, model.njoints) if model.joints[j].shortname().startswith("JointModelP")
+                 and model.joints[j].shortname() != "JointModelPlanar"}  # fmt: skip
+    assert {int(i) for i in np.flatnonzero(whole.linear_mask)} == prismatic | {planar.idx_v, planar.idx_v + 1}
+
+
+def test_a_free_flyer_posture_has_three_linear_rows_then_three_angular():
+    from geoavoid.tasks.posture import translations
+
+    assert translations(pin.JointModelFreeFlyer()) == [True] * 3 + [False] * 3
+    assert translations(pin.JointModelPZ()) == [True]
+    assert translations(pin.JointModelPrismaticUnaligned()) == [True]
+    assert translations(pin.JointModelTranslation()) == [True] * 3
+    assert translations(pin.JointModelRUBZ()) == [False] and translations(pin.JointModelSpherical()) == [False] * 3

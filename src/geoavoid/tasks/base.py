@@ -40,8 +40,8 @@ class TaskValue(NamedTuple):
         error: :math:`e = x_d - x`, shape (m,) [m, rad].
         jacobian: :math:`J`, shape (m, nv).
         command: :math:`\\dot x_d + K e`, shape (m,) [m/s, rad/s].
-        linear_error: Norm of the linear rows of ``error`` [m] (NaN when it has none).
-        angular_error: Norm of the angular (or joint) rows of ``error`` [rad] (NaN when none).
+        linear_error: Norm of the linear rows of ``error`` (a posture's prismatic joints) [m] (NaN when none).
+        angular_error: Norm of the angular rows of ``error`` (a posture's turning joints) [rad] (NaN when none).
     """
 
     error: np.ndarray

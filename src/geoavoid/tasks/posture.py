@@ -3,7 +3,9 @@ r"""Posture task: joints held at (or driven to) target values.
 .. math:: e = (q^* \ominus q)_S, \qquad J = I_S, \qquad \dot x_c = K e
 
 with :math:`q^* \ominus q` Pinocchio's ``difference`` (in the tangent space,
-[rad] or [m] per joint) and S the selected joints' velocity indices.
+[rad] or [m] per joint) and S the selected joints' velocity indices. The rows
+of prismatic joints (and of a base's translations) are the task's linear rows
+[m], the others its angular rows [rad]: the run reports the two norms apart.
 """
 
 from __future__ import annotations
@@ -22,6 +24,23 @@ from .schema import TaskConfigBase
 
 if TYPE_CHECKING:
     from ..model import Robot
+
+
+def translations(joint) -> list[bool]:  # noqa: ANN001 - a pinocchio JointModel
+    """Which of the joint's velocity coordinates are translations [m]; the others are rotations [rad].
+
+    Prismatic joints (``PX``, ``PY``, ``PZ``, unaligned) and ``Translation``
+    are all translation; a free flyer's velocity is (v, omega), a planar
+    joint's (vx, vy, omega_z); every other joint turns.
+    """
+    name = joint.shortname()
+    if name.startswith("JointModelP") and name != "JointModelPlanar" or name == "JointModelTranslation":
+        return [True] * joint.nv
+    if name == "JointModelFreeFlyer":
+        return [True] * 3 + [False] * 3
+    if name == "JointModelPlanar":
+        return [True, True, False]
+    return [False] * joint.nv
 
 
 class PostureTask(Task):
@@ -69,6 +88,7 @@ class PostureTask(Task):
         model = robot.model
         names = [model.names[j] for j in range(1, model.njoints)] if self.joints is None else list(self.joints)
         rows: list[int] = []
+        linear: list[bool] = []
         q_ref = np.array(q0, dtype=float)
         for name in names:
             if not model.existJointName(name):
@@ -76,6 +96,7 @@ class PostureTask(Task):
                 raise ModelError(f"task {self.name!r}: joint {name!r} is not in the model; known joints: {known}")
             joint = model.joints[model.getJointId(name)]
             rows.extend(range(joint.idx_v, joint.idx_v + joint.nv))
+            linear.extend(translations(joint))
             if name in self.target:
                 if joint.nq != 1:
                     raise ModelError(
@@ -88,7 +109,7 @@ class PostureTask(Task):
         self._rows = np.array(rows, dtype=int)
         self._q_ref = q_ref
         self.mask = np.arange(len(rows))
-        self._linear = np.zeros(len(rows), dtype=bool)
+        self._linear = np.array(linear, dtype=bool)  # prismatic joints and a base's translations: [m]
         self.components = tuple(str(r) for r in rows)
 
     def full_value(self, robot: Robot, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
