@@ -36,7 +36,9 @@ Measured:
   against one sphere, against a 500-vertex mesh and against one box of its
   size (``points_10000_over_sphere_1``, ``mesh_500_over_box_1``), and the time
   to fit the xArm7's capsules to its meshes (``--only geometry`` runs this alone);
-* the wall time of the paper's Section III run in each mode.
+* the wall time of the paper's Section III run in each mode;
+* the paper run with ``task:`` against the same task as a one-frame stack
+  (``one_frame_stack_over_task_{gp,qp}``, :mod:`bench_one_frame_stack`).
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ from geoavoid.scenario import Scenario
 from geoavoid.solvers import installed_solvers
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_one_frame_stack  # noqa: E402
 import wholebody  # noqa: E402 - experiments/wholebody.py, beside this file
 from bench_floors import (  # noqa: E402
     captured_problems,
@@ -269,6 +272,7 @@ def run(quick: bool, quiet: bool = False) -> dict:
     for c in modes(["daqp"], fused=False):  # simulate() takes the fused kernel by itself
         walls = [simulate(paper, c).wall_time for _ in range(3 if quick else 5)]
         out["paper_run_wall_ms"][c.name] = 1e3 * float(np.median(walls))
+    out["one_frame_stack"] = bench_one_frame_stack.run(ROOT, 5 if quick else 7)
 
     out["geometry"] = run_geometry(steps // 2, warmup)
     phase("whole body next")
@@ -310,6 +314,9 @@ def run(quick: bool, quiet: bool = False) -> dict:
         "qp_over_c_call_floor": qp / (out["floor"]["pinocchio"]["median_us"] + out["floor"]["daqp_c_call"]["median_us"])
         if "daqp_c_call" in out["floor"]
         else None,
+        # What writing task: as a one-frame stack would cost per step (simulate, the same task both ways).
+        "one_frame_stack_over_task_gp": out["one_frame_stack"]["gradient_projection"]["stack_over_task"],
+        "one_frame_stack_over_task_qp": out["one_frame_stack"]["qp_rows_daqp"]["stack_over_task"],
         "generic_over_qpsolvers_daqp": out["generic_overhead"]["daqp"]["ratio_median"]
         if "daqp" in out["generic_overhead"]
         else None,
