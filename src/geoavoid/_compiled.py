@@ -80,6 +80,39 @@ try:
         """
         return numba.njit(cache=True, inline="always")(f)
 
+    from llvmlite import ir
+    from numba.core import types as _types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def call_void_ppp(typingctx, address, a, b, c):  # noqa: ANN001, ANN201, ARG001 - numba typing
+        """In compiled code: ``((void (*)(void *, void *, void *)) address)(a, b, c)``, the addresses as integers.
+
+        A C function passed to compiled code as a ctypes object is converted on
+        every call (about 2.5 us); as its address, an integer, it is not.
+        """
+
+        def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202, ARG001
+            pointer = ir.IntType(8).as_pointer()
+            function = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [pointer] * 3).as_pointer())
+            builder.call(function, [builder.inttoptr(x, pointer) for x in args[1:]])
+            return context.get_dummy_value()
+
+        return _types.void(address, a, b, c), codegen
+
+    @intrinsic
+    def call_int_ip(typingctx, address, i, p):  # noqa: ANN001, ANN201, ARG001 - numba typing
+        """In compiled code: ``((int (*)(int, void *)) address)(i, p)``, as :func:`call_void_ppp`."""
+
+        def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202, ARG001
+            c_int = ir.IntType(32)
+            pointer = ir.IntType(8).as_pointer()
+            function = builder.inttoptr(args[0], ir.FunctionType(c_int, [c_int, pointer]).as_pointer())
+            result = builder.call(function, [builder.trunc(args[1], c_int), builder.inttoptr(args[2], pointer)])
+            return builder.sext(result, ir.IntType(64))
+
+        return _types.int64(address, i, p), codegen
+
 except ImportError:  # pragma: no cover - exercised only without numba
     HAVE_NUMBA = False
 
@@ -89,6 +122,14 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
     njit_inline = njit
 
+    def call_void_ppp(address: int, a: int, b: int, c: int) -> None:
+        """``((void (*)(void *, void *, void *)) address)(a, b, c)`` through ctypes."""
+        ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)(address)(a, b, c)
+
+    def call_int_ip(address: int, i: int, p: int) -> int:
+        """``((int (*)(int, void *)) address)(i, p)`` through ctypes."""
+        return int(ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int, ctypes.c_void_p)(address)(i, p))
+
 
 class _Timespec(ctypes.Structure):
     _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
@@ -96,7 +137,7 @@ class _Timespec(ctypes.Structure):
 
 @functools.cache
 def monotonic_clock() -> tuple | None:
-    """``(clock_gettime, CLOCK_MONOTONIC, timespec buffer)`` for :func:`clock_seconds`, or None where libc has none.
+    """``(clock_gettime's address, CLOCK_MONOTONIC, timespec buffer)`` for :func:`clock_seconds`, or None without one.
 
     ``time.perf_counter`` reads the same clock on Linux; compiled code cannot
     call it, so the fused steps time their solver calls with this one.
@@ -115,12 +156,12 @@ def monotonic_clock() -> tuple | None:
     timespec = np.zeros(2, dtype=np.int64)
     if ctypes.sizeof(_Timespec) != timespec.nbytes or function(clock_id, timespec.ctypes.data) != 0:
         return None
-    return function, int(clock_id), timespec
+    return int(address), int(clock_id), timespec
 
 
 @njit
 def clock_seconds(clock):  # noqa: ANN001, ANN201 - compiled
     """The monotonic clock of :func:`monotonic_clock` [s], from compiled code."""
-    function, clock_id, timespec = clock
-    function(clock_id, timespec.ctypes.data)
+    address, clock_id, timespec = clock
+    call_int_ip(address, clock_id, timespec.ctypes.data)
     return timespec[0] + 1e-9 * timespec[1]

@@ -7,8 +7,8 @@ the QPs of this library (7 variables, 6 equalities, a few rows). A
 arrays that live as long as it does, pointing at its problem buffers; the
 caller writes the problem into those buffers and either calls
 :meth:`DenseQP.solve` (through ctypes) or, from compiled code,
-:func:`solve_in_place` on :attr:`DenseQP.handle` (numba calls the C function
-itself):
+:func:`solve_in_place` on :attr:`DenseQP.handle` (compiled code calls the C
+function at its address, :func:`~geoavoid._compiled.call_void_ppp`):
 
 .. math:: \min_x \tfrac12 x^T H x + f^T x \quad \text{s.t.} \quad
           b_l \le [x_{0..m_s};\; A x] \le b_u,
@@ -36,7 +36,7 @@ from importlib import metadata
 
 import numpy as np
 
-from .._compiled import njit
+from .._compiled import call_void_ppp, njit
 
 logger = logging.getLogger(__name__)
 
@@ -89,10 +89,6 @@ class _Result(ctypes.Structure):
 
 assert _Problem.n.offset // 4 == _N and _Problem.m.offset // 4 == _M and _Problem.ms.offset // 4 == _MS
 assert _Result.exitflag.offset // 4 == _EXITFLAG and _Result.iter.offset // 4 == _ITER
-
-#: ``daqp_quadprog(result, problem, settings)`` as numba can call it.
-_QUADPROG = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
-
 
 @functools.cache
 def library() -> ctypes.CDLL | None:
@@ -173,8 +169,8 @@ class DenseQP:
         lib.daqp_default_settings(settings.ctypes.data)
         self.default_eps_prox = float(settings[EPS_PROX])
         self._args = (result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
-        quadprog = _QUADPROG(int(ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value or 0))
-        #: What :func:`solve_in_place` takes: the C function, the three structs and the buffers.
+        quadprog = int(ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value or 0)
+        #: What :func:`solve_in_place` takes: the C function's address, the three structs and the buffers.
         self.handle = (quadprog, problem, result, settings, *self._buffers[:7])
 
     H = property(lambda self: self._buffers[0].reshape(self.n, self.n), doc="Cost matrix (n, n).")
@@ -215,5 +211,5 @@ def solve_in_place(handle, n, m, ms, eps_prox):  # noqa: ANN001, ANN201 - compil
     quadprog, problem, result, settings = handle[0], handle[1], handle[2], handle[3]
     problem[_N], problem[_M], problem[_MS] = n, m, ms
     settings[EPS_PROX] = eps_prox
-    quadprog(result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
+    call_void_ppp(quadprog, result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
     return result[_EXITFLAG], result[_ITER]
