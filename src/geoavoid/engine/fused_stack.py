@@ -115,8 +115,8 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
     :func:`~geoavoid.limits.joint_box.joint_box`) or (0, nv), dt, eps_prox
     (level QPs, final QP, a level QP's second attempt), the relax weight
     (NaN: none), the levels' priorities). Returns (qdot, H, sigma_min, residual,
-    linear, angular, met, code, distance rows, solve times per QP [s],
-    iterations, relaxed, events): code 0 ok (levels may be skipped), 1 a QP
+    linear, angular, met, code, distance rows, solve times per QP [s], their
+    sum [s], iterations, relaxed, events): code 0 ok (levels may be skipped), 1 a QP
     that daqp did not solve under the policy (the plain path's least-violation
     and later actions go on).
     """
@@ -142,7 +142,10 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
     residual, linear, angular, met = _task_report(J, x, error, qdot, level_rows, task_rows, row_linear)
     if code == 0 and not _all_finite(qdot):
         code = 3
-    return qdot, H, sigma, residual, linear, angular, met, code, r, times, iterations, relaxed, events
+    solve_time = 0.0
+    for seconds in times:
+        solve_time += seconds
+    return qdot, H, sigma, residual, linear, angular, met, code, r, times, solve_time, iterations, relaxed, events
 
 
 class FusedStackStep(CompiledScene):
@@ -166,7 +169,9 @@ class FusedStackStep(CompiledScene):
         self.stack, self.controller = scenario.stack, controller
         self.k = plan.k if isinstance(plan, FusedPlan) else 0.0
         self.damping = plan.damping.packed() if isinstance(plan, FusedPlan) else np.zeros(3)
-        self._to_config_order = np.argsort(np.array(self.stack.order))
+        order = np.array(self.stack.order)
+        # the per-task values back in the config's order (None: the stack keeps that order)
+        self._to_config_order = None if np.array_equal(order, np.arange(len(order))) else np.argsort(order)
         self.plan: FusedPlan | None = plan if self.fused and isinstance(plan, FusedPlan) else None
         if self.plan is not None and self.plan.kind == "qp":
             self._setup_qp(self.plan.settings, pairs.n_pairs)
@@ -213,8 +218,10 @@ class FusedStackStep(CompiledScene):
             self.handed_back = HANDED_BACK[int(code)]
             return None
         back = self._to_config_order
+        if back is not None:
+            linear, angular, residual = linear[back], angular[back], residual[back]
         return StepRecord(qdot, self.gap.copy(), self.centre.copy(), H, sigma, solve_time=solve_time,
-                          linear_error=linear[back], angular_error=angular[back], residual=residual[back],
+                          linear_error=linear, angular_error=angular, residual=residual,
                           level_met=met)  # fmt: skip
 
     def _cascade(self, q: np.ndarray, P: np.ndarray, JP: np.ndarray) -> StepRecord | None:
@@ -227,7 +234,8 @@ class FusedStackStep(CompiledScene):
             self._qp_scene[4][1] = self._qp.default_eps_prox  # the final QP: daqp's defaults, as on the plain path
         active, G, h = self._rows
         start = time.perf_counter()
-        qdot, H, sigma, residual, linear, angular, met, code, _, times, iterations, relaxed, events = _cascade_kernel(
+        (qdot, H, sigma, residual, linear, angular, met, code, _, times, solve_time, iterations, relaxed,
+         events) = _cascade_kernel(
             P, JP, self.scene, *self._threshold, stack.J, stack.command, stack.error, stack.level_rows,
             stack.task_rows, stack.row_weight, stack.row_linear, stack.row_hard, self.plan.k, self._qp_scene,
             robot.box_coordinates(q), self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff,
@@ -237,18 +245,22 @@ class FusedStackStep(CompiledScene):
         if code:
             self.handed_back = HANDED_BACK[int(code)]
             return None
-        solve_time = float(times.sum())
         back = self._to_config_order
-        retried = [retried_message(int(p), exit_message(int(flag)), self._retry) for kind, p, flag in events
-                   if kind == RETRIED]  # fmt: skip
-        skipped = "; ".join(f"{stage_name(int(p))}: {exit_message(int(flag))}" for kind, p, flag in events
-                            if kind != RETRIED)  # fmt: skip
+        if back is not None:
+            linear, angular, residual = linear[back], angular[back], residual[back]
+        skipped = reason = ""
+        if len(events):  # a retried or skipped level (Python right after the kernel runs on cold caches: kept short)
+            retried = [retried_message(int(p), exit_message(int(flag)), self._retry) for kind, p, flag in events
+                       if kind == RETRIED]  # fmt: skip
+            skipped = "; ".join(f"{stage_name(int(p))}: {exit_message(int(flag))}" for kind, p, flag in events
+                                if kind != RETRIED)  # fmt: skip
+            reason = "; ".join(m for m in (*retried, skipped) if m)
         status = "relaxed" if relaxed else ("level_skipped" if skipped else "ok")
         return StepRecord(
             qdot, self.gap.copy(), self.centre.copy(), H, sigma, status, elapsed - solve_time, solve_time,
             int(iterations), self._active_names(active), fallback="relax" if relaxed else "",
-            reason="; ".join(m for m in (*retried, skipped) if m), level_solve_times=tuple(times.tolist()),
-            linear_error=linear[back], angular_error=angular[back], residual=residual[back], level_met=met,
+            reason=reason, level_solve_times=tuple(times.tolist()),
+            linear_error=linear, angular_error=angular, residual=residual, level_met=met,
         )  # fmt: skip
 
     def _active_names(self, active: np.ndarray) -> tuple[str, ...]:
