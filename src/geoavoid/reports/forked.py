@@ -68,8 +68,10 @@ class Pending:
         """Wait for the writers and return the paths they wrote, in the writers' order.
 
         Raises:
-            Whatever a writer raised when they ran here; a RuntimeError with the
-            child's error and traceback when they ran in a child (the first
+            Whatever a writer raised when they ran here; when they ran in a
+            child, KeyboardInterrupt if a child was interrupted (Ctrl-C reaches
+            the children too: the run stops as it would in one process), else a
+            RuntimeError with the child's error and traceback (the first
             child's error, after every child has ended).
         """
         if not self._children:
@@ -77,12 +79,16 @@ class Pending:
         children, self._children = self._children, []
         by_writer: dict[int, list[str]] = {}
         errors = []
+        interrupted = False
         for child in children:
             report = child.report()
             if "error" in report:
                 errors.append(f"{report['error']}\n{report.get('traceback', '')}".rstrip())
+                interrupted = interrupted or bool(report.get("interrupted"))
             else:
                 by_writer.update(zip(child.indices, report["paths"], strict=True))
+        if interrupted:
+            raise KeyboardInterrupt
         if errors:
             raise RuntimeError(errors[0])
         return [Path(p) for i in range(len(self._writers)) for p in by_writer[i]]
@@ -134,7 +140,8 @@ def _run_child(read: int, write: int, writers: list[Writer], run: Any, out: Path
             os.close(fd)
         report: dict[str, Any] = {"paths": [[str(p) for p in w(run, out)] for w in writers]}
     except BaseException as err:  # noqa: BLE001 - every error goes back to the parent
-        report, code = {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}, 1
+        report, code = {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc(),
+                        "interrupted": isinstance(err, KeyboardInterrupt)}, 1  # fmt: skip
     try:
         with os.fdopen(write, "w", encoding="utf-8") as f:
             f.write(json.dumps(report))
