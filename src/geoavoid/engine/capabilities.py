@@ -57,6 +57,6 @@ def _why_not(scenario: Scenario, controller: Controller, stack: bool) -> str:
     plan = controller.fused_plan(stack=True) if stack else controller.fused_plan()
     if isinstance(plan, str):
         return plan
-    if stack and plan.kind == "qp" and monotonic_clock() is None:
-        return "this platform's C library has no clock_gettime to time the cascade's solves from compiled code"
+    if plan.kind == "qp" and monotonic_clock() is None:
+        return "this platform's C library has no clock_gettime to time the QP solves from compiled code"
     return ""

@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from .._compiled import njit
+from .._compiled import clock_seconds, monotonic_clock, njit
 from ..collision.pairs import PairDistances, evaluate_pairs
 from ..collision.potential import PotentialValue, potential_sum, potential_sum_of
 from ..controllers.base import ControlContext, Controller, FusedPlan
@@ -40,6 +40,7 @@ from ..model import KinematicState
 from ..scenario import Scenario
 from ..solvers import daqp_c
 from ..solvers.daqp import exit_message
+from ..solvers.daqp_c import solve_in_place
 from ..solvers.layout import UNBOUNDED
 from .capabilities import HANDED_BACK, capabilities
 from .record import StepRecord
@@ -92,14 +93,17 @@ def _solve_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centr
 
 @njit
 def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, gap, centre, grad, centre_grad, witness,
-               ff, active, Hq, f, A, bupper, blower, sense):  # fmt: skip  # pragma: no cover - compiled
+               ff, active, Hq, f, A, bupper, blower, sense, handle, eps_prox, clock):  # fmt: skip  # pragma: no cover
     """Distances, eq. 16 and the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task) in daqp's buffers.
 
     Simple bounds first when ``limits`` is the box's (3 or 5, nv)
     (:func:`~geoavoid.limits.joint_box.joint_box`; a (0, nv) array: no box),
     then the distance rows, then the task equality (sense 5). ``rows`` is
-    :meth:`~geoavoid.limits.distance_rows.DistanceRows.packed`.
-    Returns (H, sigma_min, m constraints, ms simple bounds, number of distance rows).
+    :meth:`~geoavoid.limits.distance_rows.DistanceRows.packed`. Then daqp's C
+    entry on those buffers (``handle``: :attr:`~geoavoid.solvers.daqp_c.DenseQP.handle`),
+    timed by ``clock`` (:func:`~geoavoid._compiled.monotonic_clock`).
+    Returns (H, sigma_min, m constraints, ms simple bounds, number of distance
+    rows, daqp's exit flag, iterations, solve time [s], solved with a finite x).
     """
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     nv = J.shape[1]
@@ -123,7 +127,12 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
         bupper[ms + r + i] = xdot[i]
         blower[ms + r + i] = xdot[i]
         sense[ms + r + i] = 5
-    return H, sigma_min_of(J), ms + r + J.shape[0], ms, r
+    m = ms + r + J.shape[0]
+    start = clock_seconds(clock)
+    exitflag, iterations = solve_in_place(handle, nv, m, ms, eps_prox)
+    solve_time = clock_seconds(clock) - start
+    found = exitflag > 0 and _all_finite(handle[10][:nv])
+    return H, sigma_min_of(J), m, ms, r, exitflag, iterations, solve_time, found
 
 
 @njit
@@ -277,6 +286,7 @@ class FusedStep(CompiledScene):
             # on_failure's first action relax: the QP again with the task slack, compiled too (relaxed_qp)
             self.relaxed = None if s.on_failure[0] != "relax" else daqp_c.DenseQP(nv + 6, nv + 6 + n_pairs + 6)
             self.rho = s.rho
+            self._clock = monotonic_clock()  # the solve is timed in the kernel (capabilities: there is one)
 
     def step(self, q: np.ndarray, t: float, xdot: np.ndarray | None = None,
              qdot_previous: np.ndarray | None = None) -> StepRecord | None:  # fmt: skip
@@ -330,16 +340,12 @@ class FusedStep(CompiledScene):
     def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee) -> StepRecord | None:
         """The QP of :func:`~geoavoid.controllers.qp.build_qp`, hard task, solved by daqp's C entry point."""
         start = time.perf_counter()
-        H, sigma_min, m, ms, n_rows = _qp_kernel(
+        H, sigma_min, m, ms, n_rows, exitflag, iterations, solve_time, found = _qp_kernel(
             P, JP, J, self.scene, *self._threshold, xdot, self.k, self.W, self.rows, q, self.limits, self.gap,
             self.centre, self.grad, self.centre_grad, self.witness, self.ff, self.active, *self._qp_arrays,
+            self.qp.handle, self.qp.default_eps_prox, self._clock,
         )  # fmt: skip
-        build = time.perf_counter() - start
-        start = time.perf_counter()
-        exitflag, iterations = self.qp.solve(m, ms)
-        solve_time = time.perf_counter() - start
-        x = self.qp.x.copy()
-        found = exitflag > 0 and _all_finite(x)
+        build = time.perf_counter() - start - solve_time
         if not found and self.relaxed is not None:  # on_failure's relax, as the plain path takes it
             start = time.perf_counter()
             r = self.relaxed
@@ -359,7 +365,8 @@ class FusedStep(CompiledScene):
         if not found:  # the plain controller takes the step and applies the rest of its failure policy
             self.handed_back = HANDED_BACK[1 if exitflag <= 0 else 3]
             return None
-        return StepRecord(x, self.gap.copy(), self.centre.copy(), H, sigma_min, build_time=build, solve_time=solve_time,
+        return StepRecord(self.qp.x.copy(), self.gap.copy(), self.centre.copy(), H, sigma_min, build_time=build,
+                          solve_time=solve_time,
                           iterations=iterations, active_rows=self._active_names(n_rows), error=error,
                           ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
 
