@@ -129,3 +129,17 @@ def test_the_performance_tables_are_those_of_the_documented_run():
     run = json.loads((ROOT / "docs" / "benchmark.json").read_text())
     assert page.count("<!-- table:") == len(tables.TABLES) == 3
     assert tables.fill(page, run, ROOT / "docs" / "benchmark.json") == page
+
+
+def test_the_readme_speed_figures_are_those_of_the_documented_benchmark_run():
+    """The README's Pink ratios are docs/benchmark.json's (a refreshed benchmark that left them stale failed
+    nothing: the README said 12.62x while the documented run said 12.03x)."""
+    import json
+
+    ratios = json.loads((ROOT / "docs" / "benchmark.json").read_text())["ratios"]
+    text = " ".join((ROOT / "README.md").read_text().split())
+    found = re.search(r"Pink's step costs ([0-9.]+)x geoavoid's QP with rows on the same robot and sphere, and "
+                      r"([0-9.]+)x its QP cascade on Talos", text)  # fmt: skip
+    assert found, "the README's speed line changed: update this test with it"
+    assert float(found.group(1)) == round(ratios["pink_over_qp"], 1)
+    assert float(found.group(2)) == round(ratios["wholebody_pink_over_qp"])
