@@ -23,7 +23,7 @@ from typing import Literal
 
 import numpy as np
 
-from .._compiled import njit_inline
+from .._compiled import njit, njit_inline
 from ..schema import Positive, Vec3
 from .base import (
     ObstacleConfigBase,
@@ -75,9 +75,14 @@ class CapsuleConfig(ObstacleConfigBase):
         return Capsule(self.name, np.array(self.start) * scale, np.array(self.end) * scale, self.radius * scale, motion)
 
 
-@njit_inline
+@njit
 def segment_segment_pair(a, b, c, e):  # noqa: ANN001, ANN201 - compiled
-    """Closest-point parameters (s, u) of one pair of segments a-b, c-e (points (3,))."""
+    """Closest-point parameters (s, u) of one pair of segments a-b, c-e (points (3,)).
+
+    Compiled on its own, not inlined into its callers' IR (:func:`~geoavoid._compiled.njit_inline`): inlined,
+    the shape dispatch of every kernel took about 1.3 s more to compile (a cold paper run 16.6-18.4 s of CPU
+    against 15.2-15.5 s), for about 4 ns less per capsule pair (22 against 26 ns, measured).
+    """
     d1x, d1y, d1z = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     d2x, d2y, d2z = e[0] - c[0], e[1] - c[1], e[2] - c[2]
     rx, ry, rz = a[0] - c[0], a[1] - c[1], a[2] - c[2]
