@@ -48,7 +48,7 @@ from pydantic import BeforeValidator, Field
 from ..exceptions import ModelError, NoSolutionFound
 from ..limits.distance_rows import DistanceRows, DistanceRowsConfig
 from ..limits.joint_box import has_acceleration_limits, unlimited, velocity_bounds
-from ..objectives import cost_matrix
+from ..objectives import cost_matrix, potential_cost
 from ..schema import Name, NonNegative, Positive, StrictModel
 from ..solvers import REGISTRY, SolveOutcome, backend, check_solver, solve
 from ..solvers.layout import UNBOUNDED, QPLayout, inequalities, with_row_upper
@@ -201,7 +201,7 @@ class QPController(Controller):
             return replace(second, solve_time=outcome.solve_time + second.solve_time, iterations=it)
 
         relax = s.rho if "relax" in s.on_failure else None
-        levels, linear = ctx.stack.levels, s.k * ctx.potential.gradient
+        levels, linear = ctx.stack.levels, potential_cost(s.k, ctx.potential.gradient, nv)
         start = time.perf_counter()
         result = solve_cascade(levels, W, linear, G, h, lb, ub, solve_one, relax)
         cascade_time = time.perf_counter() - start

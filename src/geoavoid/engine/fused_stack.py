@@ -217,9 +217,7 @@ class FusedStackStep(CompiledScene):
         if code:
             self.handed_back = HANDED_BACK[int(code)]
             return None
-        back = self._to_config_order
-        if back is not None:
-            linear, angular, residual = linear[back], angular[back], residual[back]
+        linear, angular, residual = self._in_config_order(linear, angular, residual)
         return StepRecord(qdot, self.gap.copy(), self.centre.copy(), H, sigma, solve_time=solve_time,
                           linear_error=linear, angular_error=angular, residual=residual,
                           level_met=met)  # fmt: skip
@@ -245,9 +243,7 @@ class FusedStackStep(CompiledScene):
         if code:
             self.handed_back = HANDED_BACK[int(code)]
             return None
-        back = self._to_config_order
-        if back is not None:
-            linear, angular, residual = linear[back], angular[back], residual[back]
+        linear, angular, residual = self._in_config_order(linear, angular, residual)
         skipped = reason = ""
         if len(events):  # a retried or skipped level (Python right after the kernel runs on cold caches: kept short)
             retried = [retried_message(int(p), exit_message(int(flag)), self._retry) for kind, p, flag in events
@@ -262,6 +258,11 @@ class FusedStackStep(CompiledScene):
             reason=reason, level_solve_times=tuple(times.tolist()),
             linear_error=linear, angular_error=angular, residual=residual, level_met=met,
         )  # fmt: skip
+
+    def _in_config_order(self, *per_task: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The kernel's per-task arrays (in the stack's order) in the config's task order."""
+        back = self._to_config_order
+        return per_task if back is None else tuple(values[back] for values in per_task)
 
     def _active_names(self, active: np.ndarray) -> tuple[str, ...]:
         """Names of the pairs with a distance row this step (the same few sets recur: cached)."""
