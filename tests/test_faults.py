@@ -79,10 +79,10 @@ def test_sigint_during_the_imports_is_one_line_and_130(tmp_path):
 
 @pytest.mark.slow
 def test_a_second_writer_of_a_folder_is_refused_naming_the_holder(tmp_path, capsys, monkeypatch):
-    import geoavoid._compiled as compiled
+    import geoavoid._kernel_cache as compiled
     from geoavoid.files import folder_lock
 
-    monkeypatch.setattr(compiled, "cache_is_cold", lambda root=None: True)  # refused before the compile note
+    monkeypatch.setattr(compiled, "cache_is_cold", lambda folder=None: True)  # refused before the compile note
 
     out = tmp_path / "out"
     with folder_lock(out, "run other.yaml"):
@@ -99,9 +99,9 @@ def test_a_second_writer_of_a_folder_is_refused_naming_the_holder(tmp_path, caps
 def test_an_out_that_cannot_be_made_is_one_line_before_any_work(tmp_path, capsys, monkeypatch, case):
     """Said before the compile note of a cold cache too: a fresh install learns of a bad --out at once, not after
     30 s of compiling (the note came first, and on CI's cold cache the error was the second line)."""
-    import geoavoid._compiled as compiled
+    import geoavoid._kernel_cache as compiled
 
-    monkeypatch.setattr(compiled, "cache_is_cold", lambda root=None: True)
+    monkeypatch.setattr(compiled, "cache_is_cold", lambda folder=None: True)
     if case == "parent_is_a_file":
         (tmp_path / "file").write_text("x")
         out, cause = tmp_path / "file" / "out", "Not a directory"

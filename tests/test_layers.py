@@ -85,12 +85,12 @@ ABOVE_THE_CORE = {"geoavoid.cli", "geoavoid.__main__"} | {
 #: The step engine: what takes a step and runs the loop (the controllers never import it).
 ENGINE = {_module(p) for p in (PACKAGE / "engine").rglob("*.py")}
 #: What geometry may import of the package besides itself.
-BELOW_GEOMETRY = {"geoavoid._compiled", "geoavoid.exceptions", "geoavoid.schema", "geoavoid.files", "geoavoid._version"}
+BELOW_GEOMETRY = {"geoavoid._compiled", "geoavoid._kernel_cache", "geoavoid.exceptions", "geoavoid.schema", "geoavoid.files", "geoavoid._version"}
 
 
 #: The layers of docs/design.md, lowest first: a module imports its own layer and those below, never one above.
 LAYERS = (
-    ("base", ("_imports", "_version", "exceptions", "files", "_compiled", "schema", "progress", "folders")),
+    ("base", ("_imports", "_version", "exceptions", "files", "_compiled", "_kernel_cache", "schema", "progress", "folders")),
     ("geometry", ("geometry",)),
     ("model", ("model",)),
     ("problem and results", ("collision", "tasks", "scenario", "results", "timeseries")),

@@ -54,10 +54,10 @@ def test_quiet_run_prints_no_progress(tmp_path, capsys):
 def test_the_compile_note_comes_before_the_first_compile(tmp_path, capsys, monkeypatch):
     """On a cold numba cache the note is on stderr before anything compiles: the load warnings' pair evaluation is
     the first compiled call of a run (it compiled about 12 s without a word before the note moved up)."""
-    import geoavoid._compiled as compiled
+    import geoavoid._kernel_cache as compiled
     import geoavoid.config as config
 
-    monkeypatch.setattr(compiled, "cache_is_cold", lambda root=None: True)
+    monkeypatch.setattr(compiled, "cache_is_cold", lambda folder=None: True)
     seen: list[str] = []
     real = config.load_warnings
 
@@ -89,15 +89,14 @@ def test_the_cold_cache_probe_looks_where_numba_caches_the_pair_kernel(tmp_path)
     numba = pytest.importorskip("numba")
     from pathlib import Path
 
-    import geoavoid
-    from geoavoid._compiled import cache_is_cold
+    from geoavoid._kernel_cache import cache_folder, cache_is_cold
     from geoavoid.collision.pairs import evaluate_pairs
 
     assert isinstance(evaluate_pairs, numba.core.dispatcher.Dispatcher)
     index = Path(evaluate_pairs._cache._cache_file._index_path)  # numba's own name for the kernel's cache index
-    package = Path(geoavoid.__file__).parent
+    assert index.is_relative_to(cache_folder())  # the user's cache folder of this code, not __pycache__
     assert cache_is_cold(tmp_path)  # nothing there
-    copy = tmp_path / index.relative_to(package)
+    copy = tmp_path / index.relative_to(cache_folder())
     copy.parent.mkdir(parents=True)
     copy.write_bytes(b"")
     assert not cache_is_cold(tmp_path)  # the same file under another root: the probe found it

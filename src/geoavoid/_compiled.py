@@ -3,12 +3,8 @@
 Code under :func:`njit` is plain Python on floats and arrays, so without numba
 it runs as written, only slower.
 
-numba keys each cached function on its own source file only, and compiled
-functions call one another across files (the fused kernels inline the shape
-routines of ``geometry/``): an edit of one shape module alone would leave the
-kernels of another file with the old code. So the cache files of the package
-are dropped whenever the content of any of its modules changes
-(:func:`drop_stale_caches`, run once at import).
+Where numba caches them, and why an edit of any module recompiles them all,
+is :mod:`geoavoid._kernel_cache`.
 """
 
 from __future__ import annotations
@@ -18,53 +14,18 @@ import ctypes.util
 import functools
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ._version import modules_digest, package_modules
-
-
-def compiled_sources(root: Path = Path(__file__).parent) -> tuple[str, ...]:
-    """Every module of the package (relative paths, sorted): any of them may hold compiled code."""
-    return package_modules(root)
-
-
-_STAMP = "geoavoid-numba-sources.sha256"
-
-
-def drop_stale_caches(root: Path = Path(__file__).parent) -> bool:
-    """Delete numba's cache files under ``root`` if any of :func:`compiled_sources` changed since the last call.
-
-    The SHA-256 of the sources (:func:`~geoavoid._version.modules_digest`) is
-    kept in ``root/__pycache__``. A read-only install keeps its caches (numba
-    then caches elsewhere, and an install rewrites every file). Returns
-    whether caches were dropped.
-    """
-    try:
-        digest = modules_digest(root)
-        stamp = root / "__pycache__" / _STAMP
-        if stamp.is_file() and stamp.read_text() == digest:
-            return False
-        for cache in root.rglob("__pycache__/*.nb[ic]"):
-            cache.unlink(missing_ok=True)
-        stamp.parent.mkdir(exist_ok=True)
-        stamp.write_text(digest)
-        return True
-    except OSError:
-        return False
-
-
-def cache_is_cold(root: Path = Path(__file__).parent) -> bool:
-    """Whether ``collision/pairs.py``'s ``evaluate_pairs`` has no cache file yet: the next run compiles (tens of s)."""
-    return HAVE_NUMBA and not any((root / "collision" / "__pycache__").glob("pairs.evaluate_pairs-*.nbi"))
-
+from ._kernel_cache import drop_stale_caches
+from ._kernel_cache import install as install_kernel_cache
 
 try:
     import numba
 
     HAVE_NUMBA = True
+    install_kernel_cache()
     drop_stale_caches()
 
     def njit(f: Callable[..., Any]) -> Callable[..., Any]:

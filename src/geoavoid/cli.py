@@ -26,7 +26,7 @@ logger = logging.getLogger(__name__)
 def run(config: str, out: str | None, quiet: bool = False, html: bool = True, verify: bool = False,
         html_frames: int | None = None, html_controllers: list[str] | None = None) -> int:  # fmt: skip
     """``geoavoid run``: every controller of the config on its scenario."""
-    from ._compiled import cache_is_cold
+    from ._kernel_cache import cache_is_cold
     from .config import build_controllers, build_scenario, load_config, load_warnings
     from .files import folder_lock
     from .reports.view import select_controllers
