@@ -6,7 +6,9 @@ in turn: each reads the run and writes its own files, nothing else), and each
 reports the paths it wrote, or the error that stopped it, through a pipe;
 :meth:`Pending.paths` waits for them. A child shares the parent's memory as
 it was at the fork (the run, the loaded modules, the compiled kernels), so
-nothing is pickled. Elsewhere (another platform, one CPU, Python 3.12 or
+nothing is pickled. What every writer needs first (the figures: importing
+matplotlib) can be done once in a first child that then forks the others
+(``prepare``), so the parent does not wait for it. Elsewhere (another platform, one CPU, Python 3.12 or
 later, where forking a process that has threads is deprecated, or other
 Python threads running) the writers run in the parent, one after the other,
 when :meth:`Pending.paths` is called: the files are the same.
@@ -14,6 +16,7 @@ when :meth:`Pending.paths` is called: the files are the same.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -30,6 +33,10 @@ def can_fork() -> bool:
     """Whether :func:`start` forks (Linux, more than one CPU, Python before 3.12, no other Python thread)."""
     return (sys.platform.startswith("linux") and hasattr(os, "fork") and (os.cpu_count() or 1) > 1
             and sys.version_info < (3, 12) and threading.active_count() == 1)  # fmt: skip
+
+
+class ChildError(RuntimeError):
+    """A writer's error in a child: its type, message and traceback there, as text."""
 
 
 class _Child:
@@ -71,11 +78,15 @@ class Pending:
             Whatever a writer raised when they ran here; when they ran in a
             child, KeyboardInterrupt if a child was interrupted (Ctrl-C reaches
             the children too: the run stops as it would in one process), else a
-            RuntimeError with the child's error and traceback (the first
-            child's error, after every child has ended).
+            :class:`ChildError` (a RuntimeError) with the child's error and
+            traceback (the first child's error, after every child has ended).
         """
+        return [p for paths in self.paths_by_writer() for p in paths]
+
+    def paths_by_writer(self) -> list[list[Path]]:
+        """:meth:`paths`, one list per writer."""
         if not self._children:
-            return [p for write in self._writers for p in write(self._run, self._out)]
+            return [list(write(self._run, self._out)) for write in self._writers]
         children, self._children = self._children, []
         by_writer: dict[int, list[str]] = {}
         errors = []
@@ -90,8 +101,8 @@ class Pending:
         if interrupted:
             raise KeyboardInterrupt
         if errors:
-            raise RuntimeError(errors[0])
-        return [Path(p) for i in range(len(self._writers)) for p in by_writer[i]]
+            raise ChildError(errors[0])
+        return [[Path(p) for p in by_writer[i]] for i in range(len(self._writers))]
 
     def abandon(self) -> None:
         """Wait for the children without reading their reports: the parent failed, and its error is the one to raise.
@@ -104,19 +115,29 @@ class Pending:
             child.abandon()
 
 
-def start(writers: Sequence[Writer], run: Any, out: Path, processes: int | None = None) -> Pending:
+def start(writers: Sequence[Writer], run: Any, out: Path, processes: int | None = None,
+          prepare: Callable[[], None] | None = None) -> Pending:  # fmt: skip
     """Start ``writers`` (each ``write(run, out) -> [paths]``) in forked children where :func:`can_fork`, else later.
 
-    ``processes`` children (default: one per CPU but the parent's, at least
-    one; at most one per writer); writer ``i`` runs in child ``i mod
-    children``. On two CPUs that is one child: with a second, ``geoavoid run``
-    of the Talos config took 5.37 s against 4.84 s and the paper's 2.69 s
-    against 2.97 s (medians of 5 interleaved runs), the parent writing the
-    page on the same two cores.
+    Without ``prepare``: ``processes`` children (default: one per CPU but the
+    parent's, at least one; at most one per writer); writer ``i`` runs in
+    child ``i mod children``.
+
+    With ``prepare`` (what every writer needs first, such as importing
+    matplotlib, about 0.45 s): one child runs it, then shares its writers
+    with ``processes`` helpers it forks (default: one per CPU but the
+    parent's), so the helpers inherit what it loaded and the parent writes
+    the rest meanwhile. On two CPUs the paper run's figures then took 0.9 s
+    after the fork, against 1.3 s with one child importing matplotlib and
+    drawing them all (medians of 4 interleaved runs); the whole run 2.1
+    against 2.4 s.
     """
     if not writers or not can_fork():
+        if prepare is not None and writers:
+            return Pending([_prepared(prepare, w) for w in writers], run, out, [])
         return Pending(writers, run, out, [])
-    count = max(1, min(len(writers), processes or (os.cpu_count() or 2) - 1))
+    helpers = max(1, processes or (os.cpu_count() or 2) - 1)
+    count = 1 if prepare is not None else min(len(writers), helpers)
     children: list[_Child] = []
     for c in range(count):
         indices = list(range(c, len(writers), count))
@@ -128,20 +149,56 @@ def start(writers: Sequence[Writer], run: Any, out: Path, processes: int | None 
             os.close(write)
             children.append(_Child(pid, read, indices))
             continue
-        _run_child(read, write, [writers[i] for i in indices], run, out, [child.pipe for child in children])
+        work: Callable[[], list[list[str]]] = functools.partial(_write_all, [writers[i] for i in indices], run, out)
+        if prepare is not None:
+            work = functools.partial(_prepare_and_share, prepare, writers, run, out, helpers)
+        _run_child(read, write, work, [child.pipe for child in children])
     return Pending(writers, run, out, children)
 
 
-def _run_child(read: int, write: int, writers: list[Writer], run: Any, out: Path, siblings: list[int]) -> None:
-    """The child: run its writers, report through ``write``, and leave without running the parent's exit handlers."""
+def _prepared(prepare: Callable[[], None], write: Writer) -> Writer:
+    """``write`` preceded by ``prepare`` (which must be cheap the second time, as an import is)."""
+
+    def run_prepared(run: Any, out: Path) -> list[Path]:
+        prepare()
+        return write(run, out)
+
+    return run_prepared
+
+
+def _write_all(writers: Sequence[Writer], run: Any, out: Path) -> list[list[str]]:
+    return [[str(p) for p in w(run, out)] for w in writers]
+
+
+def _prepare_and_share(prepare: Callable[[], None], writers: Sequence[Writer], run: Any, out: Path,
+                       helpers: int) -> list[list[str]]:  # fmt: skip
+    """In the first child: ``prepare``, then writer ``i`` here if ``i mod (helpers + 1) == 0``, else in a helper."""
+    prepare()
+    share = helpers + 1
+    theirs = [i for i in range(len(writers)) if i % share]
+    pending = start([writers[i] for i in theirs], run, out, processes=helpers)
+    try:
+        mine = {i: [str(p) for p in writers[i](run, out)] for i in range(0, len(writers), share)}
+    except BaseException:
+        pending.abandon()
+        raise
+    mine.update(zip(theirs, ([str(p) for p in paths] for paths in pending.paths_by_writer()), strict=True))
+    return [mine[i] for i in range(len(writers))]
+
+
+def _run_child(read: int, write: int, work: Callable[[], list[list[str]]], siblings: list[int]) -> None:
+    """The child: run ``work`` (its writers' paths), report through ``write``, and leave (no exit handlers)."""
     code = 0
     try:
         for fd in (read, *siblings):  # the read ends of the pipes of the children forked before this one
             os.close(fd)
-        report: dict[str, Any] = {"paths": [[str(p) for p in w(run, out)] for w in writers]}
+        report: dict[str, Any] = {"paths": work()}
     except BaseException as err:  # noqa: BLE001 - every error goes back to the parent
-        report, code = {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc(),
-                        "interrupted": isinstance(err, KeyboardInterrupt)}, 1  # fmt: skip
+        if isinstance(err, ChildError):  # a helper's error, already with its type and traceback
+            report, code = {"error": str(err)}, 1
+        else:
+            report, code = {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc(),
+                            "interrupted": isinstance(err, KeyboardInterrupt)}, 1  # fmt: skip
     try:
         with os.fdopen(write, "w", encoding="utf-8") as f:
             f.write(json.dumps(report))

@@ -21,7 +21,6 @@ from ..folders import begin_folder, finish_folder
 from ..results import SimulationResult
 from ..scenario import Scenario
 from . import forked
-from .figures import plot_distance_matrix, plot_distances, plot_fig5, plot_scene, plot_tasks
 
 _PACKAGES = (
     "pin",
@@ -150,9 +149,25 @@ def _summary(run: Run, out: Path) -> list[Path]:
     return [write_json(out / "summary.json", run_summary(run.scenario, run.results, run.config))]
 
 
-def _figure(plot: Callable[..., Path], name: str) -> Callable[[Run, Path], list[Path]]:
-    """The writer of a figure ``plot(scenario, results, path)`` of :mod:`geoavoid.reports.figures`."""
-    return lambda run, out: [plot(run.scenario, run.results, out / name)]
+def _figure(plot: str, name: str) -> Callable[[Run, Path], list[Path]]:
+    """The writer of a figure ``plot(scenario, results, path)`` of :mod:`geoavoid.reports.figures`.
+
+    The module (and matplotlib, about 0.4 s to import) is imported by the
+    writer, so where the figures are drawn in a forked child it is imported
+    there, beside the parent's writing, not before the fork.
+    """
+
+    def write(run: Run, out: Path) -> list[Path]:
+        from . import figures
+
+        return [getattr(figures, plot)(run.scenario, run.results, out / name)]
+
+    return write
+
+
+def _import_figures() -> None:
+    """Import :mod:`geoavoid.reports.figures` and matplotlib (about 0.45 s): once, before the figures are shared out."""
+    from . import figures  # noqa: F401
 
 
 def _page(run: Run, out: Path) -> list[Path]:
@@ -168,11 +183,11 @@ OUTPUTS: tuple[OutputFile, ...] = (
     OutputFile(CONFIG_RESOLVED, _config_resolved, lambda run: run.config is not None),
     OutputFile("timeseries_*.csv", _series),
     OutputFile("summary.json", _summary),
-    OutputFile("distances.png", _figure(plot_distances, "distances.png"), aside=True),
-    OutputFile("gap_matrix.png", _figure(plot_distance_matrix, "gap_matrix.png"), aside=True),
-    OutputFile("tasks.png", _figure(plot_tasks, "tasks.png"), lambda run: run.scenario.stack is not None, True),
-    OutputFile("fig5.png", _figure(plot_fig5, "fig5.png"), lambda run: run.paper_figure, True),
-    OutputFile("scene.png", _figure(plot_scene, "scene.png"), aside=True),
+    OutputFile("distances.png", _figure("plot_distances", "distances.png"), aside=True),
+    OutputFile("gap_matrix.png", _figure("plot_distance_matrix", "gap_matrix.png"), aside=True),
+    OutputFile("tasks.png", _figure("plot_tasks", "tasks.png"), lambda run: run.scenario.stack is not None, True),
+    OutputFile("fig5.png", _figure("plot_fig5", "fig5.png"), lambda run: run.paper_figure, True),
+    OutputFile("scene.png", _figure("plot_scene", "scene.png"), aside=True),
     OutputFile("scene.html", _page, lambda run: run.html),
 )
 #: The names geoavoid writes into a run folder (the manifest's, and ``geoavoid verify``'s ``verify.json``);
@@ -210,7 +225,7 @@ def write_run(
     begin_folder(out)
     run = Run(scenario, results, config, paper_figure, html, html_frames, html_controllers)
     entries = [entry for entry in OUTPUTS if entry.when(run)]
-    figures = forked.start([entry.write for entry in entries if entry.aside], run, out)
+    figures = forked.start([entry.write for entry in entries if entry.aside], run, out, prepare=_import_figures)
     try:
         written = [path for entry in entries if not entry.aside for path in entry.write(run, out)]
     except BaseException:
