@@ -309,3 +309,30 @@ def test_a_dense_visual_mesh_is_clustered_to_the_cell_means_of_its_vertices():
     expected = inverse[F]
     keep = (expected[:, 0] != expected[:, 1]) & (expected[:, 1] != expected[:, 2]) & (expected[:, 0] != expected[:, 2])
     assert np.array_equal(faces, expected[keep])
+
+
+def test_the_page_loads_meshcat_without_its_server_and_meshcat_stays_whole(tmp_path):
+    """Writing a page imports meshcat's commands and geometry, not its ``__init__`` with the zmq and tornado server
+    (0.15 s of each run); a user's ``import meshcat`` afterwards still gets the package whole (its Visualizer)."""
+    import subprocess
+    import sys
+
+    from conftest import CONFIGS
+
+    probe = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from geoavoid import build_controllers, load_config, load_scenario, simulate\n"
+        "from geoavoid.reports.view import write_scene_html\n"
+        f"path = {str(CONFIGS / 'paper_simulation.yaml')!r}\n"
+        "scenario = load_scenario(path)\n"
+        "results = [simulate(scenario, c) for c in build_controllers(load_config(path), path, scenario.robot.nv)]\n"
+        "page = write_scene_html(Path(sys.argv[1]), scenario, results, 20)\n"
+        "print('meshcat.visualizer' in sys.modules, 'zmq' in sys.modules, page.stat().st_size > 100_000)\n"
+        "import meshcat\n"
+        "from meshcat import Visualizer\n"
+        "print(Visualizer is meshcat.visualizer.Visualizer, meshcat.geometry.Sphere.__name__, 'zmq' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe, str(tmp_path / "scene.html")], capture_output=True,
+                         text=True, check=True).stdout.splitlines()  # fmt: skip
+    assert out == ["False False True", "True Sphere True"], out

@@ -9,6 +9,10 @@ for the page's viewer. Lengths in [m].
 from __future__ import annotations
 
 import base64
+import importlib.util
+import pkgutil
+import sys
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -20,12 +24,39 @@ def rounded(values: Sequence[float] | np.ndarray) -> list[float]:
 
 
 def import_meshcat() -> None:
-    """Import meshcat once, without the deprecation warning its (unused here) zmq server module prints."""
-    import warnings
+    """Import the meshcat modules the page uses (``commands``, ``geometry``, ``path``), not meshcat's ``__init__``.
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        import meshcat  # noqa: F401
+    That ``__init__`` imports meshcat's Visualizer and with it its zmq and
+    tornado server (about 0.15 s, and a deprecation warning), none of which
+    an offline page uses. So while meshcat is not imported, its package is
+    first a module that holds only these submodules; the first attribute
+    asked of it that is not one of them (``meshcat.Visualizer``, a user's
+    ``from meshcat import ...``) runs the real ``__init__`` in it, which finds
+    the submodules loaded: to its users meshcat is then the package itself.
+    """
+    if "meshcat.commands" in sys.modules:
+        return
+    if "meshcat" not in sys.modules:
+        spec = importlib.util.find_spec("meshcat")
+        if spec is None or spec.loader is None or not spec.submodule_search_locations:
+            raise ImportError("meshcat is not installed (pip install meshcat)")
+        package = importlib.util.module_from_spec(spec)
+        submodules = {m.name for m in pkgutil.iter_modules(spec.submodule_search_locations)}
+
+        def complete(name: str) -> object:
+            if name in submodules or name.startswith("__"):  # imported as a module, as usual
+                raise AttributeError(name)
+            del package.__getattr__  # type: ignore[attr-defined]  # its own __init__, once
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                spec.loader.exec_module(package)  # type: ignore[union-attr]
+            return getattr(package, name)
+
+        package.__getattr__ = complete  # type: ignore[attr-defined]  # PEP 562: only for names it lacks
+        sys.modules["meshcat"] = package
+    import meshcat.commands
+    import meshcat.geometry
+    import meshcat.path  # noqa: F401
 
 
 class MeshcatScene:

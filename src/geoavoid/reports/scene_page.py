@@ -323,9 +323,9 @@ def _legend(scenario: Scenario, results: Sequence[SimulationResult], visuals: bo
 def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: MeshcatScene, indices: np.ndarray,
           n_samples: int, visuals: bool, camera: tuple[list[float], list[float]], duration: float,
           obstacles_note: str) -> str:  # fmt: skip
-    import meshcat
+    import meshcat.geometry  # its folder holds the viewer (meshcat's own __init__ is not needed: meshcat_scene.py)
 
-    js = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
+    js = (Path(meshcat.geometry.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
     subsampled = len(indices) < n_samples
     ratio = n_samples / max(len(indices), 1)
     left = n_samples - len(indices)
