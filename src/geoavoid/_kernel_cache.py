@@ -33,8 +33,8 @@ from pathlib import Path
 
 from ._version import ROOT, modules_digest, source_digest
 
-KEEP = 3
-"""Cache folders kept: the current code's and the two most recently used before it."""
+KEEP = 4
+"""Cache folders kept: the current code's and the three most recently used before it."""
 
 _STAMP = "geoavoid-numba-sources.sha256"
 

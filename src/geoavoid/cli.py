@@ -29,26 +29,32 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
     from ._kernel_cache import cache_is_cold
     from .config import build_controllers, build_scenario, load_config, load_warnings
     from .files import folder_lock
+    from .reports.forked import Drawer
+    from .reports.output import import_figures
     from .reports.view import select_controllers
 
-    cfg = load_config(config)
-    scenario = build_scenario(cfg, config)
-    controllers = build_controllers(cfg, config, scenario.robot.nv)
-    if html:  # a page option that names no controller of the config ends here, before any simulation
-        select_controllers([c.name for c in controllers], html_controllers)
-    out_dir = Path(out) if out else Path("results") / Path(config).stem
-    with folder_lock(out_dir, f"run {config}"):  # the folder is writable and ours before any compile or simulation
-        if cache_is_cold():  # said before the warnings: their pair evaluation is the first to compile
-            print("compiling kernels (first run: about 30 s on two cores, more for task stacks; cached for later "
-                  "runs)...", file=sys.stderr, flush=True)  # fmt: skip
-        for line in load_warnings(cfg, scenario, config):
-            print(f"warning: {line}", file=sys.stderr)
-        return _run_into(out_dir, cfg, scenario, controllers, config, quiet, html, verify,
-                         {"html_frames": html_frames, "html_controllers": html_controllers})  # fmt: skip
+    drawer = Drawer(import_figures)  # imports matplotlib beside the loading and the simulations (reports/forked.py)
+    try:
+        cfg = load_config(config)
+        scenario = build_scenario(cfg, config)
+        controllers = build_controllers(cfg, config, scenario.robot.nv)
+        if html:  # a page option that names no controller of the config ends here, before any simulation
+            select_controllers([c.name for c in controllers], html_controllers)
+        out_dir = Path(out) if out else Path("results") / Path(config).stem
+        with folder_lock(out_dir, f"run {config}"):  # the folder is writable and ours before any compile or run
+            if cache_is_cold():  # said before the warnings: their pair evaluation is the first to compile
+                print("compiling kernels (first run: about 30 s on two cores, more for task stacks; cached for "
+                      "later runs)...", file=sys.stderr, flush=True)  # fmt: skip
+            for line in load_warnings(cfg, scenario, config):
+                print(f"warning: {line}", file=sys.stderr)
+            return _run_into(out_dir, cfg, scenario, controllers, config, quiet, html, verify,
+                             {"html_frames": html_frames, "html_controllers": html_controllers}, drawer)  # fmt: skip
+    finally:
+        drawer.close()
 
 
 def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config: str, quiet: bool, html: bool,
-              verify: bool, page: dict[str, Any] | None = None) -> int:  # fmt: skip
+              verify: bool, page: dict[str, Any] | None = None, drawer: Any = None) -> int:  # fmt: skip
     """The simulations of ``geoavoid run`` and their files, in the locked ``out_dir``."""
     from .engine.simulation import simulate
     from .progress import Progress
@@ -58,7 +64,8 @@ def _run_into(out_dir: Path, cfg: Any, scenario: Any, controllers: list, config:
     results = []
     for controller in controllers:
         results.append(simulate(scenario, controller, Progress(controller.name, quiet=quiet)))
-    write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure, html=html, **(page or {}))
+    write_run(out_dir, scenario, results, config, paper_figure=cfg.paper_figure, html=html, drawer=drawer,
+              **(page or {}))  # fmt: skip
     print(summary_table(results))
     for res in results:
         note = res.notes()

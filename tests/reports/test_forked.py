@@ -96,3 +96,68 @@ def test_prepare_runs_once_and_the_helpers_inherit_it(tmp_path):
     assert out[1] == "2 False"  # two processes wrote them, neither the parent
     assert out[2] == "1"  # prepared once, in the first child
     assert out[3] == "ValueError: no room"
+
+
+_DRAWER = """
+import os, sys
+from pathlib import Path
+from geoavoid.reports import forked
+
+if not forked.can_fork():
+    print("skip")
+    sys.exit(0)
+out = Path(sys.argv[1])
+prepared = []
+
+def prepare():
+    prepared.append(os.getpid())
+
+def bad_prepare():
+    raise ImportError("no matplotlib here")
+
+def write(run, folder):
+    assert prepared and os.getpid() != run["parent"], "a writer ran before prepare, or in the parent"
+    path = folder / f"{len(list(folder.iterdir()))}_{os.getpid()}.txt"
+    path.write_text("x")
+    return [path]
+
+parent = os.getpid()
+drawer = forked.Drawer(prepare, processes=1)
+print(drawer.forked, prepared == [])  # forked; prepare ran in the child, not here
+pending = drawer.start([write, write, write], {"parent": parent}, out)
+print(len(pending.paths()), drawer.forked)
+unused = forked.Drawer(prepare, processes=1)
+unused.close()  # nothing sent: the child ends, and is waited for
+try:
+    os.waitpid(-1, os.WNOHANG)
+    print(unused.forked, "a child was left")
+except ChildProcessError:
+    print(unused.forked, "no child left")
+failing = forked.Drawer(bad_prepare, processes=1)
+try:
+    failing.start([write], {"parent": parent}, out).paths()
+except RuntimeError as err:
+    print(str(err).splitlines()[0])
+lam = forked.Drawer(prepare, processes=1)
+prepared.append("parent")  # the fallback runs prepare here, and the writer here: allowed below
+try:
+    lam.start([lambda run, folder: [folder]], {"parent": -1}, out).paths()  # a lambda does not pickle
+    print("fell back")
+except Exception as err:
+    print("no fallback", type(err).__name__, err)
+"""
+
+
+def test_the_drawer_prepares_early_and_draws_what_it_is_sent(tmp_path):
+    """``geoavoid run`` forks the figures' child before loading the config, so matplotlib is imported beside the
+    loading and the simulations. What it is sent runs there (never in the parent); unused, it ends when closed; a
+    failed ``prepare`` reaches the parent as the child's error; writers that do not pickle run as before."""
+    out = subprocess.run([sys.executable, "-c", _DRAWER, str(tmp_path)], capture_output=True, text=True,
+                         check=True).stdout.split("\n")  # fmt: skip
+    if out[0] == "skip":
+        pytest.skip("this platform does not fork the figures")
+    assert out[0] == "True True"
+    assert out[1] == "3 False"
+    assert out[2] == "False no child left"
+    assert out[3] == "ImportError: no matplotlib here"
+    assert out[4] == "fell back"

@@ -19,6 +19,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import pickle
 import sys
 import threading
 import traceback
@@ -152,7 +153,7 @@ def start(writers: Sequence[Writer], run: Any, out: Path, processes: int | None 
         work: Callable[[], list[list[str]]] = functools.partial(_write_all, [writers[i] for i in indices], run, out)
         if prepare is not None:
             work = functools.partial(_prepare_and_share, prepare, writers, run, out, helpers)
-        _run_child(read, write, work, [child.pipe for child in children])
+        _run_child(write, work, [read, *(child.pipe for child in children)])
     return Pending(writers, run, out, children)
 
 
@@ -186,11 +187,14 @@ def _prepare_and_share(prepare: Callable[[], None], writers: Sequence[Writer], r
     return [mine[i] for i in range(len(writers))]
 
 
-def _run_child(read: int, write: int, work: Callable[[], list[list[str]]], siblings: list[int]) -> None:
-    """The child: run ``work`` (its writers' paths), report through ``write``, and leave (no exit handlers)."""
+def _run_child(write: int, work: Callable[[], list[list[str]]], inherited: Sequence[int]) -> None:
+    """The child: run ``work`` (its writers' paths), report through ``write``, leave (no exit handlers).
+
+    ``inherited``: the parent's pipe ends this child closes first.
+    """
     code = 0
     try:
-        for fd in (read, *siblings):  # the read ends of the pipes of the children forked before this one
+        for fd in inherited:  # its own pipe's read end, and those of the children forked before it
             os.close(fd)
         report: dict[str, Any] = {"paths": work()}
     except BaseException as err:  # noqa: BLE001 - every error goes back to the parent
@@ -206,3 +210,88 @@ def _run_child(read: int, write: int, work: Callable[[], list[list[str]]], sibli
         sys.stderr.flush()
     finally:
         os._exit(code)
+
+
+class Drawer:
+    """A child forked early that runs ``prepare`` at once and then waits for its writers (:meth:`start`).
+
+    ``geoavoid run`` forks it before it loads the config and the compiled
+    kernels, so matplotlib is imported (about 0.45 s) while the parent loads
+    and simulates, not after. :meth:`start` sends the writers, the run and the
+    folder to it pickled (the writers by reference: module-level functions or
+    partials of them); it runs them as :func:`start` with ``prepare`` does,
+    sharing them with helpers it forks. Where the platform does not fork, or
+    the run does not pickle, :meth:`start` is :func:`start` with
+    ``prepare``: the files are the same. :meth:`close` (also when unused) ends
+    the child; a parent that exits without it closes the pipe, and the child
+    ends as well.
+    """
+
+    def __init__(self, prepare: Callable[[], None], processes: int | None = None) -> None:
+        self._prepare, self._processes = prepare, processes
+        self._job: int | None = None
+        self._child: _Child | None = None
+        if not can_fork():
+            return
+        job_read, job_write = os.pipe()
+        report_read, report_write = os.pipe()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid:  # the parent
+            os.close(job_read)
+            os.close(report_write)
+            self._job, self._child = job_write, _Child(pid, report_read, [])
+            return
+        helpers = max(1, processes or (os.cpu_count() or 2) - 1)
+        _run_child(report_write, functools.partial(_wait_and_share, prepare, job_read, helpers),
+                   [job_write, report_read])  # fmt: skip
+
+    @property
+    def forked(self) -> bool:
+        """Whether a child was forked and waits for writers."""
+        return self._job is not None
+
+    def start(self, writers: Sequence[Writer], run: Any, out: Path) -> Pending:
+        """Hand ``writers`` to the child (or, without one, :func:`start` them); :meth:`Pending.paths` waits."""
+        if self._job is None or self._child is None or not writers:
+            self.close()
+            return start(writers, run, out, self._processes, prepare=self._prepare)
+        try:
+            payload = pickle.dumps((list(writers), run, out))
+        except (pickle.PicklingError, TypeError, AttributeError):  # a user's object that does not pickle
+            self.close()
+            return start(writers, run, out, self._processes, prepare=self._prepare)
+        job, child = self._job, self._child
+        self._job, self._child = None, None
+        child.indices = list(range(len(writers)))
+        try:
+            with os.fdopen(job, "wb") as f:
+                f.write(payload)
+        except BrokenPipeError:  # the child ended before the job came (its prepare failed): its report says why
+            pass
+        return Pending(writers, run, out, [child])
+
+    def close(self) -> None:
+        """End the child if it still waits (nothing was started), and wait for it."""
+        job, child = self._job, self._child
+        self._job, self._child = None, None
+        if job is not None:
+            os.close(job)  # the child reads an empty job and leaves
+        if child is not None:
+            child.abandon()
+
+
+def _wait_and_share(prepare: Callable[[], None], job: int, helpers: int) -> list[list[str]]:
+    """In :class:`Drawer`'s child: ``prepare``, read the job (or leave at once if none comes) and share it out."""
+    prepare()
+    with os.fdopen(job, "rb") as f:
+        payload = f.read()
+    if not payload:
+        os._exit(0)
+    writers, run, out = pickle.loads(payload)
+    return _prepare_and_share(_nothing, writers, run, out, helpers)
+
+
+def _nothing() -> None:
+    """No preparation (it was done before the job came)."""

@@ -7,6 +7,7 @@ Every file is written to a temporary name and renamed into place.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import platform
 from collections.abc import Callable, Sequence
@@ -152,20 +153,21 @@ def _summary(run: Run, out: Path) -> list[Path]:
 def _figure(plot: str, name: str) -> Callable[[Run, Path], list[Path]]:
     """The writer of a figure ``plot(scenario, results, path)`` of :mod:`geoavoid.reports.figures`.
 
-    The module (and matplotlib, about 0.4 s to import) is imported by the
-    writer, so where the figures are drawn in a forked child it is imported
-    there, beside the parent's writing, not before the fork.
+    A partial of a module-level function, so that it pickles (by reference)
+    for :class:`~geoavoid.reports.forked.Drawer`. The figures module (and
+    matplotlib, about 0.45 s to import) is imported by the writer, in the
+    process that draws.
     """
-
-    def write(run: Run, out: Path) -> list[Path]:
-        from . import figures
-
-        return [getattr(figures, plot)(run.scenario, run.results, out / name)]
-
-    return write
+    return functools.partial(_draw, plot, name)
 
 
-def _import_figures() -> None:
+def _draw(plot: str, name: str, run: Run, out: Path) -> list[Path]:
+    from . import figures
+
+    return [getattr(figures, plot)(run.scenario, run.results, out / name)]
+
+
+def import_figures() -> None:
     """Import :mod:`geoavoid.reports.figures` and matplotlib (about 0.45 s): once, before the figures are shared out."""
     from . import figures  # noqa: F401
 
@@ -204,6 +206,7 @@ def write_run(
     html: bool = False,
     html_frames: int | None = None,
     html_controllers: Sequence[str] | None = None,
+    drawer: forked.Drawer | None = None,
 ) -> Path:
     """Write what ``geoavoid run`` writes for ``results`` into ``out_dir`` (created if needed) and return it.
 
@@ -218,14 +221,17 @@ def write_run(
     run that this one does not write (the series of a controller no longer in
     the config, an old ``verify.json``) are removed. The figures are drawn in
     a second process while the rest is written, where the platform forks
-    (:mod:`.forked`); the files are the same either way.
+    (:mod:`.forked`): by ``drawer`` if given (forked early, matplotlib
+    already imported), else by a child forked here; the files are the same
+    either way.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     begin_folder(out)
     run = Run(scenario, results, config, paper_figure, html, html_frames, html_controllers)
     entries = [entry for entry in OUTPUTS if entry.when(run)]
-    figures = forked.start([entry.write for entry in entries if entry.aside], run, out, prepare=_import_figures)
+    aside = [entry.write for entry in entries if entry.aside]
+    figures = drawer.start(aside, run, out) if drawer else forked.start(aside, run, out, prepare=import_figures)
     try:
         written = [path for entry in entries if not entry.aside for path in entry.write(run, out)]
     except BaseException:
