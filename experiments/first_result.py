@@ -6,6 +6,11 @@ writes ``DIR/first_result.json`` and ``DIR/first_result.md``:
 
 * ``import geoavoid`` and ``import geoavoid.cli`` in a fresh interpreter
   (median wall time of ``--repeats`` runs);
+* the paper run as a user starts it, ``geoavoid run configs/paper_simulation.yaml``
+  in a fresh interpreter: once on an empty kernel cache (a ``GEOAVOID_CACHE_DIR``
+  of its own: the first run after an install, which compiles) and then
+  ``--repeats`` times warm; wall and CPU time (the process and the figures'
+  processes it forks), medians for the warm runs;
 * for every run config of ``configs/`` (those needing the ``robots`` extra
   when it is installed): the wall time of its simulations (every controller,
   the untimed first step that compiles or loads the kernels included) and of
@@ -22,6 +27,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -40,6 +47,28 @@ def import_time(module: str, repeats: int) -> float:
         subprocess.run([sys.executable, "-c", f"import {module}"], check=True)
         times.append(time.perf_counter() - start)
     return statistics.median(times)
+
+
+def timed_run(command: list[str], env: dict[str, str]) -> dict[str, float]:
+    """Wall and CPU time [s] of ``command`` (its CPU: user + system of it and of every process it waited for)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return {"wall_s": wall, "cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)}
+
+
+def paper_runs(repeats: int) -> dict[str, dict[str, float]]:
+    """``geoavoid run`` of the paper config: cold (an empty kernel cache), then warm (median of ``repeats``)."""
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
+        env = {**os.environ, "GEOAVOID_CACHE_DIR": cache}
+        env.pop("NUMBA_CACHE_DIR", None)  # it would take precedence over GEOAVOID_CACHE_DIR
+        command = [sys.executable, "-m", "geoavoid", "run", str(ROOT / "configs" / "paper_simulation.yaml"),
+                   "--out", out, "--quiet"]  # fmt: skip
+        cold = timed_run(command, env)
+        warm = [timed_run(command, env) for _ in range(repeats)]
+    return {"cold": cold, "warm": {key: statistics.median(w[key] for w in warm) for key in ("wall_s", "cpu_s")}}
 
 
 def run_configs() -> dict[str, dict]:
@@ -82,6 +111,10 @@ def markdown(report: dict) -> str:
     lines = ["# Time to a first result", "", f"machine: {report['machine']}", "",
              "| import | median wall [s] |", "|---|---:|"]  # fmt: skip
     lines += [f"| `import {m}` | {t:.2f} |" for m, t in report["import_s"].items()]
+    runs = report["paper_run"]
+    lines += ["", "| `geoavoid run configs/paper_simulation.yaml` | wall [s] | CPU [s] |", "|---|---:|---:|",
+              f"| cold (empty kernel cache: compiles) | {runs['cold']['wall_s']:.2f} | {runs['cold']['cpu_s']:.2f} |",
+              f"| warm (median of {report['repeats']}) | {runs['warm']['wall_s']:.2f} | {runs['warm']['cpu_s']:.2f} |"]
     lines += ["", "| config | controllers x samples | pairs | simulations [s] (compile) | outputs [s] | "
               "run / simulations | scene.html [MB] |", "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for name, v in report["configs"].items():
@@ -104,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
 
     report = {"machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
               "import_s": {m: import_time(m, args.repeats) for m in ("geoavoid", "geoavoid.cli")},
+              "repeats": args.repeats, "paper_run": paper_runs(args.repeats),
               "configs": run_configs()}  # fmt: skip
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
