@@ -324,3 +324,29 @@ def test_without_the_sweep_extra_a_sweep_is_one_line_naming_it(tmp_path, capsys,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "needs the sweep extra" in err and "dask[distributed] missing" in err
     assert "pip install 'geoavoid[sweep]'" in err and not (tmp_path / "o").exists()
+
+
+def test_a_local_cluster_needs_no_fixed_port(recwarn, caplog):
+    """With port 8787 taken (another sweep, a notebook's dashboard), the sweep's cluster starts without a word: its
+    HTTP server bound 8787 even without a dashboard, and printed "Port 8787 is already in use" in CI."""
+    import socket
+
+    from geoavoid.studies.sweep import _client
+
+    taken = socket.socket()
+    try:
+        try:
+            taken.bind(("", 8787))
+        except OSError:
+            pass  # already in use by something else: the same situation
+        taken.listen(1)
+        client, cluster = _client(None, 1, processes=False)
+        try:
+            assert client.submit(sum, [1, 2]).result() == 3
+        finally:
+            client.close()
+            cluster.close()
+    finally:
+        taken.close()
+    said = [str(w.message) for w in recwarn] + [r.getMessage() for r in caplog.records]
+    assert not [m for m in said if "8787" in m], said

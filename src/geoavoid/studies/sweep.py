@@ -211,8 +211,10 @@ def _client(scheduler: str | None, workers: int | None, processes: bool):
     # One BLAS thread per worker process: the workers are the parallelism (numpy's threads would compete).
     single = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     extra = {"env": single} if processes else {}
+    # No dashboard; its HTTP server (health and metrics routes) still starts, on a free port: on the default 8787 a
+    # second sweep on the machine (or anything else there) printed "Port 8787 is already in use".
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=processes,
-                           dashboard_address=None, **extra)  # fmt: skip
+                           dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"}, **extra)  # fmt: skip
     return Client(cluster), cluster
 
 
