@@ -168,10 +168,10 @@ def test_a_run_without_a_qp_loads_neither_qpsolvers_nor_scipy_sparse():
     assert out.splitlines() == ["[]", "['qpsolvers.solve_problem', 'scipy.sparse._base']"], out
 
 
-def test_the_parent_of_a_forked_run_never_imports_matplotlib(tmp_path):
-    """``write_run`` of the paper run in a fresh interpreter: where the figures are drawn in forked children, the
-    parent never imports matplotlib (about 0.45 s; it was imported before the fork, on the run's critical path),
-    and the figures are written all the same."""
+def test_the_parent_of_geoavoid_run_never_imports_matplotlib(tmp_path):
+    """``write_run`` of the paper run with a :class:`Drawer` forked first, as ``geoavoid run`` does: the parent never
+    imports matplotlib (about 0.45 s; it was imported before the fork, on the run's critical path), and the
+    figures are written all the same."""
     import subprocess
     import sys
 
@@ -181,11 +181,12 @@ def test_the_parent_of_a_forked_run_never_imports_matplotlib(tmp_path):
         "import sys\n"
         "from geoavoid import build_controllers, load_config, load_scenario, simulate\n"
         "from geoavoid.reports import forked\n"
-        "from geoavoid.reports.output import write_run\n"
+        "from geoavoid.reports.output import import_figures, write_run\n"
+        "drawer = forked.Drawer(import_figures)\n"
         f"path = {str(CONFIGS / 'paper_simulation.yaml')!r}\n"
         "scenario = load_scenario(path)\n"
         "results = [simulate(scenario, c) for c in build_controllers(load_config(path), path, scenario.robot.nv)]\n"
-        f"out = write_run({str(tmp_path)!r}, scenario, results, path, paper_figure=True)\n"
+        f"out = write_run({str(tmp_path)!r}, scenario, results, path, paper_figure=True, drawer=drawer)\n"
         "print(forked.can_fork(), 'matplotlib' in sys.modules, sorted(p.name for p in out.glob('*.png')))\n"
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.strip()

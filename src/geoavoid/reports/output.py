@@ -222,8 +222,9 @@ def write_run(
     the config, an old ``verify.json``) are removed. The figures are drawn in
     a second process while the rest is written, where the platform forks
     (:mod:`.forked`): by ``drawer`` if given (forked early, matplotlib
-    already imported), else by a child forked here; the files are the same
-    either way.
+    already imported: ``geoavoid run``), else by a child forked here after
+    matplotlib is imported here (once per process, so that a loop of runs
+    pays it once); the files are the same either way.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -231,7 +232,11 @@ def write_run(
     run = Run(scenario, results, config, paper_figure, html, html_frames, html_controllers)
     entries = [entry for entry in OUTPUTS if entry.when(run)]
     aside = [entry.write for entry in entries if entry.aside]
-    figures = drawer.start(aside, run, out) if drawer else forked.start(aside, run, out, prepare=import_figures)
+    if drawer is None:  # matplotlib imported here, once per process: the children forked below inherit it
+        import_figures()
+        figures = forked.start(aside, run, out)
+    else:
+        figures = drawer.start(aside, run, out)
     try:
         written = [path for entry in entries if not entry.aside for path in entry.write(run, out)]
     except BaseException:
