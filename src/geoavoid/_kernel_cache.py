@@ -5,10 +5,10 @@ An install there is wiped by every reinstall (``pip install .`` again, the
 README's second command into the same venv), and the next run compiles again
 (tens of seconds). So the package's functions are cached under
 
-    <cache root>/<first 16 hex digits of the source digest>/<module's folder>/
+    <cache root>/numba/<first 16 hex digits of the source digest>/<module's folder>/
 
 with the cache root ``$GEOAVOID_CACHE_DIR`` if set, else the user's cache
-directory (``~/.cache/geoavoid/numba`` on Linux, ``$XDG_CACHE_HOME`` if set;
+directory (``~/.cache/geoavoid`` on Linux, under ``$XDG_CACHE_HOME`` if set;
 numba's own rule elsewhere). The digest covers every module of the package
 (:func:`~geoavoid._version.modules_digest`): compiled functions call one
 another across files, so an edit of any module starts a new folder, and a
@@ -39,20 +39,25 @@ KEEP = 4
 _STAMP = "geoavoid-numba-sources.sha256"
 
 
-def user_cache_root() -> Path:
-    """``$GEOAVOID_CACHE_DIR``, else the user's cache directory for the package's kernels."""
+def cache_root() -> Path:
+    """The root of geoavoid's caches: ``$GEOAVOID_CACHE_DIR``, else the user's cache directory for geoavoid.
+
+    The kernels go in its ``numba/`` folder (:func:`cache_folder`), the
+    robots' simplified visual meshes in ``meshes/``
+    (:mod:`geoavoid.reports.visual_meshes`).
+    """
     if os.environ.get("GEOAVOID_CACHE_DIR"):
         return Path(os.environ["GEOAVOID_CACHE_DIR"])
     if sys.platform.startswith("linux") or os.environ.get("XDG_CACHE_HOME"):
-        return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "geoavoid" / "numba"
+        return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "geoavoid"
     from numba.misc.appdirs import AppDirs  # macOS and Windows: where numba itself would cache per user
 
-    return Path(AppDirs(appname="geoavoid", appauthor=False).user_cache_dir) / "numba"
+    return Path(AppDirs(appname="geoavoid", appauthor=False).user_cache_dir)
 
 
 def cache_folder(root: Path | None = None, digest: str | None = None) -> Path:
-    """The folder of this code's kernels: ``root / digest[:16]`` (defaults: :func:`user_cache_root`, the package's)."""
-    return (root or user_cache_root()) / (digest or source_digest())[:16]
+    """The folder of this code's kernels: ``root / digest[:16]`` (defaults: ``cache_root() / "numba"``, the code's)."""
+    return (root or cache_root() / "numba") / (digest or source_digest())[:16]
 
 
 def prune(root: Path, keep: int = KEEP) -> list[Path]:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -57,26 +60,125 @@ def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray,
 
     Read through Pinocchio's visual GeometryModel of the URDF the robot came
     from (none for a D-H robot or a URDF without visual meshes), scaled, and
-    clustered to :data:`MAX_MESH_VERTICES`.
+    clustered to :data:`MAX_MESH_VERTICES`; kept in the user's cache
+    (:func:`cached_meshes`), so that the next run of a robot reads them in
+    milliseconds (reading them took 0.2-0.8 s for the shipped robots).
     """
     urdf = getattr(robot, "urdf_path", None)
     if urdf is None:
         return []
+    meshes = cached_meshes(Path(urdf))
+    model = robot.model  # type: ignore[attr-defined]
+    return [(name, model.getFrameId(frame), V, F, M, color) for name, frame, V, F, M, color in meshes
+            if model.existFrame(frame)]  # fmt: skip
+
+
+#: What a cache entry of :func:`cached_meshes` is keyed on beyond the URDF (a change of the reading starts anew).
+CACHE_FORMAT = f"geoavoid visual meshes 1, clustered to {MAX_MESH_VERTICES}"
+
+Mesh = tuple[str, str, np.ndarray, np.ndarray, np.ndarray, int]
+
+
+def cached_meshes(urdf: Path, cache: Path | None = None) -> list[Mesh]:
+    """:func:`read_meshes` of ``urdf``, from ``cache`` (default: the ``meshes`` folder of geoavoid's cache) if there.
+
+    An entry is keyed on the URDF's path and content and :data:`CACHE_FORMAT`,
+    and holds the size and modification time of every mesh file read: it is
+    used only while each of them is unchanged, else read again and replaced.
+    An entry that cannot be read is read again; a cache that cannot be
+    written is skipped. The :data:`KEEP_ENTRIES` most recently used entries
+    are kept.
+    """
+    from .._kernel_cache import cache_root
+
+    urdf = urdf.resolve()
+    try:
+        key = hashlib.sha256(f"{CACHE_FORMAT}\0{urdf}\0".encode() + urdf.read_bytes()).hexdigest()[:32]
+    except OSError:
+        return []
+    entry = (cache if cache is not None else cache_root() / "meshes") / f"{key}.npz"
+    meshes = _load(entry)
+    if meshes is not None:
+        try:
+            os.utime(entry)  # most recently used: kept by the pruning
+        except OSError:
+            pass
+        return meshes
+    meshes, files = read_meshes(urdf)
+    if files:
+        try:
+            _store(entry, meshes, files)
+            _prune(entry.parent)
+        except OSError:
+            pass
+    return meshes
+
+
+#: Entries kept in the meshes cache (1-5 MB each for the shipped robots): the most recently used.
+KEEP_ENTRIES = 32
+
+
+def _prune(folder: Path, keep: int = KEEP_ENTRIES) -> None:
+    entries = sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in entries[keep:]:
+        old.unlink(missing_ok=True)
+
+
+def _stamp(path: str) -> list:
+    st = os.stat(path)
+    return [path, st.st_size, st.st_mtime_ns]
+
+
+def _load(entry: Path) -> list[Mesh] | None:
+    """The meshes of a cache entry, or None if it is missing, unreadable or any of its mesh files changed."""
+    try:
+        with np.load(entry, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if any(_stamp(path) != [path, size, mtime] for path, size, mtime in meta["files"]):
+                return None
+            return [(m["name"], m["frame"], data[f"V{i}"], data[f"F{i}"], data[f"M{i}"], int(m["color"]))
+                    for i, m in enumerate(meta["meshes"])]  # fmt: skip
+    except (OSError, ValueError, KeyError, TypeError):  # missing, half-written by an older crash, another format
+        return None
+
+
+def _store(entry: Path, meshes: list[Mesh], files: list[str]) -> None:
+    from ..files import atomic_write
+
+    meta = {"meshes": [{"name": name, "frame": frame, "color": color} for name, frame, _, _, _, color in meshes],
+            "files": [_stamp(path) for path in files]}  # fmt: skip
+    arrays = {"meta": np.array(json.dumps(meta))}
+    for i, (_, _, V, F, M, _) in enumerate(meshes):
+        arrays |= {f"V{i}": V, f"F{i}": F, f"M{i}": M}
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+
+    atomic_write(entry, write)
+
+
+def read_meshes(urdf: Path) -> tuple[list[Mesh], list[str]]:
+    """Every visual mesh of ``urdf`` as (name, parent frame name, vertices, faces, placement, color), and the files.
+
+    Through Pinocchio (``buildGeomFromUrdf``, the URDF's folder and those
+    above it as package folders); nothing (and no files) for a URDF Pinocchio
+    cannot read: the page falls back to the capsules and says so.
+    """
     from ..files import c_stderr_captured
 
-    above = [str(p) for p in (Path(urdf).resolve().parent, *Path(urdf).resolve().parents)]
+    above = [str(p) for p in (urdf.parent, *urdf.parents)]
     try:
         with c_stderr_captured():
             full = pin.buildModelFromUrdf(str(urdf))
             geometry = pin.buildGeomFromUrdf(full, str(urdf), pin.VISUAL, package_dirs=above)
     except (ValueError, RuntimeError):
-        return []  # the page falls back to the capsules (said on the page)
-    model = robot.model  # type: ignore[attr-defined]
-    out = []
+        return [], []
+    out: list[Mesh] = []
+    files = []
     for obj in geometry.geometryObjects:
-        frame_name = full.frames[obj.parentFrame].name
-        if not model.existFrame(frame_name):
-            continue
+        if obj.meshPath and os.path.isfile(obj.meshPath):  # primitives have none
+            files.append(str(obj.meshPath))
         shape = obj.geometry
         if not hasattr(shape, "vertices"):
             continue  # a primitive visual element: the capsules show the link
@@ -87,5 +189,5 @@ def visual_meshes(robot: object) -> list[tuple[str, int, np.ndarray, np.ndarray,
         r, gr, b, _ = (float(c) for c in obj.meshColor)
         color = ROBOT_COLOR if (r, gr, b) == (0.9, 0.9, 0.9) else int(r * 255) << 16 | int(gr * 255) << 8 | int(b * 255)
         M = (full.frames[obj.parentFrame].placement.inverse() * obj.placement).homogeneous  # frame -> mesh
-        out.append((element_name(obj.name), model.getFrameId(frame_name), V, F.reshape(-1, 3), M, color))
-    return out
+        out.append((element_name(obj.name), full.frames[obj.parentFrame].name, V, F.reshape(-1, 3), M, color))
+    return out, sorted(set(files) | {str(urdf)})
