@@ -23,6 +23,11 @@ def rounded(values: Sequence[float] | np.ndarray) -> list[float]:
     return [round(float(v), 5) + 0.0 for v in values]  # + 0.0: no negative zero
 
 
+def rounded_array(values: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
+    """:func:`rounded` for many values at once: to 1e-5, no negative zero (NumPy's rounding: half to even)."""
+    return np.round(np.asarray(values, dtype=float), 5) + 0.0
+
+
 def import_meshcat() -> None:
     """Import the meshcat modules the page uses (``commands``, ``geometry``, ``path``), not meshcat's ``__init__``.
 
@@ -109,11 +114,16 @@ class MeshcatScene:
 
     def key(self, path: str, position: Sequence[float] | np.ndarray, quaternion: Sequence[float] | None = None,
             scale: Sequence[float] | None = None) -> None:  # fmt: skip
-        """The pose of ``path`` at the next frame of :attr:`frames` (each animated path is keyed at every frame)."""
+        """The pose of ``path`` at the next frame of :attr:`frames` (each animated path is keyed at every frame).
+
+        Kept as given; :meth:`encoded` rounds every track at once, as
+        :func:`rounded_array` (rounding each value here took most of the
+        page's time: 0.35 of 0.53 s on ``panda_table_scene.yaml``).
+        """
         track = self.tracks.setdefault(path, {})
         for name, value in (("position", position), ("quaternion", quaternion), ("scale", scale)):
             if value is not None:
-                track.setdefault(name, []).append(rounded(value))
+                track.setdefault(name, []).append(value)
 
     def visible(self, path: str, value: bool) -> None:
         """Show or hide ``path`` at the start."""
@@ -142,7 +152,7 @@ class MeshcatScene:
             for path, track in self.tracks.items():
                 assert all(len(v) == len(self.frames) for v in track.values()), path
                 tracks = [{"name": f".{name}", "type": kinds[name], "times": times,
-                           "values": pack_numpy_array(np.asarray(values, dtype=np.float32).ravel())}
+                           "values": pack_numpy_array(rounded_array(values).astype(np.float32).ravel())}
                           for name, values in track.items()]  # fmt: skip
                 clips.append({"path": "/" + path, "clip": {"fps": self.fps, "name": "default", "tracks": tracks}})
             animation = code({"type": "set_animation", "animations": clips,
