@@ -161,3 +161,31 @@ def test_the_drawer_prepares_early_and_draws_what_it_is_sent(tmp_path):
     assert out[2] == "False no child left"
     assert out[3] == "ImportError: no matplotlib here"
     assert out[4] == "fell back"
+
+
+_AT_FORK = """
+import os, signal, sys
+from pathlib import Path
+from geoavoid.reports import forked
+
+if not forked.can_fork():
+    print("skip")
+    sys.exit(0)
+os.register_at_fork(after_in_parent=lambda: os.kill(os.getpid(), signal.SIGINT))  # Ctrl-C inside os.fork()
+try:
+    forked.Drawer(lambda: None).close()
+    print("went on")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+def test_a_ctrl_c_while_forking_stops_the_parent():
+    """A SIGINT that lands in Python's at-fork callbacks is ignored there (printed as a traceback): the figures'
+    fork lost it, and ``geoavoid run`` ran to the end with exit 0 (CI, once). Held back across the fork, it
+    stops the parent right after."""
+    done = subprocess.run([sys.executable, "-c", _AT_FORK], capture_output=True, text=True, check=True)
+    if done.stdout.startswith("skip"):
+        pytest.skip("this platform does not fork the figures")
+    assert done.stdout.split() == ["interrupted"], (done.stdout, done.stderr)
+    assert "Exception ignored" not in done.stderr, done.stderr

@@ -20,6 +20,7 @@ import functools
 import json
 import os
 import pickle
+import signal
 import sys
 import threading
 import traceback
@@ -34,6 +35,26 @@ def can_fork() -> bool:
     """Whether :func:`start` forks (Linux, more than one CPU, Python before 3.12, no other Python thread)."""
     return (sys.platform.startswith("linux") and hasattr(os, "fork") and (os.cpu_count() or 1) > 1
             and sys.version_info < (3, 12) and threading.active_count() == 1)  # fmt: skip
+
+
+def fork() -> int:
+    """``os.fork()`` with Ctrl-C held back across it (the output flushed first, so that no line is written twice).
+
+    Python runs its at-fork callbacks inside ``os.fork()`` and ignores what
+    they raise (it prints the traceback): a SIGINT that landed there was
+    lost, and ``geoavoid run`` went on to the end (seen in CI, once).
+    Blocked while forking, the signal is delivered right after, in the
+    parent's own code.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - every platform that forks has it
+        return os.fork()
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        return os.fork()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
 class ChildError(RuntimeError):
@@ -143,9 +164,7 @@ def start(writers: Sequence[Writer], run: Any, out: Path, processes: int | None 
     for c in range(count):
         indices = list(range(c, len(writers), count))
         read, write = os.pipe()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
+        pid = fork()
         if pid:  # the parent
             os.close(write)
             children.append(_Child(pid, read, indices))
@@ -235,9 +254,7 @@ class Drawer:
             return
         job_read, job_write = os.pipe()
         report_read, report_write = os.pipe()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
+        pid = fork()
         if pid:  # the parent
             os.close(job_read)
             os.close(report_write)
