@@ -101,7 +101,7 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     array views there would cost a reference count each (about 40 ns per
     pair, measured).
 
-    The broad phase: with a finite ``margin`` [m], a pair whose bounds
+    The broad phase: with ``pair_links`` given (None: off) and a finite ``margin`` [m], a pair whose bounds
     (``pair_links`` (P, 2): A's link and B's, -1 for an obstacle, whose ball
     is its column of ``body_bound`` (4, O + S): centre [m], radius [m]) are
     more than ``margin`` apart is *culled*: its exact distance is not
@@ -126,10 +126,11 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
         q[o, 6] = radius[p, 1]
         p -= 1
     n_pairs = table.shape[0]
-    cull = margin < np.inf
+    cull = pair_links is not None
     todo = exact  # with the broad phase: the pairs left exact
-    n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo) if cull \
-        else n_pairs  # fmt: skip
+    n_todo = n_pairs
+    if pair_links is not None:  # None without the broad phase: a type, so numba compiles none of it (1.7 s)
+        n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo)
     for k in range(n_todo):  # every exact distance; gradients and rates for the near pairs only
         p = todo[k] if cull else k
         t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q, shape_data)
@@ -372,9 +373,14 @@ class PairModel:
         P = self.n_pairs
         return np.zeros(P), np.zeros(P), np.zeros((P, nv)), np.zeros((P, nv)), np.zeros((P, 8)), np.zeros(P)
 
-    def culling(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
-        """The broad phase's arguments of :func:`evaluate_pairs`: pair links, bounding balls, margin, counts, exact."""
-        return self.pair_links, self.body_bound, float(self.margin), self.exact_count, self.exact_index
+    def culling(self) -> tuple[np.ndarray | None, np.ndarray, float, np.ndarray, np.ndarray]:
+        """The broad phase's arguments of :func:`evaluate_pairs`: pair links, bounding balls, margin, counts, exact.
+
+        The pair links are None while the broad phase is off (an infinite
+        margin): the kernels are then compiled without it.
+        """
+        links = self.pair_links if self.margin < np.inf else None
+        return links, self.body_bound, float(self.margin), self.exact_count, self.exact_index
 
     def evaluate(self, kin: KinematicState, t: float = 0.0) -> PairDistances:
         """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s]."""
