@@ -79,8 +79,8 @@ def test_the_pair_dispatch_compiles_only_the_kinds_of_the_scene():
     In a fresh process: a compiled caller of the dispatch with the sphere alone
     types none of the cylinder, box, mesh and cloud routines; with the cylinder
     added it types the cylinder's and no other. Both gaps are
-    0.5 - 0.2 - 0.1 = 0.2 m. The tiers: a sphere scene compiles the sphere,
-    capsule and plane; a mesh brings every kind in.
+    0.5 - 0.2 - 0.1 = 0.2 m. The tiers: a sphere scene compiles the sphere and
+    the plane, self pairs (capsule) add the capsule, a mesh brings every kind in.
     """
     import subprocess
     import sys
@@ -89,7 +89,8 @@ def test_the_pair_dispatch_compiles_only_the_kinds_of_the_scene():
 
     out = subprocess.run([sys.executable, "-c", TIER_PROBE], capture_output=True, text=True, check=True).stdout
     assert out.splitlines() == ["0.2 [0, 0, 0, 0]", "0.2 [1, 0, 0, 0]"]
-    assert compiled_kinds(["sphere"]) == (0, None, 0, None, 0, None, None)
+    assert compiled_kinds(["sphere"]) == (0, None, None, None, 0, None, None)
+    assert compiled_kinds(["sphere", "capsule"]) == (0, None, 0, None, 0, None, None)
     assert compiled_kinds(["sphere", "mesh"]) == (0,) * 7
 
 

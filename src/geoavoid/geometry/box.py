@@ -37,7 +37,7 @@ from ..schema import AngleVec3, Positive, Vec3
 from .base import ObstacleConfigBase, PagePart, check_point, packed, rotation_quaternion
 from .motion import Motion, Static
 
-TIER = 1  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
+TIER = 2  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
 POINT_SLOTS = (0,)
 
 

@@ -37,7 +37,7 @@ from .base import (
 )
 from .motion import Motion, Static
 
-TIER = 0  # compiled into every kernel (registry: compile tiers)
+TIER = 1  # compiled into the kernels of scenes with a capsule obstacle or self pairs (registry: compile tiers)
 POINT_SLOTS = (0, 3)
 
 

@@ -31,7 +31,7 @@ from .base import ObstacleConfigBase, PagePart, any_perpendicular, check_point, 
 from .capsule import segment_segment_pair
 from .motion import Motion, Static
 
-TIER = 1  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
+TIER = 2  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
 POINT_SLOTS = (0, 3)
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 

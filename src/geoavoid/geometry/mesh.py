@@ -35,7 +35,7 @@ from .base import ObstacleConfigBase, PagePart, check_point, packed
 from .convex import polytope_data, segment_polytope
 from .motion import Motion, Static
 
-TIER = 1  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
+TIER = 2  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
 POINT_SLOTS = (0,)
 #: The packed row's slot holding the offset of the hull in the scene's shape data.
 DATA_SLOT = 12

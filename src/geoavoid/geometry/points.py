@@ -36,7 +36,7 @@ from ..schema import Positive, Vec3
 from .base import ObstacleConfigBase, PagePart, any_perpendicular, check_positive, packed
 from .motion import Motion, Static
 
-TIER = 1  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
+TIER = 2  # compiled into the kernels of scenes with any shape but a sphere, capsule or plane (registry: compile tiers)
 POINT_SLOTS = (0,)
 #: The packed row's slot holding the offset of the tree in the scene's shape data.
 DATA_SLOT = 4

@@ -33,15 +33,19 @@ The small routines (sphere, capsule, plane) are inlined into the callers
 that each is compiled once.
 
 **Compile tiers.** A module's ``TIER`` says which kernels compile its routine:
-tier 0 (sphere, capsule, plane: short, inlined) every kernel, tier 1
-(cylinder, box, mesh, points: the long ones) the kernels of scenes with a
-tier-1 shape. The scene's :data:`ShapeData` carries the kinds its kernels
-include as the *type* of a tuple (``0`` included, ``None`` left out), so
-numba compiles :func:`pair_distance` without the branches of the kinds left
-out: the kernels of the paper's sphere scene compile in about half the time
-(no GJK, no ball tree, no Brent search). Tiers, not one variant per set of
-kinds, keep the number of compiled variants of each kernel at two (each
-variant compiles once and is cached).
+a scene's kernels include every kind of a tier up to the largest of its
+shapes'. Tier 0 (sphere, plane: short, inlined) is in every kernel, tier 1
+(the capsule: inlined, with its segment-segment routine) in those of scenes
+with a capsule obstacle or self pairs, tier 2 (cylinder, box, mesh, points:
+the long ones) in those of scenes with any of them. The scene's
+:data:`ShapeData` carries the kinds its kernels include as the *type* of a
+tuple (``0`` included, ``None`` left out), so numba compiles
+:func:`pair_distance` without the branches of the kinds left out: the
+kernels of the paper's sphere scene compile in about half the time (no GJK,
+no ball tree, no Brent search), and without the capsule another 1-1.5 s of
+CPU less. Tiers, not one variant per set of kinds, keep the number of
+compiled variants of each kernel at three (each variant compiles once and
+is cached).
 
 Adding a shape: one module with those parts, one line in :data:`SHAPES`, and
 one line in :func:`_dispatch` (numba cannot call through a table of
