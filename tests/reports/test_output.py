@@ -63,8 +63,10 @@ path, out = sys.argv[1], pathlib.Path(sys.argv[2])
 if not forked.can_fork():
     print("skip")
     raise SystemExit
+drawer = forked.Drawer(output.import_figures)  # as geoavoid run does: forked first, sent the run pickled
 cfg, scenario = load_config(path), load_scenario(path)
 results = [simulate(scenario, c) for c in build_controllers(cfg, path, scenario.robot.nv)]
+output.write_run(out / "drawer", scenario, results, path, paper_figure=True, drawer=drawer)
 output.write_run(out / "forked", scenario, results, path, paper_figure=True)
 real = forked.can_fork
 forked.can_fork = lambda: False
@@ -88,8 +90,8 @@ except RuntimeError as err:
 
 @pytest.mark.slow
 def test_figures_drawn_in_a_second_process_are_the_files_drawn_in_one_and_fail_with_their_error(tmp_path):
-    """write_run forks children for the figures where it can (one per CPU beside the parent's): the same files,
-    byte for byte, as drawn in the parent; a figure that fails there fails the run with its type, message and
+    """write_run forks children for the figures where it can (one per CPU beside the parent's), or hands them to
+    the Drawer forked before the run (``geoavoid run``): the same files, byte for byte, as drawn in the parent; a figure that fails there fails the run with its type, message and
     traceback, and leaves no manifest; writers dealt to several children come back in their order."""
     import subprocess
     import sys
@@ -98,11 +100,13 @@ def test_figures_drawn_in_a_second_process_are_the_files_drawn_in_one_and_fail_w
                          capture_output=True, text=True, check=True).stdout  # fmt: skip
     if out.strip() == "skip":
         pytest.skip("this platform does not fork the figures")
-    a, b = (sorted(read_manifest(tmp_path / d)) for d in ("forked", "here"))
-    assert a == b and {"distances.png", "gap_matrix.png", "fig5.png", "scene.png"} <= set(a)
+    a, b, c = (sorted(read_manifest(tmp_path / d)) for d in ("forked", "here", "drawer"))
+    assert a == b == c and {"distances.png", "gap_matrix.png", "fig5.png", "scene.png"} <= set(a)
     for name in a:
         if name.endswith(".png"):
-            assert (tmp_path / "forked" / name).read_bytes() == (tmp_path / "here" / name).read_bytes(), name
+            here = (tmp_path / "here" / name).read_bytes()
+            assert (tmp_path / "forked" / name).read_bytes() == here, name
+            assert (tmp_path / "drawer" / name).read_bytes() == here, name  # drawn from the unpickled run
     for label, letters in (("default: ", "abc"), ("processes: ", "abcde")):
         processes, expected, order = out.split(label, 1)[1].split("\n", 1)[0].split()
         assert int(processes) == int(expected) >= 1 and order == letters, out  # the paths in the writers' order
