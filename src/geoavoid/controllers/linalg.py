@@ -166,7 +166,11 @@ def damped_solve(J, v, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
     y = cholesky_solve(JJt, v)
     if y is None:
         return np.empty(0), sigma_min, mu2, False
-    return J.T @ y, sigma_min, mu2, True
+    x = np.zeros(J.shape[1])  # J^T y by loops (see gradient_projection_solve)
+    for i in range(J.shape[0]):
+        for j in range(J.shape[1]):
+            x[j] += J[i, j] * y[i]
+    return x, sigma_min, mu2, True
 
 
 @njit
@@ -177,10 +181,19 @@ def gradient_projection_solve(J, xdot, g, k, method, mu, epsilon):  # noqa: ANN0
     projection (k = 0: min-norm). Returns ``(qdot, sigma_min, mu^2, ok)`` as
     :func:`damped_solve`; without ``ok`` the caller takes the SVD.
     """
-    x, sigma_min, mu2, ok = damped_solve(J, xdot + k * (J @ g), method, mu, epsilon)
+    m, n = J.shape
+    rhs = np.empty(m)  # xdot + k J g, by loops (numba compiles ``@`` and each array expression as a function)
+    for i in range(m):
+        acc = 0.0
+        for j in range(n):
+            acc += J[i, j] * g[j]
+        rhs[i] = xdot[i] + k * acc
+    x, sigma_min, mu2, ok = damped_solve(J, rhs, method, mu, epsilon)
     if not ok:
         return x, sigma_min, mu2, False
-    return x - k * g, sigma_min, mu2, True
+    for j in range(n):
+        x[j] -= k * g[j]
+    return x, sigma_min, mu2, True
 
 
 class DampedSolve(NamedTuple):
