@@ -89,6 +89,7 @@ def install(package: Path = ROOT) -> bool:
         from numba.core import caching
     except ImportError:  # pragma: no cover - exercised only without numba
         return False
+    package = package.resolve()  # the modules' paths are resolved too: a symlinked install is still the package
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
     base = getattr(caching, "_CacheLocator", None)
     if impl is None or base is None or not isinstance(getattr(impl, "_locator_classes", None), list):
