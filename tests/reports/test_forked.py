@@ -7,15 +7,28 @@ import sys
 
 import pytest
 
-_PROBE = """
-import sys
+#: The start of every probe: run in a fresh interpreter (a pytest worker has threads, and is not forked), it
+#: prints "skip" where the platform does not fork the figures.
+_HEADER = """
+import os, sys
 from pathlib import Path
 from geoavoid.reports import forked
 
 if not forked.can_fork():
     print("skip")
     sys.exit(0)
+"""
 
+
+def _probe(script: str, *args: str) -> subprocess.CompletedProcess:
+    """``script`` in a fresh interpreter (skipped where the platform does not fork the figures)."""
+    done = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, check=True)
+    if done.stdout.startswith("skip"):
+        pytest.skip("this platform does not fork the figures")
+    return done
+
+
+_PROBE = _HEADER + """
 def interrupted(run, out):
     raise KeyboardInterrupt
 
@@ -38,22 +51,11 @@ def test_an_interrupted_child_raises_keyboard_interrupt_in_the_parent(tmp_path):
     """Ctrl-C reaches the children too; a child's KeyboardInterrupt became a RuntimeError in the parent, so
     ``geoavoid run`` ended with an error (exit 1) instead of its interrupt (130), depending on whether it had
     forked (it does not while other threads run). Every child is waited for first, another child's error too."""
-    out = subprocess.run([sys.executable, "-c", _PROBE, str(tmp_path)], capture_output=True, text=True,
-                         check=True).stdout.split("\n")  # fmt: skip
-    if out[0] == "skip":
-        pytest.skip("this platform does not fork the figures")
+    out = _probe(_PROBE, str(tmp_path)).stdout.split("\n")
     assert out[:2] == ["interrupted", "interrupted"], out
 
 
-_SHARED = """
-import os, sys
-from pathlib import Path
-from geoavoid.reports import forked
-
-if not forked.can_fork():
-    print("skip")
-    sys.exit(0)
-out = Path(sys.argv[1])
+_SHARED = _HEADER + """out = Path(sys.argv[1])
 prepared = []
 
 def prepare():
@@ -88,25 +90,14 @@ def test_prepare_runs_once_and_the_helpers_inherit_it(tmp_path):
     """With ``prepare`` (importing matplotlib for the figures), one child runs it, then shares its writers with a
     helper it forks: the paper run's figures took 0.9 s after the fork against 1.3 s when one child imported
     and drew them all. The paths come back in the writers' order, and a helper's error reaches the parent."""
-    out = subprocess.run([sys.executable, "-c", _SHARED, str(tmp_path)], capture_output=True, text=True,
-                         check=True).stdout.split("\n")  # fmt: skip
-    if out[0] == "skip":
-        pytest.skip("this platform does not fork the figures")
+    out = _probe(_SHARED, str(tmp_path)).stdout.split("\n")
     assert out[0] == str(["0", "1", "2", "3", "4"])
     assert out[1] == "2 False"  # two processes wrote them, neither the parent
     assert out[2] == "1"  # prepared once, in the first child
     assert out[3] == "ValueError: no room"
 
 
-_DRAWER = """
-import os, sys
-from pathlib import Path
-from geoavoid.reports import forked
-
-if not forked.can_fork():
-    print("skip")
-    sys.exit(0)
-out = Path(sys.argv[1])
+_DRAWER = _HEADER + """out = Path(sys.argv[1])
 prepared = []
 
 def prepare():
@@ -152,10 +143,7 @@ def test_the_drawer_prepares_early_and_draws_what_it_is_sent(tmp_path):
     """``geoavoid run`` forks the figures' child before loading the config, so matplotlib is imported beside the
     loading and the simulations. What it is sent runs there (never in the parent); unused, it ends when closed; a
     failed ``prepare`` reaches the parent as the child's error; writers that do not pickle run as before."""
-    out = subprocess.run([sys.executable, "-c", _DRAWER, str(tmp_path)], capture_output=True, text=True,
-                         check=True).stdout.split("\n")  # fmt: skip
-    if out[0] == "skip":
-        pytest.skip("this platform does not fork the figures")
+    out = _probe(_DRAWER, str(tmp_path)).stdout.split("\n")
     assert out[0] == "True True"
     assert out[1] == "3 False"
     assert out[2] == "False no child left"
@@ -163,14 +151,8 @@ def test_the_drawer_prepares_early_and_draws_what_it_is_sent(tmp_path):
     assert out[4] == "fell back"
 
 
-_AT_FORK = """
-import os, signal, sys
-from pathlib import Path
-from geoavoid.reports import forked
-
-if not forked.can_fork():
-    print("skip")
-    sys.exit(0)
+_AT_FORK = _HEADER + """
+import signal
 os.register_at_fork(after_in_parent=lambda: os.kill(os.getpid(), signal.SIGINT))  # Ctrl-C inside os.fork()
 try:
     forked.Drawer(lambda: None).close()
@@ -184,8 +166,6 @@ def test_a_ctrl_c_while_forking_stops_the_parent():
     """A SIGINT that lands in Python's at-fork callbacks is ignored there (printed as a traceback): the figures'
     fork lost it, and ``geoavoid run`` ran to the end with exit 0 (CI, once). Held back across the fork, it
     stops the parent right after."""
-    done = subprocess.run([sys.executable, "-c", _AT_FORK], capture_output=True, text=True, check=True)
-    if done.stdout.startswith("skip"):
-        pytest.skip("this platform does not fork the figures")
+    done = _probe(_AT_FORK)
     assert done.stdout.split() == ["interrupted"], (done.stdout, done.stderr)
     assert "Exception ignored" not in done.stderr, done.stderr
