@@ -158,7 +158,7 @@ def start(writers: Sequence[Writer], run: Any, out: Path, processes: int | None 
         if prepare is not None and writers:
             return Pending([_prepared(prepare, w) for w in writers], run, out, [])
         return Pending(writers, run, out, [])
-    helpers = max(1, processes or (os.cpu_count() or 2) - 1)
+    helpers = _helpers(processes)
     count = 1 if prepare is not None else min(len(writers), helpers)
     children: list[_Child] = []
     for c in range(count):
@@ -174,6 +174,11 @@ def start(writers: Sequence[Writer], run: Any, out: Path, processes: int | None 
             work = functools.partial(_prepare_and_share, prepare, writers, run, out, helpers)
         _run_child(write, work, [read, *(child.pipe for child in children)])
     return Pending(writers, run, out, children)
+
+
+def _helpers(processes: int | None) -> int:
+    """``processes``, by default one per CPU but the parent's; at least one."""
+    return max(1, processes or (os.cpu_count() or 2) - 1)
 
 
 def _prepared(prepare: Callable[[], None], write: Writer) -> Writer:
@@ -192,8 +197,13 @@ def _write_all(writers: Sequence[Writer], run: Any, out: Path) -> list[list[str]
 
 def _prepare_and_share(prepare: Callable[[], None], writers: Sequence[Writer], run: Any, out: Path,
                        helpers: int) -> list[list[str]]:  # fmt: skip
-    """In the first child: ``prepare``, then writer ``i`` here if ``i mod (helpers + 1) == 0``, else in a helper."""
+    """In the first child: ``prepare``, then :func:`_share`."""
     prepare()
+    return _share(writers, run, out, helpers)
+
+
+def _share(writers: Sequence[Writer], run: Any, out: Path, helpers: int) -> list[list[str]]:
+    """Writer ``i`` here if ``i mod (helpers + 1) == 0``, else in one of ``helpers`` children forked now."""
     share = helpers + 1
     theirs = [i for i in range(len(writers)) if i % share]
     pending = start([writers[i] for i in theirs], run, out, processes=helpers)
@@ -260,8 +270,7 @@ class Drawer:
             os.close(report_write)
             self._job, self._child = job_write, _Child(pid, report_read, [])
             return
-        helpers = max(1, processes or (os.cpu_count() or 2) - 1)
-        _run_child(report_write, functools.partial(_wait_and_share, prepare, job_read, helpers),
+        _run_child(report_write, functools.partial(_wait_and_share, prepare, job_read, _helpers(processes)),
                    [job_write, report_read])  # fmt: skip
 
     @property
@@ -307,8 +316,4 @@ def _wait_and_share(prepare: Callable[[], None], job: int, helpers: int) -> list
     if not payload:
         os._exit(0)
     writers, run, out = pickle.loads(payload)
-    return _prepare_and_share(_nothing, writers, run, out, helpers)
-
-
-def _nothing() -> None:
-    """No preparation (it was done before the job came)."""
+    return _share(writers, run, out, helpers)
