@@ -225,7 +225,10 @@ def test_bad_stack_configs_name_the_key(tmp_path, change, key, message):
 
 @pytest.mark.parametrize("config", ["talos_bimanual", "tiago_base_and_arm", "panda_moving_obstacles"])
 def test_point_jacobians_from_joint_jacobians_match_pinocchio(config):
-    """The fused steps' point Jacobians (joint Jacobians, compiled) equal getFrameJacobian's, bases included."""
+    """The fused steps' point Jacobians (joint Jacobians, compiled) equal getFrameJacobian's, bases included.
+
+    So do the end effector's pose and Jacobian, read in the same compiled call (frame_kinematics).
+    """
     path = CONFIGS / f"{config}.yaml"
     robot = build_scenario(load_config(path), path).robot
     pin.seed(0)
@@ -237,6 +240,10 @@ def test_point_jacobians_from_joint_jacobians_match_pinocchio(config):
         assert robot.placements() is not None  # the points were read in place
         assert np.abs(plain[0] - fused[0]).max() == 0.0
         assert np.abs(plain[1] - fused[1]).max() < 1e-13
+        assert np.abs(plain[2] - fused[2]).max() < 1e-13  # the end effector's Jacobian, angular rows included
+        assert np.array_equal(plain[3], fused[3]) and np.array_equal(plain[4], fused[4])  # its pose
+        no_ee = robot.kinematic_arrays(q, (np.empty((n, 3)), np.empty((n, 3, robot.nv))), end_effector=False)
+        assert np.array_equal(no_ee[0], fused[0]) and np.array_equal(no_ee[1], fused[1]) and no_ee[2].size == 0
         robot.placements = lambda: None  # the frame-by-frame fallback (an instance attribute over the method)
         try:
             by_frame = robot.kinematic_arrays(q, (np.empty((n, 3)), np.empty((n, 3, robot.nv))))

@@ -236,12 +236,18 @@ def test_kinematic_arrays_follow_a_replaced_data(paper_robot):
         try:
             for got, expected in zip(robot.kinematic_arrays(q), reference, strict=True):
                 np.testing.assert_array_equal(got, expected)
+            _assert_buffered_equal(robot, q, reference)  # the placements view and data.J taken again too
         finally:
             robot.data = saved
+    _assert_buffered_equal(paper_robot, q, reference)
+
+
+def _assert_buffered_equal(robot, q, reference):
+    """kinematic_arrays with buffers (the fused steps' path) against the plain ``reference`` at ``q``."""
     out = (np.empty_like(reference[0]), np.empty_like(reference[1]))
-    got = paper_robot.kinematic_arrays(q, out)
+    got = robot.kinematic_arrays(q, out)
     for k, expected in enumerate(reference):
-        if k == 1:  # with buffers, the point Jacobians come from the joint Jacobians: another computation
+        if k in (1, 2):  # with buffers, the Jacobians come from the joint Jacobians: another computation
             np.testing.assert_allclose(got[k], expected, rtol=0, atol=1e-14)
         else:
             np.testing.assert_array_equal(got[k], expected)

@@ -9,7 +9,7 @@
 from .dh import DHRow, dh_model
 from .example_robot_data import example_robot_data_dir
 from .links import LinkSpec
-from .placements import KinematicState, gather_translations, placements_view, point_jacobians
+from .placements import KinematicState, frame_kinematics, placements_view, point_jacobians
 from .robot import Robot
 from .urdf import read_urdf, urdf_collision_links
 
@@ -20,7 +20,7 @@ __all__ = [
     "Robot",
     "dh_model",
     "example_robot_data_dir",
-    "gather_translations",
+    "frame_kinematics",
     "placements_view",
     "point_jacobians",
     "read_urdf",

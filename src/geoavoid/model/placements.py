@@ -1,9 +1,10 @@
 r"""Frame placements read in place and the kinematic state the distance models and controllers read.
 
 Pinocchio computes every placement and Jacobian; this module reads
-``data.oMf`` as one array (:func:`placements_view`), gathers the link points
-(:func:`gather_translations`) and derives their translational Jacobians
-(:func:`point_jacobians`), compiled. Lengths in [m].
+``data.oMf`` as one array (:func:`placements_view`) and, in one compiled call
+(:func:`frame_kinematics`), gathers the link points, derives their
+translational Jacobians from the joint Jacobians (:func:`point_jacobians`) and
+reads the end effector's pose and Jacobian. Lengths in [m].
 """
 
 from __future__ import annotations
@@ -13,7 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .._compiled import njit
+from .._compiled import njit, njit_inline
+
+
+@njit_inline
+def _point_column(J, c, px, py, pz):  # noqa: ANN001, ANN202 - compiled
+    r"""Column c of the translational Jacobian of the point p: :math:`v_c + \omega_c \times p`."""
+    wx, wy, wz = J[3, c], J[4, c], J[5, c]
+    return J[0, c] + wy * pz - wz * py, J[1, c] + wz * px - wx * pz, J[2, c] + wx * py - wy * px
 
 
 @njit
@@ -22,20 +30,51 @@ def point_jacobians(J, points, support, out):  # noqa: ANN001, ANN201 - compiled
 
     Column c of :math:`J` is a twist at the world origin, so a point p moving
     with it has :math:`v = v_c + \omega_c \times p`; ``support`` (K, nv) says
-    which columns move each point. Fills ``out`` (K, 3, nv) [m/rad].
+    which columns move each point (its first K rows). Fills ``out`` (K, 3, nv) [m/rad].
     """  # pragma: no cover - compiled
     for k in range(points.shape[0]):
         px, py, pz = points[k, 0], points[k, 1], points[k, 2]
         for c in range(J.shape[1]):
             if support[k, c]:
-                wx, wy, wz = J[3, c], J[4, c], J[5, c]
-                out[k, 0, c] = J[0, c] + wy * pz - wz * py
-                out[k, 1, c] = J[1, c] + wz * px - wx * pz
-                out[k, 2, c] = J[2, c] + wx * py - wy * px
+                out[k, 0, c], out[k, 1, c], out[k, 2, c] = _point_column(J, c, px, py, pz)
             else:
                 out[k, 0, c] = 0.0
                 out[k, 1, c] = 0.0
                 out[k, 2, c] = 0.0
+
+
+@njit
+def frame_kinematics(placements, J, frames, support, points, J_points, J_ee, p_ee, R_ee):  # noqa: ANN001, ANN201
+    r"""The link points, their Jacobians and the end effector's pose and Jacobian, from one placements view.
+
+    ``frames`` (K + 1,) are the K link points' frames, then the end
+    effector's; ``support`` (K + 1, nv) says which columns move each (as
+    :func:`point_jacobians`). Fills ``points`` (K, 3) [m] and ``J_points``
+    (K, 3, nv) (:func:`point_jacobians`) and, unless ``J_ee`` is empty, the end effector's position ``p_ee`` (3,)
+    [m], rotation ``R_ee`` (3, 3) and Jacobian ``J_ee`` (6, nv) in
+    LOCAL_WORLD_ALIGNED, :math:`[v_c + \omega_c \times p; \omega_c]` per
+    column, as ``pin.getFrameJacobian`` gives it.
+    """  # pragma: no cover - compiled
+    K = points.shape[0]
+    for k in range(K):
+        f = frames[k]
+        points[k, 0], points[k, 1], points[k, 2] = placements[f, 9], placements[f, 10], placements[f, 11]
+    point_jacobians(J, points, support, J_points)
+    if J_ee.shape[0] == 0:
+        return
+    f = frames[K]
+    px, py, pz = placements[f, 9], placements[f, 10], placements[f, 11]
+    p_ee[0], p_ee[1], p_ee[2] = px, py, pz
+    for i in range(3):
+        for j in range(3):
+            R_ee[i, j] = placements[f, i + 3 * j]  # column-major
+    for c in range(J.shape[1]):
+        if support[K, c]:
+            J_ee[0, c], J_ee[1, c], J_ee[2, c] = _point_column(J, c, px, py, pz)
+            J_ee[3, c], J_ee[4, c], J_ee[5, c] = J[3, c], J[4, c], J[5, c]
+        else:
+            for r in range(6):
+                J_ee[r, c] = 0.0
 
 
 #: Doubles per ``pin.SE3`` in ``data.oMf``: the rotation (column-major, 9), then the translation (3).
@@ -70,14 +109,6 @@ def placements_view(data: pin.Data) -> np.ndarray | None:
         if not (np.array_equal(view[i, :9], rotation.ravel(order="F")) and np.array_equal(view[i, 9:], translation)):
             return None
     return view
-
-
-@njit
-def gather_translations(placements, frames, out):  # noqa: ANN001, ANN201 - compiled
-    """``out[k]`` = the translation [m] of frame ``frames[k]`` in ``placements`` (:func:`placements_view`)."""
-    for k in range(len(frames)):
-        f = frames[k]
-        out[k, 0], out[k, 1], out[k, 2] = placements[f, 9], placements[f, 10], placements[f, 11]
 
 
 @dataclass(frozen=True)

@@ -23,11 +23,12 @@ from ..exceptions import ModelError, UnknownFrame
 from .dh import Convention, DHRow, ThetaReading, dh_model
 from .limits import JointBox, JointLimits
 from .links import LinkSpec
-from .placements import KinematicState, gather_translations, placements_view, point_jacobians
+from .placements import KinematicState, frame_kinematics, placements_view, point_jacobians
 from .urdf import read_urdf
 
 _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
+_NO_JACOBIAN, _NO_POSITION = np.zeros((0, 0)), np.zeros(0)  # frame_kinematics without the end effector (unwritten)
 
 
 class Robot:
@@ -92,8 +93,16 @@ class Robot:
                     joint = model.joints[j]
                     self._point_support[k, joint.idx_v : joint.idx_v + joint.nv] = True
         self._placements_of: object = None  # the data whose oMf _placements refers to (see _placements)
-        self._view_of: tuple[object, np.ndarray | None] = (None, None)  # (data, its placements_view)
+        # (data, its placements_view, data.J): data.J is a view of Pinocchio's memory too, taken once
+        self._view_of: tuple[object, np.ndarray | None, np.ndarray | None] = (None, None, None)
         self._point_id_array = np.array(self._point_ids, dtype=np.int64)
+        # frame_kinematics' frames and supports: the link points', then the end effector's
+        self._frame_id_array = np.append(self._point_id_array, self.ee_frame_id)
+        ee_support = np.zeros((1, model.nv), dtype=np.bool_)
+        for j in model.supports[model.frames[self.ee_frame_id].parentJoint]:
+            if j:
+                ee_support[0, model.joints[j].idx_v : model.joints[j].idx_v + model.joints[j].nv] = True
+        self._frame_support = np.vstack([self._point_support, ee_support])
         self._start_index = np.array([point_names.index(lk.frame_start) for lk in self.links], int)
         self._end_index = np.array([point_names.index(lk.frame_end) for lk in self.links], int)
         self.link_radii = np.array([link.radius for link in self.links], dtype=float)
@@ -298,14 +307,20 @@ class Robot:
         if out is None:
             points = np.array([placement.translation for placement in placements])
             J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
-        else:  # the fused steps: the point Jacobians from the joint Jacobians, compiled (point_jacobians)
+        else:  # the fused steps: the point Jacobians from the joint Jacobians, compiled
             points, J_points = out
             view = self.placements()
-            if view is not None:
-                gather_translations(view, self._point_id_array, points)
-            else:
-                for k in range(len(placements)):
-                    points[k] = placements[k].translation
+            if view is not None:  # one compiled call: the points, their Jacobians, the end effector's
+                DJ = self._view_of[2]
+                if not end_effector:
+                    frame_kinematics(view, DJ, self._frame_id_array, self._frame_support, points, J_points,
+                                     _NO_JACOBIAN, _NO_POSITION, _NO_JACOBIAN)  # fmt: skip
+                    return points, J_points, _EMPTY, _EMPTY, _EMPTY
+                J, p, R = np.empty((6, model.nv)), np.empty(3), np.empty((3, 3))
+                frame_kinematics(view, DJ, self._frame_id_array, self._frame_support, points, J_points, J, p, R)
+                return points, J_points, J, p, R
+            for k in range(len(placements)):
+                points[k] = placements[k].translation
             point_jacobians(data.J, points, self._point_support, J_points)
         if not end_effector:
             return points, J_points, _EMPTY, _EMPTY, _EMPTY
@@ -317,14 +332,14 @@ class Robot:
         state = self.__dict__.copy()
         state["_placements_of"] = None
         state.pop("_placement_refs", None)
-        state["_view_of"] = (None, None)
+        state["_view_of"] = (None, None, None)
         return state
 
     def placements(self) -> np.ndarray | None:
         """:func:`placements_view` of the robot's ``data`` (taken again if ``data`` is replaced), or None."""
-        data, view = self._view_of
+        data, view, _ = self._view_of
         if data is not self.data:
-            self._view_of = (self.data, placements_view(self.data))  # holds data as long as the view
+            self._view_of = (self.data, placements_view(self.data), self.data.J)  # holds data as long as the views
             view = self._view_of[1]
         return view
 
