@@ -9,7 +9,7 @@
 from .dh import DHRow, dh_model
 from .example_robot_data import example_robot_data_dir
 from .links import LinkSpec
-from .placements import KinematicState, frame_kinematics, placements_view, point_jacobians
+from .placements import KinematicState, frame_kinematics, placements_view
 from .robot import Robot
 from .urdf import read_urdf, urdf_collision_links
 
@@ -22,7 +22,6 @@ __all__ = [
     "example_robot_data_dir",
     "frame_kinematics",
     "placements_view",
-    "point_jacobians",
     "read_urdf",
     "urdf_collision_links",
 ]

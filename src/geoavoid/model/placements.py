@@ -3,8 +3,8 @@ r"""Frame placements read in place and the kinematic state the distance models a
 Pinocchio computes every placement and Jacobian; this module reads
 ``data.oMf`` as one array (:func:`placements_view`) and, in one compiled call
 (:func:`frame_kinematics`), gathers the link points, derives their
-translational Jacobians from the joint Jacobians (:func:`point_jacobians`) and
-reads the end effector's pose and Jacobian. Lengths in [m].
+translational Jacobians from the joint Jacobians and reads the end
+effector's pose and Jacobian. Lengths in [m].
 """
 
 from __future__ import annotations
@@ -25,41 +25,34 @@ def _point_column(J, c, px, py, pz):  # noqa: ANN001, ANN202 - compiled
 
 
 @njit
-def point_jacobians(J, points, support, out):  # noqa: ANN001, ANN201 - compiled
-    r"""Translational Jacobians of points from the joint Jacobians :math:`J` (6, nv) in the WORLD frame.
-
-    Column c of :math:`J` is a twist at the world origin, so a point p moving
-    with it has :math:`v = v_c + \omega_c \times p`; ``support`` (K, nv) says
-    which columns move each point (its first K rows). Fills ``out`` (K, 3, nv) [m/rad].
-    """  # pragma: no cover - compiled
-    for k in range(points.shape[0]):
-        px, py, pz = points[k, 0], points[k, 1], points[k, 2]
-        for c in range(J.shape[1]):
-            if support[k, c]:
-                out[k, 0, c], out[k, 1, c], out[k, 2, c] = _point_column(J, c, px, py, pz)
-            else:
-                out[k, 0, c] = 0.0
-                out[k, 1, c] = 0.0
-                out[k, 2, c] = 0.0
-
-
-@njit
 def frame_kinematics(placements, J, frames, support, points, J_points, J_ee, p_ee, R_ee):  # noqa: ANN001, ANN201
-    r"""The link points, their Jacobians and the end effector's pose and Jacobian, from one placements view.
+    r"""The link points, their Jacobians and the end effector's pose and Jacobian, from the joint Jacobians.
 
-    ``frames`` (K + 1,) are the K link points' frames, then the end
-    effector's; ``support`` (K + 1, nv) says which columns move each (as
-    :func:`point_jacobians`). Fills ``points`` (K, 3) [m] and ``J_points``
-    (K, 3, nv) (:func:`point_jacobians`) and, unless ``J_ee`` is empty, the end effector's position ``p_ee`` (3,)
+    Column c of the joint Jacobians :math:`J` (6, nv, WORLD frame) is a twist
+    at the world origin, so a point p moving with it has
+    :math:`v = v_c + \omega_c \times p`. ``frames`` (K + 1,) are the K link
+    points' frames, then the end effector's; ``support`` (K + 1, nv) says
+    which columns move each. Fills ``points`` (K, 3) [m] from ``placements``
+    (:func:`placements_view`; with no rows, ``points`` are given, read frame
+    by frame), their translational Jacobians ``J_points`` (K, 3, nv) [m/rad]
+    and, unless ``J_ee`` is empty, the end effector's position ``p_ee`` (3,)
     [m], rotation ``R_ee`` (3, 3) and Jacobian ``J_ee`` (6, nv) in
     LOCAL_WORLD_ALIGNED, :math:`[v_c + \omega_c \times p; \omega_c]` per
-    column, as ``pin.getFrameJacobian`` gives it.
+    column, as ``pin.getFrameJacobian`` gives them.
     """  # pragma: no cover - compiled
     K = points.shape[0]
     for k in range(K):
-        f = frames[k]
-        points[k, 0], points[k, 1], points[k, 2] = placements[f, 9], placements[f, 10], placements[f, 11]
-    point_jacobians(J, points, support, J_points)
+        if placements.shape[0]:
+            f = frames[k]
+            points[k, 0], points[k, 1], points[k, 2] = placements[f, 9], placements[f, 10], placements[f, 11]
+        px, py, pz = points[k, 0], points[k, 1], points[k, 2]
+        for c in range(J.shape[1]):
+            if support[k, c]:
+                J_points[k, 0, c], J_points[k, 1, c], J_points[k, 2, c] = _point_column(J, c, px, py, pz)
+            else:
+                J_points[k, 0, c] = 0.0
+                J_points[k, 1, c] = 0.0
+                J_points[k, 2, c] = 0.0
     if J_ee.shape[0] == 0:
         return
     f = frames[K]

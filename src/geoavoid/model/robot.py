@@ -23,12 +23,14 @@ from ..exceptions import ModelError, UnknownFrame
 from .dh import Convention, DHRow, ThetaReading, dh_model
 from .limits import JointBox, JointLimits
 from .links import LinkSpec
-from .placements import KinematicState, frame_kinematics, placements_view, point_jacobians
+from .placements import KinematicState, frame_kinematics, placements_view
 from .urdf import read_urdf
 
 _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
 _NO_JACOBIAN, _NO_POSITION = np.zeros((0, 0)), np.zeros(0)  # frame_kinematics without the end effector (unwritten)
+_NO_PLACEMENTS = np.zeros((0, 12))  # frame_kinematics with the points read frame by frame
+_NO_PLACEMENTS.setflags(write=False)  # the type of placements_view's
 
 
 class Robot:
@@ -284,7 +286,7 @@ class Robot:
         One ``computeJointJacobians`` (which runs the forward kinematics), one
         ``updateFramePlacements``, then one ``getFrameJacobian`` per frame used;
         with ``out``, the link points' Jacobians come from the joint Jacobians
-        instead (:func:`point_jacobians`, one compiled call): the plain path and
+        instead (:func:`~.placements.frame_kinematics`, one compiled call): the plain path and
         the fused steps then check each other.
 
         Args:
@@ -319,9 +321,10 @@ class Robot:
                 J, p, R = np.empty((6, model.nv)), np.empty(3), np.empty((3, 3))
                 frame_kinematics(view, DJ, self._frame_id_array, self._frame_support, points, J_points, J, p, R)
                 return points, J_points, J, p, R
-            for k in range(len(placements)):
+            for k in range(len(placements)):  # no placements view: the points frame by frame
                 points[k] = placements[k].translation
-            point_jacobians(data.J, points, self._point_support, J_points)
+            frame_kinematics(_NO_PLACEMENTS, data.J, self._frame_id_array, self._frame_support, points, J_points,
+                             _NO_JACOBIAN, _NO_POSITION, _NO_JACOBIAN)  # fmt: skip
         if not end_effector:
             return points, J_points, _EMPTY, _EMPTY, _EMPTY
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, world)
