@@ -305,23 +305,24 @@ class Robot:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        view = None if out is None else self.placements()
+        if view is not None:  # the fused steps: one compiled call, the points, their Jacobians, the end effector's
+            points, J_points = out
+            DJ = self._view_of[2]
+            if not end_effector:
+                frame_kinematics(view, DJ, self._frame_id_array, self._frame_support, points, J_points,
+                                 _NO_JACOBIAN, _NO_POSITION, _NO_JACOBIAN)  # fmt: skip
+                return points, J_points, _EMPTY, _EMPTY, _EMPTY
+            J, p, R = np.empty((6, model.nv)), np.empty(3), np.empty((3, 3))
+            frame_kinematics(view, DJ, self._frame_id_array, self._frame_support, points, J_points, J, p, R)
+            return points, J_points, J, p, R
         placements, ee = self._placements()
         if out is None:
             points = np.array([placement.translation for placement in placements])
             J_points = np.array([pin.getFrameJacobian(model, data, i, world)[:3] for i in self._point_ids])
-        else:  # the fused steps: the point Jacobians from the joint Jacobians, compiled
+        else:  # no placements view: the points frame by frame, their Jacobians from the joint Jacobians
             points, J_points = out
-            view = self.placements()
-            if view is not None:  # one compiled call: the points, their Jacobians, the end effector's
-                DJ = self._view_of[2]
-                if not end_effector:
-                    frame_kinematics(view, DJ, self._frame_id_array, self._frame_support, points, J_points,
-                                     _NO_JACOBIAN, _NO_POSITION, _NO_JACOBIAN)  # fmt: skip
-                    return points, J_points, _EMPTY, _EMPTY, _EMPTY
-                J, p, R = np.empty((6, model.nv)), np.empty(3), np.empty((3, 3))
-                frame_kinematics(view, DJ, self._frame_id_array, self._frame_support, points, J_points, J, p, R)
-                return points, J_points, J, p, R
-            for k in range(len(placements)):  # no placements view: the points frame by frame
+            for k in range(len(placements)):
                 points[k] = placements[k].translation
             frame_kinematics(_NO_PLACEMENTS, data.J, self._frame_id_array, self._frame_support, points, J_points,
                              _NO_JACOBIAN, _NO_POSITION, _NO_JACOBIAN)  # fmt: skip
