@@ -40,7 +40,7 @@ from ..model import KinematicState
 from ..scenario import Scenario
 from ..solvers import daqp_c
 from ..solvers.daqp import exit_message
-from ..solvers.daqp_c import solve_in_place
+from ..solvers.daqp_c import dense_buffers, solve_in_place
 from ..solvers.layout import UNBOUNDED
 from .capabilities import HANDED_BACK, capabilities
 from .record import StepRecord
@@ -93,7 +93,7 @@ def _solve_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centr
 
 @njit
 def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, gap, centre, grad, centre_grad, witness,
-               ff, active, Hq, f, A, bupper, blower, sense, handle, eps_prox, clock):  # fmt: skip  # pragma: no cover
+               ff, active, handle, eps_prox, clock):  # fmt: skip  # pragma: no cover
     """Distances, eq. 16 and the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task) in daqp's buffers.
 
     Simple bounds first when ``limits`` is the box's (3 or 5, nv)
@@ -107,6 +107,7 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     """
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     nv = J.shape[1]
+    Hq, f, A, bupper, blower, sense = dense_buffers(handle, nv)
     for i in range(nv):
         for j in range(nv):
             Hq[i, j] = 0.0
@@ -342,8 +343,8 @@ class FusedStep(CompiledScene):
         start = time.perf_counter()
         H, sigma_min, m, ms, n_rows, exitflag, iterations, solve_time, found = _qp_kernel(
             P, JP, J, self.scene, *self._threshold, xdot, self.k, self.W, self.rows, q, self.limits, self.gap,
-            self.centre, self.grad, self.centre_grad, self.witness, self.ff, self.active, *self._qp_arrays,
-            self.qp.handle, self.qp.default_eps_prox, self._clock,
+            self.centre, self.grad, self.centre_grad, self.witness, self.ff, self.active, self.qp.handle,
+            self.qp.default_eps_prox, self._clock,
         )  # fmt: skip
         build = time.perf_counter() - start - solve_time
         if not found and self.relaxed is not None:  # on_failure's relax, as the plain path takes it

@@ -36,7 +36,7 @@ from importlib import metadata
 
 import numpy as np
 
-from .._compiled import call_void_ppp, njit
+from .._compiled import call_void_ppp, njit, njit_inline
 
 logger = logging.getLogger(__name__)
 
@@ -197,6 +197,16 @@ class DenseQP:
         settings[EPS_PROX] = self.default_eps_prox if eps_prox is None else eps_prox
         self._lib.daqp_quadprog(*self._args)
         return int(result[_EXITFLAG]), int(result[_ITER])
+
+
+@njit_inline
+def dense_buffers(handle, n):  # noqa: ANN001, ANN201 - compiled
+    """In compiled code, the buffers of a :attr:`DenseQP.handle` of ``n`` variables as :class:`DenseQP` gives them.
+
+    ``(H (n, n), f (n,), A (max_constraints, n), bupper, blower, sense)``, views of ``handle[4:10]``.
+    """  # pragma: no cover - compiled
+    bupper = handle[7]
+    return handle[4].reshape((n, n)), handle[5], handle[6].reshape((len(bupper), n)), bupper, handle[8], handle[9]
 
 
 @njit
