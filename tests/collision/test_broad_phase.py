@@ -72,6 +72,9 @@ def test_pairs_within_the_margin_are_exact_and_the_others_are_true_lower_bounds(
         assert np.all(a.gap[a.gap <= margin] == b.gap[a.gap <= margin])  # no pair within the margin is culled
         count = int(culled.pairs.exact_count[0])
         assert count >= inside.sum() and count < culled.pairs.n_pairs
+        computed = np.zeros(culled.pairs.n_pairs, dtype=bool)
+        computed[culled.pairs.exact_index[:count]] = True
+        assert np.all(b.gap[~computed] > margin)  # every culled pair's bound is above the margin, as documented
         seen_culled += int((~inside).sum())
         seen_exact += int(inside.sum())
     assert seen_culled > 10 * seen_exact > 0  # most pairs are far: the test exercises both sides

@@ -178,7 +178,6 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
                 links[n, 3] = 0.5 * np.sqrt(h2) + radius[p, side]
     k = 0
     bx, by, bz, rb = body_bound[0], body_bound[1], body_bound[2], body_bound[3]
-    culled = np.empty(n_obs, dtype=np.bool_)
     for first in range(0, n_env, step):
         i, j, r0 = table[first, 1], table[first, 2], radius[first, 0]
         ax, ay, az = P[i, 0], P[i, 1], P[i, 2]
@@ -189,23 +188,25 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
             wx, wy, wz = bx[o] - ax, by[o] - ay, bz[o] - az
             s = min(max((wx * ux + wy * uy + wz * uz) * inv, 0.0), 1.0)
             dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
-            d2 = dx * dx + dy * dy + dz * dz  # the squared distance from the segment to the ball's centre
-            reach = r0 + rb[o] + margin
-            culled[o] = d2 > reach * reach  # more than margin from the capsule (an infinite ball never is)
-            bound = np.sqrt(d2) - r0 - rb[o]
-            gap[first + o] = bound
-            centre[first + o] = bound + r0
+            # the distance from the segment to the ball's centre, less both radii (an infinite ball: -inf)
+            gap[first + o] = np.sqrt(dx * dx + dy * dy + dz * dz) - r0 - rb[o]
+        # One store stream in the loop above: with the centres and a culled flag stored beside the gaps there,
+        # the stores and the balls' four load streams met 4K aliasing at some of the arrays' relative offsets,
+        # which the allocator decides: the cull took 2.4x as long at 33 of 64 placements of gap and centre in
+        # about half the processes of a 10,000-sphere scene; none in 12 processes this way, and no slower
+        # (experiments/cull_layout.py). A pair is culled where its bound is above margin, exactly as documented.
         for o in range(n_obs):
-            if not culled[o]:
+            bound = gap[first + o]
+            centre[first + o] = bound + r0
+            if not bound > margin:  # within margin of the capsule: exact (NaN too)
                 todo[k] = first + o
                 k += 1
     for p in range(n_env, n_pairs):
         a, b = pair_links[p, 0], pair_links[p, 1]
         dx, dy, dz = links[b, 0] - links[a, 0], links[b, 1] - links[a, 1], links[b, 2] - links[a, 2]
-        d2 = dx * dx + dy * dy + dz * dz  # the other link's ball: its row of body_bound is not read
-        reach = links[a, 3] + links[b, 3] + margin
-        if d2 > reach * reach:
-            bound = np.sqrt(d2) - links[a, 3] - links[b, 3]
+        # the other link's ball: its row of body_bound is not read
+        bound = np.sqrt(dx * dx + dy * dy + dz * dz) - links[a, 3] - links[b, 3]
+        if bound > margin:
             gap[p], centre[p] = bound, bound + radius[p, 0] + radius[p, 1]
         else:
             todo[k] = p
