@@ -323,11 +323,16 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
     moving = [o for o in scenario.pairs.moving if o in set(drawn)]
     for i, res in enumerate(results):
         ax = fig.add_subplot(1, n, i + 1, projection="3d")
+        # Limits once, from every artist's data, after the drawing: each surface and line rescaled the view
+        # otherwise (a third of the figure's time for the Panda's 15 capsules; the same limits).
+        ax.set_autoscale_on(False)
         _draw_obstacles(ax, scenario, 0.0, "tab:red", drawn)
         if moving and len(res.t):  # moving obstacles: also where they are at the end
             _draw_obstacles(ax, scenario, float(res.t[-1]), "tab:orange", moving)
         if len(res.t) == 0:
             ax.set_title(f"{res.controller}: stopped before the first step", fontsize=10)
+            ax.set_autoscale_on(True)
+            ax.autoscale_view()
             continue
         for q, color, label in ((res.q[0], "tab:blue", "t = 0"), (res.q[-1], "tab:green", f"t = {res.t[-1]:g} s")):
             kin = robot.kinematics(q)
@@ -347,6 +352,8 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
         ax.set_ylabel("y [mm]")
         ax.set_zlabel("z [mm]")
         ax.legend(fontsize=8, loc="upper left")
+        ax.set_autoscale_on(True)
+        ax.autoscale_view()
         try:
             ax.set_box_aspect((1, 1, 1))
             limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
