@@ -87,24 +87,14 @@ class Robot:
                     point_names.append(frame)
         self.point_names = tuple(point_names)
         self._point_ids = [self._frame_id(name) for name in point_names]
-        # Which velocity coordinates move each link point: the joints supporting its frame's joint.
-        self._point_support = np.zeros((len(point_names), model.nv), dtype=np.bool_)
-        for k, fid in enumerate(self._point_ids):
-            for j in model.supports[model.frames[fid].parentJoint]:
-                if j:
-                    joint = model.joints[j]
-                    self._point_support[k, joint.idx_v : joint.idx_v + joint.nv] = True
         self._placements_of: object = None  # the data whose oMf _placements refers to (see _placements)
         # (data, its placements_view, data.J): data.J is a view of Pinocchio's memory too, taken once
         self._view_of: tuple[object, np.ndarray | None, np.ndarray | None] = (None, None, None)
         self._point_id_array = np.array(self._point_ids, dtype=np.int64)
         # frame_kinematics' frames and supports: the link points', then the end effector's
         self._frame_id_array = np.append(self._point_id_array, self.ee_frame_id)
-        ee_support = np.zeros((1, model.nv), dtype=np.bool_)
-        for j in model.supports[model.frames[self.ee_frame_id].parentJoint]:
-            if j:
-                ee_support[0, model.joints[j].idx_v : model.joints[j].idx_v + model.joints[j].nv] = True
-        self._frame_support = np.vstack([self._point_support, ee_support])
+        self._frame_support = self.frame_support(self._frame_id_array)
+        self._point_support = self._frame_support[:-1]  # which velocity coordinates move each link point
         self._start_index = np.array([point_names.index(lk.frame_start) for lk in self.links], int)
         self._end_index = np.array([point_names.index(lk.frame_end) for lk in self.links], int)
         self.link_radii = np.array([link.radius for link in self.links], dtype=float)
@@ -141,6 +131,17 @@ class Robot:
     def box_upper(self) -> np.ndarray:
         """Upper position limits in the box's coordinates (nv,) [rad or m]; unlimited for multi-dof joints."""
         return self.box.upper(self.q_max)
+
+    def frame_support(self, frame_ids: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Which velocity coordinates move each frame, shape (len(frame_ids), nv): the joints supporting its joint."""
+        model = self.model
+        support = np.zeros((len(frame_ids), model.nv), dtype=np.bool_)
+        for k, fid in enumerate(frame_ids):
+            for j in model.supports[model.frames[int(fid)].parentJoint]:
+                if j:
+                    joint = model.joints[j]
+                    support[k, joint.idx_v : joint.idx_v + joint.nv] = True
+        return support
 
     def box_coordinates(self, q: np.ndarray) -> np.ndarray:
         """The configuration in the box's coordinates, shape (nv,): ``q`` of one-dof joints, 0 elsewhere."""

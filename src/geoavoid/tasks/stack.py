@@ -164,13 +164,7 @@ class TaskStack:
             self._pose_rows[k, : task.dim] = first + task.mask
         self._pose_offsets = np.array([self.task_rows[n] for n, _ in pose], dtype=np.int64)
         self._pose_frames = np.array([robot.frame_id(task.frame) for task in self._pose], dtype=np.int64)
-        self._pose_support = np.zeros((T, robot.nv), dtype=np.bool_)
-        model = robot.model
-        for k, fid in enumerate(self._pose_frames):
-            for j in model.supports[model.frames[int(fid)].parentJoint]:
-                if j:
-                    joint = model.joints[j]
-                    self._pose_support[k, joint.idx_v : joint.idx_v + joint.nv] = True
+        self._pose_support = robot.frame_support(self._pose_frames)
         # Posture rows: (buffer row, q index, v index), (target, gain).
         table, values = [], []
         for n, i in posture:
