@@ -50,14 +50,15 @@ from .record import StepRecord
 
 
 @njit
-def _task_report(J, x, error, qdot, level_rows, task_rows, row_linear):  # pragma: no cover - compiled
+def _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, report, met):  # pragma: no cover - compiled
     """Per task (in stack order) residual :math:`|J_t \\dot q - \\dot x_t|`, linear and angular error; per level met.
 
-    Returns (residual (T,), linear (T,), angular (T,), met (L,)); a task
-    without linear (angular) rows has NaN there.
+    Writes them into ``report`` (3, T): residual, linear, angular, and ``met``
+    (L,); a task without linear (angular) rows has NaN there. The caller's
+    buffers: boxing a returned array costs about a microsecond each, per step.
     """
     T = len(task_rows) - 1
-    residual, linear, angular = np.empty(T), np.full(T, np.nan), np.full(T, np.nan)
+    residual, linear, angular = report[0], report[1], report[2]
     met_task = np.empty(T, dtype=np.bool_)
     for n in range(T):
         r2 = c2 = l2 = a2 = 0.0
@@ -76,49 +77,48 @@ def _task_report(J, x, error, qdot, level_rows, task_rows, row_linear):  # pragm
                 has_a = True
         residual[n] = np.sqrt(r2)
         met_task[n] = residual[n] <= MET_ABS + MET_REL * np.sqrt(c2)
-        if has_l:
-            linear[n] = np.sqrt(l2)
-        if has_a:
-            angular[n] = np.sqrt(a2)
+        linear[n] = np.sqrt(l2) if has_l else np.nan
+        angular[n] = np.sqrt(a2) if has_a else np.nan
     L = len(level_rows) - 1
-    met = np.ones(L, dtype=np.bool_)
+    for n in range(L):
+        met[n] = True
     level = 0
     for n in range(T):
         while task_rows[n] >= level_rows[level + 1]:
             level += 1
         met[level] = met[level] and met_task[n]
-    return residual, linear, angular, met
 
 
 @njit
-def _stack_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_rows, row_weight, row_linear, k,
-                  damping, gap, centre, grad, centre_grad, witness, ff):  # fmt: skip  # pragma: no cover - compiled
+def _stack_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_rows, row_weight, row_linear,
+                  k, damping, gap, centre, grad, centre_grad, witness, ff, out):  # fmt: skip  # pragma: no cover
     """Distances, eq. 16, the scheme, and per task (in stack order) residual, linear and angular error; per level met.
 
-    Returns (qdot, H, sigma_min, residual (T,), linear (T,), angular (T,), met (L,), code): code 0 ok, 3 a
-    non-finite velocity.
+    Writes qdot, the report (3, T) and met (L,) into ``out`` (:attr:`FusedStackStep.out`).
+    Returns (H, sigma_min, code): code 0 ok, 3 a non-finite velocity.
     """
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, int(damping[0]), damping[1], damping[2])
-    residual, linear, angular, met = _task_report(J, x, error, qdot, level_rows, task_rows, row_linear)
-    code = 0 if _all_finite(qdot) else 3
-    return qdot, H, sigma, residual, linear, angular, met, code
+    out[0][:] = qdot
+    _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, out[1], out[2])
+    return H, sigma, 0 if _all_finite(qdot) else 3
 
 
 @njit
 def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_rows, row_weight, row_linear,
                     row_hard, k, qp_scene, q_box, gap, centre, grad, centre_grad, witness, ff, active, G, h, qp,
-                    clock):  # fmt: skip  # pragma: no cover - compiled
+                    clock, out, qp_out):  # fmt: skip  # pragma: no cover - compiled
     """Distances, eq. 16, the box and the distance rows, the QP cascade on daqp's C entry point, and the report.
 
     ``qp_scene`` is (w (nv,), rows packed, limits (3 or 5, nv; see
     :func:`~geoavoid.limits.joint_box.joint_box`) or (0, nv), dt, eps_prox
     (level QPs, final QP, a level QP's second attempt), the relax weight
-    (NaN: none), the levels' priorities). Returns (qdot, H, sigma_min, residual,
-    linear, angular, met, code, distance rows, solve times per QP [s], their
-    sum [s], iterations, relaxed, events): code 0 ok (levels may be skipped), 1 a QP
-    that daqp did not solve under the policy (the plain path's least-violation
-    and later actions go on).
+    (NaN: none), the levels' priorities). Writes qdot, the report (3, T) and met
+    (L,) into ``out``, the solve times per QP [s] and the events (k, 3) into ``qp_out``
+    (:attr:`FusedStackStep.out`, ``FusedStackStep._qp_out``). Returns (H, sigma_min, code, distance rows,
+    QPs solved, their summed solve time [s], iterations, relaxed, events):
+    code 0 ok (levels may be skipped), 1 a QP that daqp did not solve under
+    the policy (the plain path's least-violation and later actions go on).
     """
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     w, rows, limits, dt, eps_prox, rho, priorities = qp_scene
@@ -139,13 +139,16 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
             for j in range(nv):
                 J1[i - a, j] = row_weight[i] * J[i, j]
         sigma = sigma_min_of(J1)
-    residual, linear, angular, met = _task_report(J, x, error, qdot, level_rows, task_rows, row_linear)
+    out[0][:] = qdot
+    _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, out[1], out[2])
     if code == 0 and not _all_finite(qdot):
         code = 3
     solve_time = 0.0
-    for seconds in times:
+    for i, seconds in enumerate(times):
+        qp_out[0][i] = seconds
         solve_time += seconds
-    return qdot, H, sigma, residual, linear, angular, met, code, r, times, solve_time, iterations, relaxed, events
+    qp_out[1][: len(events)] = events
+    return H, sigma, code, r, len(times), solve_time, iterations, relaxed, len(events)
 
 
 class FusedStackStep(CompiledScene):
@@ -173,6 +176,12 @@ class FusedStackStep(CompiledScene):
         # the per-task values back in the config's order (None: the stack keeps that order)
         self._to_config_order = None if np.array_equal(order, np.arange(len(order))) else np.argsort(order)
         self.plan: FusedPlan | None = plan if self.fused and isinstance(plan, FusedPlan) else None
+        n_tasks, n_levels = len(self.stack.order), len(self.stack.priorities)
+        #: The kernels' outputs, written in place each step: qdot (nv,), per task residual, linear and
+        #: angular error (3, T), per level met (L,).
+        self.out = (np.empty(scenario.robot.nv), np.empty((3, n_tasks)), np.empty(n_levels, dtype=np.bool_))
+        # the cascade's: solve time per QP attempt [s], events (at most two of each per level and the final QP)
+        self._qp_out = (np.empty(2 * (n_levels + 1)), np.zeros((2 * (n_levels + 1), 3), dtype=np.int64))
         if self.plan is not None and self.plan.kind == "qp":
             self._setup_qp(self.plan.settings, pairs.n_pairs)
 
@@ -208,19 +217,19 @@ class FusedStackStep(CompiledScene):
             set_previous_command(self._qp_scene[2], qdot_previous)
             return self._cascade(q, P, JP)
         start = time.perf_counter()
-        qdot, H, sigma, residual, linear, angular, met, code = _stack_kernel(
+        H, sigma, code = _stack_kernel(
             P, JP, self.scene, *self._threshold, stack.J, stack.command, stack.error, stack.level_rows,
             stack.task_rows, stack.row_weight, stack.row_linear, self.k, self.damping, self.gap, self.centre,
-            self.grad, self.centre_grad, self.witness, self.ff,
+            self.grad, self.centre_grad, self.witness, self.ff, self.out,
         )  # fmt: skip
         solve_time = time.perf_counter() - start
         if code:
             self.handed_back = HANDED_BACK[int(code)]
             return None
-        linear, angular, residual = self._in_config_order(linear, angular, residual)
-        return StepRecord(qdot, self.gap.copy(), self.centre.copy(), H, sigma, solve_time=solve_time,
+        residual, linear, angular = self._in_config_order(self.out[1])
+        return StepRecord(self.out[0].copy(), self.gap.copy(), self.centre.copy(), H, sigma, solve_time=solve_time,
                           linear_error=linear, angular_error=angular, residual=residual,
-                          level_met=met)  # fmt: skip
+                          level_met=self.out[2].copy())  # fmt: skip
 
     def _cascade(self, q: np.ndarray, P: np.ndarray, JP: np.ndarray) -> StepRecord | None:
         """The QP cascade of the step, in :func:`_cascade_kernel`."""
@@ -232,20 +241,20 @@ class FusedStackStep(CompiledScene):
             self._qp_scene[4][1] = self._qp.default_eps_prox  # the final QP: daqp's defaults, as on the plain path
         active, G, h = self._rows
         start = time.perf_counter()
-        (qdot, H, sigma, residual, linear, angular, met, code, _, times, solve_time, iterations, relaxed,
-         events) = _cascade_kernel(
+        H, sigma, code, _, n_solved, solve_time, iterations, relaxed, n_events = _cascade_kernel(
             P, JP, self.scene, *self._threshold, stack.J, stack.command, stack.error, stack.level_rows,
             stack.task_rows, stack.row_weight, stack.row_linear, stack.row_hard, self.plan.k, self._qp_scene,
             robot.box_coordinates(q), self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff,
-            active, G, h, self._qp.handle, self._clock,
+            active, G, h, self._qp.handle, self._clock, self.out, self._qp_out,
         )  # fmt: skip
         elapsed = time.perf_counter() - start
         if code:
             self.handed_back = HANDED_BACK[int(code)]
             return None
-        linear, angular, residual = self._in_config_order(linear, angular, residual)
+        residual, linear, angular = self._in_config_order(self.out[1])
+        times, events = self._qp_out[0][:n_solved], self._qp_out[1][:n_events]
         skipped = reason = ""
-        if len(events):  # a retried or skipped level (Python right after the kernel runs on cold caches: kept short)
+        if n_events:  # a retried or skipped level (Python right after the kernel runs on cold caches: kept short)
             retried = [retried_message(int(p), exit_message(int(flag)), self._retry) for kind, p, flag in events
                        if kind == RETRIED]  # fmt: skip
             skipped = "; ".join(f"{stage_name(int(p))}: {exit_message(int(flag))}" for kind, p, flag in events
@@ -253,16 +262,16 @@ class FusedStackStep(CompiledScene):
             reason = "; ".join(m for m in (*retried, skipped) if m)
         status = "relaxed" if relaxed else ("level_skipped" if skipped else "ok")
         return StepRecord(
-            qdot, self.gap.copy(), self.centre.copy(), H, sigma, status, elapsed - solve_time, solve_time,
-            int(iterations), self._active_names(active), fallback="relax" if relaxed else "",
+            self.out[0].copy(), self.gap.copy(), self.centre.copy(), H, sigma, status, elapsed - solve_time,
+            solve_time, int(iterations), self._active_names(active), fallback="relax" if relaxed else "",
             reason=reason, level_solve_times=tuple(times.tolist()),
-            linear_error=linear, angular_error=angular, residual=residual, level_met=met,
+            linear_error=linear, angular_error=angular, residual=residual, level_met=self.out[2].copy(),
         )  # fmt: skip
 
-    def _in_config_order(self, *per_task: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The kernel's per-task arrays (in the stack's order) in the config's task order."""
+    def _in_config_order(self, report: np.ndarray) -> np.ndarray:
+        """A copy of the kernel's report (3, T: residual, linear, angular error) in the config's task order."""
         back = self._to_config_order
-        return per_task if back is None else tuple(values[back] for values in per_task)
+        return report.copy() if back is None else report[:, back]
 
     def _active_names(self, active: np.ndarray) -> tuple[str, ...]:
         """Names of the pairs with a distance row this step (the same few sets recur: cached)."""
