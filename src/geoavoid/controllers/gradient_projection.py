@@ -31,20 +31,16 @@ from .linalg import (
 from .null_space import recursive_null_space
 
 
-class GradientProjection(Controller):
-    """Null-space descent of H; ``k`` [rad^2/s] must be > 0.
+class DampedSolve(Controller):
+    """Eq. 17 with a gain ``k`` >= 0 [rad^2/s]: the one implementation of gradient projection and, at k = 0, min-norm.
 
     ``fast`` (default) computes :math:`J^\\#(\\dot x + k J \\nabla H) - k \\nabla H` with one
-    solve; ``fast=False`` forms the pseudo-inverse by SVD (the plain path).
+    solve, the fused step's routine; ``fast=False`` forms the pseudo-inverse by SVD (the plain path).
     """
-
-    mode = "gradient_projection"
 
     def __init__(self, name: str, k: float, damping: Damping | None = None, fast: bool = True,
                  speed_scaling: bool = False) -> None:  # fmt: skip
         super().__init__(name)
-        if not (np.isfinite(k) and k > 0):
-            raise ModelError(f"gradient projection gain k must be > 0; got {k}")
         self.k = float(k)
         self.damping = damping or Damping()
         self.fast = fast
@@ -64,7 +60,7 @@ class GradientProjection(Controller):
         return scale_into_speed_limits(result, ctx.qdot_max) if self.speed_scaling else result
 
     def _step(self, ctx: ControlContext) -> StepResult:
-        """Joint velocity [rad/s] following the task (or the stack, :mod:`.null_space`) and descending H."""
+        """Joint velocity [rad/s] following the task (or the stack, :mod:`.null_space`), descending H at k > 0."""
         start = time.perf_counter()
         if ctx.stack is not None:
             stacked = recursive_null_space(ctx.stack.levels, ctx.potential.gradient, self.k, self.damping)
@@ -87,6 +83,18 @@ class GradientProjection(Controller):
         null_step = grad - pinv.J_pinv @ (J @ grad)  # (I - J# J) grad H
         qdot = pinv.J_pinv @ ctx.xdot - self.k * null_step  # [rad/s]
         return StepResult(qdot, sigma_min=pinv.sigma_min, solve_time=time.perf_counter() - start)
+
+
+class GradientProjection(DampedSolve):
+    """Null-space descent of H; ``k`` [rad^2/s] must be > 0 (:class:`DampedSolve`)."""
+
+    mode = "gradient_projection"
+
+    def __init__(self, name: str, k: float, damping: Damping | None = None, fast: bool = True,
+                 speed_scaling: bool = False) -> None:  # fmt: skip
+        if not (np.isfinite(k) and k > 0):
+            raise ModelError(f"gradient projection gain k must be > 0; got {k}")
+        super().__init__(name, k, damping, fast, speed_scaling)
 
 
 class GradientProjectionConfig(StrictModel):
