@@ -121,6 +121,45 @@ def _vanishes(row, tolerance):  # noqa: ANN001, ANN202 - compiled
 
 
 @njit
+def _mul(A, B):  # noqa: ANN001, ANN202 - compiled
+    """A (m, k) B (k, n) by loops: numba's ``@`` calls BLAS, about 0.2 us a call on these small matrices."""
+    m, k = A.shape
+    n = B.shape[1]
+    C = np.zeros((m, n))
+    for i in range(m):
+        for p in range(k):
+            a = A[i, p]
+            for j in range(n):
+                C[i, j] += a * B[p, j]
+    return C
+
+
+@njit
+def _mulv(A, x):  # noqa: ANN001, ANN202 - compiled
+    """A (m, k) x (k,) by loops."""
+    y = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        for p in range(A.shape[1]):
+            y[i] += A[i, p] * x[p]
+    return y
+
+
+@njit
+def _normal_equations(A, y):  # noqa: ANN001, ANN202 - compiled
+    """:math:`A^T A` (n, n) and :math:`A^T y` (n,) for A (m, n), by loops."""
+    m, n = A.shape
+    H = np.zeros((n, n))
+    f = np.zeros(n)
+    for p in range(m):
+        for i in range(n):
+            a = A[p, i]
+            f[i] += a * y[p]
+            for j in range(n):
+                H[i, j] += a * A[p, j]
+    return H, f
+
+
+@njit
 def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, identity, regularization, margin,
                 tolerance):  # fmt: skip  # noqa: ANN001, ANN201 - compiled
     """The QP of one stage (module docstring), in z; returns (H, f, A, bupper, blower, sense, ms).
@@ -133,9 +172,8 @@ def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, ident
     and rows that vanish in z are dropped.
     """  # pragma: no cover - compiled
     nv, r = N.shape
-    AN = A_s @ N
-    H = AN.T @ AN
-    f = AN.T @ (A_s @ x0 - b_s)
+    AN = _mul(A_s, N) if not identity else np.ascontiguousarray(A_s)  # N = I: z = qdot
+    H, f = _normal_equations(AN, _mulv(A_s, x0) - b_s)
     if final:
         for i in range(r):
             for j in range(r):
@@ -176,8 +214,8 @@ def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, ident
             bu[m] = max(hi, 0.0) + margin if ub[v] < UNBOUNDED else 1e30
             bl[m] = min(lo, 0.0) - margin if lb[v] > -UNBOUNDED else -1e30
             m += 1
-    GN = G @ N
-    Gx = G @ x0
+    GN = _mul(G, N) if not identity else np.ascontiguousarray(G)
+    Gx = _mulv(G, x0)
     for p in range(G.shape[0]):
         if not identity and _vanishes(GN[p], tolerance):
             continue
@@ -185,8 +223,8 @@ def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, ident
         bu[m] = h[p] - Gx[p] if identity else max(h[p] - Gx[p], 0.0) + margin
         bl[m] = -1e30
         m += 1
-    EN = A_e @ N
-    Ex = A_e @ x0
+    EN = _mul(A_e, N) if not identity else np.ascontiguousarray(A_e)
+    Ex = _mulv(A_e, x0)
     for e in range(A_e.shape[0]):
         rows[m - ms] = EN[e]
         bu[m] = b_e[e] - Ex[e]
