@@ -12,6 +12,7 @@ import pinocchio as pin
 import qpsolvers
 
 from geoavoid import (
+    GradientProjection,
     MinimumNorm,
     QPController,
     QPSettings,
@@ -41,6 +42,36 @@ def pinocchio_floor(scenario: Scenario, steps: int, read_outputs: bool = True) -
     qs = simulate(replace(scenario, duration=scenario.dt * 200), MinimumNorm("mn")).q
     rotations = (len(frames) - 1,) if read_outputs else ()
     return wholebody.frames_floor(robot, frames, qs, steps, translations=read_outputs, rotations=rotations)
+
+
+def floor_rounds(scenario: Scenario, problems, steps: int, warmup: int, rounds: int = 8) -> tuple[dict, dict]:
+    """The floors and the two fused steps they are the floors of, in ``rounds`` interleaved rounds.
+
+    Returns (floors, steps), each name -> :func:`stats`: the floors
+    (:func:`pinocchio_floor` with and without reads, :func:`linear_solve_floor`,
+    :func:`native_daqp`, :func:`daqp_c_call` where daqp's C entry is known) and
+    the fused gradient projection and QP with rows on ``scenario``. Measured
+    in phases of their own, the floors read 1.8x high in two of four full runs
+    on 2026-12-24 while the steps did not move: a slow period of this shared
+    machine must fall on a ratio's both sides.
+    """
+    per_round = max(steps // rounds, 1)
+    gp = GradientProjection("gradient_projection/fused", 1.0)
+    qp = QPController("qp_rows_daqp/fused", QPSettings(solver="daqp", k=1.0, rows=ROWS))
+    c_call = daqp_c.library() is not None
+    floors: dict[str, list[float]] = {"pinocchio": [], "pinocchio_calls_only": [], "linear_solve_6x6": [],
+                                      "native_daqp": [], **({"daqp_c_call": []} if c_call else {})}  # fmt: skip
+    timed: dict[str, list[float]] = {gp.name: [], qp.name: []}
+    for _ in range(rounds):
+        for controller in (gp, qp):
+            timed[controller.name] += closed_loop(scenario, controller, per_round, warmup, raw=True)["times"]
+        floors["pinocchio"] += pinocchio_floor(scenario, per_round)
+        floors["pinocchio_calls_only"] += pinocchio_floor(scenario, per_round, read_outputs=False)
+        floors["linear_solve_6x6"] += linear_solve_floor(per_round)
+        floors["native_daqp"] += native_daqp(problems, per_round)
+        if c_call:
+            floors["daqp_c_call"] += daqp_c_call(problems, per_round) or []
+    return {k: stats(v) for k, v in floors.items()}, {k: stats(v) for k, v in timed.items()}
 
 
 def linear_solve_floor(steps: int) -> list[float]:

@@ -117,6 +117,8 @@ def markdown(r: dict) -> str:
             lines.append(row(f"{name} / {part}", s))
     lines += ["", "## Floor and peer", "", "| what | median | p95 | p99 |", "|---|---:|---:|---:|"]
     lines += [row(f"floor: {k}", v) for k, v in r["floor"].items()]
+    lines += [row(f"geoavoid {k} (rounds interleaved with the floors'; the floor ratios' steps)", v)
+              for k, v in r.get("floor_steps", {}).items()]  # fmt: skip
     if r["pink"]:
         lines.append(row("Pink: frame task + barrier, daqp", r["pink"]))
         lines.append(

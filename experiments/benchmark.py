@@ -70,12 +70,9 @@ import bench_one_frame_stack  # noqa: E402
 import wholebody  # noqa: E402 - experiments/wholebody.py, beside this file
 from bench_floors import (  # noqa: E402
     captured_problems,
-    daqp_c_call,
+    floor_rounds,
     generic_overhead,
-    linear_solve_floor,
-    native_daqp,
     peer_rounds,
-    pinocchio_floor,
 )
 from bench_markdown import (  # noqa: E402
     geometry_markdown,
@@ -215,16 +212,9 @@ def run(quick: bool, quiet: bool = False) -> dict:
         out["panda"] = interleaved(panda, modes(["daqp"] if quick else solvers, PANDA_ROWS), steps, warmup)
 
     phase("floors next")
-    out["floor"] = {
-        "pinocchio": stats(pinocchio_floor(paper, steps)),
-        "pinocchio_calls_only": stats(pinocchio_floor(paper, steps, read_outputs=False)),
-        "linear_solve_6x6": stats(linear_solve_floor(steps)),
-    }
     problems = captured_problems(paper, QPSettings(solver="daqp", k=1.0, rows=ROWS), 200)
-    out["floor"]["native_daqp"] = stats(native_daqp(problems, steps))
-    c_times = daqp_c_call(problems, steps)
-    if c_times is not None:
-        out["floor"]["daqp_c_call"] = stats(c_times)
+    # the floors side by side with the fused steps of their ratios (floor_steps)
+    out["floor"], out["floor_steps"] = floor_rounds(paper, problems, steps, warmup)
     phase("generic path next")
     out["generic_overhead"] = {s: generic_overhead(problems, s, steps // 2) for s in solvers}
     phase("Pink next")
@@ -285,8 +275,9 @@ def run(quick: bool, quiet: bool = False) -> dict:
     phase("done")
     floor_gp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["linear_solve_6x6"]["median_us"]
     floor_qp = out["floor"]["pinocchio"]["median_us"] + out["floor"]["native_daqp"]["median_us"]
-    gp = out["paper"]["gradient_projection/fused"]["step"]["median_us"]
-    qp = out["paper"]["qp_rows_daqp/fused"]["step"]["median_us"]
+    # the fused steps timed in the floors' rounds (out["paper"] has them too, in the rounds of every mode)
+    gp = out["floor_steps"]["gradient_projection/fused"]["median_us"]
+    qp = out["floor_steps"]["qp_rows_daqp/fused"]["median_us"]
     scaling = out["scaling_obstacles"]
     out["ratios"] = {
         "gradient_projection_over_floor": gp / floor_gp,
