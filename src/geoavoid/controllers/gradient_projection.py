@@ -31,7 +31,7 @@ from .linalg import (
 from .null_space import recursive_null_space
 
 
-class DampedSolve(Controller):
+class ResolvedRate(Controller):
     """Eq. 17 with a gain ``k`` >= 0 [rad^2/s]: the one implementation of gradient projection and, at k = 0, min-norm.
 
     ``fast`` (default) computes :math:`J^\\#(\\dot x + k J \\nabla H) - k \\nabla H` with one
@@ -85,8 +85,8 @@ class DampedSolve(Controller):
         return StepResult(qdot, sigma_min=pinv.sigma_min, solve_time=time.perf_counter() - start)
 
 
-class GradientProjection(DampedSolve):
-    """Null-space descent of H; ``k`` [rad^2/s] must be > 0 (:class:`DampedSolve`)."""
+class GradientProjection(ResolvedRate):
+    """Null-space descent of H; ``k`` [rad^2/s] must be > 0 (:class:`ResolvedRate`)."""
 
     mode = "gradient_projection"
 

@@ -10,12 +10,12 @@ from __future__ import annotations
 from typing import Literal
 
 from ..schema import Name, StrictModel
-from .gradient_projection import DampedSolve
+from .gradient_projection import ResolvedRate
 from .linalg import Damping, DampingConfig
 
 
-class MinimumNorm(DampedSolve):
-    """:math:`\\dot q = J^\\# \\dot x`, with optional damped least squares: :class:`DampedSolve` with k = 0."""
+class MinimumNorm(ResolvedRate):
+    """:math:`\\dot q = J^\\# \\dot x`, with optional damped least squares: :class:`ResolvedRate` with k = 0."""
 
     mode = "minimum_norm"
 
