@@ -194,6 +194,18 @@ def solve_cascade(
 
 
 @njit
+def most_attempts(n_levels):  # noqa: ANN001, ANN201 - compiled
+    """The most QP attempts, and events, of a cascade of ``n_levels`` levels: two per level and two for the final QP.
+
+    A stage is solved once and, relaxed, once again at most (daqp's second
+    ``eps_prox`` attempt is the same attempt); each attempt records at most one
+    event. :func:`cascade_on_daqp` and the buffers its caller keeps
+    (:class:`~geoavoid.engine.fused_stack.FusedStackStep`) are sized by it: numba does not bounds-check those writes.
+    """
+    return 2 * (n_levels + 1)
+
+
+@njit
 def _write_stage(qp, Hs, fs, As, bus, bls, senses):  # noqa: ANN001, ANN202 - compiled
     """Copy one stage into daqp's buffers (``qp`` is :attr:`geoavoid.solvers.daqp_c.DenseQP.handle`)."""
     H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf = qp[4], qp[5], qp[6], qp[7], qp[8], qp[9]
@@ -239,8 +251,8 @@ def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linea
     nv = J.shape[1]
     n_levels = len(level_rows) - 1
     state = new_state(nv, len(x), n_levels)
-    times = np.empty(2 * (n_levels + 1))
-    events = np.zeros((2 * (n_levels + 1), 3), dtype=np.int64)
+    times = np.empty(most_attempts(n_levels))
+    events = np.zeros((most_attempts(n_levels), 3), dtype=np.int64)
     solved = 0
     n_events = 0
     iterations = 0

@@ -34,7 +34,7 @@ import numpy as np
 
 from .._compiled import HAVE_NUMBA, monotonic_clock, njit
 from ..controllers.base import Controller, FusedPlan
-from ..controllers.cascade import RETRIED, cascade_on_daqp, retried_message, stage_name
+from ..controllers.cascade import RETRIED, cascade_on_daqp, most_attempts, retried_message, stage_name
 from ..controllers.linalg import sigma_min_of
 from ..controllers.null_space import stacked_null_space
 from ..controllers.qp_problem import compiled_box_and_weights
@@ -180,8 +180,9 @@ class FusedStackStep(CompiledScene):
         #: The kernels' outputs, written in place each step: qdot (nv,), per task residual, linear and
         #: angular error (3, T), per level met (L,).
         self.out = (np.empty(scenario.robot.nv), np.empty((3, n_tasks)), np.empty(n_levels, dtype=np.bool_))
-        # the cascade's: solve time per QP attempt [s], events (at most two of each per level and the final QP)
-        self._qp_out = (np.empty(2 * (n_levels + 1)), np.zeros((2 * (n_levels + 1), 3), dtype=np.int64))
+        # the cascade's: solve time per QP attempt [s] and its events, as many as cascade_on_daqp records
+        attempts = most_attempts(n_levels)
+        self._qp_out = (np.empty(attempts), np.zeros((attempts, 3), dtype=np.int64))
         if self.plan is not None and self.plan.kind == "qp":
             self._setup_qp(self.plan.settings, pairs.n_pairs)
 
