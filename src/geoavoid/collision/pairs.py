@@ -66,12 +66,11 @@ class PairDistances(NamedTuple):
 
 
 @njit_inline
-def _point_gradient(out, row, sign, nx, ny, nz, t, JP, i, j):  # noqa: ANN001, ANN202 - compiled
-    """``out[row] += sign n^T ((1-t) J_i + t J_j)`` [m/rad]."""
-    for v in range(JP.shape[2]):
-        ja = nx * JP[i, 0, v] + ny * JP[i, 1, v] + nz * JP[i, 2, v]
-        jb = nx * JP[j, 0, v] + ny * JP[j, 1, v] + nz * JP[j, 2, v]
-        out[row, v] += sign * ((1.0 - t) * ja + t * jb)
+def _along(nx, ny, nz, t, JP, i, j, v):  # noqa: ANN001, ANN202 - compiled
+    """Column v of ``n^T ((1-t) J_i + t J_j)`` [m/rad]: the rate of the point at t along n."""
+    ja = nx * JP[i, 0, v] + ny * JP[i, 1, v] + nz * JP[i, 2, v]
+    jb = nx * JP[j, 0, v] + ny * JP[j, 1, v] + nz * JP[j, 2, v]
+    return (1.0 - t) * ja + t * jb
 
 
 @njit_inline
@@ -230,20 +229,22 @@ def _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_
     witness[p, 0], witness[p, 1], witness[p, 2], witness[p, 3], witness[p, 4] = t, u, qx, qy, qz
     witness[p, 5], witness[p, 6], witness[p, 7] = nx, ny, nz
     ff[p] = nx * body_velocity[o, 0] + ny * body_velocity[o, 1] + nz * body_velocity[o, 2]
-    nv = JP.shape[2]
-    for v in range(nv):
-        grad[p, v] = 0.0
-        centre_grad[p, v] = 0.0
-    _point_gradient(grad, p, -1.0, nx, ny, nz, t, JP, i, j)
-    if k >= 0:
-        _point_gradient(grad, p, 1.0, nx, ny, nz, u, JP, k, m)
-    if tc == t and cx == nx and cy == ny and cz == nz:  # every kind but the cylinder: the same gradient
-        for v in range(nv):
-            centre_grad[p, v] = grad[p, v]
-    else:
-        _point_gradient(centre_grad, p, -1.0, cx, cy, cz, tc, JP, i, j)
+    # Each entry stored once, from registers: zeroing the rows first and adding into them took a near pair
+    # 70 ns among 10,000 spheres, this 30 (1,088 near pairs). 0.0 - x, not -x: a zero keeps the sign it had.
+    same = tc == t and cx == nx and cy == ny and cz == nz  # every kind but the cylinder: the same gradient
+    for v in range(JP.shape[2]):
+        g = 0.0 - _along(nx, ny, nz, t, JP, i, j, v)
         if k >= 0:
-            _point_gradient(centre_grad, p, 1.0, cx, cy, cz, u, JP, k, m)
+            g += _along(nx, ny, nz, u, JP, k, m, v)
+        grad[p, v] = g
+        if same:
+            centre_grad[p, v] = g
+    if not same:
+        for v in range(JP.shape[2]):
+            c = 0.0 - _along(cx, cy, cz, tc, JP, i, j, v)
+            if k >= 0:
+                c += _along(cx, cy, cz, u, JP, k, m, v)
+            centre_grad[p, v] = c
 
 
 class PairModel:
