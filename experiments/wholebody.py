@@ -16,9 +16,10 @@ Used by ``experiments/benchmark.py`` (``--only wholebody`` runs this part alone)
   forward kinematics), frame placements, and the Jacobian and placement of
   every capsule end point and task frame, read out frame by frame as
   Pinocchio's Python API gives them; and the same calls without reading
-  anything out. (The fused step reads the placements in place,
-  :func:`geoavoid.model.placements_view`, and derives the point Jacobians
-  from the joint Jacobians, so its own Pinocchio part costs less than either.)
+  anything out; both timed in the modes' interleaved rounds. (The fused
+  step reads the placements in place, :func:`geoavoid.model.placements_view`,
+  and derives the point Jacobians from the joint Jacobians, so its own
+  Pinocchio part costs less than either.)
 * Pink (``bench`` extra) on the same problem: a FrameTask per hand (the right
   one position only), a PostureTask on the torso and head joints (cost 0 on
   the arms), one weighted QP on daqp; every pair of the scene (the 17 self
@@ -269,6 +270,7 @@ def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
         _steps(scenario, controller, warmup, states[name], plain="plain" in name)
     if pink_steps is not None:
         pink_steps(warmup)
+    floors: dict[str, list[float]] = {"floor": [], "floor_calls_only": []}
     for _ in range(rounds):
         for name, controller in modes.items():
             t, results = _steps(scenario, controller, per_round, states[name], plain="plain" in name)
@@ -279,7 +281,11 @@ def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
                 rows += [len(r.active_rows) for r in results]
         if pink_steps is not None:
             pink_times += pink_steps(per_round)
-    qs = np.array([states["minimum_norm"]["q"]] + [scenario.q0])
+        # The floors in the same rounds: timed in a phase of their own after them, the floor read 14.5 and
+        # 23.0 us in two quick runs of the same code on 2026-12-24 while the steps did not move.
+        qs = np.array([states["minimum_norm"]["q"]] + [scenario.q0])
+        floors["floor"] += floor(scenario, qs, per_round)
+        floors["floor_calls_only"] += floor(scenario, qs, per_round, reads=False)
     out = {
         "robot": {
             "nv": scenario.robot.nv,
@@ -289,8 +295,8 @@ def run(root, steps: int, warmup: int, rounds: int = 8) -> dict:
             "tasks": len(scenario.stack.tasks),
         },  # fmt: skip
         "modes": {name: _stats(t) for name, t in times.items()},
-        "floor": _stats(floor(scenario, qs, steps)),
-        "floor_calls_only": _stats(floor(scenario, qs, steps, reads=False)),
+        "floor": _stats(floors["floor"]),
+        "floor_calls_only": _stats(floors["floor_calls_only"]),
         "pink": _stats(pink_times) if pink_times else None,
         "qp_cascade_per_qp": _per_qp(levels["qp_cascade"]),
         "qp_cascade_plain_per_qp": _per_qp(levels["qp_cascade (plain path)"]),
