@@ -108,30 +108,55 @@ def _inside(x0, u, h, t):  # noqa: ANN001, ANN202 - compiled
 
 
 @njit
+def _sorted6(a, b, c, d, e, f):  # noqa: ANN001, ANN202 - compiled
+    """Six floats in ascending order (an optimal 12-comparator sorting network; no array, no allocation)."""
+    a, f = min(a, f), max(a, f)
+    b, d = min(b, d), max(b, d)
+    c, e = min(c, e), max(c, e)
+    b, c = min(b, c), max(b, c)
+    d, e = min(d, e), max(d, e)
+    a, d = min(a, d), max(a, d)
+    c, f = min(c, f), max(c, f)
+    a, b = min(a, b), max(a, b)
+    c, d = min(c, d), max(c, d)
+    e, f = min(e, f), max(e, f)
+    b, c = min(b, c), max(b, c)
+    d, e = min(d, e), max(d, e)
+    return a, b, c, d, e, f
+
+
+@njit
+def _breakpoint(x0, u, h, sign):  # noqa: ANN001, ANN202 - compiled
+    """Where :math:`x0 + t u = sign \\cdot h` if that t is in (0, 1), else 1.0 (an empty piece [1, 1] follows)."""
+    if u != 0.0:
+        tb = (sign * h - x0) / u
+        if 0.0 < tb < 1.0:
+            return tb
+    return 1.0
+
+
+@njit
 def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
-    """Capsule (a, b, r0) against the box ``prm``; the uniform pair tuple (see :mod:`.registry`)."""
+    """Capsule (a, b, r0) against the box ``prm``; the uniform pair tuple (see :mod:`.registry`).
+
+    Scalars and tuples only: five small arrays and a sort made a pair cost
+    about 560 ns on the Talos scene, most of it allocation.
+    """
     c, R, h = prm[0:3], prm[3:12], prm[12:15]
-    x0 = np.empty(3)
-    u = np.empty(3)
-    for j in range(3):  # R^T (a - c), R^T (b - a); R[i, j] = prm[3 + 3 i + j]
-        x0[j] = R[j] * (a[0] - c[0]) + R[3 + j] * (a[1] - c[1]) + R[6 + j] * (a[2] - c[2])
-        u[j] = R[j] * (b[0] - a[0]) + R[3 + j] * (b[1] - a[1]) + R[6 + j] * (b[2] - a[2])
-    # Breakpoints of f in (0, 1), sorted, between 0 and 1.
-    ts = np.empty(8)
-    ts[0] = 0.0
-    n = 1
-    for j in range(3):
-        if u[j] != 0.0:
-            for sign in (-1.0, 1.0):
-                tb = (sign * h[j] - x0[j]) / u[j]
-                if 0.0 < tb < 1.0:
-                    ts[n] = tb
-                    n += 1
-    ts[n] = 1.0
-    n += 1
-    ts[:n].sort()
+    # R^T (a - c), R^T (b - a); R[i, j] = prm[3 + 3 i + j]
+    ax, ay, az = a[0] - c[0], a[1] - c[1], a[2] - c[2]
+    ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    x0 = (R[0] * ax + R[3] * ay + R[6] * az, R[1] * ax + R[4] * ay + R[7] * az, R[2] * ax + R[5] * ay + R[8] * az)
+    u = (R[0] * ux + R[3] * uy + R[6] * uz, R[1] * ux + R[4] * uy + R[7] * uz, R[2] * ux + R[5] * uy + R[8] * uz)
+    # The pieces of f between its breakpoints in (0, 1), in order; a breakpoint outside is 1.0: its piece is empty.
+    s0, s1, s2, s3, s4, s5 = _sorted6(
+        _breakpoint(x0[0], u[0], h[0], -1.0), _breakpoint(x0[0], u[0], h[0], 1.0),
+        _breakpoint(x0[1], u[1], h[1], -1.0), _breakpoint(x0[1], u[1], h[1], 1.0),
+        _breakpoint(x0[2], u[2], h[2], -1.0), _breakpoint(x0[2], u[2], h[2], 1.0),
+    )  # fmt: skip
+    ts = (0.0, s0, s1, s2, s3, s4, s5, 1.0)
     best_t, best_f = 0.0, _outside_sq(x0, u, h, 0.0)
-    for k in range(n - 1):
+    for k in range(7):
         t0, t1 = ts[k], ts[k + 1]
         if not t1 > t0:
             continue
@@ -150,19 +175,13 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
             fc = _outside_sq(x0, u, h, tc)
             if fc < best_f:
                 best_t, best_f = tc, fc
-    q = np.empty(3)  # the nearest box point, box frame
-    nb = np.empty(3)  # the normal from the link to the box, box frame
-    if best_f > 0.0:
+    if best_f > 0.0:  # the nearest box point q and the normal nb from the link to the box, box frame
         t = best_t
-        dist2 = 0.0
-        for j in range(3):
-            x = x0[j] + t * u[j]
-            q[j] = min(max(x, -h[j]), h[j])
-            nb[j] = q[j] - x
-            dist2 += nb[j] * nb[j]
-        dist = math.sqrt(dist2)
-        for j in range(3):
-            nb[j] /= dist
+        px, py, pz = x0[0] + t * u[0], x0[1] + t * u[1], x0[2] + t * u[2]
+        q0, q1, q2 = min(max(px, -h[0]), h[0]), min(max(py, -h[1]), h[1]), min(max(pz, -h[2]), h[2])
+        n0, n1, n2 = q0 - px, q1 - py, q2 - pz
+        dist = math.sqrt(0.0 + n0 * n0 + n1 * n1 + n2 * n2)
+        n0, n1, n2 = n0 / dist, n1 / dist, n2 / dist
         sdf = dist
     else:  # touching or inside: the least of g over its vertices
         t = 0.0
@@ -183,17 +202,18 @@ def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
                     if gc < sdf:
                         t, sdf = tc, gc
         sdf, axis, side = _inside(x0, u, h, t)
-        for j in range(3):
-            q[j] = x0[j] + t * u[j]
-            nb[j] = 0.0
-        q[axis] = side * h[axis]
-        nb[axis] = -side
-    qx = c[0] + R[0] * q[0] + R[1] * q[1] + R[2] * q[2]
-    qy = c[1] + R[3] * q[0] + R[4] * q[1] + R[5] * q[2]
-    qz = c[2] + R[6] * q[0] + R[7] * q[1] + R[8] * q[2]
-    nx = R[0] * nb[0] + R[1] * nb[1] + R[2] * nb[2]
-    ny = R[3] * nb[0] + R[4] * nb[1] + R[5] * nb[2]
-    nz = R[6] * nb[0] + R[7] * nb[1] + R[8] * nb[2]
+        q0 = side * h[0] if axis == 0 else x0[0] + t * u[0]
+        q1 = side * h[1] if axis == 1 else x0[1] + t * u[1]
+        q2 = side * h[2] if axis == 2 else x0[2] + t * u[2]
+        n0 = -side if axis == 0 else 0.0
+        n1 = -side if axis == 1 else 0.0
+        n2 = -side if axis == 2 else 0.0
+    qx = c[0] + R[0] * q0 + R[1] * q1 + R[2] * q2
+    qy = c[1] + R[3] * q0 + R[4] * q1 + R[5] * q2
+    qz = c[2] + R[6] * q0 + R[7] * q1 + R[8] * q2
+    nx = R[0] * n0 + R[1] * n1 + R[2] * n2
+    ny = R[3] * n0 + R[4] * n1 + R[5] * n2
+    nz = R[6] * n0 + R[7] * n1 + R[8] * n2
     return t, 0.0, sdf - r0, qx, qy, qz, nx, ny, nz, sdf, t, nx, ny, nz
 
 
