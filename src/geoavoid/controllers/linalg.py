@@ -141,10 +141,129 @@ def cholesky_solve(M, v):  # noqa: ANN001, ANN201 - compiled
     return y
 
 
+#: Implicit QL sweeps per eigenvalue before :func:`symmetric_eigenvalues` hands the matrix to LAPACK.
+QL_ITERATIONS = 30
+
+
+@njit
+def symmetric_eigenvalues(A):  # noqa: ANN001, ANN201 - compiled
+    r"""Eigenvalues of a symmetric A (n, n), ascending, as ``np.linalg.eigvalsh`` gives them.
+
+    LAPACK's own method for eigenvalues alone, written out for the small
+    matrices of a step (6 x 6, a level's 9 x 9): Householder reduction to a
+    tridiagonal T, then implicit QL with Wilkinson shifts on T (Numerical
+    Recipes' ``tred2`` and ``tqli``). Both are backward stable: each
+    eigenvalue is within a few :math:`\epsilon \|A\|_2` of the exact one, as
+    LAPACK's are (a test compares them with ``np.linalg.eigvalsh``). Through
+    numba, ``np.linalg.eigvalsh`` cost 2.5-3.5 us on these sizes, most of it
+    the calls around LAPACK's arithmetic. A matrix that QL does not reduce in
+    :data:`QL_ITERATIONS` sweeps per eigenvalue (not seen), and a zero,
+    non-finite or far-scaled one (no entry in [1e-150, 1e150]), go to
+    ``np.linalg.eigvalsh``, which raises on a non-finite entry, as before.
+    """
+    n = A.shape[0]
+    a = np.empty((n, n))
+    big = 0.0
+    for i in range(n):
+        for j in range(n):
+            a[i, j] = A[i, j]
+            big = max(big, abs(A[i, j]))
+    if n and not 1e-150 < big < 1e150:  # zero, non-finite or far-scaled: the squares below would under/overflow
+        return np.linalg.eigvalsh(A)
+    d, e = np.empty(n), np.zeros(n)
+    for i in range(n - 1, 0, -1):  # Householder: row i reflected onto its subdiagonal entry e[i]
+        m = i - 1
+        h = 0.0
+        scale = 0.0
+        for k in range(i):
+            scale += abs(a[i, k])
+        if m == 0 or scale == 0.0:
+            e[i] = a[i, m]
+        else:
+            for k in range(i):
+                a[i, k] /= scale
+                h += a[i, k] * a[i, k]
+            f = a[i, m]
+            g = -np.sqrt(h) if f >= 0.0 else np.sqrt(h)
+            e[i] = scale * g
+            h -= f * g
+            a[i, m] = f - g
+            f = 0.0
+            for j in range(i):
+                g = 0.0
+                for k in range(j + 1):
+                    g += a[j, k] * a[i, k]
+                for k in range(j + 1, i):
+                    g += a[k, j] * a[i, k]
+                e[j] = g / h
+                f += e[j] * a[i, j]
+            hh = f / (h + h)
+            for j in range(i):
+                f = a[i, j]
+                g = e[j] - hh * f
+                e[j] = g
+                for k in range(j + 1):
+                    a[j, k] -= f * e[k] + g * a[i, k]
+    for i in range(n):
+        d[i] = a[i, i]
+    for i in range(1, n):  # e[i]: T[i, i + 1]
+        e[i - 1] = e[i]
+    if n:
+        e[n - 1] = 0.0
+    eps = 2.220446049250313e-16  # the float64 machine epsilon
+    for lo in range(n):  # implicit QL: d[lo] converges, then the next
+        sweeps = 0
+        while True:
+            m = lo
+            while m < n - 1:
+                if abs(e[m]) <= eps * (abs(d[m]) + abs(d[m + 1])):
+                    break
+                m += 1
+            if m == lo:
+                break
+            sweeps += 1
+            if sweeps > QL_ITERATIONS:
+                return np.linalg.eigvalsh(A)
+            g = (d[lo + 1] - d[lo]) / (2.0 * e[lo])
+            r = np.sqrt(g * g + 1.0)
+            g = d[m] - d[lo] + e[lo] / (g + (abs(r) if g >= 0.0 else -abs(r)))
+            s, c, p = 1.0, 1.0, 0.0
+            i = m - 1
+            deflated = False
+            while i >= lo:
+                f, b = s * e[i], c * e[i]
+                r = np.sqrt(f * f + g * g)
+                e[i + 1] = r
+                if r == 0.0:  # an underflow: T splits here
+                    d[i + 1] -= p
+                    e[m] = 0.0
+                    deflated = True
+                    break
+                s, c = f / r, g / r
+                g = d[i + 1] - p
+                r = (d[i] - g) * s + 2.0 * c * b
+                p = s * r
+                d[i + 1] = g + p
+                g = c * r - b
+                i -= 1
+            if deflated:
+                continue
+            d[lo] -= p
+            e[lo] = g
+            e[m] = 0.0
+    for i in range(1, n):  # ascending, by insertion
+        v, j = d[i], i - 1
+        while j >= 0 and d[j] > v:
+            d[j + 1] = d[j]
+            j -= 1
+        d[j + 1] = v
+    return d
+
+
 @njit
 def sigma_min_of(J):  # noqa: ANN001, ANN201 - compiled
     r"""Smallest singular value of a wide J, :math:`\sqrt{\lambda_{min}(J J^T)}`."""
-    return np.sqrt(max(np.linalg.eigvalsh(gram(J))[0], 0.0))
+    return np.sqrt(max(symmetric_eigenvalues(gram(J))[0], 0.0))
 
 
 @njit
@@ -156,7 +275,7 @@ def damped_solve(J, v, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
     :func:`damped_pseudoinverse`, which drops the singular directions.
     """
     JJt = gram(J)
-    eig = np.linalg.eigvalsh(JJt)
+    eig = symmetric_eigenvalues(JJt)
     sigma_min = np.sqrt(max(eig[0], 0.0))
     mu2 = damping_mu2(sigma_min, method, mu, epsilon)
     if mu2 == 0.0 and eig[0] <= 1e-12 * max(eig[-1], 1.0):

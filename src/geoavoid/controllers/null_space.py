@@ -26,7 +26,7 @@ import numpy as np
 
 from .._compiled import njit
 from ..tasks import Level
-from .linalg import METHOD_CODE, Damping, cholesky_factor, damping_mu2, gram
+from .linalg import METHOD_CODE, Damping, cholesky_factor, damping_mu2, gram, symmetric_eigenvalues
 
 #: Eigenvalues of :math:`(J_i N)(J_i N)^T` below this fraction of the largest (and of 1) are dropped when
 #: undamped: singular values below 1e-7 of the largest, where the Gram matrix's rounding starts.
@@ -102,7 +102,7 @@ def level_inverse(G, method, mu, epsilon, need_sigma):  # noqa: ANN001, ANN201 -
             inverse = _spd_inverse(G, mu2)
             if inverse.shape[0] == m:
                 return inverse, np.nan
-    lam = np.linalg.eigvalsh(G)
+    lam = symmetric_eigenvalues(G)
     sigma = np.sqrt(max(lam[0], 0.0))
     mu2 = damping_mu2(sigma, method, mu, epsilon)
     cutoff = GRAM_CUTOFF * max(lam[-1], 1.0) if mu2 == 0.0 else 0.0
