@@ -44,13 +44,20 @@ def test_symmetric_eigenvalues_are_lapacks_to_a_few_ulps_of_the_norm():
     assert count > 150
 
 
-def test_symmetric_eigenvalues_hand_a_zero_or_non_finite_matrix_to_lapack():
-    """The zero matrix's eigenvalues are zeros; a NaN raises as np.linalg.eigvalsh does in compiled code."""
+def test_symmetric_eigenvalues_of_zero_far_scaled_and_non_finite_matrices():
+    """Zeros for the zero matrix, LAPACK's values at 1e-200 and 1e200, NaNs for a non-finite entry.
+
+    A far-scaled matrix is scaled by a power of two inside; the NaNs make a step's sigma_min say so.
+    """
     np.testing.assert_array_equal(symmetric_eigenvalues(np.zeros((4, 4))), np.zeros(4))
+    J = np.random.default_rng(7).normal(size=(6, 7))
+    for factor in (1e-200, 1e200):
+        A = J @ J.T * factor
+        np.testing.assert_allclose(symmetric_eigenvalues(A), np.linalg.eigvalsh(A), rtol=1e-12)
     A = np.eye(3)
-    A[1, 2] = A[2, 1] = np.nan
-    with pytest.raises(np.linalg.LinAlgError):
-        symmetric_eigenvalues(A)
+    for bad in (np.nan, np.inf):
+        A[1, 2] = A[2, 1] = bad
+        assert np.isnan(symmetric_eigenvalues(A)).all()
 
 
 def test_sigma_min_is_the_smallest_singular_value():

@@ -17,6 +17,7 @@ rows).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -156,10 +157,12 @@ def symmetric_eigenvalues(A):  # noqa: ANN001, ANN201 - compiled
     eigenvalue is within a few :math:`\epsilon \|A\|_2` of the exact one, as
     LAPACK's are (a test compares them with ``np.linalg.eigvalsh``). Through
     numba, ``np.linalg.eigvalsh`` cost 2.5-3.5 us on these sizes, most of it
-    the calls around LAPACK's arithmetic. A matrix that QL does not reduce in
-    :data:`QL_ITERATIONS` sweeps per eigenvalue (not seen), and a zero,
-    non-finite or far-scaled one (no entry in [1e-150, 1e150]), go to
-    ``np.linalg.eigvalsh``, which raises on a non-finite entry, as before.
+    the calls around LAPACK's arithmetic, and no kernel of the paper's scene
+    calls LAPACK now (compiling numba's wrapper of it took 1.1 s). A matrix
+    whose largest entry is outside [1e-150, 1e150] is scaled by a power of
+    two first (exactly); a non-finite one, or one that QL does not reduce in
+    :data:`QL_ITERATIONS` sweeps per eigenvalue (not seen), gives NaNs, so a
+    step's sigma_min says so.
     """
     n = A.shape[0]
     a = np.empty((n, n))
@@ -167,9 +170,17 @@ def symmetric_eigenvalues(A):  # noqa: ANN001, ANN201 - compiled
     for i in range(n):
         for j in range(n):
             a[i, j] = A[i, j]
-            big = max(big, abs(A[i, j]))
-    if n and not 1e-150 < big < 1e150:  # zero, non-finite or far-scaled: the squares below would under/overflow
-        return np.linalg.eigvalsh(A)
+            big = big if abs(A[i, j]) <= big else abs(A[i, j])  # NaN propagates
+    if not np.isfinite(big):
+        return np.full(n, np.nan)
+    if big == 0.0:
+        return np.zeros(n)
+    unit = 1.0  # a power of two (exact) bringing a far-scaled A near 1, where the squares below do not overflow
+    if not 1e-150 < big < 1e150:
+        unit = math.ldexp(1.0, -math.frexp(big)[1])
+        for i in range(n):
+            for j in range(n):
+                a[i, j] *= unit
     d, e = np.empty(n), np.zeros(n)
     for i in range(n - 1, 0, -1):  # Householder: row i reflected onto its subdiagonal entry e[i]
         m = i - 1
@@ -223,7 +234,7 @@ def symmetric_eigenvalues(A):  # noqa: ANN001, ANN201 - compiled
                 break
             sweeps += 1
             if sweeps > QL_ITERATIONS:
-                return np.linalg.eigvalsh(A)
+                return np.full(n, np.nan)
             g = (d[lo + 1] - d[lo]) / (2.0 * e[lo])
             r = np.sqrt(g * g + 1.0)
             g = d[m] - d[lo] + e[lo] / (g + (abs(r) if g >= 0.0 else -abs(r)))
@@ -257,6 +268,9 @@ def symmetric_eigenvalues(A):  # noqa: ANN001, ANN201 - compiled
             d[j + 1] = d[j]
             j -= 1
         d[j + 1] = v
+    if unit != 1.0:
+        for i in range(n):
+            d[i] /= unit
     return d
 
 
