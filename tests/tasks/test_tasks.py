@@ -227,6 +227,14 @@ def test_compiled_log3_near_zero_and_pi():
                 assert np.abs(pin.exp3(got) - R).max() < 1e-6
             else:
                 assert np.abs(got - expected).max() < 1e-9 * max(1.0, angle), angle
+    # Just short of pi, where sin(theta) is 1e-4 to 1e-2: against the rotation vector R was made from (an angle
+    # from acos alone lost up to 7e-8 rad there; Pinocchio's log3 is within 5e-11, this within 2e-12).
+    for gap in (1.5e-4, 3e-4, 1e-3, 3.6e-3, 1e-2):
+        for _ in range(50):
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            got = log3(pin.exp3((np.pi - gap) * axis))
+            assert np.abs(got - (np.pi - gap) * axis).max() < 1e-11, gap
 
 
 def test_a_stack_runs_summary_names_its_first_tasks_errors_for_that_task():

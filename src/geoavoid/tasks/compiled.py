@@ -63,18 +63,24 @@ def _exp3(wx, wy, wz, out):  # noqa: ANN001, ANN202 - compiled
 
 @njit
 def log3(R):  # noqa: ANN001, ANN201 - compiled
-    """The rotation vector of R (3, 3) [rad]: the inverse of :func:`_exp3`, careful near 0 and pi."""
-    trace = R[0, 0] + R[1, 1] + R[2, 2]
-    c = min(1.0, max(-1.0, 0.5 * (trace - 1.0)))
-    theta = math.acos(c)
+    r"""The rotation vector of R (3, 3) [rad]: the inverse of :func:`_exp3`, careful near 0 and pi.
+
+    :math:`\theta = \mathrm{atan2}(|v|/2, (\mathrm{tr} R - 1)/2)` with v the skew part: an angle
+    from ``acos`` alone, and its sine from that angle, lost up to 7e-8 rad just short of pi (where
+    sin(theta) is 1e-4), against Pinocchio's ``log3``.
+    """
     vx, vy, vz = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    s = 0.5 * math.sqrt(vx * vx + vy * vy + vz * vz)  # sin(theta)
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)  # cos(theta)
+    theta = math.atan2(s, c)
     if theta < 1e-5:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + ...
         k = 0.5 + theta * theta / 12.0
         return np.array([k * vx, k * vy, k * vz])
     if math.pi - theta > 1e-4:
-        k = theta / (2.0 * math.sin(theta))
+        k = theta / (2.0 * s)
         return np.array([k * vx, k * vy, k * vz])
     # Near pi: (R + R^T) / 2 = c I + (1 - c) a a^T gives the axis a, the skew part its sign.
+    c = min(1.0, max(-1.0, c))
     scale = 1.0 / (1.0 - c)
     i = 0
     best = -1.0
