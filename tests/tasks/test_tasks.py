@@ -237,6 +237,24 @@ def test_compiled_log3_near_zero_and_pi():
             assert np.abs(got - (np.pi - gap) * axis).max() < 1e-11, gap
 
 
+def test_the_end_effector_pose_error_is_pinocchios_formula():
+    """task:'s compiled pose error against [p_d - p; log3(R_d R^T)] with Pinocchio's exp3 and log3."""
+    from geoavoid.tasks.end_effector import EndEffectorVelocityTask
+
+    rng = np.random.default_rng(13)
+    for k in range(300):
+        v = rng.normal(size=6)
+        if k % 3 == 0:
+            v[3:] = 0.0  # no rotation: R_d = R0
+        amplitude = rng.normal(size=3) * 0.05 if k % 2 else None
+        task = EndEffectorVelocityTask(v, 2.0, amplitude, 0.7 if amplitude is not None else 0.0)
+        t, p, p0 = rng.uniform(0.0, 3.0), rng.normal(size=3), rng.normal(size=3)
+        R, R0 = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
+        p_d, R_d = task.desired_pose(t, p0, R0)
+        expected = np.concatenate([p_d - p, pin.log3(R_d @ R.T)])
+        np.testing.assert_allclose(task.pose_error(t, p, R, p0, R0), expected, rtol=0.0, atol=1e-9)
+
+
 def test_a_stack_runs_summary_names_its_first_tasks_errors_for_that_task():
     """A stack has no single end-effector: summary.json gives its first task's errors under that task's name
     (and every task's in "tasks"); the task: shorthand keeps its end-effector keys."""

@@ -99,6 +99,38 @@ def log3(R):  # noqa: ANN001, ANN201 - compiled
 
 
 @njit
+def end_effector_pose_error(t, p, R, p0, R0, twist, amplitude, frequency):  # noqa: ANN001, ANN201 - compiled
+    r"""``task:``'s pose error :math:`[p_d(t) - p;\ \log(R_d(t) R^T)]` (6,) [m, rad] at time ``t`` [s].
+
+    :math:`p_d = p_0 + v t + a \sin(2\pi f t)`, :math:`R_d = \exp(\hat\omega t) R_0`
+    (:mod:`geoavoid.tasks.end_effector`); ``twist`` is :math:`[v; \omega]`, ``amplitude`` (3,) [m]
+    (zeros: none), ``frequency`` [Hz]. In numpy and Pinocchio's Python API this took about 5 us a step.
+    """
+    e = np.empty(6)
+    s = math.sin(2.0 * math.pi * frequency * t)
+    for i in range(3):
+        e[i] = p0[i] + twist[i] * t + amplitude[i] * s - p[i]
+    Rd = np.empty((3, 3))
+    if twist[3] == 0.0 and twist[4] == 0.0 and twist[5] == 0.0:
+        for i in range(3):
+            for j in range(3):
+                Rd[i, j] = R0[i, j]
+    else:
+        E = np.empty((3, 3))
+        _exp3(twist[3] * t, twist[4] * t, twist[5] * t, E)
+        for i in range(3):
+            for j in range(3):
+                Rd[i, j] = E[i, 0] * R0[0, j] + E[i, 1] * R0[1, j] + E[i, 2] * R0[2, j]
+    M = np.empty((3, 3))  # R_d R^T
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = Rd[i, 0] * R[j, 0] + Rd[i, 1] * R[j, 1] + Rd[i, 2] * R[j, 2]
+    w = log3(M)
+    e[3], e[4], e[5] = w[0], w[1], w[2]
+    return e
+
+
+@njit
 def fill_tasks(Jw, placements, frames, support, params, rows, offsets, posture, posture_values, q, t, J_out, command,
                error):  # fmt: skip  # noqa: ANN001, ANN201
     """Every pose task's masked rows and every compiled posture row at time ``t`` [s] into the stack buffers.

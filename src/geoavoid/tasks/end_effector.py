@@ -18,12 +18,14 @@ error :math:`e = [p_d - p;\ \log(R_d R^T)]` [m, rad] and gain :math:`K` [1/s];
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from ..model import KinematicState
+from .compiled import end_effector_pose_error
 
 
 @dataclass(frozen=True)
@@ -64,12 +66,17 @@ class EndEffectorVelocityTask:
         return self.pose_error(t, kin.ee_position, kin.ee_rotation, p0, R0)
 
     def pose_error(self, t: float, p: np.ndarray, R: np.ndarray, p0: np.ndarray, R0: np.ndarray) -> np.ndarray:
-        """Pose error of the end-effector pose (p [m], R) at time ``t`` [s], shape (6,) [m, rad]."""
-        p_d, R_d = self.desired_pose(t, p0, R0)
-        error = np.empty(6)
-        error[:3] = p_d - p
-        error[3:] = pin.log3(R_d @ R.T)
-        return error
+        """Pose error of the end-effector pose (p [m], R) at time ``t`` [s], shape (6,) [m, rad].
+
+        One compiled call (:func:`~geoavoid.tasks.compiled.end_effector_pose_error`), the one every step path
+        and the run's deferred errors take; ``desired_pose`` (Pinocchio's ``exp3``) agrees with it to rounding.
+        """
+        return end_effector_pose_error(float(t), p, R, p0, R0, self.velocity, self._amplitude, float(self.frequency))
+
+    @functools.cached_property
+    def _amplitude(self) -> np.ndarray:
+        """The oscillation's amplitude (3,) [m], zeros without one (what the compiled error reads)."""
+        return np.zeros(3) if self.amplitude is None else np.asarray(self.amplitude, dtype=float)
 
     def command(self, t: float, error: np.ndarray) -> np.ndarray:
         """Commanded task velocity :math:`\\dot x_d(t) + K e`, shape (6,)."""
