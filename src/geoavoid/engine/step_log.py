@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -10,6 +11,12 @@ from ..results import SimulationResult
 
 if TYPE_CHECKING:
     from .record import StepRecord
+
+
+def _error_norms(error: np.ndarray) -> tuple[float, float]:
+    """|e[:3]| [m] and |e[3:]| [rad] of a pose error (6,), as plain floats (``np.linalg.norm`` twice took 3 us)."""
+    x, y, z, a, b, c = error.tolist()
+    return math.sqrt(x * x + y * y + z * z), math.sqrt(a * a + b * b + c * c)
 
 
 class StepLog:
@@ -82,8 +89,7 @@ class StepLog:
             assert rec.ee_position is not None and rec.ee_rotation is not None
             self._deferred.append((k, t, rec.ee_position, rec.ee_rotation))
         else:
-            self.ee_position_error[k] = np.linalg.norm(rec.error[:3])
-            self.ee_orientation_error[k] = np.linalg.norm(rec.error[3:])
+            self.ee_position_error[k], self.ee_orientation_error[k] = _error_norms(rec.error)
         self.sigma_min[k] = rec.sigma_min
         self.status[k] = rec.status
         self.fallback[k] = rec.fallback
@@ -104,9 +110,7 @@ class StepLog:
         """Compute the deferred pose errors with ``pose_error(t, p, R) -> (6,)``."""
         for k, t, p, R in self._deferred:
             if k < len(self.t):
-                error = pose_error(t, p, R)
-                self.ee_position_error[k] = np.linalg.norm(error[:3])
-                self.ee_orientation_error[k] = np.linalg.norm(error[3:])
+                self.ee_position_error[k], self.ee_orientation_error[k] = _error_norms(pose_error(t, p, R))
         self._deferred.clear()
 
     def truncate(self, n: int) -> None:
