@@ -96,11 +96,17 @@ class StepLog:
         self.build_time[k] = rec.build_time
         self.solve_time[k] = rec.solve_time
         self.iterations[k] = rec.iterations
-        self.active_rows[k] = len(rec.active_rows)
-        self.active_pairs[k] = ";".join(rec.active_rows)
-        self.slack_norm[k] = rec.slack_norm
-        self.reason[k] = rec.reason
-        self.python_reason[k] = rec.python_reason
+        # Left at their fill ("", 0) when empty, as most samples' are (each sample is recorded once, into a
+        # fresh log): each store costs about 70 ns.
+        if rec.active_rows:
+            self.active_rows[k] = len(rec.active_rows)
+            self.active_pairs[k] = ";".join(rec.active_rows)
+        if rec.slack_norm:
+            self.slack_norm[k] = rec.slack_norm
+        if rec.reason:
+            self.reason[k] = rec.reason
+        if rec.python_reason:
+            self.python_reason[k] = rec.python_reason
         violated = rec.violated_rows
         if violated:
             self.violated_rows[k] = ";".join(f"{pair}:{amount:.6g}" for pair, amount in violated)
