@@ -142,7 +142,7 @@ def cholesky_solve(M, v):  # noqa: ANN001, ANN201 - compiled
     return y
 
 
-#: Implicit QL sweeps per eigenvalue before :func:`symmetric_eigenvalues` hands the matrix to LAPACK.
+#: Implicit QL sweeps per eigenvalue before :func:`symmetric_eigenvalues` gives up (NaNs).
 QL_ITERATIONS = 30
 
 
@@ -150,7 +150,7 @@ QL_ITERATIONS = 30
 def symmetric_eigenvalues(A):  # noqa: ANN001, ANN201 - compiled
     r"""Eigenvalues of a symmetric A (n, n), ascending, as ``np.linalg.eigvalsh`` gives them.
 
-    LAPACK's own method for eigenvalues alone, written out for the small
+    The method of LAPACK's eigenvalue-only path, written out for the small
     matrices of a step (6 x 6, a level's 9 x 9): Householder reduction to a
     tridiagonal T, then implicit QL with Wilkinson shifts on T (Numerical
     Recipes' ``tred2`` and ``tqli``). Both are backward stable: each
