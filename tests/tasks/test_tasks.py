@@ -238,7 +238,8 @@ def test_compiled_log3_near_zero_and_pi():
 
 
 def test_the_end_effector_pose_error_is_pinocchios_formula():
-    """task:'s compiled pose error against [p_d - p; log3(R_d R^T)] with Pinocchio's exp3 and log3."""
+    """task:'s compiled desired pose and pose error against p0 + v t + a sin(2 pi f t), exp3(w t) R0 and
+    [p_d - p; log3(R_d R^T)] with Pinocchio's exp3 and log3."""
     from geoavoid.tasks.end_effector import EndEffectorVelocityTask
 
     rng = np.random.default_rng(13)
@@ -250,7 +251,11 @@ def test_the_end_effector_pose_error_is_pinocchios_formula():
         task = EndEffectorVelocityTask(v, 2.0, amplitude, 0.7 if amplitude is not None else 0.0)
         t, p, p0 = rng.uniform(0.0, 3.0), rng.normal(size=3), rng.normal(size=3)
         R, R0 = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
-        p_d, R_d = task.desired_pose(t, p0, R0)
+        p_d = p0 + v[:3] * t + (amplitude * np.sin(2.0 * np.pi * 0.7 * t) if amplitude is not None else 0.0)
+        R_d = pin.exp3(v[3:] * t) @ R0
+        got_p, got_R = task.desired_pose(t, p0, R0)
+        np.testing.assert_allclose(got_p, p_d, rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(got_R, R_d, rtol=0.0, atol=1e-12)
         expected = np.concatenate([p_d - p, pin.log3(R_d @ R.T)])
         np.testing.assert_allclose(task.pose_error(t, p, R, p0, R0), expected, rtol=0.0, atol=1e-9)
 

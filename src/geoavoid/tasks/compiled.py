@@ -99,17 +99,17 @@ def log3(R):  # noqa: ANN001, ANN201 - compiled
 
 
 @njit
-def end_effector_pose_error(t, p, R, p0, R0, twist, amplitude, frequency):  # noqa: ANN001, ANN201 - compiled
-    r"""``task:``'s pose error :math:`[p_d(t) - p;\ \log(R_d(t) R^T)]` (6,) [m, rad] at time ``t`` [s].
+def end_effector_desired_pose(t, p0, R0, twist, amplitude, frequency):  # noqa: ANN001, ANN201 - compiled
+    r"""``task:``'s desired pose at time ``t`` [s]: :math:`p_d` (3,) [m] and :math:`R_d` (3, 3).
 
     :math:`p_d = p_0 + v t + a \sin(2\pi f t)`, :math:`R_d = \exp(\hat\omega t) R_0`
     (:mod:`geoavoid.tasks.end_effector`); ``twist`` is :math:`[v; \omega]`, ``amplitude`` (3,) [m]
-    (zeros: none), ``frequency`` [Hz]. In numpy and Pinocchio's Python API this took about 5 us a step.
+    (zeros: none), ``frequency`` [Hz].
     """
-    e = np.empty(6)
+    pd = np.empty(3)
     s = math.sin(2.0 * math.pi * frequency * t)
     for i in range(3):
-        e[i] = p0[i] + twist[i] * t + amplitude[i] * s - p[i]
+        pd[i] = p0[i] + twist[i] * t + amplitude[i] * s
     Rd = np.empty((3, 3))
     if twist[3] == 0.0 and twist[4] == 0.0 and twist[5] == 0.0:
         for i in range(3):
@@ -121,6 +121,20 @@ def end_effector_pose_error(t, p, R, p0, R0, twist, amplitude, frequency):  # no
         for i in range(3):
             for j in range(3):
                 Rd[i, j] = E[i, 0] * R0[0, j] + E[i, 1] * R0[1, j] + E[i, 2] * R0[2, j]
+    return pd, Rd
+
+
+@njit
+def end_effector_pose_error(t, p, R, p0, R0, twist, amplitude, frequency):  # noqa: ANN001, ANN201 - compiled
+    r"""``task:``'s pose error :math:`[p_d(t) - p;\ \log(R_d(t) R^T)]` (6,) [m, rad] at time ``t`` [s].
+
+    The desired pose of :func:`end_effector_desired_pose`. In numpy and Pinocchio's Python API this took
+    about 5 us a step.
+    """
+    pd, Rd = end_effector_desired_pose(t, p0, R0, twist, amplitude, frequency)
+    e = np.empty(6)
+    for i in range(3):
+        e[i] = pd[i] - p[i]
     M = np.empty((3, 3))  # R_d R^T
     for i in range(3):
         for j in range(3):

@@ -22,10 +22,9 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from ..model import KinematicState
-from .compiled import end_effector_pose_error
+from .compiled import end_effector_desired_pose, end_effector_pose_error
 
 
 @dataclass(frozen=True)
@@ -43,14 +42,9 @@ class EndEffectorVelocityTask:
     frequency: float = 0.0
 
     def desired_pose(self, t: float, p0: np.ndarray, R0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Desired position [m] and rotation at time ``t`` [s]."""
-        p = p0 + self.velocity[:3] * t
-        if self.amplitude is not None:
-            p = p + self.amplitude * np.sin(2.0 * np.pi * self.frequency * t)
-        omega = self.velocity[3:]
-        if not omega.any():
-            return p, R0
-        return p, pin.exp3(omega * t) @ R0
+        """Desired position [m] and rotation at time ``t`` [s] (``tasks.compiled.end_effector_desired_pose``)."""
+        return end_effector_desired_pose(float(t), np.asarray(p0, dtype=float), np.asarray(R0, dtype=float),
+                                         self.velocity, self._amplitude, float(self.frequency))  # fmt: skip
 
     def desired_twist(self, t: float) -> np.ndarray:
         """Feed-forward twist :math:`\\dot x_d(t)`, shape (6,) [m/s, rad/s]."""
@@ -68,8 +62,8 @@ class EndEffectorVelocityTask:
     def pose_error(self, t: float, p: np.ndarray, R: np.ndarray, p0: np.ndarray, R0: np.ndarray) -> np.ndarray:
         """Pose error of the end-effector pose (p [m], R) at time ``t`` [s], shape (6,) [m, rad].
 
-        One compiled call (:func:`~geoavoid.tasks.compiled.end_effector_pose_error`), the one every step path
-        and the run's deferred errors take; ``desired_pose`` (Pinocchio's ``exp3``) agrees with it to rounding.
+        One compiled call (:func:`~geoavoid.tasks.compiled.end_effector_pose_error`, on the pose of
+        :meth:`desired_pose`), the one every step path and the run's deferred errors take.
         """
         return end_effector_pose_error(float(t), p, R, p0, R0, self.velocity, self._amplitude, float(self.frequency))
 
