@@ -288,7 +288,7 @@ def test_fused_cascade_takes_every_step_with_its_policy(config, monkeypatch):
     controller = next(c for c in build_controllers(cfg, path, scenario.robot.nv) if c.mode == "qp")
     fast = simulate(scenario, controller)
     with monkeypatch.context() as patch:  # every step handed back: the compiled context and solve_cascade
-        patch.setattr(FusedStackStep, "_cascade", lambda self, q, P, JP: None)
+        patch.setattr(FusedStackStep, "_cascade", lambda self, *step: None)
         plain = simulate(scenario, controller)
     assert np.abs(fast.q - plain.q).max() == 0.0
     assert list(fast.status) == list(plain.status) and list(fast.reason) == list(plain.reason)

@@ -9,9 +9,11 @@ routine the plain path calls) or, for the QP on daqp, the box, the distance
 rows and the cascade (:func:`~geoavoid.controllers.cascade.cascade_on_daqp`:
 the stages of :func:`~geoavoid.controllers.cascade.solve_cascade` from the
 same routines, each QP handed to daqp's C entry point from compiled code);
-and every task's residual, error norms and level met. Only the Pinocchio
-calls, each task's rows (:meth:`~geoavoid.tasks.Task.fill`), the obstacle
-poses and the integration stay in Python.
+and every task's residual, error norms and level met. The pose and posture
+rows are filled in the kernel too (:func:`~geoavoid.tasks.compiled.fill_tasks`).
+Only the Pinocchio calls, the rows of tasks without a compiled fill (the
+centre of mass; :meth:`~geoavoid.tasks.TaskStack.fill_in_python`), the
+obstacle poses and the integration stay in Python.
 
 The cascade's failure policy runs in the kernel too (daqp's second attempt
 at a level QP with a larger ``eps_prox``, relaxing hard rows, skipping a level:
@@ -43,6 +45,7 @@ from ..limits.joint_box import joint_box, set_previous_command
 from ..scenario import Scenario
 from ..solvers import daqp_c
 from ..solvers.daqp import exit_message, level_settings
+from ..tasks.compiled import fill_tasks
 from ..tasks.stack import MET_ABS, MET_REL
 from .capabilities import HANDED_BACK, capabilities
 from .fused import CompiledScene, _all_finite, _distances_and_potential
@@ -90,13 +93,18 @@ def _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, report, m
 
 
 @njit
-def _stack_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_rows, row_weight, row_linear,
-                  k, damping, gap, centre, grad, centre_grad, witness, ff, out):  # fmt: skip  # pragma: no cover
-    """Distances, eq. 16, the scheme, and per task (in stack order) residual, linear and angular error; per level met.
+def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, damping, gap, centre, grad, centre_grad,
+                  witness, ff, out):  # fmt: skip  # pragma: no cover
+    """The compiled task rows, distances, eq. 16, the scheme, and per task residual, linear and angular error.
 
-    Writes qdot, the report (3, T) and met (L,) into ``out`` (:attr:`FusedStackStep.out`).
+    ``tables`` is :meth:`~geoavoid.tasks.TaskStack.compiled_tables` at ``q``,
+    time ``t`` [s] (:func:`~geoavoid.tasks.compiled.fill_tasks`), ``layout``
+    :attr:`~geoavoid.tasks.TaskStack.layout`. Writes qdot, the report (3, T;
+    in stack order) and per level met (L,) into ``out`` (:attr:`FusedStackStep.out`).
     Returns (H, sigma_min, code): code 0 ok, 3 a non-finite velocity.
     """
+    J, x, error, level_rows, task_rows, row_weight, row_linear, _ = layout
+    fill_tasks(tables, q, t, J, x, error)
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, int(damping[0]), damping[1], damping[2])
     out[0][:] = qdot
@@ -105,12 +113,11 @@ def _stack_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_r
 
 
 @njit
-def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task_rows, row_weight, row_linear,
-                    row_hard, k, qp_scene, q_box, gap, centre, grad, centre_grad, witness, ff, active, G, h, qp,
-                    clock, out, qp_out):  # fmt: skip  # pragma: no cover - compiled
-    """Distances, eq. 16, the box and the distance rows, the QP cascade on daqp's C entry point, and the report.
+def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_scene, q_box, gap, centre, grad,
+                    centre_grad, witness, ff, active, G, h, qp, clock, out, qp_out):  # fmt: skip  # pragma: no cover
+    """The task rows, distances, eq. 16, the box and the distance rows, the cascade on daqp's C entry, the report.
 
-    ``qp_scene`` is (w (nv,), rows packed, limits (3 or 5, nv; see
+    ``tables``, ``q``, ``t`` and ``layout`` as in :func:`_stack_kernel`; ``qp_scene`` is (w (nv,), rows packed, limits (3 or 5, nv; see
     :func:`~geoavoid.limits.joint_box.joint_box`) or (0, nv), dt, eps_prox
     (level QPs, final QP, a level QP's second attempt), the relax weight
     (NaN: none), the levels' priorities). Writes qdot, the report (3, T) and met
@@ -120,6 +127,8 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, J, x, error, level_rows, task
     code 0 ok (levels may be skipped), 1 a QP that daqp did not solve under
     the policy (the plain path's least-violation and later actions go on).
     """
+    J, x, error, level_rows, task_rows, row_weight, row_linear, row_hard = layout
+    fill_tasks(tables, q, t, J, x, error)
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     w, rows, limits, dt, eps_prox, rho, priorities = qp_scene
     nv = J.shape[1]
@@ -213,15 +222,15 @@ class FusedStackStep(CompiledScene):
         scenario, stack = self.scenario, self.stack
         scenario.pairs.obstacle_state(t)
         P, JP, _, _, _ = scenario.robot.kinematic_arrays(q, self._kinematics, end_effector=False)
-        stack.fill(scenario.robot, q, t)
+        stack.fill_in_python(scenario.robot, q, t)  # the kernels fill the compiled rows
+        tables = stack.compiled_tables(scenario.robot)
         if self.plan is not None and self.plan.kind == "qp":
             set_previous_command(self._qp_scene[2], qdot_previous)
-            return self._cascade(q, P, JP)
+            return self._cascade(q, t, P, JP, tables)
         start = time.perf_counter()
         H, sigma, code = _stack_kernel(
-            P, JP, self.scene, *self._threshold, stack.J, stack.command, stack.error, stack.level_rows,
-            stack.task_rows, stack.row_weight, stack.row_linear, self.k, self.damping, self.gap, self.centre,
-            self.grad, self.centre_grad, self.witness, self.ff, self.out,
+            P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, self.k, self.damping, self.gap,
+            self.centre, self.grad, self.centre_grad, self.witness, self.ff, self.out,
         )  # fmt: skip
         solve_time = time.perf_counter() - start
         if code:
@@ -232,7 +241,7 @@ class FusedStackStep(CompiledScene):
                           linear_error=linear, angular_error=angular, residual=residual,
                           level_met=self.out[2].copy())  # fmt: skip
 
-    def _cascade(self, q: np.ndarray, P: np.ndarray, JP: np.ndarray) -> StepRecord | None:
+    def _cascade(self, q: np.ndarray, t: float, P: np.ndarray, JP: np.ndarray, tables: tuple) -> StepRecord | None:
         """The QP cascade of the step, in :func:`_cascade_kernel`."""
         assert self.plan is not None
         stack, robot = self.stack, self.scenario.robot
@@ -243,8 +252,7 @@ class FusedStackStep(CompiledScene):
         active, G, h = self._rows
         start = time.perf_counter()
         H, sigma, code, _, n_solved, solve_time, iterations, relaxed, n_events = _cascade_kernel(
-            P, JP, self.scene, *self._threshold, stack.J, stack.command, stack.error, stack.level_rows,
-            stack.task_rows, stack.row_weight, stack.row_linear, stack.row_hard, self.plan.k, self._qp_scene,
+            P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, self.plan.k, self._qp_scene,
             robot.box_coordinates(q), self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff,
             active, G, h, self._qp.handle, self._clock, self.out, self._qp_out,
         )  # fmt: skip

@@ -145,19 +145,21 @@ def end_effector_pose_error(t, p, R, p0, R0, twist, amplitude, frequency):  # no
 
 
 @njit
-def fill_tasks(Jw, placements, frames, support, params, rows, offsets, posture, posture_values, q, t, J_out, command,
-               error):  # fmt: skip  # noqa: ANN001, ANN201
+def fill_tasks(tables, q, t, J_out, command, error):  # noqa: ANN001, ANN201 - compiled
     """Every pose task's masked rows and every compiled posture row at time ``t`` [s] into the stack buffers.
 
-    ``Jw`` (6, nv): Pinocchio's joint Jacobians (``data.J``); ``placements``
-    (F, 12): frame placements (:func:`geoavoid.model.placements_view`) and
-    ``frames`` (T,): each pose task's row there; ``support`` (T, nv): the
-    columns that move it; ``params`` (T, WIDTH): :func:`pack_pose`; ``rows``
-    (T, 6): the full rows kept (-1 padding); ``offsets`` (T,): the task's
-    first row in the buffers. ``posture`` (R, 3): buffer row, q index and v
-    index of each posture row; ``posture_values`` (R, 2): its target
-    :math:`q^*_i` and gain K [1/s]; ``q`` (nq,) the configuration.
+    ``tables`` is :meth:`geoavoid.tasks.TaskStack.compiled_tables`: ``Jw``
+    (6, nv), Pinocchio's joint Jacobians (``data.J``); ``placements`` (F, 12):
+    frame placements (:func:`geoavoid.model.placements_view`) and ``frames``
+    (T,): each pose task's row there; ``support`` (T, nv): the columns that
+    move it; ``params`` (T, WIDTH): :func:`pack_pose`; ``rows`` (T, 6): the
+    full rows kept (-1 padding); ``offsets`` (T,): the task's first row in the
+    buffers; ``posture`` (R, 3): buffer row, q index and v index of each
+    posture row; ``posture_values`` (R, 2): its target :math:`q^*_i` and gain
+    K [1/s]. ``q`` (nq,) is the configuration. One tuple: a compiled call
+    takes it for less than its nine arrays one by one.
     """  # pragma: no cover - compiled
+    Jw, placements, frames, support, params, rows, offsets, posture, posture_values = tables
     fill_pose_tasks(Jw, placements, frames, support, params, rows, offsets, t, J_out, command, error)
     for n in range(posture.shape[0]):
         row, iq, iv = posture[n, 0], posture[n, 1], posture[n, 2]

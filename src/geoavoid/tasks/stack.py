@@ -131,6 +131,10 @@ class TaskStack:
         )
         self.row_linear = np.concatenate([self.tasks[i].linear_mask for i in self.order]).astype(np.bool_)
         self.row_hard = np.concatenate([np.full(d, self.tasks[i].hard) for i, d in zip(self.order, dims, strict=True)])
+        #: The buffers and offsets as the fused kernels take them, one tuple: (J, command, error, level_rows,
+        #: task_rows, row_weight, row_linear, row_hard).
+        self.layout = (self.J, self.command, self.error, self.level_rows, self.task_rows, self.row_weight,
+                       self.row_linear, self.row_hard)  # fmt: skip
         # Per task in stack order: its rows, where its linear and angular rows are (for the error norms).
         self._slices = []
         for n, i in enumerate(self.order):
@@ -198,16 +202,26 @@ class TaskStack:
         """The tasks whose rows :meth:`fill` computes in Python (after :meth:`start`); the others' are compiled."""
         return tuple(self.tasks[i].name for i, _, _ in self._other)
 
+    def compiled_tables(self, robot: Robot) -> tuple:
+        """What :func:`~geoavoid.tasks.compiled.fill_tasks` reads besides q and t, at this step (after :meth:`start`).
+
+        The fused steps hand it to their kernel, which fills the compiled rows
+        there (:meth:`fill_in_python` fills the others before).
+        """
+        placements, frames = self._placements(robot)
+        return (robot.data.J, placements, frames, self._pose_support, self._pose_params, self._pose_rows,
+                self._pose_offsets, self._posture, self._posture_values)  # fmt: skip
+
+    def fill_in_python(self, robot: Robot, q: np.ndarray, t: float) -> None:
+        """The rows of the tasks :attr:`python_filled` names, at ``q`` (kinematics computed there), time ``t`` [s]."""
+        for i, a, b in self._other:
+            self.tasks[i].fill(robot, q, t, self.J[a:b], self.command[a:b], self.error[a:b])
+
     def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
         """Every task's rows at ``q`` (kinematics computed there), time ``t`` [s], into the buffers."""
         if self._compiled:
-            placements, frames = self._placements(robot)
-            fill_tasks(
-                robot.data.J, placements, frames, self._pose_support, self._pose_params, self._pose_rows,
-                self._pose_offsets, self._posture, self._posture_values, q, float(t), self.J, self.command, self.error,
-            )  # fmt: skip
-        for i, a, b in self._other:
-            self.tasks[i].fill(robot, q, t, self.J[a:b], self.command[a:b], self.error[a:b])
+            fill_tasks(self.compiled_tables(robot), q, float(t), self.J, self.command, self.error)
+        self.fill_in_python(robot, q, t)
 
     def evaluate(self, robot: Robot, q: np.ndarray, t: float) -> StackValue:
         """Every task and level at ``q`` (the robot's kinematics already computed there), time ``t`` [s]."""
