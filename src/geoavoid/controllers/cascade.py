@@ -69,6 +69,7 @@ from .cascade_state import (
     null_space_basis,
     outcome,
     stage_priority,
+    stage_into,
     stage_qp,
 )  # fmt: skip
 
@@ -206,22 +207,6 @@ def most_attempts(n_levels):  # noqa: ANN001, ANN201 - compiled
 
 
 @njit
-def _write_stage(qp, Hs, fs, As, bus, bls, senses):  # noqa: ANN001, ANN202 - compiled
-    """Copy one stage into daqp's buffers (``qp`` is :attr:`geoavoid.solvers.daqp_c.DenseQP.handle`)."""
-    H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf = qp[4], qp[5], qp[6], qp[7], qp[8], qp[9]
-    n = len(fs)
-    for i in range(n):
-        f_buf[i] = fs[i]
-        for j in range(n):
-            H_buf[i * n + j] = Hs[i, j]
-    for i in range(As.shape[0]):
-        for j in range(n):
-            A_buf[i * n + j] = As[i, j]
-    for i in range(len(bus)):
-        bu_buf[i], bl_buf[i], sense_buf[i] = bus[i], bls[i], senses[i]
-
-
-@njit
 def _found(exitflag, x):  # noqa: ANN001, ANN202 - compiled
     """Whether daqp solved (exit flag 1 or 2) to a finite x."""
     return exitflag > 0 and np.all(np.isfinite(x))
@@ -256,20 +241,19 @@ def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linea
     solved = 0
     n_events = 0
     iterations = 0
-    x_buf = qp[10]
+    H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf, x_buf = qp[4], qp[5], qp[6], qp[7], qp[8], qp[9], qp[10]
     while next_stage(state, J, x, level_rows, row_weight, row_hard, priorities):
         priority = state[0][PRIORITY_FIELD]
         action = AGAIN
         while action == AGAIN:
-            Hs, fs, As, bus, bls, senses, ms = stage_qp(state, w, linear, G, h, lb, ub)
-            n, m = len(fs), len(bus)
-            _write_stage(qp, Hs, fs, As, bus, bls, senses)
+            n, m, ms = stage_into(state, w, linear, G, h, lb, ub, H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf)
             start = clock_seconds(clock)
             exitflag, it = solve_in_place(qp, n, m, ms, eps_prox[0] if priority else eps_prox[1])
             iterations += it
             if priority and not _found(exitflag, x_buf[:n]) and eps_prox[2] == eps_prox[2]:
                 first = exitflag
-                _write_stage(qp, Hs, fs, As, bus, bls, senses)  # daqp may have changed its buffers
+                # daqp may have changed its buffers: the stage again
+                stage_into(state, w, linear, G, h, lb, ub, H_buf, f_buf, A_buf, bu_buf, bl_buf, sense_buf)
                 exitflag, it = solve_in_place(qp, n, m, ms, eps_prox[2])
                 iterations += it
                 if _found(exitflag, x_buf[:n]):

@@ -134,53 +134,75 @@ def _mul(A, B):  # noqa: ANN001, ANN202 - compiled
     return C
 
 
-@njit
-def _mulv(A, x):  # noqa: ANN001, ANN202 - compiled
-    """A (m, k) x (k,) by loops."""
-    y = np.zeros(A.shape[0])
-    for i in range(A.shape[0]):
-        for p in range(A.shape[1]):
-            y[i] += A[i, p] * x[p]
-    return y
+@njit_inline
+def _row_in_z(a, N, identity, out):  # noqa: ANN001, ANN202 - compiled
+    """out (r,) = a (nv,) N (nv, r), a row in z (``identity``: N = I, out = a)."""
+    if identity:
+        for j in range(len(a)):
+            out[j] = a[j]
+        return
+    for j in range(N.shape[1]):
+        out[j] = 0.0
+    for v in range(N.shape[0]):
+        av = a[v]
+        for j in range(N.shape[1]):
+            out[j] += av * N[v, j]
 
 
-@njit
-def _normal_equations(A, y):  # noqa: ANN001, ANN202 - compiled
-    """:math:`A^T A` (n, n) and :math:`A^T y` (n,) for A (m, n), by loops."""
-    m, n = A.shape
-    H = np.zeros((n, n))
-    f = np.zeros(n)
-    for p in range(m):
-        for i in range(n):
-            a = A[p, i]
-            f[i] += a * y[p]
-            for j in range(n):
-                H[i, j] += a * A[p, j]
-    return H, f
+@njit_inline
+def _dot(a, x):  # noqa: ANN001, ANN202 - compiled
+    """a . x, summed in order from 0."""
+    acc = 0.0
+    for v in range(len(a)):
+        acc += a[v] * x[v]
+    return acc
 
 
 @njit
 def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, identity, regularization, margin,
-                tolerance):  # fmt: skip  # noqa: ANN001, ANN201 - compiled
-    """The QP of one stage (module docstring), in z; returns (H, f, A, bupper, blower, sense, ms).
+                tolerance, H, f, A, bupper, blower, sense):  # fmt: skip  # noqa: ANN001, ANN201 - compiled
+    """The QP of one stage (module docstring), in z (r = N.shape[1] variables), into flat buffers; returns (m, ms).
 
     ``A_s, b_s``: soft rows of the cost (the level's, or relaxed hard rows in
     the final QP); ``A_e, b_e``: equalities; ``final``: the cost is
-    :math:`\\tfrac12 q^T W q + linear^T q` (W = diag(w)) plus the soft rows;
+    :math:`\tfrac12 q^T W q + linear^T q` (W = diag(w)) plus the soft rows;
     ``lb, ub`` of length 0: no box. After the first solve (not ``identity``)
     the rows and bounds are relaxed to keep z = 0 feasible (plus ``margin``)
     and rows that vanish in z are dropped.
+
+    Written in daqp's layout (:class:`~geoavoid.solvers.layout.QPLayout`): H
+    (r r, row-major), f (r,), the m - ms rows of A (row-major, r columns), and
+    ``bupper``, ``blower``, ``sense`` (m,), the ms simple bounds first. The
+    compiled driver passes daqp's own buffers, so a stage is built where daqp
+    reads it; the Python driver passes buffers it sized by
+    :func:`stage_capacity`.
     """  # pragma: no cover - compiled
     nv, r = N.shape
-    AN = _mul(A_s, N) if not identity else np.ascontiguousarray(A_s)  # N = I: z = qdot
-    H, f = _normal_equations(AN, _mulv(A_s, x0) - b_s)
-    if final:
+    # The soft rows' normal equations: (A_s N)^T (A_s N), (A_s N)^T (A_s x0 - b_s).
+    for i in range(r * r):
+        H[i] = 0.0
+    for i in range(r):
+        f[i] = 0.0
+    row = np.empty(r)
+    for p in range(A_s.shape[0]):
+        _row_in_z(A_s[p], N, identity, row)
+        y = _dot(A_s[p], x0) - b_s[p]
+        for i in range(r):
+            a = row[i]
+            f[i] += a * y
+            for j in range(r):
+                H[i * r + j] += a * row[j]
+    if final and identity:  # N = I: W and W x0 + linear as they are (N^T W N sums zeros and w_i: the same values)
+        for i in range(r):
+            H[i * r + i] += w[i]
+            f[i] += w[i] * x0[i] + linear[i]
+    elif final:
         for i in range(r):
             for j in range(r):
                 acc = 0.0
                 for v in range(nv):
                     acc += N[v, i] * w[v] * N[v, j]
-                H[i, j] += acc
+                H[i * r + j] += acc
             acc = 0.0
             for v in range(nv):
                 acc += N[v, i] * (w[v] * x0[v] + linear[v])
@@ -188,50 +210,49 @@ def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, ident
     else:
         top = 1.0
         for i in range(r):
-            top = max(top, H[i, i])
+            top = max(top, H[i * r + i])
         for i in range(r):
-            H[i, i] += regularization * top
+            H[i * r + i] += regularization * top
     has_box = len(lb) == nv
-    n_box = nv if has_box else 0
-    rows = np.empty((n_box + G.shape[0] + A_e.shape[0], r))
-    bu = np.empty(rows.shape[0])
-    bl = np.empty(rows.shape[0])
-    sense = np.zeros(rows.shape[0], dtype=np.int32)
     m = 0
     ms = 0
     if has_box and identity:  # simple bounds on z = qdot
         for v in range(nv):
-            bu[m], bl[m] = ub[v], lb[v]
+            bupper[m], blower[m], sense[m] = ub[v], lb[v], 0
             m += 1
         ms = nv
     elif has_box:
         for v in range(nv):
             if _vanishes(N[v], tolerance):
                 continue
-            rows[m - ms] = N[v]
+            for j in range(r):
+                A[(m - ms) * r + j] = N[v, j]
             hi = ub[v] - x0[v]
             lo = lb[v] - x0[v]
-            bu[m] = max(hi, 0.0) + margin if ub[v] < UNBOUNDED else 1e30
-            bl[m] = min(lo, 0.0) - margin if lb[v] > -UNBOUNDED else -1e30
+            bupper[m] = max(hi, 0.0) + margin if ub[v] < UNBOUNDED else 1e30
+            blower[m] = min(lo, 0.0) - margin if lb[v] > -UNBOUNDED else -1e30
+            sense[m] = 0
             m += 1
-    GN = _mul(G, N) if not identity else np.ascontiguousarray(G)
-    Gx = _mulv(G, x0)
     for p in range(G.shape[0]):
-        if not identity and _vanishes(GN[p], tolerance):
+        _row_in_z(G[p], N, identity, row)
+        if not identity and _vanishes(row, tolerance):
             continue
-        rows[m - ms] = GN[p]
-        bu[m] = h[p] - Gx[p] if identity else max(h[p] - Gx[p], 0.0) + margin
-        bl[m] = -1e30
+        for j in range(r):
+            A[(m - ms) * r + j] = row[j]
+        gx = _dot(G[p], x0)
+        bupper[m] = h[p] - gx if identity else max(h[p] - gx, 0.0) + margin
+        blower[m] = -1e30
+        sense[m] = 0
         m += 1
-    EN = _mul(A_e, N) if not identity else np.ascontiguousarray(A_e)
-    Ex = _mulv(A_e, x0)
     for e in range(A_e.shape[0]):
-        rows[m - ms] = EN[e]
-        bu[m] = b_e[e] - Ex[e]
-        bl[m] = bu[m]
+        _row_in_z(A_e[e], N, identity, row)
+        for j in range(r):
+            A[(m - ms) * r + j] = row[j]
+        bupper[m] = b_e[e] - _dot(A_e[e], x0)
+        blower[m] = bupper[m]
         sense[m] = 5
         m += 1
-    return H, f, np.ascontiguousarray(rows[: m - ms]), bu[:m].copy(), bl[:m].copy(), sense[:m].copy(), ms
+    return m, ms
 
 
 @njit
@@ -316,12 +337,30 @@ def next_stage(state, J, x, level_rows, row_weight, row_hard, priorities):  # no
 
 
 @njit
-def stage_qp(state, w, linear, G, h, lb, ub):  # noqa: ANN001, ANN201 - compiled
-    """The current stage's QP in z (:func:`build_stage`): (H, f, A, bupper, blower, sense, ms)."""
+def stage_capacity(state, n_box, n_rows):  # noqa: ANN001, ANN201 - compiled
+    """(variables, constraints) of the current stage at most: r, and the box, ``n_rows`` distance rows, equalities."""
     ints = state[0]
-    return build_stage(state[5][: ints[_N_COST]], state[6][: ints[_N_COST]], state[3][: ints[_N_EQ]],
-                       state[4][: ints[_N_EQ]], ints[_FINAL] == 1, w, linear, G, h, lb, ub, state[1], _basis(state),
-                       ints[_IDENTITY] == 1, REGULARIZATION, MARGIN, RANK_TOLERANCE)  # fmt: skip
+    return ints[_RANK], n_box + n_rows + ints[_N_EQ]
+
+
+@njit
+def stage_into(state, w, linear, G, h, lb, ub, H, f, A, bupper, blower, sense):  # noqa: ANN001, ANN201 - compiled
+    """The current stage's QP in z (:func:`build_stage`) into the flat buffers; returns (r, m, ms)."""
+    ints = state[0]
+    m, ms = build_stage(state[5][: ints[_N_COST]], state[6][: ints[_N_COST]], state[3][: ints[_N_EQ]],
+                        state[4][: ints[_N_EQ]], ints[_FINAL] == 1, w, linear, G, h, lb, ub, state[1],
+                        _basis(state), ints[_IDENTITY] == 1, REGULARIZATION, MARGIN, RANK_TOLERANCE, H, f, A, bupper,
+                        blower, sense)  # fmt: skip
+    return ints[_RANK], m, ms
+
+
+def stage_qp(state, w, linear, G, h, lb, ub) -> tuple:  # noqa: ANN001
+    """The current stage's QP in z, in fresh arrays: (H (r, r), f, A (m - ms, r), bupper, blower, sense, ms)."""
+    n, most = stage_capacity(state, len(lb), G.shape[0])
+    H, f, A = np.empty(n * n), np.empty(n), np.empty(most * n)
+    bupper, blower, sense = np.empty(most), np.empty(most), np.empty(most, dtype=np.int32)
+    n, m, ms = stage_into(state, w, linear, G, h, lb, ub, H, f, A, bupper, blower, sense)
+    return (H.reshape(n, n), f, A[: (m - ms) * n].reshape(m - ms, n), bupper[:m], blower[:m], sense[:m], ms)
 
 
 @njit
@@ -357,7 +396,10 @@ def accept(state, found, z, relax_weight):  # noqa: ANN001, ANN201 - compiled
         action = SKIPPED
     N = _basis(state)
     if ints[_FINAL]:
-        if action == NEXT:
+        if action == NEXT and ints[_IDENTITY]:  # N = I: x0 + z, the same to the bit, without BLAS's call
+            for v in range(len(z)):
+                state[1][v] += z[v]
+        elif action == NEXT:
             state[1][:] = state[1] + N @ z
         ints[_OVER] = 1
         return action if action == SKIPPED else DONE
