@@ -135,13 +135,19 @@ def end_effector_pose_error(t, p, R, p0, R0, twist, amplitude, frequency):  # no
     e = np.empty(6)
     for i in range(3):
         e[i] = pd[i] - p[i]
-    M = np.empty((3, 3))  # R_d R^T
+    rotation_error(Rd, R, e)
+    return e
+
+
+@njit_inline
+def rotation_error(Rd, R, e):  # noqa: ANN001, ANN201 - compiled
+    r""":math:`\log(R_d R^T)` (3,) [rad] into ``e[3:6]``: the angular part of a pose error."""
+    M = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
             M[i, j] = Rd[i, 0] * R[j, 0] + Rd[i, 1] * R[j, 1] + Rd[i, 2] * R[j, 2]
     w = log3(M)
     e[3], e[4], e[5] = w[0], w[1], w[2]
-    return e
 
 
 @njit
@@ -213,9 +219,7 @@ def fill_pose_tasks(Jw, placements, frames, support, params, rows, offsets, t, J
                 for j in range(3):
                     Rd[i, j] = prm[16 + 3 * i + j]
             ff[3] = ff[4] = ff[5] = 0.0
-        M = Rd @ frame_R.T
-        w = log3(M)
-        e[3], e[4], e[5] = w[0], w[1], w[2]
+        rotation_error(Rd, frame_R, e)
         gain = prm[39]
         o = offsets[k]
         n = 0
