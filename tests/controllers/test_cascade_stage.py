@@ -29,7 +29,10 @@ def _problem(rng, nv=7, soft=3, eq=2, rows=4):
 
 @pytest.mark.parametrize("final", [True, False])
 def test_first_stage_is_the_closed_form(final):
-    """z = qdot (N = I, x0 = 0): H = A_s^T A_s (+ W), f = -A_s^T b_s (+ c); the box as bounds; G, then the equalities."""
+    """The first stage, z = qdot (N = I, x0 = 0): H = A_s^T A_s (+ W), f = -A_s^T b_s (+ c).
+
+    The box as simple bounds, then the rows G, then the equalities.
+    """
     rng = np.random.default_rng(3)
     for _ in range(20):
         A_s, b_s, A_e, b_e, w, c, G, h, lb, ub = _problem(rng)

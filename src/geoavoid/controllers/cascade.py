@@ -68,8 +68,8 @@ from .cascade_state import (
     next_stage,
     null_space_basis,
     outcome,
-    stage_priority,
     stage_into,
+    stage_priority,
     stage_qp,
 )  # fmt: skip
 

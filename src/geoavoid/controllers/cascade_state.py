@@ -136,7 +136,7 @@ def _mul(A, B):  # noqa: ANN001, ANN202 - compiled
 
 @njit_inline
 def _row_in_z(a, N, identity, out):  # noqa: ANN001, ANN202 - compiled
-    """out (r,) = a (nv,) N (nv, r), a row in z (``identity``: N = I, out = a)."""
+    """The row ``a`` (nv,) in z, ``out`` (r,) = a N for N (nv, r) (``identity``: N = I, out = a)."""
     if identity:
         for j in range(len(a)):
             out[j] = a[j]
@@ -151,7 +151,7 @@ def _row_in_z(a, N, identity, out):  # noqa: ANN001, ANN202 - compiled
 
 @njit_inline
 def _dot(a, x):  # noqa: ANN001, ANN202 - compiled
-    """a . x, summed in order from 0."""
+    """The dot product a . x, summed in order from 0."""
     acc = 0.0
     for v in range(len(a)):
         acc += a[v] * x[v]

@@ -117,8 +117,8 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
                     centre_grad, witness, ff, active, G, h, qp, clock, out, qp_out):  # fmt: skip  # pragma: no cover
     """The task rows, distances, eq. 16, the box and the distance rows, the cascade on daqp's C entry, the report.
 
-    ``tables``, ``q``, ``t`` and ``layout`` as in :func:`_stack_kernel`; ``qp_scene`` is (w (nv,), rows packed, limits (3 or 5, nv; see
-    :func:`~geoavoid.limits.joint_box.joint_box`) or (0, nv), dt, eps_prox
+    ``tables``, ``q``, ``t`` and ``layout`` as in :func:`_stack_kernel`; ``qp_scene`` is (w (nv,), rows
+    packed, limits (3 or 5, nv; see :func:`~geoavoid.limits.joint_box.joint_box`) or (0, nv), dt, eps_prox
     (level QPs, final QP, a level QP's second attempt), the relax weight
     (NaN: none), the levels' priorities). Writes qdot, the report (3, T) and met
     (L,) into ``out``, the solve times per QP [s] and the events (k, 3) into ``qp_out``
