@@ -120,20 +120,6 @@ def _vanishes(row, tolerance):  # noqa: ANN001, ANN202 - compiled
     return True
 
 
-@njit
-def _mul(A, B):  # noqa: ANN001, ANN202 - compiled
-    """A (m, k) B (k, n) by loops: numba's ``@`` calls BLAS, about 0.2 us a call on these small matrices."""
-    m, k = A.shape
-    n = B.shape[1]
-    C = np.zeros((m, n))
-    for i in range(m):
-        for p in range(k):
-            a = A[i, p]
-            for j in range(n):
-                C[i, j] += a * B[p, j]
-    return C
-
-
 @njit_inline
 def _row_in_z(a, N, identity, out):  # noqa: ANN001, ANN202 - compiled
     """The row ``a`` (nv,) in z, ``out`` (r,) = a N for N (nv, r) (``identity``: N = I, out = a)."""
@@ -165,7 +151,7 @@ def build_stage(A_s, b_s, A_e, b_e, final, w, linear, G, h, lb, ub, x0, N, ident
 
     ``A_s, b_s``: soft rows of the cost (the level's, or relaxed hard rows in
     the final QP); ``A_e, b_e``: equalities; ``final``: the cost is
-    :math:`\tfrac12 q^T W q + linear^T q` (W = diag(w)) plus the soft rows;
+    :math:`\\tfrac12 q^T W q + linear^T q` (W = diag(w)) plus the soft rows;
     ``lb, ub`` of length 0: no box. After the first solve (not ``identity``)
     the rows and bounds are relaxed to keep z = 0 feasible (plus ``margin``)
     and rows that vanish in z are dropped.
