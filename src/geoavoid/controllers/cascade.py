@@ -47,7 +47,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._compiled import clock_seconds, njit
+from .._compiled import clock_seconds, njit, njit_inline
 from ..solvers import SolveOutcome
 from ..solvers.daqp_c import solve_in_place
 from ..solvers.layout import QPLayout
@@ -206,10 +206,15 @@ def most_attempts(n_levels):  # noqa: ANN001, ANN201 - compiled
     return 2 * (n_levels + 1)
 
 
-@njit
+@njit_inline
 def _found(exitflag, x):  # noqa: ANN001, ANN202 - compiled
-    """Whether daqp solved (exit flag 1 or 2) to a finite x."""
-    return exitflag > 0 and np.all(np.isfinite(x))
+    """Whether daqp solved (exit flag 1 or 2) to a finite x (a loop: ``np.isfinite`` allocates an array each call)."""
+    if exitflag <= 0:
+        return False
+    for v in x:
+        if not np.isfinite(v):
+            return False
+    return True
 
 
 @njit
