@@ -163,6 +163,8 @@ def test_compiled_pose_tasks_equal_the_python_reference(talos, view, monkeypatch
 
     The references: pin.log3, getFrameJacobian, pin.difference. With the
     placements read in place (placements_view) and frame by frame (its fallback).
+    Halfway, the robot's ``data`` is replaced: the tables the stack keeps for
+    the kernels (``compiled_tables``, views of the old data) are taken again.
     """
     robot = talos
     if not view:
@@ -182,18 +184,24 @@ def test_compiled_pose_tasks_equal_the_python_reference(talos, view, monkeypatch
     stack = TaskStack(tasks)
     stack.start(robot, q0)
     assert stack.python_filled == ()  # every row compiled, the postures' too
-    for trial in range(20):
-        q = _random_q(robot, rng)
-        t = rng.uniform(0, 5)
-        robot.kinematics(q)
-        stack.fill(robot, q, t)
-        for n, i in enumerate(stack.order):
-            a, b = stack.task_rows[n], stack.task_rows[n + 1]
-            J, x, e = np.empty((b - a, robot.nv)), np.empty(b - a), np.empty(b - a)
-            Task.fill(tasks[i], robot, q, t, J, x, e)  # the Python reference
-            assert np.abs(stack.J[a:b] - J).max() < 1e-12, (trial, tasks[i].name)
-            assert np.abs(stack.error[a:b] - e).max() < 1e-9, (trial, tasks[i].name)
-            assert np.abs(stack.command[a:b] - x).max() < 1e-8, (trial, tasks[i].name)
+    saved = robot.data
+    try:
+        for trial in range(20):
+            if trial == 10:
+                robot.data = robot.model.createData()
+            q = _random_q(robot, rng)
+            t = rng.uniform(0, 5)
+            robot.kinematics(q)
+            stack.fill(robot, q, t)
+            for n, i in enumerate(stack.order):
+                a, b = stack.task_rows[n], stack.task_rows[n + 1]
+                J, x, e = np.empty((b - a, robot.nv)), np.empty(b - a), np.empty(b - a)
+                Task.fill(tasks[i], robot, q, t, J, x, e)  # the Python reference
+                assert np.abs(stack.J[a:b] - J).max() < 1e-12, (trial, tasks[i].name)
+                assert np.abs(stack.error[a:b] - e).max() < 1e-9, (trial, tasks[i].name)
+                assert np.abs(stack.command[a:b] - x).max() < 1e-8, (trial, tasks[i].name)
+    finally:
+        robot.data = saved
 
 
 def test_placements_view_is_data_omf_in_place(talos):

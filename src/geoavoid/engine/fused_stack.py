@@ -261,9 +261,9 @@ class FusedStackStep(CompiledScene):
             self.handed_back = HANDED_BACK[int(code)]
             return None
         residual, linear, angular = self._in_config_order(self.out[1])
-        times, events = self._qp_out[0][:n_solved], self._qp_out[1][:n_events]
         skipped = reason = ""
         if n_events:  # a retried or skipped level (Python right after the kernel runs on cold caches: kept short)
+            events = self._qp_out[1][:n_events]
             retried = [retried_message(int(p), exit_message(int(flag)), self._retry) for kind, p, flag in events
                        if kind == RETRIED]  # fmt: skip
             skipped = "; ".join(f"{stage_name(int(p))}: {exit_message(int(flag))}" for kind, p, flag in events
@@ -273,7 +273,7 @@ class FusedStackStep(CompiledScene):
         return StepRecord(
             self.out[0].copy(), self.gap.copy(), self.centre.copy(), H, sigma, status, elapsed - solve_time,
             solve_time, int(iterations), self._active_names(active), fallback="relax" if relaxed else "",
-            reason=reason, level_solve_times=tuple(times.tolist()),
+            reason=reason, level_solve_times=tuple(self._qp_out[0][:n_solved].tolist()),
             linear_error=linear, angular_error=angular, residual=residual, level_met=self.out[2].copy(),
         )  # fmt: skip
 

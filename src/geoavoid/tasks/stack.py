@@ -88,6 +88,7 @@ class TaskStack:
         """Copies and pickles leave out the references into ``data.oMf`` (taken again on the next fill)."""
         state = self.__dict__.copy()
         state["_pose_refs"] = (None, [])
+        state["_tables"] = (None, None)
         return state
 
     @property
@@ -183,6 +184,7 @@ class TaskStack:
         self._compiled = bool(T or len(table))
         self._pose_placements = np.zeros((T, 12))  # where the placements are read one by one (no placements_view)
         self._pose_refs: tuple[object, list] = (None, [])
+        self._tables: tuple[object, tuple | None] = (None, None)  # (data, compiled_tables) while read in place
 
     def _placements(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
         """The frame placements (F, 12) the pose tasks read, and each pose task's row there."""
@@ -208,9 +210,15 @@ class TaskStack:
         The fused steps hand it to their kernel, which fills the compiled rows
         there (:meth:`fill_in_python` fills the others before).
         """
+        of, tables = self._tables
+        if of is robot.data and tables is not None:  # views of this data's memory: the same tuple each step
+            return tables
         placements, frames = self._placements(robot)
-        return (robot.data.J, placements, frames, self._pose_support, self._pose_params, self._pose_rows,
-                self._pose_offsets, self._posture, self._posture_values)  # fmt: skip
+        tables = (robot.joint_jacobians(), placements, frames, self._pose_support, self._pose_params,
+                  self._pose_rows, self._pose_offsets, self._posture, self._posture_values)  # fmt: skip
+        if placements is not self._pose_placements:  # read in place (not copied frame by frame): kept
+            self._tables = (robot.data, tables)
+        return tables
 
     def fill_in_python(self, robot: Robot, q: np.ndarray, t: float) -> None:
         """The rows of the tasks :attr:`python_filled` names, at ``q`` (kinematics computed there), time ``t`` [s]."""
