@@ -273,14 +273,22 @@ class FusedStackStep(CompiledScene):
         return StepRecord(
             self.out[0].copy(), self.gap.copy(), self.centre.copy(), H, sigma, status, elapsed - solve_time,
             solve_time, int(iterations), self._active_names(active), fallback="relax" if relaxed else "",
-            reason=reason, level_solve_times=tuple(self._qp_out[0][:n_solved].tolist()),
+            reason=reason, level_solve_times=self._solve_times(n_solved, solve_time),
             linear_error=linear, angular_error=angular, residual=residual, level_met=self.out[2].copy(),
         )  # fmt: skip
 
-    def _in_config_order(self, report: np.ndarray) -> np.ndarray:
-        """A copy of the kernel's report (3, T: residual, linear, angular error) in the config's task order."""
+    def _solve_times(self, n_solved: int, solve_time: float) -> tuple[float, ...]:
+        """Each QP's solve time [s]; one QP's is the kernel's sum (0 + t: the same float), with no slice or list."""
+        return (solve_time,) if n_solved == 1 else tuple(self._qp_out[0][:n_solved].tolist())
+
+    def _in_config_order(self, report: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kernel's report (3, T), copied, as residual, linear and angular error (T,) in the config's task order.
+
+        Rows by index: unpacking a (3, T) array iterates it, about 1.2 us against 0.1 here.
+        """
         back = self._to_config_order
-        return report.copy() if back is None else report[:, back]
+        report = report.copy() if back is None else report[:, back]
+        return report[0], report[1], report[2]
 
     def _active_names(self, active: np.ndarray) -> tuple[str, ...]:
         """Names of the pairs with a distance row this step (the same few sets recur: cached)."""
