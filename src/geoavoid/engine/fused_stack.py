@@ -207,6 +207,7 @@ class FusedStackStep(CompiledScene):
                           float(rho), np.array(self.stack.priorities, dtype=np.int64))  # fmt: skip
         self._rows = (np.zeros(n_pairs, dtype=np.bool_), np.empty((n_pairs, nv)), np.empty(n_pairs))
         self._qp: daqp_c.DenseQP | None = None  # sized on the first step (the stack's rows are known after start)
+        self._box_and_pairs = nv + n_pairs
         self._clock = monotonic_clock()
         self._row_names: dict[bytes, tuple[str, ...]] = {}
 
@@ -245,9 +246,9 @@ class FusedStackStep(CompiledScene):
         """The QP cascade of the step, in :func:`_cascade_kernel`."""
         assert self.plan is not None
         stack, robot = self.stack, self.scenario.robot
-        nv, M = robot.nv, stack.J.shape[0]
-        if self._qp is None or self._qp.max_constraints != nv + len(self.gap) + M:
-            self._qp = daqp_c.DenseQP(nv, nv + len(self.gap) + M)
+        most = self._box_and_pairs + len(stack.command)  # the box, a row per pair, the task rows
+        if self._qp is None or self._qp.max_constraints != most:
+            self._qp = daqp_c.DenseQP(robot.nv, most)
             self._qp_scene[4][1] = self._qp.default_eps_prox  # the final QP: daqp's defaults, as on the plain path
         active, G, h = self._rows
         start = time.perf_counter()
