@@ -181,7 +181,7 @@ def test_compiled_cascade_equals_solve_cascade_on_daqp(policy):
     second attempt with the retry's eps_prox, and fail on the same stacks.
     """
     from geoavoid._compiled import monotonic_clock
-    from geoavoid.controllers.cascade import RETRIED, cascade_on_daqp
+    from geoavoid.controllers.cascade import RETRIED, cascade_on_daqp, most_attempts
     from geoavoid.solvers import LEVEL_EPS_PROX, daqp_c, solve_daqp_layout
     from geoavoid.solvers.daqp import LEVEL_EPS_PROX_RETRY
     from geoavoid.tasks.stack import Level
@@ -206,10 +206,14 @@ def test_compiled_cascade_equals_solve_cascade_on_daqp(policy):
         priorities = np.arange(1, len(level_rows), dtype=np.int64) * 2  # not 1..L: the records name the priority
         qp = daqp_c.DenseQP(nv, nv + len(h) + len(x))
         eps_prox = np.array([LEVEL_EPS_PROX, qp.default_eps_prox, LEVEL_EPS_PROX_RETRY])
-        qdot, status, times, _, relaxed, events = cascade_on_daqp(
+        attempts = most_attempts(len(level_rows) - 1)
+        times, events = np.full(attempts, np.nan), np.full((attempts, 3), -1, dtype=np.int64)
+        qdot, status, n_solved, _, relaxed, n_events = cascade_on_daqp(
             J, x, level_rows, row_weight, row_hard, priorities, w, linear, G, h, lb, ub, qp.handle, eps_prox,
-            np.nan if rho is None else rho, monotonic_clock(),
+            np.nan if rho is None else rho, monotonic_clock(), times, events,
         )  # fmt: skip
+        assert np.isnan(times[n_solved:]).all() and (events[n_events:] == -1).all()  # nothing written beyond them
+        times, events = times[:n_solved], events[:n_events]
         levels = [Level(int(priorities[i]), (i,), row_weight[a:b, None] * J[a:b], row_weight[a:b] * x[a:b],
                         row_hard[a:b]) for i, (a, b) in enumerate(zip(level_rows[:-1], level_rows[1:], strict=True))]  # fmt: skip
         retried = []

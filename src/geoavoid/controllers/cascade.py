@@ -219,7 +219,7 @@ def _found(exitflag, x):  # noqa: ANN001, ANN202 - compiled
 
 @njit
 def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linear, G, h, lb, ub, qp, eps_prox,
-                    relax_weight, clock):  # fmt: skip  # noqa: ANN001, ANN201
+                    relax_weight, clock, times, events):  # fmt: skip  # noqa: ANN001, ANN201
     r"""The cascade of :func:`solve_cascade`, compiled, each QP solved by daqp's C entry point (the compiled driver).
 
     The same state and policy (:mod:`.cascade_state`) on the stack's buffers:
@@ -230,19 +230,20 @@ def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linea
     daqp's (level QPs, final QP, a level QP's second attempt; NaN: none), as
     the daqp back end's :func:`~geoavoid.solvers.daqp.level_settings` gives
     them; ``relax_weight`` as in :func:`solve_cascade` (NaN: none); ``clock``:
-    :func:`~geoavoid._compiled.monotonic_clock`.
+    :func:`~geoavoid._compiled.monotonic_clock`. ``times`` (A,) and ``events``
+    (A, 3) int64, A = :func:`most_attempts` of the levels, are the caller's
+    buffers for the solve time [s] of each QP attempt and the events.
 
     Returns:
-        ``(qdot (nv,), status, solve times [s] per QP attempt, iterations
-        summed, relaxed, events (k, 3))``: status 0 solved (levels may be
-        skipped), 1 a QP failed (the caller's ``on_failure`` goes on); each
-        event is (``RETRIED`` or ``SKIPPED_EVENT``, priority, daqp's exit flag).
+        ``(qdot (nv,), status, QP attempts, iterations summed, relaxed,
+        events)``, the first of ``times`` and ``events`` written: status 0
+        solved (levels may be skipped), 1 a QP failed (the caller's
+        ``on_failure`` goes on); each event is (``RETRIED`` or
+        ``SKIPPED_EVENT``, priority, daqp's exit flag).
     """  # pragma: no cover - compiled
     nv = J.shape[1]
     n_levels = len(level_rows) - 1
     state = new_state(nv, len(x), n_levels)
-    times = np.empty(most_attempts(n_levels))
-    events = np.zeros((most_attempts(n_levels), 3), dtype=np.int64)
     solved = 0
     n_events = 0
     iterations = 0
@@ -269,10 +270,10 @@ def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linea
             found = _found(exitflag, x_buf[:n])
             action = accept(state, found, x_buf[:n].copy() if found else np.zeros(0), relax_weight)
         if action == FAILED:
-            return state[1].copy(), 1, times[:solved], iterations, state[0][RELAXED_FIELD] == 1, events[:n_events]
+            return state[1].copy(), 1, solved, iterations, state[0][RELAXED_FIELD] == 1, n_events
         if action == SKIPPED:
             events[n_events, 0], events[n_events, 1], events[n_events, 2] = SKIPPED_EVENT, priority, exitflag
             n_events += 1
         if action == DONE:
             break
-    return state[1].copy(), 0, times[:solved], iterations, state[0][RELAXED_FIELD] == 1, events[:n_events]
+    return state[1].copy(), 0, solved, iterations, state[0][RELAXED_FIELD] == 1, n_events

@@ -137,9 +137,11 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     if limits.shape[0]:
         lb, ub = np.empty(nv), np.empty(nv)
         joint_box(q_box, limits, dt, lb, ub)
-    qdot, code, times, iterations, relaxed, events = cascade_on_daqp(
-        J, x, level_rows, row_weight, row_hard, priorities, w, k * g, G[:r], h[:r], lb, ub, qp, eps_prox, rho, clock
-    )
+    times, events = qp_out
+    qdot, code, n_solved, iterations, relaxed, n_events = cascade_on_daqp(
+        J, x, level_rows, row_weight, row_hard, priorities, w, k * g, G[:r], h[:r], lb, ub, qp, eps_prox, rho, clock,
+        times, events,
+    )  # fmt: skip
     a, b = level_rows[0], level_rows[1]
     sigma = 0.0
     if b - a <= nv:  # as the plain path: level 1's weighted rows
@@ -153,11 +155,9 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     if code == 0 and not _all_finite(qdot):
         code = 3
     solve_time = 0.0
-    for i, seconds in enumerate(times):
-        qp_out[0][i] = seconds
-        solve_time += seconds
-    qp_out[1][: len(events)] = events
-    return H, sigma, code, r, len(times), solve_time, iterations, relaxed, len(events)
+    for i in range(n_solved):
+        solve_time += times[i]
+    return H, sigma, code, r, n_solved, solve_time, iterations, relaxed, n_events
 
 
 class FusedStackStep(CompiledScene):
