@@ -45,7 +45,7 @@ from ..limits.joint_box import joint_box, set_previous_command
 from ..scenario import Scenario
 from ..solvers import daqp_c
 from ..solvers.daqp import exit_message, level_settings
-from ..tasks.compiled import fill_tasks
+from ..tasks.compiled import fill_tasks, unpack_layout
 from ..tasks.stack import MET_ABS, MET_REL
 from .capabilities import HANDED_BACK, capabilities
 from .fused import CompiledScene, _all_finite, _distances_and_potential
@@ -103,8 +103,8 @@ def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, dampin
     in stack order) and per level met (L,) into ``out`` (:attr:`FusedStackStep.out`).
     Returns (H, sigma_min, code): code 0 ok, 3 a non-finite velocity.
     """
-    J, x, error, level_rows, task_rows, row_weight, row_linear, _ = layout
-    fill_tasks(tables, q, t, J, x, error)
+    J, x, error, level_rows, task_rows, row_weight, row_linear, _, _, _, _, _, _, _ = unpack_layout(layout)
+    fill_tasks(tables, layout, q, t)
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, int(damping[0]), damping[1], damping[2])
     out[0][:] = qdot
@@ -127,8 +127,8 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     code 0 ok (levels may be skipped), 1 a QP that daqp did not solve under
     the policy (the plain path's least-violation and later actions go on).
     """
-    J, x, error, level_rows, task_rows, row_weight, row_linear, row_hard = layout
-    fill_tasks(tables, q, t, J, x, error)
+    J, x, error, level_rows, task_rows, row_weight, row_linear, row_hard, _, _, _, _, _, _ = unpack_layout(layout)
+    fill_tasks(tables, layout, q, t)
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     w, rows, limits, dt, eps_prox, rho, priorities = qp_scene
     nv = J.shape[1]

@@ -150,22 +150,62 @@ def rotation_error(Rd, R, e):  # noqa: ANN001, ANN201 - compiled
     e[3], e[4], e[5] = w[0], w[1], w[2]
 
 
+#: Entries before the tables in the stack's packed integers (:func:`unpack_layout`).
+HEADER = 6
+
+
+@njit_inline
+def unpack_layout(layout):  # noqa: ANN001, ANN201 - compiled
+    """The stack's buffers and tables from :attr:`geoavoid.tasks.TaskStack.layout`, as views.
+
+    ``layout`` is (J (M, nv), command (M,), error (M,), ints, floats, bools):
+    ``ints`` holds the counts (L levels, K tasks, P pose tasks, R posture
+    rows, M rows, nv), then level_rows (L + 1), task_rows (K + 1), the pose
+    tasks' rows kept (P, 6; -1 padding) and first buffer rows (P,), and the
+    posture rows' (buffer row, q index, v index) (R, 3); ``floats`` the row
+    weights (M,), the pose parameters (P, WIDTH; :func:`pack_pose`) and the
+    posture targets and gains (R, 2); ``bools`` row_linear (M,), row_hard
+    (M,) and the columns that move each pose task (P, nv). Three arrays: a
+    compiled call takes about 70 ns an array, grouped or not.
+
+    Returns (J, command, error, level_rows, task_rows, row_weight, row_linear,
+    row_hard, pose_rows, pose_offsets, posture, params, posture_values, support).
+    """
+    J, command, error, ints, floats, bools = layout
+    L, K, P, R, M, nv = ints[0], ints[1], ints[2], ints[3], ints[4], ints[5]
+    a = HEADER
+    level_rows = ints[a : a + L + 1]
+    a += L + 1
+    task_rows = ints[a : a + K + 1]
+    a += K + 1
+    pose_rows = ints[a : a + 6 * P].reshape((P, 6))
+    a += 6 * P
+    pose_offsets = ints[a : a + P]
+    a += P
+    posture = ints[a : a + 3 * R].reshape((R, 3))
+    params = floats[M : M + WIDTH * P].reshape((P, WIDTH))
+    posture_values = floats[M + WIDTH * P : M + WIDTH * P + 2 * R].reshape((R, 2))
+    support = bools[2 * M : 2 * M + P * nv].reshape((P, nv))
+    return (J, command, error, level_rows, task_rows, floats[:M], bools[:M], bools[M : 2 * M], pose_rows, pose_offsets,
+            posture, params, posture_values, support)  # fmt: skip
+
+
 @njit
-def fill_tasks(tables, q, t, J_out, command, error):  # noqa: ANN001, ANN201 - compiled
+def fill_tasks(tables, layout, q, t):  # noqa: ANN001, ANN201 - compiled
     """Every pose task's masked rows and every compiled posture row at time ``t`` [s] into the stack buffers.
 
     ``tables`` is :meth:`geoavoid.tasks.TaskStack.compiled_tables`: ``Jw``
     (6, nv), Pinocchio's joint Jacobians (``data.J``); ``placements`` (F, 12):
     frame placements (:func:`geoavoid.model.placements_view`) and ``frames``
-    (T,): each pose task's row there; ``support`` (T, nv): the columns that
-    move it; ``params`` (T, WIDTH): :func:`pack_pose`; ``rows`` (T, 6): the
-    full rows kept (-1 padding); ``offsets`` (T,): the task's first row in the
-    buffers; ``posture`` (R, 3): buffer row, q index and v index of each
-    posture row; ``posture_values`` (R, 2): its target :math:`q^*_i` and gain
-    K [1/s]. ``q`` (nq,) is the configuration. One tuple: a compiled call
-    takes it for less than its nine arrays one by one.
+    (P,): each pose task's row there. ``layout`` is
+    :attr:`geoavoid.tasks.TaskStack.layout` (:func:`unpack_layout`): the
+    buffers written and the pose and posture tables. ``q`` (nq,) is the
+    configuration.
     """  # pragma: no cover - compiled
-    Jw, placements, frames, support, params, rows, offsets, posture, posture_values = tables
+    Jw, placements, frames = tables
+    J_out, command, error, _, _, _, _, _, rows, offsets, posture, params, posture_values, support = unpack_layout(
+        layout
+    )
     fill_pose_tasks(Jw, placements, frames, support, params, rows, offsets, t, J_out, command, error)
     for n in range(posture.shape[0]):
         row, iq, iv = posture[n, 0], posture[n, 1], posture[n, 2]
@@ -179,7 +219,13 @@ def fill_tasks(tables, q, t, J_out, command, error):  # noqa: ANN001, ANN201 - c
 
 @njit
 def fill_pose_tasks(Jw, placements, frames, support, params, rows, offsets, t, J_out, command, error):  # noqa: ANN001, ANN201
-    """Every pose task's masked rows at time ``t`` [s] into ``J_out``, ``command`` and ``error`` (see :func:`fill_tasks`)."""  # noqa: E501
+    """Every pose task's masked rows at time ``t`` [s] into ``J_out``, ``command`` and ``error``.
+
+    ``support`` (P, nv): the columns that move each pose task; ``params`` (P,
+    WIDTH): :func:`pack_pose`; ``rows`` (P, 6): the full rows kept (-1
+    padding); ``offsets`` (P,): each task's first row in the buffers; the rest
+    as in :func:`fill_tasks`.
+    """
     nv = Jw.shape[1]
     frame_R = np.empty((3, 3))
     Rd = np.empty((3, 3))

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..exceptions import ModelError
 from .base import Task, TaskValue
-from .compiled import WIDTH, fill_tasks, pack_pose
+from .compiled import HEADER, WIDTH, fill_tasks, pack_pose, unpack_layout
 from .frame import FrameTask
 from .posture import PostureTask
 
@@ -132,10 +132,6 @@ class TaskStack:
         )
         self.row_linear = np.concatenate([self.tasks[i].linear_mask for i in self.order]).astype(np.bool_)
         self.row_hard = np.concatenate([np.full(d, self.tasks[i].hard) for i, d in zip(self.order, dims, strict=True)])
-        #: The buffers and offsets as the fused kernels take them, one tuple: (J, command, error, level_rows,
-        #: task_rows, row_weight, row_linear, row_hard).
-        self.layout = (self.J, self.command, self.error, self.level_rows, self.task_rows, self.row_weight,
-                       self.row_linear, self.row_hard)  # fmt: skip
         # Per task in stack order: its rows, where its linear and angular rows are (for the error norms).
         self._slices = []
         for n, i in enumerate(self.order):
@@ -143,6 +139,7 @@ class TaskStack:
             linear = self.row_linear[a:b]
             self._slices.append((i, a, b, np.flatnonzero(linear) + a, np.flatnonzero(~linear) + a))
         self._setup_pose_kernel(robot)
+        self._pack(robot.nv)
         self._level_slices = [(int(self.level_rows[k]), int(self.level_rows[k + 1]), self.row_hard[self.level_rows[k] :
                                self.level_rows[k + 1]].copy()) for k in range(len(self.priorities))]  # fmt: skip
 
@@ -186,6 +183,21 @@ class TaskStack:
         self._pose_refs: tuple[object, list] = (None, [])
         self._tables: tuple[object, tuple | None] = (None, None)  # (data, compiled_tables) while read in place
 
+    def _pack(self, nv: int) -> None:
+        """The static tables in three arrays (:attr:`layout`); the attributes become views of them."""
+        P, R, M = len(self._pose), len(self._posture), len(self.command)
+        ints = np.concatenate([[self.n_levels, len(self.tasks), P, R, M, nv], self.level_rows, self.task_rows,
+                               self._pose_rows.ravel(), self._pose_offsets, self._posture.ravel()]).astype(np.int64)
+        floats = np.concatenate([self.row_weight, self._pose_params.ravel(), self._posture_values.ravel()])
+        bools = np.concatenate([self.row_linear, self.row_hard, self._pose_support.ravel()]).astype(np.bool_)
+        #: The buffers and tables as the fused kernels take them (:func:`~geoavoid.tasks.compiled.unpack_layout`):
+        #: (J, command, error, ints, floats, bools).
+        self.layout = (self.J, self.command, self.error, ints, floats, bools)
+        (_, _, _, self.level_rows, self.task_rows, self.row_weight, self.row_linear, self.row_hard, self._pose_rows,
+         self._pose_offsets, self._posture, self._pose_params, self._posture_values,
+         self._pose_support) = unpack_layout(self.layout)  # fmt: skip
+        assert len(ints) == HEADER + self.n_levels + len(self.tasks) + 2 + 7 * P + 3 * R
+
     def _placements(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
         """The frame placements (F, 12) the pose tasks read, and each pose task's row there."""
         view = robot.placements()
@@ -204,18 +216,18 @@ class TaskStack:
         """The tasks whose rows :meth:`fill` computes in Python (after :meth:`start`); the others' are compiled."""
         return tuple(self.tasks[i].name for i, _, _ in self._other)
 
-    def compiled_tables(self, robot: Robot) -> tuple:
-        """What :func:`~geoavoid.tasks.compiled.fill_tasks` reads besides q and t, at this step (after :meth:`start`).
+    def compiled_tables(self, robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The placements :func:`~geoavoid.tasks.compiled.fill_tasks` reads at this step: (Jw, placements, frames).
 
-        The fused steps hand it to their kernel, which fills the compiled rows
-        there (:meth:`fill_in_python` fills the others before).
+        Besides :attr:`layout`, q and t (after :meth:`start`). The fused steps
+        hand them to their kernel, which fills the compiled rows there
+        (:meth:`fill_in_python` fills the others before).
         """
         of, tables = self._tables
         if of is robot.data and tables is not None:  # views of this data's memory: the same tuple each step
             return tables
         placements, frames = self._placements(robot)
-        tables = (robot.joint_jacobians(), placements, frames, self._pose_support, self._pose_params,
-                  self._pose_rows, self._pose_offsets, self._posture, self._posture_values)  # fmt: skip
+        tables = (robot.joint_jacobians(), placements, frames)
         if placements is not self._pose_placements:  # read in place (not copied frame by frame): kept
             self._tables = (robot.data, tables)
         return tables
@@ -228,7 +240,7 @@ class TaskStack:
     def fill(self, robot: Robot, q: np.ndarray, t: float) -> None:
         """Every task's rows at ``q`` (kinematics computed there), time ``t`` [s], into the buffers."""
         if self._compiled:
-            fill_tasks(self.compiled_tables(robot), q, float(t), self.J, self.command, self.error)
+            fill_tasks(self.compiled_tables(robot), self.layout, q, float(t))
         self.fill_in_python(robot, q, t)
 
     def evaluate(self, robot: Robot, q: np.ndarray, t: float) -> StackValue:
