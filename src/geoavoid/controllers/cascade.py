@@ -64,6 +64,7 @@ from .cascade_state import (
     accept,
     advance,
     build_stage,
+    current_x0,
     new_state,
     next_stage,
     null_space_basis,
@@ -270,10 +271,10 @@ def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linea
             found = _found(exitflag, x_buf[:n])
             action = accept(state, found, x_buf[:n].copy() if found else np.zeros(0), relax_weight)
         if action == FAILED:
-            return state[1].copy(), 1, solved, iterations, state[0][RELAXED_FIELD] == 1, n_events
+            return current_x0(state).copy(), 1, solved, iterations, state[0][RELAXED_FIELD] == 1, n_events
         if action == SKIPPED:
             events[n_events, 0], events[n_events, 1], events[n_events, 2] = SKIPPED_EVENT, priority, exitflag
             n_events += 1
         if action == DONE:
             break
-    return state[1].copy(), 0, solved, iterations, state[0][RELAXED_FIELD] == 1, n_events
+    return current_x0(state).copy(), 0, solved, iterations, state[0][RELAXED_FIELD] == 1, n_events

@@ -253,33 +253,67 @@ def advance(x0, N, z, fixed, tolerance):  # noqa: ANN001, ANN201 - compiled
 NEXT, AGAIN, SKIPPED, FAILED, DONE = 0, 1, 2, 3, 4
 # The integer fields of the state: the next level, z = qdot (no N yet), relaxed, the counts of
 # equalities and cost rows, the rank r of N, the stage's priority (0: the final QP), whether it
-# is the final QP, its attempt, whether the cascade is over, the skipped levels.
-_LEVEL, _IDENTITY, _RELAXED, _N_EQ, _N_COST, _RANK, _PRIORITY, _FINAL, _ATTEMPT, _OVER, _N_SKIPPED = range(11)
+# is the final QP, its attempt, whether the cascade is over, the skipped levels; the joints and
+# task rows it was made for. The skipped levels' priorities follow them.
+(_LEVEL, _IDENTITY, _RELAXED, _N_EQ, _N_COST, _RANK, _PRIORITY, _FINAL, _ATTEMPT, _OVER, _N_SKIPPED, _NV,
+ _ROWS) = range(13)  # fmt: skip
+_FIELDS = 13
 #: Where the drivers read the current stage's priority and whether the cascade relaxed, in ``state[0]``.
 PRIORITY_FIELD, RELAXED_FIELD = _PRIORITY, _RELAXED
 
 
 @njit
 def new_state(nv, n_rows, n_levels):  # noqa: ANN001, ANN201 - compiled
-    """The state of a cascade of ``n_levels`` levels over ``n_rows`` task rows and ``nv`` joints.
+    """The state of a cascade of ``n_levels`` levels over ``n_rows`` task rows and ``nv`` joints: (ints, floats).
 
-    ``(ints, x0 (nv,), N (flat: its first nv r entries are N (nv, r), row-major),
-    equalities (n_rows, nv) and values, cost rows (n_rows, nv) and values,
-    skipped priorities (n_levels + 1,))``.
+    ``ints``: the fields above, then the skipped priorities (n_levels + 1,);
+    ``floats``: x0 (nv,), N (nv nv; its first nv r entries are N (nv, r),
+    row-major), the equalities (n_rows, nv) and their values (n_rows,), the
+    cost rows and their values (:func:`_parts` gives the views). Two arrays:
+    each compiled call takes every array of its arguments (about 20 ns each).
     """  # pragma: no cover - compiled
-    ints = np.zeros(11, dtype=np.int64)
+    ints = np.zeros(_FIELDS + n_levels + 1, dtype=np.int64)
     ints[_IDENTITY] = 1
     ints[_RANK] = nv
-    N = np.eye(nv).ravel().copy()
-    return (ints, np.zeros(nv), N, np.empty((n_rows, nv)), np.empty(n_rows), np.empty((n_rows, nv)),
-            np.empty(n_rows), np.zeros(n_levels + 1, dtype=np.int64))  # fmt: skip
+    ints[_NV] = nv
+    ints[_ROWS] = n_rows
+    floats = np.empty(nv + nv * nv + 2 * n_rows * (nv + 1))
+    for v in range(nv):
+        floats[v] = 0.0
+    for i in range(nv * nv):
+        floats[nv + i] = 0.0
+    for v in range(nv):
+        floats[nv + v * nv + v] = 1.0
+    return ints, floats
+
+
+@njit_inline
+def _parts(state):  # noqa: ANN001, ANN202 - compiled
+    """Views of the state: (ints, x0, N's buffer, equalities, their values, cost rows, their values, skipped)."""
+    ints, floats = state
+    nv, n = ints[_NV], ints[_ROWS]
+    a = nv + nv * nv
+    A_eq = floats[a : a + n * nv].reshape((n, nv))
+    a += n * nv
+    b_eq = floats[a : a + n]
+    a += n
+    A_cost = floats[a : a + n * nv].reshape((n, nv))
+    a += n * nv
+    return ints, floats[:nv], floats[nv : nv + nv * nv], A_eq, b_eq, A_cost, floats[a : a + n], ints[_FIELDS:]
 
 
 @njit_inline
 def _basis(state):  # noqa: ANN001, ANN202 - compiled
     """N (nv, r), a contiguous view of the state's buffer."""
-    nv = len(state[1])
-    return state[2][: nv * state[0][_RANK]].reshape((nv, state[0][_RANK]))
+    ints, floats = state
+    nv = ints[_NV]
+    return floats[nv : nv + nv * ints[_RANK]].reshape((nv, ints[_RANK]))
+
+
+@njit_inline
+def current_x0(state):  # noqa: ANN001, ANN201 - compiled
+    """The command the stages solved so far fix, x0 (nv,) [rad/s]: a view."""
+    return state[1][: state[0][_NV]]
 
 
 @njit
@@ -290,7 +324,7 @@ def next_stage(state, J, x, level_rows, row_weight, row_hard, priorities):  # no
     i (priority ``priorities[i]``), scaled by ``row_weight``; the hard ones
     (``row_hard``) join the equalities, the soft ones are the stage's cost.
     """  # pragma: no cover - compiled
-    ints, A_eq, b_eq, A_cost, b_cost = state[0], state[3], state[4], state[5], state[6]
+    ints, _, _, A_eq, b_eq, A_cost, b_cost, _ = _parts(state)
     n_levels = len(level_rows) - 1
     nv = J.shape[1]
     while not ints[_OVER] and ints[_LEVEL] <= n_levels:
@@ -332,11 +366,10 @@ def stage_capacity(state, n_box, n_rows):  # noqa: ANN001, ANN201 - compiled
 @njit
 def stage_into(state, w, linear, G, h, lb, ub, H, f, A, bupper, blower, sense):  # noqa: ANN001, ANN201 - compiled
     """The current stage's QP in z (:func:`build_stage`) into the flat buffers; returns (r, m, ms)."""
-    ints = state[0]
-    m, ms = build_stage(state[5][: ints[_N_COST]], state[6][: ints[_N_COST]], state[3][: ints[_N_EQ]],
-                        state[4][: ints[_N_EQ]], ints[_FINAL] == 1, w, linear, G, h, lb, ub, state[1],
-                        _basis(state), ints[_IDENTITY] == 1, REGULARIZATION, MARGIN, RANK_TOLERANCE, H, f, A, bupper,
-                        blower, sense)  # fmt: skip
+    ints, x0, _, A_eq, b_eq, A_cost, b_cost, _ = _parts(state)
+    m, ms = build_stage(A_cost[: ints[_N_COST]], b_cost[: ints[_N_COST]], A_eq[: ints[_N_EQ]], b_eq[: ints[_N_EQ]],
+                        ints[_FINAL] == 1, w, linear, G, h, lb, ub, x0, _basis(state), ints[_IDENTITY] == 1,
+                        REGULARIZATION, MARGIN, RANK_TOLERANCE, H, f, A, bupper, blower, sense)  # fmt: skip
     return ints[_RANK], m, ms
 
 
@@ -358,7 +391,7 @@ def accept(state, found, z, relax_weight):  # noqa: ANN001, ANN201 - compiled
     ``SKIPPED`` (the level is kept at the levels above), ``FAILED`` or
     ``DONE`` (the final QP was solved or skipped, or N is empty).
     """  # pragma: no cover - compiled
-    ints, A_eq, b_eq, A_cost, b_cost = state[0], state[3], state[4], state[5], state[6]
+    ints, x0, N_buffer, A_eq, b_eq, A_cost, b_cost, skipped = _parts(state)
     n_eq, n_cost = ints[_N_EQ], ints[_N_COST]
     action = NEXT
     if not found:
@@ -376,7 +409,7 @@ def accept(state, found, z, relax_weight):  # noqa: ANN001, ANN201 - compiled
         if ints[_IDENTITY] or n_eq:
             ints[_OVER] = 1
             return FAILED
-        state[7][ints[_N_SKIPPED]] = ints[_PRIORITY]
+        skipped[ints[_N_SKIPPED]] = ints[_PRIORITY]
         ints[_N_SKIPPED] += 1
         z = np.zeros(ints[_RANK])
         action = SKIPPED
@@ -384,18 +417,18 @@ def accept(state, found, z, relax_weight):  # noqa: ANN001, ANN201 - compiled
     if ints[_FINAL]:
         if action == NEXT and ints[_IDENTITY]:  # N = I: x0 + z, the same to the bit, without BLAS's call
             for v in range(len(z)):
-                state[1][v] += z[v]
+                x0[v] += z[v]
         elif action == NEXT:
-            state[1][:] = state[1] + N @ z
+            x0[:] = x0 + N @ z
         ints[_OVER] = 1
         return action if action == SKIPPED else DONE
     fixed = np.empty((n_eq + n_cost, A_eq.shape[1]))
     fixed[:n_eq] = A_eq[:n_eq]
     fixed[n_eq:] = A_cost[:n_cost]
-    x0, N = advance(state[1], N, np.ascontiguousarray(z), fixed, RANK_TOLERANCE)
-    state[1][:] = x0
+    x_next, N = advance(x0, N, np.ascontiguousarray(z), fixed, RANK_TOLERANCE)
+    x0[:] = x_next
     r = N.shape[1]
-    state[2][: N.size] = N.ravel()
+    N_buffer[: N.size] = N.ravel()
     ints[_RANK] = r
     ints[_IDENTITY] = 0
     ints[_N_EQ] = 0
@@ -412,5 +445,6 @@ def stage_priority(state) -> int:  # noqa: ANN001
 
 def outcome(state) -> tuple[np.ndarray, bool, tuple[int, ...]]:  # noqa: ANN001
     """(qdot (nv,) [rad/s], relaxed, skipped priorities) of a finished cascade."""
-    ints = state[0]
-    return state[1].copy(), bool(ints[_RELAXED]), tuple(int(p) for p in state[7][: ints[_N_SKIPPED]])
+    ints, floats = state
+    return (floats[: ints[_NV]].copy(), bool(ints[_RELAXED]),
+            tuple(int(p) for p in ints[_FIELDS : _FIELDS + ints[_N_SKIPPED]]))  # fmt: skip
