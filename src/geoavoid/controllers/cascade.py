@@ -269,7 +269,7 @@ def cascade_on_daqp(J, x, level_rows, row_weight, row_hard, priorities, w, linea
             times[solved] = clock_seconds(clock) - start
             solved += 1
             found = _found(exitflag, x_buf[:n])
-            action = accept(state, found, x_buf[:n].copy() if found else np.zeros(0), relax_weight)
+            action = accept(state, found, x_buf[:n] if found else x_buf[:0], relax_weight)  # read, not kept
         if action == FAILED:
             return current_x0(state).copy(), 1, solved, iterations, state[0][RELAXED_FIELD] == 1, n_events
         if action == SKIPPED:

@@ -133,9 +133,9 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     w, rows, limits, dt, eps_prox, rho, priorities = qp_scene
     nv = J.shape[1]
     r = merge_repeated_rows(G, h, fill_distance_rows(rows, gap, grad, ff, G, h, active))
-    lb, ub = np.empty(0), np.empty(0)
-    if limits.shape[0]:
-        lb, ub = np.empty(nv), np.empty(nv)
+    n_box = nv if limits.shape[0] else 0
+    lb, ub = np.empty(n_box), np.empty(n_box)
+    if n_box:
         joint_box(q_box, limits, dt, lb, ub)
     times, events = qp_out
     qdot, code, n_solved, iterations, relaxed, n_events = cascade_on_daqp(
