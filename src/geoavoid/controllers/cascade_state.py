@@ -112,6 +112,17 @@ def _null_space_basis(M, tolerance):  # noqa: ANN001, ANN202 - compiled
     return np.ascontiguousarray(Q[:, rank:])
 
 @njit_inline
+def _copy(source, target):  # noqa: ANN001, ANN202 - compiled
+    """Copy ``source`` into the first entries of ``target`` (1-D), by a loop.
+
+    numba's slice assignment compiles a shape check and its error message,
+    about 4 s of every cold compile of a stack scene.
+    """
+    for i in range(len(source)):
+        target[i] = source[i]
+
+
+@njit_inline
 def _vanishes(row, tolerance):  # noqa: ANN001, ANN202 - compiled
     """Whether every entry of ``row`` is within ``tolerance`` of 0 (a row the levels above fixed)."""
     for value in row:
@@ -419,16 +430,18 @@ def accept(state, found, z, relax_weight):  # noqa: ANN001, ANN201 - compiled
             for v in range(len(z)):
                 x0[v] += z[v]
         elif action == NEXT:
-            x0[:] = x0 + N @ z
+            _copy(x0 + N @ z, x0)
         ints[_OVER] = 1
         return action if action == SKIPPED else DONE
     fixed = np.empty((n_eq + n_cost, A_eq.shape[1]))
-    fixed[:n_eq] = A_eq[:n_eq]
-    fixed[n_eq:] = A_cost[:n_cost]
+    for e in range(n_eq):
+        _copy(A_eq[e], fixed[e])
+    for c in range(n_cost):
+        _copy(A_cost[c], fixed[n_eq + c])
     x_next, N = advance(x0, N, np.ascontiguousarray(z), fixed, RANK_TOLERANCE)
-    x0[:] = x_next
+    _copy(x_next, x0)
     r = N.shape[1]
-    N_buffer[: N.size] = N.ravel()
+    _copy(N.ravel(), N_buffer)
     ints[_RANK] = r
     ints[_IDENTITY] = 0
     ints[_N_EQ] = 0

@@ -107,7 +107,8 @@ def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, dampin
     fill_tasks(tables, layout, q, t)
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, int(damping[0]), damping[1], damping[2])
-    out[0][:] = qdot
+    for v in range(len(qdot)):  # by a loop: a slice assignment compiles a shape check's error message
+        out[0][v] = qdot[v]
     _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, out[1], out[2])
     return H, sigma, 0 if _all_finite(qdot) else 3
 
@@ -150,7 +151,8 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
             for j in range(nv):
                 J1[i - a, j] = row_weight[i] * J[i, j]
         sigma = sigma_min_of(J1)
-    out[0][:] = qdot
+    for v in range(len(qdot)):  # by a loop: a slice assignment compiles a shape check's error message
+        out[0][v] = qdot[v]
     _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, out[1], out[2])
     if code == 0 and not _all_finite(qdot):
         code = 3
