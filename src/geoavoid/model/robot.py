@@ -90,7 +90,6 @@ class Robot:
         self._placements_of: object = None  # the data whose oMf _placements refers to (see _placements)
         # (data, its placements_view, data.J): data.J is a view of Pinocchio's memory too, taken once
         self._view_of: tuple[object, np.ndarray | None, np.ndarray | None] = (None, None, None)
-        self._jacobians_of: tuple[object, np.ndarray] = (None, _EMPTY)  # (data, data.J): joint_jacobians
         self._point_id_array = np.array(self._point_ids, dtype=np.int64)
         # frame_kinematics' frames and supports: the link points', then the end effector's
         self._frame_id_array = np.append(self._point_id_array, self.ee_frame_id)
@@ -339,16 +338,11 @@ class Robot:
         state["_placements_of"] = None
         state.pop("_placement_refs", None)
         state["_view_of"] = (None, None, None)
-        state["_jacobians_of"] = (None, _EMPTY)
         return state
 
     def placements(self) -> np.ndarray | None:
         """:func:`placements_view` of the robot's ``data`` (taken again if ``data`` is replaced), or None."""
-        data, view, _ = self._view_of
-        if data is not self.data:
-            self._view_of = (self.data, placements_view(self.data), self.data.J)  # holds data as long as the views
-            view = self._view_of[1]
-        return view
+        return self._views()[1]
 
     def joint_jacobians(self) -> np.ndarray:
         """Pinocchio's joint Jacobians ``data.J`` (6, nv), a view of its memory taken once per ``data``.
@@ -356,11 +350,15 @@ class Robot:
         What ``computeJointJacobians`` fills (WORLD frame, at the world origin);
         reading ``data.J`` makes a new array object on every access.
         """
-        of, J = self._jacobians_of
-        if of is not self.data:
-            J = self.data.J
-            self._jacobians_of = (self.data, J)
+        J = self._views()[2]
+        assert J is not None
         return J
+
+    def _views(self) -> tuple[object, np.ndarray | None, np.ndarray | None]:
+        """(data, its placements_view, data.J), taken again if ``data`` is replaced."""
+        if self._view_of[0] is not self.data:
+            self._view_of = (self.data, placements_view(self.data), self.data.J)  # holds data as long as the views
+        return self._view_of
 
     def _placements(self) -> tuple[list[pin.SE3], pin.SE3]:
         """References into ``data.oMf`` for the link points and the end effector.
