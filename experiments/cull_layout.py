@@ -49,16 +49,17 @@ def main() -> None:
     scene = with_many_spheres(paper, args.obstacles, np.random.default_rng(args.obstacles), margin, margin)
     pairs = scene.pairs
     P = scene.robot.kinematics(scene.q0).points
-    links, body_bound, margin, _, exact = pairs.culling()
+    links, body_bound, margin, _, exact, _ = pairs.culling()
     times = {}
     for g in range(0, 4096, 512):
         for c in range(64, 4096, 512):
             gap, centre = placed(pairs.n_pairs, g), placed(pairs.n_pairs, c)
-            _cull(P, pairs.table, pairs.radius, links, body_bound, margin, 0, gap, centre, exact)
+            _cull(P, pairs.table, pairs.radius, links, body_bound, margin, 0, gap, centre, exact, pairs.cull_state())
             ts = []
             for _ in range(args.repeats):
+                kept = pairs.cull_state()  # nothing kept: every call is a full pass over the balls
                 start = time.perf_counter()
-                _cull(P, pairs.table, pairs.radius, links, body_bound, margin, 0, gap, centre, exact)
+                _cull(P, pairs.table, pairs.radius, links, body_bound, margin, 0, gap, centre, exact, kept)
                 ts.append(time.perf_counter() - start)
             times[g, c] = 1e6 * float(np.median(ts))
     print(f"cull of {pairs.n_pairs} pairs, median us; rows: gap's offset, columns: centre's (mod 4096 B)")

@@ -156,3 +156,48 @@ def test_a_link_is_bounded_by_its_capsule_so_a_sphere_beside_a_long_link_is_cull
             gaps = a.gap[n * len(culled.obstacles):(n + 1) * len(culled.obstacles)]
             beside += int(((ball <= margin) & (gaps > margin)).sum())
     assert beside > 20  # pairs the balls' bound would have computed exactly, and the capsule bound culls
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_the_near_lists_kept_between_steps_cull_as_a_full_pass_would(tmp_path, seed):
+    """The fused steps keep each link's near list between calls (a Verlet list with a skin): along a trajectory
+    of small steps, with moving obstacles, the pairs computed exactly and their values are those of a full pass at
+    every step (skin 0), every skipped pair's record is below its gap and above the margin, and the full passes
+    come back when a link has moved the skin, not at every step.
+    """
+    from geoavoid.collision.pairs import evaluate_pairs
+
+    culled = load_scenario(_random_scene(tmp_path, seed, n=80))
+    exact = replace(culled, broad_phase_margin=np.inf)
+    pm, robot, margin = culled.pairs, culled.robot, culled.pairs.margin
+    rng = np.random.default_rng(seed)
+    start, move = robot.home + rng.uniform(-1.0, 1.0, robot.nq), rng.uniform(-1.2, 1.2, robot.nq)
+    kept_out, fresh_out = pm.buffers(robot.nv), pm.buffers(robot.nv)
+    kept = pm.culling()  # one state for the walk, with these buffers, as a fused step keeps them
+    assert kept[-1][-1] == pm.skin > 0
+    passes, steps, skipped = 0, 60, 0
+    for k in range(steps):
+        q, t = start + move * k / steps, 0.01 * k
+        P, JP, _, _, _ = robot.kinematic_arrays(q)
+        pm.obstacle_state(t)
+        ends_before = kept[-1][0].copy()
+        evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, np.inf,
+                       *kept_out, *kept)  # fmt: skip
+        kept_exact = pm.exact_index[: pm.exact_count[0]].copy()
+        passes += int(np.any(kept[-1][0] != ends_before) or k == 0)
+        evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, np.inf,
+                       *fresh_out, *pm.culling(0.0))  # fmt: skip
+        np.testing.assert_array_equal(kept_exact, pm.exact_index[: pm.exact_count[0]])  # the same exact pairs
+        truth = exact.pairs.evaluate(robot.kinematics(q), t)
+        inside = np.zeros(pm.n_pairs, dtype=bool)
+        inside[kept_exact] = True
+        for a, b in zip(kept_out, fresh_out, strict=True):  # gaps, centres, gradients, witness, feed-forward
+            np.testing.assert_array_equal(a[inside], b[inside])
+        np.testing.assert_array_equal(kept_out[0][inside], truth.gap[inside])
+        assert np.all(kept_out[0][~inside] > margin)  # a skipped or culled pair's record: above the margin ...
+        assert np.all(kept_out[0][~inside] <= truth.gap[~inside] + 1e-12)  # ... and below its gap
+        assert np.all(kept_out[1][~inside] <= truth.centre[~inside] + 1e-12)
+        assert np.all(truth.gap[~inside] > margin)  # no pair within the margin was skipped
+        skipped += int((kept_out[0] < fresh_out[0]).sum())
+    assert 1 < passes < steps  # the lists were kept, and renewed when a link had moved
+    assert skipped > 0  # some records came from an earlier full pass (bound - skin)

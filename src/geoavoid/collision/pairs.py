@@ -44,6 +44,9 @@ if TYPE_CHECKING:
 #: Columns of :attr:`PairModel.table`.
 KIND, A_START, A_END, B_START, B_END, B_ROW = range(6)
 
+#: The broad phase's skin [m]: :attr:`PairModel.skin`.
+SKIN = 0.05
+
 
 class PairDistances(NamedTuple):
     """Distances of every pair at one configuration (the order of :attr:`PairModel.names`).
@@ -82,7 +85,7 @@ def _point(P, i):  # noqa: ANN001, ANN202 - compiled
 @njit
 def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff,  # noqa: ANN001, ANN201 - compiled
                    gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts,
-                   exact):  # fmt: skip
+                   exact, kept):  # fmt: skip
     """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
 
     ``body_params`` (O + S, 16) holds B's packed row of every pair (the
@@ -114,6 +117,17 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     reads changes. ``counts[0]``: the pairs computed exactly, and with the
     broad phase ``exact[:counts[0]]`` (P,) their indices, ascending. With an
     infinite margin every distance is exact.
+
+    ``kept`` (:meth:`PairModel.cull_state`) is what the cull keeps between
+    calls that write the same buffers: each link's near list (a Verlet list).
+    A full pass over the obstacles' balls keeps the obstacles within
+    ``margin + skin`` of the link (and every moving one) and records for the
+    others ``bound - skin``; later calls bound only the near list, until one
+    of the link's segment ends has moved ``skin`` [m] from where it was at the
+    pass. Since every point of the segment moved less than ``skin``, a
+    skipped pair's gap is still above ``bound - skin`` (a lower bound, above
+    the margin), and the pairs computed exactly are the same as with a full
+    pass at every call.
     """
     q = body_params
     p = table.shape[0] - 1
@@ -129,7 +143,7 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     todo = exact  # with the broad phase: the pairs left exact
     n_todo = n_pairs
     if pair_links is not None:  # None without the broad phase: a type, so numba compiles none of it (1.7 s)
-        n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo)
+        n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo, kept)
     for k in range(n_todo):  # every exact distance; gradients and rates for the near pairs only
         p = todo[k] if cull else k
         t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q, shape_data)
@@ -141,14 +155,16 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
 
 
 @njit
-def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre, todo):  # noqa: ANN001, ANN202
+def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre, todo, kept):  # noqa: ANN001, ANN202
     """The broad phase of :func:`evaluate_pairs`: bounds for the culled pairs, the others' indices in ``todo``.
 
     The environment pairs are link-major (pair ``n O + o`` is link n against
     obstacle o), so each link's capsule meets the obstacles' balls in one tight
-    loop (the segment-to-centre distance, branch-free); the self pairs follow,
-    one by one, ball against ball. Returns how many pairs are left.
+    loop (the segment-to-centre distance, branch-free) at a full pass, and its
+    near list (``kept``: see :func:`evaluate_pairs`) at every call; the self
+    pairs follow, one by one, ball against ball. Returns how many pairs are left.
     """
+    ends, n_near, near, moving, skin = kept
     n_pairs = table.shape[0]
     n_env = n_pairs - n_self
     n_obs = body_bound.shape[1] - n_self
@@ -177,26 +193,48 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
                 links[n, 3] = 0.5 * np.sqrt(h2) + radius[p, side]
     k = 0
     bx, by, bz, rb = body_bound[0], body_bound[1], body_bound[2], body_bound[3]
-    for first in range(0, n_env, step):
+    reach = margin + skin
+    moved = (skin * (1.0 - 1e-9)) ** 2  # the full pass again from here (the bound's rounding kept clear of it)
+    for f in range(n_first):
+        first = f * step
         i, j, r0 = table[first, 1], table[first, 2], radius[first, 0]
         ax, ay, az = P[i, 0], P[i, 1], P[i, 2]
         ux, uy, uz = P[j, 0] - ax, P[j, 1] - ay, P[j, 2] - az  # the link's segment a + s u, s in [0, 1]
         uu = ux * ux + uy * uy + uz * uz
         inv = 1.0 / uu if uu > 0.0 else 0.0
-        for o in range(n_obs):  # branch-free, so that it vectorizes
+        da = (ax - ends[f, 0]) ** 2 + (ay - ends[f, 1]) ** 2 + (az - ends[f, 2]) ** 2
+        db = (P[j, 0] - ends[f, 3]) ** 2 + (P[j, 1] - ends[f, 4]) ** 2 + (P[j, 2] - ends[f, 5]) ** 2
+        if not max(da, db) < moved:  # the full pass (NaN ends: the first call on these buffers)
+            for o in range(n_obs):  # branch-free, so that it vectorizes
+                wx, wy, wz = bx[o] - ax, by[o] - ay, bz[o] - az
+                s = min(max((wx * ux + wy * uy + wz * uz) * inv, 0.0), 1.0)
+                dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
+                # the distance from the segment to the ball's centre, less both radii (an infinite ball: -inf)
+                gap[first + o] = np.sqrt(dx * dx + dy * dy + dz * dz) - r0 - rb[o]
+            # One store stream in the loop above: with more streams beside the gaps there, the stores and the
+            # balls' four load streams met 4K aliasing at some of the arrays' relative offsets, which the
+            # allocator decides: the cull took 2.4x as long at 33 of 64 placements of gap and centre in about
+            # half the processes of a 10,000-sphere scene; none in 12 processes this way, and no slower
+            # (experiments/cull_layout.py).
+            n = 0
+            for o in range(n_obs):
+                bound = gap[first + o]
+                if bound > reach and not moving[o]:  # skipped until the next full pass: a lower bound until then
+                    gap[first + o] = bound - skin
+                    centre[first + o] = bound - skin + r0
+                else:  # within margin + skin, moving, or NaN: bounded at every call
+                    near[first + n] = o
+                    n += 1
+            n_near[f] = n
+            ends[f, 0], ends[f, 1], ends[f, 2] = ax, ay, az
+            ends[f, 3], ends[f, 4], ends[f, 5] = P[j, 0], P[j, 1], P[j, 2]
+        for c in range(n_near[f]):  # ascending: the near list is in obstacle order
+            o = near[first + c]
             wx, wy, wz = bx[o] - ax, by[o] - ay, bz[o] - az
             s = min(max((wx * ux + wy * uy + wz * uz) * inv, 0.0), 1.0)
             dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
-            # the distance from the segment to the ball's centre, less both radii (an infinite ball: -inf)
-            gap[first + o] = np.sqrt(dx * dx + dy * dy + dz * dz) - r0 - rb[o]
-        # One store stream in the loop above: with the centres and a culled flag stored beside the gaps there,
-        # the stores and the balls' four load streams met 4K aliasing at some of the arrays' relative offsets,
-        # which the allocator decides: the cull took 2.4x as long at 33 of 64 placements of gap and centre in
-        # about half the processes of a 10,000-sphere scene; none in 12 processes this way, and no slower
-        # (experiments/cull_layout.py). A pair is culled where its bound is above margin, exactly as documented.
-        for o in range(n_obs):
-            bound = gap[first + o]
-            centre[first + o] = bound + r0
+            bound = np.sqrt(dx * dx + dy * dy + dz * dz) - r0 - rb[o]
+            gap[first + o], centre[first + o] = bound, bound + r0
             if not bound > margin:  # within margin of the capsule: exact (NaN too)
                 todo[k] = first + o
                 k += 1
@@ -323,6 +361,9 @@ class PairModel:
         for o in range(n_obs):
             self.body_bound[:, o] = self._bounding[o](self.base_params[o])
         self.margin = np.inf
+        #: How far [m] a link's segment ends may move before the cull passes over every obstacle again
+        #: (:func:`evaluate_pairs`): 5 cm, a few hundred steps of an arm's link at 0.1 m/s and 5 ms.
+        self.skin = SKIN
         #: How many pairs the last evaluation computed exactly (the others were culled), and which (ascending).
         self.exact_count = np.zeros(1, dtype=np.int64)
         self.exact_index = np.zeros(len(self.table), dtype=np.int64)
@@ -375,14 +416,37 @@ class PairModel:
         P = self.n_pairs
         return np.zeros(P), np.zeros(P), np.zeros((P, nv)), np.zeros((P, nv)), np.zeros((P, 8)), np.zeros(P)
 
-    def culling(self) -> tuple[np.ndarray | None, np.ndarray, float, np.ndarray, np.ndarray]:
-        """The broad phase's arguments of :func:`evaluate_pairs`: pair links, bounding balls, margin, counts, exact.
+    def culling(self, skin: float | None = None) -> tuple:
+        """The broad phase's arguments of :func:`evaluate_pairs`: links, balls, margin, counts, exact, kept state.
 
-        The pair links are None while the broad phase is off (an infinite
-        margin): the kernels are then compiled without it.
+        The state is a fresh :meth:`cull_state` with ``skin`` [m] (None:
+        :attr:`skin`). The pair links are None while the broad phase is off (an infinite
+        margin): the kernels are then compiled without it. Whoever keeps the
+        output buffers between calls keeps this tuple with them (the fused
+        steps); :meth:`evaluate`, with fresh buffers, takes a fresh one with no
+        skin, so that each culled pair records the bound of its full pass.
         """
         links = self.pair_links if self.margin < np.inf else None
-        return links, self.body_bound, float(self.margin), self.exact_count, self.exact_index
+        kept = self.cull_state(skin)
+        return links, self.body_bound, float(self.margin), self.exact_count, self.exact_index, kept
+
+    def cull_state(self, skin: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """What the cull keeps between calls on the same buffers (:func:`evaluate_pairs`), before the first call.
+
+        Per link (row of the link-major environment pairs): its segment's ends
+        at its last full pass (L, 6) [m] (NaN: none yet), the length of its
+        near list (L,) and the lists (O per link); which obstacles move (O,);
+        the skin [m] (None: :attr:`skin`; 0: a full pass at every call).
+        """
+        skin = self.skin if skin is None else skin
+        if not (skin >= 0 and np.isfinite(skin)):
+            raise ModelError(f"the broad phase's skin must be a finite length >= 0 [m]; got {skin!r}")
+        n_obs = len(self.obstacles)
+        n_env = len(self.links) * n_obs
+        moving = np.zeros(n_obs, dtype=np.bool_)
+        moving[list(self.moving)] = True
+        return (np.full((len(self.links) if n_obs else 0, 6), np.nan), np.zeros(len(self.links), dtype=np.int64),
+                np.zeros(n_env, dtype=np.int64), moving, float(skin))  # fmt: skip
 
     def evaluate(self, kin: KinematicState, t: float = 0.0) -> PairDistances:
         """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s]."""
@@ -391,7 +455,7 @@ class PairModel:
         if self.n_pairs:
             evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, self.body_params, self.shape_data,
                            self.body_velocity,
-                           np.inf, gap, centre, grad, centre_grad, witness, ff, *self.culling())  # fmt: skip
+                           np.inf, gap, centre, grad, centre_grad, witness, ff, *self.culling(0.0))  # fmt: skip
         t_a, n = witness[:, 0], witness[:, 5:8]
         a = kin.points[self.table[:, A_START]]
         b = kin.points[self.table[:, A_END]]

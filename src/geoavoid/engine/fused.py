@@ -65,9 +65,9 @@ def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, c
     nothing, and the sum is the full one bit for bit.
     """
     (table, radius, body_params, shape_data, body_velocity, wk, per_pair, cutoff, pair_links, body_bound, margin,
-     counts, exact) = scene  # fmt: skip
+     counts, exact, kept) = scene  # fmt: skip
     evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff, gap, centre, grad,
-                   centre_grad, witness, ff, pair_links, body_bound, margin, counts, exact)  # fmt: skip
+                   centre_grad, witness, ff, pair_links, body_bound, margin, counts, exact, kept)  # fmt: skip
     d, grad_d = (centre, centre_grad) if use_centre else (gap, grad)
     if margin < np.inf and margin >= lam:
         return potential_sum_of(d, grad_d, wk, lam, per_pair, exact[: counts[0]])
