@@ -42,3 +42,26 @@ def test_repeated_distance_rows_are_merged_keeping_the_smaller_bound():
     np.testing.assert_array_equal(G[:r], G_in[[0, 1, 3, 4]])
     np.testing.assert_array_equal(h[:r], [0.1, 0.05, 0.4, 0.5])
     assert merge_repeated_rows(G, h, 0) == 0
+
+
+@pytest.mark.parametrize("form", ["linearized", "damper", "cbf"])
+def test_the_rows_of_the_exact_pairs_alone_are_the_full_pass_rows(form):
+    """fill_distance_rows_of (the broad phase's exact pairs, a margin >= d_in) writes the rows, bounds and active
+    flags of fill_distance_rows over every pair, bit for bit, when every other pair is beyond the margin."""
+    from geoavoid.limits.distance_rows import fill_distance_rows, fill_distance_rows_of
+
+    rng = np.random.default_rng(3)
+    P, nv, margin = 400, 7, 0.25
+    rows = DistanceRows(form, 0.01, 0.1, 0.05, 1.0).packed(0.005)
+    gap = rng.uniform(-0.05, 1.0, P)
+    grad, ff = rng.normal(size=(P, nv)), rng.normal(size=P)
+    exact = np.flatnonzero(gap <= margin)  # ascending, as the cull lists them
+    gap[exact[::5]] = rng.uniform(0.2, margin, len(exact[::5]))  # exact pairs beyond d_in too
+    G1, h1, a1 = np.full((P, nv), np.nan), np.full(P, np.nan), np.ones(P, dtype=bool)
+    G2, h2, a2 = G1.copy(), h1.copy(), a1.copy()
+    r1 = fill_distance_rows(rows, gap, grad, ff, G1, h1, a1)
+    r2 = fill_distance_rows_of(rows, gap, grad, ff, G2, h2, a2, exact)
+    assert r1 == r2 and 0 < r1 < len(exact)
+    np.testing.assert_array_equal(a1, a2)
+    np.testing.assert_array_equal(G1[:r1], G2[:r2])
+    np.testing.assert_array_equal(h1[:r1], h2[:r2])

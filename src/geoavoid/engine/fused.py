@@ -34,7 +34,7 @@ from ..collision.potential import PotentialValue, potential_sum, potential_sum_o
 from ..controllers.base import ControlContext, Controller, FusedPlan
 from ..controllers.linalg import gradient_projection_solve, sigma_min_of
 from ..controllers.qp_problem import compiled_box_and_weights
-from ..limits.distance_rows import fill_distance_rows, merge_repeated_rows
+from ..limits.distance_rows import fill_distance_rows, fill_distance_rows_of, merge_repeated_rows
 from ..limits.joint_box import joint_box, set_previous_command
 from ..model import KinematicState
 from ..scenario import Scenario
@@ -72,6 +72,20 @@ def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, c
     if margin < np.inf and margin >= lam:
         return potential_sum_of(d, grad_d, wk, lam, per_pair, exact[: counts[0]])
     return potential_sum(d, grad_d, wk, lam, per_pair)
+
+
+@njit
+def _distance_rows(rows, scene, gap, grad, ff, G, h, active):  # noqa: ANN001, ANN202 - compiled
+    """The distance rows of the step (:func:`~geoavoid.limits.distance_rows.fill_distance_rows`); returns their number.
+
+    With the broad phase and a margin of at least the influence distance, only
+    the exact pairs can have a row: they alone are read
+    (:func:`~geoavoid.limits.distance_rows.fill_distance_rows_of`, the same rows).
+    """
+    margin, counts, exact = scene[10], scene[11], scene[12]
+    if margin < np.inf and margin >= rows[2]:
+        return fill_distance_rows_of(rows, gap, grad, ff, G, h, active, exact[: counts[0]])
+    return fill_distance_rows(rows, gap, grad, ff, G, h, active)
 
 
 @njit
@@ -116,7 +130,7 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     ms = nv if limits.shape[0] else 0
     if ms:
         joint_box(q, limits, rows[4], blower[:ms], bupper[:ms])
-    r = fill_distance_rows(rows, gap, grad, ff, A, bupper[ms:], active)
+    r = _distance_rows(rows, scene, gap, grad, ff, A, bupper[ms:], active)
     r = merge_repeated_rows(A, bupper[ms:], r)  # as the plain path and the cascade: repeated rows make daqp fail
     for i in range(ms + r):
         sense[i] = 0

@@ -40,7 +40,7 @@ from ..controllers.cascade import RETRIED, cascade_on_daqp, most_attempts, retri
 from ..controllers.linalg import sigma_min_of
 from ..controllers.null_space import stacked_null_space
 from ..controllers.qp_problem import compiled_box_and_weights
-from ..limits.distance_rows import fill_distance_rows, merge_repeated_rows
+from ..limits.distance_rows import merge_repeated_rows
 from ..limits.joint_box import joint_box, set_previous_command
 from ..scenario import Scenario
 from ..solvers import daqp_c
@@ -48,7 +48,7 @@ from ..solvers.daqp import exit_message, level_settings
 from ..tasks.compiled import fill_tasks, unpack_layout
 from ..tasks.stack import MET_ABS, MET_REL
 from .capabilities import HANDED_BACK, capabilities
-from .fused import CompiledScene, _all_finite, _distances_and_potential
+from .fused import CompiledScene, _all_finite, _distance_rows, _distances_and_potential
 from .record import StepRecord
 
 
@@ -133,7 +133,7 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     w, rows, limits, dt, eps_prox, rho, priorities = qp_scene
     nv = J.shape[1]
-    r = merge_repeated_rows(G, h, fill_distance_rows(rows, gap, grad, ff, G, h, active))
+    r = merge_repeated_rows(G, h, _distance_rows(rows, scene, gap, grad, ff, G, h, active))
     n_box = nv if limits.shape[0] else 0
     lb, ub = np.empty(n_box), np.empty(n_box)
     if n_box:
