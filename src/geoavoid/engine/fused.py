@@ -82,7 +82,7 @@ def _distance_rows(rows, scene, gap, grad, ff, G, h, active):  # noqa: ANN001, A
     the exact pairs can have a row: they alone are read
     (:func:`~geoavoid.limits.distance_rows.fill_distance_rows_of`, the same rows).
     """
-    margin, counts, exact = scene[10], scene[11], scene[12]
+    _, _, _, _, _, _, _, _, _, _, margin, counts, exact, _ = scene  # as _distances_and_potential reads it
     if margin < np.inf and margin >= rows[2]:
         return fill_distance_rows_of(rows, gap, grad, ff, G, h, active, exact[: counts[0]])
     return fill_distance_rows(rows, gap, grad, ff, G, h, active)
