@@ -284,3 +284,20 @@ def test_lower_levels_pinv_without_eigenvalues_is_the_same(method, mu, epsilon):
         svd_pinv = (Vt[keep].T * (s[keep] / (s[keep] ** 2 + mu2))) @ U[:, keep].T
         if s[-1] > 1e-6 or mu2 > 0:  # away from the cutoff, where the two may decide the rank differently
             assert np.abs(JN.T @ reference - svd_pinv).max() <= 1e-8 * max(1.0, np.abs(svd_pinv).max()), trial
+
+
+def test_a_rank_deficient_undamped_level_gets_the_pseudo_inverse():
+    """An undamped level whose J N is exactly rank deficient goes through the eigenvectors of its Gram matrix
+    (linalg.symmetric_eigen): (J N)^T M equals numpy's SVD pseudo-inverse of J N, and sigma_min is zero."""
+    from geoavoid.controllers.linalg import gram
+    from geoavoid.controllers.null_space import level_inverse
+
+    rng = np.random.default_rng(17)
+    for _ in range(100):
+        m, n = int(rng.integers(2, 8)), int(rng.integers(8, 14))
+        r = int(rng.integers(1, m))
+        JN = np.ascontiguousarray(rng.normal(size=(m, r)) @ rng.normal(size=(r, n)))  # rank r < m
+        M, sigma = level_inverse(gram(JN), 0, 0.0, 0.0, True)
+        expected = np.linalg.pinv(JN)
+        assert sigma < 1e-6
+        np.testing.assert_allclose(JN.T @ M, expected, rtol=0, atol=1e-8 * max(1.0, np.abs(expected).max()))
