@@ -118,7 +118,7 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     broad phase ``exact[:counts[0]]`` (P,) their indices, ascending. With an
     infinite margin every distance is exact.
 
-    ``kept`` (:meth:`PairModel.cull_state`) is what the cull keeps between
+    ``kept`` (:meth:`PairModel.cull_state`; None without the broad phase) is what the cull keeps between
     calls that write the same buffers: each link's near list (a Verlet list).
     A full pass over the obstacles' balls keeps the obstacles within
     ``margin + skin`` of the link (and every moving one) and records for the
@@ -420,14 +420,15 @@ class PairModel:
         """The broad phase's arguments of :func:`evaluate_pairs`: links, balls, margin, counts, exact, kept state.
 
         The state is a fresh :meth:`cull_state` with ``skin`` [m] (None:
-        :attr:`skin`). The pair links are None while the broad phase is off (an infinite
-        margin): the kernels are then compiled without it. Whoever keeps the
+        :attr:`skin`). The pair links and the state are None while the broad
+        phase is off (an infinite margin): the kernels are then compiled
+        without it, and a step hands over none of its arrays. Whoever keeps the
         output buffers between calls keeps this tuple with them (the fused
         steps); :meth:`evaluate`, with fresh buffers, takes a fresh one with no
         skin, so that each culled pair records the bound of its full pass.
         """
-        links = self.pair_links if self.margin < np.inf else None
-        kept = self.cull_state(skin)
+        on = self.margin < np.inf
+        links, kept = (self.pair_links, self.cull_state(skin)) if on else (None, None)
         return links, self.body_bound, float(self.margin), self.exact_count, self.exact_index, kept
 
     def cull_state(self, skin: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
