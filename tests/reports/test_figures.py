@@ -55,6 +55,37 @@ def test_the_gap_figure_caps_panels_and_curves_and_names_every_style(crowded, mo
     plt.close(fig)
 
 
+def test_the_gap_figure_shades_the_band_of_lower_bounds_of_a_broad_phase(crowded, monkeypatch, tmp_path):
+    """With a broad phase, the band above its margin (where recorded gaps are culled pairs' lower bounds) is shaded
+    in each panel that reaches it, under the curves, and the title says so; without one, nothing is shaded."""
+    from dataclasses import replace
+
+    import matplotlib.colors as mcolors
+    import matplotlib.pyplot as plt
+
+    path, scenario, results = crowded
+
+    def bands(fig):
+        shade = mcolors.to_rgba(report.BOUND_SHADE)
+        return [(ax, patch) for ax in fig.axes if ax.get_visible() for patch in ax.patches
+                if patch.get_facecolor() == shade]  # fmt: skip
+
+    fig = _figure_of(monkeypatch, lambda: report.plot_distances(scenario, results, tmp_path / "d.png"))
+    assert not bands(fig) and "margin" not in fig.get_suptitle()
+    plt.close(fig)
+    culled = replace(scenario, broad_phase_margin=0.25)
+    runs = [simulate(culled, c) for c in build_controllers(load_config(path), path)]
+    fig = _figure_of(monkeypatch, lambda: report.plot_distances(culled, runs, tmp_path / "d.png"))
+    shaded = bands(fig)
+    assert shaded and "broad phase's margin (250 mm)" in fig.get_suptitle()
+    for ax, patch in shaded:
+        low = patch.get_path().transformed(patch.get_patch_transform()).get_extents().y0
+        assert ax.get_ylim()[1] > 250.0 and low == pytest.approx(max(250.0, ax.get_ylim()[0]))
+    reaching = [ax for ax in fig.axes if ax.get_visible() and ax.get_ylim()[1] > 250.0]
+    assert {id(ax) for ax, _ in shaded} == {id(ax) for ax in reaching}  # every panel that reaches the band
+    plt.close(fig)
+
+
 def test_the_gap_matrix_shows_the_closest_links_and_bodies(crowded, monkeypatch, tmp_path):
     _, scenario, results = crowded
     fig = _figure_of(monkeypatch, lambda: report.plot_distance_matrix(scenario, results, tmp_path / "m.png"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,6 +28,9 @@ MAX_CURVES = 10
 MATRIX_SIZE = 40
 #: ... with colours from -this to +this [m] (or to the deepest contact), larger gaps saturated.
 MATRIX_SCALE = 0.1
+
+#: The shade of the band above the broad phase's margin in the gap figures (recorded gaps there are lower bounds).
+BOUND_SHADE = "0.92"
 
 
 def save_figure(fig: plt.Figure, path: str | Path, dpi: int = 120) -> Path:
@@ -60,6 +64,7 @@ def plot_gaps(
     link_names: Sequence[str],
     series: dict[str, tuple[np.ndarray, np.ndarray]],
     path: str | Path,
+    margin: float = math.inf,
 ) -> Path:
     """The signed surface gap [mm] against time of the pairs that come closest, one panel per body.
 
@@ -70,6 +75,9 @@ def plot_gaps(
     the figure's size does not grow with the number of obstacles or pairs, and
     the titles say how many are left out (:func:`plot_gap_matrix` shows them
     all). Colour: the controller; line style: the pair, named in the panel's legend.
+    With a broad phase (a finite ``margin`` [m]) the band above the margin is
+    shaded where a panel reaches it: a gap recorded there is a culled pair's
+    lower bound, not its gap (it stays below the true gap, above the margin).
     """
     groups = panels_by_body(pair_names, link_names)
     smallest = _smallest_gaps(series, len(pair_names))
@@ -95,6 +103,10 @@ def plot_gaps(
             label = pair_names[j] if body == "self-collision" else pair_names[j].split("-", 1)[0]
             ax.plot([], [], linestyle=line, marker=marker, markersize=3, color="0.3", label=label)
         ax.axhline(0.0, color="k", linewidth=0.8)
+        low, high = ax.get_ylim()
+        if high > margin * 1e3:  # the band of lower bounds (broad phase), under the curves
+            ax.axhspan(max(margin * 1e3, low), high, color=BOUND_SHADE, zorder=0, linewidth=0)
+            ax.set_ylim(low, high)
         more = f" (its {len(chosen)} closest of {len(members)} pairs)" if len(chosen) < len(members) else ""
         ax.set_title(f"{body}{more}", fontsize=9)
         ax.legend(fontsize=6, loc="best", frameon=False, ncol=2 if len(chosen) > 5 else 1)
@@ -109,7 +121,9 @@ def plot_gaps(
     fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False, title="controller", title_fontsize=8)
     left_out = f"; the {len(shown)} closest of {len(groups)} bodies (gap_matrix.png has every pair)" \
         if len(shown) < len(groups) else ""  # fmt: skip
-    fig.suptitle((title or "surface gap of each pair (0 = contact)") + left_out, fontsize=10)
+    band = (f"\nshaded: above the broad phase's margin ({margin * 1e3:g} mm), where a recorded gap is a culled "
+            "pair's lower bound") if math.isfinite(margin) else ""  # fmt: skip
+    fig.suptitle((title or "surface gap of each pair (0 = contact)") + left_out + band, fontsize=10)
     fig.tight_layout(rect=(0, 0, 1 - 1.8 / (4.4 * cols + 2.0), 0.95))
     return save_figure(fig, path)
 
@@ -185,7 +199,7 @@ def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path
     series = {res.controller: (res.t, res.gap) for res in results}
     names = scenario.pairs.names
     return plot_gaps(title or f"{scenario.name}: surface gap of the closest pairs (0 = contact)", names,
-                     scenario.robot.link_names, series, path)  # fmt: skip
+                     scenario.robot.link_names, series, path, scenario.pairs.margin)  # fmt: skip
 
 
 def plot_distance_matrix(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:

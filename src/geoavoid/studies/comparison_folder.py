@@ -150,7 +150,7 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
                 f"{scenario_name}: surface gap of each pair, every controller (0 = contact)",
                 scenario.pairs.names, scenario.robot.link_names,
                 {name: (data["t"], data["gap"]) for name, data in series.items()},
-                out_dir / f"distances_{scenario_name}.png",
+                out_dir / f"distances_{scenario_name}.png", scenario.pairs.margin,
             ))  # fmt: skip
         if scenario.stack is not None and series and all("level_met" in d for d in series.values()):
             runs = [SimpleNamespace(controller=name, **data) for name, data in series.items()]
