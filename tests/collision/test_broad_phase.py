@@ -201,3 +201,31 @@ def test_the_near_lists_kept_between_steps_cull_as_a_full_pass_would(tmp_path, s
         skipped += int((kept_out[0] < fresh_out[0]).sum())
     assert 1 < passes < steps  # the lists were kept, and renewed when a link had moved
     assert skipped > 0  # some records came from an earlier full pass (bound - skin)
+
+
+def test_the_printed_table_marks_a_culled_pairs_bounds(tmp_path):
+    """The table `geoavoid run` prints marks with ">" each value that is a culled pair's lower bound (its gap above
+    the margin at that sample) and says what ">" means; the exact pairs' values are printed as they are."""
+    from geoavoid.reports.summary_table import summary_table
+
+    data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    data["obstacles"] += [{"type": "sphere", "name": f"far{i}", "center": c, "radius": 30}
+                          for i, c in enumerate([[900, 0, 0], [0, 900, 300], [-800, -600, 200]])]  # fmt: skip
+    data["broad_phase"] = {"margin": "auto"}
+    data["task"]["duration"] = 0.1
+    path = tmp_path / "far.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    scenario = load_scenario(path)
+    results = [simulate(scenario, c) for c in build_controllers(load_config(path), path)]
+    table = summary_table(results)
+    rows = {tuple(line.split()[:2]): line for line in table.splitlines()[2:]
+            if line.startswith(("minimum_norm", "gradient"))}  # fmt: skip
+    margin = scenario.pairs.margin
+    assert len(rows) == sum(len(res.pair_names) for res in results)
+    for res in results:
+        for j, name in enumerate(res.pair_names):
+            line = rows[res.controller, name]
+            culled = bool(res.gap[:, j].min() > margin)  # the far spheres: culled at every sample
+            assert (">" in line) == culled, line
+    assert "(>: a lower bound" in table
+    assert any(">" in line for line in rows.values()) and any(">" not in line for line in rows.values())

@@ -35,6 +35,7 @@ def summary_table(results: Sequence[SimulationResult]) -> str:
         f" {'max|qdot|':>10} {'levels met' if stacked else 'max ee err':>{last_width}}"
     )
     lines = [header, "-" * len(header)]
+    bounds_shown = False
     for res, ee in zip(results, last, strict=True):
         if len(res.t) == 0:
             lines.append(f"{res.controller:<22} stopped before the first step: {res.stopped}")
@@ -47,20 +48,30 @@ def summary_table(results: Sequence[SimulationResult]) -> str:
             s = res.pair_summary(j)
             first = s["first_penetration_t"]
             pen = f"from {first:.3f} s" if first is not None else "no"
+            # ">": a culled pair's recorded lower bound (broad phase: its gap above the margin), not its value
+            start, end, low = (g > res.broad_phase_margin for g in (res.gap[0, j], res.gap[-1, j], res.gap[:, j].min()))
+            bounds_shown = bounds_shown or start or end or low
             lines.append(
-                f"{res.controller:<22} {name:<{width}} {s['centre_distance_m']['initial'] * 1e3:>8.2f} mm"
-                f" {s['centre_distance_m']['final'] * 1e3:>8.2f} mm {s['gap_m']['min'] * 1e3:>6.1f} mm"
+                f"{res.controller:<22} {name:<{width}} {_mm(s['centre_distance_m']['initial'], start, 2):>8} mm"
+                f" {_mm(s['centre_distance_m']['final'], end, 2):>8} mm {_mm(s['gap_m']['min'], low, 1):>6} mm"
                 f" {pen:>12} {res.qdot_norm.max():>10.3f} {ee:>{last_width}}"
             )
         if len(shown) < len(res.pair_names):
             lines.append(f"{res.controller:<22} ... its {len(shown)} closest of {len(res.pair_names)} pairs "
                          "(every pair in summary.json)")  # fmt: skip
+    if bounds_shown:
+        lines.append("(>: a lower bound: the broad phase culled the pair there, its gap above the margin)")
     if stacked:
         lines.append("(lengths in mm, |qdot| in rad/s; levels met: the samples in which each priority level was met, "
                      "level 1 first; every task's errors are in summary.json and tasks.png)")  # fmt: skip
     else:
         lines.append("(lengths in mm, |qdot| in rad/s; max ee err: the largest end-effector position error of the run)")
     return "\n".join(lines)
+
+
+def _mm(value: float, bound: bool, digits: int) -> str:
+    """``value`` [m] in mm with ``digits`` decimals, after ">" where it is a lower bound."""
+    return f"{'>' if bound else ''}{value * 1e3:.{digits}f}"
 
 
 def _max_ee_error(res: SimulationResult) -> str:
