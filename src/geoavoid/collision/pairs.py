@@ -362,7 +362,7 @@ class PairModel:
             self.body_bound[:, o] = self._bounding[o](self.base_params[o])
         self.margin = np.inf
         #: How far [m] a link's segment ends may move before the cull passes over every obstacle again
-        #: (:func:`evaluate_pairs`): 5 cm, a few hundred steps of an arm's link at 0.1 m/s and 5 ms.
+        #: (:func:`evaluate_pairs`): 5 cm, about a hundred steps of a link end at 0.1 m/s and 5 ms.
         self.skin = SKIN
         #: How many pairs the last evaluation computed exactly (the others were culled), and which (ascending).
         self.exact_count = np.zeros(1, dtype=np.int64)
