@@ -27,7 +27,7 @@ from typing import Literal
 import numpy as np
 from pydantic import field_validator, model_validator
 
-from .._compiled import njit
+from .._compiled import njit, njit_inline
 from ..exceptions import ModelError
 from ..schema import LENGTH_SCALE, NonNegative, Positive, StrictModel, constructor_rules
 
@@ -129,9 +129,17 @@ def fill_distance_rows(rows, gap, grad, ff, G, h, active):  # noqa: ANN001, ANN2
 
     ``rows`` is :meth:`DistanceRows.packed`; ``gap`` (P,) [m], ``grad`` (P, nv)
     [m/rad], ``ff`` (P,) [m/s]; ``G`` (>= r, nv) and ``h`` (>= r,) receive the
-    rows in pair order, ``active`` (P,) whether each pair has one.
+    rows in pair order, ``active`` (P,) whether each pair has one. The loop
+    is written out, not :func:`fill_distance_rows_of` over ``np.arange(P)``:
+    that cost every QP step about half a microsecond (measured).
     """
-    return fill_distance_rows_of(rows, gap, grad, ff, G, h, active, np.arange(gap.shape[0]))
+    r = 0
+    for p in range(gap.shape[0]):
+        active[p] = rows[0] != 0.0 and gap[p] < rows[2]
+        if active[p]:
+            _fill_row(rows, gap, grad, ff, G, h, p, r)
+            r += 1
+    return r
 
 
 @njit
@@ -141,23 +149,29 @@ def fill_distance_rows_of(rows, gap, grad, ff, G, h, active, pairs):  # noqa: AN
     The same rows in the same order (the broad phase's exact pairs, where its
     margin is at least the influence distance); ``active`` is False elsewhere.
     """
-    form, d_safe, d_in, gain, dt = rows[0], rows[1], rows[2], rows[3], rows[4]
     for p in range(active.shape[0]):
         active[p] = False
     r = 0
     for p in pairs:
-        active[p] = form != 0.0 and gap[p] < d_in
-        if active[p]:  # the one formula of each compiled form
-            for v in range(grad.shape[1]):
-                G[r, v] = -grad[p, v]
-            if form == 1.0:
-                h[r] = (gap[p] - d_safe) / dt + ff[p]  # [m/s]
-            elif form == 2.0:
-                h[r] = gain * (gap[p] - d_safe) / (d_in - d_safe) + ff[p]  # [m/s]
-            else:
-                h[r] = gain * (gap[p] - d_safe) + ff[p]  # [m/s]
+        active[p] = rows[0] != 0.0 and gap[p] < rows[2]
+        if active[p]:
+            _fill_row(rows, gap, grad, ff, G, h, p, r)
             r += 1
     return r
+
+
+@njit_inline
+def _fill_row(rows, gap, grad, ff, G, h, p, r):  # noqa: ANN001, ANN202 - compiled
+    """Row r of :math:`G \\dot q \\le h` from pair p: the one formula of each compiled form."""
+    form, d_safe, d_in, gain, dt = rows[0], rows[1], rows[2], rows[3], rows[4]
+    for v in range(grad.shape[1]):
+        G[r, v] = -grad[p, v]
+    if form == 1.0:
+        h[r] = (gap[p] - d_safe) / dt + ff[p]  # [m/s]
+    elif form == 2.0:
+        h[r] = gain * (gap[p] - d_safe) / (d_in - d_safe) + ff[p]  # [m/s]
+    else:
+        h[r] = gain * (gap[p] - d_safe) + ff[p]  # [m/s]
 
 
 #: Two distance rows are the same row when every entry differs by at most this [m/rad].
