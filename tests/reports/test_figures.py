@@ -105,6 +105,38 @@ def test_the_gap_matrix_shows_the_closest_links_and_bodies(crowded, monkeypatch,
     plt.close(fig)
 
 
+def test_the_gap_matrix_hatches_the_lower_bounds_that_its_colours_would_read_as_gaps(monkeypatch, tmp_path):
+    """With a broad phase of margin 50 mm, a cell whose smallest gap is above the margin is a culled pair's bound:
+    hatched where it is within the colours (70 mm), not where the saturated green holds anyway (500 mm), nor an
+    exact gap (20 mm); without a broad phase nothing is hatched and the title says nothing of it."""
+    import matplotlib.pyplot as plt
+
+    names = ["a-o1", "a-o2", "a-o3", "b-o1", "b-o2", "b-o3"]
+    smallest = np.array([0.02, 0.07, 0.5, 0.3, 0.09, 0.03])
+    gap = np.vstack([smallest + 0.01, smallest, smallest + 0.2])  # (3 samples, 6 pairs) [m]
+    series = {"gp": (np.arange(3.0), gap)}
+
+    def hatched_cells(fig):
+        ax = next(ax for ax in fig.axes if ax.get_images())
+        rows = [t.get_text() for t in ax.get_yticklabels()]
+        cols = [t.get_text() for t in ax.get_xticklabels()]
+        cells = set()
+        for patch in ax.patches:
+            assert patch.get_hatch() == report.BOUND_HATCH
+            x, y = patch.get_xy()
+            cells.add(f"{rows[round(y + 0.5)]}-{cols[round(x + 0.5)]}")
+        return cells
+
+    fig = _figure_of(monkeypatch, lambda: report.plot_gap_matrix("t", names, ["a", "b"], series, tmp_path / "m.png",
+                                                                   margin=0.05))  # fmt: skip
+    assert hatched_cells(fig) == {"a-o2", "b-o2"}  # 70 and 90 mm: above the margin, below the saturated green
+    assert "hatched: above the broad phase's margin (50 mm)" in fig.get_suptitle()
+    plt.close(fig)
+    fig = _figure_of(monkeypatch, lambda: report.plot_gap_matrix("t", names, ["a", "b"], series, tmp_path / "m.png"))
+    assert hatched_cells(fig) == set() and "hatched" not in fig.get_suptitle()
+    plt.close(fig)
+
+
 def test_the_scene_draws_the_closest_obstacles_only_and_says_so(crowded):
     _, scenario, results = crowded
     drawn = closest_obstacles(scenario.pairs.obstacle_index, results)

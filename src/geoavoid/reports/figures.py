@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
 
 from ..files import atomic_write  # noqa: E402
 from ..geometry import registry  # noqa: E402
@@ -31,6 +32,8 @@ MATRIX_SCALE = 0.1
 
 #: The shade of the band above the broad phase's margin in the gap figures (recorded gaps there are lower bounds).
 BOUND_SHADE = "0.92"
+#: The hatch of a min-gap matrix cell that holds a lower bound (above the broad phase's margin, within the colours).
+BOUND_HATCH = "////"
 
 
 def save_figure(fig: plt.Figure, path: str | Path, dpi: int = 120) -> Path:
@@ -134,12 +137,17 @@ def plot_gap_matrix(
     link_names: Sequence[str],
     series: dict[str, tuple[np.ndarray, np.ndarray]],
     path: str | Path,
+    margin: float = math.inf,
 ) -> Path:
     """Each pair's smallest gap of the run [mm] as a matrix: links (rows) x bodies (obstacles, then links), per controller.
 
     Colour: red for contact, green for clear, centred on 0; grey where a link and
     a body form no pair. At most ``MATRIX_SIZE`` rows and columns, those with the
-    smallest gaps (the title says how many are left out).
+    smallest gaps (the title says how many are left out). With a broad phase (a
+    finite ``margin`` [m]) a cell whose smallest gap is above the margin holds a
+    culled pair's lower bound, not its gap: such a cell is hatched where its
+    colour would read as a value (below the saturated green; at or above it the
+    green's "and more" holds for the true gap as well).
     """
     bodies: list[str] = []
     cells: dict[tuple[str, str], int] = {}
@@ -166,6 +174,7 @@ def plot_gap_matrix(
     # The colour scale: +-MATRIX_SCALE, or the deepest contact if deeper; larger gaps are all green.
     span = max(MATRIX_SCALE, -float(finite.min()) if len(finite) else 0.0) * 1e3
     image = None
+    hatched = False
     for c, (name, (_, gap)) in enumerate(series.items()):
         ax = axes[0][c]
         values = np.full((len(rows_shown), len(cols_shown)), np.nan)
@@ -176,6 +185,10 @@ def plot_gap_matrix(
                     values[r, k] = gap[:, j].min() * 1e3
         cmap = plt.get_cmap("RdYlGn").with_extremes(bad="0.85")
         image = ax.imshow(values, cmap=cmap, vmin=-span, vmax=span, aspect="auto")
+        for r, k in zip(*np.nonzero((values > margin * 1e3) & (values < span)), strict=True):  # lower bounds
+            ax.add_patch(Rectangle((k - 0.5, r - 0.5), 1.0, 1.0, fill=False, hatch=BOUND_HATCH, linewidth=0,
+                                   edgecolor="white"))  # fmt: skip
+            hatched = True
         ax.set_xticks(range(len(cols_shown)), cols_shown, rotation=90, fontsize=6)
         if c == 0:  # the same rows in every panel: named once, on the left (a third of the text to lay out at 3)
             ax.set_yticks(range(len(rows_shown)), rows_shown, fontsize=6)
@@ -189,8 +202,10 @@ def plot_gap_matrix(
         left.append(f"the {len(rows_shown)} closest of {len(link_names)} links")
     if len(cols_shown) < len(bodies):
         left.append(f"the {len(cols_shown)} closest of {len(bodies)} bodies")
+    bounds = (f"; hatched: above the broad phase's margin ({margin * 1e3:g} mm), a culled pair's lower bound"
+              if hatched else "")  # fmt: skip
     fig.suptitle(title + (f" ({', '.join(left)})" if left else "") + f"\n< 0: contact; {span:g} mm and more: "
-                 "the same green; grey: no such pair", fontsize=9)  # fmt: skip
+                 f"the same green; grey: no such pair{bounds}", fontsize=9)  # fmt: skip
     return save_figure(fig, path)
 
 
@@ -206,7 +221,7 @@ def plot_distance_matrix(scenario: Scenario, results: Sequence[SimulationResult]
     """Every pair's smallest gap of the run (:func:`plot_gap_matrix`)."""
     series = {res.controller: (res.t, res.gap) for res in results}
     return plot_gap_matrix(f"{scenario.name}: smallest gap of each pair", scenario.pairs.names,
-                           scenario.robot.link_names, series, path)  # fmt: skip
+                           scenario.robot.link_names, series, path, scenario.pairs.margin)  # fmt: skip
 
 
 def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
