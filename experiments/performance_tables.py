@@ -1,11 +1,11 @@
-"""The tables of docs/performance.md, written from a benchmark run's JSON (default docs/benchmark.json).
+"""The tables of docs/performance.md and docs/wholebody.md, written from a benchmark run's JSON (docs/benchmark.json).
 
-    python experiments/performance_tables.py [--json docs/benchmark.json] [--write docs/performance.md]
+    python experiments/performance_tables.py [--json docs/benchmark.json] [--write docs/performance.md docs/wholebody.md]
 
 Without ``--write`` the tables are printed. With it, each table replaces the
 lines between its ``<!-- table:NAME -->`` and ``<!-- /table -->`` markers in
-the page, so every figure the page quotes comes from one run, named with its
-machine and date.
+the page (a page's tables: :data:`PAGES`), so every figure a table quotes
+comes from one run, named with its machine and date.
 """
 
 from __future__ import annotations
@@ -98,16 +98,7 @@ TARGETS = (
 
 def ratios_table(r: dict) -> list[str]:
     """The targeted ratios of the run, each with its target and whether this run met it (the first value decides)."""
-    lines = ["| ratio (same run) | value | target |", "|---|---:|---|"]
-    ratios = r["ratios"]
-    for keys, label, target, bound in TARGETS:
-        values = [ratios.get(k) for k in keys]
-        if any(v is None for v in values):
-            continue
-        first = values[0]
-        met = first <= bound if bound > 0 else first >= -bound
-        lines.append(f"| {label} | {' / '.join(f'{v:.2f}' for v in values)} | {target}: "
-                     f"{'met' if met else 'over'} in this run |")  # fmt: skip
+    lines = _targets_table(r, TARGETS)
     wall = r.get("paper_run_wall_ms")
     if wall:
         lines.append(f"| paper Section III run, 401 steps, wall [ms]: gradient projection / QP rows | "
@@ -133,7 +124,82 @@ def broad_phase_table(r: dict) -> list[str]:
     return lines
 
 
-TABLES = {"steps": steps_table, "ratios": ratios_table, "broad_phase": broad_phase_table}
+def wholebody_steps_table(r: dict) -> list[str]:
+    """The Talos steps: every mode fused and plain, its QPs, Pink, the floors, the self-pair scaling [us]."""
+    wb, sc, every = r["wholebody"], r["self_collision_scaling"], r["every_self_pair"]
+    modes, fused, plain = wb["modes"], wb["qp_cascade_per_qp"], wb["qp_cascade_plain_per_qp"]
+    lines = [
+        "| what | median | p95 | p99 |",
+        "|---|---:|---:|---:|",
+        _row("geoavoid gradient projection, 2 levels, fused stack step", modes["gradient_projection"], spread=True),
+        _row("geoavoid gradient projection, plain path", modes["gradient_projection (plain path)"], spread=True),
+        _row("geoavoid QP cascade, 2 levels + final QP, every distance row, daqp, fused stack step",
+             modes["qp_cascade"], spread=True),  # fmt: skip
+        _row("geoavoid QP cascade, plain path", modes["qp_cascade (plain path)"], spread=True),
+        _row("of which, fused: level 1 QP / level 2 QP / final QP, daqp's C call", *fused.values()),
+        _row("of which, plain path: level 1 QP / level 2 QP / final QP, `daqp.solve`", *plain.values()),
+    ]
+    if wb["pink"]:
+        lines.append(_row("Pink, one weighted QP with the barrier on every pair, daqp", wb["pink"], spread=True))
+    lines += [
+        _row("floor: the Pinocchio calls and reads of a step (joint Jacobians, placements, every capsule point's and "
+             "task frame's Jacobian and placement, read frame by frame; timed in the same rounds)", wb["floor"],
+             spread=True),  # fmt: skip
+        _row("floor: the same calls without reading anything out", wb["floor_calls_only"], spread=True),
+        _row("fused step, Talos with one hand task: 1 / 50 self pairs, gradient projection",
+             sc["gradient_projection"]["1"], sc["gradient_projection"]["50"]),  # fmt: skip
+    ]
+    every_pair = (f"`configs/talos_bimanual.yaml` as shipped ({every['shipped']['self_pairs']} self pairs) / with "
+                  f"{every['every']['links']} capsules and every non-adjacent self pair clear at the start "
+                  f"({every['every']['self_pairs']})")  # fmt: skip
+    lines += [
+        *(_row(f"{every_pair}: {label}", every["shipped"][mode], every["every"][mode])
+          for mode, label in (("gradient_projection", "gradient projection"), ("qp_cascade", "QP cascade"))),
+        "",
+        f"The cascade sent a median of {wb['qp_cascade_rows']['median']:.0f} distance rows per step "
+        f"({wb['qp_cascade_rows']['max']} at most).",
+    ]
+    return lines
+
+
+#: The whole-body ratios the project sets targets for: (keys, label, target, bound), as :data:`TARGETS`.
+WHOLEBODY_TARGETS = (
+    (("wholebody_pink_over_qp",), "`wholebody_pink_over_qp`: Pink / the QP cascade", ">= 10", -10.0),
+    (("wholebody_gp_over_floor", "wholebody_gp_over_calls_only_floor"),
+     "`wholebody_gp_over_floor`: gradient projection / its floor, then / the calls without reads "
+     "(`wholebody_gp_over_calls_only_floor`, no target)", "<= 2", 2.0),
+    (("self_pairs_50_over_1_gp", "self_pairs_50_over_1_qp"),
+     "50 self pairs / 1, fused step, gradient projection / QP rows", "<= 2", 2.0),
+    (("talos_all_self_pairs_over_17_gp", "talos_all_self_pairs_over_17_qp"),
+     "`talos_all_self_pairs_over_17`: every self pair / the shipped 17, gradient projection / QP cascade", "<= 2", 2.0),
+)
+
+
+def _targets_table(r: dict, targets: tuple) -> list[str]:
+    """One row per target: the run's values, the target, and whether this run met it (the first value decides)."""
+    lines = ["| ratio (same run) | value | target |", "|---|---:|---|"]
+    ratios = r["ratios"]
+    for keys, label, target, bound in targets:
+        values = [ratios.get(k) for k in keys]
+        if any(v is None for v in values):
+            continue
+        first = values[0]
+        met = first <= bound if bound > 0 else first >= -bound
+        lines.append(f"| {label} | {' / '.join(f'{v:.2f}' for v in values)} | {target}: "
+                     f"{'met' if met else 'over'} in this run |")  # fmt: skip
+    return lines
+
+
+def wholebody_ratios_table(r: dict) -> list[str]:
+    """The targeted whole-body ratios of the run."""
+    return _targets_table(r, WHOLEBODY_TARGETS)
+
+
+#: Each page's marked tables.
+PAGES = {
+    "performance.md": {"steps": steps_table, "ratios": ratios_table, "broad_phase": broad_phase_table},
+    "wholebody.md": {"wholebody_steps": wholebody_steps_table, "wholebody_ratios": wholebody_ratios_table},
+}
 
 
 def source_line(r: dict, path: Path) -> str:
@@ -144,9 +210,9 @@ def source_line(r: dict, path: Path) -> str:
            f"{r['machine']}; medians, us per step)._"  # fmt: skip
 
 
-def fill(page: str, r: dict, path: Path) -> str:
-    """The page with each marked table replaced by this run's."""
-    for name, table in TABLES.items():
+def fill(page: str, r: dict, path: Path, tables: dict) -> str:
+    """The page with each of its marked ``tables`` (a value of :data:`PAGES`) replaced by this run's."""
+    for name, table in tables.items():
         pattern = re.compile(rf"(<!-- table:{name} -->\n)(.*?)(<!-- /table -->)", re.S)
         if not pattern.search(page):
             raise SystemExit(f"{name}: no <!-- table:{name} --> ... <!-- /table --> markers in the page")
@@ -159,15 +225,20 @@ def main() -> None:
     """Print the tables, or write them into the page."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmark.json")
-    parser.add_argument("--write", type=Path, help="the page whose marked tables to replace (docs/performance.md)")
+    parser.add_argument("--write", type=Path, nargs="+", help="the pages whose marked tables to replace "
+                        f"(of {', '.join(f'docs/{name}' for name in PAGES)})")  # fmt: skip
     args = parser.parse_args()
     r = json.loads(args.json.read_text())
     if args.write is None:
-        for name, table in TABLES.items():
-            print(f"<!-- table:{name} -->", source_line(r, args.json.resolve()), "", *table(r), "", sep="\n")
+        for tables in PAGES.values():
+            for name, table in tables.items():
+                print(f"<!-- table:{name} -->", source_line(r, args.json.resolve()), "", *table(r), "", sep="\n")
         return
-    args.write.write_text(fill(args.write.read_text(), r, args.json.resolve()))
-    print(f"wrote {len(TABLES)} tables into {args.write}")
+    for page in args.write:
+        if page.name not in PAGES:
+            parser.error(f"--write {page}: no tables for a page of that name; pages: {', '.join(PAGES)}")
+        page.write_text(fill(page.read_text(), r, args.json.resolve(), PAGES[page.name]))
+        print(f"wrote {len(PAGES[page.name])} tables into {page}")
 
 
 if __name__ == "__main__":

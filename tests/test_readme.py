@@ -116,19 +116,20 @@ def test_every_config_key_is_in_the_configuration_reference():
     assert missing == []
 
 
-def test_the_performance_tables_are_those_of_the_documented_run():
-    """docs/performance.md's marked tables are what experiments/performance_tables.py writes from
-    docs/benchmark.json: no figure there is typed by hand or left from another run."""
+@pytest.mark.parametrize(("name", "count"), [("performance.md", 3), ("wholebody.md", 2)])
+def test_the_performance_tables_are_those_of_the_documented_run(name, count):
+    """docs/performance.md's and docs/wholebody.md's marked tables are what experiments/performance_tables.py
+    writes from docs/benchmark.json: no figure there is typed by hand or left from another run."""
     import importlib.util
     import json
 
     spec = importlib.util.spec_from_file_location("performance_tables", ROOT / "experiments" / "performance_tables.py")
     tables = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tables)
-    page = (ROOT / "docs" / "performance.md").read_text()
+    page = (ROOT / "docs" / name).read_text()
     run = json.loads((ROOT / "docs" / "benchmark.json").read_text())
-    assert page.count("<!-- table:") == len(tables.TABLES) == 3
-    assert tables.fill(page, run, ROOT / "docs" / "benchmark.json") == page
+    assert page.count("<!-- table:") == len(tables.PAGES[name]) == count
+    assert tables.fill(page, run, ROOT / "docs" / "benchmark.json", tables.PAGES[name]) == page
 
 
 def test_the_readme_speed_figures_are_those_of_the_documented_benchmark_run():
