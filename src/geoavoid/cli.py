@@ -342,5 +342,33 @@ def _command(args: argparse.Namespace) -> int:
     return 1
 
 
+def entry() -> None:
+    """The ``geoavoid`` console script and ``python -m geoavoid``: :func:`main`, then a quick exit.
+
+    Once the command has returned, the process ends without the interpreter's
+    finalization of every module and object, which took about 0.6 s of a warm
+    ``geoavoid run configs/paper_simulation.yaml`` (2.6 s against 3.2 s on the
+    2-core machine of docs/first_result.md, alternating). What an exit must do
+    is done first, as ``sys.exit`` would: the atexit handlers (logging's,
+    multiprocessing's for its children, tempfile's and Dask's), then flushing
+    stdout and stderr (a failed flush exits 120, as Python does). While a
+    thread that is not a daemon still runs, or when the command raised, Python
+    exits as usual.
+    """
+    import atexit
+    import threading
+
+    code = main()
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+        sys.exit(code)  # Python waits for such a thread at its exit (daemon threads it does not wait for)
+    atexit._run_exitfuncs()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except OSError:
+        code = 120
+    os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
