@@ -179,30 +179,32 @@ def test_console_script_exit_status_and_no_traceback(tmp_path):
     assert proc.stderr == f"error: {config}: task.dt: input should be greater than 0; got -1\n"
 
 
-def test_the_console_entry_runs_the_exit_handlers_and_flushes_before_its_quick_exit(tmp_path):
-    """``geoavoid`` ends without Python's teardown, but after the atexit handlers and with stdout flushed: a
-    handler's unflushed line reaches the pipe, and the command's exit status is the process's."""
-    code = ("import atexit, sys\n"
-            "atexit.register(lambda: print('handler ran'))\n"  # buffered: only a flush after the handlers shows it
-            "sys.argv = ['geoavoid', 'run', 'nope.yaml']\n"
-            "from geoavoid.cli import entry\n"
-            "entry()\n"
-            "print('not reached')\n")  # fmt: skip
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=False)
-    assert (proc.returncode, proc.stdout, proc.stderr) == (2, "handler ran\n", "error: nope.yaml: file not found\n")
+#: ``geoavoid.cli.entry`` in a fresh interpreter: after a handler that prints without flushing, and a command of its own.
+_ENTRY_CASES = {
+    # the command's status is the process's, and a handler's buffered line is flushed before the quick exit
+    "handlers": ("import atexit, sys\n"
+                 "atexit.register(lambda: print('handler ran'))\n"
+                 "sys.argv = ['geoavoid', 'run', 'nope.yaml']\n",
+                 (2, "handler ran\n", "error: nope.yaml: file not found\n")),
+    # a non-daemon thread alive when the command returns is waited for, as Python waits for it
+    "thread": ("import threading, time\n"
+               "import geoavoid.cli as cli\n"
+               "def late():\n"
+               "    time.sleep(0.3)\n"
+               "    print('thread done')\n"
+               "cli.main = lambda: (threading.Thread(target=late).start(), 3)[1]\n",
+               (3, "thread done\n", "")),
+}
 
 
-def test_the_console_entry_waits_for_a_thread_that_still_runs(tmp_path):
-    """A non-daemon thread alive when the command returns is waited for, as Python waits for it."""
-    code = ("import threading, time\n"
-            "import geoavoid.cli as cli\n"
-            "def late():\n"
-            "    time.sleep(0.3)\n"
-            "    print('thread done')\n"
-            "cli.main = lambda: (threading.Thread(target=late).start(), 3)[1]\n"
-            "cli.entry()\n")  # fmt: skip
+@pytest.mark.parametrize("case", sorted(_ENTRY_CASES))
+def test_the_console_entry_exits_quickly_after_what_an_exit_must_do(case, tmp_path):
+    """``geoavoid`` ends without Python's teardown, but only after the atexit handlers, the flush of stdout and
+    stderr, and any thread that is not a daemon: as ``sys.exit`` would end."""
+    setup, expected = _ENTRY_CASES[case]
+    code = setup + "import geoavoid.cli\ngeoavoid.cli.entry()\nprint('not reached')\n"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=False)
-    assert (proc.returncode, proc.stdout, proc.stderr) == (3, "thread done\n", "")
+    assert (proc.returncode, proc.stdout, proc.stderr) == expected
 
 
 def test_numbers_are_read_as_yaml_1_2_reads_them(tmp_path):
