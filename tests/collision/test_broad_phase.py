@@ -182,11 +182,11 @@ def test_the_near_lists_kept_between_steps_cull_as_a_full_pass_would(tmp_path, s
         pm.obstacle_state(t)
         ends_before = kept[-1][0].copy()
         evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, np.inf,
-                       *kept_out, *kept)  # fmt: skip
+                       np.inf, *kept_out, *kept)  # fmt: skip
         kept_exact = pm.exact_index[: pm.exact_count[0]].copy()
         passes += int(np.any(kept[-1][0] != ends_before) or k == 0)
         evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, np.inf,
-                       *fresh_out, *pm.culling(0.0))  # fmt: skip
+                       np.inf, *fresh_out, *pm.culling(0.0))  # fmt: skip
         np.testing.assert_array_equal(kept_exact, pm.exact_index[: pm.exact_count[0]])  # the same exact pairs
         truth = exact.pairs.evaluate(robot.kinematics(q), t)
         inside = np.zeros(pm.n_pairs, dtype=bool)

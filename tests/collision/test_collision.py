@@ -223,10 +223,11 @@ def test_link_weights_spread_over_any_pairs_and_a_wrong_vector_never_reaches_a_k
         bad.evaluate(ctx.pairs)
 
 
-def test_the_gradient_cutoff_never_drops_a_pair_inside_it(paper_scenario):
-    """evaluate_pairs with a cutoff (the fused step's) against no cutoff, on 300 spheres and boxes around the arm.
+def test_the_gradient_cutoffs_never_drop_a_pair_inside_them(paper_scenario):
+    """evaluate_pairs with cutoffs (the fused step's) against none, on 300 spheres and boxes around the arm.
 
-    Every distance is the same; every pair with gap <= cutoff has the same gradients, witness and feed-forward.
+    Every distance is the same; every pair with gap <= cutoff has the same witness row, every pair with
+    gap <= row_cutoff the same gradients and feed-forward, and the rows beyond the cutoffs are left as they were.
     """
     from geoavoid.collision.pairs import evaluate_pairs
     from geoavoid.geometry import Box
@@ -248,16 +249,20 @@ def test_the_gradient_cutoff_never_drops_a_pair_inside_it(paper_scenario):
         q = scenario.q0 + rng.uniform(-0.5, 0.5, scenario.robot.nq)
         P, JP, _, _, _ = scenario.robot.kinematic_arrays(q)
         pm.obstacle_state(0.1 * trial)
-        cutoff = 0.1
+        cutoff, row_cutoff = 0.1, 0.05
         full, cut = pm.buffers(scenario.robot.nv), pm.buffers(scenario.robot.nv)
-        for out, c in ((full, np.inf), (cut, cutoff)):
-            evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, c, *out, *pm.culling())
+        for out, c, r in ((full, np.inf, np.inf), (cut, cutoff, row_cutoff)):
+            evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, c, r, *out,
+                           *pm.culling())  # fmt: skip
         np.testing.assert_array_equal(cut[0], full[0])  # gaps
         np.testing.assert_array_equal(cut[1], full[1])  # centre distances
-        near = full[0] <= cutoff
-        assert 0 < near.sum() < len(near)
-        for a, b in zip(cut[2:], full[2:], strict=True):  # gradients, witness, feed-forward
-            np.testing.assert_array_equal(a[near], b[near])
+        near, rows = full[0] <= cutoff, full[0] <= row_cutoff
+        assert 0 < rows.sum() < near.sum() < len(near)
+        np.testing.assert_array_equal(cut[4][near], full[4][near])  # witness rows
+        assert not np.any(cut[4][~near])
+        for a, b in zip((cut[2], cut[3], cut[5]), (full[2], full[3], full[5]), strict=True):  # gradients, rates
+            np.testing.assert_array_equal(a[rows], b[rows])
+            assert not np.any(a[~rows])
 
 
 @pytest.mark.slow

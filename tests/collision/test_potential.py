@@ -83,16 +83,56 @@ def test_potential_gradient_matches_finite_differences(paper_robot, threshold_on
     assert checked > 20
 
 
-def test_potential_matches_eq16_by_hand():
-    from geoavoid.collision.pairs import PairDistances
+def _by_hand(d, n, t):
+    """Pairs of one link (points 0 and 1) with a point Jacobian J_0 = -I, J_1 = 0: pair p's gap row is (1 - t) n."""
+    from geoavoid.collision.pairs import PairDistances, PairWitness
 
+    P = len(d)
+    witness = np.zeros((P, 12))
+    witness[:, 0], witness[:, 5:8], witness[:, 8], witness[:, 9:12] = t, n, t, n
+    table = np.array([[0, 0, 1, -1, -1, p] for p in range(P)])
+    JP = np.zeros((2, 3, 3))
+    JP[0] = -np.eye(3)
+    rows = (1.0 - t)[:, None] * n
+    return PairDistances(d, rows, d, rows, None, np.zeros(P), PairWitness(witness, table, JP))  # type: ignore[arg-type]
+
+
+def test_potential_matches_eq16_by_hand():
     d = np.array([0.1, 0.3, 0.25])
-    grad = np.eye(3)
-    pairs = PairDistances(d, grad, d, grad, None, np.zeros(3))  # type: ignore[arg-type]
+    pairs = _by_hand(d, np.eye(3), np.zeros(3))
     value = QuadraticPotential(2.0, 0.25, "gap", np.array([1.0, 0.8, 0.5])).evaluate(pairs)
     assert value.H == pytest.approx(2.0 * (0.1 - 0.25) ** 2)
     np.testing.assert_allclose(value.gradient, [2 * 2.0 * (0.1 - 0.25), 0.0, 0.0])
     np.testing.assert_array_equal(value.active, [True, False, True])
+
+
+@pytest.mark.parametrize("threshold_on", ["gap", "centre"])
+def test_the_gradient_accumulated_per_link_point_is_the_sum_of_the_pairs_gradient_rows(threshold_on):
+    """Eq. 16's gradient, summed per link point, against sum_i 2 w_i kp (d_i - lambda) grad d_i over the pairs' own
+    gradient rows (held to finite differences above), on every shape with self pairs and moving obstacles."""
+    from pathlib import Path
+
+    from geoavoid import load_scenario
+    from geoavoid.engine.step import evaluate
+
+    scenario = load_scenario(Path(__file__).parents[2] / "configs" / "all_shapes.yaml")
+    assert scenario.pairs.self_pairs and len({ob.kind for ob in scenario.obstacles}) >= 5
+    lam = 0.3 if threshold_on == "gap" else 0.45
+    potential = QuadraticPotential(50.0, lam, threshold_on, link_weights={scenario.robot.link_names[0]: 0.7})
+    weights = potential.pair_weights(scenario.robot.link_names, len(scenario.obstacles), scenario.pairs.self_pairs)
+    rng = np.random.default_rng(12)
+    active_self = checked = 0
+    for trial in range(30):
+        q = scenario.q0 + rng.uniform(-0.6, 0.6, scenario.robot.nq)
+        ctx, _ = evaluate(scenario, q, 0.05 * trial)
+        value = potential.evaluate(ctx.pairs, weights)
+        d, rows = potential.distances(ctx.pairs)
+        inside = d <= lam
+        reference = ((2.0 * weights * potential.kp * (d - lam))[inside]) @ rows[inside]
+        np.testing.assert_allclose(value.gradient, reference, rtol=1e-12, atol=1e-12 * np.abs(reference).max())
+        active_self += int(np.any(inside[-len(scenario.pairs.self_pairs):]))
+        checked += int(np.any(inside))
+    assert checked > 20 and active_self > 3
 
 
 def test_null_space_projection_does_not_move_the_end_effector(paper_robot):
@@ -121,18 +161,23 @@ def test_damped_pseudoinverse():
 
 
 def test_the_sum_over_the_exact_pairs_is_the_full_sum_bit_for_bit():
-    """potential_sum_of (the broad phase's pairs left exact) against potential_sum over every pair: the pairs it
-    skips are beyond lambda, so H, its gradient and the per-pair terms are the same to the last bit."""
-    from geoavoid.collision.potential import potential_sum, potential_sum_of
+    """potential_sum over the broad phase's exact pairs against the sum over every pair: the pairs it skips are
+    beyond lambda, so H, its gradient and the per-pair terms are the same to the last bit."""
+    from geoavoid.collision.potential import potential_sum
 
     rng = np.random.default_rng(3)
-    lam, n, nv = 0.25, 5000, 7
+    lam, n, nv, K = 0.25, 5000, 7, 8
     d = rng.uniform(-0.05, 1.5, n)
-    grad = rng.normal(size=(n, nv))
+    witness = rng.uniform(-1.0, 1.0, (n, 12))
+    table = np.zeros((n, 6), dtype=np.int64)
+    table[:, 1:3] = rng.integers(0, K, (n, 2))
+    table[:, 3:5] = np.where(rng.uniform(size=(n, 1)) < 0.2, rng.integers(0, K, (n, 2)), -1)  # some self pairs
+    JP = rng.normal(size=(K, 3, nv))
     wk = rng.uniform(10.0, 100.0, n)
     exact = np.flatnonzero((d <= lam) | (rng.uniform(size=n) < 0.1))  # every pair within lambda, and a few beyond
-    full, part = np.empty(n), np.full(n, np.nan)
-    H, g = potential_sum(d, grad, wk, lam, full)
-    H_of, g_of = potential_sum_of(d, grad, wk, lam, part, exact)
-    assert (d <= lam).sum() > 500 and H > 0
-    assert H_of == H and g_of.tobytes() == g.tobytes() and part.tobytes() == full.tobytes()
+    for use_centre in (False, True):
+        full, part = np.empty(n), np.full(n, np.nan)
+        H, g = potential_sum(d, witness, table, JP, wk, lam, use_centre, full, None)
+        H_of, g_of = potential_sum(d, witness, table, JP, wk, lam, use_centre, part, exact)
+        assert (d <= lam).sum() > 500 and H > 0
+        assert H_of == H and g_of.tobytes() == g.tobytes() and part.tobytes() == full.tobytes()

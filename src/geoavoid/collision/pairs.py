@@ -47,6 +47,24 @@ KIND, A_START, A_END, B_START, B_END, B_ROW = range(6)
 #: The broad phase's skin [m]: :attr:`PairModel.skin`.
 SKIN = 0.05
 
+#: Columns of a pair's witness row (:func:`evaluate_pairs`): the gap's t, u, B's witness point [m] and normal,
+#: then the centre distance's t and normal.
+WITNESS_WIDTH = 12
+
+
+class PairWitness(NamedTuple):
+    """What eq. 16's gradient, accumulated per link point, reads of the pairs (:func:`~.potential.potential_sum`).
+
+    Attributes:
+        rows: Each pair's witness row (P, 12): :data:`WITNESS_WIDTH`, written where its gap is within the cutoff.
+        table: :attr:`PairModel.table` (P, 6): the link points of each pair's sides.
+        J_points: The link points' Jacobians (K, 3, nv) [m/rad].
+    """
+
+    rows: np.ndarray
+    table: np.ndarray
+    J_points: np.ndarray
+
 
 class PairDistances(NamedTuple):
     """Distances of every pair at one configuration (the order of :attr:`PairModel.names`).
@@ -58,6 +76,8 @@ class PairDistances(NamedTuple):
         centre_gradient: :math:`\\nabla_q` centre [m/rad], shape (P, nv).
         gap_proximity: Witness points (A's, B's), normals from A to B and parameters of the gaps.
         feedforward: :math:`n \\cdot v_B` [m/s], the gap's rate from the obstacle's motion, shape (P,).
+        witness: The witness rows, the pair table and the link points' Jacobians, from which
+            :meth:`~.potential.QuadraticPotential.evaluate` sums eq. 16's gradient.
     """
 
     gap: np.ndarray
@@ -66,6 +86,7 @@ class PairDistances(NamedTuple):
     centre_gradient: np.ndarray
     gap_proximity: Proximity
     feedforward: np.ndarray
+    witness: PairWitness
 
 
 @njit_inline
@@ -84,7 +105,7 @@ def _point(P, i):  # noqa: ANN001, ANN202 - compiled
 
 @njit
 def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff,  # noqa: ANN001, ANN201 - compiled
-                   gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts,
+                   row_cutoff, gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts,
                    exact, kept):  # fmt: skip
     """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
 
@@ -93,13 +114,16 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     points; the self pairs come last in ``table``) and ``body_velocity`` (O + S, 3) [m/s] their velocities (zero for
     links); ``shape_data`` is the scene's :data:`~geoavoid.geometry.registry.ShapeData` (meshes' hulls,
     clouds' trees, and the kinds compiled in). Writes ``gap``,
-    ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv) [m/rad], ``witness`` (P, 8) = (t, u, B's witness point [m],
-    normal) and ``ff`` (P,) [m/s]; ``radius`` (P, 2) holds (r_A, r_B) [m].
-    Everything but the distances is written only for pairs with
-    ``gap <= cutoff`` [m] (left as it was elsewhere): a step that reads
-    gradients and rates only there (the potential within lambda, rows within
-    the influence distance; gap <= centre always) passes the largest of those
-    and skips the far pairs' Jacobian products. Points and packed rows reach the shape routines as tuples:
+    ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv) [m/rad], ``witness`` (P, 12) = (t, u, B's witness point
+    [m], normal, then the centre distance's t and normal: :data:`WITNESS_WIDTH`) and ``ff`` (P,) [m/s]; ``radius``
+    (P, 2) holds (r_A, r_B) [m].
+    The witness rows are written only for pairs with ``gap <= cutoff`` [m],
+    the gradient rows and rates only for those with ``gap <= row_cutoff`` [m]
+    (both left as they were elsewhere): eq. 16 reads the witnesses within lambda
+    (:func:`~geoavoid.collision.potential.potential_sum`, gap <= centre always)
+    and the QP's rows the gradients and rates within the influence distance,
+    so a step passes those and skips the other pairs' Jacobian products.
+    Points and packed rows reach the shape routines as tuples:
     array views there would cost a reference count each (about 40 ns per
     pair, measured).
 
@@ -149,8 +173,9 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
         t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q, shape_data)
         gap[p], centre[p] = g, c
         if g <= cutoff:
-            _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity,
-                       grad, centre_grad, witness, ff)  # fmt: skip
+            _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, witness)
+        if g <= row_cutoff:
+            _pair_gradients(p, t, u, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity, grad, centre_grad, ff)
     counts[0] = n_todo
 
 
@@ -261,11 +286,17 @@ def _pair(p, P, table, radius, q, data):  # noqa: ANN001, ANN202 - compiled
 
 
 @njit_inline
-def _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity, grad, centre_grad, witness, ff):  # noqa: ANN001, ANN202, E501
-    """Witness, feed-forward and both gradients of pair p [m/rad]."""
-    i, j, k, m, o = table[p, 1], table[p, 2], table[p, 3], table[p, 4], table[p, 5]
+def _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, witness):  # noqa: ANN001, ANN202 - compiled
+    """The witness row of pair p."""
     witness[p, 0], witness[p, 1], witness[p, 2], witness[p, 3], witness[p, 4] = t, u, qx, qy, qz
     witness[p, 5], witness[p, 6], witness[p, 7] = nx, ny, nz
+    witness[p, 8], witness[p, 9], witness[p, 10], witness[p, 11] = tc, cx, cy, cz
+
+
+@njit_inline
+def _pair_gradients(p, t, u, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity, grad, centre_grad, ff):  # noqa: ANN001, ANN202, E501
+    """Both gradient rows of pair p [m/rad] and its feed-forward rate [m/s]: what the QP's distance rows read."""
+    i, j, k, m, o = table[p, 1], table[p, 2], table[p, 3], table[p, 4], table[p, 5]
     ff[p] = nx * body_velocity[o, 0] + ny * body_velocity[o, 1] + nz * body_velocity[o, 2]
     # Each entry stored once, from registers: zeroing the rows first and adding into them took a near pair
     # 70 ns among 10,000 spheres, this 30 (1,088 near pairs). 0.0 - x, not -x: a zero keeps the sign it had.
@@ -414,7 +445,8 @@ class PairModel:
         Zeros: a culled pair (broad phase) keeps zero gradients, witness and rate.
         """
         P = self.n_pairs
-        return np.zeros(P), np.zeros(P), np.zeros((P, nv)), np.zeros((P, nv)), np.zeros((P, 8)), np.zeros(P)
+        return (np.zeros(P), np.zeros(P), np.zeros((P, nv)), np.zeros((P, nv)), np.zeros((P, WITNESS_WIDTH)),
+                np.zeros(P))  # fmt: skip
 
     def culling(self, skin: float | None = None) -> tuple:
         """The broad phase's arguments of :func:`evaluate_pairs`: links, balls, margin, counts, exact, kept state.
@@ -456,10 +488,11 @@ class PairModel:
         if self.n_pairs:
             evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, self.body_params, self.shape_data,
                            self.body_velocity,
-                           np.inf, gap, centre, grad, centre_grad, witness, ff, *self.culling(0.0))  # fmt: skip
+                           np.inf, np.inf, gap, centre, grad, centre_grad, witness, ff, *self.culling(0.0))  # fmt: skip
         t_a, n = witness[:, 0], witness[:, 5:8]
         a = kin.points[self.table[:, A_START]]
         b = kin.points[self.table[:, A_END]]
         point_a = a + t_a[:, None] * (b - a) + self.radius[:, :1] * n
         proximity = Proximity(gap, point_a, witness[:, 2:5].copy(), n.copy(), t_a.copy(), witness[:, 1].copy())
-        return PairDistances(gap, grad, centre, centre_grad, proximity, ff)
+        witness_of = PairWitness(witness, self.table, kin.J_points)
+        return PairDistances(gap, grad, centre, centre_grad, proximity, ff, witness_of)

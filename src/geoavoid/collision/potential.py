@@ -125,70 +125,104 @@ class QuadraticPotential:
         return np.array(weights, dtype=float)
 
     def distances(self, pairs: PairDistances) -> tuple[np.ndarray, np.ndarray]:
-        """The distance the criterion reads, and its gradient, per pair."""
+        """The distance the criterion reads, and its gradient rows, per pair."""
         if self.threshold_on == "gap":
             return pairs.gap, pairs.gap_gradient
         return pairs.centre, pairs.centre_gradient
 
     def evaluate(self, pairs: PairDistances, weights: np.ndarray | None = None) -> PotentialValue:
-        """H and its gradient from the pair distances (:func:`potential_sum`).
+        """H and its gradient from the pair distances and witnesses (:func:`potential_sum`).
 
         ``weights``: each pair's (the scenario's ``pair_weights``); default the ones given per pair.
 
         Raises:
             ModelError: If there is not one weight per pair.
         """
-        d, grad_d = self.distances(pairs)
+        d = pairs.gap if self.threshold_on == "gap" else pairs.centre
         w = self.weights if weights is None else weights
         if w is None or len(w) != len(d):
             got = "no weights per pair" if w is None else f"{len(w)} weights"
             raise ModelError(f"the potential has {got} for {len(d)} pairs; expected one per pair (a scenario derives "
                              "them from the link weights: evaluate(pairs, scenario.pair_weights))")  # fmt: skip
         per_pair = np.empty(len(d))
-        H, gradient = potential_sum(d, grad_d, np.ascontiguousarray(w * self.kp), self.threshold, per_pair)
+        witness = pairs.witness
+        H, gradient = potential_sum(d, witness.rows, witness.table, witness.J_points,
+                                    np.ascontiguousarray(w * self.kp), self.threshold, self.threshold_on == "centre",
+                                    per_pair, None)  # fmt: skip
         return PotentialValue(H, gradient, per_pair, d <= self.threshold)
 
 
 @njit
-def potential_sum(d, grad_d, wk, lam, per_pair):  # noqa: ANN001, ANN201 - compiled
+def potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, pairs):  # noqa: ANN001, ANN201 - compiled
     r"""Eq. 16 summed over pairs, :math:`H = \sum_{d_i \le \lambda} w_i k_p (d_i - \lambda)^2`, and its gradient.
 
-    ``d`` (P,) [m], ``grad_d`` (P, nv) [m/rad], ``wk`` (P,) = :math:`w_i k_p`
-    [m^-2], ``lam`` [m]; writes :math:`w_i H_i` into ``per_pair`` (P,) and
-    returns (H, :math:`\nabla_q H` (nv,) [1/rad]).
+    ``d`` (P,) [m] (the gaps, or the centre distances with ``use_centre``),
+    ``witness`` (P, 12) the pairs' witness rows and ``table`` (P, 6) their
+    link points (:func:`~geoavoid.collision.pairs.evaluate_pairs`), ``JP``
+    (K, 3, nv) [m/rad] the link points' Jacobians, ``wk`` (P,) =
+    :math:`w_i k_p` [m^-2], ``lam`` [m]; writes :math:`w_i H_i` into
+    ``per_pair`` (P,) and returns (H, :math:`\nabla_q H` (nv,) [1/rad]).
+    ``pairs``: None, every pair; or ascending indices, every other pair
+    beyond lambda (the broad phase's exact pairs; ``per_pair`` is zero
+    elsewhere), the same terms in the same order, so the same H and gradient
+    bit for bit.
 
-    The term's loop stands here and in :func:`potential_sum_of`: one inlined
-    helper for both ran 2-6x slower (20,000 pairs: 250 us against 43, measured).
+    The gradient is accumulated per link point, not per pair: with
+    :math:`\nabla_q d_i = n_i^T (J_B(p_B) - J_A(p_A))` and :math:`J_A(p_A) =
+    (1 - t_i) J_a + t_i J_b` (the pair's rows of
+    :func:`~geoavoid.collision.pairs.evaluate_pairs`),
+
+    .. math:: \nabla_q H = \sum_k f_k^T J_k, \qquad f_a \mathrel{-}= c_i (1 - t_i) n_i,\quad
+              f_b \mathrel{-}= c_i t_i n_i, \qquad c_i = 2 w_i k_p (d_i - \lambda)
+
+    (and :math:`+c_i (1 - u_i) n_i`, :math:`+c_i u_i n_i` at the other link's
+    points of a self pair): one 3-vector per pair, one product by each point's
+    Jacobian per step, where a sum of gradient rows costs two 3 x nv products a pair.
     """
     H = 0.0
-    g = np.zeros(grad_d.shape[1])
-    for p in range(d.shape[0]):
+    f = np.zeros((JP.shape[0], 3))
+    t_col, n_col = (8, 9) if use_centre else (0, 5)
+    if pairs is not None:
+        per_pair[:] = 0.0
+    n = d.shape[0] if pairs is None else pairs.shape[0]
+    ci, cj = -1, -1  # A's points of the pairs summed in registers (the pairs are link-major): flushed into f
+    ax = ay = az = bx = by = bz = 0.0
+    for e in range(n):
+        p = e if pairs is None else pairs[e]
         ex = d[p] - lam
         if ex <= 0.0:
             per_pair[p] = wk[p] * ex * ex
             H += per_pair[p]
-            for v in range(g.shape[0]):
-                g[v] += 2.0 * wk[p] * ex * grad_d[p, v]
-        else:
+            c = 2.0 * wk[p] * ex
+            t, u = witness[p, t_col], witness[p, 1]
+            nx, ny, nz = witness[p, n_col], witness[p, n_col + 1], witness[p, n_col + 2]
+            i, j, k, m = table[p, 1], table[p, 2], table[p, 3], table[p, 4]
+            if i != ci or j != cj:
+                if ci >= 0:
+                    f[ci, 0], f[ci, 1], f[ci, 2] = f[ci, 0] - ax, f[ci, 1] - ay, f[ci, 2] - az
+                    f[cj, 0], f[cj, 1], f[cj, 2] = f[cj, 0] - bx, f[cj, 1] - by, f[cj, 2] - bz
+                ci, cj = i, j
+                ax = ay = az = bx = by = bz = 0.0
+            a, b = c * (1.0 - t), c * t
+            ax, ay, az = ax + a * nx, ay + a * ny, az + a * nz
+            bx, by, bz = bx + b * nx, by + b * ny, bz + b * nz
+            if k >= 0:
+                a, b = c * (1.0 - u), c * u
+                f[k, 0] += a * nx
+                f[k, 1] += a * ny
+                f[k, 2] += a * nz
+                f[m, 0] += b * nx
+                f[m, 1] += b * ny
+                f[m, 2] += b * nz
+        elif pairs is None:
             per_pair[p] = 0.0
-    return H, g
-
-
-@njit
-def potential_sum_of(d, grad_d, wk, lam, per_pair, pairs):  # noqa: ANN001, ANN201 - compiled
-    """:func:`potential_sum` over the ascending indices ``pairs`` alone, every other pair beyond lambda [m].
-
-    The same terms in the same order as the full sum, so the same H and
-    gradient bit for bit (a test holds them equal); ``per_pair`` is zero elsewhere.
-    """
-    H = 0.0
-    g = np.zeros(grad_d.shape[1])
-    per_pair[:] = 0.0
-    for p in pairs:
-        ex = d[p] - lam
-        if ex <= 0.0:
-            per_pair[p] = wk[p] * ex * ex
-            H += per_pair[p]
+    if ci >= 0:
+        f[ci, 0], f[ci, 1], f[ci, 2] = f[ci, 0] - ax, f[ci, 1] - ay, f[ci, 2] - az
+        f[cj, 0], f[cj, 1], f[cj, 2] = f[cj, 0] - bx, f[cj, 1] - by, f[cj, 2] - bz
+    g = np.zeros(JP.shape[2])
+    for k in range(JP.shape[0]):
+        fx, fy, fz = f[k, 0], f[k, 1], f[k, 2]
+        if fx != 0.0 or fy != 0.0 or fz != 0.0:
             for v in range(g.shape[0]):
-                g[v] += 2.0 * wk[p] * ex * grad_d[p, v]
+                g[v] += fx * JP[k, 0, v] + fy * JP[k, 1, v] + fz * JP[k, 2, v]
     return H, g

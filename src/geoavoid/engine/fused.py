@@ -29,8 +29,8 @@ import time
 import numpy as np
 
 from .._compiled import clock_seconds, monotonic_clock, njit
-from ..collision.pairs import PairDistances, evaluate_pairs
-from ..collision.potential import PotentialValue, potential_sum, potential_sum_of
+from ..collision.pairs import PairDistances, PairWitness, evaluate_pairs
+from ..collision.potential import PotentialValue, potential_sum
 from ..controllers.base import ControlContext, Controller, FusedPlan
 from ..controllers.linalg import gradient_projection_solve, sigma_min_of
 from ..controllers.qp_problem import compiled_box_and_weights
@@ -60,18 +60,18 @@ def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, c
     """Every pair (:func:`~geoavoid.collision.pairs.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad]).
 
     With the broad phase and a margin of at least lambda, eq. 16 sums the
-    exact pairs alone (:func:`~geoavoid.collision.potential.potential_sum_of`): a
-    culled pair's gap and centre distance are above the margin, so it adds
-    nothing, and the sum is the full one bit for bit.
+    exact pairs alone (:func:`~geoavoid.collision.potential.potential_sum`
+    over their indices): a culled pair's gap and centre distance are above
+    the margin, so it adds nothing, and the sum is the full one bit for bit.
     """
-    (table, radius, body_params, shape_data, body_velocity, wk, per_pair, cutoff, pair_links, body_bound, margin,
-     counts, exact, kept) = scene  # fmt: skip
-    evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff, gap, centre, grad,
-                   centre_grad, witness, ff, pair_links, body_bound, margin, counts, exact, kept)  # fmt: skip
-    d, grad_d = (centre, centre_grad) if use_centre else (gap, grad)
+    (table, radius, body_params, shape_data, body_velocity, wk, per_pair, cutoff, row_cutoff, pair_links, body_bound,
+     margin, counts, exact, kept) = scene  # fmt: skip
+    evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff, row_cutoff, gap, centre,
+                   grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts, exact, kept)  # fmt: skip
+    d = centre if use_centre else gap
     if margin < np.inf and margin >= lam:
-        return potential_sum_of(d, grad_d, wk, lam, per_pair, exact[: counts[0]])
-    return potential_sum(d, grad_d, wk, lam, per_pair)
+        return potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, exact[: counts[0]])
+    return potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, None)
 
 
 @njit
@@ -82,7 +82,7 @@ def _distance_rows(rows, scene, gap, grad, ff, G, h, active):  # noqa: ANN001, A
     the exact pairs can have a row: they alone are read
     (:func:`~geoavoid.limits.distance_rows.fill_distance_rows_of`, the same rows).
     """
-    _, _, _, _, _, _, _, _, _, _, margin, counts, exact, _ = scene  # as _distances_and_potential reads it
+    _, _, _, _, _, _, _, _, _, _, _, margin, counts, exact, _ = scene  # as _distances_and_potential reads it
     if margin < np.inf and margin >= rows[2]:
         return fill_distance_rows_of(rows, gap, grad, ff, G, h, active, exact[: counts[0]])
     return fill_distance_rows(rows, gap, grad, ff, G, h, active)
@@ -196,26 +196,30 @@ class CompiledScene:
     The base of both fused steps, and the Python path of a compiled plan: its
     :meth:`context` calls the same routines one at a time (the point
     Jacobians from the joint Jacobians, the pairs, eq. 16), so a step the
-    kernel hands back is taken on the same values. Gradients and rates are
-    computed only within lambda (the potential) and within the controller's
-    influence distance (QP rows), the only ones read; there are no witness
-    points (:func:`~geoavoid.engine.simulation.evaluate` gives them).
+    kernel hands back is taken on the same values. Witness rows are written
+    only within lambda or the influence distance (eq. 16 reads them within
+    lambda), and the gradient rows and rates only within the controller's
+    influence distance (the QP's rows), the only ones read; there is no
+    :class:`~geoavoid.geometry.distance.Proximity`
+    (:func:`~geoavoid.engine.simulation.evaluate` gives it).
     """
 
     def __init__(self, scenario: Scenario, controller: Controller, p0: np.ndarray | None = None,
                  R0: np.ndarray | None = None) -> None:  # fmt: skip
         robot, pairs, potential = scenario.robot, scenario.pairs, scenario.potential
         self.scenario = scenario
-        cutoff = potential.threshold
+        row_cutoff = -np.inf  # no pair's gradient rows are read without distance rows
         settings = getattr(controller, "settings", None)
         if settings is not None and settings.rows.form != "none":
-            cutoff = max(cutoff, settings.rows.influence_distance)
+            row_cutoff = settings.rows.influence_distance
         #: The scene as the kernels take it: the pair model's packed arrays (its
-        #: obstacle buffers are refreshed in place each step), w_i kp, H_i and the gradient cutoff [m].
+        #: obstacle buffers are refreshed in place each step), w_i kp, H_i, the witness cutoff and the gradient
+        #: rows' cutoff [m] (:func:`~geoavoid.collision.pairs.evaluate_pairs`).
         self.scene = (
             pairs.table, pairs.radius, pairs.body_params, pairs.shape_data, pairs.body_velocity,
             scenario.scaled_weights,
-            np.empty(pairs.n_pairs), float(cutoff), *pairs.culling(),
+            np.empty(pairs.n_pairs), float(max(potential.threshold, row_cutoff)), float(row_cutoff),
+            *pairs.culling(),
         )  # fmt: skip
         self._threshold = (potential.threshold, potential.threshold_on == "centre")  # lam, on the centre
         n_points = len(robot.point_frame_ids)
@@ -241,7 +245,8 @@ class CompiledScene:
                                         self.centre_grad, self.witness, self.ff)  # fmt: skip
         per_pair = self.scene[6]
         kin = KinematicState(q, p_ee, R_ee, J, P, JP, robot.link_start_index, robot.link_end_index)
-        pairs = PairDistances(self.gap, self.grad, self.centre, self.centre_grad, None, self.ff)  # type: ignore[arg-type]
+        witness = PairWitness(self.witness, self.scene[0], JP)
+        pairs = PairDistances(self.gap, self.grad, self.centre, self.centre_grad, None, self.ff, witness)  # type: ignore[arg-type]
         common = {"step": step, "t": t, "dt": scenario.dt, "q": q, "kin": kin, "pairs": pairs,
                   "potential": PotentialValue(float(H), g, per_pair, per_pair > 0), "q_min": robot.box_lower,
                   "q_max": robot.box_upper, "qdot_max": robot.qdot_max, "pair_names": scenario.pairs.names,
