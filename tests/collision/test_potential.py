@@ -177,7 +177,7 @@ def test_the_sum_over_the_exact_pairs_is_the_full_sum_bit_for_bit():
     exact = np.flatnonzero((d <= lam) | (rng.uniform(size=n) < 0.1))  # every pair within lambda, and a few beyond
     for use_centre in (False, True):
         full, part = np.empty(n), np.full(n, np.nan)
-        H, g = potential_sum(d, witness, table, JP, wk, lam, use_centre, full, None)
+        H, g = potential_sum(d, witness, table, JP, wk, lam, use_centre, full, np.arange(n))
         H_of, g_of = potential_sum(d, witness, table, JP, wk, lam, use_centre, part, exact)
         assert (d <= lam).sum() > 500 and H > 0
         assert H_of == H and g_of.tobytes() == g.tobytes() and part.tobytes() == full.tobytes()

@@ -148,7 +148,7 @@ class QuadraticPotential:
         witness = pairs.witness
         H, gradient = potential_sum(d, witness.rows, witness.table, witness.J_points,
                                     np.ascontiguousarray(w * self.kp), self.threshold, self.threshold_on == "centre",
-                                    per_pair, None)  # fmt: skip
+                                    per_pair, np.arange(len(d)))  # fmt: skip
         return PotentialValue(H, gradient, per_pair, d <= self.threshold)
 
 
@@ -162,10 +162,11 @@ def potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, pairs): 
     (K, 3, nv) [m/rad] the link points' Jacobians, ``wk`` (P,) =
     :math:`w_i k_p` [m^-2], ``lam`` [m]; writes :math:`w_i H_i` into
     ``per_pair`` (P,) and returns (H, :math:`\nabla_q H` (nv,) [1/rad]).
-    ``pairs``: None, every pair; or ascending indices, every other pair
-    beyond lambda (the broad phase's exact pairs; ``per_pair`` is zero
-    elsewhere), the same terms in the same order, so the same H and gradient
-    bit for bit.
+    ``pairs``: the ascending indices of the pairs summed, every other pair
+    beyond lambda: all of them (``np.arange(P)``), or the broad phase's
+    exact pairs, which give the same terms in the same order, so the same H
+    and gradient bit for bit (``per_pair`` is zero at the others). One
+    index array either way: an optional one compiled the routine twice.
 
     The gradient is accumulated per link point, not per pair: with
     :math:`\nabla_q d_i = n_i^T (J_B(p_B) - J_A(p_A))` and :math:`J_A(p_A) =
@@ -180,15 +181,14 @@ def potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, pairs): 
     Jacobian per step, where a sum of gradient rows costs two 3 x nv products a pair.
     """
     H = 0.0
-    f = np.zeros((JP.shape[0], 3))
-    t_col, n_col = (8, 9) if use_centre else (0, 5)
-    if pairs is not None:
-        per_pair[:] = 0.0
-    n = d.shape[0] if pairs is None else pairs.shape[0]
+    f = np.zeros(3 * JP.shape[0])  # f_k, flat: a 2-D array compiled slower (about 0.3 s)
+    t_col = 8 if use_centre else 0
+    n_col = 9 if use_centre else 5
+    for p in range(per_pair.shape[0]):
+        per_pair[p] = 0.0
     ci, cj = -1, -1  # A's points of the pairs summed in registers (the pairs are link-major): flushed into f
     ax = ay = az = bx = by = bz = 0.0
-    for e in range(n):
-        p = e if pairs is None else pairs[e]
+    for p in pairs:
         ex = d[p] - lam
         if ex <= 0.0:
             per_pair[p] = wk[p] * ex * ex
@@ -196,11 +196,11 @@ def potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, pairs): 
             c = 2.0 * wk[p] * ex
             t, u = witness[p, t_col], witness[p, 1]
             nx, ny, nz = witness[p, n_col], witness[p, n_col + 1], witness[p, n_col + 2]
-            i, j, k, m = table[p, 1], table[p, 2], table[p, 3], table[p, 4]
+            i, j, k, m = 3 * table[p, 1], 3 * table[p, 2], 3 * table[p, 3], 3 * table[p, 4]
             if i != ci or j != cj:
                 if ci >= 0:
-                    f[ci, 0], f[ci, 1], f[ci, 2] = f[ci, 0] - ax, f[ci, 1] - ay, f[ci, 2] - az
-                    f[cj, 0], f[cj, 1], f[cj, 2] = f[cj, 0] - bx, f[cj, 1] - by, f[cj, 2] - bz
+                    f[ci], f[ci + 1], f[ci + 2] = f[ci] - ax, f[ci + 1] - ay, f[ci + 2] - az
+                    f[cj], f[cj + 1], f[cj + 2] = f[cj] - bx, f[cj + 1] - by, f[cj + 2] - bz
                 ci, cj = i, j
                 ax = ay = az = bx = by = bz = 0.0
             a, b = c * (1.0 - t), c * t
@@ -208,20 +208,14 @@ def potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, pairs): 
             bx, by, bz = bx + b * nx, by + b * ny, bz + b * nz
             if k >= 0:
                 a, b = c * (1.0 - u), c * u
-                f[k, 0] += a * nx
-                f[k, 1] += a * ny
-                f[k, 2] += a * nz
-                f[m, 0] += b * nx
-                f[m, 1] += b * ny
-                f[m, 2] += b * nz
-        elif pairs is None:
-            per_pair[p] = 0.0
+                f[k], f[k + 1], f[k + 2] = f[k] + a * nx, f[k + 1] + a * ny, f[k + 2] + a * nz
+                f[m], f[m + 1], f[m + 2] = f[m] + b * nx, f[m + 1] + b * ny, f[m + 2] + b * nz
     if ci >= 0:
-        f[ci, 0], f[ci, 1], f[ci, 2] = f[ci, 0] - ax, f[ci, 1] - ay, f[ci, 2] - az
-        f[cj, 0], f[cj, 1], f[cj, 2] = f[cj, 0] - bx, f[cj, 1] - by, f[cj, 2] - bz
+        f[ci], f[ci + 1], f[ci + 2] = f[ci] - ax, f[ci + 1] - ay, f[ci + 2] - az
+        f[cj], f[cj + 1], f[cj + 2] = f[cj] - bx, f[cj + 1] - by, f[cj + 2] - bz
     g = np.zeros(JP.shape[2])
     for k in range(JP.shape[0]):
-        fx, fy, fz = f[k, 0], f[k, 1], f[k, 2]
+        fx, fy, fz = f[3 * k], f[3 * k + 1], f[3 * k + 2]
         if fx != 0.0 or fy != 0.0 or fz != 0.0:
             for v in range(g.shape[0]):
                 g[v] += fx * JP[k, 0, v] + fy * JP[k, 1, v] + fz * JP[k, 2, v]

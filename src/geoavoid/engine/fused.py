@@ -64,14 +64,12 @@ def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, c
     over their indices): a culled pair's gap and centre distance are above
     the margin, so it adds nothing, and the sum is the full one bit for bit.
     """
-    (table, radius, body_params, shape_data, body_velocity, wk, per_pair, cutoff, row_cutoff, pair_links, body_bound,
-     margin, counts, exact, kept) = scene  # fmt: skip
+    (table, radius, body_params, shape_data, body_velocity, wk, per_pair, every, cutoff, row_cutoff, pair_links,
+     body_bound, margin, counts, exact, kept) = scene  # fmt: skip
     evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff, row_cutoff, gap, centre,
                    grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts, exact, kept)  # fmt: skip
-    d = centre if use_centre else gap
-    if margin < np.inf and margin >= lam:
-        return potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, exact[: counts[0]])
-    return potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, None)
+    summed = exact[: counts[0]] if margin < np.inf and margin >= lam else every
+    return potential_sum(centre if use_centre else gap, witness, table, JP, wk, lam, use_centre, per_pair, summed)
 
 
 @njit
@@ -82,7 +80,7 @@ def _distance_rows(rows, scene, gap, grad, ff, G, h, active):  # noqa: ANN001, A
     the exact pairs can have a row: they alone are read
     (:func:`~geoavoid.limits.distance_rows.fill_distance_rows_of`, the same rows).
     """
-    _, _, _, _, _, _, _, _, _, _, _, margin, counts, exact, _ = scene  # as _distances_and_potential reads it
+    _, _, _, _, _, _, _, _, _, _, _, _, margin, counts, exact, _ = scene  # as _distances_and_potential reads it
     if margin < np.inf and margin >= rows[2]:
         return fill_distance_rows_of(rows, gap, grad, ff, G, h, active, exact[: counts[0]])
     return fill_distance_rows(rows, gap, grad, ff, G, h, active)
@@ -213,12 +211,12 @@ class CompiledScene:
         if settings is not None and settings.rows.form != "none":
             row_cutoff = settings.rows.influence_distance
         #: The scene as the kernels take it: the pair model's packed arrays (its
-        #: obstacle buffers are refreshed in place each step), w_i kp, H_i, the witness cutoff and the gradient
-        #: rows' cutoff [m] (:func:`~geoavoid.collision.pairs.evaluate_pairs`).
+        #: obstacle buffers are refreshed in place each step), w_i kp, H_i, every pair's index, the witness
+        #: cutoff and the gradient rows' cutoff [m] (:func:`~geoavoid.collision.pairs.evaluate_pairs`).
         self.scene = (
             pairs.table, pairs.radius, pairs.body_params, pairs.shape_data, pairs.body_velocity,
-            scenario.scaled_weights,
-            np.empty(pairs.n_pairs), float(max(potential.threshold, row_cutoff)), float(row_cutoff),
+            scenario.scaled_weights, np.empty(pairs.n_pairs), np.arange(pairs.n_pairs),
+            float(max(potential.threshold, row_cutoff)), float(row_cutoff),
             *pairs.culling(),
         )  # fmt: skip
         self._threshold = (potential.threshold, potential.threshold_on == "centre")  # lam, on the centre
