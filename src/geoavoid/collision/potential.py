@@ -194,29 +194,45 @@ def potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, pairs): 
             per_pair[p] = wk[p] * ex * ex
             H += per_pair[p]
             c = 2.0 * wk[p] * ex
-            t, u = witness[p, t_col], witness[p, 1]
+            t = witness[p, t_col]
             nx, ny, nz = witness[p, n_col], witness[p, n_col + 1], witness[p, n_col + 2]
-            i, j, k, m = 3 * table[p, 1], 3 * table[p, 2], 3 * table[p, 3], 3 * table[p, 4]
+            i, j = 3 * table[p, 1], 3 * table[p, 2]
             if i != ci or j != cj:
                 if ci >= 0:
-                    f[ci], f[ci + 1], f[ci + 2] = f[ci] - ax, f[ci + 1] - ay, f[ci + 2] - az
-                    f[cj], f[cj + 1], f[cj + 2] = f[cj] - bx, f[cj + 1] - by, f[cj + 2] - bz
+                    f[ci] -= ax
+                    f[ci + 1] -= ay
+                    f[ci + 2] -= az
+                    f[cj] -= bx
+                    f[cj + 1] -= by
+                    f[cj + 2] -= bz
                 ci, cj = i, j
                 ax = ay = az = bx = by = bz = 0.0
             a, b = c * (1.0 - t), c * t
-            ax, ay, az = ax + a * nx, ay + a * ny, az + a * nz
-            bx, by, bz = bx + b * nx, by + b * ny, bz + b * nz
-            if k >= 0:
+            ax += a * nx
+            ay += a * ny
+            az += a * nz
+            bx += b * nx
+            by += b * ny
+            bz += b * nz
+            k = table[p, 3]
+            if k >= 0:  # a self pair: B's points (loops here compiled faster, and self pairs are few)
+                u = witness[p, 1]
+                k, m = 3 * k, 3 * table[p, 4]
                 a, b = c * (1.0 - u), c * u
-                f[k], f[k + 1], f[k + 2] = f[k] + a * nx, f[k + 1] + a * ny, f[k + 2] + a * nz
-                f[m], f[m + 1], f[m + 2] = f[m] + b * nx, f[m + 1] + b * ny, f[m + 2] + b * nz
+                for x in range(3):
+                    f[k + x] += a * witness[p, n_col + x]
+                    f[m + x] += b * witness[p, n_col + x]
     if ci >= 0:
-        f[ci], f[ci + 1], f[ci + 2] = f[ci] - ax, f[ci + 1] - ay, f[ci + 2] - az
-        f[cj], f[cj + 1], f[cj + 2] = f[cj] - bx, f[cj + 1] - by, f[cj + 2] - bz
+        f[ci] -= ax
+        f[ci + 1] -= ay
+        f[ci + 2] -= az
+        f[cj] -= bx
+        f[cj + 1] -= by
+        f[cj + 2] -= bz
     g = np.zeros(JP.shape[2])
     for k in range(JP.shape[0]):
-        fx, fy, fz = f[3 * k], f[3 * k + 1], f[3 * k + 2]
-        if fx != 0.0 or fy != 0.0 or fz != 0.0:
+        for x in range(3):
+            fx = f[3 * k + x]
             for v in range(g.shape[0]):
-                g[v] += fx * JP[k, 0, v] + fy * JP[k, 1, v] + fz * JP[k, 2, v]
+                g[v] += fx * JP[k, x, v]
     return H, g
