@@ -72,6 +72,10 @@ class Scenario:
         if not (self.broad_phase_margin >= 0):
             raise ModelError(f"scenario {self.name!r}: the broad phase margin must be >= 0 [m]; got "
                              f"{self.broad_phase_margin!r}")  # fmt: skip
+        if self.broad_phase_margin < self.potential.threshold:  # a culled pair's bound would enter eq. 16 as its gap
+            raise ModelError(f"scenario {self.name!r}: the broad phase margin must be at least the potential's "
+                             f"threshold lambda, {self.potential.threshold:g} m, so that culling changes nothing eq. "
+                             f"16 reads; got {self.broad_phase_margin:g} m")  # fmt: skip
         pairs.margin = float(self.broad_phase_margin)
         object.__setattr__(self, "pairs", pairs)
         try:

@@ -229,3 +229,24 @@ def test_the_printed_table_marks_a_culled_pairs_bounds(tmp_path):
             assert (">" in line) == culled, line
     assert "(>: a lower bound" in table
     assert any(">" in line for line in rows.values()) and any(">" not in line for line in rows.values())
+
+
+def test_a_margin_below_what_a_step_reads_is_refused_in_code():
+    """The Python API holds a margin to what the config loader holds it to: below lambda the scenario refuses it,
+    below a controller's influence distance its step does (culled pairs' bounds would be read as gaps)."""
+    from geoavoid import FusedStep, QPController, QPSettings
+    from geoavoid.engine.step import Step
+    from geoavoid.exceptions import ModelError
+    from geoavoid.limits.distance_rows import DistanceRows
+
+    scenario = load_scenario(CONFIGS / "all_shapes.yaml")
+    lam = scenario.potential.threshold
+    with pytest.raises(ModelError, match="at least the potential's threshold lambda"):
+        replace(scenario, broad_phase_margin=0.5 * lam)
+    at_lambda = replace(scenario, broad_phase_margin=lam)
+    wide = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=DistanceRows("damper", 0.01, 2 * lam, 0.05)))
+    for build in (FusedStep, Step):
+        with pytest.raises(ModelError, match="below the distance rows' influence distance"):
+            build(at_lambda, wide)
+    narrow = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=DistanceRows("damper", 0.01, lam, 0.05)))
+    assert FusedStep(at_lambda, narrow).scene is not None and Step(at_lambda, narrow).plan.compiled

@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, NamedTuple
 
 from .._compiled import HAVE_NUMBA, monotonic_clock
+from ..exceptions import ModelError
 
 if TYPE_CHECKING:
     from ..controllers.base import Controller
@@ -47,6 +48,27 @@ def capabilities(scenario: Scenario, controller: Controller) -> Capabilities:
     kernel = "fused_stack" if stack else "fused"
     reason = _why_not(scenario, controller, stack)
     return Capabilities(not reason, kernel, reason)
+
+
+def check_margin(scenario: Scenario, controller: Controller) -> None:
+    """Refuse a broad phase margin [m] below the distance rows' influence distance of ``controller``.
+
+    A culled pair's recorded gap is a lower bound above the margin, with no
+    gradient: below the influence distance it would get a distance row. (The
+    scenario itself refuses a margin below lambda.)
+
+    Raises:
+        ModelError: Naming both distances.
+    """
+    settings = getattr(controller, "settings", None)
+    rows = getattr(settings, "rows", None)
+    if rows is None or rows.form == "none":
+        return
+    margin = scenario.pairs.margin
+    if margin < rows.influence_distance:
+        raise ModelError(f"{controller.name}: the broad phase margin of scenario {scenario.name!r}, {margin:g} m, is "
+                         f"below the distance rows' influence distance, {rows.influence_distance:g} m; give a margin "
+                         "of at least the largest distance a step reads, so that culling changes nothing")  # fmt: skip
 
 
 def _why_not(scenario: Scenario, controller: Controller, stack: bool) -> str:

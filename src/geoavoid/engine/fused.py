@@ -42,7 +42,7 @@ from ..solvers import daqp_c
 from ..solvers.daqp import exit_message
 from ..solvers.daqp_c import dense_buffers, solve_in_place
 from ..solvers.layout import UNBOUNDED
-from .capabilities import HANDED_BACK, capabilities
+from .capabilities import HANDED_BACK, capabilities, check_margin
 from .record import StepRecord
 
 
@@ -204,6 +204,7 @@ class CompiledScene:
 
     def __init__(self, scenario: Scenario, controller: Controller, p0: np.ndarray | None = None,
                  R0: np.ndarray | None = None) -> None:  # fmt: skip
+        check_margin(scenario, controller)
         robot, pairs, potential = scenario.robot, scenario.pairs, scenario.potential
         self.scenario = scenario
         row_cutoff = -np.inf  # no pair's gradient rows are read without distance rows
@@ -272,7 +273,8 @@ class FusedStep(CompiledScene):
 
     Raises:
         ValueError: With the reason, if the fused step does not apply.
-        ModelError: If a QP weight vector does not have one entry per joint.
+        ModelError: If a QP weight vector does not have one entry per joint, or the broad phase margin is below
+            the controller's influence distance.
     """
 
     def __init__(

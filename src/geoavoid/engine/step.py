@@ -25,7 +25,7 @@ from .._compiled import HAVE_NUMBA
 from ..controllers.base import ControlContext, Controller
 from ..exceptions import NoSolutionFound
 from ..scenario import Scenario
-from .capabilities import capabilities
+from .capabilities import capabilities, check_margin
 from .fused import CompiledScene, FusedStep
 from .fused_stack import FusedStackStep
 from .record import StepRecord, from_result
@@ -87,11 +87,15 @@ class Step:
         controller: Any :class:`~geoavoid.controllers.base.Controller`.
         fast: False runs the Python path throughout.
 
+    Raises:
+        ModelError: If the scenario's broad phase margin is below the controller's influence distance.
+
     Call :meth:`start` with the initial configuration first (it fixes the
     task's initial pose and resolves the stack's frames).
     """
 
     def __init__(self, scenario: Scenario, controller: Controller, fast: bool = True) -> None:
+        check_margin(scenario, controller)
         self.scenario, self.controller = scenario, controller
         self.plan = capabilities(scenario, controller) if fast else None
         #: Why the Python path takes the steps the plan does not run compiled.
