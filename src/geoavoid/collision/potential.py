@@ -11,7 +11,9 @@ Per (link, obstacle) pair with distance :math:`d` [m]:
 with :math:`w_i` the weight of the pair's link (paper: 1.0 upper arm, 0.8
 forearm, eq. 17b). ``threshold_on`` chooses whether :math:`d` is the surface
 gap (eq. 16 as written) or the centre distance. Units: :math:`k_p` in
-[m^-2] so that H is dimensionless; :math:`\nabla_q H` in [1/rad].
+[m^-2] so that H is dimensionless; :math:`\nabla_q H` in [1/rad]. The
+gradient is summed per link point from the pairs' witnesses
+(:func:`potential_sum`), the one routine of the plain path and the fused steps.
 """
 
 from __future__ import annotations
