@@ -33,11 +33,21 @@ try:
         return numba.njit(cache=True)(f)
 
     def njit_inline(f: Callable[..., Any]) -> Callable[..., Any]:
-        """``numba.njit(cache=True, inline="always")``: for small scalar routines called in loops.
+        """``numba.njit(cache=True, inline="always")``: small routines called in loops, and thin layers.
 
-        numba inlines them into each caller's IR; called as separate functions
-        they cost about 5 times more (measured: 49 ns against 11 ns per
-        capsule-sphere pair), mostly in the call and its tuple return.
+        numba inlines them into each caller's IR. A small scalar routine
+        called as a separate function costs about 5 times more (measured:
+        49 ns against 11 ns per capsule-sphere pair), mostly in the call and
+        its tuple return. A thin layer (a wrapper, or a routine with one
+        compiled caller, such as the damped solve under eq. 17's) is inlined
+        for the compile time: numba links each compiled function's callees
+        into it and generates their machine code again, so every layer of a
+        call chain compiles the whole chain beneath it once more; inlined, a
+        layer is not compiled on its own (the paper run's cold compile: 1.6-2.3 s
+        of CPU less, in alternating cold runs). Large routines stay separate
+        functions: inlined into a kernel they made its compile longer than the
+        copies they saved (numba's passes grow faster than the code).
+        Called from Python, an inlined routine is compiled on its own as usual.
         """
         return numba.njit(cache=True, inline="always")(f)
 

@@ -24,7 +24,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 from pydantic import model_validator
 
-from .._compiled import njit
+from .._compiled import njit, njit_inline
 from ..exceptions import ModelError
 from ..schema import NonNegative, StrictModel, constructor_rules
 
@@ -72,7 +72,7 @@ class PseudoInverse(NamedTuple):
     mu: float
 
 
-@njit
+@njit_inline
 def damping_mu2(sigma_min, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
     r""":math:`\mu^2` of the method code (0 none, 1 constant, 2 adaptive) at the smallest singular value."""
     if method == 1:
@@ -86,7 +86,7 @@ def _mu2(sigma_min: float, damping: Damping) -> float:
     return float(damping_mu2(sigma_min, METHOD_CODE[damping.method], damping.mu, damping.epsilon))
 
 
-@njit
+@njit_inline
 def gram(J):  # noqa: ANN001, ANN201 - compiled
     """:math:`J J^T` by loops (no BLAS call for a 6 x n product)."""
     m, n = J.shape
@@ -101,7 +101,7 @@ def gram(J):  # noqa: ANN001, ANN201 - compiled
     return G
 
 
-@njit
+@njit_inline
 def cholesky_factor(M, shift):  # noqa: ANN001, ANN201 - compiled
     """Lower L with :math:`L L^T = M + \\mathrm{shift}\\, I` (M symmetric), or an empty array if a pivot is not > 0."""
     n = M.shape[0]
@@ -121,7 +121,7 @@ def cholesky_factor(M, shift):  # noqa: ANN001, ANN201 - compiled
     return L
 
 
-@njit
+@njit_inline
 def cholesky_solve(M, v):  # noqa: ANN001, ANN201 - compiled
     """:math:`M^{-1} v` for a symmetric positive definite M, by Cholesky; None if a pivot is not > 0."""
     n = M.shape[0]
@@ -280,7 +280,7 @@ def sigma_min_of(J):  # noqa: ANN001, ANN201 - compiled
     return np.sqrt(max(symmetric_eigenvalues(gram(J))[0], 0.0))
 
 
-@njit
+@njit_inline
 def damped_solve(J, v, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
     r""":math:`J^\# v = J^T (J J^T + \mu^2 I)^{-1} v` for a wide J, the solve by Cholesky.
 
@@ -306,7 +306,7 @@ def damped_solve(J, v, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
     return x, sigma_min, mu2, True
 
 
-@njit
+@njit_inline
 def gradient_projection_solve(J, xdot, g, k, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
     r"""Eq. 17 with one solve: :math:`J^\#(\dot x + k J g) - k g = J^\# \dot x - k (I - J^\# J) g` [rad/s].
 

@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from .._compiled import clock_seconds, monotonic_clock, njit
+from .._compiled import clock_seconds, monotonic_clock, njit, njit_inline
 from ..collision.pairs import PairDistances, PairWitness, evaluate_pairs
 from ..collision.potential import PotentialValue, potential_sum
 from ..controllers.base import ControlContext, Controller, FusedPlan
@@ -46,7 +46,7 @@ from .capabilities import HANDED_BACK, capabilities, check_margin
 from .record import StepRecord
 
 
-@njit
+@njit_inline
 def _all_finite(x):  # pragma: no cover - compiled
     """Whether every entry of x is finite."""
     for v in x.flat:
@@ -55,7 +55,7 @@ def _all_finite(x):  # pragma: no cover - compiled
     return True
 
 
-@njit
+@njit_inline
 def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff):  # noqa: D417
     """Every pair (:func:`~geoavoid.collision.pairs.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad]).
 
@@ -72,7 +72,7 @@ def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, c
     return potential_sum(centre if use_centre else gap, witness, table, JP, wk, lam, use_centre, per_pair, summed)
 
 
-@njit
+@njit_inline
 def _distance_rows(rows, scene, gap, grad, ff, G, h, active):  # noqa: ANN001, ANN202 - compiled
     """The distance rows of the step (:func:`~geoavoid.limits.distance_rows.fill_distance_rows`); returns their number.
 

@@ -87,8 +87,8 @@ def _closest_on_simplex(W, n, lam):  # noqa: ANN001, ANN202 - compiled
         s = min(max(s, 0.0), 1.0)
         lam[0], lam[1] = 1.0 - s, s
         return W[0, 0] + s * ux, W[0, 1] + s * uy, W[0, 2] + s * uz, False
-    if n == 3:
-        return _closest_on_triangle(W, 0, 1, 2, lam)
+    if n == 3:  # the indices as computed integers: literal ones would compile a second specialization (0.4 s)
+        return _closest_on_triangle(W, n - 3, n - 2, n - 1, lam)
     # n == 4: the origin inside, or the nearest of the faces it lies beyond
     best = math.inf
     bx, by, bz = 0.0, 0.0, 0.0

@@ -178,7 +178,7 @@ def _fill_row(rows, gap, grad, ff, G, h, p, r):  # noqa: ANN001, ANN202 - compil
 SAME_ROW = 1e-12
 
 
-@njit
+@njit_inline
 def merge_repeated_rows(G, h, r):  # noqa: ANN001, ANN201 - compiled
     """:func:`merge_rows_into` without the record of which row each kept row came from."""
     return merge_rows_into(G, h, r, np.empty(r, dtype=np.int64))

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._compiled import njit
+from .._compiled import njit, njit_inline
 from ..solvers.layout import UNBOUNDED
 
 
@@ -47,7 +47,7 @@ def acceleration_box(qdot_previous, qddot_max, dt, lb, ub):  # noqa: ANN001, ANN
         lb[i], ub[i] = lo, hi
 
 
-@njit
+@njit_inline
 def joint_box(q, limits, dt, lb, ub):  # noqa: ANN001, ANN201 - compiled
     """The QP's box in ``lb``, ``ub`` (nv,) [rad/s]: :func:`velocity_box`, then :func:`acceleration_box`.
 
