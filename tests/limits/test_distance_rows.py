@@ -16,16 +16,17 @@ def test_each_form_writes_its_formula_for_the_pairs_inside_the_influence_distanc
     gap = rng.uniform(-0.01, 0.1, P)
     grad = rng.normal(size=(P, nv))
     ff = rng.normal(size=P) * 0.01
-    G, h, active = np.empty((P, nv)), np.empty(P), np.zeros(P, dtype=np.bool_)
-    r = fill_distance_rows(rows.packed(dt), gap, grad, ff, G, h, active)
+    G, h, row_pairs = np.empty((P, nv)), np.empty(P), np.full(P, -1, dtype=np.int64)
+    r = fill_distance_rows(rows.packed(dt), gap, grad, ff, G, h, row_pairs)
     inside = gap < 0.05
-    assert r == inside.sum() and 0 < r < P and np.array_equal(active, inside)
+    assert r == inside.sum() and 0 < r < P and np.array_equal(row_pairs[:r], np.flatnonzero(inside))
     d = gap[inside]
     expected = {"linearized": (d - 0.01) / dt, "damper": 0.2 * (d - 0.01) / (0.05 - 0.01), "cbf": 3.0 * (d - 0.01)}
     np.testing.assert_allclose(h[:r], expected[form] + ff[inside], rtol=1e-14, atol=1e-15)
     np.testing.assert_array_equal(G[:r], -grad[inside])
-    r_none = fill_distance_rows(DistanceRows().packed(dt), gap, grad, ff, G, h, active)
-    assert r_none == 0 and not active.any()
+    row_pairs[:] = -1
+    r_none = fill_distance_rows(DistanceRows().packed(dt), gap, grad, ff, G, h, row_pairs)
+    assert r_none == 0 and np.all(row_pairs == -1)
 
 
 def test_repeated_distance_rows_are_merged_keeping_the_smaller_bound():
@@ -46,8 +47,8 @@ def test_repeated_distance_rows_are_merged_keeping_the_smaller_bound():
 
 @pytest.mark.parametrize("form", ["linearized", "damper", "cbf"])
 def test_the_rows_of_the_exact_pairs_alone_are_the_full_pass_rows(form):
-    """fill_distance_rows_of (the broad phase's exact pairs, a margin >= d_in) writes the rows, bounds and active
-    flags of fill_distance_rows over every pair, bit for bit, when every other pair is beyond the margin."""
+    """fill_distance_rows_of (the broad phase's exact pairs, a margin >= d_in) writes the rows, bounds and pair
+    indices of fill_distance_rows over every pair, bit for bit, when every other pair is beyond the margin."""
     from geoavoid.limits.distance_rows import fill_distance_rows, fill_distance_rows_of
 
     rng = np.random.default_rng(3)
@@ -57,7 +58,7 @@ def test_the_rows_of_the_exact_pairs_alone_are_the_full_pass_rows(form):
     grad, ff = rng.normal(size=(P, nv)), rng.normal(size=P)
     exact = np.flatnonzero(gap <= margin)  # ascending, as the cull lists them
     gap[exact[::5]] = rng.uniform(0.2, margin, len(exact[::5]))  # exact pairs beyond d_in too
-    G1, h1, a1 = np.full((P, nv), np.nan), np.full(P, np.nan), np.ones(P, dtype=bool)
+    G1, h1, a1 = np.full((P, nv), np.nan), np.full(P, np.nan), np.full(P, -1, dtype=np.int64)
     G2, h2, a2 = G1.copy(), h1.copy(), a1.copy()
     r1 = fill_distance_rows(rows, gap, grad, ff, G1, h1, a1)
     r2 = fill_distance_rows_of(rows, gap, grad, ff, G2, h2, a2, exact)

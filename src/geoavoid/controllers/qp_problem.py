@@ -67,19 +67,20 @@ def distance_rows(
     nv = ctx.kin.J.shape[1]
     pairs = ctx.pairs
     P = len(pairs.gap)
-    G, h, active = np.empty((P, nv)), np.empty(P), np.zeros(P, dtype=np.bool_)
+    G, h, row_pairs = np.empty((P, nv)), np.empty(P), np.empty(P, dtype=np.int64)
     if rows.compiled:
         r = fill_distance_rows(rows.packed(ctx.dt), pairs.gap, np.ascontiguousarray(pairs.gap_gradient),
-                               pairs.feedforward, G, h, active)  # fmt: skip
+                               pairs.feedforward, G, h, row_pairs)  # fmt: skip
     else:  # a registered form: its Python bound, the same rows otherwise
-        active[:] = pairs.gap < rows.influence_distance
-        r = int(active.sum())
-        G[:r] = -pairs.gap_gradient[active]
-        h[:r] = ROW_FORMS[rows.form].bound(pairs.gap[active], rows, ctx.dt) + pairs.feedforward[active]
+        inside = pairs.gap < rows.influence_distance
+        r = int(inside.sum())
+        row_pairs[:r] = np.flatnonzero(inside)
+        G[:r] = -pairs.gap_gradient[inside]
+        h[:r] = ROW_FORMS[rows.form].bound(pairs.gap[inside], rows, ctx.dt) + pairs.feedforward[inside]
     origin = np.empty(r, dtype=np.int64)
     kept = merge_rows_into(G, h, r, origin)  # repeated rows (see there) make active-set solvers fail
-    pair_of_row = np.flatnonzero(active)[origin[:kept]]  # each kept row is named after its first pair
-    return G[:kept], h[:kept], tuple(names[i] for i in np.flatnonzero(active)), tuple(names[i] for i in pair_of_row)
+    pair_of_row = row_pairs[origin[:kept]]  # each kept row is named after its first pair
+    return G[:kept], h[:kept], tuple(names[i] for i in row_pairs[:r]), tuple(names[i] for i in pair_of_row)
 
 
 def compiled_box_and_weights(settings: QPSettings, robot, name: str) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001

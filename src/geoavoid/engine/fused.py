@@ -73,7 +73,7 @@ def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, c
 
 
 @njit_inline
-def _distance_rows(rows, scene, gap, grad, ff, G, h, active):  # noqa: ANN001, ANN202 - compiled
+def _distance_rows(rows, scene, gap, grad, ff, G, h, row_pairs):  # noqa: ANN001, ANN202 - compiled
     """The distance rows of the step (:func:`~geoavoid.limits.distance_rows.fill_distance_rows`); returns their number.
 
     With the broad phase and a margin of at least the influence distance, only
@@ -82,8 +82,8 @@ def _distance_rows(rows, scene, gap, grad, ff, G, h, active):  # noqa: ANN001, A
     """
     _, _, _, _, _, _, _, _, _, _, _, _, margin, counts, exact, _ = scene  # as _distances_and_potential reads it
     if margin < np.inf and margin >= rows[2]:
-        return fill_distance_rows_of(rows, gap, grad, ff, G, h, active, exact[: counts[0]])
-    return fill_distance_rows(rows, gap, grad, ff, G, h, active)
+        return fill_distance_rows_of(rows, gap, grad, ff, G, h, row_pairs, exact[: counts[0]])
+    return fill_distance_rows(rows, gap, grad, ff, G, h, row_pairs)
 
 
 @njit
@@ -105,7 +105,7 @@ def _solve_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centr
 
 @njit
 def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, gap, centre, grad, centre_grad, witness,
-               ff, active, handle, eps_prox, clock):  # fmt: skip  # pragma: no cover
+               ff, row_pairs, handle, eps_prox, clock):  # fmt: skip  # pragma: no cover
     """Distances, eq. 16 and the QP of :func:`~geoavoid.controllers.qp.build_qp` (hard task) in daqp's buffers.
 
     Simple bounds first when ``limits`` is the box's (3 or 5, nv)
@@ -115,7 +115,9 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     entry on those buffers (``handle``: :attr:`~geoavoid.solvers.daqp_c.DenseQP.handle`),
     timed by ``clock`` (:func:`~geoavoid._compiled.monotonic_clock`).
     Returns (H, sigma_min, m constraints, ms simple bounds, number of distance
-    rows, daqp's exit flag, iterations, solve time [s], solved with a finite x).
+    rows, number of pairs with a row (before repeated rows merge: their indices
+    are the first of ``row_pairs``), daqp's exit flag, iterations, solve time
+    [s], solved with a finite x).
     """
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     nv = J.shape[1]
@@ -128,8 +130,8 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     ms = nv if limits.shape[0] else 0
     if ms:
         joint_box(q, limits, rows[4], blower[:ms], bupper[:ms])
-    r = _distance_rows(rows, scene, gap, grad, ff, A, bupper[ms:], active)
-    r = merge_repeated_rows(A, bupper[ms:], r)  # as the plain path and the cascade: repeated rows make daqp fail
+    n_paired = _distance_rows(rows, scene, gap, grad, ff, A, bupper[ms:], row_pairs)  # their pairs in row_pairs
+    r = merge_repeated_rows(A, bupper[ms:], n_paired)  # as the plain path and the cascade: repeated rows make daqp fail
     for i in range(ms + r):
         sense[i] = 0
     for i in range(ms, ms + r):
@@ -145,7 +147,7 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     exitflag, iterations = solve_in_place(handle, nv, m, ms, eps_prox)
     solve_time = clock_seconds(clock) - start
     found = exitflag > 0 and _all_finite(handle[10][:nv])
-    return H, sigma_min_of(J), m, ms, r, exitflag, iterations, solve_time, found
+    return H, sigma_min_of(J), m, ms, r, n_paired, exitflag, iterations, solve_time, found
 
 
 @njit
@@ -298,7 +300,7 @@ class FusedStep(CompiledScene):
             s = plan.settings
             self.W, self.limits = compiled_box_and_weights(s, robot, controller.name)  # as build_qp reads them
             self.rows = s.rows.packed(scenario.dt)
-            self.active = np.zeros(n_pairs, dtype=np.bool_)
+            self.row_pairs = np.zeros(n_pairs, dtype=np.int64)  # the pair of each distance row (the kernel's)
             # Constraints: box, one row per pair at most, the task equality.
             self.qp = daqp_c.DenseQP(nv, nv + n_pairs + 6)
             self._qp_arrays = (self.qp.H, self.qp.f, self.qp.A, self.qp.bupper, self.qp.blower, self.qp.sense)
@@ -360,9 +362,9 @@ class FusedStep(CompiledScene):
     def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee) -> StepRecord | None:
         """The QP of :func:`~geoavoid.controllers.qp.build_qp`, hard task, solved by daqp's C entry point."""
         start = time.perf_counter()
-        H, sigma_min, m, ms, n_rows, exitflag, iterations, solve_time, found = _qp_kernel(
+        H, sigma_min, m, ms, n_rows, n_paired, exitflag, iterations, solve_time, found = _qp_kernel(
             P, JP, J, self.scene, *self._threshold, xdot, self.k, self.W, self.rows, q, self.limits, self.gap,
-            self.centre, self.grad, self.centre_grad, self.witness, self.ff, self.active, self.qp.handle,
+            self.centre, self.grad, self.centre_grad, self.witness, self.ff, self.row_pairs, self.qp.handle,
             self.qp.default_eps_prox, self._clock,
         )  # fmt: skip
         build = time.perf_counter() - start - solve_time
@@ -379,7 +381,7 @@ class FusedStep(CompiledScene):
             if exit_r > 0 and _all_finite(x_r):
                 nv = J.shape[1]
                 return StepRecord(x_r[:nv], self.gap.copy(), self.centre.copy(), H, sigma_min, "relaxed", build,
-                                  solve_time, iterations_r, self._active_names(n_rows),
+                                  solve_time, iterations_r, self._active_names(n_paired),
                                   float(np.linalg.norm(x_r[nv:])), "relax", exit_message(exitflag), error=error,
                                   ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
         if not found:  # the plain controller takes the step and applies the rest of its failure policy
@@ -387,15 +389,16 @@ class FusedStep(CompiledScene):
             return None
         return StepRecord(self.qp.x.copy(), self.gap.copy(), self.centre.copy(), H, sigma_min, build_time=build,
                           solve_time=solve_time,
-                          iterations=iterations, active_rows=self._active_names(n_rows), error=error,
+                          iterations=iterations, active_rows=self._active_names(n_paired), error=error,
                           ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
 
-    def _active_names(self, n_rows: int) -> tuple[str, ...]:
-        """Names of the pairs with a distance row this step (the same few sets recur: cached)."""
-        if n_rows == 0:
+    def _active_names(self, n_paired: int) -> tuple[str, ...]:
+        """Names of the pairs with a distance row this step, the first ``n_paired`` of ``row_pairs`` (cached)."""
+        if n_paired == 0:
             return ()
-        key = self.active.tobytes()
+        rows = self.row_pairs[:n_paired]
+        key = rows.tobytes()
         names = self._row_names.get(key)
         if names is None:
-            names = self._row_names[key] = tuple(self.names[i] for i in np.flatnonzero(self.active))
+            names = self._row_names[key] = tuple(self.names[i] for i in rows)
         return names

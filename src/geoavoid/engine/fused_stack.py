@@ -115,7 +115,7 @@ def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, dampin
 
 @njit
 def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_scene, q_box, gap, centre, grad,
-                    centre_grad, witness, ff, active, G, h, qp, clock, out, qp_out):  # fmt: skip  # pragma: no cover
+                    centre_grad, witness, ff, row_pairs, G, h, qp, clock, out, qp_out):  # fmt: skip  # pragma: no cover
     """The task rows, distances, eq. 16, the box and the distance rows, the cascade on daqp's C entry, the report.
 
     ``tables``, ``q``, ``t`` and ``layout`` as in :func:`_stack_kernel`; ``qp_scene`` is (w (nv,), rows
@@ -123,8 +123,9 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     (level QPs, final QP, a level QP's second attempt), the relax weight
     (NaN: none), the levels' priorities). Writes qdot, the report (3, T) and met
     (L,) into ``out``, the solve times per QP [s] and the events (k, 3) into ``qp_out``
-    (:attr:`FusedStackStep.out`, ``FusedStackStep._qp_out``). Returns (H, sigma_min, code, distance rows,
-    QPs solved, their summed solve time [s], iterations, relaxed, events):
+    (:attr:`FusedStackStep.out`, ``FusedStackStep._qp_out``). Returns (H, sigma_min, code, pairs with a
+    distance row (their indices the first of ``row_pairs``), QPs solved, their summed solve time [s],
+    iterations, relaxed, events):
     code 0 ok (levels may be skipped), 1 a QP that daqp did not solve under
     the policy (the plain path's least-violation and later actions go on).
     """
@@ -133,7 +134,8 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
     w, rows, limits, dt, eps_prox, rho, priorities = qp_scene
     nv = J.shape[1]
-    r = merge_repeated_rows(G, h, _distance_rows(rows, scene, gap, grad, ff, G, h, active))
+    n_paired = _distance_rows(rows, scene, gap, grad, ff, G, h, row_pairs)  # their pairs in row_pairs
+    r = merge_repeated_rows(G, h, n_paired)
     n_box = nv if limits.shape[0] else 0
     lb, ub = np.empty(n_box), np.empty(n_box)
     if n_box:
@@ -159,7 +161,7 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     solve_time = 0.0
     for i in range(n_solved):
         solve_time += times[i]
-    return H, sigma, code, r, n_solved, solve_time, iterations, relaxed, n_events
+    return H, sigma, code, n_paired, n_solved, solve_time, iterations, relaxed, n_events
 
 
 class FusedStackStep(CompiledScene):
@@ -207,7 +209,7 @@ class FusedStackStep(CompiledScene):
         rho = s.rho if "relax" in s.on_failure else np.nan
         self._qp_scene = (w, s.rows.packed(self.scenario.dt), limits, float(self.scenario.dt), np.array(eps_prox),
                           float(rho), np.array(self.stack.priorities, dtype=np.int64))  # fmt: skip
-        self._rows = (np.zeros(n_pairs, dtype=np.bool_), np.empty((n_pairs, nv)), np.empty(n_pairs))
+        self._rows = (np.zeros(n_pairs, dtype=np.int64), np.empty((n_pairs, nv)), np.empty(n_pairs))  # row_pairs, G, h
         self._qp: daqp_c.DenseQP | None = None  # sized on the first step (the stack's rows are known after start)
         self._box_and_pairs = nv + n_pairs
         self._clock = monotonic_clock()
@@ -252,12 +254,12 @@ class FusedStackStep(CompiledScene):
         if self._qp is None or self._qp.max_constraints != most:
             self._qp = daqp_c.DenseQP(robot.nv, most)
             self._qp_scene[4][1] = self._qp.default_eps_prox  # the final QP: daqp's defaults, as on the plain path
-        active, G, h = self._rows
+        row_pairs, G, h = self._rows
         start = time.perf_counter()
-        H, sigma, code, _, n_solved, solve_time, iterations, relaxed, n_events = _cascade_kernel(
+        H, sigma, code, n_paired, n_solved, solve_time, iterations, relaxed, n_events = _cascade_kernel(
             P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, self.plan.k, self._qp_scene,
             robot.box_coordinates(q), self.gap, self.centre, self.grad, self.centre_grad, self.witness, self.ff,
-            active, G, h, self._qp.handle, self._clock, self.out, self._qp_out,
+            row_pairs, G, h, self._qp.handle, self._clock, self.out, self._qp_out,
         )  # fmt: skip
         elapsed = time.perf_counter() - start
         if code:
@@ -275,7 +277,7 @@ class FusedStackStep(CompiledScene):
         status = "relaxed" if relaxed else ("level_skipped" if skipped else "ok")
         return StepRecord(
             self.out[0].copy(), self.gap.copy(), self.centre.copy(), H, sigma, status, elapsed - solve_time,
-            solve_time, int(iterations), self._active_names(active), fallback="relax" if relaxed else "",
+            solve_time, int(iterations), self._active_names(row_pairs[:n_paired]), fallback="relax" if relaxed else "",
             reason=reason, level_solve_times=self._solve_times(n_solved, solve_time),
             linear_error=linear, angular_error=angular, residual=residual, level_met=self.out[2].copy(),
         )  # fmt: skip
@@ -293,10 +295,10 @@ class FusedStackStep(CompiledScene):
         report = report.copy() if back is None else report[:, back]
         return report[0], report[1], report[2]
 
-    def _active_names(self, active: np.ndarray) -> tuple[str, ...]:
-        """Names of the pairs with a distance row this step (the same few sets recur: cached)."""
-        key = active.tobytes()
+    def _active_names(self, row_pairs: np.ndarray) -> tuple[str, ...]:
+        """Names of the pairs ``row_pairs``, those with a distance row this step (the same few sets recur: cached)."""
+        key = row_pairs.tobytes()
         names = self._row_names.get(key)
         if names is None:
-            names = self._row_names[key] = tuple(self.scenario.pairs.names[i] for i in np.flatnonzero(active))
+            names = self._row_names[key] = tuple(self.scenario.pairs.names[i] for i in row_pairs)
         return names

@@ -124,38 +124,38 @@ class DistanceRows:
 
 
 @njit
-def fill_distance_rows(rows, gap, grad, ff, G, h, active):  # noqa: ANN001, ANN201 - compiled
-    """Write the rows :math:`G \\dot q \\le h` of the pairs inside the influence distance; return their number.
+def fill_distance_rows(rows, gap, grad, ff, G, h, row_pairs):  # noqa: ANN001, ANN201 - compiled
+    """Write the rows :math:`G \\dot q \\le h` of the pairs inside the influence distance; return their number r.
 
     ``rows`` is :meth:`DistanceRows.packed`; ``gap`` (P,) [m], ``grad`` (P, nv)
     [m/rad], ``ff`` (P,) [m/s]; ``G`` (>= r, nv) and ``h`` (>= r,) receive the
-    rows in pair order, ``active`` (P,) whether each pair has one. The loop
+    rows in pair order, ``row_pairs`` (>= r,) the index of each row's pair
+    (what names a step's rows: a mask over every pair cost a QP step among
+    10,000 spheres about 5 us to key and 1 us to clear). The loop
     is written out, not :func:`fill_distance_rows_of` over ``np.arange(P)``:
     that cost every QP step about half a microsecond (measured).
     """
     r = 0
     for p in range(gap.shape[0]):
-        active[p] = rows[0] != 0.0 and gap[p] < rows[2]
-        if active[p]:
+        if rows[0] != 0.0 and gap[p] < rows[2]:
             _fill_row(rows, gap, grad, ff, G, h, p, r)
+            row_pairs[r] = p
             r += 1
     return r
 
 
 @njit
-def fill_distance_rows_of(rows, gap, grad, ff, G, h, active, pairs):  # noqa: ANN001, ANN201 - compiled
+def fill_distance_rows_of(rows, gap, grad, ff, G, h, row_pairs, pairs):  # noqa: ANN001, ANN201 - compiled
     """:func:`fill_distance_rows` over the ascending indices ``pairs`` alone, every other pair beyond ``d_in``.
 
-    The same rows in the same order (the broad phase's exact pairs, where its
-    margin is at least the influence distance); ``active`` is False elsewhere.
+    The same rows, in the same order, with the same ``row_pairs`` (the broad
+    phase's exact pairs, where its margin is at least the influence distance).
     """
-    for p in range(active.shape[0]):
-        active[p] = False
     r = 0
     for p in pairs:
-        active[p] = rows[0] != 0.0 and gap[p] < rows[2]
-        if active[p]:
+        if rows[0] != 0.0 and gap[p] < rows[2]:
             _fill_row(rows, gap, grad, ff, G, h, p, r)
+            row_pairs[r] = p
             r += 1
     return r
 
