@@ -100,6 +100,21 @@ def test_mesh_witness_lies_on_the_hull_and_the_gap_is_their_distance():
                                prox.distance[sep], atol=1e-12)  # fmt: skip
 
 
+def test_the_triangle_routine_of_gjk_is_compiled_for_integer_indices_alone():
+    """The simplex routine calls the triangle routine with indices it computes, never literal ones: a literal
+    call compiled a second specialization of it in every run with a mesh or a box (0.4 s of a cold compile)."""
+    import numba
+
+    from geoavoid.geometry import convex
+
+    simplex = numba.njit(convex._closest_on_simplex.py_func)  # typed here: its callee is compiled for what it passes
+    W, lam = np.random.default_rng(0).normal(size=(4, 3)), np.zeros(4)
+    for n in (3, 4):  # a triangle, then a tetrahedron's faces
+        simplex(W, n, lam)
+    signatures = convex._closest_on_triangle.signatures
+    assert signatures and not any(isinstance(t, numba.types.Literal) for sig in signatures for t in sig), signatures
+
+
 def test_a_mesh_file_round_trips_and_bad_meshes_are_one_line(tmp_path):
     V = read_mesh_vertices(ROCK, 2.0)
     on_ellipsoid = ((V / (2.0 * np.array([0.06, 0.045, 0.05]))) ** 2).sum(axis=1)  # the rock's semi-axes, doubled
