@@ -231,6 +231,19 @@ class CompiledScene:
             p0, R0 = kin0.ee_position, kin0.ee_rotation
         self.p0, self.R0 = p0, R0
 
+    def recorded_pairs(self, out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The step's gaps and centre distances (P,) [m] for its record: copies, or written into ``out``.
+
+        ``out`` is (gap, centre), arrays of the caller's (a log's rows): the
+        record then holds them, and no array of the step's own. Either way a
+        record never shares memory with the buffers the next step overwrites.
+        """
+        if out is None:
+            return self.gap.copy(), self.centre.copy()
+        np.copyto(out[0], self.gap)
+        np.copyto(out[1], self.centre)
+        return out
+
     def context(self, q: np.ndarray, t: float, step: int, xdot: np.ndarray | None = None,
                 ) -> tuple[ControlContext, np.ndarray | None]:  # fmt: skip
         """The :class:`~geoavoid.controllers.base.ControlContext` at ``q``, time ``t`` [s], and the pose error.
@@ -311,7 +324,8 @@ class FusedStep(CompiledScene):
             self._clock = monotonic_clock()  # the solve is timed in the kernel (capabilities: there is one)
 
     def step(self, q: np.ndarray, t: float, xdot: np.ndarray | None = None,
-             qdot_previous: np.ndarray | None = None) -> StepRecord | None:  # fmt: skip
+             qdot_previous: np.ndarray | None = None,
+             out: tuple[np.ndarray, np.ndarray] | None = None) -> StepRecord | None:  # fmt: skip
         """The step's :class:`~.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.
 
         Its ``error`` is None in open loop (no feedback): the command does not
@@ -326,6 +340,8 @@ class FusedStep(CompiledScene):
             qdot_previous: The previous sample's command [rad/s] (None: at
                 rest), for the QP's acceleration box where the robot has
                 acceleration limits.
+            out: (gap, centre) arrays (P,) to write the record's gaps and
+                centre distances into (:meth:`recorded_pairs`); None: copies.
 
         A velocity that would not be finite is handed back too: the plain path
         records it as ``nonfinite`` and holds still.
@@ -346,7 +362,7 @@ class FusedStep(CompiledScene):
             xdot = task.command(t, error)
         if self.plan.kind == "qp":
             set_previous_command(self.limits, qdot_previous)
-            return self._qp(q, P, JP, J, xdot, error, p_ee, R_ee)
+            return self._qp(q, P, JP, J, xdot, error, p_ee, R_ee, out)
         start = time.perf_counter()
         qdot, H, sigma_min, code = _solve_kernel(
             P, JP, J, self.scene, *self._threshold, xdot, self.k, self.damping, self.gap, self.centre, self.grad,
@@ -356,10 +372,10 @@ class FusedStep(CompiledScene):
             self.handed_back = HANDED_BACK[int(code)]
             return None
         solve_time = time.perf_counter() - start
-        return StepRecord(qdot, self.gap.copy(), self.centre.copy(), H, sigma_min, solve_time=solve_time, error=error,
+        return StepRecord(qdot, *self.recorded_pairs(out), H, sigma_min, solve_time=solve_time, error=error,
                           ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
 
-    def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee) -> StepRecord | None:
+    def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee, out) -> StepRecord | None:
         """The QP of :func:`~geoavoid.controllers.qp.build_qp`, hard task, solved by daqp's C entry point."""
         start = time.perf_counter()
         H, sigma_min, m, ms, n_rows, n_paired, exitflag, iterations, solve_time, found = _qp_kernel(
@@ -380,14 +396,14 @@ class FusedStep(CompiledScene):
             x_r = r.x.copy()
             if exit_r > 0 and _all_finite(x_r):
                 nv = J.shape[1]
-                return StepRecord(x_r[:nv], self.gap.copy(), self.centre.copy(), H, sigma_min, "relaxed", build,
+                return StepRecord(x_r[:nv], *self.recorded_pairs(out), H, sigma_min, "relaxed", build,
                                   solve_time, iterations_r, self._active_names(n_paired),
                                   float(np.linalg.norm(x_r[nv:])), "relax", exit_message(exitflag), error=error,
                                   ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
         if not found:  # the plain controller takes the step and applies the rest of its failure policy
             self.handed_back = HANDED_BACK[1 if exitflag <= 0 else 3]
             return None
-        return StepRecord(self.qp.x.copy(), self.gap.copy(), self.centre.copy(), H, sigma_min, build_time=build,
+        return StepRecord(self.qp.x.copy(), *self.recorded_pairs(out), H, sigma_min, build_time=build,
                           solve_time=solve_time,
                           iterations=iterations, active_rows=self._active_names(n_paired), error=error,
                           ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip

@@ -215,11 +215,13 @@ class FusedStackStep(CompiledScene):
         self._clock = monotonic_clock()
         self._row_names: dict[bytes, tuple[str, ...]] = {}
 
-    def step(self, q: np.ndarray, t: float, qdot_previous: np.ndarray | None = None) -> StepRecord | None:
+    def step(self, q: np.ndarray, t: float, qdot_previous: np.ndarray | None = None,
+             out: tuple[np.ndarray, np.ndarray] | None = None) -> StepRecord | None:
         """The step's :class:`~.record.StepRecord` at ``q``, time ``t`` [s]; None: the plain path takes it.
 
         Per-task values in the config's task order. ``qdot_previous`` is the previous sample's command [rad/s] (None: at
-        rest), for the QPs' acceleration box where the robot has acceleration limits.
+        rest), for the QPs' acceleration box where the robot has acceleration limits; ``out`` (gap, centre) arrays
+        to write the record's gaps and centre distances into (:meth:`~.fused.CompiledScene.recorded_pairs`).
 
         The plain path takes a step whose velocity is not finite, and a QP of
         the cascade that daqp does not solve (its failure policy applies there).
@@ -231,7 +233,7 @@ class FusedStackStep(CompiledScene):
         tables = stack.compiled_tables(scenario.robot)
         if self.plan is not None and self.plan.kind == "qp":
             set_previous_command(self._qp_scene[2], qdot_previous)
-            return self._cascade(q, t, P, JP, tables)
+            return self._cascade(q, t, P, JP, tables, out)
         start = time.perf_counter()
         H, sigma, code = _stack_kernel(
             P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, self.k, self.damping, self.gap,
@@ -242,11 +244,12 @@ class FusedStackStep(CompiledScene):
             self.handed_back = HANDED_BACK[int(code)]
             return None
         residual, linear, angular = self._in_config_order(self.out[1])
-        return StepRecord(self.out[0].copy(), self.gap.copy(), self.centre.copy(), H, sigma, solve_time=solve_time,
+        return StepRecord(self.out[0].copy(), *self.recorded_pairs(out), H, sigma, solve_time=solve_time,
                           linear_error=linear, angular_error=angular, residual=residual,
                           level_met=self.out[2].copy())  # fmt: skip
 
-    def _cascade(self, q: np.ndarray, t: float, P: np.ndarray, JP: np.ndarray, tables: tuple) -> StepRecord | None:
+    def _cascade(self, q: np.ndarray, t: float, P: np.ndarray, JP: np.ndarray, tables: tuple,
+                 out: tuple[np.ndarray, np.ndarray] | None) -> StepRecord | None:
         """The QP cascade of the step, in :func:`_cascade_kernel`."""
         assert self.plan is not None
         stack, robot = self.stack, self.scenario.robot
@@ -276,7 +279,7 @@ class FusedStackStep(CompiledScene):
             reason = "; ".join(m for m in (*retried, skipped) if m)
         status = "relaxed" if relaxed else ("level_skipped" if skipped else "ok")
         return StepRecord(
-            self.out[0].copy(), self.gap.copy(), self.centre.copy(), H, sigma, status, elapsed - solve_time,
+            self.out[0].copy(), *self.recorded_pairs(out), H, sigma, status, elapsed - solve_time,
             solve_time, int(iterations), self._active_names(row_pairs[:n_paired]), fallback="relax" if relaxed else "",
             reason=reason, level_solve_times=self._solve_times(n_solved, solve_time),
             linear_error=linear, angular_error=angular, residual=residual, level_met=self.out[2].copy(),

@@ -74,12 +74,12 @@ def simulate(
         t = k * scenario.dt
         previous = log.qdot[k - 1] if k and accelerations else None  # the previous command (the robot starts at rest)
         try:
-            record = step.take(q, t, k, previous)
+            record = step.take(q, t, k, previous, out=(log.gap[k], log.centre[k]))  # the pairs written in the log
         except NoSolutionFound as err:
             stopped = str(err)
             log.truncate(k)
             break
-        log.record(k, t, q, record)
+        log.record(k, t, q, record, pairs_written=True)
         log.exact_pairs[k] = scenario.pairs.exact_count[0]
         if k < n:
             q = pin.integrate(robot.model, q, record.qdot * scenario.dt)

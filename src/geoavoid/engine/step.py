@@ -139,17 +139,21 @@ class Step:
         self.controller.reset()
         return time.perf_counter() - start
 
-    def take(self, q: np.ndarray, t: float, k: int, qdot_previous: np.ndarray | None = None) -> StepRecord:
+    def take(self, q: np.ndarray, t: float, k: int, qdot_previous: np.ndarray | None = None,
+             out: tuple[np.ndarray, np.ndarray] | None = None) -> StepRecord:
         """The record of step ``k`` at ``q``, time ``t`` [s]; ``qdot_previous`` the previous command [rad/s] or None.
 
         A velocity that is not finite is never returned: the step holds still
-        (status ``nonfinite``) and says so in the log.
+        (status ``nonfinite``) and says so in the log. The record's gaps and
+        centre distances are arrays of its own on every path, or ``out``
+        ((gap, centre) arrays (P,) of the caller's, such as a log's rows),
+        written in place.
 
         Raises:
             NoSolutionFound: From the controller (a QP whose policy is ``stop``).
         """
         if self._fused is not None:
-            record = self._fused.step(q, t, qdot_previous=qdot_previous)
+            record = self._fused.step(q, t, qdot_previous=qdot_previous, out=out)
             if record is not None:
                 return record
             reason = self._fused.handed_back
@@ -160,7 +164,14 @@ class Step:
         if not np.all(np.isfinite(result.qdot)):
             logger.warning("%s: step %d: non-finite joint velocity; holding still", self.controller.name, k)
             result = replace(result, qdot=np.zeros(self.scenario.robot.nv), status="nonfinite", fallback="hold")
-        return from_result(ctx, result, error, reason)
+        record = from_result(ctx, result, error, reason)
+        if out is not None:
+            np.copyto(out[0], record.gap)
+            np.copyto(out[1], record.centre)
+            return record._replace(gap=out[0], centre=out[1])
+        if self._context is not None:  # the compiled context's buffers, which the next step overwrites
+            return record._replace(gap=record.gap.copy(), centre=record.centre.copy())
+        return record
 
     def pose_error(self, t: float, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """The pose error (6,) [m, rad] of ``task:`` at time ``t`` [s] for the pose (p [m], R): deferred records."""

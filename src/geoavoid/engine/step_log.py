@@ -66,17 +66,21 @@ class StepLog:
         self.exact_pairs = np.full(n, P, dtype=np.int64)
         self._deferred: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
-    def record(self, k: int, t: float, q: np.ndarray, rec: StepRecord) -> None:
+    def record(self, k: int, t: float, q: np.ndarray, rec: StepRecord, pairs_written: bool = False) -> None:
         """Store sample ``k`` at time ``t`` [s] and configuration ``q`` [rad], whichever path took its step.
 
         A record without an error and without task values keeps the
         end-effector pose, whose error :meth:`fill_errors` computes after the run.
+        ``pairs_written``: the step wrote its gaps and centre distances into
+        row ``k`` already (``Step.take(..., out=(log.gap[k], log.centre[k]))``):
+        among 10,000 spheres the second copy cost simulate about 12 us a sample.
         """
         self.t[k] = t
         self.q[k] = q
         self.qdot[k] = rec.qdot
-        self.gap[k] = rec.gap
-        self.centre[k] = rec.centre
+        if not pairs_written:
+            self.gap[k] = rec.gap
+            self.centre[k] = rec.centre
         self.H[k] = rec.H
         if rec.linear_error is not None:  # a task stack: its first task's errors are the ee columns
             self.task_linear_error[k] = rec.linear_error
