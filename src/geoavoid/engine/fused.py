@@ -237,6 +237,8 @@ class CompiledScene:
         ``out`` is (gap, centre), arrays of the caller's (a log's rows): the
         record then holds them, and no array of the step's own. Either way a
         record never shares memory with the buffers the next step overwrites.
+        The steps unpack the pair before they build the record: passed starred
+        into ``StepRecord``, it took 0.13 us more (timeit).
         """
         if out is None:
             return self.gap.copy(), self.centre.copy()
@@ -372,7 +374,8 @@ class FusedStep(CompiledScene):
             self.handed_back = HANDED_BACK[int(code)]
             return None
         solve_time = time.perf_counter() - start
-        return StepRecord(qdot, *self.recorded_pairs(out), H, sigma_min, solve_time=solve_time, error=error,
+        gap, centre = self.recorded_pairs(out)
+        return StepRecord(qdot, gap, centre, H, sigma_min, solve_time=solve_time, error=error,
                           ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
 
     def _qp(self, q, P, JP, J, xdot, error, p_ee, R_ee, out) -> StepRecord | None:
@@ -396,14 +399,16 @@ class FusedStep(CompiledScene):
             x_r = r.x.copy()
             if exit_r > 0 and _all_finite(x_r):
                 nv = J.shape[1]
-                return StepRecord(x_r[:nv], *self.recorded_pairs(out), H, sigma_min, "relaxed", build,
+                gap, centre = self.recorded_pairs(out)
+                return StepRecord(x_r[:nv], gap, centre, H, sigma_min, "relaxed", build,
                                   solve_time, iterations_r, self._active_names(n_paired),
                                   float(np.linalg.norm(x_r[nv:])), "relax", exit_message(exitflag), error=error,
                                   ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
         if not found:  # the plain controller takes the step and applies the rest of its failure policy
             self.handed_back = HANDED_BACK[1 if exitflag <= 0 else 3]
             return None
-        return StepRecord(self.qp.x.copy(), *self.recorded_pairs(out), H, sigma_min, build_time=build,
+        gap, centre = self.recorded_pairs(out)
+        return StepRecord(self.qp.x.copy(), gap, centre, H, sigma_min, build_time=build,
                           solve_time=solve_time,
                           iterations=iterations, active_rows=self._active_names(n_paired), error=error,
                           ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip

@@ -244,7 +244,8 @@ class FusedStackStep(CompiledScene):
             self.handed_back = HANDED_BACK[int(code)]
             return None
         residual, linear, angular = self._in_config_order(self.out[1])
-        return StepRecord(self.out[0].copy(), *self.recorded_pairs(out), H, sigma, solve_time=solve_time,
+        gap, centre = self.recorded_pairs(out)
+        return StepRecord(self.out[0].copy(), gap, centre, H, sigma, solve_time=solve_time,
                           linear_error=linear, angular_error=angular, residual=residual,
                           level_met=self.out[2].copy())  # fmt: skip
 
@@ -278,8 +279,9 @@ class FusedStackStep(CompiledScene):
                                 if kind != RETRIED)  # fmt: skip
             reason = "; ".join(m for m in (*retried, skipped) if m)
         status = "relaxed" if relaxed else ("level_skipped" if skipped else "ok")
+        gap, centre = self.recorded_pairs(out)
         return StepRecord(
-            self.out[0].copy(), *self.recorded_pairs(out), H, sigma, status, elapsed - solve_time,
+            self.out[0].copy(), gap, centre, H, sigma, status, elapsed - solve_time,
             solve_time, int(iterations), self._active_names(row_pairs[:n_paired]), fallback="relax" if relaxed else "",
             reason=reason, level_solve_times=self._solve_times(n_solved, solve_time),
             linear_error=linear, angular_error=angular, residual=residual, level_met=self.out[2].copy(),
