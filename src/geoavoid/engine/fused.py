@@ -43,7 +43,7 @@ from ..solvers.daqp import exit_message
 from ..solvers.daqp_c import dense_buffers, solve_in_place
 from ..solvers.layout import UNBOUNDED
 from .capabilities import HANDED_BACK, capabilities, check_margin
-from .record import StepRecord
+from .record import StepRecord, own_pairs
 
 
 @njit_inline
@@ -231,21 +231,6 @@ class CompiledScene:
             p0, R0 = kin0.ee_position, kin0.ee_rotation
         self.p0, self.R0 = p0, R0
 
-    def recorded_pairs(self, out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """The step's gaps and centre distances (P,) [m] for its record: copies, or written into ``out``.
-
-        ``out`` is (gap, centre), arrays of the caller's (a log's rows): the
-        record then holds them, and no array of the step's own. Either way a
-        record never shares memory with the buffers the next step overwrites.
-        The steps unpack the pair before they build the record: passed starred
-        into ``StepRecord``, it took 0.13 us more (timeit).
-        """
-        if out is None:
-            return self.gap.copy(), self.centre.copy()
-        np.copyto(out[0], self.gap)
-        np.copyto(out[1], self.centre)
-        return out
-
     def context(self, q: np.ndarray, t: float, step: int, xdot: np.ndarray | None = None,
                 ) -> tuple[ControlContext, np.ndarray | None]:  # fmt: skip
         """The :class:`~geoavoid.controllers.base.ControlContext` at ``q``, time ``t`` [s], and the pose error.
@@ -343,7 +328,7 @@ class FusedStep(CompiledScene):
                 rest), for the QP's acceleration box where the robot has
                 acceleration limits.
             out: (gap, centre) arrays (P,) to write the record's gaps and
-                centre distances into (:meth:`recorded_pairs`); None: copies.
+                centre distances into (:func:`~.record.own_pairs`); None: copies.
 
         A velocity that would not be finite is handed back too: the plain path
         records it as ``nonfinite`` and holds still.
@@ -374,7 +359,7 @@ class FusedStep(CompiledScene):
             self.handed_back = HANDED_BACK[int(code)]
             return None
         solve_time = time.perf_counter() - start
-        gap, centre = self.recorded_pairs(out)
+        gap, centre = own_pairs(self.gap, self.centre, out)
         return StepRecord(qdot, gap, centre, H, sigma_min, solve_time=solve_time, error=error,
                           ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
 
@@ -399,7 +384,7 @@ class FusedStep(CompiledScene):
             x_r = r.x.copy()
             if exit_r > 0 and _all_finite(x_r):
                 nv = J.shape[1]
-                gap, centre = self.recorded_pairs(out)
+                gap, centre = own_pairs(self.gap, self.centre, out)
                 return StepRecord(x_r[:nv], gap, centre, H, sigma_min, "relaxed", build,
                                   solve_time, iterations_r, self._active_names(n_paired),
                                   float(np.linalg.norm(x_r[nv:])), "relax", exit_message(exitflag), error=error,
@@ -407,7 +392,7 @@ class FusedStep(CompiledScene):
         if not found:  # the plain controller takes the step and applies the rest of its failure policy
             self.handed_back = HANDED_BACK[1 if exitflag <= 0 else 3]
             return None
-        gap, centre = self.recorded_pairs(out)
+        gap, centre = own_pairs(self.gap, self.centre, out)
         return StepRecord(self.qp.x.copy(), gap, centre, H, sigma_min, build_time=build,
                           solve_time=solve_time,
                           iterations=iterations, active_rows=self._active_names(n_paired), error=error,

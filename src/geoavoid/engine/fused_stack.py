@@ -49,7 +49,7 @@ from ..tasks.compiled import fill_tasks, unpack_layout
 from ..tasks.stack import MET_ABS, MET_REL
 from .capabilities import HANDED_BACK, capabilities
 from .fused import CompiledScene, _all_finite, _distance_rows, _distances_and_potential
-from .record import StepRecord
+from .record import StepRecord, own_pairs
 
 
 @njit
@@ -221,7 +221,7 @@ class FusedStackStep(CompiledScene):
 
         Per-task values in the config's task order. ``qdot_previous`` is the previous sample's command [rad/s] (None: at
         rest), for the QPs' acceleration box where the robot has acceleration limits; ``out`` (gap, centre) arrays
-        to write the record's gaps and centre distances into (:meth:`~.fused.CompiledScene.recorded_pairs`).
+        to write the record's gaps and centre distances into (:func:`~.record.own_pairs`).
 
         The plain path takes a step whose velocity is not finite, and a QP of
         the cascade that daqp does not solve (its failure policy applies there).
@@ -244,7 +244,7 @@ class FusedStackStep(CompiledScene):
             self.handed_back = HANDED_BACK[int(code)]
             return None
         residual, linear, angular = self._in_config_order(self.out[1])
-        gap, centre = self.recorded_pairs(out)
+        gap, centre = own_pairs(self.gap, self.centre, out)
         return StepRecord(self.out[0].copy(), gap, centre, H, sigma, solve_time=solve_time,
                           linear_error=linear, angular_error=angular, residual=residual,
                           level_met=self.out[2].copy())  # fmt: skip
@@ -279,7 +279,7 @@ class FusedStackStep(CompiledScene):
                                 if kind != RETRIED)  # fmt: skip
             reason = "; ".join(m for m in (*retried, skipped) if m)
         status = "relaxed" if relaxed else ("level_skipped" if skipped else "ok")
-        gap, centre = self.recorded_pairs(out)
+        gap, centre = own_pairs(self.gap, self.centre, out)
         return StepRecord(
             self.out[0].copy(), gap, centre, H, sigma, status, elapsed - solve_time,
             solve_time, int(iterations), self._active_names(row_pairs[:n_paired]), fallback="relax" if relaxed else "",

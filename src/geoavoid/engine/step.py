@@ -28,7 +28,7 @@ from ..scenario import Scenario
 from .capabilities import capabilities, check_margin
 from .fused import CompiledScene, FusedStep
 from .fused_stack import FusedStackStep
-from .record import StepRecord, from_result
+from .record import StepRecord, from_result, own_pairs
 
 logger = logging.getLogger(__name__)
 
@@ -165,13 +165,10 @@ class Step:
             logger.warning("%s: step %d: non-finite joint velocity; holding still", self.controller.name, k)
             result = replace(result, qdot=np.zeros(self.scenario.robot.nv), status="nonfinite", fallback="hold")
         record = from_result(ctx, result, error, reason)
-        if out is not None:
-            np.copyto(out[0], record.gap)
-            np.copyto(out[1], record.centre)
-            return record._replace(gap=out[0], centre=out[1])
-        if self._context is not None:  # the compiled context's buffers, which the next step overwrites
-            return record._replace(gap=record.gap.copy(), centre=record.centre.copy())
-        return record
+        if out is None and self._context is None:  # evaluate's arrays: the record's own already
+            return record
+        gap, centre = own_pairs(record.gap, record.centre, out)  # not the compiled context's buffers
+        return record._replace(gap=gap, centre=centre)
 
     def pose_error(self, t: float, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """The pose error (6,) [m, rad] of ``task:`` at time ``t`` [s] for the pose (p [m], R): deferred records."""
