@@ -98,6 +98,31 @@ def test_trajectories_and_rows_do_not_change(tmp_path):
             assert set(a.exact_pairs) == {culled.pairs.n_pairs}
 
 
+def test_the_compiled_context_reads_every_pairs_potential_after_steps_that_summed_other_pairs(tmp_path):
+    """potential_sum writes per_pair at the pairs it sums alone (the exact ones): a pair exact at one step and culled
+    at the next must read 0 in the compiled context (the Python path's), as the plain path's potential gives it."""
+    from geoavoid.controllers.gradient_projection import GradientProjection
+    from geoavoid.engine.fused import FusedStep
+    from geoavoid.engine.step import evaluate
+
+    culled = load_scenario(_random_scene(tmp_path, 5))
+    fused = FusedStep(culled, GradientProjection("gp", 1.0))
+    robot = culled.robot
+    rng = np.random.default_rng(5)
+    left = 0  # pairs summed at the step before and culled at the context
+    for _ in range(40):
+        t = float(rng.uniform(0, 1))
+        fused.step(robot.home + rng.uniform(-1.5, 1.5, robot.nq), t)
+        before = fused.scene[6] > 0.0
+        q = robot.home + rng.uniform(-1.5, 1.5, robot.nq)
+        ctx, _ = fused.context(q, t, 0)
+        plain, _ = evaluate(culled, q, t)
+        np.testing.assert_array_equal(ctx.potential.per_pair, plain.potential.per_pair)
+        np.testing.assert_array_equal(ctx.potential.active, plain.potential.active)
+        left += int((before & (plain.potential.per_pair == 0.0)).sum())
+    assert left > 0  # the case the clearing is for happened
+
+
 def test_a_margin_below_what_a_step_reads_is_refused(tmp_path):
     path = _random_scene(tmp_path, 0, n=4, margin=50)  # mm; lambda is 100 mm in all_shapes.yaml
     with pytest.raises(ConfigError) as err:

@@ -162,7 +162,8 @@ def test_damped_pseudoinverse():
 
 def test_the_sum_over_the_exact_pairs_is_the_full_sum_bit_for_bit():
     """potential_sum over the broad phase's exact pairs against the sum over every pair: the pairs it skips are
-    beyond lambda, so H, its gradient and the per-pair terms are the same to the last bit."""
+    beyond lambda, so H, its gradient and the per-pair terms are the same to the last bit. per_pair is written at
+    the pairs summed alone (the others left as they were: the caller clears it when it reads it)."""
     from geoavoid.collision.potential import potential_sum
 
     rng = np.random.default_rng(3)
@@ -180,4 +181,7 @@ def test_the_sum_over_the_exact_pairs_is_the_full_sum_bit_for_bit():
         H, g = potential_sum(d, witness, table, JP, wk, lam, use_centre, full, np.arange(n))
         H_of, g_of = potential_sum(d, witness, table, JP, wk, lam, use_centre, part, exact)
         assert (d <= lam).sum() > 500 and H > 0
-        assert H_of == H and g_of.tobytes() == g.tobytes() and part.tobytes() == full.tobytes()
+        assert H_of == H and g_of.tobytes() == g.tobytes() and part[exact].tobytes() == full[exact].tobytes()
+        others = np.ones(n, dtype=bool)
+        others[exact] = False
+        assert np.isnan(part[others]).all() and (full[others] == 0.0).all()  # untouched; zero in the full sum

@@ -163,12 +163,14 @@ def potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, pairs): 
     link points (:func:`~geoavoid.collision.pairs.evaluate_pairs`), ``JP``
     (K, 3, nv) [m/rad] the link points' Jacobians, ``wk`` (P,) =
     :math:`w_i k_p` [m^-2], ``lam`` [m]; writes :math:`w_i H_i` into
-    ``per_pair`` (P,) and returns (H, :math:`\nabla_q H` (nv,) [1/rad]).
+    ``per_pair`` (P,) at ``pairs`` and returns (H, :math:`\nabla_q H` (nv,) [1/rad]).
     ``pairs``: the ascending indices of the pairs summed, every other pair
     beyond lambda: all of them (``np.arange(P)``), or the broad phase's
     exact pairs, which give the same terms in the same order, so the same H
-    and gradient bit for bit (``per_pair`` is zero at the others). One
-    index array either way: an optional one compiled the routine twice.
+    and gradient bit for bit. ``per_pair`` is left as it was at the other
+    pairs (a caller that reads it clears it first): the fused steps never read
+    it, and clearing 20,000 entries took about 2 us a step. One index array
+    either way: an optional one compiled the routine twice.
 
     The gradient is accumulated per link point, not per pair: with
     :math:`\nabla_q d_i = n_i^T (J_B(p_B) - J_A(p_A))` and :math:`J_A(p_A) =
@@ -186,12 +188,11 @@ def potential_sum(d, witness, table, JP, wk, lam, use_centre, per_pair, pairs): 
     f = np.zeros(3 * JP.shape[0])  # f_k, flat: a 2-D array compiled slower (about 0.3 s)
     t_col = 8 if use_centre else 0
     n_col = 9 if use_centre else 5
-    for p in range(per_pair.shape[0]):
-        per_pair[p] = 0.0
     ci, cj = -1, -1  # A's points of the pairs summed in registers (the pairs are link-major): flushed into f
     ax = ay = az = bx = by = bz = 0.0
     for p in pairs:
         ex = d[p] - lam
+        per_pair[p] = 0.0
         if ex <= 0.0:
             per_pair[p] = wk[p] * ex * ex
             H += per_pair[p]

@@ -242,9 +242,10 @@ class CompiledScene:
         scenario, robot = self.scenario, self.scenario.robot
         scenario.pairs.obstacle_state(t)
         P, JP, J, p_ee, R_ee = robot.kinematic_arrays(q, self._kinematics)
+        per_pair = self.scene[6]
+        per_pair.fill(0.0)  # potential_sum writes the pairs it sums alone (the broad phase's exact pairs)
         H, g = _distances_and_potential(P, JP, self.scene, *self._threshold, self.gap, self.centre, self.grad,
                                         self.centre_grad, self.witness, self.ff)  # fmt: skip
-        per_pair = self.scene[6]
         kin = KinematicState(q, p_ee, R_ee, J, P, JP, robot.link_start_index, robot.link_end_index)
         witness = PairWitness(self.witness, self.scene[0], JP)
         pairs = PairDistances(self.gap, self.grad, self.centre, self.centre_grad, None, self.ff, witness)  # type: ignore[arg-type]
