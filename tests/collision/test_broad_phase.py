@@ -47,6 +47,17 @@ def _random_scene(tmp_path, seed, n=40, margin="auto"):
     return path
 
 
+def _all_of_pairs(pm, P, JP, cutoff, row_cutoff, out, culling):
+    """evaluate_pairs and then pair_gradients into ``out`` (gap, centre, grad, centre_grad, witness, ff), as a
+    step with distance rows calls them, over the pairs the first computed exactly."""
+    from geoavoid.collision.pairs import evaluate_pairs, pair_gradients
+
+    gap, centre, grad, centre_grad, witness, ff = out
+    evaluate_pairs(P, pm.table, pm.radius, pm.body_params, pm.shape_data, cutoff, gap, centre, witness, *culling)
+    pair_gradients(JP, pm.table, pm.body_velocity, row_cutoff, gap, witness, pm.computed(culling[0] is not None),
+                   grad, centre_grad, ff)  # fmt: skip
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_pairs_within_the_margin_are_exact_and_the_others_are_true_lower_bounds(tmp_path, seed):
     culled = load_scenario(_random_scene(tmp_path, seed))
@@ -190,8 +201,6 @@ def test_the_near_lists_kept_between_steps_cull_as_a_full_pass_would(tmp_path, s
     every step (skin 0), every skipped pair's record is below its gap and above the margin, and the full passes
     come back when a link has moved the skin, not at every step.
     """
-    from geoavoid.collision.pairs import evaluate_pairs
-
     culled = load_scenario(_random_scene(tmp_path, seed, n=80))
     exact = replace(culled, broad_phase_margin=np.inf)
     pm, robot, margin = culled.pairs, culled.robot, culled.pairs.margin
@@ -206,12 +215,10 @@ def test_the_near_lists_kept_between_steps_cull_as_a_full_pass_would(tmp_path, s
         P, JP, _, _, _ = robot.kinematic_arrays(q)
         pm.obstacle_state(t)
         ends_before = kept[-1][0].copy()
-        evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, np.inf,
-                       np.inf, *kept_out, *kept)  # fmt: skip
+        _all_of_pairs(pm, P, JP, np.inf, np.inf, kept_out, kept)
         kept_exact = pm.exact_index[: pm.exact_count[0]].copy()
         passes += int(np.any(kept[-1][0] != ends_before) or k == 0)
-        evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, np.inf,
-                       np.inf, *fresh_out, *pm.culling(0.0))  # fmt: skip
+        _all_of_pairs(pm, P, JP, np.inf, np.inf, fresh_out, pm.culling(0.0))
         np.testing.assert_array_equal(kept_exact, pm.exact_index[: pm.exact_count[0]])  # the same exact pairs
         truth = exact.pairs.evaluate(robot.kinematics(q), t)
         inside = np.zeros(pm.n_pairs, dtype=bool)

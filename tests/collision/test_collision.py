@@ -59,6 +59,24 @@ def test_two_sided_gradients_against_finite_differences(all_shapes):
     assert checked > 0.9 * 30 * 2 * scenario.pairs.n_pairs
 
 
+def test_evaluate_without_gradients_gives_the_same_gaps_and_witnesses_and_zero_gradients(all_shapes):
+    """PairModel.evaluate(gradients=False), for callers that read gaps and witness points alone: the same gaps,
+    centre distances, witness rows and proximity as with the gradients, bit for bit; the gradient rows and the
+    feed-forward zero (not computed), as its docstring says."""
+    scenario, _ = all_shapes
+    rng = np.random.default_rng(52)
+    for _ in range(10):
+        kin = scenario.robot.kinematics(scenario.q0 + rng.uniform(-0.4, 0.4, scenario.robot.nq))
+        t = float(rng.uniform(0, 2))
+        full, bare = scenario.pairs.evaluate(kin, t), scenario.pairs.evaluate(kin, t, gradients=False)
+        for a, b in ((full.gap, bare.gap), (full.centre, bare.centre), (full.witness.rows, bare.witness.rows),
+                     (full.gap_proximity.point_link, bare.gap_proximity.point_link),
+                     (full.gap_proximity.point_obstacle, bare.gap_proximity.point_obstacle)):  # fmt: skip
+            np.testing.assert_array_equal(a, b)
+        assert np.abs(full.gap_gradient).max() > 0
+        assert not bare.gap_gradient.any() and not bare.centre_gradient.any() and not bare.feedforward.any()
+
+
 def test_self_pair_gradient_has_both_sides(all_shapes):
     """The self pair's gradient is n^T (J_B - J_A): dropping J_B (as for an obstacle) gives a different, wrong one."""
     scenario, _ = all_shapes
@@ -224,12 +242,12 @@ def test_link_weights_spread_over_any_pairs_and_a_wrong_vector_never_reaches_a_k
 
 
 def test_the_gradient_cutoffs_never_drop_a_pair_inside_them(paper_scenario):
-    """evaluate_pairs with cutoffs (the fused step's) against none, on 300 spheres and boxes around the arm.
+    """evaluate_pairs and pair_gradients with cutoffs (the fused step's) against none, on 300 spheres and boxes.
 
     Every distance is the same; every pair with gap <= cutoff has the same witness row, every pair with
     gap <= row_cutoff the same gradients and feed-forward, and the rows beyond the cutoffs are left as they were.
     """
-    from geoavoid.collision.pairs import evaluate_pairs
+    from geoavoid.collision.pairs import evaluate_pairs, pair_gradients
     from geoavoid.geometry import Box
 
     rng = np.random.default_rng(51)
@@ -252,8 +270,11 @@ def test_the_gradient_cutoffs_never_drop_a_pair_inside_them(paper_scenario):
         cutoff, row_cutoff = 0.1, 0.05
         full, cut = pm.buffers(scenario.robot.nv), pm.buffers(scenario.robot.nv)
         for out, c, r in ((full, np.inf, np.inf), (cut, cutoff, row_cutoff)):
-            evaluate_pairs(P, JP, pm.table, pm.radius, pm.body_params, pm.shape_data, pm.body_velocity, c, r, *out,
-                           *pm.culling())  # fmt: skip
+            gap, centre, grad, centre_grad, witness, ff = out
+            culling = pm.culling()
+            evaluate_pairs(P, pm.table, pm.radius, pm.body_params, pm.shape_data, c, gap, centre, witness, *culling)
+            pair_gradients(JP, pm.table, pm.body_velocity, r, gap, witness, pm.computed(culling[0] is not None),
+                           grad, centre_grad, ff)  # fmt: skip
         np.testing.assert_array_equal(cut[0], full[0])  # gaps
         np.testing.assert_array_equal(cut[1], full[1])  # centre distances
         near, rows = full[0] <= cutoff, full[0] <= row_cutoff

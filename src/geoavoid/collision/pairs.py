@@ -104,25 +104,23 @@ def _point(P, i):  # noqa: ANN001, ANN202 - compiled
 
 
 @njit
-def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff,  # noqa: ANN001, ANN201 - compiled
-                   row_cutoff, gap, centre, grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts,
-                   exact, kept):  # fmt: skip
-    """Every pair of ``table`` at the link points ``P`` (K, 3) [m] with Jacobians ``JP`` (K, 3, nv) [m/rad].
+def evaluate_pairs(P, table, radius, body_params, shape_data, cutoff, gap, centre, witness,  # noqa: ANN001, ANN201
+                   pair_links, body_bound, margin, counts, exact, kept):  # fmt: skip
+    """Every pair of ``table`` at the link points ``P`` (K, 3) [m]: gaps, centre distances and witness rows.
 
     ``body_params`` (O + S, 16) holds B's packed row of every pair (the
     obstacles, then one capsule row per self pair, written here from the link
-    points; the self pairs come last in ``table``) and ``body_velocity`` (O + S, 3) [m/s] their velocities (zero for
-    links); ``shape_data`` is the scene's :data:`~geoavoid.geometry.registry.ShapeData` (meshes' hulls,
-    clouds' trees, and the kinds compiled in). Writes ``gap``,
-    ``centre`` (P,) [m], ``grad``, ``centre_grad`` (P, nv) [m/rad], ``witness`` (P, 12) = (t, u, B's witness point
-    [m], normal, then the centre distance's t and normal: :data:`WITNESS_WIDTH`) and ``ff`` (P,) [m/s]; ``radius``
-    (P, 2) holds (r_A, r_B) [m].
-    The witness rows are written only for pairs with ``gap <= cutoff`` [m],
-    the gradient rows and rates only for those with ``gap <= row_cutoff`` [m]
-    (both left as they were elsewhere): eq. 16 reads the witnesses within lambda
-    (:func:`~geoavoid.collision.potential.potential_sum`, gap <= centre always)
-    and the QP's rows the gradients and rates within the influence distance,
-    so a step passes those and skips the other pairs' Jacobian products.
+    points; the self pairs come last in ``table``); ``shape_data`` is the scene's
+    :data:`~geoavoid.geometry.registry.ShapeData` (meshes' hulls, clouds' trees, and the kinds compiled in).
+    Writes ``gap``, ``centre`` (P,) [m] and ``witness`` (P, 12) = (t, u, B's witness point [m], normal, then the
+    centre distance's t and normal: :data:`WITNESS_WIDTH`); ``radius`` (P, 2) holds (r_A, r_B) [m].
+    The witness rows are written only for pairs with ``gap <= cutoff`` [m]
+    (left as they were elsewhere): eq. 16 reads them within lambda
+    (:func:`~geoavoid.collision.potential.potential_sum`, gap <= centre always),
+    and :func:`pair_gradients` within the QP rows' influence distance. The
+    gradient rows are that second pass, apart: a step without distance rows
+    (gradient projection, min-norm) never compiles them, which took about
+    0.7 s of a cold paper run (traced) inside this routine.
     Points and packed rows reach the shape routines as tuples:
     array views there would cost a reference count each (about 40 ns per
     pair, measured).
@@ -168,15 +166,29 @@ def evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity,
     n_todo = n_pairs
     if pair_links is not None:  # None without the broad phase: a type, so numba compiles none of it (1.7 s)
         n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo, kept)
-    for k in range(n_todo):  # every exact distance; gradients and rates for the near pairs only
+    for k in range(n_todo):  # every exact distance; the witness rows for the near pairs only
         p = todo[k] if cull else k
         t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q, shape_data)
         gap[p], centre[p] = g, c
         if g <= cutoff:
             _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, witness)
-        if g <= row_cutoff:
-            _pair_gradients(p, t, u, nx, ny, nz, tc, cx, cy, cz, JP, table, body_velocity, grad, centre_grad, ff)
     counts[0] = n_todo
+
+
+@njit
+def pair_gradients(JP, table, body_velocity, row_cutoff, gap, witness, pairs, grad, centre_grad, ff):  # noqa: ANN001, ANN201
+    """Both gradient rows (P, nv) [m/rad] and the rate (P,) [m/s] of each pair of ``pairs`` within ``row_cutoff``.
+
+    From each pair's witness row (:func:`evaluate_pairs`, with a cutoff of at least ``row_cutoff`` [m]).
+    ``JP`` (K, 3, nv) [m/rad]: the link points' Jacobians; ``body_velocity`` (O + S, 3) [m/s]: B's velocity (zero
+    for a link); ``pairs``: the pairs that may be within ``row_cutoff`` (every pair, or the broad phase's exact
+    ones). The rows of the other pairs are left as they were: the QP's distance rows read these pairs alone.
+    """
+    for p in pairs:
+        if gap[p] <= row_cutoff:
+            _pair_gradients(p, witness[p, 0], witness[p, 1], witness[p, 5], witness[p, 6], witness[p, 7],
+                            witness[p, 8], witness[p, 9], witness[p, 10], witness[p, 11], JP, table, body_velocity,
+                            grad, centre_grad, ff)  # fmt: skip (no row view: a view costs a reference count)
 
 
 @njit
@@ -463,6 +475,13 @@ class PairModel:
         links, kept = (self.pair_links, self.cull_state(skin)) if on else (None, None)
         return links, self.body_bound, float(self.margin), self.exact_count, self.exact_index, kept
 
+    def computed(self, culled: bool) -> np.ndarray:
+        """The indices of the pairs the last :func:`evaluate_pairs` computed exactly.
+
+        Every pair, or with the broad phase on (``culled``) its exact pairs.
+        """
+        return self.exact_index[: self.exact_count[0]] if culled else np.arange(self.n_pairs)
+
     def cull_state(self, skin: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
         """What the cull keeps between calls on the same buffers (:func:`evaluate_pairs`), before the first call.
 
@@ -481,14 +500,23 @@ class PairModel:
         return (np.full((len(self.links) if n_obs else 0, 6), np.nan), np.zeros(len(self.links), dtype=np.int64),
                 np.zeros(n_env, dtype=np.int64), moving, float(skin))  # fmt: skip
 
-    def evaluate(self, kin: KinematicState, t: float = 0.0) -> PairDistances:
-        """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s]."""
+    def evaluate(self, kin: KinematicState, t: float = 0.0, gradients: bool = True) -> PairDistances:
+        """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s].
+
+        ``gradients=False`` leaves ``gap_gradient``, ``centre_gradient`` and
+        ``feedforward`` zero, not computed: for a caller that reads the gaps and
+        witness points alone (the load checks, the scene page), which then does
+        not compile :func:`pair_gradients` (about 0.6 s of a cold run).
+        """
         self.obstacle_state(t)
         gap, centre, grad, centre_grad, witness, ff = self.buffers(kin.J.shape[1])
         if self.n_pairs:
-            evaluate_pairs(kin.points, kin.J_points, self.table, self.radius, self.body_params, self.shape_data,
-                           self.body_velocity,
-                           np.inf, np.inf, gap, centre, grad, centre_grad, witness, ff, *self.culling(0.0))  # fmt: skip
+            culling = self.culling(0.0)
+            evaluate_pairs(kin.points, self.table, self.radius, self.body_params, self.shape_data, np.inf, gap,
+                           centre, witness, *culling)  # fmt: skip
+            if gradients:
+                pair_gradients(kin.J_points, self.table, self.body_velocity, np.inf, gap, witness,
+                               self.computed(culling[0] is not None), grad, centre_grad, ff)  # fmt: skip
         t_a, n = witness[:, 0], witness[:, 5:8]
         a = kin.points[self.table[:, A_START]]
         b = kin.points[self.table[:, A_END]]

@@ -143,7 +143,7 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
         for key, value in (("safe_distance", si.safe_distance), ("influence_distance", si.influence_distance)):
             if value > 0 and looks[0](value):
                 out.append(f"{path}: controllers[{i}].distance_rows.{key}: {value / scale:g} {cfg.units}, {looks[1]}")
-    pairs = scenario.pairs.evaluate(kin)
+    pairs = scenario.pairs.evaluate(kin, gradients=False)
     safe = max([dr.si(cfg.units).safe_distance for _, dr in rows], default=0.0)
     static = set(static_pairs(scenario.pairs, robot))
     order = np.argsort(pairs.gap, kind="stable")

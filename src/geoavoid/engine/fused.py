@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from .._compiled import clock_seconds, monotonic_clock, njit, njit_inline
-from ..collision.pairs import PairDistances, PairWitness, evaluate_pairs
+from ..collision.pairs import PairDistances, PairWitness, evaluate_pairs, pair_gradients
 from ..collision.potential import PotentialValue, potential_sum
 from ..controllers.base import ControlContext, Controller, FusedPlan
 from ..controllers.linalg import gradient_projection_solve, sigma_min_of
@@ -56,45 +56,64 @@ def _all_finite(x):  # pragma: no cover - compiled
 
 
 @njit_inline
-def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff):  # noqa: D417
+def _pairs_within(scene, reach):  # noqa: ANN001, ANN202 - compiled
+    """The pairs that may lie within ``reach`` [m]: the broad phase's exact pairs if its margin covers it, else all.
+
+    A culled pair's gap and centre distance are above the margin, so with a
+    margin of at least ``reach`` the exact pairs hold every pair within it.
+    """
+    _, _, _, _, _, _, _, every, _, _, _, _, margin, counts, exact, _ = scene
+    return exact[: counts[0]] if margin < np.inf and margin >= reach else every
+
+
+@njit_inline
+def _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, witness):  # noqa: ANN001, ANN202 - compiled
     """Every pair (:func:`~geoavoid.collision.pairs.evaluate_pairs`) and eq. 16; returns (H, grad H [1/rad]).
 
-    With the broad phase and a margin of at least lambda, eq. 16 sums the
-    exact pairs alone (:func:`~geoavoid.collision.potential.potential_sum`
-    over their indices): a culled pair's gap and centre distance are above
-    the margin, so it adds nothing, and the sum is the full one bit for bit.
+    Eq. 16 sums the pairs of :func:`_pairs_within` lambda
+    (:func:`~geoavoid.collision.potential.potential_sum` over their indices):
+    with the broad phase, the exact pairs alone, which give the full sum bit for bit.
     """
-    (table, radius, body_params, shape_data, body_velocity, wk, per_pair, every, cutoff, row_cutoff, pair_links,
-     body_bound, margin, counts, exact, kept) = scene  # fmt: skip
-    evaluate_pairs(P, JP, table, radius, body_params, shape_data, body_velocity, cutoff, row_cutoff, gap, centre,
-                   grad, centre_grad, witness, ff, pair_links, body_bound, margin, counts, exact, kept)  # fmt: skip
-    summed = exact[: counts[0]] if margin < np.inf and margin >= lam else every
+    (table, radius, body_params, shape_data, _, wk, per_pair, _, cutoff, _, pair_links, body_bound, margin, counts,
+     exact, kept) = scene  # fmt: skip
+    evaluate_pairs(P, table, radius, body_params, shape_data, cutoff, gap, centre, witness, pair_links, body_bound,
+                   margin, counts, exact, kept)  # fmt: skip
+    summed = _pairs_within(scene, lam)
     return potential_sum(centre if use_centre else gap, witness, table, JP, wk, lam, use_centre, per_pair, summed)
 
 
 @njit_inline
-def _distance_rows(rows, scene, gap, grad, ff, G, h, row_pairs):  # noqa: ANN001, ANN202 - compiled
-    """The distance rows of the step (:func:`~geoavoid.limits.distance_rows.fill_distance_rows`); returns their number.
+def _gradients(scene, JP, gap, witness, grad, centre_grad, ff):  # noqa: ANN001, ANN202 - compiled
+    """The rows' cutoff's pairs' gradient rows and rates (:func:`~geoavoid.collision.pairs.pair_gradients`)."""
+    table, _, _, _, body_velocity, _, _, _, _, row_cutoff, _, _, _, _, _, _ = scene
+    pair_gradients(JP, table, body_velocity, row_cutoff, gap, witness, _pairs_within(scene, row_cutoff), grad,
+                   centre_grad, ff)  # fmt: skip
 
-    With the broad phase and a margin of at least the influence distance, only
-    the exact pairs can have a row: they alone are read
+
+@njit_inline
+def _distance_rows(rows, scene, JP, gap, witness, grad, centre_grad, ff, G, h, row_pairs):  # noqa: ANN001, ANN202
+    """The near pairs' gradient rows (:func:`_gradients`), then the distance rows; returns their number.
+
+    The rows are :func:`~geoavoid.limits.distance_rows.fill_distance_rows`'s. With the broad phase and a margin
+    of at least the influence distance, only the exact pairs can have a row: they alone are read
     (:func:`~geoavoid.limits.distance_rows.fill_distance_rows_of`, the same rows).
     """
-    _, _, _, _, _, _, _, _, _, _, _, _, margin, counts, exact, _ = scene  # as _distances_and_potential reads it
+    _gradients(scene, JP, gap, witness, grad, centre_grad, ff)
+    _, _, _, _, _, _, _, _, _, _, _, _, margin, counts, exact, _ = scene
     if margin < np.inf and margin >= rows[2]:
         return fill_distance_rows_of(rows, gap, grad, ff, G, h, row_pairs, exact[: counts[0]])
     return fill_distance_rows(rows, gap, grad, ff, G, h, row_pairs)
 
 
 @njit
-def _solve_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centre, grad, centre_grad, witness, ff):
+def _solve_kernel(P, JP, J, scene, lam, use_centre, xdot, k, damping, gap, centre, witness):
     """Distances, eq. 16 and :math:`J^\\#(\\dot x + k J g) - k g` in one call (k = 0: min-norm).
 
     ``scene`` is :attr:`FusedStep.scene`; ``damping`` is
     :meth:`~geoavoid.controllers.linalg.Damping.packed`. Returns (qdot, H,
     sigma_min, code): code 0 ok, 2 rank deficient, 3 a non-finite velocity.
     """  # pragma: no cover - compiled
-    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
+    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, witness)
     qdot, sigma_min, _, ok = gradient_projection_solve(J, xdot, g, k, int(damping[0]), damping[1], damping[2])
     if not ok:
         return np.empty(0), H, sigma_min, 2
@@ -119,7 +138,7 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     are the first of ``row_pairs``), daqp's exit flag, iterations, solve time
     [s], solved with a finite x).
     """
-    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
+    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, witness)
     nv = J.shape[1]
     Hq, f, A, bupper, blower, sense = dense_buffers(handle, nv)
     for i in range(nv):
@@ -130,7 +149,7 @@ def _qp_kernel(P, JP, J, scene, lam, use_centre, xdot, k, W, rows, q, limits, ga
     ms = nv if limits.shape[0] else 0
     if ms:
         joint_box(q, limits, rows[4], blower[:ms], bupper[:ms])
-    n_paired = _distance_rows(rows, scene, gap, grad, ff, A, bupper[ms:], row_pairs)  # their pairs in row_pairs
+    n_paired = _distance_rows(rows, scene, JP, gap, witness, grad, centre_grad, ff, A, bupper[ms:], row_pairs)
     r = merge_repeated_rows(A, bupper[ms:], n_paired)  # as the plain path and the cascade: repeated rows make daqp fail
     for i in range(ms + r):
         sense[i] = 0
@@ -244,8 +263,9 @@ class CompiledScene:
         P, JP, J, p_ee, R_ee = robot.kinematic_arrays(q, self._kinematics)
         per_pair = self.scene[6]
         per_pair.fill(0.0)  # potential_sum writes the pairs it sums alone (the broad phase's exact pairs)
-        H, g = _distances_and_potential(P, JP, self.scene, *self._threshold, self.gap, self.centre, self.grad,
-                                        self.centre_grad, self.witness, self.ff)  # fmt: skip
+        H, g = _distances_and_potential(P, JP, self.scene, *self._threshold, self.gap, self.centre, self.witness)
+        if self.scene[9] > -np.inf:  # the rows' cutoff: a controller with distance rows reads their gradients
+            _gradients(self.scene, JP, self.gap, self.witness, self.grad, self.centre_grad, self.ff)
         kin = KinematicState(q, p_ee, R_ee, J, P, JP, robot.link_start_index, robot.link_end_index)
         witness = PairWitness(self.witness, self.scene[0], JP)
         pairs = PairDistances(self.gap, self.grad, self.centre, self.centre_grad, None, self.ff, witness)  # type: ignore[arg-type]
@@ -353,8 +373,7 @@ class FusedStep(CompiledScene):
             return self._qp(q, P, JP, J, xdot, error, p_ee, R_ee, out)
         start = time.perf_counter()
         qdot, H, sigma_min, code = _solve_kernel(
-            P, JP, J, self.scene, *self._threshold, xdot, self.k, self.damping, self.gap, self.centre, self.grad,
-            self.centre_grad, self.witness, self.ff,
+            P, JP, J, self.scene, *self._threshold, xdot, self.k, self.damping, self.gap, self.centre, self.witness,
         )  # fmt: skip
         if code:
             self.handed_back = HANDED_BACK[int(code)]

@@ -93,8 +93,8 @@ def _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, report, m
 
 
 @njit
-def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, damping, gap, centre, grad, centre_grad,
-                  witness, ff, out):  # fmt: skip  # pragma: no cover
+def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, damping, gap, centre, witness,
+                  out):  # fmt: skip  # pragma: no cover
     """The compiled task rows, distances, eq. 16, the scheme, and per task residual, linear and angular error.
 
     ``tables`` is :meth:`~geoavoid.tasks.TaskStack.compiled_tables` at ``q``,
@@ -105,7 +105,7 @@ def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, dampin
     """
     J, x, error, level_rows, task_rows, row_weight, row_linear, _, _, _, _, _, _, _ = unpack_layout(layout)
     fill_tasks(tables, layout, q, t)
-    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
+    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, witness)
     qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, int(damping[0]), damping[1], damping[2])
     for v in range(len(qdot)):  # by a loop: a slice assignment compiles a shape check's error message
         out[0][v] = qdot[v]
@@ -131,10 +131,10 @@ def _cascade_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, qp_s
     """
     J, x, error, level_rows, task_rows, row_weight, row_linear, row_hard, _, _, _, _, _, _ = unpack_layout(layout)
     fill_tasks(tables, layout, q, t)
-    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, grad, centre_grad, witness, ff)
+    H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, witness)
     w, rows, limits, dt, eps_prox, rho, priorities = qp_scene
     nv = J.shape[1]
-    n_paired = _distance_rows(rows, scene, gap, grad, ff, G, h, row_pairs)  # their pairs in row_pairs
+    n_paired = _distance_rows(rows, scene, JP, gap, witness, grad, centre_grad, ff, G, h, row_pairs)
     r = merge_repeated_rows(G, h, n_paired)
     n_box = nv if limits.shape[0] else 0
     lb, ub = np.empty(n_box), np.empty(n_box)
@@ -237,7 +237,7 @@ class FusedStackStep(CompiledScene):
         start = time.perf_counter()
         H, sigma, code = _stack_kernel(
             P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, self.k, self.damping, self.gap,
-            self.centre, self.grad, self.centre_grad, self.witness, self.ff, self.out,
+            self.centre, self.witness, self.out,
         )  # fmt: skip
         solve_time = time.perf_counter() - start
         if code:

@@ -247,7 +247,7 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
                     if i_frame == 0:
                         scene.pose(f"{group}/capsules/{robot.link_names[n]}/{part}", pos, quat_p, scale)
             if pairs.n_pairs:
-                prox = pairs.evaluate(kin, t)
+                prox = pairs.evaluate(kin, t, gradients=False)
                 j = int(np.argmin(prox.gap))
                 a, b = prox.gap_proximity.point_link[j], prox.gap_proximity.point_obstacle[j]
                 gap = float(prox.gap[j])

@@ -72,7 +72,7 @@ def allowed_collisions(robot: Robot, q_default: np.ndarray, samples: int = 10_00
     column = {key: [p for p, k in enumerate(of_pair) if k == key] for key in keys}
 
     def colliding(q: np.ndarray) -> dict[frozenset[str], bool]:
-        gap = pairs.evaluate(robot.kinematics(q)).gap
+        gap = pairs.evaluate(robot.kinematics(q), gradients=False).gap
         return {key: bool(np.any(gap[column[key]] <= 0.0)) for key in keys}
 
     at_default = colliding(np.asarray(q_default, dtype=float))

@@ -72,7 +72,7 @@ def random_scenario(base: Scenario, rng: np.random.Generator, duration: float, i
             trial_weights = np.ones(len(robot.links) * (len(obstacles) + 1))
             trial_potential = replace(base.potential, weights=trial_weights)
             trial = Scenario("trial", robot, (*obstacles, obstacle), q0, base.task, trial_potential, base.dt, duration)
-            if trial.pairs.evaluate(kin).gap.min() > 0.01:
+            if trial.pairs.evaluate(kin, gradients=False).gap.min() > 0.01:
                 obstacles.append(obstacle)
                 break
     velocity = np.concatenate([rng.normal(size=3) * 0.03, np.zeros(3)])
