@@ -46,19 +46,22 @@ def pack_pose(task) -> np.ndarray:  # noqa: ANN001 - a FrameTask (or Position-, 
 
 @njit_inline
 def _exp3(wx, wy, wz, out):  # noqa: ANN001, ANN202 - compiled
-    """Rodrigues: out = exp([w]x) (3, 3)."""
-    theta = math.sqrt(wx * wx + wy * wy + wz * wz)
+    """Rodrigues: out = exp([w]x) = I + a [w]x + b [w]x^2 (3, 3), with [w]x^2 = w w^T - |w|^2 I.
+
+    Written entry by entry: a loop over a tuple of tuples compiled in about 0.2 s more.
+    """
+    t2 = wx * wx + wy * wy + wz * wz
+    theta = math.sqrt(t2)
     if theta < 1e-12:
         a, b = 1.0, 0.5
     else:
-        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / (theta * theta)
-    K = ((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0))
-    for i in range(3):
-        for j in range(3):
-            kk = 0.0
-            for m in range(3):
-                kk += K[i][m] * K[m][j]
-            out[i, j] = (1.0 if i == j else 0.0) + a * K[i][j] + b * kk
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / t2
+    out[0, 0] = 1.0 + b * (wx * wx - t2)
+    out[1, 1] = 1.0 + b * (wy * wy - t2)
+    out[2, 2] = 1.0 + b * (wz * wz - t2)
+    out[0, 1], out[1, 0] = b * wx * wy - a * wz, b * wx * wy + a * wz
+    out[0, 2], out[2, 0] = b * wx * wz + a * wy, b * wx * wz - a * wy
+    out[1, 2], out[2, 1] = b * wy * wz - a * wx, b * wy * wz + a * wx
 
 
 @njit
