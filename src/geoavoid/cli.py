@@ -43,7 +43,7 @@ def run(config: str, out: str | None, quiet: bool = False, html: bool = True, ve
         out_dir = Path(out) if out else Path("results") / Path(config).stem
         with folder_lock(out_dir, f"run {config}"):  # the folder is writable and ours before any compile or run
             if cache_is_cold():  # said before the warnings: their pair evaluation is the first to compile
-                print("compiling kernels (first run: about 9-13 s on two cores for the paper's scene, up to about a "
+                print("compiling kernels (first run: about 8-13 s on two cores for the paper's scene, up to about a "
                       "minute for task stacks, QPs and every shape; cached for later runs)...", file=sys.stderr,
                       flush=True)  # fmt: skip
             for line in load_warnings(cfg, scenario, config):
