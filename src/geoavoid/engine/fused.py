@@ -2,11 +2,12 @@ r"""The fused fast path: one closed-loop step in one compiled kernel.
 
 :class:`FusedStep` does what :func:`~geoavoid.engine.simulation.evaluate` and the
 controller's ``step`` do by composing the *same* compiled routines in one
-numba call: the pair distances and two-sided gradients
-(:func:`~geoavoid.collision.pairs.evaluate_pairs`, every registered shape and the
-self pairs), eq. 16 (:func:`~geoavoid.collision.potential.potential_sum`), and either
-eq. 17 by one damped solve (:func:`~geoavoid.controllers.linalg.gradient_projection_solve`) or the
-QP's box and rows (:func:`~geoavoid.limits.joint_box.velocity_box`,
+numba call: the pair distances (:func:`~geoavoid.collision.pairs.evaluate_pairs`,
+every registered shape and the self pairs), eq. 16
+(:func:`~geoavoid.collision.potential.potential_sum`), and either eq. 17 by one damped
+solve (:func:`~geoavoid.controllers.linalg.gradient_projection_solve`) or the QP's box,
+the near pairs' two-sided gradients (:func:`~geoavoid.collision.pairs.pair_gradients`)
+and the rows (:func:`~geoavoid.limits.joint_box.velocity_box`,
 :func:`~geoavoid.limits.distance_rows.fill_distance_rows`), written straight into
 daqp's own buffers (:class:`~geoavoid.solvers.daqp_c.DenseQP`) before daqp's C solver
 is called through ctypes. Only the Pinocchio calls, the task twist, the
