@@ -57,6 +57,63 @@ def test_zero_workers_is_refused(tmp_path, capsys):
     assert "expected a whole number >= 1; got 0" in capsys.readouterr().err
 
 
+_LANDS_IN = """
+import os, signal, sys
+import geoavoid.cli as cli
+
+
+class Lands:
+    def __del__(self):  # a finalizer: Python prints and ignores what it raises
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(1000):  # the handler runs here and raises inside the finalizer
+            pass
+
+
+def caught():
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(1000):
+            pass
+    except KeyboardInterrupt:  # a library that catches the interrupt and goes on
+        pass
+
+
+def report():  # a simulation's progress, after a sample
+    from geoavoid.progress import Progress
+
+    Progress("x", quiet=True)(1, 2)
+
+
+def fake_run(*args, **kwargs):
+    {where}
+    for _ in range(1000):
+        pass
+    print("finished", flush=True)
+    return 0
+
+
+cli.run = fake_run
+sys.exit(cli.main(["run", sys.argv[1]]))
+"""
+
+
+@pytest.mark.parametrize("where", ["Lands()", "caught()", "Lands(); report()"])
+def test_an_interrupt_python_or_a_library_swallowed_is_still_one_line_and_130(tmp_path, where):
+    """A Ctrl-C that lands in a finalizer (Python prints its traceback and goes on: seen once under load, the run
+    then ended with exit 0) or that a library catches: exit 130 and the one line, no traceback. The finalizer's is
+    raised again at the next progress report, so the command stops there; without one it is said at the end."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "lands.py"
+    script.write_text(_LANDS_IN.format(where=where))
+    done = subprocess.run([sys.executable, str(script), str(CONFIGS / "paper_simulation.yaml")], capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 130, (done.stdout, done.stderr)
+    assert done.stderr.count("\n") == 1 and done.stderr.startswith("interrupted"), done.stderr
+    assert ("finished" in done.stdout) == ("report" not in where)
+
+
 @pytest.mark.slow
 def test_sigint_during_the_imports_is_one_line_and_130(tmp_path):
     """An interrupt in the first second of `geoavoid run` (numba, Pinocchio and the figures still importing):

@@ -275,6 +275,30 @@ def _on_interrupt(signum: int, frame: Any) -> None:
 _INTERRUPTED: list[int] = []
 
 
+def _interrupt_again(previous: Any) -> Any:
+    """``sys.unraisablehook`` for a command: a KeyboardInterrupt that Python ignored is raised again later.
+
+    Python ignores what a finalizer (``__del__``, a weakref callback) or an
+    at-fork callback raises and prints its traceback: a Ctrl-C that landed
+    there was lost, and ``geoavoid run`` went on to the end with exit 0 (seen
+    once under load in the test suite). This hook prints nothing for it and
+    has the next progress report raise it (every sample of a simulation,
+    :func:`~geoavoid.progress.interrupt_at_next_report`); :func:`main` says it
+    at the end if no report came. Raising again from here, or sending SIGINT
+    again, would land in this hook's own frame, where Python ignores it too.
+    Every other unraisable exception goes to ``previous``.
+    """
+    from .progress import interrupt_at_next_report
+
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            interrupt_at_next_report()
+            return
+        previous(unraisable)
+
+    return hook
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``geoavoid`` command."""
     args = build_parser().parse_args(argv)
@@ -285,8 +309,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, _on_interrupt) if main_thread else None
+    unraisable = sys.unraisablehook
+    if main_thread:
+        sys.unraisablehook = _interrupt_again(unraisable)
     try:
-        return _command(args)
+        code = _command(args)
+        if _INTERRUPTED and code == 0:  # an interrupt that was caught, or ignored, and the command went on: said
+            print("interrupted: files already written are complete; run the same command again to resume",
+                  file=sys.stderr)  # fmt: skip
+            return 130
+        return code
     except Exception:
         # An interrupt that a library raised again as its own error (pydantic-core building a schema during the
         # imports turns it into a SchemaError): still one line and 130.
@@ -298,6 +330,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, previous)
+            sys.unraisablehook = unraisable
+            from .progress import interrupt_at_next_report
+
+            interrupt_at_next_report(False)  # nothing pending for a later command in this process
 
 
 def _command(args: argparse.Namespace) -> int:

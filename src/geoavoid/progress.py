@@ -14,6 +14,20 @@ from typing import Any, TextIO
 
 from tqdm import tqdm
 
+_PENDING_INTERRUPT: list[bool] = []
+
+
+def interrupt_at_next_report(pending: bool = True) -> None:
+    """Have the next report of any :class:`Progress` raise KeyboardInterrupt (False: no longer).
+
+    For a Ctrl-C that landed where Python ignores what is raised (a finalizer,
+    an at-fork callback): :mod:`geoavoid.cli` raises it again here, in the
+    command's own code, between two samples.
+    """
+    _PENDING_INTERRUPT.clear()
+    if pending:
+        _PENDING_INTERRUPT.append(True)
+
 
 class _Bar(tqdm):
     """tqdm without its monitor thread.
@@ -49,7 +63,14 @@ class Progress:
             self._bar.set_postfix_str(text, refresh=False)
 
     def __call__(self, done: int, total: int) -> None:
-        """Report that ``done`` of ``total`` are done."""
+        """Report that ``done`` of ``total`` are done.
+
+        Raises:
+            KeyboardInterrupt: If an interrupt is pending (:func:`interrupt_at_next_report`).
+        """
+        if _PENDING_INTERRUPT:
+            _PENDING_INTERRUPT.clear()
+            raise KeyboardInterrupt
         if self.quiet:
             return
         if self.tty:
