@@ -274,6 +274,9 @@ def _on_interrupt(signum: int, frame: Any) -> None:
 
 _INTERRUPTED: list[int] = []
 
+#: What an interrupted command prints, its one line (exit 130).
+INTERRUPTED_LINE = "interrupted: files already written are complete; run the same command again to resume"
+
 
 def _interrupt_again(previous: Any) -> Any:
     """``sys.unraisablehook`` for a command: a KeyboardInterrupt that Python ignored is raised again later.
@@ -315,16 +318,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = _command(args)
         if _INTERRUPTED and code == 0:  # an interrupt that was caught, or ignored, and the command went on: said
-            print("interrupted: files already written are complete; run the same command again to resume",
-                  file=sys.stderr)  # fmt: skip
+            print(INTERRUPTED_LINE, file=sys.stderr)
             return 130
         return code
     except Exception:
         # An interrupt that a library raised again as its own error (pydantic-core building a schema during the
         # imports turns it into a SchemaError): still one line and 130.
         if _INTERRUPTED:
-            print("interrupted: files already written are complete; run the same command again to resume",
-                  file=sys.stderr)  # fmt: skip
+            print(INTERRUPTED_LINE, file=sys.stderr)
             return 130
         raise
     finally:
@@ -361,7 +362,7 @@ def _command(args: argparse.Namespace) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted: files already written are complete; run the same command again to resume", file=sys.stderr)
+        print(INTERRUPTED_LINE, file=sys.stderr)
         return 130
     except GeoavoidError as err:
         print(f"error: {err}", file=sys.stderr)
