@@ -250,6 +250,7 @@ class CompiledScene:
             kin0 = robot.kinematics(scenario.q0)
             p0, R0 = kin0.ee_position, kin0.ee_rotation
         self.p0, self.R0 = p0, R0
+        self._row_names: dict[bytes, tuple[str, ...]] = {}  # the names of each set of pairs with a distance row
 
     def context(self, q: np.ndarray, t: float, step: int, xdot: np.ndarray | None = None,
                 ) -> tuple[ControlContext, np.ndarray | None]:  # fmt: skip
@@ -281,6 +282,21 @@ class CompiledScene:
         error = task.pose_error(t, p_ee, R_ee, self.p0, self.R0)
         xdot = task.command(t, error) if xdot is None else np.asarray(xdot, dtype=float)
         return ControlContext(xdot=xdot, **common), error
+
+
+    def _active_names(self, row_pairs: np.ndarray, n_paired: int) -> tuple[str, ...]:
+        """Names of the pairs with a distance row this step, the first ``n_paired`` of ``row_pairs`` (cached).
+
+        The kernels write the pairs' indices into ``row_pairs``; the same few sets recur.
+        """
+        if n_paired == 0:
+            return ()
+        row_pairs = row_pairs[:n_paired]
+        key = row_pairs.tobytes()
+        names = self._row_names.get(key)
+        if names is None:
+            names = self._row_names[key] = tuple(self.scenario.pairs.names[i] for i in row_pairs)
+        return names
 
 
 class FusedStep(CompiledScene):
@@ -315,7 +331,6 @@ class FusedStep(CompiledScene):
         self.controller, self.plan = controller, plan
         self.handed_back = ""  # why the last step returned None
         n_pairs, nv = pairs.n_pairs, robot.nv
-        self.names = pairs.names
         self.k = plan.k
         self.damping = plan.damping.packed()
         if plan.kind == "qp":
@@ -326,7 +341,6 @@ class FusedStep(CompiledScene):
             # Constraints: box, one row per pair at most, the task equality.
             self.qp = daqp_c.DenseQP(nv, nv + n_pairs + 6)
             self._qp_arrays = (self.qp.H, self.qp.f, self.qp.A, self.qp.bupper, self.qp.blower, self.qp.sense)
-            self._row_names: dict[bytes, tuple[str, ...]] = {}
             # on_failure's first action relax: the QP again with the task slack, compiled too (relaxed_qp)
             self.relaxed = None if s.on_failure[0] != "relax" else daqp_c.DenseQP(nv + 6, nv + 6 + n_pairs + 6)
             self.rho = s.rho
@@ -407,7 +421,7 @@ class FusedStep(CompiledScene):
                 nv = J.shape[1]
                 gap, centre = own_pairs(self.gap, self.centre, out)
                 return StepRecord(x_r[:nv], gap, centre, H, sigma_min, "relaxed", build,
-                                  solve_time, iterations_r, self._active_names(n_paired),
+                                  solve_time, iterations_r, self._active_names(self.row_pairs, n_paired),
                                   float(np.linalg.norm(x_r[nv:])), "relax", exit_message(exitflag), error=error,
                                   ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
         if not found:  # the plain controller takes the step and applies the rest of its failure policy
@@ -416,16 +430,5 @@ class FusedStep(CompiledScene):
         gap, centre = own_pairs(self.gap, self.centre, out)
         return StepRecord(self.qp.x.copy(), gap, centre, H, sigma_min, build_time=build,
                           solve_time=solve_time,
-                          iterations=iterations, active_rows=self._active_names(n_paired), error=error,
+                          iterations=iterations, active_rows=self._active_names(self.row_pairs, n_paired), error=error,
                           ee_position=p_ee, ee_rotation=R_ee)  # fmt: skip
-
-    def _active_names(self, n_paired: int) -> tuple[str, ...]:
-        """Names of the pairs with a distance row this step, the first ``n_paired`` of ``row_pairs`` (cached)."""
-        if n_paired == 0:
-            return ()
-        rows = self.row_pairs[:n_paired]
-        key = rows.tobytes()
-        names = self._row_names.get(key)
-        if names is None:
-            names = self._row_names[key] = tuple(self.names[i] for i in rows)
-        return names

@@ -213,7 +213,6 @@ class FusedStackStep(CompiledScene):
         self._qp: daqp_c.DenseQP | None = None  # sized on the first step (the stack's rows are known after start)
         self._box_and_pairs = nv + n_pairs
         self._clock = monotonic_clock()
-        self._row_names: dict[bytes, tuple[str, ...]] = {}
 
     def step(self, q: np.ndarray, t: float, qdot_previous: np.ndarray | None = None,
              out: tuple[np.ndarray, np.ndarray] | None = None) -> StepRecord | None:
@@ -282,7 +281,7 @@ class FusedStackStep(CompiledScene):
         gap, centre = own_pairs(self.gap, self.centre, out)
         return StepRecord(
             self.out[0].copy(), gap, centre, H, sigma, status, elapsed - solve_time,
-            solve_time, int(iterations), self._active_names(row_pairs[:n_paired]), fallback="relax" if relaxed else "",
+            solve_time, int(iterations), self._active_names(row_pairs, n_paired), fallback="relax" if relaxed else "",
             reason=reason, level_solve_times=self._solve_times(n_solved, solve_time),
             linear_error=linear, angular_error=angular, residual=residual, level_met=self.out[2].copy(),
         )  # fmt: skip
@@ -299,11 +298,3 @@ class FusedStackStep(CompiledScene):
         back = self._to_config_order
         report = report.copy() if back is None else report[:, back]
         return report[0], report[1], report[2]
-
-    def _active_names(self, row_pairs: np.ndarray) -> tuple[str, ...]:
-        """Names of the pairs ``row_pairs``, those with a distance row this step (the same few sets recur: cached)."""
-        key = row_pairs.tobytes()
-        names = self._row_names.get(key)
-        if names is None:
-            names = self._row_names[key] = tuple(self.scenario.pairs.names[i] for i in row_pairs)
-        return names
