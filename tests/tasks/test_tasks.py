@@ -220,9 +220,34 @@ def test_placements_view_is_data_omf_in_place(talos):
             np.testing.assert_array_equal(view[f, 9:], data.oMf[f].translation)
 
 
-def test_compiled_log3_near_zero_and_pi():
-    from geoavoid.tasks.compiled import log3
+def _batched_log3(R):
+    """The deferred errors' batched log3 on one rotation."""
+    from geoavoid.tasks.end_effector import rotation_vectors
 
+    return rotation_vectors(R[None])[0]
+
+
+def _batched_exp3(w):
+    from geoavoid.tasks.end_effector import rotations
+
+    return rotations(np.asarray(w, dtype=float)[None])[0]
+
+
+def test_the_batched_exp3_is_pinocchios():
+    rng = np.random.default_rng(14)
+    for angle in (0.0, 1e-13, 1e-9, 1e-3, 0.5, 3.0, np.pi, 7.0):
+        for _ in range(10):
+            axis = rng.normal(size=3)
+            w = angle * axis / np.linalg.norm(axis)
+            np.testing.assert_allclose(_batched_exp3(w), pin.exp3(w), rtol=0.0, atol=1e-14)
+
+
+@pytest.mark.parametrize("log3", ["compiled", "batched"])
+def test_compiled_log3_near_zero_and_pi(log3):
+    """The compiled log3 (the steps' pose errors) and its batched twin (the deferred errors)."""
+    from geoavoid.tasks import compiled
+
+    log3 = compiled.log3 if log3 == "compiled" else _batched_log3
     rng = np.random.default_rng(12)
     for angle in (0.0, 1e-9, 1e-6, 1e-3, 0.5, 3.0, np.pi - 1e-3, np.pi - 1e-6, np.pi - 1e-9):
         for _ in range(20):
@@ -246,8 +271,10 @@ def test_compiled_log3_near_zero_and_pi():
 
 
 def test_the_end_effector_pose_error_is_pinocchios_formula():
-    """task:'s compiled desired pose and pose error against p0 + v t + a sin(2 pi f t), exp3(w t) R0 and
-    [p_d - p; log3(R_d R^T)] with Pinocchio's exp3 and log3."""
+    """task:'s compiled desired pose and pose error (the steps'), its desired pose in numpy (the calls outside a
+    step) and its deferred errors in a batch (pose_errors: numpy and Pinocchio) against p0 + v t + a sin(2 pi f t),
+    exp3(w t) R0 and [p_d - p; log3(R_d R^T)] with Pinocchio's exp3 and log3."""
+    from geoavoid.tasks.compiled import end_effector_desired_pose
     from geoavoid.tasks.end_effector import EndEffectorVelocityTask
 
     rng = np.random.default_rng(13)
@@ -257,15 +284,36 @@ def test_the_end_effector_pose_error_is_pinocchios_formula():
             v[3:] = 0.0  # no rotation: R_d = R0
         amplitude = rng.normal(size=3) * 0.05 if k % 2 else None
         task = EndEffectorVelocityTask(v, 2.0, amplitude, 0.7 if amplitude is not None else 0.0)
-        t, p, p0 = rng.uniform(0.0, 3.0), rng.normal(size=3), rng.normal(size=3)
-        R, R0 = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
-        p_d = p0 + v[:3] * t + (amplitude * np.sin(2.0 * np.pi * 0.7 * t) if amplitude is not None else 0.0)
-        R_d = pin.exp3(v[3:] * t) @ R0
-        got_p, got_R = task.desired_pose(t, p0, R0)
-        np.testing.assert_allclose(got_p, p_d, rtol=0.0, atol=1e-12)
-        np.testing.assert_allclose(got_R, R_d, rtol=0.0, atol=1e-12)
-        expected = np.concatenate([p_d - p, pin.log3(R_d @ R.T)])
-        np.testing.assert_allclose(task.pose_error(t, p, R, p0, R0), expected, rtol=0.0, atol=1e-9)
+        t, p, p0 = rng.uniform(0.0, 3.0, size=4), rng.normal(size=(4, 3)), rng.normal(size=3)
+        R, R0 = np.array([pin.exp3(rng.normal(size=3)) for _ in range(4)]), pin.exp3(rng.normal(size=3))
+        expected = []
+        for ti, pi, Ri in zip(t, p, R):
+            p_d = p0 + v[:3] * ti + (amplitude * np.sin(2.0 * np.pi * 0.7 * ti) if amplitude is not None else 0.0)
+            R_d = pin.exp3(v[3:] * ti) @ R0
+            for got_p, got_R in (task.desired_pose(ti, p0, R0),
+                                 end_effector_desired_pose(ti, p0, R0, v, task._amplitude, task.frequency)):
+                np.testing.assert_allclose(got_p, p_d, rtol=0.0, atol=1e-12)
+                np.testing.assert_allclose(got_R, R_d, rtol=0.0, atol=1e-12)
+            expected.append(np.concatenate([p_d - pi, pin.log3(R_d @ Ri.T)]))
+            np.testing.assert_allclose(task.pose_error(ti, pi, Ri, p0, R0), expected[-1], rtol=0.0, atol=1e-9)
+        batch = task.pose_errors(t, p, R, p0, R0)
+        np.testing.assert_allclose(batch, expected, rtol=0.0, atol=1e-9)
+        compiled = [task.pose_error(ti, pi, Ri, p0, R0) for ti, pi, Ri in zip(t, p, R)]  # the same formula
+        np.testing.assert_allclose(batch, compiled, rtol=0.0, atol=1e-13)
+
+
+def test_the_deferred_errors_of_an_open_loop_run_are_the_steps_errors(paper_scenario):
+    """Open loop, the fused step records no error and the run computes them afterwards (pose_errors); the
+    Python path computes each step's (the compiled pose_error): the same columns."""
+    from geoavoid import MinimumNorm, simulate
+
+    fused = simulate(paper_scenario, MinimumNorm("mn"))
+    plain = simulate(paper_scenario, MinimumNorm("mn"), fast=False)
+    assert fused.step_path_summary()["python_samples"] == 0  # every step fused: every error deferred
+    assert plain.step_path_summary()["compiled_samples"] == 0
+    np.testing.assert_allclose(fused.ee_position_error, plain.ee_position_error, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(fused.ee_orientation_error, plain.ee_orientation_error, rtol=0.0, atol=1e-12)
+    assert fused.ee_position_error.max() > 1e-5  # the open loop drifts: the columns are not zeros
 
 
 def test_a_stack_runs_summary_names_its_first_tasks_errors_for_that_task():

@@ -88,7 +88,7 @@ def simulate(
             progress(k + 1, n + 1)  # samples done, of all samples
             progress_time += time.perf_counter() - tick  # not the controller's time
     if scenario.task is not None:
-        log.fill_errors(step.pose_error)  # deferred ones, in the wall time
+        log.fill_errors(step.pose_errors)  # deferred ones, in the wall time
     wall = time.perf_counter() - start - progress_time
     run = replace(log.finish(scenario.name, controller.name, controller.mode, wall, stopped), compile_time=compile_time,
                   velocity_names=robot.velocity_names, qdot_max=robot.qdot_max.copy(),

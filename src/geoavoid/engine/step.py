@@ -170,11 +170,11 @@ class Step:
         gap, centre = own_pairs(record.gap, record.centre, out)  # not the compiled context's buffers
         return record._replace(gap=gap, centre=centre)
 
-    def pose_error(self, t: float, p: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """The pose error (6,) [m, rad] of ``task:`` at time ``t`` [s] for the pose (p [m], R): deferred records."""
+    def pose_errors(self, t: np.ndarray, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The pose errors (N, 6) [m, rad] of ``task:`` at times ``t`` (N,) [s] of poses (p, R): deferred records."""
         task = self.scenario.task
         assert task is not None and self.p0 is not None
-        return task.pose_error(t, p, R, self.p0, self.R0)
+        return task.pose_errors(t, p, R, self.p0, self.R0)
 
     def _python_context(self, q, t, k, qdot_previous):  # noqa: ANN001, ANN202
         """The Python path's context (with the previous command, where the step reads it) and the pose error."""

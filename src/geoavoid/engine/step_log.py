@@ -116,12 +116,16 @@ class StepLog:
             self.violated_rows[k] = ";".join(f"{pair}:{amount:.6g}" for pair, amount in violated)
             self.worst_row_violation[k] = violated[0][1]
 
-    def fill_errors(self, pose_error) -> None:
-        """Compute the deferred pose errors with ``pose_error(t, p, R) -> (6,)``."""
-        for k, t, p, R in self._deferred:
-            if k < len(self.t):
-                self.ee_position_error[k], self.ee_orientation_error[k] = _error_norms(pose_error(t, p, R))
+    def fill_errors(self, pose_errors) -> None:
+        """Compute the deferred pose errors with ``pose_errors(t (N,), p (N, 3), R (N, 3, 3)) -> (N, 6)``."""
+        kept = [d for d in self._deferred if d[0] < len(self.t)]
         self._deferred.clear()
+        if not kept:
+            return
+        k = np.array([d[0] for d in kept])
+        e = pose_errors(np.array([d[1] for d in kept]), np.array([d[2] for d in kept]), np.array([d[3] for d in kept]))
+        self.ee_position_error[k] = np.linalg.norm(e[:, :3], axis=1)
+        self.ee_orientation_error[k] = np.linalg.norm(e[:, 3:], axis=1)
 
     def truncate(self, n: int) -> None:
         """Keep only the first ``n`` samples (a run that stopped early)."""

@@ -22,9 +22,10 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from ..model import KinematicState
-from .compiled import end_effector_desired_pose, end_effector_pose_error
+from .compiled import end_effector_pose_error
 
 
 @dataclass(frozen=True)
@@ -42,9 +43,34 @@ class EndEffectorVelocityTask:
     frequency: float = 0.0
 
     def desired_pose(self, t: float, p0: np.ndarray, R0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Desired position [m] and rotation at time ``t`` [s] (``tasks.compiled.end_effector_desired_pose``)."""
-        return end_effector_desired_pose(float(t), np.asarray(p0, dtype=float), np.asarray(R0, dtype=float),
-                                         self.velocity, self._amplitude, float(self.frequency))  # fmt: skip
+        """Desired position [m] and rotation at time ``t`` [s], in numpy and Pinocchio's ``exp3``.
+
+        The steps' compiled error reads the same pose from
+        :func:`~geoavoid.tasks.compiled.end_effector_desired_pose` (a test holds the two equal); this one
+        is for the calls outside a step (the scene page, :func:`~geoavoid.engine.simulation.evaluate`'s start),
+        which then compile nothing.
+        """
+        s = np.sin(2.0 * np.pi * self.frequency * t)
+        pd = np.asarray(p0, dtype=float) + self.velocity[:3] * t + self._amplitude * s
+        if not self.velocity[3:].any():
+            return pd, np.array(R0, dtype=float)
+        return pd, pin.exp3(self.velocity[3:] * t) @ R0
+
+    def pose_errors(self, t: np.ndarray, p: np.ndarray, R: np.ndarray, p0: np.ndarray, R0: np.ndarray) -> np.ndarray:
+        """The pose errors (N, 6) [m, rad] of N poses (p (N, 3) [m], R (N, 3, 3)) at times ``t`` (N,) [s].
+
+        A run's deferred errors (open loop: no step needs its error), in one batch of numpy
+        (:func:`rotations`, :func:`rotation_vectors`): nothing to compile, where the compiled error took about a
+        second to compile on a cold cache, and 0.5 against 1.0 ms for 401 samples.
+        """
+        t = np.asarray(t, dtype=float)
+        e = np.empty((len(t), 6))
+        s = np.sin(2.0 * np.pi * self.frequency * t)
+        e[:, :3] = p0 + np.outer(t, self.velocity[:3]) + np.outer(s, self._amplitude) - p
+        w = self.velocity[3:]
+        Rd = rotations(np.outer(t, w)) @ R0 if w.any() else np.broadcast_to(R0, (len(t), 3, 3))
+        e[:, 3:] = rotation_vectors(Rd @ np.swapaxes(R, 1, 2))
+        return e
 
     def desired_twist(self, t: float) -> np.ndarray:
         """Feed-forward twist :math:`\\dot x_d(t)`, shape (6,) [m/s, rad/s]."""
@@ -78,3 +104,33 @@ class EndEffectorVelocityTask:
         if self.feedback_gain == 0.0:
             return twist
         return twist + self.feedback_gain * error
+
+
+def rotations(w: np.ndarray) -> np.ndarray:
+    r"""Rodrigues' formula on N rotation vectors (N, 3) [rad]: :math:`\exp([w]_\times)` (N, 3, 3), batched."""
+    theta = np.linalg.norm(w, axis=1)
+    small = theta < 1e-12
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0, np.sin(theta) / safe)[:, None, None]
+    b = np.where(small, 0.5, (1.0 - np.cos(theta)) / safe**2)[:, None, None]
+    K = np.zeros((len(w), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def rotation_vectors(M: np.ndarray) -> np.ndarray:
+    r"""The rotation vectors (N, 3) [rad] of N rotations (N, 3, 3): the compiled ``log3``'s formula, batched.
+
+    :math:`\theta = \mathrm{atan2}(|v|/2, (\mathrm{tr} M - 1)/2)` and :math:`\theta v / (2 \sin\theta)`, with v the
+    skew part (:math:`1/2 + \theta^2/12` below 1e-5 rad); within 1e-4 rad of pi, where v loses the axis,
+    Pinocchio's ``log3`` one rotation at a time.
+    """
+    v = np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
+    s = 0.5 * np.linalg.norm(v, axis=1)
+    theta = np.arctan2(s, 0.5 * (np.trace(M, axis1=1, axis2=2) - 1.0))
+    k = np.where(theta < 1e-5, 0.5 + theta * theta / 12.0, theta / (2.0 * np.where(s > 0.0, s, 1.0)))
+    out = k[:, None] * v
+    for i in np.flatnonzero(np.pi - theta <= 1e-4):
+        out[i] = pin.log3(M[i])
+    return out
