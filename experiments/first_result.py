@@ -21,6 +21,11 @@ writes ``DIR/first_result.json`` and ``DIR/first_result.md``:
 The configs run one after the other in one process, so numba's kernels are
 compiled (or loaded from its cache) by the first that needs them: the
 compile time is reported apart and counted in the simulations.
+
+The package's bytecode is compiled first (``compileall``), as ``pip install .``
+does at install: with ``PYTHONDONTWRITEBYTECODE`` set (this machine sets it), every
+timed interpreter would otherwise compile geoavoid's hundred modules from source,
+a cost no installed user pays.
 """
 
 from __future__ import annotations
@@ -37,6 +42,14 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def compile_bytecode() -> None:
+    """Write the bytecode of the geoavoid that runs (``compileall``, as ``pip install .`` does at install)."""
+    import geoavoid
+
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(Path(geoavoid.__file__).parent)], check=True,
+                   stdout=subprocess.DEVNULL)  # fmt: skip
 
 
 def import_time(module: str, repeats: int) -> float:
@@ -135,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import platform
 
+    compile_bytecode()
     report = {"machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
               "import_s": {m: import_time(m, args.repeats) for m in ("geoavoid", "geoavoid.cli")},
               "repeats": args.repeats, "paper_run": paper_runs(args.repeats),
