@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_scenes import ROWS, with_many_spheres  # noqa: E402
 
 from geoavoid import load_scenario  # noqa: E402
-from geoavoid.collision.pairs import _cull  # noqa: E402
+from geoavoid.collision.pairs import WITNESS_WIDTH, _cull  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,12 +54,15 @@ def main() -> None:
     for g in range(0, 4096, 512):
         for c in range(64, 4096, 512):
             gap, centre = placed(pairs.n_pairs, g), placed(pairs.n_pairs, c)
-            _cull(P, pairs.table, pairs.radius, links, body_bound, margin, 0, gap, centre, exact, pairs.cull_state())
+            witness = np.zeros((pairs.n_pairs, WITNESS_WIDTH))
+            _cull(P, pairs.table, pairs.radius, links, body_bound, margin, 0, margin, gap, centre, witness, exact,
+                  pairs.cull_state())  # fmt: skip
             ts = []
             for _ in range(args.repeats):
                 kept = pairs.cull_state()  # nothing kept: every call is a full pass over the balls
                 start = time.perf_counter()
-                _cull(P, pairs.table, pairs.radius, links, body_bound, margin, 0, gap, centre, exact, kept)
+                _cull(P, pairs.table, pairs.radius, links, body_bound, margin, 0, margin, gap, centre, witness, exact,
+                      kept)  # fmt: skip
                 ts.append(time.perf_counter() - start)
             times[g, c] = 1e6 * float(np.median(ts))
     print(f"cull of {pairs.n_pairs} pairs, median us; rows: gap's offset, columns: centre's (mod 4096 B)")

@@ -282,3 +282,63 @@ def test_a_margin_below_what_a_step_reads_is_refused_in_code():
             build(at_lambda, wide)
     narrow = QPController("qp", QPSettings(solver="daqp", k=1.0, rows=DistanceRows("damper", 0.01, lam, 0.05)))
     assert FusedStep(at_lambda, narrow).scene is not None and Step(at_lambda, narrow).plan.compiled
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_the_cull_computes_a_near_sphere_itself_with_the_bits_of_its_pair_routine(tmp_path, seed):
+    """A sphere's ball is the sphere, so its bound is its gap and the cull computes its pair (geometry.sphere's
+    segment_to_point and ball_contact, which sphere.pair is made of): gaps, centres and every witness row within
+    the cutoff have the bits of the run without the broad phase, and the pair routines run only the other exact
+    pairs (the pending list: no sphere there)."""
+    from geoavoid.collision.pairs import evaluate_pairs
+
+    culled = load_scenario(_random_scene(tmp_path, seed, n=80))
+    exact = replace(culled, broad_phase_margin=np.inf)
+    pm, robot, margin = culled.pairs, culled.robot, culled.pairs.margin
+    is_sphere = np.array([o >= 0 and culled.obstacles[o].kind == "sphere" for o in pm.obstacle_index])
+    rng = np.random.default_rng(seed)
+    spheres_seen = others_seen = 0
+    for _ in range(20):
+        q, t = robot.home + rng.uniform(-1.5, 1.5, robot.nq), float(rng.uniform(0, 1))
+        P, _, _, _, _ = robot.kinematic_arrays(q)
+        pm.obstacle_state(t)
+        out_culled, out_exact = pm.buffers(robot.nv), pm.buffers(robot.nv)
+        culling = pm.culling()
+        evaluate_pairs(P, pm.table, pm.radius, pm.body_params, pm.shape_data, margin, out_culled[0], out_culled[1],
+                       out_culled[4], *culling)  # fmt: skip
+        computed = pm.exact_index[: pm.exact_count[0]].copy()
+        exact.pairs.obstacle_state(t)
+        evaluate_pairs(P, pm.table, pm.radius, pm.body_params, pm.shape_data, margin, out_exact[0], out_exact[1],
+                       out_exact[4], *exact.pairs.culling())  # fmt: skip
+        for a, b in ((out_culled[0], out_exact[0]), (out_culled[1], out_exact[1]), (out_culled[4], out_exact[4])):
+            np.testing.assert_array_equal(a[computed], b[computed])  # gaps, centres, witness rows
+        assert np.all(out_exact[0][np.setdiff1d(np.arange(pm.n_pairs), computed)] > margin)
+        pending = culling[-1][5][: int((~is_sphere[computed]).sum())]
+        np.testing.assert_array_equal(pending, computed[~is_sphere[computed]])  # the pair routines' share
+        spheres_seen += int(is_sphere[computed].sum())
+        others_seen += len(pending)
+    assert spheres_seen > 0 and others_seen > 0  # both ways were taken
+
+
+def test_a_sphere_centred_on_a_link_is_the_same_pair_with_and_without_the_broad_phase(tmp_path):
+    """A sphere whose centre lies on a link's axis (the normal is then any perpendicular of the link) and one
+    beside it: the cull's pair and sphere.pair give the same gap (-r - r0 on the axis), normal and witness point."""
+    data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    scenario = load_scenario(CONFIGS / "paper_simulation.yaml")
+    kin = scenario.robot.kinematics(scenario.q0)
+    i, j = scenario.pairs.table[0, 1:3]  # upper_arm's segment (the first pair's link), frame_0 to frame_3
+    mid = 0.5 * (kin.points[i] + kin.points[j]) / MM  # [mm]
+    data["obstacles"] = [{"type": "sphere", "name": "on_axis", "center": [float(v) for v in mid], "radius": 30},
+                         {"type": "sphere", "name": "beside", "center": [float(v) for v in mid + [0, 0, 150]],
+                          "radius": 30}]  # fmt: skip
+    data["broad_phase"] = {"margin": "auto"}
+    path = tmp_path / "on_axis.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    culled = load_scenario(path)
+    exact = replace(culled, broad_phase_margin=np.inf)
+    a, b = exact.pairs.evaluate(kin), culled.pairs.evaluate(kin)
+    np.testing.assert_array_equal(a.gap, b.gap)
+    np.testing.assert_array_equal(a.witness.rows, b.witness.rows)
+    assert a.gap[0] == pytest.approx(-0.030 - scenario.robot.links[0].radius, abs=1e-12)
+    normal = b.witness.rows[0, 5:8]
+    assert np.linalg.norm(normal) == pytest.approx(1.0) and abs(normal @ (kin.points[j] - kin.points[i])) < 1e-12

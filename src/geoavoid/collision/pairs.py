@@ -37,6 +37,7 @@ from ..geometry.base import PARAM_WIDTH
 from ..geometry.distance import Proximity
 from ..geometry.registry import pair_distance, shape_data
 from ..geometry.shapes import Obstacle
+from ..geometry.sphere import ball_contact, segment_to_point
 
 if TYPE_CHECKING:
     from ..model import KinematicState, Robot
@@ -136,7 +137,10 @@ def evaluate_pairs(P, table, radius, body_params, shape_data, cutoff, gap, centr
     (around each segment's middle, half its length plus its radius), the
     bound ``|m_A - m_B| - R_A - R_B``. Every pair within ``margin`` is exact, so with
     ``margin`` at least the largest distance a step reads, nothing a step
-    reads changes. ``counts[0]``: the pairs computed exactly, and with the
+    reads changes. A sphere's ball is the sphere, so its bound is its gap: the cull computes a sphere
+    within ``margin`` itself, witness row included, from the routines ``geometry.sphere.pair`` is made of
+    (the same bits), and the pair routines run only the other exact pairs. Among 10,000 spheres this took
+    the gradient projection step from about 55-59 to 44-45 us. ``counts[0]``: the pairs computed exactly, and with the
     broad phase ``exact[:counts[0]]`` (P,) their indices, ascending. With an
     infinite margin every distance is exact.
 
@@ -162,17 +166,19 @@ def evaluate_pairs(P, table, radius, body_params, shape_data, cutoff, gap, centr
         p -= 1
     n_pairs = table.shape[0]
     cull = pair_links is not None
-    todo = exact  # with the broad phase: the pairs left exact
-    n_todo = n_pairs
+    run = exact  # with the broad phase: the exact pairs the cull left to compute
+    n_run = n_exact = n_pairs
     if pair_links is not None:  # None without the broad phase: a type, so numba compiles none of it (1.7 s)
-        n_todo = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, gap, centre, todo, kept)
-    for k in range(n_todo):  # every exact distance; the witness rows for the near pairs only
-        p = todo[k] if cull else k
+        n_exact, n_run = _cull(P, table, radius, pair_links, body_bound, margin, n_pairs - 1 - p, cutoff, gap, centre,
+                               witness, exact, kept)  # fmt: skip
+        run = kept[5]
+    for k in range(n_run):  # every exact distance; the witness rows for the near pairs only
+        p = run[k] if cull else k
         t, u, g, qx, qy, qz, nx, ny, nz, c, tc, cx, cy, cz = _pair(p, P, table, radius, q, shape_data)
         gap[p], centre[p] = g, c
         if g <= cutoff:
             _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, witness)
-    counts[0] = n_todo
+    counts[0] = n_exact
 
 
 @njit
@@ -192,16 +198,19 @@ def pair_gradients(JP, table, body_velocity, row_cutoff, gap, witness, pairs, gr
 
 
 @njit
-def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre, todo, kept):  # noqa: ANN001, ANN202
-    """The broad phase of :func:`evaluate_pairs`: bounds for the culled pairs, the others' indices in ``todo``.
+def _cull(P, table, radius, pair_links, body_bound, margin, n_self, cutoff, gap, centre, witness, todo, kept):  # noqa: ANN001, ANN202, E501
+    """The broad phase of :func:`evaluate_pairs`: bounds for the culled pairs, the exact ones' indices in ``todo``.
 
     The environment pairs are link-major (pair ``n O + o`` is link n against
     obstacle o), so each link's capsule meets the obstacles' balls in one tight
     loop (the segment-to-centre distance, branch-free) at a full pass, and its
     near list (``kept``: see :func:`evaluate_pairs`) at every call; the self
-    pairs follow, one by one, ball against ball. Returns how many pairs are left.
+    pairs follow, one by one, ball against ball. A sphere's ball is the sphere: its bound is its gap
+    (:func:`~geoavoid.geometry.sphere.segment_to_point`), so a sphere within ``margin`` is computed here,
+    witness row included (within ``cutoff`` [m]), with the bits of its pair routine; the other exact pairs
+    go to the pending list (``kept``). Returns (the exact pairs, the pending ones).
     """
-    ends, n_near, near, moving, skin = kept
+    ends, n_near, near, moving, ball, pending, skin = kept
     n_pairs = table.shape[0]
     n_env = n_pairs - n_self
     n_obs = body_bound.shape[1] - n_self
@@ -228,7 +237,7 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
                     links[n, x] = 0.5 * (P[i, x] + P[j, x])
                     h2 += (P[j, x] - P[i, x]) ** 2
                 links[n, 3] = 0.5 * np.sqrt(h2) + radius[p, side]
-    k = 0
+    k = n_pending = 0
     bx, by, bz, rb = body_bound[0], body_bound[1], body_bound[2], body_bound[3]
     reach = margin + skin
     moved = (skin * (1.0 - 1e-9)) ** 2  # the full pass again from here (the bound's rounding kept clear of it)
@@ -243,11 +252,9 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
         db = (P[j, 0] - ends[f, 3]) ** 2 + (P[j, 1] - ends[f, 4]) ** 2 + (P[j, 2] - ends[f, 5]) ** 2
         if not max(da, db) < moved:  # the full pass (NaN ends: the first call on these buffers)
             for o in range(n_obs):  # branch-free, so that it vectorizes
-                wx, wy, wz = bx[o] - ax, by[o] - ay, bz[o] - az
-                s = min(max((wx * ux + wy * uy + wz * uz) * inv, 0.0), 1.0)
-                dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
                 # the distance from the segment to the ball's centre, less both radii (an infinite ball: -inf)
-                gap[first + o] = np.sqrt(dx * dx + dy * dy + dz * dz) - r0 - rb[o]
+                dist = segment_to_point(ax, ay, az, ux, uy, uz, inv, bx[o], by[o], bz[o])[4]
+                gap[first + o] = dist - rb[o] - r0
             # One store stream in the loop above: with more streams beside the gaps there, the stores and the
             # balls' four load streams met 4K aliasing at some of the arrays' relative offsets, which the
             # allocator decides: the cull took 2.4x as long at 33 of 64 placements of gap and centre in about
@@ -267,14 +274,23 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
             ends[f, 3], ends[f, 4], ends[f, 5] = P[j, 0], P[j, 1], P[j, 2]
         for c in range(n_near[f]):  # ascending: the near list is in obstacle order
             o = near[first + c]
-            wx, wy, wz = bx[o] - ax, by[o] - ay, bz[o] - az
-            s = min(max((wx * ux + wy * uy + wz * uz) * inv, 0.0), 1.0)
-            dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
-            bound = np.sqrt(dx * dx + dy * dy + dz * dz) - r0 - rb[o]
-            gap[first + o], centre[first + o] = bound, bound + r0
+            p = first + o
+            s, dx, dy, dz, dist = segment_to_point(ax, ay, az, ux, uy, uz, inv, bx[o], by[o], bz[o])
+            bound = dist - rb[o] - r0
             if not bound > margin:  # within margin of the capsule: exact (NaN too)
-                todo[k] = first + o
+                todo[k] = p
                 k += 1
+                if ball[o]:  # a sphere: the bound is its gap, and here is the rest of its pair
+                    t, u, g, qx, qy, qz, nx, ny, nz, cd, tc, cx, cy, cz = ball_contact(
+                        s, dx, dy, dz, dist, ux, uy, uz, bx[o], by[o], bz[o], rb[o], bound
+                    )
+                    gap[p], centre[p] = g, cd
+                    if g <= cutoff:
+                        _near_pair(p, t, u, qx, qy, qz, nx, ny, nz, tc, cx, cy, cz, witness)
+                    continue
+                pending[n_pending] = p
+                n_pending += 1
+            gap[p], centre[p] = bound, bound + r0
     for p in range(n_env, n_pairs):
         a, b = pair_links[p, 0], pair_links[p, 1]
         dx, dy, dz = links[b, 0] - links[a, 0], links[b, 1] - links[a, 1], links[b, 2] - links[a, 2]
@@ -285,7 +301,9 @@ def _cull(P, table, radius, pair_links, body_bound, margin, n_self, gap, centre,
         else:
             todo[k] = p
             k += 1
-    return k
+            pending[n_pending] = p
+            n_pending += 1
+    return k, n_pending
 
 
 @njit_inline
@@ -482,12 +500,14 @@ class PairModel:
         """
         return self.exact_index[: self.exact_count[0]] if culled else np.arange(self.n_pairs)
 
-    def cull_state(self, skin: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    def cull_state(self, skin: float | None = None) -> tuple:
         """What the cull keeps between calls on the same buffers (:func:`evaluate_pairs`), before the first call.
 
         Per link (row of the link-major environment pairs): its segment's ends
         at its last full pass (L, 6) [m] (NaN: none yet), the length of its
         near list (L,) and the lists (O per link); which obstacles move (O,);
+        which are spheres (O,), whose exact pairs the cull computes itself; the
+        exact pairs it leaves to the pair routines (P,: the first of them);
         the skin [m] (None: :attr:`skin`; 0: a full pass at every call).
         """
         skin = self.skin if skin is None else skin
@@ -497,8 +517,10 @@ class PairModel:
         n_env = len(self.links) * n_obs
         moving = np.zeros(n_obs, dtype=np.bool_)
         moving[list(self.moving)] = True
+        ball = np.array([ob.kind == "sphere" for ob in self.obstacles], dtype=np.bool_)
         return (np.full((len(self.links) if n_obs else 0, 6), np.nan), np.zeros(len(self.links), dtype=np.int64),
-                np.zeros(n_env, dtype=np.int64), moving, float(skin))  # fmt: skip
+                np.zeros(n_env, dtype=np.int64), moving, ball, np.zeros(len(self.table), dtype=np.int64),
+                float(skin))  # fmt: skip
 
     def evaluate(self, kin: KinematicState, t: float = 0.0, gradients: bool = True) -> PairDistances:
         """Gaps, centre distances, two-sided gradients and feed-forward rates of every pair at ``kin`` and ``t`` [s].

@@ -63,19 +63,38 @@ class SphereConfig(ObstacleConfigBase):
 def pair(a, b, r0, prm):  # noqa: ANN001, ANN201 - compiled
     """Capsule (a, b, r0) against the sphere ``prm``; the uniform pair tuple (see :mod:`.registry`)."""
     ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-    wx, wy, wz = prm[0] - a[0], prm[1] - a[1], prm[2] - a[2]
     uu = ux * ux + uy * uy + uz * uz
-    t = (wx * ux + wy * uy + wz * uz) / uu if uu > 0.0 else 0.0
-    t = min(max(t, 0.0), 1.0)
+    inv = 1.0 / uu if uu > 0.0 else 0.0
+    t, dx, dy, dz, dist = segment_to_point(a[0], a[1], a[2], ux, uy, uz, inv, prm[0], prm[1], prm[2])
+    return ball_contact(t, dx, dy, dz, dist, ux, uy, uz, prm[0], prm[1], prm[2], prm[3], dist - prm[3] - r0)
+
+
+@njit_inline
+def segment_to_point(ax, ay, az, ux, uy, uz, inv, cx, cy, cz):  # noqa: ANN001, ANN201 - compiled
+    """(t*, c - p(t*), |c - p(t*)|) from the point c to the segment a + t u, t in [0, 1].
+
+    ``inv`` is 1 / |u|^2 (0: a point).
+
+    Branch-free, so that the broad phase's loop over every obstacle's ball
+    vectorizes; it bounds each obstacle by ``|c - p(t*)| - R - r0``, which for a
+    sphere is the gap itself: both take it from here, so a sphere's pair has the
+    same bits whether the broad phase computes it or :func:`pair` does.
+    """
+    wx, wy, wz = cx - ax, cy - ay, cz - az
+    t = min(max((wx * ux + wy * uy + wz * uz) * inv, 0.0), 1.0)
     dx, dy, dz = wx - t * ux, wy - t * uy, wz - t * uz
-    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return t, dx, dy, dz, math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit_inline
+def ball_contact(t, dx, dy, dz, dist, ux, uy, uz, cx, cy, cz, r, gap):  # noqa: ANN001, ANN201 - compiled
+    """The uniform pair tuple of a capsule against the ball (c, r), from :func:`segment_to_point` and the gap."""
     if dist > 1e-15:
         nx, ny, nz = dx / dist, dy / dist, dz / dist
     else:  # the centre on the axis: any normal of the link
         nx, ny, nz = any_perpendicular(ux, uy, uz)
-    r = prm[3]
-    qx, qy, qz = prm[0] - r * nx, prm[1] - r * ny, prm[2] - r * nz
-    return t, 0.0, dist - r - r0, qx, qy, qz, nx, ny, nz, dist, t, nx, ny, nz
+    qx, qy, qz = cx - r * nx, cy - r * ny, cz - r * nz
+    return t, 0.0, gap, qx, qy, qz, nx, ny, nz, dist, t, nx, ny, nz
 
 
 def draw(ax, prm: np.ndarray, color: str = "tab:red", data: np.ndarray | None = None) -> None:  # noqa: ANN001, ARG001
