@@ -230,7 +230,7 @@ class QPController(Controller):
                     times = (*times, *second.level_solve_times)
                     qdot = lv.qdot if second.qdot is None else into_box(second.qdot, lb, ub)
                     if second.qdot is None:
-                        reason += f"; the tasks' QP after the least-violation QP: {second.message}; its command was sent"
+                        reason += f"; the tasks' QP after the least-violation QP: {second.message}; the least-violation QP's command was sent"
                     status = fallback = "least_violation"
                     violations = violated_rows(lv.slack, row_pairs)
                     messages = [reason, *retried]
@@ -302,7 +302,7 @@ class QPController(Controller):
                         qdot = into_box(x[:nv], lb, ub)
                         slack = float(np.linalg.norm(x[nv:]))
                     else:
-                        first_reason += f"; the tasks' QP after the least-violation QP: {second.message}; its command was sent"
+                        first_reason += f"; the tasks' QP after the least-violation QP: {second.message}; the least-violation QP's command was sent"
                         qdot, slack = lv.qdot, float(np.linalg.norm(ctx.xdot - ctx.kin.J @ lv.qdot))
                     self._previous = None
                     return StepResult(
