@@ -90,7 +90,8 @@ def segment_to_point(ax, ay, az, ux, uy, uz, inv, cx, cy, cz):  # noqa: ANN001, 
 def ball_contact(t, dx, dy, dz, dist, ux, uy, uz, cx, cy, cz, r, gap):  # noqa: ANN001, ANN201 - compiled
     """The uniform pair tuple of a capsule against the ball (c, r), from :func:`segment_to_point` and the gap."""
     if dist > 1e-15:
-        nx, ny, nz = dx / dist, dy / dist, dz / dist
+        inv_dist = 1.0 / dist
+        nx, ny, nz = dx * inv_dist, dy * inv_dist, dz * inv_dist
     else:  # the centre on the axis: any normal of the link
         nx, ny, nz = any_perpendicular(ux, uy, uz)
     qx, qy, qz = cx - r * nx, cy - r * ny, cz - r * nz
