@@ -43,32 +43,35 @@ class EndEffectorVelocityTask:
     frequency: float = 0.0
 
     def desired_pose(self, t: float, p0: np.ndarray, R0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Desired position [m] and rotation at time ``t`` [s], in numpy and Pinocchio's ``exp3``.
+        """Desired position [m] and rotation at time ``t`` [s]: :meth:`desired_poses` at one time.
 
         The steps' compiled error reads the same pose from
         :func:`~geoavoid.tasks.compiled.end_effector_desired_pose` (a test holds the two equal); this one
         is for the calls outside a step (the scene page, :func:`~geoavoid.engine.simulation.evaluate`'s start),
         which then compile nothing.
         """
+        pd, Rd = self.desired_poses(np.array([float(t)]), p0, R0)
+        return pd[0], Rd[0].copy()
+
+    def desired_poses(self, t: np.ndarray, p0: np.ndarray, R0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Desired positions (N, 3) [m] and rotations (N, 3, 3) at times ``t`` (N,) [s] (:func:`rotations`)."""
+        t = np.asarray(t, dtype=float)
         s = np.sin(2.0 * np.pi * self.frequency * t)
-        pd = np.asarray(p0, dtype=float) + self.velocity[:3] * t + self._amplitude * s
-        if not self.velocity[3:].any():
-            return pd, np.array(R0, dtype=float)
-        return pd, pin.exp3(self.velocity[3:] * t) @ R0
+        pd = np.asarray(p0, dtype=float) + np.outer(t, self.velocity[:3]) + np.outer(s, self._amplitude)
+        w = self.velocity[3:]
+        Rd = rotations(np.outer(t, w)) @ R0 if w.any() else np.broadcast_to(R0, (len(t), 3, 3))
+        return pd, Rd
 
     def pose_errors(self, t: np.ndarray, p: np.ndarray, R: np.ndarray, p0: np.ndarray, R0: np.ndarray) -> np.ndarray:
         """The pose errors (N, 6) [m, rad] of N poses (p (N, 3) [m], R (N, 3, 3)) at times ``t`` (N,) [s].
 
         A run's deferred errors (open loop: no step needs its error), in one batch of numpy
-        (:func:`rotations`, :func:`rotation_vectors`): nothing to compile, where the compiled error took about a
-        second to compile on a cold cache, and 0.5 against 1.0 ms for 401 samples.
+        (:meth:`desired_poses`, :func:`rotation_vectors`): nothing to compile, where the compiled error took about
+        a second to compile on a cold cache, and 0.5 against 1.0 ms for 401 samples.
         """
-        t = np.asarray(t, dtype=float)
-        e = np.empty((len(t), 6))
-        s = np.sin(2.0 * np.pi * self.frequency * t)
-        e[:, :3] = p0 + np.outer(t, self.velocity[:3]) + np.outer(s, self._amplitude) - p
-        w = self.velocity[3:]
-        Rd = rotations(np.outer(t, w)) @ R0 if w.any() else np.broadcast_to(R0, (len(t), 3, 3))
+        pd, Rd = self.desired_poses(t, p0, R0)
+        e = np.empty((len(pd), 6))
+        e[:, :3] = pd - p
         e[:, 3:] = rotation_vectors(Rd @ np.swapaxes(R, 1, 2))
         return e
 
