@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from geoavoid.controllers.linalg import sigma_min_of, symmetric_eigenvalues
+from geoavoid.controllers.linalg import sigma_min_of, symmetric_eigen, symmetric_eigenvalues
 
 
 def _matrices(rng: np.random.Generator):
@@ -67,3 +67,36 @@ def test_sigma_min_is_the_smallest_singular_value():
     assert sigma_min_of(J) == pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-12)
     J[5] = J[4]
     assert sigma_min_of(J) < 1e-7
+
+
+def test_symmetric_eigen_is_lapacks_eigh_to_a_few_ulps_of_the_norm():
+    """Jacobi's eigenvalues against ``np.linalg.eigh``'s, its vectors orthonormal with A U = U diag(lam).
+
+    Random symmetric, rank-deficient Gram and far-scaled matrices of the sizes of a step's levels (0 to 12).
+    """
+    rng = np.random.default_rng(5)
+    for trial in range(400):
+        n = int(rng.integers(0, 13))
+        B = rng.normal(size=(n, n))
+        A = (B + B.T) / 2.0
+        if trial % 3 == 1 and n > 2:
+            X = rng.normal(size=(n, n - 2))
+            A = X @ X.T  # rank n - 2
+        A *= 10.0 ** rng.choice([-200.0, -3.0, 0.0, 3.0, 200.0])
+        lam, U = symmetric_eigen(A)
+        norm = max(np.linalg.norm(A, 2), np.finfo(float).tiny)
+        np.testing.assert_allclose(lam, np.linalg.eigh(A)[0], rtol=0, atol=20 * np.finfo(float).eps * norm)
+        np.testing.assert_allclose(U.T @ U, np.eye(n), rtol=0, atol=1e-13)
+        np.testing.assert_allclose(A @ U, U * lam, rtol=0, atol=20 * np.finfo(float).eps * norm)
+
+
+def test_symmetric_eigen_of_zero_and_non_finite_matrices():
+    """Zero gives zeros and the identity; a NaN or an infinity gives NaNs."""
+    lam, U = symmetric_eigen(np.zeros((3, 3)))
+    np.testing.assert_array_equal(lam, np.zeros(3))
+    np.testing.assert_array_equal(U, np.eye(3))
+    for bad in (np.nan, np.inf):
+        A = np.eye(3)
+        A[0, 1] = A[1, 0] = bad
+        lam, U = symmetric_eigen(A)
+        assert np.isnan(lam).all() and np.isnan(U).all()

@@ -274,6 +274,89 @@ def symmetric_eigenvalues(A):  # noqa: ANN001, ANN201 - compiled
     return d
 
 
+#: Cyclic Jacobi sweeps before :func:`symmetric_eigen` stops (each sweep about squares the off-diagonal norm).
+JACOBI_SWEEPS = 50
+
+
+@njit
+def symmetric_eigen(A):  # noqa: ANN001, ANN201 - compiled
+    r"""Eigenvalues (n,), ascending, and orthonormal eigenvectors (n, n; column i for value i) of a symmetric A.
+
+    Cyclic Jacobi (Golub and Van Loan, section 8.5): plane rotations
+    :math:`A \leftarrow P^T A P` that zero one off-diagonal entry each, swept
+    over the upper triangle until the off-diagonal part is below
+    :math:`\epsilon\,\|A\|_F`; the rotations' product is the eigenvectors.
+    Backward stable (a test compares it with ``np.linalg.eigh``), for the
+    small matrices of a step: a level's Gram matrix that is rank deficient
+    without damping (:func:`~geoavoid.controllers.null_space.level_inverse`).
+    Written out because numba's wrapper of LAPACK's ``eigh`` took about 1 s of
+    the first run's compile. A non-finite A gives NaNs.
+    """
+    n = A.shape[0]
+    a = np.empty((n, n))
+    V = np.zeros((n, n))
+    big = 0.0
+    for i in range(n):
+        V[i, i] = 1.0
+        for j in range(n):
+            a[i, j] = A[i, j]
+            big = big if abs(A[i, j]) <= big else abs(A[i, j])  # NaN propagates
+    if not np.isfinite(big):
+        return np.full(n, np.nan), np.full((n, n), np.nan)
+    unit = 1.0 / big if big > 0.0 else 1.0  # the sums of squares in units of the largest entry: no over- or underflow
+    norm2 = 0.0
+    for i in range(n):
+        for j in range(n):
+            norm2 += (a[i, j] * unit) * (a[i, j] * unit)
+    eps = 2.220446049250313e-16  # the float64 machine epsilon
+    for _ in range(JACOBI_SWEEPS):
+        off = 0.0
+        for p in range(n):
+            for q in range(p + 1, n):
+                off += (a[p, q] * unit) * (a[p, q] * unit)
+        if off <= eps * eps * norm2:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                if abs(theta) > 1e150:  # theta^2 would overflow: t = 1 / (2 theta) to within rounding
+                    t = 0.5 / theta
+                else:
+                    t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    t = t if theta >= 0.0 else -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):  # A P: columns p and q
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p], a[k, q] = c * akp - s * akq, s * akp + c * akq
+                for k in range(n):  # P^T (A P): rows p and q
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k], a[q, k] = c * apk - s * aqk, s * apk + c * aqk
+                for k in range(n):  # V P
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p], V[k, q] = c * vkp - s * vkq, s * vkp + c * vkq
+    d = np.empty(n)
+    for i in range(n):
+        d[i] = a[i, i]
+    order = np.arange(n)  # ascending, by insertion (np.argsort compiles a quicksort)
+    for i in range(1, n):
+        o, j = order[i], i - 1
+        while j >= 0 and d[order[j]] > d[o]:
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = o
+    U = np.empty((n, n))
+    lam = np.empty(n)
+    for j in range(n):
+        lam[j] = d[order[j]]
+        for i in range(n):
+            U[i, j] = V[i, order[j]]
+    return lam, U
+
+
 @njit
 def sigma_min_of(J):  # noqa: ANN001, ANN201 - compiled
     r"""Smallest singular value of a wide J, :math:`\sqrt{\lambda_{min}(J J^T)}`."""

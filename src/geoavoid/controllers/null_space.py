@@ -24,9 +24,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._compiled import njit
+from .._compiled import njit, njit_inline
 from ..tasks import Level
-from .linalg import METHOD_CODE, Damping, cholesky_factor, damping_mu2, gram, symmetric_eigenvalues
+from .linalg import METHOD_CODE, Damping, cholesky_factor, damping_mu2, gram, symmetric_eigen, symmetric_eigenvalues
 
 #: Eigenvalues of :math:`(J_i N)(J_i N)^T` below this fraction of the largest (and of 1) are dropped when
 #: undamped: singular values below 1e-7 of the largest, where the Gram matrix's rounding starts.
@@ -40,7 +40,7 @@ class StackedSolve(NamedTuple):
     sigma_min: float
 
 
-@njit
+@njit_inline
 def _clear_of(G, floor):  # noqa: ANN001, ANN202 - compiled
     """Whether every eigenvalue of the symmetric G is above ``floor``: :math:`G - floor\\, I` has a Cholesky factor."""
     return cholesky_factor(G, -floor).shape[0] == G.shape[0]
@@ -110,12 +110,20 @@ def level_inverse(G, method, mu, epsilon, need_sigma):  # noqa: ANN001, ANN201 -
         inverse = _spd_inverse(G, mu2)
         if inverse.shape[0] == m:
             return inverse, sigma
-    lam, U = np.linalg.eigh(G)
+    lam, U = symmetric_eigen(G)
     inv = np.zeros(m)
     for i in range(m):
         if lam[i] > cutoff and lam[i] + mu2 > 0.0:
             inv[i] = 1.0 / (lam[i] + mu2)
-    return (U * inv) @ U.T, sigma
+    inverse = np.empty((m, m))  # U diag(inv) U^T, by loops
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for c in range(m):
+                acc += U[i, c] * inv[c] * U[j, c]
+            inverse[i, j] = acc
+            inverse[j, i] = acc
+    return inverse, sigma
 
 
 @njit

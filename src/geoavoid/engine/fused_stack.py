@@ -194,7 +194,7 @@ class FusedStackStep(CompiledScene):
         #: angular error (3, T), per level met (L,).
         self.out = (np.empty(scenario.robot.nv), np.empty((3, n_tasks)), np.empty(n_levels, dtype=np.bool_))
         # the cascade's: solve time per QP attempt [s] and its events, as many as cascade_on_daqp records
-        attempts = most_attempts(n_levels)
+        attempts = most_attempts.py_func(n_levels)
         self._qp_out = (np.empty(attempts), np.zeros((attempts, 3), dtype=np.int64))
         if self.plan is not None and self.plan.kind == "qp":
             self._setup_qp(self.plan.settings, pairs.n_pairs)

@@ -193,7 +193,7 @@ def unpack_layout(layout):  # noqa: ANN001, ANN201 - compiled
             posture, params, posture_values, support)  # fmt: skip
 
 
-@njit
+@njit_inline
 def fill_tasks(tables, layout, q, t):  # noqa: ANN001, ANN201 - compiled
     """Every pose task's masked rows and every compiled posture row at time ``t`` [s] into the stack buffers.
 

@@ -195,7 +195,7 @@ class TaskStack:
         self.layout = (self.J, self.command, self.error, ints, floats, bools)
         (_, _, _, self.level_rows, self.task_rows, self.row_weight, self.row_linear, self.row_hard, self._pose_rows,
          self._pose_offsets, self._posture, self._pose_params, self._posture_values,
-         self._pose_support) = unpack_layout(self.layout)  # fmt: skip
+         self._pose_support) = unpack_layout.py_func(self.layout)  # fmt: skip  # the same views, nothing compiled
         assert len(ints) == HEADER + self.n_levels + len(self.tasks) + 2 + 7 * P + 3 * R
 
     def _placements(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
