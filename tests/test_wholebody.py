@@ -61,6 +61,26 @@ def test_one_task_stack_reproduces_the_task_shorthand(tmp_path, paper_scenario):
     assert b.task_names == ("hand",) and b.level_met.all()
 
 
+def test_a_rank_deficient_one_level_stack_is_handed_back_and_solved_by_the_scheme(tmp_path):
+    """One level whose rows repeat (the hand's frame task and its position task): undamped, its J is rank
+    deficient at every step. The fused one-level solve (eq. 17) hands each step back with its reason, and the
+    Python path's scheme drops the repeated directions: the run of fast=False within rounding."""
+    from geoavoid.engine.capabilities import HANDED_BACK
+
+    data = _read(_paper_as_stack(tmp_path))
+    data["tasks"].append({"name": "hand_again", "kind": "position", "velocity": data["tasks"][0]["velocity"][:3],
+                          "feedback_gain": 0})  # fmt: skip
+    scenario, _ = _run(_write(tmp_path, data, "repeated.yaml"))
+    pairs = ((MinimumNorm("mn"), MinimumNorm("mn", fast=False)),
+             (GradientProjection("gp", 1.0), GradientProjection("gp", 1.0, fast=False)))  # fmt: skip
+    for controller, reference in pairs:
+        fast, plain = simulate(scenario, controller), simulate(scenario, reference)
+        assert fast.step_path_summary() == {"compiled_samples": 0, "python_samples": len(fast.t),
+                                            "python_reasons": {HANDED_BACK[2]: len(fast.t)}}  # fmt: skip
+        assert np.abs(fast.q - plain.q).max() < 1e-9
+        assert fast.level_met.all()
+
+
 def test_one_hard_level_cascade_is_gradient_projection_step_by_step(tmp_path):
     scenario, _ = _run(_paper_as_stack(tmp_path, hard=True))
     k = 1.0

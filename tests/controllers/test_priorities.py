@@ -28,6 +28,36 @@ def test_one_level_is_eq17():
         assert np.abs(recursive_null_space([_level(1, J, x)], g, k, Damping()).qdot - expected).max() < 1e-12
 
 
+@pytest.mark.parametrize("method,mu,epsilon", [(0, 0.0, 0.0), (1, 0.05, 0.0), (2, 0.3, 0.8)])
+def test_one_level_solve_is_the_scheme_with_one_level(method, mu, epsilon):
+    """one_level_solve (eq. 17 on the weighted rows, task:'s routine) against stacked_null_space with one level.
+
+    Random weighted levels, wide and tall, min-norm (k = 0) and gradient projection; and an undamped
+    rank-deficient level is refused (ok False), where recursive_null_space takes the scheme, numpy's pinv.
+    """
+    from geoavoid.controllers.null_space import one_level_solve, stacked_null_space
+
+    rng = np.random.default_rng(23)
+    for trial in range(200):
+        nv = int(rng.integers(5, 10))
+        m = int(rng.integers(1, nv + 1)) if method == 0 else int(rng.integers(1, nv + 3))
+        J, x, g = rng.normal(size=(m, nv)), rng.normal(size=m), rng.normal(size=nv)
+        w = np.sqrt(rng.uniform(0.1, 3.0, m))
+        k = 0.0 if trial % 4 == 0 else float(rng.uniform(0.1, 2.0))
+        qdot, sigma, _, ok = one_level_solve(J, x, w, g, k, method, mu, epsilon)
+        assert ok, trial
+        ref, sigma_ref = stacked_null_space(J, x, np.array([0, m]), w, g, k, method, mu, epsilon)
+        assert np.abs(qdot - ref).max() <= 1e-10 * max(1.0, np.abs(ref).max()), trial
+        assert abs(sigma - sigma_ref) <= 1e-12 * max(1.0, sigma_ref), trial
+    J = rng.normal(size=(2, 7))
+    J = np.ascontiguousarray(np.vstack([J, J[0] + J[1]]))  # rank 2 of 3 rows
+    x, g = J @ rng.normal(size=7), rng.normal(size=7)
+    assert not one_level_solve(J, x, np.ones(3), g, 0.5, 0, 0.0, 0.0)[3]
+    Jp = np.linalg.pinv(J)
+    expected = Jp @ x - 0.5 * (np.eye(7) - Jp @ J) @ g
+    assert np.abs(recursive_null_space([_level(1, J, x)], g, 0.5, Damping()).qdot - expected).max() < 1e-10
+
+
 def test_recursive_null_space_keeps_the_higher_level():
     """Conflicting levels: level 1 is met exactly, level 2 in the least-squares sense within N_1."""
     rng = np.random.default_rng(1)

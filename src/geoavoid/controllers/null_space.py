@@ -14,7 +14,9 @@ be in the null space of the levels above, and the potential's gradient acts in
 the null space of them all. :math:`^\#` is the damped pseudo-inverse of
 :mod:`.linalg` (computed here from the level's Gram matrix, one compiled
 routine for the plain path and the fused step). With one level this is eq. 17,
-:math:`J^\# \dot x - k (I - J^\# J) \nabla H`, exactly.
+:math:`J^\# \dot x - k (I - J^\# J) \nabla H`, exactly, and it is solved as
+``task:``'s step solves it (:func:`one_level_solve`) unless the level is rank
+deficient without damping.
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ import numpy as np
 
 from .._compiled import njit, njit_inline
 from ..tasks import Level
-from .linalg import METHOD_CODE, Damping, cholesky_factor, damping_mu2, gram, symmetric_eigen, symmetric_eigenvalues
+from .linalg import (METHOD_CODE, Damping, cholesky_factor, damping_mu2, gradient_projection_solve, gram, symmetric_eigen,
+                     symmetric_eigenvalues)
 
 #: Eigenvalues of :math:`(J_i N)(J_i N)^T` below this fraction of the largest (and of 1) are dropped when
 #: undamped: singular values below 1e-7 of the largest, where the Gram matrix's rounding starts.
@@ -193,11 +196,41 @@ def stacked_null_space(J, x, level_rows, row_weight, g, k, method, mu, epsilon):
     return qdot, sigma_first
 
 
+@njit_inline
+def one_level_solve(J, x, row_weight, g, k, method, mu, epsilon):  # noqa: ANN001, ANN201 - compiled
+    r"""The scheme with one level: eq. 17 on the weighted rows, :math:`J_w^\#(\dot x_w + k J_w g) - k g` [rad/s].
+
+    :math:`J_w = \mathrm{diag}(w) J`, :math:`\dot x_w = w \dot x` (``row_weight`` w), then
+    :func:`~.linalg.gradient_projection_solve`, the routine of ``task:``'s step, so a one-level stack and
+    ``task:`` solve eq. 17 the same way. Returns ``(qdot, sigma_min, mu^2, ok)``; without ``ok`` (rank
+    deficient without damping) the caller takes :func:`stacked_null_space`, whose eigenvectors drop the
+    singular directions.
+    """
+    m, nv = J.shape
+    Jw = np.empty((m, nv))
+    xw = np.empty(m)
+    for i in range(m):
+        w = row_weight[i]
+        xw[i] = w * x[i]
+        for c in range(nv):
+            Jw[i, c] = w * J[i, c]
+    return gradient_projection_solve(Jw, xw, g, k, method, mu, epsilon)
+
+
 def recursive_null_space(levels: Sequence[Level], gradient: np.ndarray, k: float, damping: Damping) -> StackedSolve:
-    r""":math:`\dot q` of the module docstring for weighted ``levels``; ``k`` [rad^2/s] (0: without the potential)."""
+    r""":math:`\dot q` of the module docstring for weighted ``levels``; ``k`` [rad^2/s] (0: without the potential).
+
+    One level is :func:`one_level_solve` (eq. 17, as the fused step solves it) unless it is rank deficient without
+    damping; then, and with more levels, :func:`stacked_null_space`.
+    """
     J = np.ascontiguousarray(np.vstack([level.J for level in levels]))
     x = np.concatenate([level.xdot for level in levels])
+    g = np.ascontiguousarray(gradient, dtype=float)
+    method = METHOD_CODE[damping.method]
+    if len(levels) == 1:
+        qdot, sigma, _, ok = one_level_solve(J, x, np.ones(len(x)), g, float(k), method, damping.mu, damping.epsilon)
+        if ok:
+            return StackedSolve(qdot, float(sigma))
     rows = np.cumsum([0] + [len(level.xdot) for level in levels]).astype(np.int64)
-    qdot, sigma = stacked_null_space(J, x, rows, np.ones(len(x)), np.ascontiguousarray(gradient, dtype=float),
-                                     float(k), METHOD_CODE[damping.method], damping.mu, damping.epsilon)  # fmt: skip
+    qdot, sigma = stacked_null_space(J, x, rows, np.ones(len(x)), g, float(k), method, damping.mu, damping.epsilon)
     return StackedSolve(qdot, float(sigma))

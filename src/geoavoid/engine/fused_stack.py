@@ -5,7 +5,10 @@ the controller's ``step`` do for a ``tasks:`` scenario, in one compiled call
 after the Pinocchio calls: the pair distances and gradients and eq. 16 (the
 routines of :mod:`geoavoid.engine.fused`); then either the recursive null-space
 scheme (:func:`~geoavoid.controllers.null_space.stacked_null_space`, the
-routine the plain path calls) or, for the QP on daqp, the box, the distance
+routine the plain path calls; a stack of one level compiles only eq. 17,
+:func:`~geoavoid.controllers.null_space.one_level_solve`, ``task:``'s solve,
+and hands a level that is rank deficient without damping back to the plain
+path's scheme) or, for the QP on daqp, the box, the distance
 rows and the cascade (:func:`~geoavoid.controllers.cascade.cascade_on_daqp`:
 the stages of :func:`~geoavoid.controllers.cascade.solve_cascade` from the
 same routines, each QP handed to daqp's C entry point from compiled code);
@@ -38,7 +41,7 @@ from .._compiled import HAVE_NUMBA, monotonic_clock, njit
 from ..controllers.base import Controller, FusedPlan
 from ..controllers.cascade import RETRIED, cascade_on_daqp, most_attempts, retried_message, stage_name
 from ..controllers.linalg import sigma_min_of
-from ..controllers.null_space import stacked_null_space
+from ..controllers.null_space import one_level_solve, stacked_null_space
 from ..controllers.qp_problem import compiled_box_and_weights
 from ..limits.distance_rows import merge_repeated_rows
 from ..limits.joint_box import joint_box, set_previous_command
@@ -93,20 +96,28 @@ def _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, report, m
 
 
 @njit
-def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, k, damping, gap, centre, witness,
+def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, levels, k, damping, gap, centre, witness,
                   out):  # fmt: skip  # pragma: no cover
     """The compiled task rows, distances, eq. 16, the scheme, and per task residual, linear and angular error.
 
     ``tables`` is :meth:`~geoavoid.tasks.TaskStack.compiled_tables` at ``q``,
     time ``t`` [s] (:func:`~geoavoid.tasks.compiled.fill_tasks`), ``layout``
-    :attr:`~geoavoid.tasks.TaskStack.layout`. Writes qdot, the report (3, T;
-    in stack order) and per level met (L,) into ``out`` (:attr:`FusedStackStep.out`).
-    Returns (H, sigma_min, code): code 0 ok, 3 a non-finite velocity.
+    :attr:`~geoavoid.tasks.TaskStack.layout`; ``levels`` None for a stack of one level
+    (:func:`~geoavoid.controllers.null_space.one_level_solve`: numba compiles that branch alone), else its
+    number of levels (:func:`~geoavoid.controllers.null_space.stacked_null_space`). Writes qdot, the report
+    (3, T; in stack order) and per level met (L,) into ``out`` (:attr:`FusedStackStep.out`).
+    Returns (H, sigma_min, code): code 0 ok, 2 one level rank deficient without damping, 3 a non-finite velocity.
     """
     J, x, error, level_rows, task_rows, row_weight, row_linear, _, _, _, _, _, _, _ = unpack_layout(layout)
     fill_tasks(tables, layout, q, t)
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, witness)
-    qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, int(damping[0]), damping[1], damping[2])
+    method, mu, epsilon = int(damping[0]), damping[1], damping[2]
+    if levels is None:  # eq. 17 (the Python path takes a rank-deficient level: the scheme's eigenvectors)
+        qdot, sigma, _, ok = one_level_solve(J, x, row_weight, g, k, method, mu, epsilon)
+        if not ok:
+            return H, sigma, 2
+    else:
+        qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, method, mu, epsilon)
     for v in range(len(qdot)):  # by a loop: a slice assignment compiles a shape check's error message
         out[0][v] = qdot[v]
     _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, out[1], out[2])
@@ -190,6 +201,7 @@ class FusedStackStep(CompiledScene):
         self._to_config_order = None if np.array_equal(order, np.arange(len(order))) else np.argsort(order)
         self.plan: FusedPlan | None = plan if self.fused and isinstance(plan, FusedPlan) else None
         n_tasks, n_levels = len(self.stack.order), len(self.stack.priorities)
+        self._levels = None if n_levels == 1 else n_levels  # None: the kernel's one-level solve (eq. 17) alone
         #: The kernels' outputs, written in place each step: qdot (nv,), per task residual, linear and
         #: angular error (3, T), per level met (L,).
         self.out = (np.empty(scenario.robot.nv), np.empty((3, n_tasks)), np.empty(n_levels, dtype=np.bool_))
@@ -235,7 +247,8 @@ class FusedStackStep(CompiledScene):
             return self._cascade(q, t, P, JP, tables, out)
         start = time.perf_counter()
         H, sigma, code = _stack_kernel(
-            P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, self.k, self.damping, self.gap,
+            P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, self._levels, self.k, self.damping,
+            self.gap,
             self.centre, self.witness, self.out,
         )  # fmt: skip
         solve_time = time.perf_counter() - start
