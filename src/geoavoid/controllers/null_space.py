@@ -28,8 +28,16 @@ import numpy as np
 
 from .._compiled import njit, njit_inline
 from ..tasks import Level
-from .linalg import (METHOD_CODE, Damping, cholesky_factor, damping_mu2, gradient_projection_solve, gram, symmetric_eigen,
-                     symmetric_eigenvalues)
+from .linalg import (
+    METHOD_CODE,
+    Damping,
+    cholesky_factor,
+    damping_mu2,
+    gradient_projection_solve,
+    gram,
+    symmetric_eigen,
+    symmetric_eigenvalues,
+)
 
 #: Eigenvalues of :math:`(J_i N)(J_i N)^T` below this fraction of the largest (and of 1) are dropped when
 #: undamped: singular values below 1e-7 of the largest, where the Gram matrix's rounding starts.
