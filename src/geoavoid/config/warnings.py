@@ -96,7 +96,8 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
         if isinstance(cc, GradientProjectionConfig) and robot.nv <= task_rows:
             out.append(
                 f"{path}: controllers[{i}]: gradient projection on a robot with {robot.nv} joints for "
-                f"{task_rows} task rows has no null space: it moves exactly as min-norm"
+                f"{task_rows} task rows has no null space while those rows are independent: it then moves exactly as "
+                "min-norm"
             )
         if isinstance(cc, QPConfig) and scenario.stack is not None and "task" in cc.model_fields_set:
             out.append(
