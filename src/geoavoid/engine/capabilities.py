@@ -23,7 +23,8 @@ if TYPE_CHECKING:
 #: Why a compiled step hands one step back to the Python path (its code -> the reason recorded per sample).
 HANDED_BACK = {
     1: "daqp did not solve a QP of the step: its failure policy runs on the Python path",
-    2: "rank-deficient task Jacobian: the Python path's damped solve takes the step",
+    2: "rank-deficient task Jacobian without damping: the Python path takes the step and drops the singular "
+       "directions",
     3: "a non-finite velocity: the Python path records it and holds still",
 }
 
