@@ -96,15 +96,16 @@ def _task_report(J, x, error, qdot, level_rows, task_rows, row_linear, report, m
 
 
 @njit
-def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, levels, k, damping, gap, centre, witness,
-                  out):  # fmt: skip  # pragma: no cover
+def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, one_level, more_levels, k, damping, gap,
+                  centre, witness, out):  # fmt: skip  # pragma: no cover
     """The compiled task rows, distances, eq. 16, the scheme, and per task residual, linear and angular error.
 
     ``tables`` is :meth:`~geoavoid.tasks.TaskStack.compiled_tables` at ``q``,
     time ``t`` [s] (:func:`~geoavoid.tasks.compiled.fill_tasks`), ``layout``
-    :attr:`~geoavoid.tasks.TaskStack.layout`; ``levels`` None for a stack of one level
-    (:func:`~geoavoid.controllers.null_space.one_level_solve`: numba compiles that branch alone), else its
-    number of levels (:func:`~geoavoid.controllers.null_space.stacked_null_space`). Writes qdot, the report
+    :attr:`~geoavoid.tasks.TaskStack.layout`. A stack of one level passes ``one_level`` True and
+    ``more_levels`` None (:func:`~geoavoid.controllers.null_space.one_level_solve`), a stack of more the
+    reverse (:func:`~geoavoid.controllers.null_space.stacked_null_space`): numba prunes a branch only on an
+    argument that is None, so each kernel compiles its own solve alone. Writes qdot, the report
     (3, T; in stack order) and per level met (L,) into ``out`` (:attr:`FusedStackStep.out`).
     Returns (H, sigma_min, code): code 0 ok, 2 one level rank deficient without damping, 3 a non-finite velocity.
     """
@@ -112,10 +113,12 @@ def _stack_kernel(P, JP, scene, lam, use_centre, tables, q, t, layout, levels, k
     fill_tasks(tables, layout, q, t)
     H, g = _distances_and_potential(P, JP, scene, lam, use_centre, gap, centre, witness)
     method, mu, epsilon = int(damping[0]), damping[1], damping[2]
-    if levels is None:  # eq. 17 (the Python path takes a rank-deficient level: the scheme's eigenvectors)
-        qdot, sigma, _, ok = one_level_solve(J, x, row_weight, g, k, method, mu, epsilon)
-        if not ok:
-            return H, sigma, 2
+    qdot, sigma = out[0], np.nan  # both set below, on the branch numba keeps
+    if more_levels is None:
+        if one_level is not None:  # eq. 17 (the Python path takes a rank-deficient level: the scheme's eigenvectors)
+            qdot, sigma, _, ok = one_level_solve(J, x, row_weight, g, k, method, mu, epsilon)
+            if not ok:
+                return H, sigma, 2
     else:
         qdot, sigma = stacked_null_space(J, x, level_rows, row_weight, g, k, method, mu, epsilon)
     for v in range(len(qdot)):  # by a loop: a slice assignment compiles a shape check's error message
@@ -201,7 +204,7 @@ class FusedStackStep(CompiledScene):
         self._to_config_order = None if np.array_equal(order, np.arange(len(order))) else np.argsort(order)
         self.plan: FusedPlan | None = plan if self.fused and isinstance(plan, FusedPlan) else None
         n_tasks, n_levels = len(self.stack.order), len(self.stack.priorities)
-        self._levels = None if n_levels == 1 else n_levels  # None: the kernel's one-level solve (eq. 17) alone
+        self._levels = (True, None) if n_levels == 1 else (None, True)  # (one_level, more_levels) of _stack_kernel
         #: The kernels' outputs, written in place each step: qdot (nv,), per task residual, linear and
         #: angular error (3, T), per level met (L,).
         self.out = (np.empty(scenario.robot.nv), np.empty((3, n_tasks)), np.empty(n_levels, dtype=np.bool_))
@@ -247,7 +250,7 @@ class FusedStackStep(CompiledScene):
             return self._cascade(q, t, P, JP, tables, out)
         start = time.perf_counter()
         H, sigma, code = _stack_kernel(
-            P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, self._levels, self.k, self.damping,
+            P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, *self._levels, self.k, self.damping,
             self.gap,
             self.centre, self.witness, self.out,
         )  # fmt: skip
