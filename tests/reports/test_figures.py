@@ -137,6 +137,27 @@ def test_the_gap_matrix_hatches_the_lower_bounds_that_its_colours_would_read_as_
     plt.close(fig)
 
 
+def test_a_small_gap_matrix_writes_each_pairs_smallest_gap_in_its_cell(crowded, monkeypatch, tmp_path):
+    """Two links and three obstacles: each pair's smallest gap [mm] in its cell, none in the cell of no pair;
+    the crowded scene's 2 x 40 cells are colours only."""
+    import matplotlib.pyplot as plt
+
+    names = ["a-o1", "a-o2", "b-o1", "b-o3"]
+    gap = np.array([[0.0213, -0.004, 0.5, 0.09], [0.03, 0.01, 0.7, 0.1]])  # (2 samples, 4 pairs) [m]
+    fig = _figure_of(monkeypatch, lambda: report.plot_gap_matrix("t", names, ["a", "b"], {"gp": (np.arange(2.0), gap)},
+                                                                   tmp_path / "m.png"))  # fmt: skip
+    ax = next(ax for ax in fig.axes if ax.get_images())
+    rows = [t.get_text() for t in ax.get_yticklabels()]
+    cols = [t.get_text() for t in ax.get_xticklabels()]
+    written = {f"{rows[round(t.get_position()[1])]}-{cols[round(t.get_position()[0])]}": t.get_text() for t in ax.texts}
+    assert written == {"a-o1": "21", "a-o2": "-4.0", "b-o1": "500", "b-o3": "90"}
+    plt.close(fig)
+    _, scenario, results = crowded
+    fig = _figure_of(monkeypatch, lambda: report.plot_distance_matrix(scenario, results, tmp_path / "m.png"))
+    assert all(not ax.texts for ax in fig.axes)
+    plt.close(fig)
+
+
 def test_the_scene_draws_the_closest_obstacles_only_and_says_so(crowded):
     _, scenario, results = crowded
     drawn = closest_obstacles(scenario.pairs.obstacle_index, results)

@@ -29,6 +29,8 @@ MAX_CURVES = 10
 MATRIX_SIZE = 40
 #: ... with colours from -this to +this [m] (or to the deepest contact), larger gaps saturated.
 MATRIX_SCALE = 0.1
+#: A panel of at most this many cells writes each pair's smallest gap [mm] in its cell (a larger one: colours only).
+MATRIX_LABELLED = 64
 
 #: The shade of the band above the broad phase's margin in the gap figures (recorded gaps there are lower bounds).
 BOUND_SHADE = "0.92"
@@ -142,7 +144,8 @@ def plot_gap_matrix(
     """Each pair's smallest gap of the run [mm] as a matrix: links (rows) x bodies (obstacles, then links), per controller.
 
     Colour: red for contact, green for clear, centred on 0; grey where a link and
-    a body form no pair. At most ``MATRIX_SIZE`` rows and columns, those with the
+    a body form no pair; a panel of at most ``MATRIX_LABELLED`` cells also writes
+    each pair's value in its cell. At most ``MATRIX_SIZE`` rows and columns, those with the
     smallest gaps (the title says how many are left out). With a broad phase (a
     finite ``margin`` [m]) a cell whose smallest gap is above the margin holds a
     culled pair's lower bound, not its gap: such a cell is hatched where its
@@ -189,6 +192,8 @@ def plot_gap_matrix(
             ax.add_patch(Rectangle((k - 0.5, r - 0.5), 1.0, 1.0, fill=False, hatch=BOUND_HATCH, linewidth=0,
                                    edgecolor="white"))  # fmt: skip
             hatched = True
+        if values.size <= MATRIX_LABELLED:
+            _label_cells(ax, values, span)
         ax.set_xticks(range(len(cols_shown)), cols_shown, rotation=90, fontsize=6)
         if c == 0:  # the same rows in every panel: named once, on the left (a third of the text to lay out at 3)
             ax.set_yticks(range(len(rows_shown)), rows_shown, fontsize=6)
@@ -215,6 +220,14 @@ def plot_distances(scenario: Scenario, results: Sequence[SimulationResult], path
     names = scenario.pairs.names
     return plot_gaps(title or f"{scenario.name}: surface gap of the closest pairs (0 = contact)", names,
                      scenario.robot.link_names, series, path, scenario.pairs.margin)  # fmt: skip
+
+
+def _label_cells(ax: plt.Axes, values: np.ndarray, span: float) -> None:
+    """Each pair's value [mm] in its cell (none in a grey one), white on the deep reds and greens of +-``span``."""
+    for r, k in zip(*np.nonzero(np.isfinite(values)), strict=True):
+        v = float(values[r, k])
+        text = f"{v:.0f}" if abs(v) >= 9.95 else f"{v:.1f}"
+        ax.text(k, r, text, ha="center", va="center", fontsize=7, color="white" if abs(v) > 0.7 * span else "black")
 
 
 def plot_distance_matrix(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
