@@ -21,6 +21,16 @@ LIMITED_BELOW = 1e6
 LIMIT_TOLERANCE = 1e-6
 
 
+def limit_ratio_text(ratio: float) -> str:
+    """A joint's ratio to its limit as a note prints it: 3 significant digits, or, just over 1, two of the excess.
+
+    1.6 reads "1.6"; a solver's tolerance over the limit, 1.0003, reads "1.00030", not "1" (which read as within it).
+    """
+    if not 1.0 < ratio < 1.01:
+        return f"{ratio:.3g}"
+    return f"{ratio:.{1 - math.floor(math.log10(ratio - 1.0))}f}"
+
+
 @dataclass(frozen=True)
 class SimulationResult:
     """The time series of one run, one row per sample ``t_k = k dt``.
@@ -344,7 +354,7 @@ class SimulationResult:
             for what, v in limits.items():
                 unit = "rad/s" if what == "speed" else "rad/s^2"
                 parts.append(f"{joint} over its {what} limit ({v['limit']:.4g} {unit}) in {v['samples']} samples, "
-                             f"up to {v['max_ratio']:.3g}x, from t = {v['first_t']:.3f} s")  # fmt: skip
+                             f"up to {limit_ratio_text(v['max_ratio'])}x, from t = {v['first_t']:.3f} s")  # fmt: skip
         violations = self.row_violations()
         if violations:
             samples = self.row_violation_summary()["samples"]

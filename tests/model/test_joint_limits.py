@@ -44,6 +44,14 @@ def test_peak_joint_speed_is_per_joint_with_its_ratio_and_the_norm_keeps_its_own
     assert over[name]["speed"]["samples"] == int((speed[:, i] > 0.1 * (1 + 1e-6)).sum())
 
 
+def test_a_ratio_just_over_a_limit_reads_over_it_in_the_note():
+    """A solver's tolerance over a speed limit (1.0003x) printed as "1x" read as within it."""
+    from geoavoid.results import limit_ratio_text
+
+    assert [limit_ratio_text(r) for r in (1.0003, 1.0000031, 1.005, 1.6, 1.29, 12.5)] == [
+        "1.00030", "1.0000031", "1.0050", "1.6", "1.29", "12.5"]  # fmt: skip
+
+
 def test_a_run_within_its_limits_reports_no_excess(paper_scenario):
     run = simulate(paper_scenario, GradientProjection("gp", 1.0))
     summary = run.summary()
