@@ -68,6 +68,13 @@ def test_start_in_penetration_pushes_out(base, tmp_path, capsys):
     pair = summary["pairs"]["upper_arm-sphere"]
     assert pair["penetrates"] and pair["first_penetration_t"] == 0.0
     assert pair["gap_m"]["final"] > pair["gap_m"]["initial"] + 0.05
+    # it gets out: the last sample in contact is the one before the first clear one, and the note says when
+    j = scenario.pairs.names.index("upper_arm-sphere")
+    out_at = int(np.flatnonzero(gp.gap[:, j] >= 0.0)[0])
+    assert out_at > 0 and np.all(gp.gap[out_at:, j] >= 0.0)
+    assert pair["last_penetration_t"] == gp.t[out_at - 1] and pair["samples_in_contact"] == out_at
+    assert pair["contact_spells"] == 1
+    assert f"upper_arm-sphere penetrates from t = 0.000 s to {gp.t[out_at - 1]:.3f} s" in gp.notes()
     qp = simulate(scenario, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=DistanceRows("linearized", 0.01, 0.1))))
     summary = _finite(qp, scenario)
     assert sum(summary["status_counts"].values()) == scenario.n_steps + 1  # 2 s / 5 ms + 1: every sample ran
@@ -80,6 +87,17 @@ def test_start_in_penetration_pushes_out(base, tmp_path, capsys):
     assert main(["run", str(config), "--out", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
     assert "note: gradient_projection: upper_arm-sphere penetrates from t = 0.000 s" in out
+
+
+def test_a_contact_is_said_with_its_end_and_its_spells():
+    """The note's contact: from its first sample to its last, "the end" when the run ends in it, spells counted."""
+    from geoavoid.results import contact_spells, contact_text
+
+    t = np.arange(10) * 0.1
+    assert contact_text(t, np.array([0, 1, 2])) == "from t = 0.000 s to 0.200 s"
+    assert contact_text(t, np.array([7, 8, 9])) == "from t = 0.700 s to the end"
+    assert contact_text(t, np.array([1, 2, 5, 9])) == "from t = 0.100 s to the end (3 spells, 4 samples)"
+    assert [contact_spells(np.array(i, dtype=int)) for i in ([], [4], [1, 2, 3], [1, 3])] == [0, 1, 1, 2]
 
 
 def test_start_outside_the_joint_limits_returns_at_top_speed(base):

@@ -21,6 +21,22 @@ LIMITED_BELOW = 1e6
 LIMIT_TOLERANCE = 1e-6
 
 
+def contact_spells(inside: np.ndarray) -> int:
+    """How many unbroken runs of samples the sorted sample indices ``inside`` (a pair in contact) make."""
+    return int(len(inside) and 1 + np.count_nonzero(np.diff(inside) > 1))
+
+
+def contact_text(t: np.ndarray, inside: np.ndarray) -> str:
+    """When a pair is in contact, as a note says it: "from t = 0.000 s to 0.085 s", "... to the end", in spells.
+
+    ``t`` (N,) [s] are the run's samples, ``inside`` the sorted indices of those in contact (gap < 0).
+    """
+    end = "the end" if inside[-1] == len(t) - 1 else f"{t[inside[-1]]:.3f} s"
+    spells = contact_spells(inside)
+    apart = f" ({spells} spells, {len(inside)} samples)" if spells > 1 else ""
+    return f"from t = {t[inside[0]]:.3f} s to {end}{apart}"
+
+
 def limit_ratio_text(ratio: float) -> str:
     """A joint's ratio to its limit as a note prints it: 3 significant digits, or, just over 1, two of the excess.
 
@@ -210,6 +226,9 @@ class SimulationResult:
             "gap_m": stats(self.gap[:, j]),
             "penetrates": bool(len(inside)),
             "first_penetration_t": float(self.t[inside[0]]) if len(inside) else None,
+            "last_penetration_t": float(self.t[inside[-1]]) if len(inside) else None,
+            "samples_in_contact": len(inside),
+            "contact_spells": contact_spells(inside),
         }
         if math.isfinite(self.broad_phase_margin) and len(self.t):
             # Above the broad phase's margin a recorded gap is a lower bound (the pair was culled there).
@@ -365,7 +384,7 @@ class SimulationResult:
         for j, name in enumerate(self.pair_names):
             inside = np.flatnonzero(self.gap[:, j] < 0.0)
             if len(inside):
-                parts.append(f"{name} penetrates from t = {self.t[inside[0]]:.3f} s")
+                parts.append(f"{name} penetrates {contact_text(self.t, inside)}")
         if self.level_met is not None:
             for i, p in enumerate(self.level_priorities):
                 missed = int(len(self.t) - self.level_met[:, i].sum())
