@@ -6,6 +6,7 @@ each declares where its settings are read from.
 
 from __future__ import annotations
 
+import re
 import time
 import warnings
 from collections.abc import Callable
@@ -41,7 +42,7 @@ def solve_generic(layout: QPLayout, solver: str, settings: dict[str, Any] | None
     extras = solution.extras if isinstance(solution.extras, dict) else {}
     x = solution.x
     found = bool(solution.found) and x is not None and bool(np.all(np.isfinite(x)))
-    message = _status(extras) or ("solved" if found else "no solution")
+    message = status_text(_status(extras), solver) or ("solved" if found else "no solution")
     return SolveOutcome(found, x if found else None, elapsed, _iterations(extras), message)
 
 
@@ -57,14 +58,31 @@ def _iterations(extras: dict[str, Any]) -> int:
     return -1
 
 
-def _status(extras: dict[str, Any]) -> str:
+def _status(extras: dict[str, Any]) -> Any:
+    """The solver's status in ``extras`` (an enum, a string), or None."""
     for source in (extras.get("info"), extras):
         if source is None:
             continue
         status = getattr(source, "status", None) if not isinstance(source, dict) else source.get("status")
         if status is not None:
-            return str(status)
-    return ""
+            return status
+    return None
+
+
+def status_text(status: Any, solver: str) -> str:
+    """A solver's status in words, its own name kept: "primal infeasible (proxqp status PROXQP_PRIMAL_INFEASIBLE)".
+
+    ProxQP and PIQP give enums (``QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE``), Clarabel a CamelCase name
+    (``PrimalInfeasible``), OSQP words already ("primal infeasible", kept as they are); "" for None.
+    """
+    if status is None:
+        return ""
+    raw = str(getattr(status, "name", None) or status).rsplit(".", 1)[-1]
+    words = re.sub(r"(?<=[a-z])(?=[A-Z])", " ", raw).replace("_", " ").lower().split()
+    if words and words[0] == solver.lower():
+        words = words[1:]
+    text = " ".join(words)
+    return raw if text == raw or not text else f"{text} ({solver} status {raw})"
 
 
 
