@@ -21,6 +21,11 @@ LIMITED_BELOW = 1e6
 LIMIT_TOLERANCE = 1e-6
 
 
+def samples_text(n: int) -> str:
+    """A count of samples as a note says it: "1 sample", "2 samples"."""
+    return f"{n} sample" if n == 1 else f"{n} samples"
+
+
 def contact_spells(inside: np.ndarray) -> int:
     """How many unbroken runs of samples the sorted sample indices ``inside`` (a pair in contact) make."""
     return int(len(inside) and 1 + np.count_nonzero(np.diff(inside) > 1))
@@ -360,11 +365,11 @@ class SimulationResult:
                 parts.append(f"{counts[status]} of {len(self.t)} samples {status}")
         fallbacks = Counter(str(f) for f in self.fallback if f)
         for name in sorted(fallbacks):
-            parts.append(f"{fallbacks[name]} samples with fallback {name}")
+            parts.append(f"{samples_text(fallbacks[name])} with fallback {name}")
         reasons = Counter(str(r) for r in self.reason if r)
         if reasons:
             reason, count = reasons.most_common(1)[0]
-            parts.append(f"most frequent failure of the first solve: {reason} ({count} samples)")
+            parts.append(f"most frequent failure of the first solve: {reason} ({samples_text(count)})")
         if counts.get("relaxed") and len(self.ee_position_error):
             relaxed = self.status == "relaxed"
             worst = float(self.ee_position_error[relaxed].max()) * 1e3
@@ -372,13 +377,15 @@ class SimulationResult:
         for joint, limits in self.joint_limit_summary()["exceeded"].items():
             for what, v in limits.items():
                 unit = "rad/s" if what == "speed" else "rad/s^2"
-                parts.append(f"{joint} over its {what} limit ({v['limit']:.4g} {unit}) in {v['samples']} samples, "
-                             f"up to {limit_ratio_text(v['max_ratio'])}x, from t = {v['first_t']:.3f} s")  # fmt: skip
+                parts.append(f"{joint} over its {what} limit ({v['limit']:.4g} {unit}) in "
+                             f"{samples_text(v['samples'])}, up to {limit_ratio_text(v['max_ratio'])}x, "
+                             f"from t = {v['first_t']:.3f} s")  # fmt: skip
         violations = self.row_violations()
         if violations:
             samples = self.row_violation_summary()["samples"]
             named = ", ".join(f"{pair} by up to {v['max_m_s'] * 1e3:.3g} mm/s at t = {v['t_max']:.3f} s "
-                              f"({v['samples']} samples)" for pair, v in list(violations.items())[:3])  # fmt: skip
+                              f"({samples_text(v['samples'])})"
+                              for pair, v in list(violations.items())[:3])  # fmt: skip
             more = f" and {len(violations) - 3} more pairs" if len(violations) > 3 else ""
             parts.append(f"distance rows not met in {samples} of {len(self.t)} samples: {named}{more}")
         for j, name in enumerate(self.pair_names):
