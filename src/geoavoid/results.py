@@ -373,7 +373,7 @@ class SimulationResult:
         if counts.get("relaxed") and len(self.ee_position_error):
             relaxed = self.status == "relaxed"
             worst = float(self.ee_position_error[relaxed].max()) * 1e3
-            parts.append(f"the relaxed task gave way by up to {worst:.1f} mm of end-effector error")
+            parts.append(f"the relaxed task gave way by up to {worst:.3g} mm of end-effector error")
         for joint, limits in self.joint_limit_summary()["exceeded"].items():
             for what, v in limits.items():
                 unit = "rad/s" if what == "speed" else "rad/s^2"
