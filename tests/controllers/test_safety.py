@@ -91,6 +91,23 @@ def test_infeasible_rows_are_never_dropped_single_task(infeasible, fast):
     assert "distance rows not met in" in run.notes() and "upper_arm-sphere by up to" in run.notes()
 
 
+def test_a_comparison_says_which_failed_solves_took_the_least_violation(infeasible):
+    """The comparison report's "what failed" line names the least-violation samples; it had counted them as level
+    QPs solved on a second attempt (a single-task QP has no levels)."""
+    from geoavoid.reports.comparison_report import failure_text
+    from geoavoid.studies.comparison import metrics
+
+    run = simulate(infeasible, QPController("qp", QPSettings(solver="daqp", k=1.0, rows=ROWS)))
+    row = metrics(run, ROWS.influence_distance)
+    least = int((run.status == "least_violation").sum())
+    assert least and row["least_violation_samples"] == least
+    text = failure_text(row)
+    assert f"{least} took the least violation of the rows and the box" in text
+    assert text.endswith(f"{row['failed_samples'] - least - row['relaxed_samples']} solved a level QP on a second "
+                         "attempt)")  # fmt: skip
+    assert failure_text({**row, "error": "stopped: no solution"}) == "stopped: no solution"
+
+
 def test_infeasible_single_task_fused_and_plain_paths_agree(infeasible, monkeypatch):
     """The fused step hands an infeasible QP to the one policy: the same trajectory as the Python path on the same
     routines, bit for bit, and the same statuses as the plain path (fast=False), whose kinematics come from

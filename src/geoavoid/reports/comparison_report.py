@@ -26,6 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..results import samples_text  # noqa: E402
 from .figures import save_figure  # noqa: E402
 
 SHIFT_US = 10.0
@@ -192,18 +193,26 @@ def report_markdown(comparison: Any, rows: Sequence[dict[str, Any]], versions: d
     if not failures:
         lines.append("Nothing: every run finished and every QP step was solved at the first attempt.")
     for r in failures:
-        counts = [int(float(r.get(k) or 0)) for k in ("failed_samples", "relaxed_samples", "fallback_samples",
-                                                      "level_skipped_samples")]  # fmt: skip
-        again = counts[0] - sum(counts[1:])  # the rest: a level QP solved on its second attempt
-        what = (
-            r["error"]
-            or f"{r['failed_samples']} samples failed at the first solve ({r['relaxed_samples']} relaxed, "
-            f"{r['fallback_samples']} fell back to gradient projection, {r.get('level_skipped_samples', 0)} kept the "
-            f"levels above a failed level QP, {again} solved a level QP on a second attempt)"
-        )
-        lines.append(f"- {r['scenario']} / {r['controller']} / {r['solver']}: {r['status']}: {what}")
+        lines.append(f"- {r['scenario']} / {r['controller']} / {r['solver']}: {r['status']}: {failure_text(r)}")
     lines.append("")
     return "\n".join(lines)
+
+
+def failure_text(row: dict[str, Any]) -> str:
+    """What a run's failed first solves became: relaxed, least violation, gradient projection, skipped, retried.
+
+    The run's error instead, if it stopped. A failed first solve that is none of the first four is a level QP
+    solved on its second attempt (daqp's larger ``eps_prox``).
+    """
+    if row.get("error"):
+        return str(row["error"])
+    n = {k: int(float(row.get(k) or 0)) for k in ("failed_samples", "relaxed_samples", "least_violation_samples",
+                                                  "fallback_samples", "level_skipped_samples")}  # fmt: skip
+    again = n["failed_samples"] - sum(v for k, v in n.items() if k != "failed_samples")
+    return (f"{samples_text(n['failed_samples'])} failed at the first solve ({n['relaxed_samples']} relaxed, "
+            f"{n['least_violation_samples']} took the least violation of the rows and the box, "
+            f"{n['fallback_samples']} fell back to gradient projection, {n['level_skipped_samples']} kept the levels "
+            f"above a failed level QP, {again} solved a level QP on a second attempt)")  # fmt: skip
 
 
 def plot_solve_times(times: dict[str, np.ndarray], path: Path) -> Path:
