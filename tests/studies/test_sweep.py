@@ -278,6 +278,11 @@ def test_sweep_figures_read_log_axes_units_and_constant_fields(tmp_path):
     assert log_spaced(np.exp(rng.uniform(np.log(1e-3), np.log(10), 200)))
     assert not log_spaced(rng.uniform(1, 100, 200))
     assert colour_range(np.full((2, 2), 5.0), centred=False)[2] and not colour_range(np.eye(2), centred=True)[2]
+    lo, hi, _ = colour_range(np.full((2, 2), 0.271), centred=False)  # a constant speed: no negative speeds on its bar
+    assert 0.0 < lo < 0.271 < hi and np.isclose(hi - lo, 0.0542)
+    lo, hi, _ = colour_range(np.full((2, 2), -49.3), centred=True)  # a constant gap keeps its sign too
+    assert lo < -49.3 < hi < 0.0
+    assert colour_range(np.zeros((2, 2)), centred=True)[:2] == (-1.0, 1.0)
     assert axis_label("axis:potential.kp", "mm") == "potential.kp [mm^-2]"
     assert axis_label("axis:obstacles[0].center", "m") == "obstacles[0].center [m]"
     base = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())

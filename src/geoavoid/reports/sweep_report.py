@@ -66,12 +66,14 @@ def log_spaced(values: Sequence[float]) -> bool:
 def colour_range(values: np.ndarray, centred: bool) -> tuple[float, float, bool]:
     """(vmin, vmax, constant) of a heat map's colour bar.
 
-    Symmetric about 0 when ``centred``; a constant field gets a range around
-    its value and is said to be constant.
+    Symmetric about 0 when ``centred``; a constant field gets a range of
+    +-10 % around its value (+-1 around 0), which keeps the sign of the value
+    (a constant speed's bar shows no negative speeds), and is said to be
+    constant.
     """
     lo, hi = float(np.nanmin(values)), float(np.nanmax(values))
     if hi - lo <= 1e-12 * max(1.0, abs(hi)):
-        pad = max(abs(hi) * 0.1, 1.0)
+        pad = abs(hi) * 0.1 if hi != 0.0 else 1.0
         return lo - pad, hi + pad, True
     if centred:
         span = max(abs(lo), abs(hi))
