@@ -101,7 +101,8 @@ def test_compare_writes_csv_report_and_figures(small_config, tmp_path, capsys):
     assert all(r["status"] == "ok" for r in rows)
     assert float(rows[1]["solve_time_p99_s"]) >= float(rows[1]["solve_time_median_s"]) > 0
     report = (out / "report.md").read_text()
-    for words in ("machine:", "versions:", "sha256", "osqp/tight", "## short", "Shifted geometric mean", "## What failed and why"):
+    for words in ("machine:", "versions:", "sha256", "osqp/tight", "## short", "Shifted geometric mean", "## What failed and why",
+                  "`chattering` is the sum over the run of |qdot(k+1) - qdot(k)| [rad/s]"):
         assert words in report
     assert_drawn(out / "distances_short.png")
     assert_drawn(out / "solve_times.png")

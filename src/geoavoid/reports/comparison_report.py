@@ -138,7 +138,8 @@ def report_markdown(comparison: Any, rows: Sequence[dict[str, Any]], versions: d
             or "solver defaults"
         ),
         "",
-        "Lengths in mm, times in microseconds (per step, median / p95 / p99); "
+        "Lengths in mm, times in microseconds (per step, median / p95 / p99; for min-norm and gradient projection "
+        "the step's linear algebra); `chattering` is the sum over the run of |qdot(k+1) - qdot(k)| [rad/s]; "
         "`fail` counts samples whose first QP solve failed, `fb` those that fell back to gradient projection.",
         "",
     ]
