@@ -55,6 +55,26 @@ def test_the_gap_figure_caps_panels_and_curves_and_names_every_style(crowded, mo
     plt.close(fig)
 
 
+def test_a_controller_whose_gaps_a_later_one_covers_is_named_under_it_in_the_legend(monkeypatch, tmp_path):
+    """Gradient projection and the QP without rows solve the same problem: the QP's curves, drawn later, cover
+    gradient projection's, whose legend entry says so instead of leaving its colour unseen; a run whose gaps
+    differ by more than the tolerance anywhere, or whose time grid differs, is not named under another."""
+    t = np.linspace(0.0, 1.0, 11)
+    gap = np.column_stack([0.1 - 0.05 * t, 0.2 + 0.0 * t])
+    other = gap.copy()
+    other[5, 1] += 2 * report.HIDDEN_TOLERANCE
+    series = {"minimum_norm": (t, other), "gradient_projection": (t, gap + 1e-7), "qp": (t, gap),
+              "short": (t[:5], gap[:5])}
+    assert report.hidden_under(series) == {"gradient_projection": "qp"}
+    fig = _figure_of(monkeypatch, lambda: report.plot_gaps("", ["upper_arm-sphere", "forearm-sphere"],
+                                                          ["upper_arm", "forearm"], series, tmp_path / "d.png"))
+    labels = [text.get_text() for text in fig.legends[0].get_texts()]
+    assert labels == ["minimum_norm", "gradient_projection\n(under qp: the same gaps)", "qp", "short"]
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
 def test_the_gap_figure_shades_the_band_of_lower_bounds_of_a_broad_phase(crowded, monkeypatch, tmp_path):
     """With a broad phase, the band above its margin (where recorded gaps are culled pairs' lower bounds) is shaded
     in each panel that reaches it, under the curves, and the title says so; without one, nothing is shaded."""

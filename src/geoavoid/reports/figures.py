@@ -63,6 +63,31 @@ def _smallest_gaps(series: dict[str, tuple[np.ndarray, np.ndarray]], n_pairs: in
     return out
 
 
+#: Gaps [m] within which a controller's curves are drawn under a later one's (0.01 mm: well under a line's width).
+HIDDEN_TOLERANCE = 1e-5
+
+
+def hidden_under(series: dict[str, tuple[np.ndarray, np.ndarray]], tol: float = HIDDEN_TOLERANCE) -> dict[str, str]:
+    """Controller -> the controller drawn on top of it with the same gaps (within ``tol`` [m] at every sample).
+
+    Curves are drawn in the order of ``series``, so of a group of runs with the
+    same gaps only the last shows; its legend entry names the others as under
+    it, so that a run whose curves hide (gradient projection under the QP
+    without rows, which solves the same problem) is not read as missing.
+    """
+    names = list(series)
+    out: dict[str, str] = {}
+    for i, name in enumerate(names):
+        t, gap = series[name]
+        for later in reversed(names[i + 1 :]):
+            t2, gap2 = series[later]
+            if len(t) and t.shape == t2.shape and gap.shape == gap2.shape and np.array_equal(t, t2) \
+                    and np.all(np.abs(gap - gap2) <= tol):  # fmt: skip
+                out[name] = later
+                break
+    return out
+
+
 def plot_gaps(
     title: str,
     pair_names: Sequence[str],
@@ -79,7 +104,8 @@ def plot_gaps(
     its ``MAX_CURVES // controllers`` closest pairs, drawn for every controller:
     the figure's size does not grow with the number of obstacles or pairs, and
     the titles say how many are left out (:func:`plot_gap_matrix` shows them
-    all). Colour: the controller; line style: the pair, named in the panel's legend.
+    all). Colour: the controller; line style: the pair, named in the panel's legend;
+    a controller whose gaps a later one's cover says so there (:func:`hidden_under`).
     With a broad phase (a finite ``margin`` [m]) the band above the margin is
     shaded where a panel reaches it: a gap recorded there is a culled pair's
     lower bound, not its gap (it stays below the true gap, above the margin).
@@ -122,7 +148,10 @@ def plot_gaps(
             ax.set_xlabel("t [s]")
     for k in range(len(shown), rows * cols):
         axes[k // cols][k % cols].set_visible(False)
-    handles = [plt.Line2D([], [], color=colors[i % len(colors)], linewidth=2, label=c) for i, c in enumerate(series)]
+    under = hidden_under(series)
+    handles = [plt.Line2D([], [], color=colors[i % len(colors)], linewidth=2,
+                          label=c + (f"\n(under {under[c]}: the same gaps)" if c in under else ""))
+               for i, c in enumerate(series)]  # fmt: skip
     fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False, title="controller", title_fontsize=8)
     left_out = f"; the {len(shown)} closest of {len(groups)} bodies (gap_matrix.png has every pair)" \
         if len(shown) < len(groups) else ""  # fmt: skip
