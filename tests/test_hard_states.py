@@ -97,6 +97,7 @@ def test_a_contact_is_said_with_its_end_and_its_spells():
     assert contact_text(t, np.array([0, 1, 2])) == "from t = 0.000 s to 0.200 s"
     assert contact_text(t, np.array([7, 8, 9])) == "from t = 0.700 s to the end"
     assert contact_text(t, np.array([1, 2, 5, 9])) == "from t = 0.100 s to the end (3 spells, 4 samples)"
+    assert contact_text(t, np.array([4])) == "at t = 0.400 s"  # one sample: no "from 0.400 s to 0.400 s"
     assert [contact_spells(np.array(i, dtype=int)) for i in ([], [4], [1, 2, 3], [1, 3])] == [0, 1, 1, 2]
     from geoavoid.results import samples_text
 

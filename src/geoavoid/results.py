@@ -32,10 +32,13 @@ def contact_spells(inside: np.ndarray) -> int:
 
 
 def contact_text(t: np.ndarray, inside: np.ndarray) -> str:
-    """When a pair is in contact, as a note says it: "from t = 0.000 s to 0.085 s", "... to the end", in spells.
+    """When a pair is in contact, as a note says it: "from t = 0.000 s to 0.085 s", "... to the end", in spells;
+    "at t = 0.085 s" for a single sample.
 
     ``t`` (N,) [s] are the run's samples, ``inside`` the sorted indices of those in contact (gap < 0).
     """
+    if len(inside) == 1:
+        return f"at t = {t[inside[0]]:.3f} s"
     end = "the end" if inside[-1] == len(t) - 1 else f"{t[inside[-1]]:.3f} s"
     spells = contact_spells(inside)
     apart = f" ({spells} spells, {len(inside)} samples)" if spells > 1 else ""
@@ -379,7 +382,7 @@ class SimulationResult:
                 unit = "rad/s" if what == "speed" else "rad/s^2"
                 parts.append(f"{joint} over its {what} limit ({v['limit']:.4g} {unit}) in "
                              f"{samples_text(v['samples'])}, up to {limit_ratio_text(v['max_ratio'])}x, "
-                             f"from t = {v['first_t']:.3f} s")  # fmt: skip
+                             f"{'at' if v['samples'] == 1 else 'from'} t = {v['first_t']:.3f} s")  # fmt: skip
         violations = self.row_violations()
         if violations:
             samples = self.row_violation_summary()["samples"]

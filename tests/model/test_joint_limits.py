@@ -44,6 +44,21 @@ def test_peak_joint_speed_is_per_joint_with_its_ratio_and_the_norm_keeps_its_own
     assert over[name]["speed"]["samples"] == int((speed[:, i] > 0.1 * (1 + 1e-6)).sum())
 
 
+def test_a_joint_over_its_limit_in_one_sample_reads_at_that_time(paper_scenario):
+    """One sample over a limit is "in 1 sample, ... at t = ...", not "from t = ..." (which read as lasting)."""
+    free = simulate(paper_scenario, MinimumNorm("mn"))
+    speed = np.abs(free.qdot)
+    i = int(np.argmax(speed.max(axis=0)))
+    top, second = np.sort(speed[:, i])[-2:][::-1]
+    limits = np.full(7, 10.0)
+    limits[i] = 0.5 * (top + second)  # only the fastest sample of joint i is over
+    run = simulate(replace(paper_scenario, robot=paper_scenario.robot.with_limits(velocity=limits)), MinimumNorm("mn"))
+    k = int(np.argmax(np.abs(run.qdot[:, i])))
+    name = paper_scenario.robot.velocity_names[i]
+    assert f"{name} over its speed limit ({limits[i]:.4g} rad/s) in 1 sample, up to " in run.notes()
+    assert f"x, at t = {run.t[k]:.3f} s" in run.notes()
+
+
 def test_a_ratio_just_over_a_limit_reads_over_it_in_the_note():
     """A solver's tolerance over a speed limit (1.0003x) printed as "1x" read as within it."""
     from geoavoid.results import limit_ratio_text
