@@ -75,6 +75,31 @@ def test_a_controller_whose_gaps_a_later_one_covers_is_named_under_it_in_the_leg
     plt.close(fig)
 
 
+def test_the_task_figure_names_a_postures_right_axis_for_its_joints(monkeypatch, tmp_path):
+    """tasks.png: a frame task's dashed curve is its angular error, a posture's its turning joints' error."""
+    data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    task = data.pop("task")
+    data.pop("paper_figure", None)
+    data["simulation"] = {"initial_joints": task["initial_joints"], "dt": task["dt"], "duration": 0.05}
+    data["tasks"] = [{"name": "hand", "kind": "frame", "velocity": list(task["velocity"])[:3] + [0.0, 0.0, 0.1],
+                      "priority": 1},
+                     {"name": "wrist", "kind": "posture", "joints": ["joint_7"], "target": {"joint_7": 0.5},
+                      "priority": 2}]  # fmt: skip
+    data["controllers"] = [{"name": "mn", "mode": "minimum_norm"}]
+    path = tmp_path / "stack.yaml"
+    path.write_text(yaml.safe_dump(data))
+    scenario = load_scenario(path)
+    results = [simulate(scenario, c, fast=False) for c in build_controllers(load_config(path), path)]
+    fig = _figure_of(monkeypatch, lambda: report.plot_tasks(scenario, results, tmp_path / "tasks.png"))
+    titled = {tuple(ax.get_position().bounds): ax.get_title().split(" ")[0] for ax in fig.axes if ax.get_title()}
+    right = {titled[tuple(ax.get_position().bounds)]: ax.get_ylabel() for ax in fig.axes
+             if ax.get_ylabel().endswith("[deg]")}  # fmt: skip
+    assert right == {"hand": "angular error [deg]", "wrist": "joint error [deg]"}
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
 def test_the_gap_figure_shades_the_band_of_lower_bounds_of_a_broad_phase(crowded, monkeypatch, tmp_path):
     """With a broad phase, the band above its margin (where recorded gaps are culled pairs' lower bounds) is shaded
     in each panel that reaches it, under the curves, and the title says so; without one, nothing is shaded."""

@@ -270,7 +270,7 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     """Per task its error against time, and the closest pair's gap beside them: the figure of a task stack.
 
     One panel per task: the linear error [mm] (solid, left axis) and the
-    angular or joint error [deg] (dashed, right axis); the ticks along the
+    angular error, or a posture's turning joints' error, [deg] (dashed, right axis); the ticks along the
     bottom of a panel mark the samples in which the task's level was not met,
     one row per controller. The last panel is the smallest gap over every pair [mm].
     """
@@ -306,8 +306,8 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
             ax.set_ylabel("linear error [mm]")
         else:
             ax.set_yticks([])  # no linear rows: the right axis holds the error
-        if twin is not None:
-            twin.set_ylabel("angular error [deg]", fontsize=8)
+        if twin is not None:  # a posture's angular rows are its turning joints
+            twin.set_ylabel("joint error [deg]" if task.kind == "posture" else "angular error [deg]", fontsize=8)
         ax.grid(True, alpha=0.3)
     ax = axes[(n - 1) // cols][(n - 1) % cols]
     for c, res in enumerate(results):
