@@ -12,7 +12,7 @@ import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from ._version import __version__, source_digest
+from . import _version
 from .files import write_json
 
 MANIFEST = "manifest.json"
@@ -35,7 +35,8 @@ def finish_folder(out_dir: str | Path, written: Sequence[str | Path], patterns: 
         for old in out.glob(pattern):
             if old.relative_to(out).as_posix() not in names and old.is_file():
                 old.unlink()
-    write_json(out / MANIFEST, {"files": sorted(names), "geoavoid": __version__, "source": source_digest()[:16]})
+    write_json(out / MANIFEST, {"files": sorted(names), "geoavoid": _version.__version__,
+                                "source": _version.source_digest()[:16]})
 
 
 def read_manifest(out_dir: str | Path, needed: Sequence[str] = ()) -> list[str]:
@@ -74,19 +75,46 @@ def add_to_manifest(out_dir: str | Path, name: str) -> None:
     write_json(path, data)
 
 
-def say_resumed(unit: str, stale: Mapping[str, int], kept: int, total: int, where: Path, inputs: str) -> None:
+def say_resumed(
+    unit: str, stale: Mapping[str, int], kept: int, total: int, where: Path, inputs: str, folder: Path
+) -> None:
     """What a resumed compare or sweep discards and serves, on stderr (the one wording of both).
 
     One line per group of ``stale`` (its name, or "" for none) of ``unit``
-    (rows, batches) whose inputs digest changed, ``inputs`` naming what the
-    digest covers; then, when ``kept`` of the ``total`` are served, where from.
+    (rows, batches) whose inputs digest changed, with the reason
+    :func:`why_stale` reads from ``folder``'s manifest (``inputs`` naming the
+    files the digest covers); then, when ``kept`` of the ``total`` are
+    served, where from.
     """
+    why = why_stale(folder, inputs) if stale else ""
     for group, count in sorted(stale.items()):
         of = f" of {group}" if group else ""
-        print(f"discarding {count} {unit}{of}: their inputs changed ({inputs}, or geoavoid's version or code)",
-              file=sys.stderr)  # fmt: skip
+        print(f"discarding {count} {unit}{of}: their inputs changed ({why})", file=sys.stderr)
     if kept:
         print(f"resuming: {kept} of {total} {unit} already in {where}", file=sys.stderr)
+
+
+def why_stale(folder: str | Path, files: str) -> str:
+    """Why a complete folder's inputs digest no longer matches today's, as far as its manifest tells.
+
+    The manifest records the geoavoid version and source digest that wrote the
+    folder: when either differs from today's, that is the reason said (an
+    upgrade, or an edit of geoavoid's code); otherwise one of ``files`` (the
+    files the digest covers, in words) changed.
+    """
+    import json
+
+    try:
+        manifest = json.loads((Path(folder) / MANIFEST).read_text())
+        version, source = str(manifest["geoavoid"]), str(manifest["source"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"{files}, or geoavoid's version or code"
+    now = _version.source_digest()[:16]
+    if version != _version.__version__:
+        return f"geoavoid's version: {version} then, {_version.__version__} now"
+    if source != now:
+        return f"geoavoid's code: source {source} then, {now} now"
+    return files
 
 
 def read_study_state(folder: Path, kind: str) -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -232,9 +233,15 @@ def test_resume_never_serves_rows_of_other_geoavoid_code(small_config, tmp_path,
 
     out = tmp_path / "out"
     assert main(["compare", str(small_config), "--out", str(out)]) == 0
+    written = json.loads((out / "manifest.json").read_text())["source"]
     capsys.readouterr()
     monkeypatch.setattr(_version, "source_digest", lambda: "another checkout")
     assert main(["compare", str(small_config), "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert "discarding 4 rows of short: their inputs changed" in err and "geoavoid's version or code" in err
+    assert f"discarding 4 rows of short: their inputs changed (geoavoid's code: source {written} then, " \
+        "another checkout now)" in err  # fmt: skip
     assert "resuming" not in err
+    monkeypatch.undo()  # back to this checkout: the rows of the other code, drawn with the reason
+    capsys.readouterr()
+    assert main(["view", str(out), "--row", "short/gp", "--no-open"]) == 0
+    assert "changed since the comparison (geoavoid's code: source another checkout then, " in capsys.readouterr().err

@@ -131,8 +131,8 @@ def test_a_sweep_after_its_urdf_changed_runs_every_batch_again(panda_sweep, tmp_
     urdf.write_text(urdf.read_text() + "\n<!-- edited -->\n")
     assert sweep(panda_sweep, tmp_path / "out", serial=True)["resumed_batches"] == 0
     err = capsys.readouterr().err
-    assert "discarding 2 batches: their inputs changed (the sweep config, its base config, the base's URDF" in err
-    assert "geoavoid's version or code)" in err and "resuming" not in err
+    assert ("discarding 2 batches: their inputs changed (the sweep config, its base config, the base's URDF, SRDF "
+            "or meshes)\n") in err and "resuming" not in err  # the same geoavoid wrote the folder: a file changed
 
 
 def test_batches_without_state_json_are_checked_one_by_one(panda_sweep, tmp_path):

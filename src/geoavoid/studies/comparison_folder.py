@@ -107,7 +107,7 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
             if row["status"] == "error" or (row["status"] in ("ok", "stopped") and has_series):
                 done[key] = row
         say_resumed("rows", stale, len(done), len(comparison.runs), out_dir / "results.csv",
-                    "the comparison config, the scenario config, its URDF, SRDF or meshes")  # fmt: skip
+                    "the comparison config, the scenario config, its URDF, SRDF or meshes", out_dir)  # fmt: skip
     out_dir.mkdir(parents=True, exist_ok=True)
     begin_folder(out_dir)  # incomplete until the report is written
     write_json(state_path, {"config": str(Path(config).resolve()), "inputs_sha256": digests})
@@ -173,7 +173,7 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
     ``inputs_sha256``) is drawn with a warning.
     """
     from ..exceptions import ConfigError
-    from ..folders import choose_row, read_study_state
+    from ..folders import choose_row, read_study_state, why_stale
     from ..reports.comparison_report import read_results_csv
     from ..timeseries import read_trajectory
     from .comparison import prepare
@@ -195,8 +195,9 @@ def load_compare_row(out_dir: str | Path, row: str | None) -> tuple[Scenario, li
                           "row that failed): run geoavoid compare again") from None  # fmt: skip
     warnings = []
     if chosen.get("inputs_sha256") != comparison.inputs_digest(key[0]):
-        warnings.append(f"the inputs of {key[0]} changed since the comparison: the page shows the saved trajectory "
-                        "in today's scenario")  # fmt: skip
+        why = why_stale(folder, "the comparison config, the scenario config, its URDF, SRDF or meshes")
+        warnings.append(f"the inputs of {key[0]} changed since the comparison ({why}): the page shows the saved "
+                        "trajectory in today's scenario")  # fmt: skip
     label = "/".join(k for k in key[1:] if k not in ("-", "default"))
     name = "scene_" + "__".join(k for k in key if k not in ("-",)).replace("/", "_") + ".html"
     return scenario, [SimpleNamespace(controller=label, t=t, q=q)], warnings, name

@@ -280,7 +280,7 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     todo = [k for k in range(len(batches)) if not (rows_dir / f"batch_{k:05d}.parquet").is_file()]
     done_before = len(batches) - len(todo)
     say_resumed("batches", {"": len(stale)} if stale else {}, done_before, len(batches), rows_dir,
-                "the sweep config, its base config, the base's URDF, SRDF or meshes")  # fmt: skip
+                "the sweep config, its base config, the base's URDF, SRDF or meshes", out_dir)  # fmt: skip
     # The scheduler answers (or the sweep ends in one line) before anything of this sweep is written.
     client, cluster = _client(scheduler, workers, processes) if todo and not serial else (None, None)
     rows_dir.mkdir(parents=True, exist_ok=True)
@@ -356,7 +356,7 @@ def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Any, list, lis
     gap is compared with the table's; a difference, or inputs changed since
     the sweep, is a warning.
     """
-    from ..folders import choose_row, read_study_state
+    from ..folders import choose_row, read_study_state, why_stale
 
     require_sweep_extra()
     import pandas as pd
@@ -372,7 +372,8 @@ def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Any, list, lis
     recorded = table.iloc[names.index(chosen)]
     warnings = []
     if recorded.get("inputs_sha256", digest) != digest:
-        warnings.append("the sweep's inputs changed since this row was computed: the page shows today's run")
+        why = why_stale(folder, "the sweep config, its base config, the base's URDF, SRDF or meshes")
+        warnings.append(f"the sweep's inputs changed since this row was computed ({why}): the page shows today's run")
     elif len(result.gap.ravel()) and abs(float(np.min(result.gap)) - float(recorded["min_gap_m"])) > 1e-9:
         warnings.append(f"the run again gives a minimum gap of {float(np.min(result.gap)):.6g} m, the row "
                         f"{float(recorded['min_gap_m']):.6g} m")  # fmt: skip
