@@ -32,10 +32,10 @@ def contact_spells(inside: np.ndarray) -> int:
 
 
 def contact_text(t: np.ndarray, inside: np.ndarray) -> str:
-    """When a pair is in contact, as a note says it: "from t = 0.000 s to 0.085 s", "... to the end", in spells;
-    "at t = 0.085 s" for a single sample.
+    """When a pair is in contact, as a note says it: "from t = 0.000 s to 0.085 s", "... to the end", in spells.
 
-    ``t`` (N,) [s] are the run's samples, ``inside`` the sorted indices of those in contact (gap < 0).
+    A single sample reads "at t = 0.085 s". ``t`` (N,) [s] are the run's samples, ``inside`` the sorted
+    indices of those in contact (gap < 0).
     """
     if len(inside) == 1:
         return f"at t = {t[inside[0]]:.3f} s"
