@@ -76,7 +76,8 @@ def test_a_controller_whose_gaps_a_later_one_covers_is_named_under_it_in_the_leg
 
 
 def test_the_task_figure_names_a_postures_right_axis_for_its_joints(monkeypatch, tmp_path):
-    """tasks.png: a frame task's dashed curve is its angular error, a posture's its turning joints' error."""
+    """tasks.png: a frame task's dashed curve is its angular error, a posture's its turning joints' error; equal
+    curves of two controllers both show."""
     data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
     task = data.pop("task")
     data.pop("paper_figure", None)
@@ -85,7 +86,7 @@ def test_the_task_figure_names_a_postures_right_axis_for_its_joints(monkeypatch,
                       "priority": 1},
                      {"name": "wrist", "kind": "posture", "joints": ["joint_7"], "target": {"joint_7": 0.5},
                       "priority": 2}]  # fmt: skip
-    data["controllers"] = [{"name": "mn", "mode": "minimum_norm"}]
+    data["controllers"] = [{"name": "mn", "mode": "minimum_norm"}, {"name": "gp", "mode": "gradient_projection", "k": 1.0}]
     path = tmp_path / "stack.yaml"
     path.write_text(yaml.safe_dump(data))
     scenario = load_scenario(path)
@@ -95,6 +96,10 @@ def test_the_task_figure_names_a_postures_right_axis_for_its_joints(monkeypatch,
     right = {titled[tuple(ax.get_position().bounds)]: ax.get_ylabel() for ax in fig.axes
              if ax.get_ylabel().endswith("[deg]")}  # fmt: skip
     assert right == {"hand": "angular error [deg]", "wrist": "joint error [deg]"}
+    # Both controllers meet the hand's task alike: the first is drawn wider, so it shows at the second's edges.
+    hand = next(ax for ax in fig.axes if ax.get_title().startswith("hand"))
+    first, second = (ln for ln in hand.get_lines() if ln.get_linestyle() == "-")
+    assert first.get_color() != second.get_color() and first.get_linewidth() > second.get_linewidth() + 1.0
     import matplotlib.pyplot as plt
 
     plt.close(fig)

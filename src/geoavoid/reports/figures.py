@@ -266,6 +266,15 @@ def plot_distance_matrix(scenario: Scenario, results: Sequence[SimulationResult]
                            scenario.robot.link_names, series, path, scenario.pairs.margin)  # fmt: skip
 
 
+def under_widths(n: int, widest: float = 2.8, thinnest: float = 1.2) -> np.ndarray:
+    """Line widths [pt] of ``n`` controllers drawn in turn, the first widest.
+
+    A curve that a later one covers (min-norm's task error under gradient
+    projection's) still shows at its edges.
+    """
+    return np.linspace(widest, thinnest, n) if n > 1 else np.full(n, thinnest)
+
+
 def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: str | Path) -> Path:
     """Per task its error against time, and the closest pair's gap beside them: the figure of a task stack.
 
@@ -273,6 +282,8 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     angular error, or a posture's turning joints' error, [deg] (dashed, right axis); the ticks along the
     bottom of a panel mark the samples in which the task's level was not met,
     one row per controller. The last panel is the smallest gap over every pair [mm].
+    Controllers are drawn in turn, each thinner than the one before
+    (:func:`under_widths`), so that equal curves all show.
     """
     stack = scenario.stack
     assert stack is not None
@@ -282,6 +293,7 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     rows = -(-n // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.2 * rows), squeeze=False, sharex=True)
     level_of = {i: stack.priorities.index(task.priority) for i, task in enumerate(stack.tasks)}
+    width = under_widths(len(results))
     for j, task in enumerate(stack.tasks):
         ax = axes[j // cols][j % cols]
         twin = None
@@ -290,11 +302,11 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
             color = colors[c % len(colors)]
             lin, ang = res.task_linear_error[:, j], res.task_angular_error[:, j]
             if not np.all(np.isnan(lin)):
-                ax.plot(res.t, lin * 1e3, "-", color=color, linewidth=1.4)
+                ax.plot(res.t, lin * 1e3, "-", color=color, linewidth=width[c])
                 top = max(top, float(np.nanmax(lin)) * 1e3)
             if not np.all(np.isnan(ang)):
                 twin = twin or ax.twinx()
-                twin.plot(res.t, np.degrees(ang), "--", color=color, linewidth=1.2)
+                twin.plot(res.t, np.degrees(ang), "--", color=color, linewidth=width[c])
         for c, res in enumerate(results):
             missed = ~res.level_met[:, level_of[j]]
             if missed.any():  # a strip along the bottom of the panel, one row per controller
@@ -312,7 +324,7 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     ax = axes[(n - 1) // cols][(n - 1) % cols]
     for c, res in enumerate(results):
         if res.gap.shape[1]:
-            ax.plot(res.t, res.gap.min(axis=1) * 1e3, color=colors[c % len(colors)], linewidth=1.4)
+            ax.plot(res.t, res.gap.min(axis=1) * 1e3, color=colors[c % len(colors)], linewidth=width[c])
     ax.axhline(0.0, color="k", linewidth=0.8)
     ax.set_title("closest pair: smallest gap (0 = contact)", fontsize=9)
     ax.set_ylabel("gap [mm]")
