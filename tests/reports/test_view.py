@@ -116,6 +116,22 @@ def test_headless_chromium_shows_the_robot(paper_page, tmp_path):
 
 @needs_chromium
 @pytest.mark.slow
+def test_a_point_cloud_shows_in_its_kinds_colour(tmp_path):
+    """The shelf's points are drawn in the legend's colour for points; meshcat colours points by their vertex
+    colours, so without them every point was black while the legend said cyan."""
+    from geoavoid.config import load_scenario
+
+    page = tmp_path / "cloud.html"
+    page.write_text(scene_page(load_scenario(CONFIGS / "panda_point_cloud.yaml"), []))
+    pixels = _shot(page, tmp_path / "cloud.png")
+    cyan = np.array([(KIND_COLORS["points"] >> s) & 0xFF for s in (16, 8, 0)])
+    # Points are not lit: their pixels have the colour exactly. The legend's swatch alone has about 120 of them
+    # (all there were with black points); the cloud, small in the page's frame of the whole scene, about 1,400.
+    assert int((np.abs(pixels - cyan).max(axis=-1) <= 12).sum()) > 600
+
+
+@needs_chromium
+@pytest.mark.slow
 def test_the_camera_is_the_same_at_the_first_and_the_last_frame(paper_page, tmp_path):
     """The page read at t = 0 and at the end (#t=...): the robot moved, the camera did not."""
     def camera(moment: str) -> tuple[list[float], str]:

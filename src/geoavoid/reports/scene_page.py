@@ -92,8 +92,13 @@ def _add_part(scene: MeshcatScene, path: str, part: PagePart, color: int) -> Non
         pts = part.size[0]
         if len(pts) > MAX_CLOUD_POINTS:
             pts = pts[np.linspace(0, len(pts) - 1, MAX_CLOUD_POINTS).astype(int)]
-        material = g.PointsMaterial(size=part.size[1], color=color)
-        scene.add_object(path, g.Points(g.PointsGeometry(np.asarray(pts, dtype=np.float32).T), material))
+        # meshcat's PointsMaterial colours each point by the geometry's vertex colours (vertexColors) times the
+        # material's colour: without them every point is black. So the material is white and each point gets
+        # the kind's colour.
+        material = g.PointsMaterial(size=part.size[1], color=0xFFFFFF)
+        rgb = np.array([(color >> shift) & 0xFF for shift in (16, 8, 0)], dtype=np.float32) / 255.0
+        shade = np.repeat(rgb[:, None], len(pts), axis=1)
+        scene.add_object(path, g.Points(g.PointsGeometry(np.asarray(pts, dtype=np.float32).T, shade), material))
     else:
         raise ValueError(f"the scene page cannot draw a part of kind {part.kind!r} ({path})")
 
