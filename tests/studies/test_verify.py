@@ -87,3 +87,48 @@ def test_verify_of_a_folder_without_a_run_is_one_line(tmp_path, capsys):
     assert main(["verify", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no summary.json here" in err[0]
+
+
+def _segment_distance(a0, a1, b0, b1):
+    """Reference: the distance between two segments, by a bounded scalar search over the first (the distance from
+    a point of it to the second segment is convex along it), to 1e-13 in the parameter."""
+    from scipy.optimize import minimize_scalar
+
+    u = b1 - b0
+
+    def to_b(s):
+        p = a0 + s * (a1 - a0)
+        t = np.clip((p - b0) @ u / (u @ u), 0.0, 1.0)
+        return float(np.linalg.norm(p - (b0 + t * u)))
+
+    found = minimize_scalar(to_b, bounds=(0.0, 1.0), method="bounded", options={"xatol": 1e-13})
+    return min(found.fun, to_b(0.0), to_b(1.0))
+
+
+def test_a_self_pair_is_measured_exactly_where_coals_capsule_routine_is_not():
+    """Two nearly parallel link segments (a Panda self pair of panda_moving_obstacles.yaml at t = 0.21 s under
+    qp_damper): coal.distance on two Capsule was 1.05e-6 m off; the verification's GJK on the segments is not.
+    Elsewhere both agree; crossing segments give -(r1 + r2), a zero-length link (a sphere) its centre's gap."""
+    from geoavoid.studies.verify import capsule, coal_gap, segments_gap
+
+    a0, a1 = np.array([-4.47368414e-05, -5.99999833e-02, 0.333]), np.array([4.47368414e-05, 5.99999833e-02, 0.333])
+    b0, b1 = np.array([0.35578277, 0.02479194, 0.54110269]), np.array([0.35578913, 0.03479194, 0.54110248])
+    exact = _segment_distance(a0, a1, b0, b1) - 0.06 - 0.05
+    assert abs(segments_gap(capsule(a0, a1, 0.06), 0.06, capsule(b0, b1, 0.05), 0.05) - exact) < 1e-11
+    assert abs(coal_gap(*capsule(a0, a1, 0.06), *capsule(b0, b1, 0.05)) - exact) > 5e-7  # coal's routine, here
+    rng = np.random.default_rng(3)
+    overlapping = 0
+    for _ in range(300):  # separated and overlapping capsules (GJK then stops with penetration information)
+        p = rng.uniform(-0.5, 0.5, (4, 3))
+        r1, r2 = rng.uniform(0.01, 0.3, 2)
+        ours = segments_gap(capsule(p[0], p[1], r1), r1, capsule(p[2], p[3], r2), r2)
+        reference = _segment_distance(*p) - r1 - r2
+        assert abs(ours - reference) < 1e-10
+        overlapping += reference < 0
+    assert 30 < overlapping < 270
+    cross = segments_gap(capsule(np.array([-1.0, 0, 0]), np.array([1.0, 0, 0]), 0.1), 0.1,
+                         capsule(np.array([0, -1.0, 0]), np.array([0, 1.0, 0]), 0.2), 0.2)  # fmt: skip
+    assert cross == pytest.approx(-0.3, abs=1e-12)
+    ball = segments_gap(capsule(np.zeros(3), np.zeros(3), 0.1), 0.1,
+                        capsule(np.array([1.0, -1, 0.5]), np.array([1.0, 1, 0.5]), 0.2), 0.2)  # fmt: skip
+    assert ball == pytest.approx(np.hypot(1.0, 0.5) - 0.3, abs=1e-12)

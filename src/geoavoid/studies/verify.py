@@ -5,7 +5,8 @@ recorded configurations :math:`q_k` of each controller, and
 
 * measures every pair with coal (``coal.distance`` on coal's own capsule,
   sphere, box, cylinder and half-space shapes, at the obstacles' poses of
-  :math:`t_k`), which shares no distance code with geoavoid, at every sample
+  :math:`t_k`; a self pair by coal's GJK on the two segments,
+  :func:`segments_gap`), which shares no distance code with geoavoid, at every sample
   and between samples: each interval is cut into
   :math:`n = \lceil \delta / (r_{min}/10) \rceil` sub-steps, with :math:`\delta`
   the largest motion of a link point or an obstacle over the interval, so that
@@ -125,6 +126,31 @@ def coal_gap(shape1: Any, tf1: Any, shape2: Any, tf2: Any) -> float:
     return float(coal.distance(shape1, tf1, shape2, tf2, request, coal.DistanceResult()))
 
 
+def segments_gap(link1: tuple[Any, Any], radius1: float, link2: tuple[Any, Any], radius2: float) -> float:
+    """The gap of two link capsules [m]: coal's GJK distance between their segments, minus both radii.
+
+    A capsule's signed distance is exactly that, separated or not. Coal's own
+    capsule-capsule routine (``coal.distance`` on two ``Capsule``) is off by
+    up to about 1e-6 m when the segments are nearly parallel (a Panda self
+    pair of ``panda_moving_obstacles.yaml``: 1.05e-6 m, where GJK on the
+    segments and a dense search agree with geoavoid to 1e-10 m); GJK on the
+    segments' Minkowski difference (no swept spheres) converges in a few
+    iterations on the four vertices. Segments that cross give -(r1 + r2).
+    """
+    import coal
+
+    (shape1, tf1), (shape2, tf2) = link1, link2
+    minkowski = coal.MinkowskiDiff()
+    minkowski.set(shape1, shape2, tf1, tf2, False)  # the inner shapes: the segments (a point for a sphere)
+    gjk = coal.GJK(1000, 1e-14)
+    status = gjk.evaluate(minkowski, np.array([1.0, 0.0, 0.0]), np.zeros(2, dtype=np.int32))
+    if status == coal.GJKStatus.Collision:  # the segments cross
+        return -(radius1 + radius2)
+    if status not in (coal.GJKStatus.NoCollision, coal.GJKStatus.CollisionWithPenetrationInformation):
+        return coal_gap(shape1, tf1, shape2, tf2)  # did not converge (not seen): coal's capsule routine instead
+    return float(np.linalg.norm(gjk.ray)) - radius1 - radius2  # the segments' distance (the capsules may overlap)
+
+
 def pair_gaps(scenario: Any, q: np.ndarray, t: float) -> np.ndarray:
     """Coal's gap of every pair of ``scenario`` at ``q``, time ``t`` [s], in the order of ``scenario.pairs.names``.
 
@@ -140,8 +166,10 @@ def pair_gaps(scenario: Any, q: np.ndarray, t: float) -> np.ndarray:
         if o >= 0 and bodies[o] is None:  # a cloud: no coal shape, brute force instead
             out[p] = cloud_gap(kin.segment_start[a], kin.segment_end[a], robot.link_radii[a], scenario.obstacles[o], t)
             continue
-        other = bodies[o] if o >= 0 else links[b]
-        out[p] = coal_gap(*links[a], *other)
+        if o < 0:  # a self pair: two capsules
+            out[p] = segments_gap(links[a], robot.link_radii[a], links[b], robot.link_radii[b])
+            continue
+        out[p] = coal_gap(*links[a], *bodies[o])
     return out
 
 
@@ -246,7 +274,8 @@ def verify_run(out_dir: str | Path) -> dict[str, Any]:
 
     folder = Path(out_dir)
     scenario, runs, warnings = load_run(folder)
-    report: dict[str, Any] = {"method": "coal.distance on coal's shapes, Pinocchio kinematics; sub-steps of at most "
+    report: dict[str, Any] = {"method": "coal.distance on coal's shapes (self pairs: coal's GJK on the segments), "
+                              "Pinocchio kinematics; sub-steps of at most "
                               f"{MOTION_FRACTION:g} x the smallest link radius of motion", "warnings": warnings,
                               "controllers": {}}  # fmt: skip
     for run in runs:
