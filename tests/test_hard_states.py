@@ -333,3 +333,17 @@ def test_wall_time_counts_neither_progress_reporting_nor_the_first_compile(paper
     assert result.wall_time < 0.4  # the loop alone (about 0.01 s here), not the 0.8 s of sleeping
     summary = result.summary()
     assert summary["samples"] == 401 and summary["compile_time_s"] == result.compile_time >= 0.0
+
+
+def test_a_note_says_each_fallback_once_with_its_status(paper_scenario):
+    """A status that names its fallback (least_violation, relaxed) is not said again as "with fallback ..."; a
+    step that fell back to gradient projection says so; a fallback that no status names is still said."""
+    run = simulate(replace(paper_scenario, duration=0.1), MinimumNorm("mn"))
+    n = len(run.t)
+    status = np.array(["least_violation"] * 3 + ["relaxed"] * 2 + ["fallback"] * 2 + ["ok"] * (n - 7), dtype=object)
+    fallback = np.array(["least_violation"] * 3 + ["relax"] * 2 + ["gradient_projection"] * 2 + ["hold"]
+                        + [""] * (n - 8), dtype=object)  # fmt: skip
+    notes = replace(run, status=status, fallback=fallback).notes()
+    assert f"2 of {n} samples fell back to gradient_projection; 3 of {n} samples least_violation; " \
+        f"2 of {n} samples relaxed; 1 sample with fallback hold" in notes  # fmt: skip
+    assert "with fallback least_violation" not in notes and "with fallback relax" not in notes

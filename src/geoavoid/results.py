@@ -21,6 +21,10 @@ LIMITED_BELOW = 1e6
 LIMIT_TOLERANCE = 1e-6
 
 
+#: A sample's status that already says which fallback it took (a fallback of another name is said beside it).
+SAME_FALLBACK = {"relaxed": "relax"}
+
+
 def samples_text(n: int) -> str:
     """A count of samples as a note says it: "1 sample", "2 samples"."""
     return f"{n} sample" if n == 1 else f"{n} samples"
@@ -363,10 +367,18 @@ class SimulationResult:
         if self.stopped:
             parts.append(f"stopped: {self.stopped}")
         counts = Counter(str(s) for s in self.status)
+        said = np.zeros(len(self.t), dtype=bool)  # samples whose fallback their status already names
         for status in sorted(counts):
             if status != "ok":
-                parts.append(f"{counts[status]} of {len(self.t)} samples {status}")
-        fallbacks = Counter(str(f) for f in self.fallback if f)
+                these = np.asarray(self.status == status)
+                used = {str(f) for f in self.fallback[these]}
+                fallback = used.pop() if len(used) == 1 else ""
+                what = status
+                if fallback and fallback not in (status, SAME_FALLBACK.get(status)):
+                    what = f"fell back to {fallback}" if status == "fallback" else f"{status} (fallback {fallback})"
+                parts.append(f"{counts[status]} of {len(self.t)} samples {what}")
+                said |= these if fallback else False
+        fallbacks = Counter(str(f) for f, known in zip(self.fallback, said, strict=True) if f and not known)
         for name in sorted(fallbacks):
             parts.append(f"{samples_text(fallbacks[name])} with fallback {name}")
         reasons = Counter(str(r) for r in self.reason if r)
