@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import yaml
@@ -221,6 +223,28 @@ def test_the_scene_draws_the_closest_obstacles_only_and_says_so(crowded):
     drawn_paths = [c["path"] for c in page_commands(page)[0] if c["type"] == "set_object" and "/obstacles/" in c["path"]]
     names = {path.split("/")[3] for path in drawn_paths}
     assert names == {scenario.obstacles[o].name for o in drawn}  # the drawn obstacles only
+
+
+def test_scene_png_names_its_colours_and_no_frame_label_sits_on_another(monkeypatch, tmp_path):
+    """scene.png's legend names the obstacles' colours (red at t = 0, orange where the moving ones end), and of
+    the frames' names none starts within LABEL_SPACING_PX of another (in all_shapes.yaml the base post's top,
+    frame_2, is 103.5 mm above frame_0, on top of it in the view)."""
+    path = CONFIGS / "all_shapes.yaml"
+    scenario = replace(load_scenario(path), duration=0.05)
+    results = [simulate(scenario, c, fast=False) for c in build_controllers(load_config(path), path)[:1]]
+    fig = _figure_of(monkeypatch, lambda: report.plot_scene(scenario, results, tmp_path / "scene.png"))
+    ax = fig.axes[0]
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "obstacles at t = 0" in legend and "moving obstacles at t = 0.05 s" in legend
+    names = [t for t in ax.texts if t.get_text().strip()]
+    assert 1 <= len(names) < len(scenario.robot.point_names)  # coinciding frames: some names are left out
+    where = report._on_screen(ax, np.array([t.get_position_3d() for t in names]))
+    gaps = [np.hypot(*(where[i] - where[j])) for i in range(len(names)) for j in range(i)]
+    assert min(gaps, default=np.inf) >= report.LABEL_SPACING_PX
+    assert report.spread_labels(np.array([[0.0, 0.0], [10.0, 0.0], [40.0, 0.0], [45.0, 0.0]]), 30.0) == [0, 2]
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
 
 
 def test_far_obstacle_warnings_collapse_into_a_count(crowded):

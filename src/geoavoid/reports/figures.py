@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -394,7 +395,9 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
     """3-D view [mm] of the link capsules (with their radii) at t = 0 and at the end, one panel per controller.
 
     Obstacles are drawn where they are at t = 0 (red); moving ones also where
-    they are at the end (orange).
+    they are at the end (orange); both are in the legend. The robot's frames
+    are named at t = 0 (up to 8), none closer than :data:`LABEL_SPACING_PX`
+    to one named before it (:func:`spread_labels`).
     """
     from ..geometry import capsule
     from ..results import closest_obstacles
@@ -402,6 +405,7 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
     n = max(len(results), 1)
     fig = plt.figure(figsize=(5 * n, 5.4))
     robot = scenario.robot
+    labels: list[tuple[Any, np.ndarray, Sequence[str]]] = []  # (panel, points [mm], names), placed once laid out
     drawn = closest_obstacles(scenario.pairs.obstacle_index, results)
     moving = [o for o in scenario.pairs.moving if o in set(drawn)]
     for i, res in enumerate(results):
@@ -420,14 +424,15 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
         for q, color, label in ((res.q[0], "tab:blue", "t = 0"), (res.q[-1], "tab:green", f"t = {res.t[-1]:g} s")):
             kin = robot.kinematics(q)
             if label == "t = 0" and len(robot.point_names) <= 8:  # more labels would hide the robot
-                for k, name in enumerate(robot.point_names):
-                    x, y, z = kin.points[k] * 1e3
-                    ax.text(x, y, z, f" {name}", fontsize=7, color="tab:blue")
+                labels.append((ax, kin.points * 1e3, robot.point_names))
             for a, b, link in zip(kin.segment_start, kin.segment_end, robot.links, strict=True):
                 capsule.draw(ax, np.concatenate([a, b, [link.radius]]), color)
                 seg = np.array([a, b]) * 1e3
                 ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color=color, linewidth=1)
             ax.plot([], [], "-", color=color, linewidth=6, alpha=0.4, label=label)
+        ax.plot([], [], "o", color="tab:red", alpha=0.4, label="obstacles at t = 0")
+        if moving:
+            ax.plot([], [], "o", color="tab:orange", alpha=0.4, label=f"moving obstacles at t = {res.t[-1]:g} s")
         left_out = len(scenario.obstacles) - len(drawn)
         ax.set_title(res.controller + (f" (the {len(drawn)} closest of {len(scenario.obstacles)} obstacles)"
                                        if left_out else ""), fontsize=10)  # fmt: skip
@@ -447,4 +452,28 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
         except AttributeError:  # pragma: no cover - old matplotlib
             pass
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.04, top=0.92, wspace=0.08)  # titles inside the figure
+    for ax, points, names in labels:  # the frames' names, but none on top of another (the Panda's hand and tcp)
+        for k in spread_labels(_on_screen(ax, points), LABEL_SPACING_PX):
+            ax.text(*points[k], f" {names[k]}", fontsize=7, color="tab:blue")
     return save_figure(fig, path)
+
+
+#: The least distance [px at the saved dpi] between the start points of two frame labels of ``scene.png``.
+LABEL_SPACING_PX = 30.0
+
+
+def _on_screen(ax: Any, points: np.ndarray) -> np.ndarray:
+    """Where 3-D ``points`` (K, 3) of a 3-D panel land on the figure [px] (at the figure's dpi)."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    x, y, _ = proj3d.proj_transform(points[:, 0], points[:, 1], points[:, 2], ax.get_proj())
+    return ax.transData.transform(np.column_stack([x, y]))
+
+
+def spread_labels(xy: np.ndarray, spacing: float) -> list[int]:
+    """The labels kept, in order: each at least ``spacing`` from every one kept before it (``xy`` (K, 2))."""
+    kept: list[int] = []
+    for k, p in enumerate(xy):
+        if all(np.hypot(*(p - xy[j])) >= spacing for j in kept):
+            kept.append(k)
+    return kept
