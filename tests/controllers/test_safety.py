@@ -103,8 +103,11 @@ def test_a_comparison_says_which_failed_solves_took_the_least_violation(infeasib
     assert least and row["least_violation_samples"] == least
     text = failure_text(row)
     assert f"{least} took the least violation of the rows and the box" in text
-    assert text.endswith(f"{row['failed_samples'] - least - row['relaxed_samples']} solved a level QP on a second "
-                         "attempt)")  # fmt: skip
+    again = row["failed_samples"] - least - row["relaxed_samples"]
+    assert (f"{again} solved a level QP on a second attempt" in text) == (again > 0)
+    assert " 0 " not in text  # only what happened is said
+    assert failure_text({"failed_samples": 13, "level_skipped_samples": 13}) == \
+        "13 samples failed at the first solve: 13 kept the levels above a failed level QP"  # fmt: skip
     assert failure_text({**row, "error": "stopped: no solution"}) == "stopped: no solution"
 
 

@@ -210,10 +210,12 @@ def failure_text(row: dict[str, Any]) -> str:
     n = {k: int(float(row.get(k) or 0)) for k in ("failed_samples", "relaxed_samples", "least_violation_samples",
                                                   "fallback_samples", "level_skipped_samples")}  # fmt: skip
     again = n["failed_samples"] - sum(v for k, v in n.items() if k != "failed_samples")
-    return (f"{samples_text(n['failed_samples'])} failed at the first solve ({n['relaxed_samples']} relaxed, "
-            f"{n['least_violation_samples']} took the least violation of the rows and the box, "
-            f"{n['fallback_samples']} fell back to gradient projection, {n['level_skipped_samples']} kept the levels "
-            f"above a failed level QP, {again} solved a level QP on a second attempt)")  # fmt: skip
+    became = [(n["relaxed_samples"], "relaxed"), (n["least_violation_samples"], "took the least violation of the rows "
+              "and the box"), (n["fallback_samples"], "fell back to gradient projection"),
+              (n["level_skipped_samples"], "kept the levels above a failed level QP"),
+              (again, "solved a level QP on a second attempt")]  # fmt: skip
+    said = ", ".join(f"{count} {what}" for count, what in became if count > 0)  # what happened, not what did not
+    return f"{samples_text(n['failed_samples'])} failed at the first solve" + (f": {said}" if said else "")
 
 
 def plot_solve_times(times: dict[str, np.ndarray], path: Path) -> Path:
