@@ -80,3 +80,12 @@ def test_missing_and_unreadable_files(tmp_path, capsys):
         folder.mkdir(exist_ok=True)
         assert main([command, str(folder)]) == 2
         assert capsys.readouterr().err == f"error: {folder}: not a regular file; expected a YAML config file\n"
+
+
+def test_a_rule_over_the_whole_config_does_not_print_the_whole_config(capsys):
+    """Unique names are checked over the whole document: the error says which names repeat, and nothing more
+    (it had appended "; got {'controllers': [...", the document itself, cut short)."""
+    path = CORPUS / "duplicate_controller_names.yaml"
+    assert main(["run", str(path), "--out", "unused"]) == 2
+    assert capsys.readouterr().err == (f"error: {path}: controllers: names must be unique; "
+                                       "repeated: ['minimum_norm']\n")  # fmt: skip

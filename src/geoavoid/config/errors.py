@@ -104,6 +104,8 @@ def format_error(error: Any, model: type[BaseModel]) -> tuple[str, str]:
     message = error["msg"]
     if message.startswith("Value error, "):
         message = message[len("Value error, ") :]
+    if not loc:  # a rule over the whole document (unique names): its message names the key, the input is all of it
+        return path, f"{message[0].lower()}{message[1:]}"
     return path, f"{message[0].lower()}{message[1:]}; got {short(received)}"
 
 
