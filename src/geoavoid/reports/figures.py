@@ -458,7 +458,7 @@ def plot_scene(scenario: Scenario, results: Sequence[SimulationResult], path: st
     return save_figure(fig, path)
 
 
-#: The least distance [px at the saved dpi] between the start points of two frame labels of ``scene.png``.
+#: The least distance [px, at the figure's own dpi of 100; 120 in the saved file] between two frame labels of scene.png.
 LABEL_SPACING_PX = 30.0
 
 

@@ -130,8 +130,8 @@ def segments_gap(link1: tuple[Any, Any], radius1: float, link2: tuple[Any, Any],
     """The gap of two link capsules [m]: coal's GJK distance between their segments, minus both radii.
 
     A capsule's signed distance is exactly that, separated or not. Coal's own
-    capsule-capsule routine (``coal.distance`` on two ``Capsule``) is off by
-    up to about 1e-6 m when the segments are nearly parallel (a Panda self
+    capsule-capsule routine (``coal.distance`` on two ``Capsule``) can be off
+    by about 1e-6 m when the segments are nearly parallel (a Panda self
     pair of ``panda_moving_obstacles.yaml``: 1.05e-6 m, where GJK on the
     segments and a dense search agree with geoavoid to 1e-10 m); GJK on the
     segments' Minkowski difference (no swept spheres) converges in a few
