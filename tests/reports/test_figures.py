@@ -59,19 +59,24 @@ def test_the_gap_figure_caps_panels_and_curves_and_names_every_style(crowded, mo
 
 def test_a_controller_whose_gaps_a_later_one_covers_is_named_under_it_in_the_legend(monkeypatch, tmp_path):
     """Gradient projection and the QP without rows solve the same problem: the QP's curves, drawn later, cover
-    gradient projection's, whose legend entry says so instead of leaving its colour unseen; a run whose gaps
-    differ by more than the tolerance anywhere, or whose time grid differs, is not named under another."""
+    gradient projection's, whose legend entry says so (and by how much they differ) instead of leaving its colour
+    unseen. A run whose gaps differ by more than about a pixel of the smallest panel somewhere, or whose time grid
+    differs, is not named under another."""
     t = np.linspace(0.0, 1.0, 11)
-    gap = np.column_stack([0.1 - 0.05 * t, 0.2 + 0.0 * t])
-    other = gap.copy()
-    other[5, 1] += 2 * report.HIDDEN_TOLERANCE
-    series = {"minimum_norm": (t, other), "gradient_projection": (t, gap + 1e-7), "qp": (t, gap),
-              "short": (t[:5], gap[:5])}
-    assert report.hidden_under(series) == {"gradient_projection": "qp"}
+    gap = np.column_stack([0.1 - 0.05 * t, 0.2 + 0.0 * t])  # panels of about 60 mm and 20 mm: 0.08 mm is a pixel
+    apart = gap.copy()
+    apart[5, 1] += 0.002  # 2 mm at one sample: seen
+    near = gap + 3e-5  # 0.03 mm everywhere: not seen
+    series = {"minimum_norm": (t, apart), "gradient_projection": (t, gap + 1e-7), "qp_near": (t, near),
+              "qp": (t, gap), "short": (t[:5], gap[:5])}
+    assert report.hidden_under(series, 1e-4) == {"gradient_projection": ("qp", pytest.approx(1e-7)),
+                                                 "qp_near": ("qp", pytest.approx(3e-5))}  # fmt: skip
+    assert report.hidden_under(series, 1e-8) == {}
     fig = _figure_of(monkeypatch, lambda: report.plot_gaps("", ["upper_arm-sphere", "forearm-sphere"],
                                                           ["upper_arm", "forearm"], series, tmp_path / "d.png"))
     labels = [text.get_text() for text in fig.legends[0].get_texts()]
-    assert labels == ["minimum_norm", "gradient_projection\n(under qp: the same gaps)", "qp", "short"]
+    assert labels == ["minimum_norm", "gradient_projection\n(under qp: the same gaps)",
+                      "qp_near\n(under qp: gaps within 0.03 mm)", "qp", "short"]  # fmt: skip
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -105,6 +110,33 @@ def test_the_task_figure_names_a_postures_right_axis_for_its_joints(monkeypatch,
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_the_task_and_gap_figures_keep_their_legends_inside(monkeypatch, tmp_path):
+    """Five controllers on a one-task stack: tasks.png's legend (eight entries under two panels) ran off both sides
+    of the figure in one row; it wraps. The gap figure widens for a long "under" note instead of covering a panel."""
+    data = yaml.safe_load((CONFIGS / "paper_simulation.yaml").read_text())
+    task = data.pop("task")
+    data.pop("paper_figure", None)
+    data["simulation"] = {"initial_joints": task["initial_joints"], "dt": task["dt"], "duration": 0.05}
+    data["tasks"] = [{"name": "hand", "kind": "frame", "velocity": task["velocity"]}]
+    data["controllers"] = [{"name": "minimum_norm", "mode": "minimum_norm"}] + [
+        {"name": f"gradient_projection_k{k}", "mode": "gradient_projection", "k": float(k)} for k in (1, 2, 3, 4)]
+    path = tmp_path / "five.yaml"
+    path.write_text(yaml.safe_dump(data))
+    scenario = load_scenario(path)
+    results = [simulate(scenario, c, fast=False) for c in build_controllers(load_config(path), path)]
+    import matplotlib.pyplot as plt
+
+    for draw in (lambda: report.plot_tasks(scenario, results, tmp_path / "tasks.png"),
+                 lambda: report.plot_distances(scenario, results, tmp_path / "d.png")):  # fmt: skip
+        fig = _figure_of(monkeypatch, draw)
+        fig.canvas.draw()
+        box, page = fig.legends[0].get_window_extent(), fig.bbox
+        assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0, (box, page)
+        panels = [ax.get_window_extent() for ax in fig.axes if ax.get_visible()]
+        assert all(p.x1 <= box.x0 or p.y1 <= box.y0 or box.y1 <= p.y0 for p in panels)  # no panel under it
+        plt.close(fig)
 
 
 def test_the_gap_figure_shades_the_band_of_lower_bounds_of_a_broad_phase(crowded, monkeypatch, tmp_path):

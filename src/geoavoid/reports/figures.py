@@ -64,29 +64,37 @@ def _smallest_gaps(series: dict[str, tuple[np.ndarray, np.ndarray]], n_pairs: in
     return out
 
 
-#: Gaps [m] within which a controller's curves are drawn under a later one's (0.01 mm: well under a line's width).
-HIDDEN_TOLERANCE = 1e-5
+#: A controller's curves hide under a later one's when their gaps differ by at most this fraction of the smallest
+#: panel's height at every sample (about one pixel of a panel 3.4 in high).
+HIDDEN_FRACTION = 0.004
 
 
-def hidden_under(series: dict[str, tuple[np.ndarray, np.ndarray]], tol: float = HIDDEN_TOLERANCE) -> dict[str, str]:
-    """Controller -> the controller drawn on top of it with the same gaps (within ``tol`` [m] at every sample).
+def hidden_under(series: dict[str, tuple[np.ndarray, np.ndarray]], tol: float) -> dict[str, tuple[str, float]]:
+    """Controller -> (the controller drawn on top of it, the largest gap difference [m]) where that is within ``tol``.
 
-    Curves are drawn in the order of ``series``, so of a group of runs with the
-    same gaps only the last shows; its legend entry names the others as under
-    it, so that a run whose curves hide (gradient projection under the QP
-    without rows, which solves the same problem) is not read as missing.
+    Curves are drawn in the order of ``series``, so of a group of runs whose
+    gaps differ by less than a line's width only the last shows; its legend
+    entry names the others as under it, and by how much they differ, so that
+    a run whose curves hide (gradient projection under the QP without rows,
+    which solves the same problem) is not read as missing.
     """
     names = list(series)
-    out: dict[str, str] = {}
+    out: dict[str, tuple[str, float]] = {}
     for i, name in enumerate(names):
         t, gap = series[name]
         for later in reversed(names[i + 1 :]):
             t2, gap2 = series[later]
-            if len(t) and t.shape == t2.shape and gap.shape == gap2.shape and np.array_equal(t, t2) \
-                    and np.all(np.abs(gap - gap2) <= tol):  # fmt: skip
-                out[name] = later
-                break
+            if len(t) and t.shape == t2.shape and gap.shape == gap2.shape and np.array_equal(t, t2):
+                worst = float(np.max(np.abs(gap - gap2))) if gap.size else 0.0
+                if worst <= tol:  # NaN (a stopped run's rows) is never within
+                    out[name] = (later, worst)
+                    break
     return out
+
+
+def under_text(later: str, worst: float) -> str:
+    """The legend's note for a controller drawn under ``later``, whose gaps differ from it by ``worst`` [m]."""
+    return f"(under {later}: the same gaps)" if worst < 1e-5 else f"(under {later}: gaps within {worst * 1e3:.2g} mm)"
 
 
 def plot_gaps(
@@ -106,7 +114,9 @@ def plot_gaps(
     the figure's size does not grow with the number of obstacles or pairs, and
     the titles say how many are left out (:func:`plot_gap_matrix` shows them
     all). Colour: the controller; line style: the pair, named in the panel's legend;
-    a controller whose gaps a later one's cover says so there (:func:`hidden_under`).
+    a controller whose curves a later one's cover (within :data:`HIDDEN_FRACTION`
+    of the smallest panel's height) says so there, and by how much they differ
+    (:func:`hidden_under`).
     With a broad phase (a finite ``margin`` [m]) the band above the margin is
     shaded where a panel reaches it: a gap recorded there is a culled pair's
     lower bound, not its gap (it stays below the true gap, above the margin).
@@ -149,9 +159,10 @@ def plot_gaps(
             ax.set_xlabel("t [s]")
     for k in range(len(shown), rows * cols):
         axes[k // cols][k % cols].set_visible(False)
-    under = hidden_under(series)
+    heights = [abs(np.subtract(*ax.get_ylim())) for ax in axes.ravel()[: len(shown)]]
+    under = hidden_under(series, HIDDEN_FRACTION * min(heights, default=0.0) * 1e-3)  # the panels are in mm
     handles = [plt.Line2D([], [], color=colors[i % len(colors)], linewidth=2,
-                          label=c + (f"\n(under {under[c]}: the same gaps)" if c in under else ""))
+                          label=c + (f"\n{under_text(*under[c])}" if c in under else ""))
                for i, c in enumerate(series)]  # fmt: skip
     fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False, title="controller", title_fontsize=8)
     left_out = f"; the {len(shown)} closest of {len(groups)} bodies (gap_matrix.png has every pair)" \
@@ -159,7 +170,10 @@ def plot_gaps(
     band = (f"\nshaded: above the broad phase's margin ({margin * 1e3:g} mm), where a recorded gap is a culled "
             "pair's lower bound") if math.isfinite(margin) else ""  # fmt: skip
     fig.suptitle((title or "surface gap of each pair (0 = contact)") + left_out + band, fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1 - 1.8 / (4.4 * cols + 2.0), 0.95))
+    longest = max((len(line) for h in handles for line in h.get_label().split("\n")), default=0)
+    legend = max(1.8, 0.075 * longest + 0.3)  # [in] for the controllers' legend, at 8 pt (about 0.075 in a character)
+    fig.set_size_inches(4.4 * cols + legend + 0.2, fig.get_size_inches()[1])
+    fig.tight_layout(rect=(0, 0, 1 - legend / (4.4 * cols + legend + 0.2), 0.95))
     return save_figure(fig, path)
 
 
@@ -340,9 +354,12 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     handles += [plt.Line2D([], [], color="0.3", label="linear [mm]"),
                 plt.Line2D([], [], color="0.3", linestyle="--", label="angular [deg]"),
                 plt.Line2D([], [], color="0.3", marker="|", linestyle="", label="level not met")]  # fmt: skip
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    width, height = fig.get_size_inches()
+    per_row = max(1, min(len(handles), int(width / 1.6)))  # entries of about 1.6 in at 8 pt: none off the figure
+    lines = -(-len(handles) // per_row)
+    fig.legend(handles=handles, loc="lower center", ncol=per_row, fontsize=8, frameon=False)
     fig.suptitle(f"{scenario.name}: task errors and the closest pair", fontsize=11)
-    fig.tight_layout(rect=(0, 0.06, 1, 0.95))
+    fig.tight_layout(rect=(0, (0.22 * lines + 0.05) / height, 1, 0.95))
     return save_figure(fig, path)
 
 
