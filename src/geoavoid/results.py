@@ -377,7 +377,8 @@ class SimulationResult:
                 if fallback and fallback not in (status, SAME_FALLBACK.get(status)):
                     what = f"fell back to {fallback}" if status == "fallback" else f"{status} (fallback {fallback})"
                 parts.append(f"{counts[status]} of {len(self.t)} samples {what}")
-                said |= these if fallback else False
+                if fallback:
+                    said |= these
         fallbacks = Counter(str(f) for f, known in zip(self.fallback, said, strict=True) if f and not known)
         for name in sorted(fallbacks):
             parts.append(f"{samples_text(fallbacks[name])} with fallback {name}")

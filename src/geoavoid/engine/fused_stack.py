@@ -251,8 +251,7 @@ class FusedStackStep(CompiledScene):
         start = time.perf_counter()
         H, sigma, code = _stack_kernel(
             P, JP, self.scene, *self._threshold, tables, q, float(t), stack.layout, *self._levels, self.k, self.damping,
-            self.gap,
-            self.centre, self.witness, self.out,
+            self.gap, self.centre, self.witness, self.out,
         )  # fmt: skip
         solve_time = time.perf_counter() - start
         if code:
