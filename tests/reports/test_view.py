@@ -28,6 +28,15 @@ def test_frames_are_subsampled_and_the_page_says_so():
     assert len(idx) <= 500 and idx[0] == 0 and idx[-1] == 10_000 and np.all(np.diff(idx) > 0)
 
 
+def test_a_page_with_no_run_says_so_in_its_title():
+    """It read "all 0 samples"."""
+    from geoavoid.config import load_scenario
+
+    html = scene_page(load_scenario(CONFIGS / "paper_simulation.yaml"), [])
+    legend = html.split('<div id="geoavoid-legend"><b>')[1].split("</b>")[0]
+    assert "no run: the obstacles alone" in legend and "0 samples" not in html, legend
+
+
 def _objects(commands):
     return {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
 

@@ -336,7 +336,7 @@ def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: Meshca
     left = n_samples - len(indices)
     how = f"about one sample in {ratio:.0f}" if ratio >= 2 else f"{left} sample{'s' * (left != 1)} left out"
     note = f"{len(indices)} frames of {n_samples} samples (subsampled: {how})" if subsampled else ""
-    note = note or f"all {n_samples} samples"
+    note = note or (f"all {n_samples} samples" if n_samples else "no run: the obstacles alone")
     names = [r.controller for r in results]
     shown = f"shown: {names[0]}" + (f"; hidden: {', '.join(names[1:])} (toggle run/&lt;name&gt; in the Scene panel)"
                                      if len(names) > 1 else "") if names else "no samples"  # fmt: skip
