@@ -182,6 +182,12 @@ def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path
     assert (table["verified_min_gap_m"] <= table["min_gap_m"] + 1e-9).all()
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| success |" in report and "generator moving_spheres: 3 scenes" in report
+    # A reach's largest error is its distance at the start, equal for every controller: the report gives the
+    # final error, the one success reads.
+    assert "final ee err median [mm]" in report and "max ee err" not in report
+    for controller, group in table.groupby("controller"):
+        row = next(line for line in report.splitlines() if line.startswith(f"| {controller} |"))
+        assert float(row.split("|")[6]) == pytest.approx(group["final_ee_error_m"].median() * 1e3, abs=0.005)
     with pytest.raises(ConfigError, match="expected 'base'"):
         (tmp_path / "nobase.yaml").write_text(yaml.safe_dump({k: v for k, v in config.items() if k != "base"}))
         load_sweep(tmp_path / "nobase.yaml")

@@ -97,6 +97,10 @@ def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] 
     contact_column = "verified_penetrates" if verified else "penetrates"
     tolerance = getattr(cfg, "target_tolerance", None)
     success_head = " success |" if tolerance is not None else ""
+    # A reach's largest error is its distance at the start, the same for every controller: its final one tells
+    # them apart (and is what success reads); a followed path's largest error is its tracking error.
+    error_column, error_label = (("final_ee_error_m", "final ee err") if tolerance is not None
+                                 else ("max_ee_error_m", "max ee err"))  # fmt: skip
     generator = cfg.generator
     if generator is not None and generator.kind == "moving_spheres":
         source = (f"- base config: `{cfg.base}`; generator moving_spheres: {generator.scenarios} scenes, seed "
@@ -110,7 +114,7 @@ def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] 
     lines = [f"# Sweep {cfg.name or ''}".rstrip(), "", cfg.description, "", source,
              f"- {table['run'].nunique()} variations x controllers = {len(table)} rows; "
              f"{int((table['status'] == 'error').sum())} error rows", "",
-             "| controller | runs | collision-free | rate | min gap p5 / median [mm] | max ee err median [mm] "
+             f"| controller | runs | collision-free | rate | min gap p5 / median [mm] | {error_label} median [mm] "
              "| peak qdot norm median [rad/s] | solve time median [us] |" + success_head,
              "|---|---:|---:|---:|---:|---:|---:|---:|" + "---:|" * bool(success_head)]  # fmt: skip
     for controller, group in ok.groupby("controller", sort=False):
@@ -124,7 +128,7 @@ def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] 
         lines.append(
             f"| {controller} | {len(group)} | {free} | {free / max(len(group), 1):.1%} | "
             f"{_stat(np.percentile, gap, 5):.1f} / {_stat(np.median, gap):.1f} | "
-            f"{np.median(group['max_ee_error_m'].astype(float)) * 1e3:.2f} | "
+            f"{np.median(group[error_column].astype(float)) * 1e3:.2f} | "
             f"{np.median(group['max_qdot_norm_rad_s'].astype(float)):.2f} | "
             f"{np.median(group['solve_time_median_s'].astype(float)) * 1e6:.0f} |{success}"
         )
