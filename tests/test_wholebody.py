@@ -334,6 +334,7 @@ def test_compare_writes_the_task_figures_of_a_stack(tmp_path):
     assert main(["compare", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
     assert_drawn(tmp_path / "out" / "tasks_talos_bimanual.png")  # the config's name
     assert_drawn(tmp_path / "out" / "distances_talos_bimanual.png")
+    assert_drawn(tmp_path / "out" / "gap_matrix_talos_bimanual.png")  # every pair, where distances_ caps them
     # A stack's rows say in how many samples each level was met (the runs' own level_met, counted here); the
     # report shows that, not one task's error.
     import csv

@@ -45,13 +45,25 @@ def test_the_gap_figure_caps_panels_and_curves_and_names_every_style(crowded, mo
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert 1 <= len(panels) <= report.MAX_PANELS
     assert panels[0].get_title().startswith("sphere")  # the body that comes closest first
-    assert "closest of 301 bodies" in fig.get_suptitle()
+    assert "closest of 301 bodies (gap_matrix.png has every pair)" in fig.get_suptitle()
     for ax in panels:
         drawn = [ln for ln in ax.get_lines() if len(ln.get_xdata()) and ln.get_color() != "k"]  # not the 0 line
         assert 1 <= len(drawn) <= report.MAX_CURVES
         styles = {(ln.get_linestyle(), str(ln.get_marker())) for ln in drawn}
         legend = {(h.get_linestyle(), str(h.get_marker())) for h in ax.get_legend().legend_handles}
         assert styles == legend  # every style drawn is in the panel's legend, and only those
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_a_compares_gap_figure_names_the_matrix_file_that_compare_writes(crowded, monkeypatch, tmp_path):
+    """A compare folder has no gap_matrix.png: its figure named a file that was not there."""
+    _, scenario, results = crowded
+    series = {res.controller: (res.t, res.gap) for res in results}
+    fig = _figure_of(monkeypatch, lambda: report.plot_gaps("crowded", scenario.pairs.names, scenario.robot.link_names,
+                                                           series, tmp_path / "d.png", matrix="gap_matrix_crowded.png"))
+    assert "closest of 301 bodies (gap_matrix_crowded.png has every pair)" in fig.get_suptitle()
     import matplotlib.pyplot as plt
 
     plt.close(fig)

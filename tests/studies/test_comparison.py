@@ -18,6 +18,17 @@ from geoavoid.reports.comparison_report import shifted_geometric_mean, solver_ra
 from geoavoid.studies.comparison import COLUMNS, execute, prepare
 
 
+def test_the_qp_page_names_every_column_of_results_csv():
+    """docs/qp.md's list had drifted from the columns (max_qdot_rad_s for max_qdot_norm_rad_s, five left out)."""
+    text = (CONFIGS.parent / "docs" / "qp.md").read_text()
+    section = text.split("- `results.csv`: one row per")[1].split("- `report.md`")[0]
+    named = {w.strip("`(), ") for w in section.replace("/", " ").split()}
+    named |= {"solve_time_p95_s", "solve_time_p99_s"} if "solve_time_median_s / p95 / p99" in section else set()
+    missing = [c for c in COLUMNS if c not in named and c not in ("scenario", "controller", "mode", "solver",
+                                                                  "settings", "error")]  # fmt: skip
+    assert missing == []
+
+
 @pytest.fixture(scope="module")
 def comparison():
     return prepare(CONFIGS / "solver_comparison.yaml")

@@ -104,6 +104,7 @@ def plot_gaps(
     series: dict[str, tuple[np.ndarray, np.ndarray]],
     path: str | Path,
     margin: float = math.inf,
+    matrix: str = "gap_matrix.png",
 ) -> Path:
     """The signed surface gap [mm] against time of the pairs that come closest, one panel per body.
 
@@ -112,8 +113,8 @@ def plot_gaps(
     obstacle, or every self pair together) whose pairs come closest, and in each
     its ``MAX_CURVES // controllers`` closest pairs, drawn for every controller:
     the figure's size does not grow with the number of obstacles or pairs, and
-    the titles say how many are left out (:func:`plot_gap_matrix` shows them
-    all). Colour: the controller; line style: the pair, named in the panel's legend;
+    the titles say how many are left out and name ``matrix``, the file of the
+    same folder where :func:`plot_gap_matrix` shows them all. Colour: the controller; line style: the pair, named in the panel's legend;
     a controller whose curves a later one's cover (within :data:`HIDDEN_FRACTION`
     of the smallest panel's height) says so there, and by how much they differ
     (:func:`hidden_under`).
@@ -151,7 +152,9 @@ def plot_gaps(
             ax.set_ylim(low, high)
         more = f" (its {len(chosen)} closest of {len(members)} pairs)" if len(chosen) < len(members) else ""
         ax.set_title(f"{body}{more}", fontsize=9)
-        ax.legend(fontsize=6, loc="best", frameon=False, ncol=2 if len(chosen) > 5 else 1)
+        # on a white ground: a legend frameless over the zero line read struck through
+        ax.legend(fontsize=6, loc="best", frameon=True, framealpha=0.85, edgecolor="none",
+                  ncol=2 if len(chosen) > 5 else 1)  # fmt: skip
         ax.grid(True, alpha=0.3)
         if k % cols == 0:
             ax.set_ylabel("gap [mm]")
@@ -165,7 +168,7 @@ def plot_gaps(
                           label=c + (f"\n{under_text(*under[c])}" if c in under else ""))
                for i, c in enumerate(series)]  # fmt: skip
     fig.legend(handles=handles, loc="center right", fontsize=8, frameon=False, title="controller", title_fontsize=8)
-    left_out = f"; the {len(shown)} closest of {len(groups)} bodies (gap_matrix.png has every pair)" \
+    left_out = f"; the {len(shown)} closest of {len(groups)} bodies ({matrix} has every pair)" \
         if len(shown) < len(groups) else ""  # fmt: skip
     band = (f"\nshaded: above the broad phase's margin ({margin * 1e3:g} mm), where a recorded gap is a culled "
             "pair's lower bound") if math.isfinite(margin) else ""  # fmt: skip

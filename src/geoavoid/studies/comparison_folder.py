@@ -2,7 +2,7 @@
 
 Files: ``results.csv`` (one row per run), ``state.json`` (the inputs' digest
 per scenario), ``runs/*.csv`` (each run's time series, as ``geoavoid run`` writes it),
-``distances_<scenario>.png``, ``tasks_<scenario>.png``, ``solve_times.png``
+``distances_<scenario>.png``, ``gap_matrix_<scenario>.png``, ``tasks_<scenario>.png``, ``solve_times.png``
 and ``report.md``, and last the manifest.
 """
 
@@ -17,8 +17,8 @@ if TYPE_CHECKING:
 
 #: What ``geoavoid compare`` writes; those of an older comparison that this one does not write are removed (the
 #: ``runs/*.npz`` of a compare from before the series were written through the schema among them).
-COMPARE_FILES = ("results.csv", "report.md", "state.json", "distances_*.png", "tasks_*.png", "solve_times.png",
-                 "runs/*.csv", "runs/*.npz")  # fmt: skip
+COMPARE_FILES = ("results.csv", "report.md", "state.json", "distances_*.png", "gap_matrix_*.png", "tasks_*.png",
+                 "solve_times.png", "runs/*.csv", "runs/*.npz")  # fmt: skip
 
 
 def series_path(out_dir: Path, key: tuple[str, ...]) -> Path:
@@ -82,7 +82,7 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
     from ..folders import begin_folder, finish_folder, say_resumed
     from ..progress import Progress
     from ..reports.comparison_report import plot_solve_times, read_results_csv, report_markdown, results_csv
-    from ..reports.figures import plot_gaps, plot_tasks
+    from ..reports.figures import plot_gap_matrix, plot_gaps, plot_tasks
     from ..reports.output import versions
     from .comparison import COLUMNS, run_matrix
 
@@ -146,12 +146,16 @@ def write_comparison(comparison: Any, config: str, out_dir: Path, quiet: bool = 
             if run.controller not in series:
                 series[run.controller] = data
         if series:
+            gaps = {name: (data["t"], data["gap"]) for name, data in series.items()}
+            matrix = f"gap_matrix_{scenario_name}.png"
             written.append(plot_gaps(
-                f"{scenario_name}: surface gap of each pair, every controller (0 = contact)",
-                scenario.pairs.names, scenario.robot.link_names,
-                {name: (data["t"], data["gap"]) for name, data in series.items()},
-                out_dir / f"distances_{scenario_name}.png", scenario.pairs.margin,
+                f"{scenario_name}: surface gap of the closest pairs, every controller (0 = contact)",
+                scenario.pairs.names, scenario.robot.link_names, gaps, out_dir / f"distances_{scenario_name}.png",
+                scenario.pairs.margin, matrix,
             ))  # fmt: skip
+            written.append(plot_gap_matrix(f"{scenario_name}: smallest gap of each pair", scenario.pairs.names,
+                                           scenario.robot.link_names, gaps, out_dir / matrix,
+                                           scenario.pairs.margin))  # fmt: skip
         if scenario.stack is not None and series and all("level_met" in d for d in series.values()):
             runs = [SimpleNamespace(controller=name, **data) for name, data in series.items()]
             written.append(plot_tasks(scenario, runs, out_dir / f"tasks_{scenario_name}.png"))  # type: ignore[arg-type]
