@@ -185,6 +185,8 @@ def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path
     # A reach's largest error is its distance at the start, equal for every controller: the report gives the
     # final error, the one success reads.
     assert "final ee err median [mm]" in report and "max ee err" not in report
+    # the base as the sweep found it, not as written beside the sweep config ("base.yaml" here, or "../x.yaml")
+    assert f"base config: `{(tmp_path / 'base.yaml').resolve()}`" in report
     for controller, group in table.groupby("controller"):
         row = next(line for line in report.splitlines() if line.startswith(f"| {controller} |"))
         assert float(row.split("|")[6]) == pytest.approx(group["final_ee_error_m"].median() * 1e3, abs=0.005)

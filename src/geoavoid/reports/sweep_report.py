@@ -81,15 +81,28 @@ def colour_range(values: np.ndarray, centred: bool) -> tuple[float, float, bool]
     return lo, hi, False
 
 
+def _shown_path(path: Path) -> str:
+    """``path`` from the working directory when it lies under it, else absolute."""
+    resolved = path.resolve()
+    try:
+        return resolved.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return str(resolved)
+
+
 def _stat(f: Any, x: Any, *args: Any) -> float:
     return float(f(x, *args)) if len(x) else float("nan")
 
 
-def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] = ()) -> list[Path]:
+def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] = (),
+                 base_path: Path | None = None) -> list[Path]:  # fmt: skip
     """``report.md`` (per controller: runs, collision-free rate, distributions) and the figures; their paths.
 
     ``rejected``: the draws a ``moving_spheres`` generator rejected as
     unavoidable, (scene, draw, sphere, link, time [s], overlap [m]) each.
+    ``base_path``: the base config as the sweep resolved it, named in the
+    report from the working directory (``cfg.base`` is relative to the sweep
+    config, which a reader of the report does not have beside it).
     """
     ok = table[table["status"] != "error"]
     verified = "verified_penetrates" in table.columns
@@ -102,12 +115,13 @@ def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] 
     error_column, error_label = (("final_ee_error_m", "final ee err") if tolerance is not None
                                  else ("max_ee_error_m", "max ee err"))  # fmt: skip
     generator = cfg.generator
+    base = cfg.base if base_path is None else _shown_path(base_path)
     if generator is not None and generator.kind == "moving_spheres":
-        source = (f"- base config: `{cfg.base}`; generator moving_spheres: {generator.scenarios} scenes, seed "
+        source = (f"- base config: `{base}`; generator moving_spheres: {generator.scenarios} scenes, seed "
                   f"{generator.seed}, centres jittered by up to {generator.jitter:g} per axis, speeds "
                   f"{generator.speed[0]:g}-{generator.speed[1]:g}, directions within {generator.cone_deg:g} deg")
     elif cfg.base:
-        source = f"- base config: `{cfg.base}`; {cfg.mode} over {', '.join(f'`{a.key}`' for a in cfg.axes)}"
+        source = f"- base config: `{base}`; {cfg.mode} over {', '.join(f'`{a.key}`' for a in cfg.axes)}"
     else:
         source = (f"- generator: {generator.kind}, {generator.scenarios} scenarios, "
                   f"seed {generator.seed}, {generator.duration} s each")

@@ -342,7 +342,7 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
     rejected = []
     if cfg.generator is not None and cfg.generator.kind == "moving_spheres" and base_path is not None:
         rejected = family(cfg, path, base_path, base).rejected
-    written += write_report(cfg, table, out_dir, rejected)
+    written += write_report(cfg, table, out_dir, rejected, base_path)
     finish_folder(out_dir, written, SWEEP_FILES)
     return {"runs": len(runs), "rows": len(table), "batches": len(batches), "resumed_batches": done_before,
             "tasks_wall_s": tasks_wall}  # fmt: skip
