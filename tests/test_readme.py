@@ -116,6 +116,22 @@ def test_every_config_key_is_in_the_configuration_reference():
     assert missing == []
 
 
+def test_every_figure_of_the_docs_is_redrawn_by_the_figures_script():
+    """Each picture in docs/, and each one the README and docs/ show, is redrawn from a shipped config by
+    experiments/doc_figures.py (or is a timing record it names): none is left from older code."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("doc_figures", ROOT / "experiments" / "doc_figures.py")
+    figures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(figures)
+    redrawn = {name for name, _, _ in figures.FIGURES} | set(figures.TIMING_RECORDS)
+    shown = {m.rsplit("/", 1)[-1] for m in re.findall(r"\]\(([\w/.]+\.png)\)", _documentation())}
+    present = {p.name for p in (ROOT / "docs").glob("*.png")}
+    assert shown <= present and present - redrawn == set(), (shown - present, present - redrawn)
+    for name, command, _ in figures.FIGURES:
+        assert (ROOT / command[1]).is_file(), (name, command)
+
+
 @pytest.mark.parametrize(("name", "count"), [("performance.md", 3), ("wholebody.md", 2)])
 def test_the_performance_tables_are_those_of_the_documented_run(name, count):
     """docs/performance.md's and docs/wholebody.md's marked tables are what experiments/performance_tables.py
