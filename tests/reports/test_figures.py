@@ -115,6 +115,9 @@ def test_the_task_figure_names_a_postures_right_axis_for_its_joints(monkeypatch,
     right = {titled[tuple(ax.get_position().bounds)]: ax.get_ylabel() for ax in fig.axes
              if ax.get_ylabel().endswith("[deg]")}  # fmt: skip
     assert right == {"hand": "angular error [deg]", "wrist": "joint error [deg]"}
+    # The posture has no linear rows: its error is on the panel's own axis, not on a right one beside an empty one.
+    wrist = [ax for ax in fig.axes if titled.get(tuple(ax.get_position().bounds)) == "wrist"]
+    assert len(wrist) == 1 and wrist[0].get_ylabel() == "joint error [deg]" and len(wrist[0].get_yticks()) > 1
     # Both controllers meet the hand's task alike: the first is drawn wider, so it shows at the second's edges.
     hand = next(ax for ax in fig.axes if ax.get_title().startswith("hand"))
     first, second = (ln for ln in hand.get_lines() if ln.get_linestyle() == "-")

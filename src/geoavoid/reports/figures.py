@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.ticker import FormatStrFormatter  # noqa: E402
 
 from ..files import atomic_write  # noqa: E402
 from ..geometry import registry  # noqa: E402
@@ -297,7 +298,8 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     """Per task its error against time, and the closest pair's gap beside them: the figure of a task stack.
 
     One panel per task: the linear error [mm] (solid, left axis) and the
-    angular error, or a posture's turning joints' error, [deg] (dashed, right axis); the ticks along the
+    angular error, or a posture's turning joints' error, [deg] (dashed, right axis; the left one of a task
+    with no linear rows); the ticks along the
     bottom of a panel mark the samples in which the task's level was not met,
     one row per controller. The last panel is the smallest gap over every pair [mm].
     Controllers are drawn in turn, each thinner than the one before
@@ -314,16 +316,16 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     width = under_widths(len(results))
     for j, task in enumerate(stack.tasks):
         ax = axes[j // cols][j % cols]
+        # a task with no linear rows (a posture, an orientation) draws its angular error on the left axis
+        linear = any(not np.all(np.isnan(res.task_linear_error[:, j])) for res in results)
         twin = None
-        top = 0.0
         for c, res in enumerate(results):
             color = colors[c % len(colors)]
             lin, ang = res.task_linear_error[:, j], res.task_angular_error[:, j]
             if not np.all(np.isnan(lin)):
                 ax.plot(res.t, lin * 1e3, "-", color=color, linewidth=width[c])
-                top = max(top, float(np.nanmax(lin)) * 1e3)
             if not np.all(np.isnan(ang)):
-                twin = twin or ax.twinx()
+                twin = twin or (ax.twinx() if linear else ax)
                 twin.plot(res.t, np.degrees(ang), "--", color=color, linewidth=width[c])
         for c, res in enumerate(results):
             missed = ~res.level_met[:, level_of[j]]
@@ -332,12 +334,13 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
                         markersize=4, transform=ax.get_xaxis_transform())  # fmt: skip
         kind = "hard" if task.hard else f"w {task.weight:g}"
         ax.set_title(f"{task.name} ({task.kind}, priority {task.priority}, {kind})", fontsize=9)
-        if top > 0:
+        if linear:
             ax.set_ylabel("linear error [mm]")
-        else:
-            ax.set_yticks([])  # no linear rows: the right axis holds the error
         if twin is not None:  # a posture's angular rows are its turning joints
-            twin.set_ylabel("joint error [deg]" if task.kind == "posture" else "angular error [deg]", fontsize=8)
+            # "%g" ticks: a met posture's errors of 1e-5 deg had an exponent label over the panel's title
+            twin.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+            twin.set_ylabel("joint error [deg]" if task.kind == "posture" else "angular error [deg]",
+                            fontsize=8 if linear else None)  # fmt: skip
         ax.grid(True, alpha=0.3)
     ax = axes[(n - 1) // cols][(n - 1) % cols]
     for c, res in enumerate(results):
