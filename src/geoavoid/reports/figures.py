@@ -115,8 +115,8 @@ def plot_gaps(
     its ``MAX_CURVES // controllers`` closest pairs, drawn for every controller:
     the figure's size does not grow with the number of obstacles or pairs, and
     the titles say how many are left out and name ``matrix``, the file of the
-    same folder where :func:`plot_gap_matrix` shows them all. Colour: the controller; line style: the pair, named in the panel's legend;
-    a controller whose curves a later one's cover (within :data:`HIDDEN_FRACTION`
+    same folder where :func:`plot_gap_matrix` shows them all. Colour: the
+    controller; line style: the pair, named in the panel's legend; a controller whose curves a later one's cover (within :data:`HIDDEN_FRACTION`
     of the smallest panel's height) says so there, and by how much they differ
     (:func:`hidden_under`).
     With a broad phase (a finite ``margin`` [m]) the band above the margin is
@@ -298,9 +298,8 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     """Per task its error against time, and the closest pair's gap beside them: the figure of a task stack.
 
     One panel per task: the linear error [mm] (solid, left axis) and the
-    angular error, or a posture's turning joints' error, [deg] (dashed, right axis; the left one of a task
-    with no linear rows); the ticks along the
-    bottom of a panel mark the samples in which the task's level was not met,
+    angular error, or a posture's turning joints' error, [deg] (dashed, right axis; the left one of a
+    task with no linear rows); the ticks along the bottom of a panel mark the samples in which the task's level was not met,
     one row per controller. The last panel is the smallest gap over every pair [mm].
     Controllers are drawn in turn, each thinner than the one before
     (:func:`under_widths`), so that equal curves all show.
