@@ -108,21 +108,22 @@ def view(out_dir: str, open_browser: bool = True, row: str | None = None, frames
     from .studies.comparison_folder import load_compare_row
 
     folder = Path(out_dir)
+    label = ""  # what a sweep row varies, in the page's title
     if (folder / "summary.json").is_file():
         scenario, results, warnings = load_run(folder)
         name = "scene.html"
     elif (folder / "results.parquet").is_file() or (folder / "rows").is_dir():
         from .studies.sweep import load_sweep_row
 
-        scenario, results, warnings, name = load_sweep_row(folder, row)
+        scenario, results, warnings, name, label = load_sweep_row(folder, row)
     else:
         scenario, results, warnings, name = load_compare_row(folder, row)
     for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
-    page = write_scene_html(folder / name, scenario, results, frames or MAX_FRAMES, controllers)
+    page = write_scene_html(folder / name, scenario, results, frames or MAX_FRAMES, controllers, label)
     if (folder / "manifest.json").is_file():
         add_to_manifest(folder, page.name)
-    print(f"wrote {page}")
+    print(f"wrote {page}" + (f" ({label})" if label else ""))
     if open_browser:
         import webbrowser
 

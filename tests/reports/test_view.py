@@ -212,7 +212,11 @@ def test_view_draws_one_row_of_a_compare_folder_and_of_a_sweep_folder(tmp_path, 
     assert main(["view", str(tmp_path / "s"), "--row", "1:gradient_projection", "--no-open"]) == 0
     captured = capsys.readouterr()
     assert "warning" not in captured.err and "scene_1_gradient_projection.html" in captured.out
-    assert "geoavoid-scene" in (tmp_path / "s" / "scene_1_gradient_projection.html").read_text()
+    sweep_page = (tmp_path / "s" / "scene_1_gradient_projection.html").read_text()
+    assert "geoavoid-scene" in sweep_page
+    # which variation the page shows: its title read "base: all 21 samples", the same for every row
+    row = "row 1: potential.kp = 0.0001 (lengths in mm)"
+    assert f"({row})" in captured.out and f"base ({row}): all 21 samples" in sweep_page
 
 
 @pytest.mark.slow

@@ -160,8 +160,12 @@ def _bounds(points: list[np.ndarray]) -> tuple[np.ndarray, float]:
     return 0.5 * (lo + hi), max(float(np.linalg.norm(hi - lo)) / 2.0, 0.2)
 
 
-def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_frames: int = MAX_FRAMES) -> str:
-    """The HTML of the page (meshcat's viewer and the scene inside: it opens offline)."""
+def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_frames: int = MAX_FRAMES,
+               label: str = "") -> str:  # fmt: skip
+    """The HTML of the page (meshcat's viewer and the scene inside: it opens offline).
+
+    ``label``: what the page shows beyond the scenario's name, after it in the title (a sweep row's values).
+    """
     import_meshcat()
     import meshcat.geometry as g
 
@@ -293,7 +297,8 @@ def scene_page(scenario: Scenario, results: Sequence[SimulationResult], max_fram
     note = ""
     if len(drawn) < len(scenario.obstacles):
         note = f"; the {len(drawn)} closest of {len(scenario.obstacles)} obstacles drawn"
-    return _html(scenario, results, scene, indices, n_samples, bool(visuals), _camera(centre, radius), duration, note)
+    return _html(scenario, results, scene, indices, n_samples, bool(visuals), _camera(centre, radius), duration, note,
+                 label)  # fmt: skip
 
 
 def _capsule_parts(a: np.ndarray, b: np.ndarray) -> list[tuple[str, np.ndarray, list | None, list | None]]:
@@ -327,7 +332,7 @@ def _legend(scenario: Scenario, results: Sequence[SimulationResult], visuals: bo
 
 def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: MeshcatScene, indices: np.ndarray,
           n_samples: int, visuals: bool, camera: tuple[list[float], list[float]], duration: float,
-          obstacles_note: str) -> str:  # fmt: skip
+          obstacles_note: str, label: str = "") -> str:  # fmt: skip
     import meshcat.geometry  # its folder holds the viewer (meshcat's own __init__ is not needed: meshcat_scene.py)
 
     js = (Path(meshcat.geometry.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
@@ -346,7 +351,7 @@ def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: Meshca
 
     clones = json.dumps(scene.clones)
     eye, target = camera
-    title = html_lib.escape(f"{scenario.name}: {note}{obstacles_note}")
+    title = html_lib.escape(f"{scenario.name}{f' ({label})' if label else ''}: {note}{obstacles_note}")
     robot_note = "the robot as its URDF draws it" if visuals else "the robot's link capsules"
     return string.Template((files("geoavoid") / "data" / "scene_page.html").read_text()).substitute(
         name=html_lib.escape(scenario.name),

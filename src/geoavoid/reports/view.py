@@ -21,14 +21,17 @@ __all__ = ["MAX_FRAMES", "load_run", "scene_page", "select_controllers", "write_
 
 
 def write_scene_html(path: str | Path, scenario: Scenario, results: Sequence[SimulationResult],
-                     max_frames: int = MAX_FRAMES, controllers: Sequence[str] | None = None) -> Path:  # fmt: skip
+                     max_frames: int = MAX_FRAMES, controllers: Sequence[str] | None = None,
+                     label: str = "") -> Path:  # fmt: skip
     """Write :func:`scene_page` to ``path`` (atomically) and return it.
 
     ``max_frames``: the most frames of the page (``--html-frames``);
-    ``controllers``: the panels drawn, by controller name (``--html-controllers``; default all).
+    ``controllers``: the panels drawn, by controller name (``--html-controllers``; default all);
+    ``label``: what the page shows beyond the scenario's name, in its title (a sweep row's values).
     """
     chosen = select_controllers([r.controller for r in results], controllers)
-    return write_text(Path(path), scene_page(scenario, [r for r in results if r.controller in chosen], max_frames))
+    drawn = [r for r in results if r.controller in chosen]
+    return write_text(Path(path), scene_page(scenario, drawn, max_frames, label))
 
 
 def select_controllers(names: Sequence[str], wanted: Sequence[str] | None) -> list[str]:

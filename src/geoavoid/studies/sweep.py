@@ -348,13 +348,29 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
             "tasks_wall_s": tasks_wall}  # fmt: skip
 
 
-def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Any, list, list[str], str]:
+def row_label(recorded: Any, index: int) -> str:
+    """What a sweep row varies, for its page's title: ``row 7: potential.kp = 1e-05, ... [mm]`` (the axis values)."""
+
+    def shown(value: Any) -> str:
+        if isinstance(value, float):
+            return f"{value:.4g}"
+        if hasattr(value, "__len__") and not isinstance(value, str):
+            return "[" + ", ".join(shown(v) for v in value) + "]"
+        return str(value)
+
+    values = [f"{key[len('axis:'):]} = {shown(recorded[key])}" for key in recorded.index if key.startswith("axis:")]
+    units = recorded.get("units", "m")
+    return f"row {index}: " + ", ".join(values) + (f" (lengths in {units})" if values else "")
+
+
+def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Any, list, list[str], str, str]:
     """The scenario and trajectory of one row of a ``geoavoid sweep`` folder (``run:controller``), simulated again.
 
     A sweep keeps metrics, not trajectories: the row's variation is built
     from the sweep's config and run again (deterministic), and its minimum
     gap is compared with the table's; a difference, or inputs changed since
-    the sweep, is a warning.
+    the sweep, is a warning. Returns (scenario, [result], warnings, page
+    name, :func:`row_label`).
     """
     from ..folders import choose_row, read_study_state, why_stale
 
@@ -377,4 +393,4 @@ def load_sweep_row(out_dir: str | Path, row: str | None) -> tuple[Any, list, lis
     elif len(result.gap.ravel()) and abs(float(np.min(result.gap)) - float(recorded["min_gap_m"])) > 1e-9:
         warnings.append(f"the run again gives a minimum gap of {float(np.min(result.gap)):.6g} m, the row "
                         f"{float(recorded['min_gap_m']):.6g} m")  # fmt: skip
-    return scenario, [result], warnings, f"scene_{index}_{controller}.html"
+    return scenario, [result], warnings, f"scene_{index}_{controller}.html", row_label(recorded, int(index))
