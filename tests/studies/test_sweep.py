@@ -185,6 +185,7 @@ def test_moving_spheres_family_is_seeded_within_its_bounds_and_verified(tmp_path
     # A reach's largest error is its distance at the start, equal for every controller: the report gives the
     # final error, the one success reads.
     assert "final ee err median [mm]" in report and "max ee err" not in report
+    assert "the modes' times are not the same measure" in report  # what a solve time of each mode is
     # the base as the sweep found it, not as written beside the sweep config ("base.yaml" here, or "../x.yaml")
     assert f"base config: `{(tmp_path / 'base.yaml').resolve()}`" in report
     for controller, group in table.groupby("controller"):

@@ -146,6 +146,10 @@ def write_report(cfg: Any, table: Any, out_dir: Path, rejected: Sequence[tuple] 
             f"{np.median(group['max_qdot_norm_rad_s'].astype(float)):.2f} | "
             f"{np.median(group['solve_time_median_s'].astype(float)) * 1e6:.0f} |{success}"
         )
+    lines += ["", "Solve time: per run, the median over its steps of the step's `solve_time` (as in the run's time "
+                  "series): for a QP the solver's call (daqp's C entry where the step runs compiled), for min-norm and "
+                  "gradient projection the compiled step (distances, eq. 16 and the solve; on the Python path the "
+                  "solve alone): the modes' times are not the same measure."]  # fmt: skip
     if verified:
         disagreement = ok["verified_disagreement_m"].astype(float).max()
         lines += ["", f"Contacts and gaps as coal measures them on the replayed trajectories, between samples too "
