@@ -269,6 +269,11 @@ def test_plausibility_warnings(tmp_path, capsys):
     assert [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("warning: ")] == [
         line.replace("w.yaml", "six.yaml")
     ]
+    uneven = _paper_dict()  # 2 s in steps of 3 ms: 666.7 steps, rounded
+    uneven["task"]["dt"] = 0.003
+    (line,) = _warnings_of(tmp_path, capsys, uneven)
+    assert line == ("warning: " + str(tmp_path / "w.yaml") + ": task.duration: 2 s is not a multiple of dt = 0.003 s: "
+                    "the run takes round(duration / dt) = 667 steps and ends at t = 2.001 s")  # fmt: skip
     rows = _paper_dict()
     rows["controllers"].append({"name": "qp", "mode": "qp", "k": 1.0, "distance_rows": {"form": "linearized"}})
     (line,) = _warnings_of(tmp_path, capsys, rows)

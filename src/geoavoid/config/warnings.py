@@ -72,6 +72,7 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
       ``default_speed_limit``;
     * ``units: mm`` with every link shorter than 1 mm (lengths that look like metres), ``units: m``
       with a link longer than 10 m (millimetres);
+    * a duration that is not a multiple of dt (the run ends at round(duration / dt) dt);
     * initial joint values beyond 2 pi;
     * an obstacle whose gap to every link exceeds twice the arm's extent at the start;
     * URDF collision geometries that are not capsules, cylinders or spheres (skipped);
@@ -126,6 +127,12 @@ def load_warnings(cfg: ExperimentConfig, scenario: Scenario, path: str | Path = 
         out.append(f"{path}: units: every link is shorter than 1 mm; are the lengths in metres?")
     if cfg.units == "m" and len(lengths) and lengths.max() > 10.0:
         out.append(f"{path}: units: a link is {lengths.max():.4g} m long; are the lengths in millimetres?")
+    steps = scenario.n_steps
+    if abs(steps * scenario.dt - scenario.duration) > 1e-9 * max(scenario.duration, 1.0):
+        block = "task" if cfg.task is not None else "simulation"
+        out.append(f"{path}: {block}.duration: {scenario.duration:g} s is not a multiple of dt = {scenario.dt:g} s: "
+                   f"the run takes round(duration / dt) = {steps} steps and ends at t = "
+                   f"{steps * scenario.dt:.6g} s")  # fmt: skip
     if cfg.timing.initial_joints is not None and np.any(np.abs(scenario.q0) > 2 * math.pi):
         block = "task" if cfg.task is not None else "simulation"
         biggest = np.abs(scenario.q0).max()
