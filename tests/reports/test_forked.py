@@ -152,8 +152,14 @@ def test_the_drawer_prepares_early_and_draws_what_it_is_sent(tmp_path):
 
 
 _AT_FORK = _HEADER + """
-import signal
-os.register_at_fork(after_in_parent=lambda: os.kill(os.getpid(), signal.SIGINT))  # Ctrl-C inside os.fork()
+import signal, threading
+main = threading.main_thread().ident
+ctrl_c = {  # Ctrl-C inside os.fork(): held for the forking thread, or handled inside the callback itself
+    "held": lambda: signal.pthread_kill(main, signal.SIGINT),
+    "handled": lambda: (signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT}), os.kill(os.getpid(),
+                                                                                             signal.SIGINT)),
+}[sys.argv[1]]
+os.register_at_fork(after_in_parent=ctrl_c)
 try:
     forked.Drawer(lambda: None).close()
     print("went on")
@@ -162,10 +168,15 @@ except KeyboardInterrupt:
 """
 
 
-def test_a_ctrl_c_while_forking_stops_the_parent():
+@pytest.mark.parametrize("how", ["held", "handled"])
+def test_a_ctrl_c_while_forking_stops_the_parent(how):
     """A SIGINT that lands in Python's at-fork callbacks is ignored there (printed as a traceback): the figures'
     fork lost it, and ``geoavoid run`` ran to the end with exit 0 (CI, once). Held back across the fork, it
-    stops the parent right after."""
-    done = _probe(_AT_FORK)
+    stops the parent right after; handled inside a callback all the same (a Ctrl-C reaches the process, and a
+    BLAS thread that does not block it may take it), it is recorded there and raised after the fork.
+
+    The signals are sent so that the kernel gives them to the main thread: one sent to the process could go to a
+    BLAS thread that the scheduler runs only after this short script has ended (seen once: "went on")."""
+    done = _probe(_AT_FORK, how)
     assert done.stdout.split() == ["interrupted"], (done.stdout, done.stderr)
     assert "Exception ignored" not in done.stderr, done.stderr

@@ -43,18 +43,30 @@ def fork() -> int:
     Python runs its at-fork callbacks inside ``os.fork()`` and ignores what
     they raise (it prints the traceback): a SIGINT that landed there was
     lost, and ``geoavoid run`` went on to the end (seen in CI, once).
-    Blocked while forking, the signal is delivered right after, in the
-    parent's own code.
+    Blocked in this thread while forking, the signal is delivered right
+    after, in the parent's own code. A Ctrl-C is sent to the process, and
+    the kernel gives it to a thread that does not block it (a BLAS worker):
+    Python may then handle it inside a callback all the same, so while
+    forking its handler only records it, and the parent calls the handler
+    it had once the fork is done (the default raises ``KeyboardInterrupt``).
     """
     sys.stdout.flush()
     sys.stderr.flush()
     if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - every platform that forks has it
         return os.fork()
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, frame: caught.append(number))  # noqa: ARG005
     held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
-        return os.fork()
+        pid = os.fork()
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)  # a SIGINT held for this thread is handled here
+    if caught and pid and callable(previous):
+        previous(signal.SIGINT, None)
+    elif caught and pid and previous == signal.SIG_DFL:  # the default action (the process ends), now
+        signal.raise_signal(signal.SIGINT)
+    return pid
 
 
 class ChildError(RuntimeError):
