@@ -349,7 +349,7 @@ def _sweep_into(path: str | Path, out_dir: Path, cfg: SweepConfig, base_path: Pa
 
 
 def row_label(recorded: Any, index: int) -> str:
-    """What a sweep row varies, for its page's title: ``row 7: potential.kp = 1e-05, ... [mm]`` (the axis values)."""
+    """What a sweep row varies, for its page's title: ``row 7: potential.kp = 1e-05, ... (lengths in mm)``."""
 
     def shown(value: Any) -> str:
         if isinstance(value, float):
