@@ -117,8 +117,8 @@ def test_every_config_key_is_in_the_configuration_reference():
 
 
 def test_every_figure_of_the_docs_is_redrawn_by_the_figures_script():
-    """Each picture in docs/, and each one the README and docs/ show, is redrawn from a shipped config by
-    experiments/doc_figures.py (or is a timing record it names): none is left from older code."""
+    """Each picture in docs/, and each one the README and docs/ show, is one that experiments/doc_figures.py
+    redraws from a shipped config (or a timing record it names): running it leaves none from older code."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("doc_figures", ROOT / "experiments" / "doc_figures.py")
