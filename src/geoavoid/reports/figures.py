@@ -116,7 +116,8 @@ def plot_gaps(
     the figure's size does not grow with the number of obstacles or pairs, and
     the titles say how many are left out and name ``matrix``, the file of the
     same folder where :func:`plot_gap_matrix` shows them all. Colour: the
-    controller; line style: the pair, named in the panel's legend; a controller whose curves a later one's cover (within :data:`HIDDEN_FRACTION`
+    controller; line style: the pair, named in the panel's legend; a
+    controller whose curves a later one's cover (within :data:`HIDDEN_FRACTION`
     of the smallest panel's height) says so there, and by how much they differ
     (:func:`hidden_under`).
     With a broad phase (a finite ``margin`` [m]) the band above the margin is
@@ -298,8 +299,9 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     """Per task its error against time, and the closest pair's gap beside them: the figure of a task stack.
 
     One panel per task: the linear error [mm] (solid, left axis) and the
-    angular error, or a posture's turning joints' error, [deg] (dashed, right axis; the left one of a
-    task with no linear rows); the ticks along the bottom of a panel mark the samples in which the task's level was not met,
+    angular error, or a posture's turning joints' error, [deg] (dashed, right
+    axis; the left one of a task with no linear rows); the ticks along the
+    bottom of a panel mark the samples in which the task's level was not met,
     one row per controller. The last panel is the smallest gap over every pair [mm].
     Controllers are drawn in turn, each thinner than the one before
     (:func:`under_widths`), so that equal curves all show.
@@ -312,7 +314,7 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     rows = -(-n // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.2 * rows), squeeze=False, sharex=True)
     level_of = {i: stack.priorities.index(task.priority) for i, task in enumerate(stack.tasks)}
-    width = under_widths(len(results))
+    widths = under_widths(len(results))
     for j, task in enumerate(stack.tasks):
         ax = axes[j // cols][j % cols]
         # a task with no linear rows (a posture, an orientation) draws its angular error on the left axis
@@ -322,10 +324,10 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
             color = colors[c % len(colors)]
             lin, ang = res.task_linear_error[:, j], res.task_angular_error[:, j]
             if not np.all(np.isnan(lin)):
-                ax.plot(res.t, lin * 1e3, "-", color=color, linewidth=width[c])
+                ax.plot(res.t, lin * 1e3, "-", color=color, linewidth=widths[c])
             if not np.all(np.isnan(ang)):
                 twin = twin or (ax.twinx() if linear else ax)
-                twin.plot(res.t, np.degrees(ang), "--", color=color, linewidth=width[c])
+                twin.plot(res.t, np.degrees(ang), "--", color=color, linewidth=widths[c])
         for c, res in enumerate(results):
             missed = ~res.level_met[:, level_of[j]]
             if missed.any():  # a strip along the bottom of the panel, one row per controller
@@ -344,7 +346,7 @@ def plot_tasks(scenario: Scenario, results: Sequence[SimulationResult], path: st
     ax = axes[(n - 1) // cols][(n - 1) % cols]
     for c, res in enumerate(results):
         if res.gap.shape[1]:
-            ax.plot(res.t, res.gap.min(axis=1) * 1e3, color=colors[c % len(colors)], linewidth=width[c])
+            ax.plot(res.t, res.gap.min(axis=1) * 1e3, color=colors[c % len(colors)], linewidth=widths[c])
     ax.axhline(0.0, color="k", linewidth=0.8)
     ax.set_title("closest pair: smallest gap (0 = contact)", fontsize=9)
     ax.set_ylabel("gap [mm]")

@@ -40,7 +40,7 @@ import pinocchio as pin
 
 from ..geometry import registry
 from ..geometry.base import PagePart, rotation_quaternion, y_to
-from ..results import SimulationResult
+from ..results import SimulationResult, samples_text
 from ..scenario import Scenario
 from .meshcat_scene import MeshcatScene, import_meshcat, lambert, rounded
 from .visual_meshes import element_name, visual_meshes
@@ -332,14 +332,14 @@ def _legend(scenario: Scenario, results: Sequence[SimulationResult], visuals: bo
 
 def _html(scenario: Scenario, results: Sequence[SimulationResult], scene: MeshcatScene, indices: np.ndarray,
           n_samples: int, visuals: bool, camera: tuple[list[float], list[float]], duration: float,
-          obstacles_note: str, label: str = "") -> str:  # fmt: skip
+          obstacles_note: str, label: str) -> str:  # fmt: skip
     import meshcat.geometry  # its folder holds the viewer (meshcat's own __init__ is not needed: meshcat_scene.py)
 
     js = (Path(meshcat.geometry.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
     subsampled = len(indices) < n_samples
     ratio = n_samples / max(len(indices), 1)
     left = n_samples - len(indices)
-    how = f"about one sample in {ratio:.0f}" if ratio >= 2 else f"{left} sample{'s' * (left != 1)} left out"
+    how = f"about one sample in {ratio:.0f}" if ratio >= 2 else f"{samples_text(left)} left out"
     note = f"{len(indices)} frames of {n_samples} samples (subsampled: {how})" if subsampled else ""
     note = note or (f"all {n_samples} samples" if n_samples else "no run: the obstacles alone")
     names = [r.controller for r in results]
